@@ -1,0 +1,221 @@
+"""PyBullet backend. The only module of lccfw that imports pybullet.
+
+Exact resets: PyBullet's saveState/restoreState does not restore the contact cache faithfully,
+and joint resets leave warm-started contact manifolds behind, so the same command sequence after
+a reset can differ from the first run. ``reset`` therefore rebuilds the world (resetSimulation,
+floor, robot) every episode: it costs a few milliseconds and makes every episode bit-identical
+for identical inputs (tests check this).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+
+import numpy as np
+import pybullet
+from pybullet_utils.bullet_client import BulletClient
+
+from lccfw.exceptions import SimulationError
+from lccfw.robot import InitialState, Observation, Robot, RobotDescription
+
+__all__ = ["PyBulletRobot"]
+
+GRAVITY = -9.81  # [m/s^2]
+
+
+class PyBulletRobot(Robot):
+    """One humanoid on a flat floor in a headless PyBullet world (see :class:`lccfw.robot.Robot`).
+
+    Engine settings (documented with their reasons in the robot README):
+    - URDF inertias are used as written (``URDF_USE_INERTIA_FROM_FILE``), not recomputed from
+      collision shapes; PyBullet's default linear/angular damping of 0.04 is set to 0 on every link.
+    - Floor friction 1.0 and link friction from ``robot.toml``: Bullet multiplies the two, so the
+      foot/floor Coulomb coefficient is the robot's ``lateral_friction``.
+    - Velocity motors (``VELOCITY_CONTROL``) with force limit = URDF effort; held joints use
+      ``POSITION_CONTROL`` with the same force limit.
+    """
+
+    backend_name = "pybullet"
+
+    def __init__(
+        self,
+        description: RobotDescription,
+        *,
+        physics_dt: float,
+        control_dt: float,
+        solver_iterations: int = 50,
+    ) -> None:
+        super().__init__(description, physics_dt=physics_dt, control_dt=control_dt)
+        self.solver_iterations = int(solver_iterations)
+        self._p = BulletClient(connection_mode=pybullet.DIRECT)
+        self._body = -1
+        self._time = 0.0
+        self._vel_idx = np.zeros(0, dtype=int)
+        self._link_names: dict[int, str] = {}
+        self._push: tuple[int, list[float]] | None = None
+
+    @classmethod
+    def versions(cls) -> dict[str, str]:
+        from importlib.metadata import version
+
+        return {"pybullet": version("pybullet"), "bullet_api": str(pybullet.getAPIVersion())}
+
+    # -- world construction -------------------------------------------------------------------
+    def _build(self, state: InitialState) -> None:
+        p = self._p
+        p.resetSimulation()
+        p.setGravity(0, 0, GRAVITY)
+        p.setPhysicsEngineParameter(
+            fixedTimeStep=self.physics_dt,
+            numSubSteps=0,
+            numSolverIterations=self.solver_iterations,
+            deterministicOverlappingPairs=1,
+        )
+        floor_shape = p.createCollisionShape(pybullet.GEOM_PLANE)
+        self._floor = p.createMultiBody(baseMass=0, baseCollisionShapeIndex=floor_shape)
+        p.changeDynamics(self._floor, -1, lateralFriction=1.0)
+        try:
+            self._body = p.loadURDF(
+                str(self.description.urdf),
+                basePosition=[0, 0, 0],
+                useFixedBase=bool(state.fixed_base),
+                flags=pybullet.URDF_USE_INERTIA_FROM_FILE,
+            )
+        except pybullet.error as exc:
+            raise SimulationError(f"PyBullet could not load {self.description.urdf}: {exc}") from exc
+        body = self._body
+        names = {}
+        self._link_names = {-1: self.description.base_link}
+        for i in range(p.getNumJoints(body)):
+            info = p.getJointInfo(body, i)
+            names[info[1].decode()] = i
+            self._link_names[i] = info[12].decode()
+        missing = [n for n in self.joint_names if n not in names]
+        if missing:
+            raise SimulationError(f"PyBullet's model of {self.description.urdf.name} lacks joints {missing}")
+        self._idx = np.array([names[n] for n in self.joint_names], dtype=int)
+        for link in range(-1, p.getNumJoints(body)):
+            p.changeDynamics(
+                body, link, lateralFriction=self.description.lateral_friction, linearDamping=0.0, angularDamping=0.0
+            )
+        info = p.getDynamicsInfo(body, -1)
+        self._inertial_pos, self._inertial_orn = info[3], info[4]
+        self._inertial_identity = np.allclose(info[3], 0) and np.allclose(info[4], [0, 0, 0, 1])
+
+    def reset(self, state: InitialState, *, velocity_joints: Sequence[str]) -> Observation:
+        self._build(state)
+        p, body = self._p, self._body
+        q0 = np.asarray(state.q, dtype=float)
+        if q0.shape != (len(self.joint_names),):
+            raise SimulationError(f"initial q must have {len(self.joint_names)} entries, got shape {q0.shape}")
+        pos, orn = self._link_to_inertial(state.base_position, state.base_quat_xyzw)
+        p.resetBasePositionAndOrientation(body, pos, orn)
+        p.resetBaseVelocity(body, [0, 0, 0], [0, 0, 0])
+        for k, j in enumerate(self._idx):
+            p.resetJointState(body, int(j), float(q0[k]), 0.0)
+        vel = self.joint_indices(velocity_joints)
+        held = np.setdiff1d(np.arange(len(self.joint_names)), vel)
+        self._vel_local = vel
+        self._vel_idx = self._idx[vel]
+        self._vel_limit = self.velocity_limits[vel]
+        self._vel_force = self.effort_limits[vel]
+        if held.size:
+            p.setJointMotorControlArray(
+                body,
+                self._idx[held].tolist(),
+                pybullet.POSITION_CONTROL,
+                targetPositions=q0[held].tolist(),
+                targetVelocities=[0.0] * held.size,
+                forces=self.effort_limits[held].tolist(),
+            )
+        self._time = 0.0
+        self.apply(np.zeros(vel.size))
+        p.performCollisionDetection()  # so that the first observation reports the initial contacts
+        return self.observe()
+
+    # -- control loop ---------------------------------------------------------------------------
+    def apply(self, v: np.ndarray) -> None:
+        v = np.asarray(v, dtype=float)
+        if v.shape != self._vel_idx.shape:
+            raise SimulationError(f"apply() needs {self._vel_idx.size} velocities, got shape {v.shape}")
+        if not np.all(np.isfinite(v)):
+            raise SimulationError(f"non-finite velocity command {v.tolist()}")
+        if self._vel_idx.size:
+            self._p.setJointMotorControlArray(
+                self._body,
+                self._vel_idx.tolist(),
+                pybullet.VELOCITY_CONTROL,
+                targetVelocities=np.clip(v, -self._vel_limit, self._vel_limit).tolist(),
+                forces=self._vel_force.tolist(),
+            )
+
+    def step(self) -> None:
+        step = self._p.stepSimulation
+        if self._push is None:
+            for _ in range(self.substeps):
+                step()
+        else:
+            for _ in range(self.substeps):
+                self._apply_push()
+                step()
+            self._push = None
+        self._time += self.control_dt
+
+    def observe(self) -> Observation:
+        p, body = self._p, self._body
+        states = p.getJointStates(body, self._idx.tolist())
+        q = np.fromiter((s[0] for s in states), dtype=float, count=len(states))
+        dq = np.fromiter((s[1] for s in states), dtype=float, count=len(states))
+        pos, orn = p.getBasePositionAndOrientation(body)
+        if not self._inertial_identity:
+            pos, orn = self._inertial_to_link(pos, orn)
+        if not (np.all(np.isfinite(q)) and np.all(np.isfinite(pos))):
+            raise SimulationError(f"PyBullet state became non-finite at t={self._time:.3f} s")
+        contacts = frozenset(
+            self._link_names[c[3]] for c in p.getContactPoints(bodyA=body, bodyB=self._floor)
+        )
+        return Observation(self._time, q, dq, np.asarray(pos), np.asarray(orn), contacts)
+
+    def close(self) -> None:
+        if self._p is not None:
+            try:
+                self._p.disconnect()
+            except pybullet.error:
+                pass
+            self._p = None  # type: ignore[assignment]
+
+    # -- helpers ----------------------------------------------------------------------------------
+    def _link_to_inertial(self, pos: Sequence[float], orn: Sequence[float]) -> tuple:
+        """PyBullet places the base by its inertial frame; lccfw speaks of the link frame."""
+        return self._p.multiplyTransforms(list(pos), list(orn), self._inertial_pos, self._inertial_orn)
+
+    def _inertial_to_link(self, pos: Sequence[float], orn: Sequence[float]) -> tuple:
+        inv_pos, inv_orn = self._p.invertTransform(self._inertial_pos, self._inertial_orn)
+        return self._p.multiplyTransforms(pos, orn, inv_pos, inv_orn)
+
+    def link_world_coms(self) -> tuple[list[str], np.ndarray, np.ndarray]:
+        """Link names, masses [kg] and world CoM positions [m] as PyBullet sees them (for checks).
+
+        PyBullet gives a fixed base zero mass, so compare with a free base."""
+        p, body = self._p, self._body
+        names, masses, coms = [], [], []
+        for link in range(-1, p.getNumJoints(body)):
+            masses.append(p.getDynamicsInfo(body, link)[0])
+            names.append(self._link_names[link])
+            if link == -1:
+                coms.append(p.getBasePositionAndOrientation(body)[0])
+            else:
+                coms.append(p.getLinkState(body, link, computeForwardKinematics=True)[0])
+        return names, np.array(masses), np.array(coms)
+
+    def push(self, force: Sequence[float], *, link: str | None = None) -> None:
+        """Apply a world-frame force [N] at a link's CoM during every physics step of the next
+        :meth:`step` (a shove, for tests and demonstrations)."""
+        target = -1 if link is None else next(k for k, n in self._link_names.items() if n == link)
+        self._push = (target, [float(f) for f in force])
+
+    def _apply_push(self) -> None:
+        p, body = self._p, self._body
+        target, force = self._push  # type: ignore[misc]
+        at = p.getBasePositionAndOrientation(body)[0] if target == -1 else p.getLinkState(body, target)[0]
+        p.applyExternalForce(body, target, force, list(at), pybullet.WORLD_FRAME)

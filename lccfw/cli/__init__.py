@@ -1,0 +1,24 @@
+"""The ``lccfw`` command line: one Typer app, one module per command."""
+
+from __future__ import annotations
+
+import typer
+
+from lccfw.cli import plugins as _plugins
+from lccfw.cli import run as _run
+
+__all__ = ["app", "main"]
+
+app = typer.Typer(
+    name="lccfw",
+    help="Layered Cooperative Control: learn whole-body humanoid coordination by black-box policy search.",
+    no_args_is_help=True,
+    add_completion=False,
+    pretty_exceptions_enable=False,
+)
+app.command("run")(_run.run)
+app.command("plugins")(_plugins.plugins)
+
+
+def main() -> None:
+    app()

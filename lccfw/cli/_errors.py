@@ -1,0 +1,28 @@
+"""One place where lccfw errors become ``Error: ...`` and a non-zero exit (``LCCFW_DEBUG=1``: traceback)."""
+
+from __future__ import annotations
+
+import functools
+import os
+from collections.abc import Callable
+from typing import Any, TypeVar
+
+import typer
+
+from lccfw.exceptions import LccfwError
+
+F = TypeVar("F", bound=Callable[..., Any])
+
+
+def reports_errors(func: F) -> F:
+    @functools.wraps(func)
+    def wrapper(*args: Any, **kwargs: Any) -> Any:
+        try:
+            return func(*args, **kwargs)
+        except LccfwError as exc:
+            if os.environ.get("LCCFW_DEBUG", "") not in ("", "0"):
+                raise
+            typer.echo(f"Error: {exc}", err=True)
+            raise typer.Exit(code=2 if isinstance(exc, ValueError | KeyError) else 1) from None
+
+    return wrapper  # type: ignore[return-value]

@@ -1,0 +1,21 @@
+"""``lccfw plugins``: every registered backend, controller and learner, and who provides it."""
+
+from __future__ import annotations
+
+import typer
+
+from lccfw.cli._errors import reports_errors
+from lccfw.plugins import get_registry
+
+
+@reports_errors
+def plugins() -> None:
+    """List every registered name, its kind, the package providing it and where it lives.
+
+    Lazy registrations are not imported, so listing never starts a simulator.
+    """
+    rows = [("KIND", "NAME", "PACKAGE", "OBJECT")]
+    rows += [(r.kind, r.name, r.package, r.reference) for r in get_registry().all()]
+    widths = [max(len(row[i]) for row in rows) for i in range(3)]
+    for row in rows:
+        typer.echo("  ".join(cell.ljust(w) for cell, w in zip(row[:3], widths)) + "  " + row[3])

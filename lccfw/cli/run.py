@@ -1,0 +1,115 @@
+"""``lccfw run``: the paper's whole learning protocol, into a new run directory."""
+
+from __future__ import annotations
+
+import time
+from datetime import datetime
+from pathlib import Path
+from typing import TYPE_CHECKING, Annotated, Any
+
+import typer
+
+from lccfw.cli._errors import reports_errors
+from lccfw.config import dump_config, load_config
+
+if TYPE_CHECKING:
+    from lccfw.protocol import Experiment, ProtocolResult
+
+
+@reports_errors
+def run(
+    backend: Annotated[str | None, typer.Option(help="Simulator backend (see `lccfw plugins`). [default: pybullet]")] = None,
+    learner: Annotated[str | None, typer.Option(help="Learner (see `lccfw plugins`). [default: wp]")] = None,
+    seed: Annotated[int | None, typer.Option(help="Integer all randomness derives from. [default: 0]")] = None,
+    iterations: Annotated[
+        int | None, typer.Option(help="Learner iterations per learning stage (each stage-1 joint, and stage 2). [default: 40]")
+    ] = None,
+    out: Annotated[Path | None, typer.Option(help="Run directory to create. [default: runs/<time>-<backend>-<learner>-seed<seed>]")] = None,
+    config: Annotated[Path | None, typer.Option("--config", help="TOML config file (e.g. a run's config.toml to repeat it).")] = None,
+    set_: Annotated[
+        list[str] | None, typer.Option("--set", help="Override a config value, e.g. --set task.duration=2 (repeatable).")
+    ] = None,
+    quiet: Annotated[bool, typer.Option("--quiet", "-q", help="No progress lines.")] = False,
+) -> None:
+    """Learn the PIDs (stage 1) and the coordination layer (stage 2), then compare W = I with the learned W."""
+    # imported here: `lccfw --help` and `lccfw plugins` must not load Pinocchio or a simulator
+    from lccfw.protocol import Experiment, run_protocol
+    from lccfw.record import RESULT_FILE, prepare_run_dir, write_config, write_results
+
+    cfg = load_config(
+        config,
+        set_ or [],
+        cli={"backend.name": backend, "learner.name": learner, "seed": seed, "protocol.iterations": iterations},
+    )
+    experiment = Experiment(cfg)
+    config_text = dump_config(cfg, experiment.resolved_plugin_options())
+    if out is None:
+        stamp = datetime.now().strftime("%Y%m%d-%H%M%S")
+        out = Path("runs") / f"{stamp}-{cfg.backend.name}-{cfg.learner.name}-seed{cfg.seed}"
+    run_dir = prepare_run_dir(out)
+    write_config(run_dir, config_text)
+    started = time.perf_counter()
+
+    def progress(message: str) -> None:
+        if not quiet:
+            typer.echo(f"[{time.perf_counter() - started:7.1f} s] {message}", err=True)
+
+    progress(
+        f"lccfw run: backend {cfg.backend.name}, learner {cfg.learner.name}, seed {cfg.seed}, "
+        f"{cfg.protocol.iterations} iterations per stage -> {run_dir}"
+    )
+    try:
+        result = run_protocol(experiment, progress=progress)
+        progress("writing history, trajectories and plots")
+        write_results(run_dir, experiment, result)
+    except KeyboardInterrupt:
+        typer.echo(f"\nInterrupted: {run_dir} is incomplete (it has no {RESULT_FILE}).", err=True)
+        raise typer.Exit(code=130) from None
+    typer.echo(summary(experiment, result, run_dir))
+
+
+def _yes(flag: bool) -> str:
+    return "yes" if flag else "no"
+
+
+def summary(experiment: Experiment, result: ProtocolResult, run_dir: Path) -> str:
+    task = experiment.task
+    lines = [f"Run finished in {result.wall_time_s:.1f} s, {result.evaluations} episodes -> {run_dir}", ""]
+    lines.append("Stage 1, PID gains (kp, kd, ki) learned per joint, and cost before -> after:")
+    stage1 = {s.joint: s for s in result.stage1}
+    for joint in task.joints:
+        kp, kd, ki = result.pid_gains[joint]
+        s = stage1.get(joint)
+        cost = f"J {s.initial_cost:10.2f} -> {s.cost:10.2f}" if s else "(not learned)"
+        lines.append(f"  {joint:<18} {kp:9.5f} {kd:9.5f} {ki:9.5f}   {cost}")
+    lines.append("")
+    views: dict[str, Any] = result.layer2_views
+    if "W" in views:
+        lines.append("Stage 2, coordination W (row i: motor of joint i; column j: PID of joint j):")
+        for joint, row in zip(task.joints, views["W"]):
+            lines.append(f"  {joint:<18} " + " ".join(f"{v:9.5f}" for v in row))
+    else:
+        lines.append(f"Stage 2, {experiment.config.controller.layer2} coordination parameters: {result.layer2_params.size}")
+    if result.stage2 is not None:
+        lines.append(f"  J {result.stage2.initial_cost:.2f} (initial) -> {result.stage2.cost:.2f} (learned)")
+    lines.append("")
+    b, f = result.baseline, result.final
+    rows: list[tuple[str, str, str]] = [
+        ("", "W = I", "learned"),
+        ("cost J", f"{b.cost:.2f}", f"{f.cost:.2f}"),
+        ("fell", _yes(b.fell), _yes(f.fell)),
+        ("time on ground [s]", f"{b.time_on_ground_s:.2f}", f"{f.time_on_ground_s:.2f}"),
+        ("stands on one leg at the end", _yes(b.one_leg_stand), _yes(f.one_leg_stand)),
+        ("CoM drift [m]", f"{b.com_drift:.3f}", f"{f.com_drift:.3f}"),
+    ]
+    for k, joint in enumerate(task.joints):
+        rows.append((f"final error {joint} [rad]", f"{b.final_errors[k]:+.3f}", f"{f.final_errors[k]:+.3f}"))
+    width = max(len(r[0]) for r in rows)
+    lines += [f"  {r[0]:<{width}}  {r[1]:>10}  {r[2]:>10}" for r in rows]
+    lines.append("")
+    lines.append(
+        "Success: the learned coordination stands on one leg."
+        if result.success
+        else "No success: the learned coordination does not end standing on one leg (see the table above)."
+    )
+    return "\n".join(lines)

@@ -1,0 +1,185 @@
+"""Centre of mass and fall checks with Pinocchio. The only module of lccfw that imports pinocchio.
+
+Falls are judged from physics, the same way on every backend: Pinocchio computes the centre of mass
+(CoM) and the sole corners of the feet from the simulator's base pose and joint angles, and the
+simulator reports which links touch the floor.
+
+At every control step:
+
+- ``on_ground``: a link that is not a foot touches the floor, or the CoM is lower than
+  ``com_height_ratio`` times its height in the standing pose.
+- ``unsupported``: the ground projection of the CoM lies outside the support polygon (the convex
+  hull of the sole rectangles of the feet in contact), or no foot is in contact.
+
+An episode *fell* if the robot was ever ``on_ground``, or ``unsupported`` for ``max_unsupported_s``
+in a row (a robot that tips over is unsupported before it lands; a short hop is not a fall).
+The time on the ground is the number of ``on_ground`` steps times the control period.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Iterable, Sequence
+from typing import NamedTuple
+
+import numpy as np
+import pinocchio as pin
+
+from lccfw.exceptions import InvalidConfig
+from lccfw.robot import Observation, RobotDescription
+
+__all__ = ["CenterOfMassModel", "FallStatus", "FallChecker", "convex_hull", "signed_distance_to_polygon"]
+
+
+class CenterOfMassModel:
+    """Pinocchio model of a robot description with a free-flyer base.
+
+    ``joint_names`` is the order in which the simulator reports joint angles; it is mapped by
+    name to Pinocchio's own (depth-first) joint order. Quaternions come in as (x, y, z, w), which
+    is also Pinocchio's order for the free-flyer configuration ``[x, y, z, qx, qy, qz, qw, ...]``.
+    """
+
+    def __init__(self, description: RobotDescription, joint_names: Sequence[str] | None = None) -> None:
+        self.description = description
+        self.model = pin.buildModelFromUrdf(str(description.urdf), pin.JointModelFreeFlyer())
+        self.data = self.model.createData()
+        names = list(joint_names if joint_names is not None else description.joint_names)
+        idx = []
+        for n in names:
+            if not self.model.existJointName(n):
+                raise InvalidConfig(f"joint '{n}' is not in Pinocchio's model of {description.urdf.name}")
+            idx.append(self.model.joints[self.model.getJointId(n)].idx_q)
+        self._q_idx = np.array(idx, dtype=int)
+        self._q = pin.neutral(self.model)
+        self._feet = {f: self.model.getFrameId(f) for f in description.feet}
+        hx, hy = description.sole_half_extents
+        c = description.sole_center
+        self._sole_corners = np.array([c + [sx * hx, sy * hy, 0.0] for sx in (-1, 1) for sy in (-1, 1)])
+        self.total_mass = float(pin.computeTotalMass(self.model))
+
+    def configuration(self, base_position: np.ndarray, base_quat_xyzw: np.ndarray, q: np.ndarray) -> np.ndarray:
+        cfg = self._q
+        cfg[:3] = base_position
+        quat = np.asarray(base_quat_xyzw, dtype=float)
+        cfg[3:7] = quat / np.linalg.norm(quat)
+        cfg[self._q_idx] = q
+        return cfg
+
+    def com(self, base_position: np.ndarray, base_quat_xyzw: np.ndarray, q: np.ndarray) -> np.ndarray:
+        """World CoM [m]; also updates the kinematics used by :meth:`support_polygon`."""
+        cfg = self.configuration(base_position, base_quat_xyzw, q)
+        return pin.centerOfMass(self.model, self.data, cfg).copy()
+
+    def sole_corners(self, foot: str) -> np.ndarray:
+        """World positions (4, 3) of a foot's sole corners, from the last :meth:`com` call."""
+        oMf = pin.updateFramePlacement(self.model, self.data, self._feet[foot])
+        return self._sole_corners @ oMf.rotation.T + oMf.translation
+
+    def support_polygon(self, feet_in_contact: Iterable[str]) -> np.ndarray:
+        """Convex hull (k, 2) of the sole corners of the feet in contact (from the last :meth:`com`)."""
+        pts = [self.sole_corners(f)[:, :2] for f in feet_in_contact]
+        if not pts:
+            return np.zeros((0, 2))
+        return convex_hull(np.vstack(pts))
+
+    def link_coms(
+        self, base_position: np.ndarray, base_quat_xyzw: np.ndarray, q: np.ndarray
+    ) -> dict[str, tuple[float, np.ndarray]]:
+        """Mass [kg] and world CoM [m] of each body, by URDF link name (for parity checks).
+
+        Each link of this robot hangs on its own joint (no fixed joints), so a joint's inertia is
+        exactly its child link's."""
+        cfg = self.configuration(base_position, base_quat_xyzw, q)
+        pin.forwardKinematics(self.model, self.data, cfg)
+        out = {}
+        for frame in self.model.frames:
+            if frame.type == pin.FrameType.BODY:
+                inertia = self.model.inertias[frame.parentJoint]
+                com = self.data.oMi[frame.parentJoint].act(inertia.lever)
+                out[frame.name] = (float(inertia.mass), np.array(com))
+        return out
+
+
+class FallStatus(NamedTuple):
+    com: np.ndarray  # world CoM [m]
+    on_ground: bool
+    unsupported: bool
+    support_margin: float  # signed distance [m] of the CoM projection to the support polygon edge (> 0 inside)
+
+
+class FallChecker:
+    """Decides on_ground / unsupported at each step from an :class:`Observation` (see module doc)."""
+
+    def __init__(
+        self,
+        description: RobotDescription,
+        joint_names: Sequence[str] | None = None,
+        *,
+        com_height_ratio: float = 0.6,
+        max_unsupported_s: float = 0.5,
+    ) -> None:
+        self.com_model = CenterOfMassModel(description, joint_names)
+        self.feet = frozenset(description.feet)
+        q0 = description.standing_q()
+        standing = self.com_model.com(description.standing_base_position, np.array([0, 0, 0, 1.0]), q0)
+        self.standing_com_height = float(standing[2])
+        self.com_height_ratio = float(com_height_ratio)
+        self.min_com_height = self.com_height_ratio * self.standing_com_height
+        self.max_unsupported_s = float(max_unsupported_s)
+
+    def __call__(self, obs: Observation) -> FallStatus:
+        com = self.com_model.com(obs.base_position, obs.base_quat_xyzw, obs.q)
+        feet = sorted(self.feet & obs.contacts)
+        on_ground = bool(obs.contacts - self.feet) or com[2] < self.min_com_height
+        polygon = self.com_model.support_polygon(feet)
+        margin = signed_distance_to_polygon(com[:2], polygon)
+        return FallStatus(com, on_ground, margin < 0.0, margin)
+
+
+def convex_hull(points: np.ndarray) -> np.ndarray:
+    """Counter-clockwise convex hull of 2-D points (Andrew's monotone chain)."""
+    pts = sorted(set(map(tuple, np.round(np.asarray(points, dtype=float), 12))))
+    if len(pts) <= 2:
+        return np.array(pts, dtype=float).reshape(-1, 2)
+
+    def half(seq: list) -> list:
+        out: list = []
+        for pt in seq:
+            while len(out) >= 2 and _cross(out[-2], out[-1], pt) <= 0:
+                out.pop()
+            out.append(pt)
+        return out
+
+    lower, upper = half(pts), half(pts[::-1])
+    return np.array(lower[:-1] + upper[:-1], dtype=float)
+
+
+def _cross(o: tuple, a: tuple, b: tuple) -> float:
+    return (a[0] - o[0]) * (b[1] - o[1]) - (a[1] - o[1]) * (b[0] - o[0])
+
+
+def signed_distance_to_polygon(point: np.ndarray, polygon: np.ndarray) -> float:
+    """Distance [m] from a point to the boundary of a counter-clockwise convex polygon:
+    positive inside, negative outside, ``-inf`` for an empty polygon. Degenerate polygons (a point
+    or a segment) have no inside: the result is minus the distance to them."""
+    if len(polygon) == 0:
+        return -np.inf
+    p = np.asarray(point, dtype=float)
+    if len(polygon) < 3:
+        if len(polygon) == 1:
+            return -float(np.linalg.norm(p - polygon[0]))
+        return -_segment_distance(p, polygon[0], polygon[1])
+    a = polygon
+    b = np.roll(polygon, -1, axis=0)
+    edge = b - a
+    length = np.linalg.norm(edge, axis=1)
+    # inward normal of a CCW polygon is the edge rotated by +90 degrees
+    inside = (edge[:, 0] * (p[1] - a[:, 1]) - edge[:, 1] * (p[0] - a[:, 0])) / length
+    if np.all(inside >= 0):
+        return float(inside.min())
+    return -min(_segment_distance(p, a[i], b[i]) for i in range(len(a)))
+
+
+def _segment_distance(p: np.ndarray, a: np.ndarray, b: np.ndarray) -> float:
+    ab = b - a
+    t = np.clip(np.dot(p - a, ab) / max(np.dot(ab, ab), 1e-300), 0.0, 1.0)
+    return float(np.linalg.norm(p - (a + t * ab)))

@@ -1,0 +1,211 @@
+"""TOML -> validated configuration. Unknown keys are errors; every problem names its dotted path.
+
+Precedence: command-line options > ``--set key=value`` > config file > defaults. The fully
+resolved config (plugin options included) is written into every run directory as
+``config.toml``; ``lccfw run --config RUN_DIR/config.toml`` repeats the run exactly.
+"""
+
+from __future__ import annotations
+
+import tomllib
+from pathlib import Path
+from typing import Any, Literal
+
+import tomli_w
+from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
+
+from lccfw.exceptions import InvalidConfig, did_you_mean
+
+__all__ = ["Config", "load_config", "parse_set", "resolve_plugin_options", "dump_config"]
+
+
+class _Section(BaseModel):
+    model_config = ConfigDict(extra="forbid", validate_assignment=True)
+
+
+class TaskConfig(_Section):
+    """The one-leg equilibrium task (paper, section 4.2)."""
+
+    joints: list[str] = Field(["back_roll", "left_hip_pitch", "left_knee_pitch"], min_length=1)
+    setpoints: list[float] = Field([0.4, 1.5, 1.5], min_length=1, description="[rad]")
+    duration: float = Field(12.0, gt=0, description="episode length [s]")
+    control_dt: float = Field(0.032, gt=0, description="control period [s]")
+    physics_dt: float = Field(0.004, gt=0, description="physics step [s]")
+    error_weight: float = Field(1.0, ge=0)
+    velocity_weight: float = Field(1.0, ge=0)
+    fall_penalty_per_s: float = Field(100.0, ge=0, description="cost per second on the ground")
+    lifted_foot: str = "left_foot"
+
+    @model_validator(mode="after")
+    def _consistent(self) -> TaskConfig:
+        if len(self.joints) != len(self.setpoints):
+            raise ValueError(f"task.joints has {len(self.joints)} entries but task.setpoints has {len(self.setpoints)}")
+        ratio = self.control_dt / self.physics_dt
+        if abs(ratio - round(ratio)) > 1e-9:
+            raise ValueError(
+                f"task.control_dt ({self.control_dt} s) must be a whole multiple of task.physics_dt ({self.physics_dt} s)"
+            )
+        if self.duration < self.control_dt:
+            raise ValueError(f"task.duration ({self.duration} s) must be at least one control period ({self.control_dt} s)")
+        return self
+
+
+class FallConfig(_Section):
+    com_height_ratio: float = Field(0.6, gt=0, lt=1, description="on the ground below this fraction of the standing CoM height")
+    max_unsupported_s: float = Field(0.5, gt=0, description="fell when the CoM is outside the support polygon this long [s]")
+
+
+class ControllerConfig(_Section):
+    layer1: str = "pid"
+    layer2: str = "linear"
+    layer1_options: dict[str, Any] = {}
+    layer2_options: dict[str, Any] = {}
+
+
+class PluginSection(BaseModel):
+    """``name`` selects the plugin; every other key is validated by that plugin's options model."""
+
+    model_config = ConfigDict(extra="allow")
+    name: str
+
+
+class BackendSection(PluginSection):
+    name: str = "pybullet"
+
+
+class LearnerSection(PluginSection):
+    name: str = "wp"
+
+
+class ProtocolConfig(_Section):
+    """The paper's two-stage learning protocol (section 4.3)."""
+
+    iterations: int = Field(40, ge=0, description="learner iterations per learning stage (per joint in stage 1)")
+    stage1: bool = True
+    stage2: bool = True
+    suspended_joints: list[str] = Field(
+        ["left_hip_pitch", "left_knee_pitch"],
+        description="joints whose stage-1 PID learns with the base held in the air (no risk of falling)",
+    )
+    suspension_height: float = Field(0.1, ge=0, description="how far above standing the base is held [m]")
+    select: Literal["best", "last"] = Field("best", description="keep the best evaluated or the last parameters")
+
+
+class Config(_Section):
+    seed: int = Field(0, ge=0)
+    robot: str = "humanoid25"
+    backend: BackendSection = BackendSection()
+    learner: LearnerSection = LearnerSection()
+    controller: ControllerConfig = ControllerConfig()
+    task: TaskConfig = TaskConfig()
+    fall: FallConfig = FallConfig()
+    protocol: ProtocolConfig = ProtocolConfig()
+
+
+def parse_set(item: str) -> tuple[list[str], Any]:
+    """``"task.duration=2"`` -> (["task", "duration"], 2). Values are TOML (strings may be bare)."""
+    key, sep, raw = item.partition("=")
+    key = key.strip()
+    if not sep or not key or any(not part for part in key.split(".")):
+        raise InvalidConfig(f"--set expects key=value with a dotted key (e.g. task.duration=2), got '{item}'")
+    try:
+        value = tomllib.loads(f"v = {raw.strip()}")["v"]
+    except tomllib.TOMLDecodeError:
+        value = raw.strip()
+    return key.split("."), value
+
+
+def load_config(path: Path | None = None, overrides: list[str] = (), cli: dict[str, Any] | None = None) -> Config:
+    """Defaults < file < ``--set`` overrides < explicit CLI options (dotted key -> value)."""
+    data: dict[str, Any] = {}
+    origin: dict[str, str] = {}
+    if path is not None:
+        try:
+            data = tomllib.loads(Path(path).read_text())
+        except FileNotFoundError:
+            raise InvalidConfig(f"config file '{path}' does not exist") from None
+        except tomllib.TOMLDecodeError as exc:
+            raise InvalidConfig(f"config file '{path}' is not valid TOML: {exc}") from None
+        for key in _flatten(data):
+            origin[key] = f"in {path}"
+    for item in overrides:
+        keys, value = parse_set(item)
+        _assign(data, keys, value, item)
+        origin[".".join(keys)] = f"from --set {item}"
+    for key, value in (cli or {}).items():
+        if value is not None:
+            _assign(data, key.split("."), value, key)
+            origin[key] = f"from --{key.split('.')[0]}"
+    try:
+        return Config.model_validate(data)
+    except ValidationError as exc:
+        raise InvalidConfig(_format_errors(exc, Config, origin)) from None
+
+
+def resolve_plugin_options(section: str, options_model: type[BaseModel], values: dict[str, Any]) -> BaseModel:
+    """Validate a plugin's options (``learner.sigma`` ...) with the plugin's own model."""
+    try:
+        return options_model.model_validate(values)
+    except ValidationError as exc:
+        raise InvalidConfig(_format_errors(exc, options_model, {}, prefix=section)) from None
+
+
+def dump_config(config: Config, resolved: dict[str, dict[str, Any]]) -> str:
+    """TOML of the config, with each plugin section completed by its resolved options."""
+    data = config.model_dump(mode="json")
+    for section, options in resolved.items():
+        parts = section.split(".")
+        target = data
+        for part in parts:
+            target = target.setdefault(part, {})
+        target.update(options)
+    return tomli_w.dumps(data)
+
+
+def _flatten(data: dict[str, Any], prefix: str = "") -> list[str]:
+    keys = []
+    for k, v in data.items():
+        full = f"{prefix}{k}"
+        keys.extend(_flatten(v, full + ".") if isinstance(v, dict) and v else [full])
+    return keys
+
+
+def _assign(data: dict[str, Any], keys: list[str], value: Any, item: str) -> None:
+    target = data
+    for part in keys[:-1]:
+        nxt = target.setdefault(part, {})
+        if not isinstance(nxt, dict):
+            raise InvalidConfig(f"cannot set '{item}': '{part}' is a value, not a table")
+        target = nxt
+    target[keys[-1]] = value
+
+
+def _fields_at(model: type[BaseModel], loc: tuple) -> list[str]:
+    for part in loc:
+        field = model.model_fields.get(str(part))
+        ann = getattr(field, "annotation", None) if field else None
+        if not (isinstance(ann, type) and issubclass(ann, BaseModel)):
+            return []
+        model = ann
+    return list(model.model_fields)
+
+
+def _format_errors(exc: ValidationError, model: type[BaseModel], origin: dict[str, str], prefix: str = "") -> str:
+    lines = []
+    for err in exc.errors():
+        loc = tuple(p for p in err["loc"] if not isinstance(p, int) or err["type"] != "extra_forbidden")
+        path = ".".join(str(p) for p in ((prefix,) if prefix else ()) + tuple(err["loc"]))
+        where = origin.get(".".join(str(p) for p in err["loc"]), "")
+        where = f" ({where})" if where else ""
+        if err["type"] == "extra_forbidden":
+            name = str(loc[-1])
+            valid = _fields_at(model, loc[:-1])
+            lines.append(
+                f"unknown config key '{path}'{where} (valid keys here: {', '.join(valid)}).{did_you_mean(name, valid)}"
+            )
+        elif err["type"] == "value_error":
+            lines.append(f"{err['msg'].removeprefix('Value error, ')}{where}")
+        else:
+            msg = err["msg"][0].lower() + err["msg"][1:]
+            lines.append(f"{path} {msg}, got {err.get('input')!r}{where}")
+    return "invalid configuration: " + "; ".join(lines)

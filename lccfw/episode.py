@@ -1,0 +1,145 @@
+"""One controlled episode: reset, then at every control step observe -> control -> apply -> step."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from lccfw.com import FallChecker
+from lccfw.controller import Controller
+from lccfw.robot import InitialState, Robot
+from lccfw.task import Task
+
+__all__ = ["Trajectory", "EpisodeResult", "run_episode"]
+
+
+@dataclass(frozen=True)
+class Trajectory:
+    """Samples t = 0 .. T of one episode (recorded on request)."""
+
+    time: np.ndarray  # (T+1,) [s]
+    joints: tuple[str, ...]  # the task joints
+    theta: np.ndarray  # (T+1, n) task joint angles [rad]
+    dtheta: np.ndarray  # (T+1, n) [rad/s]
+    command: np.ndarray  # (T+1, n) velocity command applied after the sample [rad/s]
+    com: np.ndarray  # (T+1, 3) [m]; NaN when the base was fixed
+    base_position: np.ndarray  # (T+1, 3) [m]
+    on_ground: np.ndarray  # (T+1,) bool
+    unsupported: np.ndarray  # (T+1,) bool
+    support_margin: np.ndarray  # (T+1,) [m]
+    contact_links: tuple[str, ...]  # links that touched the floor at some point
+    contacts: np.ndarray  # (T+1, len(contact_links)) bool
+
+
+@dataclass(frozen=True)
+class EpisodeResult:
+    cost: float
+    joint_costs: np.ndarray  # (n,) eq. 10 per task joint
+    fell: bool
+    time_on_ground_s: float
+    longest_unsupported_s: float
+    final_errors: np.ndarray  # theta* - theta at the end [rad]
+    one_leg_stand: bool  # ends standing, lifted foot off the floor, CoM over the stance foot
+    com_drift: float  # horizontal CoM displacement start -> end [m]
+    trajectory: Trajectory | None = None
+
+
+def run_episode(
+    robot: Robot,
+    task: Task,
+    controller: Controller,
+    start: InitialState,
+    *,
+    fall_checker: FallChecker | None = None,
+    record: bool = False,
+) -> EpisodeResult:
+    """Run ``task`` from ``start`` with ``controller`` mapping position errors to velocity commands.
+
+    Without a ``fall_checker`` (fixed-base episodes) nothing can fall and the CoM is not computed.
+    """
+    obs = robot.reset(start, velocity_joints=task.joints)
+    controller.reset()
+    idx = robot.joint_indices(task.joints)
+    targets = task.targets
+    n_steps = task.n_steps
+    dt = robot.control_dt
+    theta = np.empty((n_steps + 1, len(idx)))
+    dtheta = np.empty_like(theta)
+    command = np.zeros_like(theta)
+    check = fall_checker is not None
+    on_ground = np.zeros(n_steps + 1, dtype=bool)
+    unsupported = np.zeros(n_steps + 1, dtype=bool)
+    margin = np.full(n_steps + 1, np.nan)
+    com = np.full((n_steps + 1, 3), np.nan)
+    base = np.empty((n_steps + 1, 3))
+    contacts: list[frozenset[str]] = []
+    for t in range(n_steps + 1):
+        theta[t] = obs.q[idx]
+        dtheta[t] = obs.dq[idx]
+        if check:
+            status = fall_checker(obs)  # type: ignore[misc]
+            com[t] = status.com
+            on_ground[t] = status.on_ground
+            unsupported[t] = status.unsupported
+            margin[t] = status.support_margin
+        if record:
+            base[t] = obs.base_position
+            contacts.append(obs.contacts)
+        if t == n_steps:
+            break
+        v = controller(targets - theta[t])
+        command[t] = v
+        robot.apply(v)
+        robot.step()
+        obs = robot.observe()
+
+    joint_costs = task.joint_costs(theta, dtheta)
+    time_on_ground = float(on_ground.sum()) * dt
+    longest = _longest_run(unsupported) * dt
+    max_unsupported = fall_checker.max_unsupported_s if check else np.inf  # type: ignore[union-attr]
+    fell = bool(on_ground.any()) or longest >= max_unsupported - 1e-12
+    one_leg = bool(
+        check
+        and not fell
+        and task.lifted_foot not in obs.contacts
+        and bool(obs.contacts & fall_checker.feet)  # type: ignore[union-attr]
+        and not unsupported[-1]
+    )
+    drift = float(np.linalg.norm(com[-1, :2] - com[0, :2])) if check else 0.0
+    trajectory = None
+    if record:
+        links = tuple(sorted(set().union(*contacts)))
+        trajectory = Trajectory(
+            time=np.arange(n_steps + 1) * dt,
+            joints=tuple(task.joints),
+            theta=theta,
+            dtheta=dtheta,
+            command=command,
+            com=com,
+            base_position=base,
+            on_ground=on_ground,
+            unsupported=unsupported,
+            support_margin=margin,
+            contact_links=links,
+            contacts=np.array([[name in c for name in links] for c in contacts], dtype=bool).reshape(n_steps + 1, len(links)),
+        )
+    return EpisodeResult(
+        cost=float(joint_costs.sum() + task.fall_penalty(time_on_ground)),
+        joint_costs=joint_costs,
+        fell=fell,
+        time_on_ground_s=time_on_ground,
+        longest_unsupported_s=longest,
+        final_errors=targets - theta[-1],
+        one_leg_stand=one_leg,
+        com_drift=drift,
+        trajectory=trajectory,
+    )
+
+
+def _longest_run(flags: np.ndarray) -> int:
+    best = run = 0
+    for f in flags:
+        run = run + 1 if f else 0
+        best = max(best, run)
+    return best

@@ -1,0 +1,97 @@
+"""The Learner interface: ask/tell black-box minimisation over a flat parameter vector.
+
+The loop that evaluates candidates lives outside the learner (see :mod:`lccfw.protocol`), so
+that serial and parallel execution run the same algorithm and give the same numbers.
+"""
+
+from __future__ import annotations
+
+from abc import ABC, abstractmethod
+from typing import ClassVar, NamedTuple
+
+import numpy as np
+from pydantic import BaseModel, ConfigDict
+
+from lccfw.exceptions import ShapeError
+
+__all__ = ["Learner", "LearnerOptions", "Candidate"]
+
+
+class LearnerOptions(BaseModel):
+    """Options of a learner, from the ``[learner]`` table of the config (``name`` excluded)."""
+
+    model_config = ConfigDict(extra="forbid", frozen=True)
+
+
+class Candidate(NamedTuple):
+    """A parameter vector to evaluate, and what it is for the learner (for history records)."""
+
+    x: np.ndarray
+    role: str  # e.g. "current" (J(w)) or "perturbed" (J(w + z))
+
+
+class Learner(ABC):
+    """Ask/tell minimiser.
+
+    Call order::
+
+        learner = Cls(x0, options=..., rng=np.random.Generator, bounds=(lower, upper))
+        while not done:
+            candidates = learner.ask()          # list[Candidate]
+            costs = [evaluate(c.x) for c in candidates]
+            learner.tell(candidates, costs)     # one tell is one iteration
+
+    ``x`` is the current iterate; ``best_x`` / ``best_cost`` the lowest-cost candidate told so far.
+    All randomness comes from the generator passed in, so a seed gives bit-identical runs.
+    ``bounds`` (optional, elementwise lower and upper arrays) is a box the learner keeps every
+    candidate and iterate inside; :meth:`project` clips to it.
+    """
+
+    name: ClassVar[str] = ""
+    Options: ClassVar[type[LearnerOptions]] = LearnerOptions
+
+    def __init__(
+        self,
+        x0: np.ndarray,
+        *,
+        options: LearnerOptions | None = None,
+        rng: np.random.Generator,
+        bounds: tuple[np.ndarray, np.ndarray] | None = None,
+    ) -> None:
+        x0 = np.array(x0, dtype=np.float64)
+        if x0.ndim != 1 or x0.size == 0:
+            raise ShapeError(f"x0 must be a non-empty flat vector, got shape {x0.shape}")
+        if bounds is None:
+            bounds = (np.full(x0.size, -np.inf), np.full(x0.size, np.inf))
+        self.lower, self.upper = (np.broadcast_to(np.asarray(b, dtype=np.float64), x0.shape).copy() for b in bounds)
+        if np.any(self.lower > self.upper) or np.any(x0 < self.lower) or np.any(x0 > self.upper):
+            raise ShapeError(f"x0 {x0.tolist()} is not inside the bounds [{self.lower.tolist()}, {self.upper.tolist()}]")
+        self.options = options if options is not None else self.Options()
+        self.rng = rng
+        self.x = x0
+        self.iteration = 0
+        self.best_x = x0.copy()
+        self.best_cost = np.inf
+
+    def project(self, x: np.ndarray) -> np.ndarray:
+        """``x`` clipped into the bounds."""
+        return np.clip(x, self.lower, self.upper)
+
+    @abstractmethod
+    def ask(self) -> list[Candidate]:
+        """The candidates of the next iteration."""
+
+    @abstractmethod
+    def _update(self, candidates: list[Candidate], costs: np.ndarray) -> None:
+        """Move :attr:`x` given the costs of the candidates of :meth:`ask`."""
+
+    def tell(self, candidates: list[Candidate], costs: list[float] | np.ndarray) -> None:
+        costs = np.asarray(costs, dtype=np.float64)
+        if costs.shape != (len(candidates),):
+            raise ShapeError(f"tell() needs one cost per candidate ({len(candidates)}), got shape {costs.shape}")
+        for c, cost in zip(candidates, costs):
+            if cost < self.best_cost:
+                self.best_cost = float(cost)
+                self.best_x = c.x.copy()
+        self._update(candidates, costs)
+        self.iteration += 1

@@ -1,0 +1,8 @@
+"""Built-in learners, registered through the same hook a plugin uses."""
+
+from lccfw.plugins import hookimpl
+
+
+@hookimpl
+def lccfw_register_learners() -> dict[str, str]:
+    return {"wp": "lccfw.learners.weight_perturbation:WeightPerturbation"}

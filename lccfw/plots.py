@@ -1,0 +1,109 @@
+"""The run's PNG plots, after the paper's Figures 4 and 6 (matplotlib, headless Agg backend)."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
+
+from lccfw.io import atomic_write_bytes  # noqa: E402
+from lccfw.protocol import Experiment, ProtocolResult  # noqa: E402
+
+__all__ = ["write_all"]
+
+
+def _save(fig: plt.Figure, path: Path) -> None:
+    import io
+
+    buf = io.BytesIO()
+    fig.savefig(buf, format="png", dpi=110)
+    plt.close(fig)
+    atomic_write_bytes(path, buf.getvalue())
+
+
+def write_all(out: Path, experiment: Experiment, result: ProtocolResult) -> list[Path]:
+    paths = [out / "cost_per_iteration.png", out / "stage1_joints.png", out / "back_before_after.png"]
+    _save(_cost_per_iteration(result), paths[0])
+    _save(_stage1_joints(experiment, result), paths[1])
+    _save(_before_after(experiment, result), paths[2])
+    return paths
+
+
+def _cost_per_iteration(result: ProtocolResult) -> plt.Figure:
+    """Cost J(w) of the current parameters at each iteration, per learning stage (Figs. 4 and 6a)."""
+    groups: dict[tuple[str, str], list[tuple[int, float, bool]]] = {}
+    for e in result.history:
+        if e.role == "current":
+            groups.setdefault((e.stage, e.joint), []).append((e.iteration, e.cost, e.fell))
+    n = max(1, len(groups))
+    fig, axes = plt.subplots(1, n, figsize=(4.2 * n, 3.4), squeeze=False)
+    for ax, ((stage, joint), rows) in zip(axes[0], groups.items()):
+        it, cost, fell = (np.array(v) for v in zip(*rows))
+        ax.plot(it, cost, "-", color="tab:blue", lw=1.2)
+        ax.plot(it[fell.astype(bool)], cost[fell.astype(bool)], "x", color="tab:red", label="fell")
+        ax.set_title(f"{stage}: {joint}")
+        ax.set_xlabel("iteration")
+        ax.set_ylabel("J(w)")
+        if np.all(cost > 0) and cost.max() / max(cost.min(), 1e-12) > 50:
+            ax.set_yscale("log")
+        if fell.any():
+            ax.legend(loc="upper right", fontsize=8)
+        ax.grid(alpha=0.3)
+    if not groups:
+        axes[0][0].text(0.5, 0.5, "no learning iterations", ha="center", va="center")
+    fig.tight_layout()
+    return fig
+
+
+def _stage1_joints(experiment: Experiment, result: ProtocolResult) -> plt.Figure:
+    """Each task joint's angle under its learned PID alone, as in stage 1 (Fig. 4)."""
+    stages = result.stage1
+    n = max(1, len(stages))
+    fig, axes = plt.subplots(1, n, figsize=(4.2 * n, 3.4), squeeze=False)
+    targets = dict(zip(experiment.task.joints, experiment.task.setpoints))
+    for ax, stage in zip(axes[0], stages):
+        tr = stage.episode.trajectory
+        assert tr is not None
+        ax.plot(tr.time, tr.theta[:, 0], color="tab:blue", label="angle")
+        ax.axhline(targets[stage.joint], color="k", ls="--", lw=0.8, label="set point")
+        kp, kd, ki = stage.params
+        ax.set_title(f"{stage.joint}\nkp={kp:.3f} kd={kd:.3f} ki={ki:.4f}", fontsize=9)
+        ax.set_xlabel("time [s]")
+        ax.set_ylabel("angle [rad]")
+        ax.legend(fontsize=8, loc="lower right")
+        ax.grid(alpha=0.3)
+    if not stages:
+        axes[0][0].text(0.5, 0.5, "stage 1 was not run", ha="center", va="center")
+    fig.tight_layout()
+    return fig
+
+
+def _before_after(experiment: Experiment, result: ProtocolResult) -> plt.Figure:
+    """Task joints and CoM height before (W = I, dotted) and after coordination learning (Fig. 6b)."""
+    before, after = result.baseline.trajectory, result.final.trajectory
+    assert before is not None and after is not None
+    joints = experiment.task.joints
+    fig, axes = plt.subplots(1, len(joints) + 1, figsize=(4.0 * (len(joints) + 1), 3.4), squeeze=False)
+    for k, (ax, joint) in enumerate(zip(axes[0], joints)):
+        ax.plot(before.time, before.theta[:, k], ":", color="tab:red", label="before (initial coordination)")
+        ax.plot(after.time, after.theta[:, k], "-", color="tab:blue", label="after (learned)")
+        ax.axhline(experiment.task.setpoints[k], color="k", ls="--", lw=0.8)
+        ax.set_title(joint)
+        ax.set_xlabel("time [s]")
+        ax.set_ylabel("angle [rad]")
+        ax.grid(alpha=0.3)
+    axes[0][0].legend(fontsize=7, loc="lower right")
+    ax = axes[0][-1]
+    ax.plot(before.time, before.com[:, 2], ":", color="tab:red", label=f"before{' (fell)' if result.baseline.fell else ''}")
+    ax.plot(after.time, after.com[:, 2], "-", color="tab:blue", label=f"after{' (fell)' if result.final.fell else ''}")
+    ax.set_title("centre of mass height")
+    ax.set_xlabel("time [s]")
+    ax.set_ylabel("z [m]")
+    ax.legend(fontsize=8)
+    ax.grid(alpha=0.3)
+    fig.tight_layout()
+    return fig

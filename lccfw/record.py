@@ -1,0 +1,146 @@
+"""The run directory: config, history, result, trajectories and plots, each written atomically.
+
+``config.toml`` is written first and ``result.json`` last: a directory without ``result.json``
+is an unfinished run, whatever else it holds.
+"""
+
+from __future__ import annotations
+
+import csv
+import io
+import platform
+from importlib.metadata import PackageNotFoundError, version
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from lccfw.episode import EpisodeResult, Trajectory
+from lccfw.exceptions import RunDirectoryError
+from lccfw.io import atomic_save_npz, atomic_write_json, atomic_write_text
+from lccfw.protocol import Experiment, ProtocolResult
+
+__all__ = ["prepare_run_dir", "write_config", "write_results", "episode_summary", "library_versions", "RESULT_FILE"]
+
+RESULT_FILE = "result.json"
+HISTORY_COLUMNS = ["evaluation", "stage", "joint", "iteration", "role", "cost", "fell", "time_on_ground_s", "params"]
+
+
+def prepare_run_dir(out: Path) -> Path:
+    """Create ``out`` for a new run; refuse to write into an earlier run or a non-empty folder."""
+    out = Path(out)
+    if out.exists():
+        if not out.is_dir():
+            raise RunDirectoryError(f"--out '{out}' exists and is not a directory")
+        if any(out.iterdir()):
+            kind = "a finished run" if (out / RESULT_FILE).exists() else "a non-empty directory"
+            raise RunDirectoryError(f"--out '{out}' is {kind}; choose a new directory or remove it first")
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise RunDirectoryError(f"cannot create run directory '{out}': {exc.strerror}") from None
+    return out
+
+
+def write_config(out: Path, config_text: str) -> None:
+    atomic_write_text(out / "config.toml", config_text)
+
+
+def library_versions(extra: dict[str, str]) -> dict[str, str]:
+    out = {"python": platform.python_version()}
+    for dist in ("lccfw", "numpy", "pin", "pluggy", "typer", "pydantic", "matplotlib"):
+        try:
+            out[dist] = version(dist)
+        except PackageNotFoundError:
+            out[dist] = "not installed"
+    out.update(extra)
+    return out
+
+
+def episode_summary(ep: EpisodeResult, joints: tuple[str, ...]) -> dict[str, Any]:
+    return {
+        "cost": ep.cost,
+        "joint_costs": dict(zip(joints, ep.joint_costs.tolist())),
+        "fell": ep.fell,
+        "time_on_ground_s": ep.time_on_ground_s,
+        "longest_unsupported_s": ep.longest_unsupported_s,
+        "one_leg_stand": ep.one_leg_stand,
+        "final_errors_rad": dict(zip(joints, ep.final_errors.tolist())),
+        "com_drift_m": ep.com_drift,
+    }
+
+
+def write_results(out: Path, experiment: Experiment, result: ProtocolResult) -> dict[str, Any]:
+    """Write history, trajectories, plots and (last) result.json; return the result document."""
+    from lccfw import plots  # matplotlib is imported only when a run is written
+
+    joints = experiment.task.joints
+    _write_history(out / "history.csv", result)
+    arrays: dict[str, np.ndarray] = {}
+    for name, ep in (("baseline", result.baseline), ("final", result.final)):
+        arrays.update(_trajectory_arrays(name, ep.trajectory))
+    for stage in result.stage1:
+        arrays.update(_trajectory_arrays(f"stage1_{stage.joint}", stage.episode.trajectory))
+    atomic_save_npz(out / "trajectory.npz", **arrays)
+    plots.write_all(out, experiment, result)
+    config = experiment.config
+    doc: dict[str, Any] = {
+        "success": result.success,
+        "backend": config.backend.name,
+        "learner": config.learner.name,
+        "controller": {"layer1": config.controller.layer1, "layer2": config.controller.layer2},
+        "robot": experiment.description.name,
+        "seed": config.seed,
+        "task_joints": list(joints),
+        "setpoints_rad": list(experiment.task.setpoints),
+        "pid_gains": {j: dict(zip(("kp", "kd", "ki"), g)) for j, g in result.pid_gains.items()},
+        "W": result.layer2_views.get("W"),
+        "layer2_params": result.layer2_params.tolist(),
+        "stage1": {
+            s.joint: {"initial_cost": s.initial_cost, "cost": s.cost, "initial_params": s.initial_params.tolist(), "params": s.params.tolist()}
+            for s in result.stage1
+        },
+        "stage2": None
+        if result.stage2 is None
+        else {"initial_cost": result.stage2.initial_cost, "cost": result.stage2.cost},
+        "baseline": episode_summary(result.baseline, joints),
+        "final": episode_summary(result.final, joints),
+        "evaluations": result.evaluations,
+        "iterations_per_stage": config.protocol.iterations,
+        "wall_time_s": result.wall_time_s,
+        "versions": library_versions(result.versions),
+    }
+    if doc["W"] is None:
+        doc.pop("W")
+    atomic_write_json(out / RESULT_FILE, doc)
+    return doc
+
+
+def _write_history(path: Path, result: ProtocolResult) -> None:
+    buf = io.StringIO()
+    writer = csv.writer(buf, lineterminator="\n")
+    writer.writerow(HISTORY_COLUMNS)
+    for e in result.history:
+        writer.writerow(
+            [e.evaluation, e.stage, e.joint, e.iteration, e.role, repr(e.cost), int(e.fell), repr(e.time_on_ground_s), " ".join(repr(v) for v in e.params)]
+        )
+    atomic_write_text(path, buf.getvalue())
+
+
+def _trajectory_arrays(prefix: str, tr: Trajectory | None) -> dict[str, np.ndarray]:
+    if tr is None:
+        return {}
+    return {
+        f"{prefix}/time": tr.time,
+        f"{prefix}/joints": np.array(tr.joints),
+        f"{prefix}/theta": tr.theta,
+        f"{prefix}/dtheta": tr.dtheta,
+        f"{prefix}/command": tr.command,
+        f"{prefix}/com": tr.com,
+        f"{prefix}/base_position": tr.base_position,
+        f"{prefix}/on_ground": tr.on_ground,
+        f"{prefix}/unsupported": tr.unsupported,
+        f"{prefix}/support_margin": tr.support_margin,
+        f"{prefix}/contact_links": np.array(tr.contact_links, dtype=str),
+        f"{prefix}/contacts": tr.contacts,
+    }

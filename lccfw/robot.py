@@ -1,0 +1,235 @@
+"""The Robot interface (one robot in one simulator world) and the robot description it is built from."""
+
+from __future__ import annotations
+
+import importlib.resources
+import tomllib
+import xml.etree.ElementTree as ET
+from abc import ABC, abstractmethod
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import NamedTuple
+
+import numpy as np
+
+from lccfw.exceptions import InvalidConfig, did_you_mean
+
+__all__ = ["JointInfo", "RobotDescription", "InitialState", "Observation", "Robot", "available_robots", "load_description"]
+
+
+@dataclass(frozen=True)
+class JointInfo:
+    """A revolute joint as the URDF declares it."""
+
+    name: str
+    parent: str
+    child: str
+    axis: tuple[float, float, float]
+    lower: float  # [rad]
+    upper: float  # [rad]
+    effort: float  # [N m]
+    velocity: float  # [rad/s]
+    damping: float  # [N m s/rad]
+
+
+@dataclass(frozen=True)
+class RobotDescription:
+    """A robot folder of ``robots/``: the URDF every engine reads plus ``robot.toml`` metadata."""
+
+    name: str
+    folder: Path
+    urdf: Path
+    base_link: str
+    feet: tuple[str, ...]
+    sole_center: np.ndarray  # in each foot link frame [m]
+    sole_half_extents: np.ndarray  # (x, y) [m]
+    standing_base_position: np.ndarray  # pelvis origin with soles on z = 0 [m]
+    standing_joints: dict[str, float]  # standing pose [rad]; joints not listed are 0
+    lateral_friction: float
+    joints: tuple[JointInfo, ...] = field(repr=False)
+    links: tuple[str, ...] = field(repr=False)
+
+    @property
+    def joint_names(self) -> tuple[str, ...]:
+        return tuple(j.name for j in self.joints)
+
+    def joint(self, name: str) -> JointInfo:
+        for j in self.joints:
+            if j.name == name:
+                return j
+        raise InvalidConfig(
+            f"'{name}' is not a joint of robot '{self.name}' (joints: {', '.join(self.joint_names)})."
+            f"{did_you_mean(name, self.joint_names)}"
+        )
+
+    def standing_q(self) -> np.ndarray:
+        """Joint angles of the standing pose, in URDF joint order [rad]."""
+        return np.array([self.standing_joints.get(n, 0.0) for n in self.joint_names], dtype=float)
+
+
+def _robots_root() -> Path:
+    return Path(str(importlib.resources.files("lccfw.robots")))
+
+
+def available_robots() -> list[str]:
+    root = _robots_root()
+    return sorted(p.name for p in root.iterdir() if (p / "robot.toml").is_file())
+
+
+def load_description(name_or_path: str | Path) -> RobotDescription:
+    """Load a robot by name (a folder of the installed ``robots/``) or by the path of its folder."""
+    folder = Path(name_or_path)
+    if not (folder / "robot.toml").is_file():
+        folder = _robots_root() / str(name_or_path)
+    if not (folder / "robot.toml").is_file():
+        known = available_robots()
+        raise InvalidConfig(
+            f"robot '{name_or_path}' not found: expected a folder with robot.toml "
+            f"(installed robots: {', '.join(known) or 'none'}).{did_you_mean(str(name_or_path), known)}"
+        )
+    meta = tomllib.loads((folder / "robot.toml").read_text())
+    urdf = folder / meta["urdf"]
+    joints, links = _parse_urdf(urdf)
+    sole = meta["sole"]
+    standing = meta.get("standing", {})
+    names = {j.name for j in joints}
+    standing_joints = {str(k): float(v) for k, v in standing.get("joints", {}).items()}
+    for key in standing_joints:
+        if key not in names:
+            raise InvalidConfig(f"{folder / 'robot.toml'}: standing.joints has unknown joint '{key}'")
+    for foot in meta["feet"]:
+        if foot not in links:
+            raise InvalidConfig(f"{folder / 'robot.toml'}: foot link '{foot}' is not a link of {urdf.name}")
+    return RobotDescription(
+        name=meta["name"],
+        folder=folder,
+        urdf=urdf,
+        base_link=meta["base_link"],
+        feet=tuple(meta["feet"]),
+        sole_center=np.asarray(sole["center"], dtype=float),
+        sole_half_extents=np.asarray(sole["half_extents"], dtype=float),
+        standing_base_position=np.asarray(standing.get("base_position", [0.0, 0.0, 0.0]), dtype=float),
+        standing_joints=standing_joints,
+        lateral_friction=float(meta.get("contact", {}).get("lateral_friction", 1.0)),
+        joints=tuple(joints),
+        links=tuple(links),
+    )
+
+
+def _parse_urdf(path: Path) -> tuple[list[JointInfo], list[str]]:
+    root = ET.parse(path).getroot()
+    links = [link.get("name", "") for link in root.findall("link")]
+    joints = []
+    for j in root.findall("joint"):
+        if j.get("type") not in ("revolute", "continuous"):
+            continue
+        axis = j.find("axis")
+        limit = j.find("limit")
+        dyn = j.find("dynamics")
+        joints.append(
+            JointInfo(
+                name=j.get("name", ""),
+                parent=j.find("parent").get("link", ""),  # type: ignore[union-attr]
+                child=j.find("child").get("link", ""),  # type: ignore[union-attr]
+                axis=tuple(float(v) for v in (axis.get("xyz", "1 0 0") if axis is not None else "1 0 0").split()),  # type: ignore[arg-type]
+                lower=float(limit.get("lower", "0")) if limit is not None else -np.inf,
+                upper=float(limit.get("upper", "0")) if limit is not None else np.inf,
+                effort=float(limit.get("effort", "0")) if limit is not None else 0.0,
+                velocity=float(limit.get("velocity", "0")) if limit is not None else 0.0,
+                damping=float(dyn.get("damping", "0")) if dyn is not None else 0.0,
+            )
+        )
+    return joints, links
+
+
+@dataclass(frozen=True)
+class InitialState:
+    """Where an episode starts. Quaternions are (x, y, z, w) everywhere in lccfw's interfaces."""
+
+    base_position: np.ndarray  # [m]
+    base_quat_xyzw: np.ndarray
+    q: np.ndarray  # all joint angles, URDF joint order [rad]
+    fixed_base: bool = False  # True: the base is welded to the world (no risk of falling)
+
+
+class Observation(NamedTuple):
+    """What the robot's sensors and the simulator's ground truth report after a step."""
+
+    time: float  # [s] since reset
+    q: np.ndarray  # joint angles, URDF joint order [rad]
+    dq: np.ndarray  # joint velocities [rad/s]
+    base_position: np.ndarray  # base link frame origin in world [m]
+    base_quat_xyzw: np.ndarray  # base link frame orientation, (x, y, z, w)
+    contacts: frozenset[str]  # names of links touching the floor
+
+
+class Robot(ABC):
+    """One robot in one simulator world.
+
+    Call order::
+
+        robot = Backend(description, physics_dt=..., control_dt=...)
+        robot.reset(initial_state, velocity_joints=[...])
+        (robot.apply(v) -> robot.step() -> robot.observe())*
+        robot.close()
+
+    ``reset`` puts the world exactly into ``initial_state`` (bit-identical episodes for identical
+    inputs). Joints named in ``velocity_joints`` are driven by velocity motors whose torque is
+    limited to the URDF effort limit [N m]; every other joint is held at its reset angle by a
+    position servo with the same torque limit. ``apply(v)`` sets the velocity targets [rad/s] of
+    ``velocity_joints`` (in that order), clipped to the URDF velocity limit; ``step()`` advances
+    one control period ``control_dt`` [s] made of ``control_dt / physics_dt`` physics steps.
+    """
+
+    #: the name the backend is registered under (set by subclasses, for records and errors)
+    backend_name: str = ""
+
+    def __init__(self, description: RobotDescription, *, physics_dt: float, control_dt: float) -> None:
+        substeps = control_dt / physics_dt
+        if physics_dt <= 0 or control_dt <= 0 or abs(substeps - round(substeps)) > 1e-9:
+            raise InvalidConfig(
+                f"control_dt ({control_dt} s) must be a positive whole multiple of physics_dt ({physics_dt} s)"
+            )
+        self.description = description
+        self.physics_dt = float(physics_dt)
+        self.control_dt = float(control_dt)
+        self.substeps = int(round(substeps))
+        self.joint_names = description.joint_names
+        self.velocity_limits = np.array([j.velocity for j in description.joints])
+        self.effort_limits = np.array([j.effort for j in description.joints])
+
+    def joint_indices(self, names: Sequence[str]) -> np.ndarray:
+        """Positions of ``names`` in :attr:`joint_names` (clear error for an unknown name)."""
+        return np.array([self.joint_names.index(self.description.joint(n).name) for n in names], dtype=int)
+
+    @abstractmethod
+    def reset(self, state: InitialState, *, velocity_joints: Sequence[str]) -> Observation:
+        """Put the world exactly into ``state``; return the first observation."""
+
+    @abstractmethod
+    def apply(self, v: np.ndarray) -> None:
+        """Set the velocity targets [rad/s] of the velocity-controlled joints."""
+
+    @abstractmethod
+    def step(self) -> None:
+        """Advance one control period."""
+
+    @abstractmethod
+    def observe(self) -> Observation:
+        """The current state."""
+
+    @abstractmethod
+    def close(self) -> None:
+        """Release the simulator."""
+
+    @classmethod
+    def versions(cls) -> dict[str, str]:
+        """Versions of the simulator libraries this backend uses (for run records)."""
+        return {}
+
+    def __enter__(self) -> Robot:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()

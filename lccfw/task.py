@@ -1,0 +1,68 @@
+"""The Task: which joints move to which set points, for how long, and what it costs."""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass, replace
+
+import numpy as np
+
+from lccfw.exceptions import InvalidConfig
+
+__all__ = ["Task"]
+
+
+@dataclass(frozen=True)
+class Task:
+    """A set-point task on some joints of a robot (the paper's 'dynamical task', section 2).
+
+    Cost of an episode (the paper's eq. 10 with its sign typo fixed: the learner *minimises* the
+    squared position errors plus the squared velocities), summed over the control steps
+    t = 0 .. T of the episode and over the task joints::
+
+        J = sum_i [ error_weight * sum_t (theta*_i - theta_i^t)^2 + velocity_weight * sum_t (dtheta_i^t)^2 ]
+            + fall_penalty_per_s * time_on_ground_s
+
+    Units: errors [rad], velocities [rad/s], so with the default weights 1 and 1 both terms are
+    read as plain numbers per 32 ms sample, as in the paper. With exponential convergence
+    e(t) = e0 exp(-k t) the two terms are e0^2/(2 k dt) and k e0^2/(2 dt): the unweighted sum is
+    lowest at k = 1/s, a moderate speed, which is why the paper's weighting of 1 is kept.
+    """
+
+    joints: tuple[str, ...]
+    setpoints: tuple[float, ...]  # [rad]
+    duration: float  # [s]
+    control_dt: float  # [s]
+    error_weight: float = 1.0
+    velocity_weight: float = 1.0
+    fall_penalty_per_s: float = 100.0
+    lifted_foot: str = "left_foot"
+
+    def __post_init__(self) -> None:
+        if len(self.joints) != len(self.setpoints):
+            raise InvalidConfig(
+                f"task.joints has {len(self.joints)} entries but task.setpoints has {len(self.setpoints)}"
+            )
+        if len(set(self.joints)) != len(self.joints):
+            raise InvalidConfig(f"task.joints lists a joint twice: {list(self.joints)}")
+
+    @property
+    def n_steps(self) -> int:
+        return int(round(self.duration / self.control_dt))
+
+    @property
+    def targets(self) -> np.ndarray:
+        return np.asarray(self.setpoints, dtype=float)
+
+    def subset(self, joints: Sequence[str]) -> Task:
+        """The same task restricted to some of its joints (stage 1 learns one joint at a time)."""
+        index = [self.joints.index(j) for j in joints]
+        return replace(self, joints=tuple(joints), setpoints=tuple(self.setpoints[i] for i in index))
+
+    def joint_costs(self, theta: np.ndarray, dtheta: np.ndarray) -> np.ndarray:
+        """Per-joint cost (eq. 10) of angle and velocity samples of shape (T + 1, n_joints)."""
+        err = self.targets - theta
+        return self.error_weight * np.sum(err * err, axis=0) + self.velocity_weight * np.sum(dtheta * dtheta, axis=0)
+
+    def fall_penalty(self, time_on_ground_s: float) -> float:
+        return self.fall_penalty_per_s * time_on_ground_s

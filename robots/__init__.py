@@ -1,0 +1,1 @@
+"""Robot descriptions, installed as the data package ``lccfw.robots`` (one folder per robot)."""
