@@ -105,14 +105,21 @@ class Experiment:
     def __init__(self, config: Config, *, registry: Registry | None = None) -> None:
         self.config = config
         reg = registry if registry is not None else get_registry()
-        self.backend_cls: type[Robot] = reg.load("backend", config.backend.name)
+        for kind, name in (
+            ("backend", config.backend.name),
+            ("learner", config.learner.name),
+            ("controller", config.controller.layer1),
+            ("controller", config.controller.layer2),
+        ):
+            reg.get(kind, name)  # every name is checked before anything heavy is imported
         self.learner_cls: type[Learner] = reg.load("learner", config.learner.name)
         self.layer1_cls: type[Layer] = reg.load("controller", config.controller.layer1)
         self.layer2_cls: type[Layer] = reg.load("controller", config.controller.layer2)
         self.learner_options = resolve_plugin_options("learner", self.learner_cls.Options, dict(config.learner.model_extra or {}))
         self.layer1_options = resolve_plugin_options("controller.layer1_options", self.layer1_cls.Options, config.controller.layer1_options)
         self.layer2_options = resolve_plugin_options("controller.layer2_options", self.layer2_cls.Options, config.controller.layer2_options)
-        self.backend_options = dict(config.backend.model_extra or {})
+        self.backend_cls: type[Robot] = reg.load("backend", config.backend.name)
+        self.backend_options = resolve_plugin_options("backend", self.backend_cls.Options, dict(config.backend.model_extra or {}))
         self.description = load_description(config.robot)
         t = config.task
         for name in t.joints:
@@ -141,6 +148,7 @@ class Experiment:
 
     def resolved_plugin_options(self) -> dict[str, dict[str, Any]]:
         return {
+            "backend": self.backend_options.model_dump(mode="json"),
             "learner": self.learner_options.model_dump(mode="json"),
             "controller.layer1_options": self.layer1_options.model_dump(mode="json"),
             "controller.layer2_options": self.layer2_options.model_dump(mode="json"),
@@ -148,15 +156,12 @@ class Experiment:
 
     # -- building blocks --------------------------------------------------------------------------
     def make_robot(self) -> Robot:
-        try:
-            return self.backend_cls(
-                self.description,
-                physics_dt=self.config.task.physics_dt,
-                control_dt=self.config.task.control_dt,
-                **self.backend_options,
-            )
-        except TypeError as exc:
-            raise InvalidConfig(f"backend '{self.config.backend.name}' rejected its options {self.backend_options}: {exc}") from None
+        return self.backend_cls(
+            self.description,
+            physics_dt=self.config.task.physics_dt,
+            control_dt=self.config.task.control_dt,
+            options=self.backend_options,
+        )
 
     def make_fall_checker(self, robot: Robot) -> FallChecker:
         return FallChecker(

@@ -9,13 +9,14 @@ from abc import ABC, abstractmethod
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import NamedTuple
+from typing import ClassVar, NamedTuple
 
 import numpy as np
+from pydantic import BaseModel, ConfigDict
 
 from lccfw.exceptions import InvalidConfig, did_you_mean
 
-__all__ = ["JointInfo", "RobotDescription", "InitialState", "Observation", "Robot", "available_robots", "load_description"]
+__all__ = ["BackendOptions", "JointInfo", "RobotDescription", "InitialState", "Observation", "Robot", "available_robots", "load_description"]
 
 
 @dataclass(frozen=True)
@@ -164,6 +165,12 @@ class Observation(NamedTuple):
     contacts: frozenset[str]  # names of links touching the floor
 
 
+class BackendOptions(BaseModel):
+    """Engine settings of a backend, from the ``[backend]`` table of the config (``name`` excluded)."""
+
+    model_config = ConfigDict(extra="forbid", frozen=True)
+
+
 class Robot(ABC):
     """One robot in one simulator world.
 
@@ -183,15 +190,24 @@ class Robot(ABC):
     """
 
     #: the name the backend is registered under (set by subclasses, for records and errors)
-    backend_name: str = ""
+    backend_name: ClassVar[str] = ""
+    Options: ClassVar[type[BackendOptions]] = BackendOptions
 
-    def __init__(self, description: RobotDescription, *, physics_dt: float, control_dt: float) -> None:
+    def __init__(
+        self,
+        description: RobotDescription,
+        *,
+        physics_dt: float,
+        control_dt: float,
+        options: BackendOptions | None = None,
+    ) -> None:
         substeps = control_dt / physics_dt
         if physics_dt <= 0 or control_dt <= 0 or abs(substeps - round(substeps)) > 1e-9:
             raise InvalidConfig(
                 f"control_dt ({control_dt} s) must be a positive whole multiple of physics_dt ({physics_dt} s)"
             )
         self.description = description
+        self.options = options if options is not None else self.Options()
         self.physics_dt = float(physics_dt)
         self.control_dt = float(control_dt)
         self.substeps = int(round(substeps))

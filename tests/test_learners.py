@@ -68,3 +68,25 @@ def test_learner_tell_needs_one_cost_per_candidate():
 def test_weight_perturbation_options_reject_negative_sigma():
     with pytest.raises(ValidationError, match="sigma"):
         WeightPerturbationOptions(sigma=-0.1)
+
+
+def test_weight_perturbation_keeps_candidates_in_bounds_and_uses_the_evaluated_perturbation():
+    x0 = np.array([0.5, 0.0, 0.0])
+    bounds = (np.zeros(3), np.full(3, np.inf))
+    learner = WeightPerturbation(x0, rng=np.random.default_rng(11), bounds=bounds)
+    z = np.random.default_rng(11).normal(0.0, 0.032, size=3)
+    cands = learner.ask()
+    np.testing.assert_array_equal(cands[1].x, np.maximum(x0 + z, 0.0))
+    learner.tell(cands, [1.0, 2.0])
+    z_eval = np.maximum(x0 + z, 0.0) - x0
+    np.testing.assert_array_equal(learner.x, np.maximum(x0 + np.clip(-0.05 * ((2.0 - 1.0) * z_eval), -0.02, 0.02), 0.0))
+    for _ in range(400):
+        cands = learner.ask()
+        assert all(np.all(c.x >= 0) for c in cands)
+        learner.tell(cands, [100.0 * float(np.sum(c.x)) for c in cands])  # pushes every gain toward 0
+    assert np.all(learner.x >= 0) and learner.x.sum() < 0.1
+
+
+def test_learner_rejects_a_start_outside_its_bounds():
+    with pytest.raises(ShapeError, match="is not inside the bounds"):
+        WeightPerturbation(np.array([-1.0]), rng=np.random.default_rng(0), bounds=(np.zeros(1), np.ones(1)))

@@ -9,18 +9,49 @@ for identical inputs (tests check this).
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+import contextlib
+import os
+import sys
+from collections.abc import Iterator, Sequence
 
 import numpy as np
-import pybullet
-from pybullet_utils.bullet_client import BulletClient
+
+
+@contextlib.contextmanager
+def _silence_c_output() -> Iterator[None]:
+    """PyBullet's C code prints its build time on import and 'argv[0]=' on connect, straight to
+    the process's stdout/stderr; keep that noise out of lccfw's output."""
+    sys.stdout.flush()
+    sys.stderr.flush()
+    saved = [os.dup(1), os.dup(2)]
+    devnull = os.open(os.devnull, os.O_WRONLY)
+    try:
+        os.dup2(devnull, 1)
+        os.dup2(devnull, 2)
+        yield
+    finally:
+        os.dup2(saved[0], 1)
+        os.dup2(saved[1], 2)
+        for fd in (*saved, devnull):
+            os.close(fd)
+
+
+with _silence_c_output():
+    import pybullet
+    from pybullet_utils.bullet_client import BulletClient
 
 from lccfw.exceptions import SimulationError
-from lccfw.robot import InitialState, Observation, Robot, RobotDescription
+from pydantic import Field
+
+from lccfw.robot import BackendOptions, InitialState, Observation, Robot, RobotDescription
 
 __all__ = ["PyBulletRobot"]
 
 GRAVITY = -9.81  # [m/s^2]
+
+
+class PyBulletOptions(BackendOptions):
+    solver_iterations: int = Field(50, ge=1, description="constraint solver iterations per physics step (PyBullet's default)")
 
 
 class PyBulletRobot(Robot):
@@ -36,6 +67,8 @@ class PyBulletRobot(Robot):
     """
 
     backend_name = "pybullet"
+    Options = PyBulletOptions
+    options: PyBulletOptions
 
     def __init__(
         self,
@@ -43,11 +76,11 @@ class PyBulletRobot(Robot):
         *,
         physics_dt: float,
         control_dt: float,
-        solver_iterations: int = 50,
+        options: PyBulletOptions | None = None,
     ) -> None:
-        super().__init__(description, physics_dt=physics_dt, control_dt=control_dt)
-        self.solver_iterations = int(solver_iterations)
-        self._p = BulletClient(connection_mode=pybullet.DIRECT)
+        super().__init__(description, physics_dt=physics_dt, control_dt=control_dt, options=options)
+        with _silence_c_output():
+            self._p = BulletClient(connection_mode=pybullet.DIRECT)
         self._body = -1
         self._time = 0.0
         self._vel_idx = np.zeros(0, dtype=int)
@@ -68,7 +101,7 @@ class PyBulletRobot(Robot):
         p.setPhysicsEngineParameter(
             fixedTimeStep=self.physics_dt,
             numSubSteps=0,
-            numSolverIterations=self.solver_iterations,
+            numSolverIterations=self.options.solver_iterations,
             deterministicOverlappingPairs=1,
         )
         floor_shape = p.createCollisionShape(pybullet.GEOM_PLANE)

@@ -74,7 +74,7 @@ def _yes(flag: bool) -> str:
 
 def summary(experiment: Experiment, result: ProtocolResult, run_dir: Path) -> str:
     task = experiment.task
-    lines = [f"Run finished in {result.wall_time_s:.1f} s, {result.evaluations} episodes -> {run_dir}", ""]
+    lines = [f"Run finished in {result.wall_time_s:.1f} s, {result.evaluations} learning evaluations -> {run_dir}", ""]
     lines.append("Stage 1, PID gains (kp, kd, ki) learned per joint, and cost before -> after:")
     stage1 = {s.joint: s for s in result.stage1}
     for joint in task.joints:

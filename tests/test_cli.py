@@ -1,0 +1,114 @@
+import csv
+import json
+import os
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+SHORT = ["--iterations", "1", "--set", "task.duration=0.64", "--quiet"]
+
+
+def lccfw(*args, cwd=None):
+    env = dict(os.environ, LCCFW_DISABLE_PLUGIN_AUTOLOAD="1")
+    env.pop("LCCFW_DEBUG", None)
+    return subprocess.run([sys.executable, "-m", "lccfw", *args], capture_output=True, text=True, env=env, cwd=cwd, timeout=300)
+
+
+@pytest.fixture(scope="module")
+def short_run(tmp_path_factory):
+    out = tmp_path_factory.mktemp("runs") / "run1"
+    proc = lccfw("run", "--backend", "pybullet", "--learner", "wp", "--seed", "3", "--out", str(out), *SHORT)
+    assert proc.returncode == 0, proc.stderr
+    return out, proc
+
+
+def test_run_writes_the_complete_run_record(short_run):
+    out, proc = short_run
+    names = {p.name for p in out.iterdir()}
+    assert {"config.toml", "history.csv", "result.json", "trajectory.npz", "cost_per_iteration.png", "stage1_joints.png", "back_before_after.png"} <= names
+    assert not [n for n in names if n.endswith(".tmp")]
+    result = json.loads((out / "result.json").read_text())
+    for key in ("success", "baseline", "final", "W", "pid_gains", "evaluations", "seed", "wall_time_s", "versions"):
+        assert key in result, key
+    for key in ("fell", "time_on_ground_s"):
+        assert key in result["baseline"] and key in result["final"]
+    assert result["seed"] == 3
+    assert np.array(result["W"]).shape == (3, 3)
+    assert set(result["pid_gains"]) == {"back_roll", "left_hip_pitch", "left_knee_pitch"}
+    assert {"pybullet", "pin", "numpy", "python"} <= set(result["versions"])
+    rows = list(csv.DictReader((out / "history.csv").open()))
+    # stage 1: 3 joints x (1 iteration x 2 candidates + 1 selected); stage 2: 2 + 1
+    assert len(rows) == result["evaluations"] == 12
+    assert list(rows[0]) == ["evaluation", "stage", "joint", "iteration", "role", "cost", "fell", "time_on_ground_s", "params"]
+    assert [r["stage"] for r in rows].count("stage2") == 3
+    traj = np.load(out / "trajectory.npz")
+    assert traj["baseline/theta"].shape == (21, 3) and traj["final/com"].shape == (21, 3)
+    assert "final/contacts" in traj and "baseline/on_ground" in traj
+    assert (out / "cost_per_iteration.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+
+
+def test_run_prints_a_summary_of_gains_w_and_the_fall_comparison(short_run):
+    _, proc = short_run
+    for text in ("PID gains", "coordination W", "W = I", "learned", "fell", "time on ground [s]", "final error back_roll [rad]"):
+        assert text in proc.stdout, text
+
+
+def test_the_resolved_config_repeats_the_run_bit_for_bit(short_run, tmp_path):
+    out, _ = short_run
+    again = tmp_path / "again"
+    proc = lccfw("run", "--config", str(out / "config.toml"), "--out", str(again), "--quiet")
+    assert proc.returncode == 0, proc.stderr
+    assert (again / "history.csv").read_text() == (out / "history.csv").read_text()
+
+
+def _assert_clean_error(proc, message):
+    assert proc.returncode != 0
+    lines = proc.stderr.strip().splitlines()
+    assert lines == [message], proc.stderr
+    assert "Traceback" not in proc.stderr
+
+
+@pytest.mark.parametrize(
+    ("args", "message"),
+    [
+        (["--backend", "mujoko"], "Error: 'mujoko' is not a registered backend (registered: pybullet)."),
+        (["--learner", "wpp"], "Error: 'wpp' is not a registered learner (registered: wp). Did you mean 'wp'?"),
+        (["--set", "task.duration=0"], "Error: invalid configuration: task.duration input should be greater than 0, got 0 (from --set task.duration=0)"),
+        (["--set", "learner.sigma=-0.1"], "Error: invalid configuration: learner.sigma input should be greater than 0, got -0.1"),
+        (
+            ["--set", "protocol.iteratons=3"],
+            "Error: invalid configuration: unknown config key 'protocol.iteratons' (from --set protocol.iteratons=3) "
+            "(valid keys here: iterations, stage1, stage2, suspended_joints, suspension_height, select). Did you mean 'iterations'?",
+        ),
+        (["--set", "task.joints=['back_roll', 'left_hip_pich']", "--set", "task.setpoints=[0.4, 1.5]"], None),
+    ],
+)
+def test_bad_input_exits_non_zero_with_one_line_and_leaves_no_run_directory(tmp_path, args, message):
+    out = tmp_path / "never"
+    proc = lccfw("run", "--out", str(out), *args)
+    if message is None:
+        assert proc.returncode != 0 and "Traceback" not in proc.stderr
+        assert proc.stderr.strip().splitlines() == [proc.stderr.strip()]
+        assert "'left_hip_pich' is not a joint of robot 'humanoid25'" in proc.stderr and "Did you mean 'left_hip_pitch'" in proc.stderr
+    else:
+        _assert_clean_error(proc, message)
+    assert not out.exists()
+
+
+def test_run_refuses_to_overwrite_an_earlier_run(short_run):
+    out, _ = short_run
+    before = (out / "result.json").read_text()
+    proc = lccfw("run", "--out", str(out), *SHORT)
+    _assert_clean_error(proc, f"Error: --out '{out}' is a finished run; choose a new directory or remove it first")
+    assert (out / "result.json").read_text() == before
+
+
+def test_plugins_lists_every_name_with_kind_and_package():
+    proc = lccfw("plugins")
+    assert proc.returncode == 0, proc.stderr
+    rows = [line.split() for line in proc.stdout.splitlines()]
+    assert rows[0] == ["KIND", "NAME", "PACKAGE", "OBJECT"]
+    assert ["backend", "pybullet", "lccfw"] == rows[1][:3]
+    assert {(r[0], r[1]) for r in rows[1:]} == {("backend", "pybullet"), ("controller", "linear"), ("controller", "pid"), ("learner", "wp")}

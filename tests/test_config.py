@@ -1,0 +1,71 @@
+import pytest
+
+from lccfw.config import dump_config, load_config, parse_set
+from lccfw.exceptions import InvalidConfig
+
+
+def test_defaults_are_the_papers_task():
+    cfg = load_config()
+    assert cfg.task.joints == ["back_roll", "left_hip_pitch", "left_knee_pitch"]
+    assert cfg.task.setpoints == [0.4, 1.5, 1.5]
+    assert (cfg.task.duration, cfg.task.control_dt) == (12.0, 0.032)
+    assert cfg.backend.name == "pybullet" and cfg.learner.name == "wp"
+
+
+def test_set_values_are_parsed_as_toml_and_bare_strings_are_allowed():
+    assert parse_set("task.duration=2") == (["task", "duration"], 2)
+    assert parse_set("task.joints=['a', 'b']") == (["task", "joints"], ["a", "b"])
+    assert parse_set("backend.name=mujoco") == (["backend", "name"], "mujoco")
+    with pytest.raises(InvalidConfig, match="--set expects key=value"):
+        parse_set("task.duration")
+
+
+def test_precedence_is_cli_over_set_over_file_over_defaults(tmp_path):
+    path = tmp_path / "exp.toml"
+    path.write_text("seed = 3\n[task]\nduration = 5.0\ncontrol_dt = 0.032\n[protocol]\niterations = 7\n")
+    cfg = load_config(path, ["task.duration=2", "seed=4"], cli={"seed": 9, "protocol.iterations": None})
+    assert (cfg.seed, cfg.task.duration, cfg.protocol.iterations) == (9, 2.0, 7)
+
+
+def test_unknown_key_is_an_error_with_its_dotted_path_and_a_suggestion():
+    with pytest.raises(InvalidConfig) as err:
+        load_config(None, ["task.durration=2"])
+    assert str(err.value) == (
+        "invalid configuration: unknown config key 'task.durration' (from --set task.durration=2) "
+        "(valid keys here: joints, setpoints, duration, control_dt, physics_dt, error_weight, velocity_weight, "
+        "fall_penalty_per_s, lifted_foot). Did you mean 'duration'?"
+    )
+
+
+def test_duration_must_be_positive_and_the_error_names_the_value(tmp_path):
+    path = tmp_path / "bad.toml"
+    path.write_text("[task]\nduration = -1.0\n")
+    with pytest.raises(InvalidConfig) as err:
+        load_config(path)
+    assert str(err.value) == f"invalid configuration: task.duration input should be greater than 0, got -1.0 (in {path})"
+
+
+def test_control_period_must_be_a_multiple_of_the_physics_step():
+    with pytest.raises(InvalidConfig, match=r"task.control_dt \(0.032 s\) must be a whole multiple of task.physics_dt \(0.005 s\)"):
+        load_config(None, ["task.physics_dt=0.005"])
+
+
+def test_missing_config_file_and_bad_toml_are_clear_errors(tmp_path):
+    with pytest.raises(InvalidConfig, match="config file '.*nope.toml' does not exist"):
+        load_config(tmp_path / "nope.toml")
+    bad = tmp_path / "bad.toml"
+    bad.write_text("[task\n")
+    with pytest.raises(InvalidConfig, match="is not valid TOML"):
+        load_config(bad)
+
+
+def test_resolved_config_round_trips_through_toml(tmp_path):
+    cfg = load_config(None, ["task.duration=2", "learner.sigma=0.05"])
+    text = dump_config(cfg, {"learner": {"sigma": 0.05, "eta": 0.05, "delta_max": 0.02}})
+    path = tmp_path / "config.toml"
+    path.write_text(text)
+    again = load_config(path)
+    expected = load_config(None, ["task.duration=2", "learner.sigma=0.05", "learner.eta=0.05", "learner.delta_max=0.02"])
+    assert again.model_dump() == expected.model_dump()
+    assert again.task.duration == 2.0
+    assert again.learner.model_extra == {"sigma": 0.05, "eta": 0.05, "delta_max": 0.02}
