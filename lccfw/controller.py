@@ -85,7 +85,8 @@ class Layer(ABC):
 class Controller:
     """A stack of layers, applied in order: ``y = layer_k(... layer_1(x))``.
 
-    ``params`` concatenates the layers' parameters; names are ``layer<i>.<view>``.
+    :attr:`params` concatenates the layers' parameters (a copy); :meth:`set_params` splits a
+    flat vector back into the layers; :meth:`views` names them ``layer<i>.<view>``.
     """
 
     def __init__(self, layers: Sequence[Layer]) -> None:
@@ -100,6 +101,21 @@ class Controller:
     def reset(self) -> None:
         for layer in self.layers:
             layer.reset()
+
+    @property
+    def params(self) -> np.ndarray:
+        return np.concatenate([layer.params for layer in self.layers])
+
+    def set_params(self, flat: np.ndarray | Sequence[float]) -> None:
+        flat = np.asarray(flat, dtype=np.float64)
+        sizes = [layer.n_params for layer in self.layers]
+        if flat.shape != (sum(sizes),):
+            raise ShapeError(f"controller takes {sum(sizes)} parameters ({' + '.join(map(str, sizes))}), got shape {flat.shape}")
+        for layer, part in zip(self.layers, np.split(flat, np.cumsum(sizes)[:-1])):
+            layer.set_params(part)
+
+    def views(self) -> dict[str, np.ndarray]:
+        return {f"layer{i + 1}.{name}": v for i, layer in enumerate(self.layers) for name, v in layer.views().items()}
 
     def __call__(self, x: np.ndarray) -> np.ndarray:
         for layer in self.layers:

@@ -65,3 +65,15 @@ def test_controller_stack_applies_pid_then_w():
 def test_controller_rejects_layers_that_do_not_chain():
     with pytest.raises(ShapeError, match="layer sizes do not chain"):
         Controller([PIDLayer(3), LinearLayer(2)])
+
+
+def test_controller_flat_parameters_split_into_the_layers_and_views_are_named():
+    ctrl = Controller([PIDLayer(2), LinearLayer(2)])
+    assert ctrl.params.size == 6 + 4
+    flat = np.arange(10, dtype=float)
+    ctrl.set_params(flat)
+    np.testing.assert_array_equal(ctrl.layers[0].params, flat[:6])
+    np.testing.assert_array_equal(ctrl.views()["layer2.W"], [[6.0, 7.0], [8.0, 9.0]])
+    np.testing.assert_array_equal(ctrl.views()["layer1.ki"], [2.0, 5.0])
+    with pytest.raises(ShapeError, match=r"controller takes 10 parameters \(6 \+ 4\), got shape \(9,\)"):
+        ctrl.set_params(np.zeros(9))

@@ -77,3 +77,22 @@ def test_control_period_must_be_a_multiple_of_the_physics_step(description):
 
     with pytest.raises(InvalidConfig, match="whole multiple"):
         PyBulletRobot(description, physics_dt=0.005, control_dt=0.032)
+
+
+def test_every_link_gets_the_robot_friction_and_the_floor_one(pybullet_robot, description, standing):
+    pybullet_robot.reset(standing, velocity_joints=[])
+    settings = pybullet_robot.contact_settings()
+    assert settings.pop("floor") == 1.0  # Bullet multiplies the two coefficients
+    assert set(settings) == set(description.links)
+    assert all(mu == pytest.approx(description.lateral_friction) for mu in settings.values())
+
+
+def test_free_fall_is_undamped(pybullet_robot, description):
+    # PyBullet's default linear damping (0.04) would shorten the drop by about 1 %
+    start = InitialState(np.array([0.0, 0.0, 3.0]), np.array([0, 0, 0, 1.0]), description.standing_q())
+    z0 = pybullet_robot.reset(start, velocity_joints=[]).base_position[2]
+    for _ in range(16):
+        pybullet_robot.step()
+    drop = z0 - pybullet_robot.observe().base_position[2]
+    n, dt = 16 * 8, 0.004  # semi-implicit Euler: v += g dt, then z -= v dt, n times
+    assert drop == pytest.approx(9.81 * dt * dt * n * (n + 1) / 2, rel=1e-6)

@@ -127,10 +127,11 @@ class PyBulletRobot(Robot):
         if missing:
             raise SimulationError(f"PyBullet's model of {self.description.urdf.name} lacks joints {missing}")
         self._idx = np.array([names[n] for n in self.joint_names], dtype=int)
+        # Separate calls: PyBullet silently ignores a whole changeDynamics call on a link (index
+        # >= 0) that also passes linearDamping/angularDamping, which apply to the body as a whole.
+        p.changeDynamics(body, -1, linearDamping=0.0, angularDamping=0.0)
         for link in range(-1, p.getNumJoints(body)):
-            p.changeDynamics(
-                body, link, lateralFriction=self.description.lateral_friction, linearDamping=0.0, angularDamping=0.0
-            )
+            p.changeDynamics(body, link, lateralFriction=self.description.lateral_friction)
         info = p.getDynamicsInfo(body, -1)
         self._inertial_pos, self._inertial_orn = info[3], info[4]
         self._inertial_identity = np.allclose(info[3], 0) and np.allclose(info[4], [0, 0, 0, 1])
@@ -225,6 +226,13 @@ class PyBulletRobot(Robot):
     def _inertial_to_link(self, pos: Sequence[float], orn: Sequence[float]) -> tuple:
         inv_pos, inv_orn = self._p.invertTransform(self._inertial_pos, self._inertial_orn)
         return self._p.multiplyTransforms(pos, orn, inv_pos, inv_orn)
+
+    def contact_settings(self) -> dict[str, float]:
+        """Lateral friction of each robot link and of the floor, as PyBullet holds them."""
+        p, body = self._p, self._body
+        out = {self._link_names[link]: p.getDynamicsInfo(body, link)[1] for link in range(-1, p.getNumJoints(body))}
+        out["floor"] = p.getDynamicsInfo(self._floor, -1)[1]
+        return out
 
     def link_world_coms(self) -> tuple[list[str], np.ndarray, np.ndarray]:
         """Link names, masses [kg] and world CoM positions [m] as PyBullet sees them (for checks).
