@@ -14,7 +14,7 @@ from __future__ import annotations
 
 import time
 from collections.abc import Callable
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import Any
 
 import numpy as np
@@ -302,8 +302,8 @@ def run_protocol(experiment: Experiment, *, progress: ProgressFn = lambda msg: N
         else:
             w = w0
         progress("evaluating the initial coordination (baseline) and the learned one (final)")
-        baseline = evaluate(EpisodeSpec("baseline", **_spec_fields(coord)), w0, record=True)
-        final = evaluate(EpisodeSpec("final", **_spec_fields(coord)), w, record=True)
+        baseline = evaluate(replace(coord, stage="baseline"), w0, record=True)
+        final = evaluate(replace(coord, stage="final"), w, record=True)
         layer2 = experiment.layer2_cls(len(task.joints), experiment.layer2_options)
         layer2.set_params(w)
         return ProtocolResult(
@@ -322,6 +322,3 @@ def run_protocol(experiment: Experiment, *, progress: ProgressFn = lambda msg: N
     finally:
         evaluate.close()
 
-
-def _spec_fields(spec: EpisodeSpec) -> dict[str, Any]:
-    return {"joints": spec.joints, "fixed_base": spec.fixed_base, "pid_gains": spec.pid_gains, "coordination": spec.coordination}

@@ -11,6 +11,7 @@ import typer
 
 from lccfw.cli._errors import reports_errors
 from lccfw.config import dump_config, load_config
+from lccfw.exceptions import LccfwError
 
 if TYPE_CHECKING:
     from lccfw.protocol import Experiment, ProtocolResult
@@ -65,6 +66,9 @@ def run(
     except KeyboardInterrupt:
         typer.echo(f"\nInterrupted: {run_dir} is incomplete (it has no {RESULT_FILE}).", err=True)
         raise typer.Exit(code=130) from None
+    except LccfwError:
+        typer.echo(f"The run stopped: {run_dir} is incomplete (it has no {RESULT_FILE}).", err=True)
+        raise
     typer.echo(summary(experiment, result, run_dir))
 
 
