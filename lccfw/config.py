@@ -16,7 +16,7 @@ from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_valida
 
 from lccfw.exceptions import InvalidConfig, did_you_mean
 
-__all__ = ["Config", "load_config", "parse_set", "resolve_plugin_options", "dump_config"]
+__all__ = ["Config", "load_config", "read_toml", "parse_set", "resolve_plugin_options", "dump_config"]
 
 
 class _Section(BaseModel):
@@ -115,17 +115,28 @@ def parse_set(item: str) -> tuple[list[str], Any]:
     return key.split("."), value
 
 
-def load_config(path: Path | None = None, overrides: list[str] = (), cli: dict[str, Any] | None = None) -> Config:
-    """Defaults < file < ``--set`` overrides < explicit CLI options (dotted key -> value)."""
-    data: dict[str, Any] = {}
+def read_toml(path: Path) -> dict[str, Any]:
+    try:
+        return tomllib.loads(Path(path).read_text())
+    except FileNotFoundError:
+        raise InvalidConfig(f"config file '{path}' does not exist") from None
+    except tomllib.TOMLDecodeError as exc:
+        raise InvalidConfig(f"config file '{path}' is not valid TOML: {exc}") from None
+
+
+def load_config(
+    path: Path | None = None,
+    overrides: list[str] = (),
+    cli: dict[str, Any] | None = None,
+    *,
+    data: dict[str, Any] | None = None,
+) -> Config:
+    """Defaults < file (or ``data`` read from it) < ``--set`` overrides < explicit CLI options."""
     origin: dict[str, str] = {}
+    if path is not None and data is None:
+        data = read_toml(path)
+    data = dict(data or {})
     if path is not None:
-        try:
-            data = tomllib.loads(Path(path).read_text())
-        except FileNotFoundError:
-            raise InvalidConfig(f"config file '{path}' does not exist") from None
-        except tomllib.TOMLDecodeError as exc:
-            raise InvalidConfig(f"config file '{path}' is not valid TOML: {exc}") from None
         for key in _flatten(data):
             origin[key] = f"in {path}"
     for item in overrides:

@@ -20,7 +20,7 @@ from lccfw.exceptions import RunDirectoryError
 from lccfw.io import atomic_save_npz, atomic_write_json, atomic_write_text
 from lccfw.protocol import Experiment, ProtocolResult
 
-__all__ = ["prepare_run_dir", "write_config", "write_results", "episode_summary", "library_versions", "RESULT_FILE"]
+__all__ = ["trajectory_arrays", "prepare_run_dir", "write_config", "write_results", "episode_summary", "library_versions", "RESULT_FILE"]
 
 RESULT_FILE = "result.json"
 HISTORY_COLUMNS = ["evaluation", "stage", "joint", "iteration", "role", "cost", "fell", "time_on_ground_s", "params"]
@@ -78,13 +78,14 @@ def write_results(out: Path, experiment: Experiment, result: ProtocolResult) -> 
     _write_history(out / "history.csv", result)
     arrays: dict[str, np.ndarray] = {}
     for name, ep in (("baseline", result.baseline), ("final", result.final)):
-        arrays.update(_trajectory_arrays(name, ep.trajectory))
+        arrays.update(trajectory_arrays(name, ep.trajectory))
     for stage in result.stage1:
-        arrays.update(_trajectory_arrays(f"stage1_{stage.joint}", stage.episode.trajectory))
+        arrays.update(trajectory_arrays(f"stage1_{stage.joint}", stage.episode.trajectory))
     atomic_save_npz(out / "trajectory.npz", **arrays)
     plots.write_all(out, experiment, result)
     config = experiment.config
     doc: dict[str, Any] = {
+        "kind": "run",
         "success": result.success,
         "backend": config.backend.name,
         "learner": config.learner.name,
@@ -127,7 +128,7 @@ def _write_history(path: Path, result: ProtocolResult) -> None:
     atomic_write_text(path, buf.getvalue())
 
 
-def _trajectory_arrays(prefix: str, tr: Trajectory | None) -> dict[str, np.ndarray]:
+def trajectory_arrays(prefix: str, tr: Trajectory | None) -> dict[str, np.ndarray]:
     if tr is None:
         return {}
     return {

@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import typer
 
+from lccfw.cli import compare as _compare
+from lccfw.cli import evaluate as _evaluate
 from lccfw.cli import plugins as _plugins
 from lccfw.cli import run as _run
 
@@ -17,6 +19,8 @@ app = typer.Typer(
     pretty_exceptions_enable=False,
 )
 app.command("run")(_run.run)
+app.command("evaluate")(_evaluate.evaluate)
+app.command("compare")(_compare.compare)
 app.command("plugins")(_plugins.plugins)
 
 

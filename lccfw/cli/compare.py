@@ -1,0 +1,26 @@
+"""``lccfw compare``: one table of runs and evaluations side by side, an overlay plot, RMS differences."""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Annotated
+
+import typer
+
+from lccfw.cli._errors import reports_errors
+
+
+@reports_errors
+def compare(
+    records: Annotated[list[Path], typer.Argument(help="Run directories and/or evaluation directories (RUN/evaluations/BACKEND).")],
+    format: Annotated[str, typer.Option("--format", "-f", help="markdown, csv or json.")] = "markdown",
+    plot: Annotated[Path, typer.Option(help="Where to write the overlay plot of the learned controllers.")] = Path("compare.png"),
+) -> None:
+    """Print a column per run or evaluation: backend, learner, seed, costs, falls, errors, CoM drift."""
+    from lccfw.compare import format_table, load_record, overlay_plot
+
+    loaded = [load_record(p) for p in records]
+    table = format_table(loaded, format)
+    path = overlay_plot(loaded, plot)
+    typer.echo(table.rstrip("\n"))
+    typer.echo(f"overlay plot: {path}", err=True)

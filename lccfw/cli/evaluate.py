@@ -1,0 +1,39 @@
+"""``lccfw evaluate``: re-run a finished run's controllers on another backend."""
+
+from __future__ import annotations
+
+import time
+from pathlib import Path
+from typing import Annotated
+
+import typer
+
+from lccfw.cli._errors import reports_errors
+
+
+@reports_errors
+def evaluate(
+    run_dir: Annotated[Path, typer.Argument(help="A finished run directory (it has result.json).")],
+    backend: Annotated[str, typer.Option(help="Backend to evaluate on (see `lccfw plugins`).")],
+    set_: Annotated[list[str] | None, typer.Option("--set", help="Override a config value, e.g. --set backend.integrator=implicit.")] = None,
+    quiet: Annotated[bool, typer.Option("--quiet", "-q", help="No progress lines.")] = False,
+) -> None:
+    """Evaluate the run's W = I and learned controllers on BACKEND; write RUN_DIR/evaluations/BACKEND/."""
+    from lccfw.evaluate import evaluate_run
+
+    started = time.perf_counter()
+
+    def progress(message: str) -> None:
+        if not quiet:
+            typer.echo(f"[{time.perf_counter() - started:7.1f} s] {message}", err=True)
+
+    ev = evaluate_run(run_dir, backend=backend, overrides=set_ or [], progress=progress)
+    doc = ev.document
+    typer.echo(f"Evaluated {run_dir} (trained on {doc['trained_on']}) on {doc['backend']} -> {ev.out}")
+    for name in ("baseline", "final"):
+        s = doc[name]
+        label = "W = I  " if name == "baseline" else "learned"
+        typer.echo(
+            f"  {label}: fell {'yes' if s['fell'] else 'no '}  time on ground {s['time_on_ground_s']:6.2f} s  "
+            f"one-leg stand {'yes' if s['one_leg_stand'] else 'no'}  cost {s['cost']:.2f}"
+        )

@@ -1,0 +1,168 @@
+"""Side-by-side comparison of runs and evaluations: one table, one overlay plot, RMS differences."""
+
+from __future__ import annotations
+
+import csv
+import io
+import json
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from lccfw.evaluate import load_run
+from lccfw.exceptions import InvalidConfig, RunDirectoryError
+
+__all__ = ["Record", "load_record", "comparison_rows", "rms_difference", "format_table", "overlay_plot", "FORMATS"]
+
+FORMATS = ("markdown", "csv", "json")
+
+
+@dataclass(frozen=True)
+class Record:
+    label: str
+    path: Path
+    doc: dict[str, Any]
+    trajectories: dict[str, np.ndarray]
+
+    def theta(self, episode: str = "final") -> np.ndarray:
+        return self.trajectories[f"{episode}/theta"]
+
+    def com(self, episode: str = "final") -> np.ndarray:
+        return self.trajectories[f"{episode}/com"]
+
+    def time(self, episode: str = "final") -> np.ndarray:
+        return self.trajectories[f"{episode}/time"]
+
+
+def load_record(path: Path) -> Record:
+    path = Path(path)
+    doc = load_run(path)
+    npz = path / "trajectory.npz"
+    if not npz.is_file():
+        raise RunDirectoryError(f"'{path}' has no trajectory.npz")
+    with np.load(npz) as data:
+        trajectories = {k: data[k] for k in data.files if k.startswith(("baseline/", "final/"))}
+    if doc.get("kind") == "evaluation":
+        label = f"{Path(doc['source_run']).name} on {doc['backend']}"
+    else:
+        label = path.name
+    return Record(label, path, doc, trajectories)
+
+
+def rms_difference(a: Record, b: Record, episode: str = "final") -> float:
+    """RMS over time and task joints of the angle difference [rad] (common length if they differ)."""
+    ta, tb = a.theta(episode), b.theta(episode)
+    if ta.shape[1] != tb.shape[1]:
+        raise InvalidConfig(f"'{a.label}' and '{b.label}' have different task joints; they cannot be compared")
+    n = min(len(ta), len(tb))
+    return float(np.sqrt(np.mean((ta[:n] - tb[:n]) ** 2)))
+
+
+def _fmt(value: Any) -> str:
+    if isinstance(value, bool):
+        return "yes" if value else "no"
+    if isinstance(value, float):
+        return f"{value:.4g}" if abs(value) < 1e4 else f"{value:.0f}"
+    return str(value)
+
+
+def comparison_rows(records: list[Record]) -> list[tuple[str, list[Any]]]:
+    """(metric, one value per record) rows; the values are plain Python numbers, bools or strings."""
+    joints = records[0].doc["task_joints"]
+    for r in records[1:]:
+        if r.doc["task_joints"] != joints:
+            raise InvalidConfig(f"'{r.label}' has task joints {r.doc['task_joints']}, '{records[0].label}' has {joints}")
+
+    def col(fn):
+        return [fn(r.doc) for r in records]
+
+    def stage1(doc, joint):
+        s = (doc.get("stage1") or {}).get(joint)
+        return f"{s['initial_cost']:.4g} -> {s['cost']:.4g}" if s else "-"
+
+    def stage2(doc):
+        s = doc.get("stage2")
+        return f"{s['initial_cost']:.4g} -> {s['cost']:.4g}" if s else "-"
+
+    rows: list[tuple[str, list[Any]]] = [
+        ("record", col(lambda d: d.get("kind", "run"))),
+        ("backend", col(lambda d: d["backend"])),
+        ("trained on", col(lambda d: d.get("trained_on", d["backend"]))),
+        ("learner", col(lambda d: d["learner"])),
+        ("controller", col(lambda d: f"{d['controller']['layer1']} + {d['controller']['layer2']}")),
+        ("seed", col(lambda d: d["seed"])),
+        ("learning evaluations", col(lambda d: d["evaluations"])),
+        ("wall time [s]", col(lambda d: round(d["wall_time_s"], 1))),
+    ]
+    rows += [(f"stage 1 J {j}", col(lambda d, j=j: stage1(d, j))) for j in joints]
+    rows += [
+        ("stage 2 J", col(stage2)),
+        ("W = I fell", col(lambda d: d["baseline"]["fell"])),
+        ("learned fell", col(lambda d: d["final"]["fell"])),
+        ("time on ground W = I [s]", col(lambda d: d["baseline"]["time_on_ground_s"])),
+        ("time on ground learned [s]", col(lambda d: d["final"]["time_on_ground_s"])),
+        ("learned stands on one leg", col(lambda d: d["final"]["one_leg_stand"])),
+    ]
+    rows += [(f"final error {j} [rad]", col(lambda d, j=j: d["final"]["final_errors_rad"][j])) for j in joints]
+    rows += [
+        ("CoM drift learned [m]", col(lambda d: d["final"]["com_drift_m"])),
+        (f"RMS angle diff vs {records[0].label} [rad]", [rms_difference(records[0], r) for r in records]),
+    ]
+    return rows
+
+
+def format_table(records: list[Record], fmt: str = "markdown") -> str:
+    if fmt not in FORMATS:
+        raise InvalidConfig(f"--format must be one of {', '.join(FORMATS)}, got '{fmt}'")
+    rows = comparison_rows(records)
+    labels = [r.label for r in records]
+    if fmt == "json":
+        out = [{"label": r.label, "path": str(r.path), **{m: v[k] for m, v in rows}} for k, r in enumerate(records)]
+        return json.dumps(out, indent=2)
+    if fmt == "csv":
+        buf = io.StringIO()
+        writer = csv.writer(buf, lineterminator="\n")
+        writer.writerow(["metric", *labels])
+        for metric, values in rows:
+            writer.writerow([metric, *[_fmt(v) for v in values]])
+        return buf.getvalue()
+    lines = ["| metric | " + " | ".join(labels) + " |", "| --- |" + " --- |" * len(labels)]
+    lines += [f"| {metric} | " + " | ".join(_fmt(v) for v in values) + " |" for metric, values in rows]
+    return "\n".join(lines)
+
+
+def overlay_plot(records: list[Record], path: Path) -> Path:
+    """Task joint angles and CoM height of the learned controllers, one line per record."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from lccfw.io import atomic_write_bytes
+
+    joints = records[0].doc["task_joints"]
+    fig, axes = plt.subplots(1, len(joints) + 2, figsize=(3.8 * (len(joints) + 2), 3.4), squeeze=False)
+    for r in records:
+        t, theta, com = r.time(), r.theta(), r.com()
+        for k, ax in enumerate(axes[0][: len(joints)]):
+            ax.plot(t, theta[:, k], label=r.label)
+        axes[0][-2].plot(t, com[:, 2], label=r.label)
+        axes[0][-1].plot(com[:, 0], com[:, 1], label=r.label)
+    for k, joint in enumerate(joints):
+        axes[0][k].axhline(records[0].doc["setpoints_rad"][k], color="k", ls="--", lw=0.8)
+        axes[0][k].set(title=joint, xlabel="time [s]", ylabel="angle [rad]")
+    axes[0][-2].set(title="CoM height", xlabel="time [s]", ylabel="z [m]")
+    axes[0][-1].set(title="CoM ground track", xlabel="x [m]", ylabel="y [m]")
+    axes[0][-1].set_aspect("equal", adjustable="datalim")
+    for ax in axes[0]:
+        ax.grid(alpha=0.3)
+    axes[0][0].legend(fontsize=7)
+    fig.tight_layout()
+    buf = io.BytesIO()
+    fig.savefig(buf, format="png", dpi=110)
+    plt.close(fig)
+    path = Path(path)
+    atomic_write_bytes(path, buf.getvalue())
+    return path

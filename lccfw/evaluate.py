@@ -1,0 +1,118 @@
+"""Re-run a learned controller on another backend (train on one engine, test on the other).
+
+An evaluation reads a finished run directory (its ``config.toml`` and ``result.json``), swaps the
+backend, and evaluates the run's two controllers, the learned PIDs with the initial coordination
+(baseline, W = I) and with the learned coordination (final), on the same task. It writes an
+evaluation record into ``RUN_DIR/evaluations/<backend>[-k]/`` and never touches the run's files.
+"""
+
+from __future__ import annotations
+
+import json
+import time
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from lccfw.config import dump_config, load_config, read_toml
+from lccfw.episode import EpisodeResult
+from lccfw.exceptions import InvalidConfig, RunDirectoryError
+from lccfw.io import atomic_save_npz, atomic_write_json
+from lccfw.protocol import EpisodeSpec, Evaluator, Experiment
+from lccfw.record import RESULT_FILE, episode_summary, library_versions, trajectory_arrays, write_config
+
+__all__ = ["Evaluation", "load_run", "evaluate_run"]
+
+
+@dataclass(frozen=True)
+class Evaluation:
+    out: Path
+    experiment: Experiment
+    baseline: EpisodeResult
+    final: EpisodeResult
+    document: dict[str, Any]
+
+
+def load_run(run_dir: Path) -> dict[str, Any]:
+    """The result document of a finished run (clear errors for anything else)."""
+    run_dir = Path(run_dir)
+    if not run_dir.is_dir():
+        raise RunDirectoryError(f"'{run_dir}' is not a run directory")
+    path = run_dir / RESULT_FILE
+    if not path.is_file():
+        raise RunDirectoryError(f"'{run_dir}' has no {RESULT_FILE}: it is not a finished run")
+    try:
+        return json.loads(path.read_text())
+    except json.JSONDecodeError as exc:
+        raise RunDirectoryError(f"'{path}' is not valid JSON: {exc}") from None
+
+
+def _evaluation_dir(run_dir: Path, backend: str) -> Path:
+    root = run_dir / "evaluations"
+    out = root / backend
+    k = 2
+    while out.exists():
+        out = root / f"{backend}-{k}"
+        k += 1
+    return out
+
+
+def evaluate_run(run_dir: Path, *, backend: str, overrides: list[str] = (), progress=lambda msg: None) -> Evaluation:
+    run_dir = Path(run_dir)
+    source = load_run(run_dir)
+    if source.get("kind") == "evaluation":
+        raise InvalidConfig(f"'{run_dir}' is an evaluation record; evaluate the run it came from ({source.get('source_run')})")
+    data = read_toml(run_dir / "config.toml")
+    if backend != source["backend"]:
+        data["backend"] = {"name": backend}  # the training engine's options do not apply to another
+    config = load_config(run_dir / "config.toml", list(overrides), cli={"backend.name": backend}, data=data)
+    experiment = Experiment(config)
+    joints = experiment.task.joints
+    if list(joints) != source["task_joints"]:
+        raise InvalidConfig(f"the run's task joints {source['task_joints']} differ from the config's {list(joints)}")
+    pid = np.concatenate([[source["pid_gains"][j][k] for k in ("kp", "kd", "ki")] for j in joints])
+    w = np.asarray(source["layer2_params"], dtype=float)
+    out = _evaluation_dir(run_dir, config.backend.name)
+    out.mkdir(parents=True)
+    write_config(out, dump_config(config, experiment.resolved_plugin_options()))
+    started = time.perf_counter()
+    evaluator = Evaluator(experiment)
+    try:
+        spec = EpisodeSpec("baseline", joints, fixed_base=False, pid_gains=tuple(pid.tolist()), coordination=True)
+        progress(f"baseline (initial coordination) on {config.backend.name}")
+        baseline = evaluator(spec, experiment.initial_layer2_params(), record=True)
+        progress(f"final (learned coordination) on {config.backend.name}")
+        final = evaluator(EpisodeSpec("final", joints, False, spec.pid_gains, True), w, record=True)
+    finally:
+        evaluator.close()
+    arrays: dict[str, np.ndarray] = {}
+    arrays.update(trajectory_arrays("baseline", baseline.trajectory))
+    arrays.update(trajectory_arrays("final", final.trajectory))
+    atomic_save_npz(out / "trajectory.npz", **arrays)
+    doc = {
+        "kind": "evaluation",
+        "source_run": str(run_dir),
+        "trained_on": source["backend"],
+        "success": bool(final.one_leg_stand and not final.fell),
+        "backend": config.backend.name,
+        "learner": source["learner"],
+        "controller": source["controller"],
+        "robot": source["robot"],
+        "seed": source["seed"],
+        "task_joints": list(joints),
+        "setpoints_rad": list(experiment.task.setpoints),
+        "pid_gains": source["pid_gains"],
+        "W": source.get("W"),
+        "layer2_params": w.tolist(),
+        "stage1": source.get("stage1"),
+        "stage2": source.get("stage2"),
+        "baseline": episode_summary(baseline, joints),
+        "final": episode_summary(final, joints),
+        "evaluations": source["evaluations"],
+        "wall_time_s": time.perf_counter() - started,
+        "versions": library_versions(experiment.backend_cls.versions()),
+    }
+    atomic_write_json(out / RESULT_FILE, doc)
+    return Evaluation(out, experiment, baseline, final, doc)
