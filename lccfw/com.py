@@ -25,9 +25,9 @@ import numpy as np
 import pinocchio as pin
 
 from lccfw.exceptions import InvalidConfig
-from lccfw.robot import Observation, RobotDescription
+from lccfw.robot import ModelInfo, Observation, RobotDescription
 
-__all__ = ["CenterOfMassModel", "FallStatus", "FallChecker", "convex_hull", "signed_distance_to_polygon"]
+__all__ = ["pinocchio_model_info", "CenterOfMassModel", "FallStatus", "FallChecker", "convex_hull", "signed_distance_to_polygon"]
 
 
 class CenterOfMassModel:
@@ -97,6 +97,34 @@ class CenterOfMassModel:
                 com = self.data.oMi[frame.parentJoint].act(inertia.lever)
                 out[frame.name] = (float(inertia.mass), np.array(com))
         return out
+
+
+def _joint_axis(joint: pin.JointModel) -> np.ndarray:
+    name = joint.shortname()
+    if name.startswith("JointModelRevoluteUnaligned"):
+        return np.asarray(joint.extract().axis, dtype=float)
+    for letter, axis in zip("XYZ", np.eye(3)):
+        if name in (f"JointModelR{letter}", f"JointModelRUB{letter}"):
+            return axis
+    raise InvalidConfig(f"joint type {name} is not a revolute joint")
+
+
+def pinocchio_model_info(model: CenterOfMassModel, base_position: np.ndarray, base_quat_xyzw: np.ndarray, q: np.ndarray) -> ModelInfo:
+    """Pinocchio's view of the robot (limits, world axes, link masses and CoMs) in one state."""
+    m = model.model
+    links = model.link_coms(base_position, base_quat_xyzw, q)  # also runs forward kinematics
+    names = model.description.joint_names
+    ids = [m.getJointId(n) for n in names]
+    return ModelInfo(
+        joint_names=tuple(names),
+        joint_lower=np.array([m.lowerPositionLimit[m.joints[i].idx_q] for i in ids]),
+        joint_upper=np.array([m.upperPositionLimit[m.joints[i].idx_q] for i in ids]),
+        joint_effort=np.array([m.effortLimit[m.joints[i].idx_v] for i in ids]),
+        joint_axes_world=np.array([model.data.oMi[i].rotation @ _joint_axis(m.joints[i]) for i in ids]),
+        link_names=tuple(links),
+        link_masses=np.array([v[0] for v in links.values()]),
+        link_coms_world=np.array([v[1] for v in links.values()]),
+    )
 
 
 class FallStatus(NamedTuple):

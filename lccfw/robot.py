@@ -16,7 +16,7 @@ from pydantic import BaseModel, ConfigDict
 
 from lccfw.exceptions import InvalidConfig, did_you_mean
 
-__all__ = ["BackendOptions", "JointInfo", "RobotDescription", "InitialState", "Observation", "Robot", "available_robots", "load_description"]
+__all__ = ["BackendOptions", "ModelInfo", "JointInfo", "RobotDescription", "InitialState", "Observation", "Robot", "available_robots", "load_description"]
 
 
 @dataclass(frozen=True)
@@ -165,6 +165,27 @@ class Observation(NamedTuple):
     contacts: frozenset[str]  # names of links touching the floor
 
 
+class ModelInfo(NamedTuple):
+    """What an engine made of the robot description (for parity checks), in one state."""
+
+    joint_names: tuple[str, ...]
+    joint_lower: np.ndarray  # [rad]
+    joint_upper: np.ndarray  # [rad]
+    joint_effort: np.ndarray  # torque limit the engine applies to the motors [N m]
+    joint_axes_world: np.ndarray  # (n, 3) unit joint axes in the world frame
+    link_names: tuple[str, ...]
+    link_masses: np.ndarray  # [kg]
+    link_coms_world: np.ndarray  # (m, 3) [m]
+
+    @property
+    def total_mass(self) -> float:
+        return float(self.link_masses.sum())
+
+    @property
+    def com(self) -> np.ndarray:
+        return self.link_masses @ self.link_coms_world / self.link_masses.sum()
+
+
 class BackendOptions(BaseModel):
     """Engine settings of a backend, from the ``[backend]`` table of the config (``name`` excluded)."""
 
@@ -238,6 +259,10 @@ class Robot(ABC):
     @abstractmethod
     def close(self) -> None:
         """Release the simulator."""
+
+    def model_info(self) -> ModelInfo:
+        """The engine's own view of the model in the current state (after :meth:`reset`)."""
+        raise NotImplementedError(f"backend '{self.backend_name}' does not report its model (parity checks need it)")
 
     @classmethod
     def versions(cls) -> dict[str, str]:

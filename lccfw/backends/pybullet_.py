@@ -43,7 +43,7 @@ with _silence_c_output():
 from lccfw.exceptions import SimulationError
 from pydantic import Field
 
-from lccfw.robot import BackendOptions, InitialState, Observation, Robot, RobotDescription
+from lccfw.robot import BackendOptions, InitialState, ModelInfo, Observation, Robot, RobotDescription
 
 __all__ = ["PyBulletRobot"]
 
@@ -226,6 +226,21 @@ class PyBulletRobot(Robot):
     def _inertial_to_link(self, pos: Sequence[float], orn: Sequence[float]) -> tuple:
         inv_pos, inv_orn = self._p.invertTransform(self._inertial_pos, self._inertial_orn)
         return self._p.multiplyTransforms(pos, orn, inv_pos, inv_orn)
+
+    def model_info(self) -> ModelInfo:
+        p, body = self._p, self._body
+        lower, upper, effort, axes = [], [], [], []
+        for j in self._idx:
+            info = p.getJointInfo(body, int(j))
+            lower.append(info[8])
+            upper.append(info[9])
+            effort.append(info[10])
+            # jointAxis is in the child link frame, which is the URDF joint frame
+            orn = p.getLinkState(body, int(j), computeForwardKinematics=True)[5]
+            rot = np.array(p.getMatrixFromQuaternion(orn)).reshape(3, 3)
+            axes.append(rot @ np.asarray(info[13]))
+        names, masses, coms = self.link_world_coms()
+        return ModelInfo(self.joint_names, np.array(lower), np.array(upper), np.array(effort), np.array(axes), tuple(names), masses, coms)
 
     def contact_settings(self) -> dict[str, float]:
         """Lateral friction of each robot link and of the floor, as PyBullet holds them."""

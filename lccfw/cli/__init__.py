@@ -7,6 +7,7 @@ import typer
 from lccfw.cli import compare as _compare
 from lccfw.cli import evaluate as _evaluate
 from lccfw.cli import plugins as _plugins
+from lccfw.cli import robots as _robots
 from lccfw.cli import run as _run
 
 __all__ = ["app", "main"]
@@ -22,6 +23,7 @@ app.command("run")(_run.run)
 app.command("evaluate")(_evaluate.evaluate)
 app.command("compare")(_compare.compare)
 app.command("plugins")(_plugins.plugins)
+app.add_typer(_robots.app, name="robots")
 
 
 def main() -> None:

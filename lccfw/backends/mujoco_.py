@@ -1,0 +1,302 @@
+"""MuJoCo backend. The only module of lccfw that imports mujoco.
+
+The model is compiled from the same URDF as every other engine (``MjSpec.from_file``), with the
+compiler options that matter set explicitly, a free joint added to the base link (MuJoCo's URDF
+importer welds the root link to the world otherwise), a floor plane and one general actuator per
+joint. Every engine setting and its reason is in the robot README ("Engine settings").
+
+Exact resets: ``mj_resetData`` clears the whole state (warm start and warning counters included),
+then the initial ``qpos`` is written and ``mj_forward`` computes the first observation. The model
+fields the backend changes per episode (actuator gains/biases and, for a fixed base, the base
+placement) are all rewritten at every reset, so equal inputs give bit-identical episodes (tested).
+
+Fixed base: a second model is compiled from the same URDF *without* the free joint, so the base
+link is rigidly part of the world (exact: no soft weld constraint, no drift). Its placement is
+written to ``model.body_pos`` / ``model.body_quat`` at reset; the constants MuJoCo derives at
+compile time (``mj_setConst``: inverse weights, mean inertia) do not depend on a rigid motion of
+the whole tree, so this equals compiling the model at that pose (tested).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from typing import Literal
+
+import mujoco
+import numpy as np
+from pydantic import Field
+
+from lccfw.exceptions import SimulationError
+from lccfw.robot import BackendOptions, InitialState, Observation, Robot, RobotDescription
+
+__all__ = ["MuJoCoOptions", "MuJoCoRobot"]
+
+GRAVITY = -9.81  # [m/s^2]
+FLOOR = "floor"
+# Links within this distance of the floor are reported as contacts (PyBullet reports them up to
+# ~1 mm too). The floor gets margin = gap = this value: MuJoCo then detects these contacts but
+# keeps them out of the solver, so they exert no force (the dynamics are those of margin 0).
+CONTACT_DISTANCE = 0.0  # [m]
+
+_INTEGRATORS = {
+    "euler": mujoco.mjtIntegrator.mjINT_EULER,
+    "implicit": mujoco.mjtIntegrator.mjINT_IMPLICIT,
+    "implicitfast": mujoco.mjtIntegrator.mjINT_IMPLICITFAST,
+    "rk4": mujoco.mjtIntegrator.mjINT_RK4,
+}
+# MuJoCo resets the simulation by itself when one of these happens (then counts it here)
+_DIVERGENCE_WARNINGS = (
+    mujoco.mjtWarning.mjWARN_BADQACC,
+    mujoco.mjtWarning.mjWARN_BADQVEL,
+    mujoco.mjtWarning.mjWARN_BADQPOS,
+)
+
+
+class MuJoCoOptions(BackendOptions):
+    integrator: Literal["euler", "implicit", "implicitfast", "rk4"] = Field(
+        "implicitfast",
+        description="MuJoCo integrator; implicitfast treats the servo damping implicitly (stable stiff servos) "
+        "at the cost of Euler; rk4 costs ~4x per step and has explicit damping",
+    )
+    velocity_kv: float = Field(
+        100.0, gt=0, description="velocity servo gain [N m s/rad]: torque = kv (v* - v), clipped to the URDF effort"
+    )
+    position_kp: float = Field(
+        200.0, gt=0, description="position servo stiffness of held joints [N m/rad], torque clipped to the URDF effort"
+    )
+    position_kd: float = Field(2.0, ge=0, description="position servo damping of held joints [N m s/rad]")
+    solver_iterations: int = Field(100, ge=1, description="constraint solver (Newton) iterations (MuJoCo's default)")
+
+
+class _World:
+    """A compiled model, its data and the addresses lccfw needs (URDF joint order)."""
+
+    def __init__(self, model: mujoco.MjModel, description: RobotDescription) -> None:
+        self.model = model
+        self.data = mujoco.MjData(model)
+        names = description.joint_names
+        self.qadr = np.array([model.jnt_qposadr[model.joint(n).id] for n in names], dtype=int)
+        self.vadr = np.array([model.jnt_dofadr[model.joint(n).id] for n in names], dtype=int)
+        self.act = np.array([model.actuator(n).id for n in names], dtype=int)
+        self.floor = model.geom(FLOOR).id
+        self.base_body = model.body(description.base_link).id
+        self.geom_link = [model.body(int(b)).name for b in model.geom_bodyid]
+
+
+class MuJoCoRobot(Robot):
+    """One humanoid on a flat floor in a headless MuJoCo world (see :class:`lccfw.robot.Robot`).
+
+    Engine settings (documented with their reasons in the robot README):
+    - URDF inertias as written (``inertiafromgeom`` false, ``balanceinertia`` false), no fusing of
+      static bodies, visual geoms discarded; joint damping 0.01 and the 10 N m effort come from the URDF.
+    - Every robot geom and the floor get friction (``lateral_friction``, 0, 0) with condim 3: MuJoCo
+      takes the maximum of the two geoms, so foot/floor is 0.8; no torsional or rolling friction.
+    - One general actuator per joint, force clipped to +-URDF effort: a velocity servo
+      ``kv (v* - v)`` for ``velocity_joints``, a position servo ``kp (q0 - q) - kd v`` otherwise.
+    """
+
+    backend_name = "mujoco"
+    Options = MuJoCoOptions
+    options: MuJoCoOptions
+
+    def __init__(
+        self,
+        description: RobotDescription,
+        *,
+        physics_dt: float,
+        control_dt: float,
+        options: MuJoCoOptions | None = None,
+    ) -> None:
+        super().__init__(description, physics_dt=physics_dt, control_dt=control_dt, options=options)
+        self._worlds: dict[bool, _World] = {}
+        self._use(self._world(fixed_base=False))
+        self._fixed = False
+        self._time = 0.0
+        self._vel_act = np.zeros(0, dtype=int)
+        self._vel_limit = np.zeros(0)
+        self._closed = False
+
+    @classmethod
+    def versions(cls) -> dict[str, str]:
+        return {"mujoco": mujoco.__version__}
+
+    # -- world construction -------------------------------------------------------------------
+    def _world(self, *, fixed_base: bool) -> _World:
+        if fixed_base not in self._worlds:
+            self._worlds[fixed_base] = _World(self._compile(fixed_base=fixed_base), self.description)
+        return self._worlds[fixed_base]
+
+    def _use(self, world: _World) -> None:
+        self._w = world
+        self.model, self.data = world.model, world.data
+
+    def _spec(self, *, fixed_base: bool) -> mujoco.MjSpec:
+        desc = self.description
+        try:
+            spec = mujoco.MjSpec.from_file(str(desc.urdf))
+        except Exception as exc:  # mujoco raises ValueError with the parser message
+            raise SimulationError(f"MuJoCo could not load {desc.urdf}: {exc}") from exc
+        c = spec.compiler
+        c.discardvisual = True  # applied by the URDF parser already; stated for clarity
+        c.fusestatic = False  # keep every URDF link a body of its own (the fixed base too)
+        c.balanceinertia = False
+        c.inertiafromgeom = mujoco.mjtInertiaFromGeom.mjINERTIAFROMGEOM_FALSE  # URDF <inertial> only
+        c.boundmass = 0.0
+        c.boundinertia = 0.0
+        c.autolimits = True
+        opt = spec.option
+        opt.timestep = self.physics_dt
+        opt.gravity = [0.0, 0.0, GRAVITY]
+        opt.integrator = _INTEGRATORS[self.options.integrator]
+        opt.iterations = self.options.solver_iterations
+        base = spec.body(desc.base_link)
+        if base is None:
+            raise SimulationError(f"MuJoCo's model of {desc.urdf.name} has no base link '{desc.base_link}'")
+        if not fixed_base:
+            base.add_freejoint(name="base_free_joint")
+        mu = desc.lateral_friction
+        for geom in spec.geoms:  # the robot's collision geoms (the floor is added below)
+            geom.friction = [mu, 0.0, 0.0]
+            geom.condim = 3
+        spec.worldbody.add_geom(
+            name=FLOOR, type=mujoco.mjtGeom.mjGEOM_PLANE, size=[0.0, 0.0, 1.0], friction=[mu, 0.0, 0.0], condim=3,
+            margin=CONTACT_DISTANCE, gap=CONTACT_DISTANCE,
+        )
+        for j in desc.joints:
+            if spec.joint(j.name) is None:
+                raise SimulationError(f"MuJoCo's model of {desc.urdf.name} lacks joint '{j.name}'")
+            spec.add_actuator(
+                name=j.name,
+                target=j.name,
+                trntype=mujoco.mjtTrn.mjTRN_JOINT,
+                gaintype=mujoco.mjtGain.mjGAIN_FIXED,
+                biastype=mujoco.mjtBias.mjBIAS_AFFINE,
+                ctrllimited=mujoco.mjtLimited.mjLIMITED_FALSE,  # velocity or angle: clipped by the backend
+                forcelimited=mujoco.mjtLimited.mjLIMITED_TRUE,
+                forcerange=[-j.effort, j.effort],
+            )
+        return spec
+
+    def _compile(self, *, fixed_base: bool) -> mujoco.MjModel:
+        spec = self._spec(fixed_base=fixed_base)
+        try:
+            model = spec.compile()
+        except Exception as exc:
+            raise SimulationError(f"MuJoCo could not compile {self.description.urdf.name}: {exc}") from exc
+        return model
+
+    # -- episode --------------------------------------------------------------------------------
+    def reset(self, state: InitialState, *, velocity_joints: Sequence[str]) -> Observation:
+        if self._closed:
+            raise SimulationError("the MuJoCo robot was closed")
+        q0 = np.asarray(state.q, dtype=float)
+        if q0.shape != (len(self.joint_names),):
+            raise SimulationError(f"initial q must have {len(self.joint_names)} entries, got shape {q0.shape}")
+        pos = np.asarray(state.base_position, dtype=float)
+        quat = np.asarray(state.base_quat_xyzw, dtype=float)
+        if pos.shape != (3,) or quat.shape != (4,) or not np.all(np.isfinite(q0)) or not np.all(np.isfinite(pos)):
+            raise SimulationError("initial base position must be 3 finite numbers and the quaternion 4 (x, y, z, w)")
+        norm = np.linalg.norm(quat)
+        if not np.isfinite(norm) or norm == 0:
+            raise SimulationError(f"initial base quaternion {quat.tolist()} is not a rotation")
+        wxyz = np.array([quat[3], quat[0], quat[1], quat[2]]) / norm
+        vel = self.joint_indices(velocity_joints)
+
+        self._fixed = bool(state.fixed_base)
+        w = self._world(fixed_base=self._fixed)
+        self._use(w)
+        m, d = w.model, w.data
+        mujoco.mj_resetData(m, d)  # zero state, warm start, contacts and warning counters
+        if self._fixed:
+            m.body_pos[w.base_body] = pos
+            m.body_quat[w.base_body] = wxyz
+        else:
+            d.qpos[0:3] = pos
+            d.qpos[3:7] = wxyz
+        d.qpos[w.qadr] = q0
+
+        # actuator modes: velocity servo kv (ctrl - v) or position servo kp (ctrl - q) - kd v
+        o = self.options
+        act = w.act
+        is_vel = np.zeros(len(self.joint_names), dtype=bool)
+        is_vel[vel] = True
+        m.actuator_gainprm[act] = 0.0
+        m.actuator_biasprm[act] = 0.0
+        m.actuator_gainprm[act, 0] = np.where(is_vel, o.velocity_kv, o.position_kp)
+        m.actuator_biasprm[act, 1] = np.where(is_vel, 0.0, -o.position_kp)
+        m.actuator_biasprm[act, 2] = np.where(is_vel, -o.velocity_kv, -o.position_kd)
+        d.ctrl[act] = np.where(is_vel, 0.0, q0)
+        self._vel_act = act[vel]
+        self._vel_limit = self.velocity_limits[vel]
+        self._time = 0.0
+        mujoco.mj_forward(m, d)  # kinematics and contacts of the initial state
+        return self.observe()
+
+    # -- control loop ---------------------------------------------------------------------------
+    def apply(self, v: np.ndarray) -> None:
+        v = np.asarray(v, dtype=float)
+        if v.shape != self._vel_act.shape:
+            raise SimulationError(f"apply() needs {self._vel_act.size} velocities, got shape {v.shape}")
+        if not np.all(np.isfinite(v)):
+            raise SimulationError(f"non-finite velocity command {v.tolist()}")
+        self.data.ctrl[self._vel_act] = np.clip(v, -self._vel_limit, self._vel_limit)
+
+    def step(self) -> None:
+        m, d = self.model, self.data
+        before = [d.warning[w].number for w in _DIVERGENCE_WARNINGS]
+        mujoco.mj_step(m, d, nstep=self.substeps)
+        t0 = self._time
+        self._time += self.control_dt
+        after = [d.warning[w].number for w in _DIVERGENCE_WARNINGS]
+        if after != before or not (np.all(np.isfinite(d.qpos)) and np.all(np.isfinite(d.qvel))):
+            names = [w.name for w, a, b in zip(_DIVERGENCE_WARNINGS, after, before) if a != b]
+            raise SimulationError(
+                f"MuJoCo simulation diverged between t={t0:.3f} s and t={self._time:.3f} s "
+                f"({', '.join(names) or 'non-finite state'}; MuJoCo would have reset it silently)"
+            )
+        # mj_step leaves kinematics and contacts of the state *before* its last step; recompute
+        # them for the state reached, so that observe() and link_world_coms() describe it
+        # (no effect on the dynamics: the next mj_step recomputes everything from qpos, qvel)
+        mujoco.mj_kinematics(m, d)
+        mujoco.mj_collision(m, d)
+
+    def observe(self) -> Observation:
+        d = self.data
+        q = d.qpos[self._w.qadr].copy()
+        dq = d.qvel[self._w.vadr].copy()
+        if self._fixed:
+            pos = self.model.body_pos[self._w.base_body].copy()
+            w, x, y, z = self.model.body_quat[self._w.base_body]
+        else:
+            pos = d.qpos[0:3].copy()
+            w, x, y, z = d.qpos[3:7]
+        return Observation(self._time, q, dq, pos, np.array([x, y, z, w]), self._contacts())
+
+    def _contacts(self) -> frozenset[str]:
+        d = self.data
+        n = d.ncon
+        if n == 0:
+            return frozenset()
+        geom = d.contact.geom[:n]
+        floor = self._w.floor
+        other = np.concatenate([geom[geom[:, 0] == floor, 1], geom[geom[:, 1] == floor, 0]])
+        return frozenset(self._w.geom_link[int(g)] for g in other)
+
+    def close(self) -> None:
+        self._closed = True
+        self._worlds.clear()
+
+    # -- checks and diagnostics -----------------------------------------------------------------
+    def contact_settings(self) -> dict[str, float]:
+        """Sliding friction of each robot link (body with collision geoms) and of the floor."""
+        m, w = self.model, self._w
+        out = {w.geom_link[g]: float(m.geom_friction[g, 0]) for g in range(m.ngeom) if g != w.floor}
+        out[FLOOR] = float(m.geom_friction[w.floor, 0])
+        return out
+
+    def link_world_coms(self) -> tuple[list[str], np.ndarray, np.ndarray]:
+        """Link (body) names, masses [kg] and world CoM positions [m] as MuJoCo sees them (for checks)."""
+        m, d = self.model, self.data
+        bodies = range(1, m.nbody)  # body 0 is the world
+        names = [m.body(b).name for b in bodies]
+        return names, m.body_mass[1:].copy(), d.xipos[1:].copy()
