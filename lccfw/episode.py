@@ -8,6 +8,7 @@ import numpy as np
 
 from lccfw.com import FallChecker
 from lccfw.controller import Controller
+from lccfw.exceptions import SimulationError
 from lccfw.robot import InitialState, Robot
 from lccfw.task import Task
 
@@ -43,6 +44,7 @@ class EpisodeResult:
     one_leg_stand: bool  # ends standing, lifted foot off the floor, CoM over the stance foot
     com_drift: float  # horizontal CoM displacement start -> end [m]
     trajectory: Trajectory | None = None
+    diverged: str | None = None  # the engine's error when the simulation diverged (episode failed)
 
 
 def run_episode(
@@ -74,6 +76,7 @@ def run_episode(
     com = np.full((n_steps + 1, 3), np.nan)
     base = np.empty((n_steps + 1, 3))
     contacts: list[frozenset[str]] = []
+    diverged: str | None = None
     for t in range(n_steps + 1):
         theta[t] = obs.q[idx]
         dtheta[t] = obs.dq[idx]
@@ -90,17 +93,33 @@ def run_episode(
             break
         v = controller(targets - theta[t])
         command[t] = v
-        robot.apply(v)
-        robot.step()
-        obs = robot.observe()
+        try:
+            robot.apply(v)
+            robot.step()
+            obs = robot.observe()
+        except SimulationError as exc:
+            # The engine diverged: the episode failed. Its remaining samples keep the last good
+            # state and count as time on the ground, so the cost stays finite and comparable.
+            diverged = f"{exc}"
+            rest = slice(t + 1, None)
+            theta[rest], dtheta[rest], com[rest] = theta[t], 0.0, com[t]
+            on_ground[rest] = True
+            unsupported[rest] = check
+            margin[rest] = margin[t]
+            if record:
+                base[rest] = base[t]
+                contacts.extend([contacts[-1]] * (n_steps - t))
+            break
 
     joint_costs = task.joint_costs(theta, dtheta)
     time_on_ground = float(on_ground.sum()) * dt
     longest = _longest_run(unsupported) * dt
     max_unsupported = fall_checker.max_unsupported_s if check else np.inf  # type: ignore[union-attr]
     fell = bool(on_ground.any()) or longest >= max_unsupported - 1e-12
+    fell = fell or diverged is not None
     one_leg = bool(
         check
+        and diverged is None
         and not fell
         and task.lifted_foot not in obs.contacts
         and bool(obs.contacts & fall_checker.feet)  # type: ignore[union-attr]
@@ -134,6 +153,7 @@ def run_episode(
         one_leg_stand=one_leg,
         com_drift=drift,
         trajectory=trajectory,
+        diverged=diverged,
     )
 
 

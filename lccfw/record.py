@@ -67,6 +67,7 @@ def episode_summary(ep: EpisodeResult, joints: tuple[str, ...]) -> dict[str, Any
         "one_leg_stand": ep.one_leg_stand,
         "final_errors_rad": dict(zip(joints, ep.final_errors.tolist())),
         "com_drift_m": ep.com_drift,
+        "diverged": ep.diverged,
     }
 
 

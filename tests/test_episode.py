@@ -1,0 +1,79 @@
+"""The episode loop's own logic, on a kinematic stand-in robot (the real engines are tested elsewhere)."""
+
+import numpy as np
+import pytest
+
+from lccfw.controller import Controller
+from lccfw.controllers.linear import LinearLayer
+from lccfw.controllers.pid import PIDLayer
+from lccfw.episode import run_episode
+from lccfw.exceptions import SimulationError
+from lccfw.robot import InitialState, Observation, Robot
+from lccfw.task import Task
+
+
+class Integrator(Robot):
+    """q += v dt for the velocity joints; raises like a diverged engine after ``fail_after`` steps."""
+
+    backend_name = "integrator"
+
+    def __init__(self, description, fail_after=None):
+        super().__init__(description, physics_dt=0.032, control_dt=0.032)
+        self.fail_after = fail_after
+
+    def reset(self, state, *, velocity_joints):
+        self.q = np.array(state.q, dtype=float)
+        self.idx = self.joint_indices(velocity_joints)
+        self.v = np.zeros(len(self.idx))
+        self.t, self.steps = 0.0, 0
+        return self.observe()
+
+    def apply(self, v):
+        self.v = np.asarray(v, dtype=float)
+
+    def step(self):
+        if self.fail_after is not None and self.steps >= self.fail_after:
+            raise SimulationError(f"diverged at t={self.t:.3f} s")
+        self.q[self.idx] += self.v * self.control_dt
+        self.t += self.control_dt
+        self.steps += 1
+
+    def observe(self):
+        dq = np.zeros_like(self.q)
+        dq[self.idx] = self.v
+        return Observation(self.t, self.q.copy(), dq, np.zeros(3), np.array([0, 0, 0, 1.0]), frozenset())
+
+    def close(self):
+        pass
+
+
+def _setup(description, fail_after=None):
+    task = Task(("left_hip_pitch",), (1.0,), duration=0.32, control_dt=0.032, fall_penalty_per_s=100.0)
+    pid = PIDLayer(1)
+    pid.set_params([1.0, 0.0, 0.0])
+    start = InitialState(np.zeros(3), np.array([0, 0, 0, 1.0]), description.standing_q(), fixed_base=True)
+    return Integrator(description, fail_after), task, Controller([pid, LinearLayer(1)]), start
+
+
+def test_episode_cost_is_equation_10_over_every_sample(description):
+    robot, task, ctrl, start = _setup(description)
+    res = run_episode(robot, task, ctrl, start, record=True)
+    theta = res.trajectory.theta[:, 0]
+    # exact discrete dynamics: theta_{t+1} = theta_t + dt * kp * (1 - theta_t)
+    expected = [0.0]
+    for _ in range(10):
+        expected.append(expected[-1] + 0.032 * (1.0 - expected[-1]))
+    np.testing.assert_allclose(theta, expected, rtol=0, atol=1e-12)
+    v = np.r_[0.0, 1.0 - np.array(expected[:-1])]  # velocity observed after each step
+    assert res.cost == pytest.approx(np.sum((1.0 - np.array(expected)) ** 2) + np.sum(v**2), abs=1e-12)
+    assert not res.fell and res.diverged is None
+
+
+def test_a_diverged_simulation_fails_the_episode_with_a_finite_penalty(description):
+    robot, task, ctrl, start = _setup(description, fail_after=4)
+    res = run_episode(robot, task, ctrl, start, record=True)
+    assert res.diverged == "diverged at t=0.128 s"
+    assert res.fell and not res.one_leg_stand
+    assert res.time_on_ground_s == pytest.approx(6 * 0.032)  # samples 5..10 count as on the ground
+    assert np.isfinite(res.cost) and res.cost > 100.0 * 6 * 0.032
+    np.testing.assert_array_equal(res.trajectory.theta[5:], np.repeat(res.trajectory.theta[4:5], 6, axis=0))
