@@ -73,7 +73,7 @@ def _assert_clean_error(proc, message):
 @pytest.mark.parametrize(
     ("args", "message"),
     [
-        (["--backend", "mujoko"], "Error: 'mujoko' is not a registered backend (registered: pybullet)."),
+        (["--backend", "mujoko"], "Error: 'mujoko' is not a registered backend (registered: mujoco, pybullet). Did you mean 'mujoco'?"),
         (["--learner", "wpp"], "Error: 'wpp' is not a registered learner (registered: wp). Did you mean 'wp'?"),
         (["--set", "task.duration=0"], "Error: invalid configuration: task.duration input should be greater than 0, got 0 (from --set task.duration=0)"),
         (["--set", "learner.sigma=-0.1"], "Error: invalid configuration: learner.sigma input should be greater than 0, got -0.1"),
@@ -110,5 +110,7 @@ def test_plugins_lists_every_name_with_kind_and_package():
     assert proc.returncode == 0, proc.stderr
     rows = [line.split() for line in proc.stdout.splitlines()]
     assert rows[0] == ["KIND", "NAME", "PACKAGE", "OBJECT"]
-    assert ["backend", "pybullet", "lccfw"] == rows[1][:3]
-    assert {(r[0], r[1]) for r in rows[1:]} == {("backend", "pybullet"), ("controller", "linear"), ("controller", "pid"), ("learner", "wp")}
+    assert ["backend", "mujoco", "lccfw"] == rows[1][:3] and ["backend", "pybullet", "lccfw"] == rows[2][:3]
+    assert {(r[0], r[1]) for r in rows[1:]} == {
+        ("backend", "mujoco"), ("backend", "pybullet"), ("controller", "linear"), ("controller", "pid"), ("learner", "wp")
+    }

@@ -5,11 +5,12 @@ from lccfw.cli import app
 from lccfw.parity import model_infos, parity_checks
 
 
-def test_pybullet_reads_the_urdf_like_pinocchio(description):
-    infos = model_infos(description, ["pybullet"])
+def test_pybullet_and_mujoco_read_the_urdf_like_pinocchio(description):
+    infos = model_infos(description, ["pybullet", "mujoco"])
     checks = parity_checks(infos)
     assert [c.quantity for c in checks if not c.ok] == []
-    assert abs(infos["pybullet"].total_mass - 6.97) < 1e-9
+    assert abs(infos["pybullet"].total_mass - 6.97) < 1e-9 and abs(infos["mujoco"].total_mass - 6.97) < 1e-9
+    assert infos["mujoco"].joint_names == infos["pybullet"].joint_names == description.joint_names
 
 
 def test_a_disagreeing_engine_fails_the_check_it_disagrees_on(description):
@@ -23,6 +24,8 @@ def test_a_disagreeing_engine_fails_the_check_it_disagrees_on(description):
 
 
 def test_robots_check_command_prints_the_table_and_exits_zero():
-    res = CliRunner().invoke(app, ["robots", "check", "--backend", "pybullet"])
+    res = CliRunner().invoke(app, ["robots", "check"])
     assert res.exit_code == 0, res.output
-    assert "total mass [kg]" in res.output and "pinocchio" in res.output and "FAIL" not in res.output
+    header = res.output.splitlines()[1].split()
+    assert header[:4] == ["quantity", "pinocchio", "mujoco", "pybullet"]
+    assert "total mass [kg]" in res.output and "FAIL" not in res.output

@@ -20,7 +20,7 @@ def fresh_plugins():
 
 def test_builtins_register_through_the_hooks(fresh_plugins):
     reg = get_registry()
-    assert reg.names("backend") == ["pybullet"]
+    assert reg.names("backend") == ["mujoco", "pybullet"]
     assert reg.names("learner") == ["wp"]
     assert reg.names("controller") == ["linear", "pid"]
     pid = reg.get("controller", "pid")
@@ -31,7 +31,7 @@ def test_builtins_register_through_the_hooks(fresh_plugins):
 def test_unknown_backend_names_the_registered_ones_and_suggests_the_closest(fresh_plugins):
     with pytest.raises(UnknownPluginError) as err:
         get_registry().get("backend", "pybulet")
-    assert str(err.value) == "'pybulet' is not a registered backend (registered: pybullet). Did you mean 'pybullet'?"
+    assert str(err.value) == "'pybulet' is not a registered backend (registered: mujoco, pybullet). Did you mean 'pybullet'?"
 
 
 def test_a_plugin_registered_at_run_time_is_listed_and_loaded(fresh_plugins):

@@ -5,4 +5,7 @@ from lccfw.plugins import hookimpl
 
 @hookimpl
 def lccfw_register_backends() -> dict[str, str]:
-    return {"pybullet": "lccfw.backends.pybullet_:PyBulletRobot"}
+    return {
+        "pybullet": "lccfw.backends.pybullet_:PyBulletRobot",
+        "mujoco": "lccfw.backends.mujoco_:MuJoCoRobot",
+    }

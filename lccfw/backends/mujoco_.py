@@ -27,16 +27,17 @@ import numpy as np
 from pydantic import Field
 
 from lccfw.exceptions import SimulationError
-from lccfw.robot import BackendOptions, InitialState, Observation, Robot, RobotDescription
+from lccfw.robot import BackendOptions, InitialState, ModelInfo, Observation, Robot, RobotDescription
 
 __all__ = ["MuJoCoOptions", "MuJoCoRobot"]
 
 GRAVITY = -9.81  # [m/s^2]
 FLOOR = "floor"
-# Links within this distance of the floor are reported as contacts (PyBullet reports them up to
-# ~1 mm too). The floor gets margin = gap = this value: MuJoCo then detects these contacts but
-# keeps them out of the solver, so they exert no force (the dynamics are those of margin 0).
-CONTACT_DISTANCE = 0.0  # [m]
+# Links whose collision geometry is closer to the floor than this are reported as contacts.
+# PyBullet reports links up to ~1 mm above the floor (measured: at 1 mm yes, at 2 mm no). MuJoCo's
+# own contact list (margin 0) only holds penetrating pairs, so the standing robot of a reset, whose
+# soles are exactly on z = 0, would report no contact; the distance is asked of mj_geomDistance.
+CONTACT_DISTANCE = 0.001  # [m]
 
 _INTEGRATORS = {
     "euler": mujoco.mjtIntegrator.mjINT_EULER,
@@ -55,16 +56,22 @@ _DIVERGENCE_WARNINGS = (
 class MuJoCoOptions(BackendOptions):
     integrator: Literal["euler", "implicit", "implicitfast", "rk4"] = Field(
         "implicitfast",
-        description="MuJoCo integrator; implicitfast treats the servo damping implicitly (stable stiff servos) "
-        "at the cost of Euler; rk4 costs ~4x per step and has explicit damping",
+        description="MuJoCo integrator; implicitfast integrates the servo damping implicitly at about the cost of "
+        "euler (euler and rk4 treat it explicitly: unstable for these gains on the light links; rk4 costs ~4x)",
     )
     velocity_kv: float = Field(
-        100.0, gt=0, description="velocity servo gain [N m s/rad]: torque = kv (v* - v), clipped to the URDF effort"
+        10.0, gt=0, description="velocity servo gain [N m s/rad]: torque = kv (v* - v), clipped to the URDF effort"
     )
     position_kp: float = Field(
         200.0, gt=0, description="position servo stiffness of held joints [N m/rad], torque clipped to the URDF effort"
     )
     position_kd: float = Field(2.0, ge=0, description="position servo damping of held joints [N m s/rad]")
+    armature: float = Field(
+        0.005,
+        ge=0,
+        description="rotor inertia added to every URDF joint [kg m^2] (the URDF has none); 0 reproduces the URDF "
+        "exactly but then servos saturated at the torque limit chatter (see the robot README)",
+    )
     solver_iterations: int = Field(100, ge=1, description="constraint solver (Newton) iterations (MuJoCo's default)")
 
 
@@ -81,6 +88,8 @@ class _World:
         self.floor = model.geom(FLOOR).id
         self.base_body = model.body(description.base_link).id
         self.geom_link = [model.body(int(b)).name for b in model.geom_bodyid]
+        self.robot_geoms = [g for g in range(model.ngeom) if g != self.floor]
+        self.fromto = np.zeros(6)
 
 
 class MuJoCoRobot(Robot):
@@ -152,19 +161,25 @@ class MuJoCoRobot(Robot):
         base = spec.body(desc.base_link)
         if base is None:
             raise SimulationError(f"MuJoCo's model of {desc.urdf.name} has no base link '{desc.base_link}'")
-        if not fixed_base:
+        if fixed_base:
+            # MuJoCo never applies its parent/child contact filter to bodies welded to the world,
+            # so a fixed base would collide with its children (pelvis/torso touch at q = 0)
+            for child in {j.child for j in desc.joints if j.parent == desc.base_link}:
+                spec.add_exclude(bodyname1=desc.base_link, bodyname2=child)
+        else:
             base.add_freejoint(name="base_free_joint")
         mu = desc.lateral_friction
         for geom in spec.geoms:  # the robot's collision geoms (the floor is added below)
             geom.friction = [mu, 0.0, 0.0]
             geom.condim = 3
         spec.worldbody.add_geom(
-            name=FLOOR, type=mujoco.mjtGeom.mjGEOM_PLANE, size=[0.0, 0.0, 1.0], friction=[mu, 0.0, 0.0], condim=3,
-            margin=CONTACT_DISTANCE, gap=CONTACT_DISTANCE,
+            name=FLOOR, type=mujoco.mjtGeom.mjGEOM_PLANE, size=[0.0, 0.0, 1.0], friction=[mu, 0.0, 0.0], condim=3
         )
         for j in desc.joints:
-            if spec.joint(j.name) is None:
+            joint = spec.joint(j.name)
+            if joint is None:
                 raise SimulationError(f"MuJoCo's model of {desc.urdf.name} lacks joint '{j.name}'")
+            joint.armature = self.options.armature
             spec.add_actuator(
                 name=j.name,
                 target=j.name,
@@ -254,11 +269,10 @@ class MuJoCoRobot(Robot):
                 f"MuJoCo simulation diverged between t={t0:.3f} s and t={self._time:.3f} s "
                 f"({', '.join(names) or 'non-finite state'}; MuJoCo would have reset it silently)"
             )
-        # mj_step leaves kinematics and contacts of the state *before* its last step; recompute
-        # them for the state reached, so that observe() and link_world_coms() describe it
-        # (no effect on the dynamics: the next mj_step recomputes everything from qpos, qvel)
+        # mj_step leaves the kinematics of the state *before* its last step; recompute them for the
+        # state reached, so that contacts and link_world_coms() describe it (no effect on the
+        # dynamics: the next mj_step recomputes everything from qpos and qvel)
         mujoco.mj_kinematics(m, d)
-        mujoco.mj_collision(m, d)
 
     def observe(self) -> Observation:
         d = self.data
@@ -273,20 +287,32 @@ class MuJoCoRobot(Robot):
         return Observation(self._time, q, dq, pos, np.array([x, y, z, w]), self._contacts())
 
     def _contacts(self) -> frozenset[str]:
-        d = self.data
-        n = d.ncon
-        if n == 0:
-            return frozenset()
-        geom = d.contact.geom[:n]
-        floor = self._w.floor
-        other = np.concatenate([geom[geom[:, 0] == floor, 1], geom[geom[:, 1] == floor, 0]])
-        return frozenset(self._w.geom_link[int(g)] for g in other)
+        m, d, w = self.model, self.data, self._w
+        dist = mujoco.mj_geomDistance
+        return frozenset(
+            w.geom_link[g] for g in w.robot_geoms if dist(m, d, g, w.floor, CONTACT_DISTANCE, w.fromto) < CONTACT_DISTANCE
+        )
 
     def close(self) -> None:
         self._closed = True
         self._worlds.clear()
 
     # -- checks and diagnostics -----------------------------------------------------------------
+    def model_info(self) -> ModelInfo:
+        m, d, w = self.model, self.data, self._w
+        jids = [m.joint(n).id for n in self.joint_names]
+        names, masses, coms = self.link_world_coms()
+        return ModelInfo(
+            self.joint_names,
+            m.jnt_range[jids, 0].copy(),
+            m.jnt_range[jids, 1].copy(),
+            m.actuator_forcerange[w.act, 1].copy(),
+            d.xaxis[jids].copy(),  # world joint axes, from the last kinematics pass
+            tuple(names),
+            masses,
+            coms,
+        )
+
     def contact_settings(self) -> dict[str, float]:
         """Sliding friction of each robot link (body with collision geoms) and of the floor."""
         m, w = self.model, self._w
