@@ -122,3 +122,102 @@ def format_report(checks: list[ParityCheck], infos: dict[str, ModelInfo], *, ver
             rows.append([f"  axis {joint}", *["(" + ", ".join(f"{v + 0.0:+.2f}" for v in infos[e].joint_axes_world[k]) + ")" if k < len(infos[e].joint_axes_world) else "-" for e in engines], "", "", ""])
     widths = [max(len(r[i]) for r in rows) for i in range(len(header))]
     return "\n".join("  ".join(cell.ljust(w) for cell, w in zip(r, widths)).rstrip() for r in rows)
+
+
+# -- behaviour ------------------------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class BehaviourReport:
+    engines: tuple[str, ...]
+    joint_response: dict[str, dict[str, float]]  # joint -> engine -> angle change [rad] for +v
+    standing: dict[str, bool]  # engine -> stayed standing with every joint held
+    open_loop_rms_angle: dict[str, float]  # engine -> RMS task-joint angle difference to the first engine [rad]
+    open_loop_max_angle: dict[str, float]
+    open_loop_rms_com: dict[str, float]  # [m]
+    open_loop_fell: dict[str, bool]
+
+
+RESPONSE_SPEED = 0.5  # [rad/s] commanded in the joint-response test, for 10 control periods
+OPEN_LOOP_S = 4.0  # [s]
+
+
+def open_loop_commands(n_joints: int, control_dt: float, duration: float = OPEN_LOOP_S) -> np.ndarray:
+    """A gentle, deterministic velocity sequence (one sine per joint, different phases) [rad/s]."""
+    t = np.arange(int(round(duration / control_dt))) * control_dt
+    phase = np.arange(n_joints)[None, :] * np.pi / 3
+    return 0.3 * np.sin(2 * np.pi * t[:, None] / 4.0 + phase)
+
+
+def behaviour(description: RobotDescription, backends: Sequence[str], joints: Sequence[str], *, physics_dt: float = 0.004, control_dt: float = 0.032) -> BehaviourReport:
+    """Run the same commands in every engine: joint responses, standing, an open-loop sequence."""
+    from lccfw.com import FallChecker
+
+    registry = get_registry()
+    base = description.standing_base_position
+    quat = np.array([0.0, 0.0, 0.0, 1.0])
+    q0 = description.standing_q()
+    standing_state = InitialState(base.copy(), quat, q0.copy())
+    suspended = InitialState(base + [0.0, 0.0, 0.1], quat, q0.copy(), fixed_base=True)
+    commands = open_loop_commands(len(joints), control_dt)
+    response: dict[str, dict[str, float]] = {j: {} for j in description.joint_names}
+    standing: dict[str, bool] = {}
+    traces: dict[str, tuple[np.ndarray, np.ndarray, bool]] = {}
+    for name in backends:
+        cls = registry.load("backend", name)
+        with cls(description, physics_dt=physics_dt, control_dt=control_dt) as robot:
+            checker = FallChecker(description, robot.joint_names)
+            for k, joint in enumerate(description.joint_names):
+                robot.reset(suspended, velocity_joints=[joint])
+                for _ in range(10):
+                    robot.apply(np.array([RESPONSE_SPEED]))
+                    robot.step()
+                response[joint][name] = float(robot.observe().q[k] - q0[k])
+            robot.reset(standing_state, velocity_joints=[])
+            ok = True
+            for _ in range(int(round(2.0 / control_dt))):
+                robot.step()
+                status = checker(robot.observe())
+                ok = ok and not status.on_ground and not status.unsupported
+            standing[name] = ok
+            obs = robot.reset(standing_state, velocity_joints=joints)
+            idx = robot.joint_indices(joints)
+            theta, com, fell = [obs.q[idx]], [checker(obs).com], False
+            for v in commands:
+                robot.apply(v)
+                robot.step()
+                obs = robot.observe()
+                status = checker(obs)
+                fell = fell or status.on_ground
+                theta.append(obs.q[idx])
+                com.append(status.com)
+            traces[name] = (np.array(theta), np.array(com), fell)
+    ref_theta, ref_com, _ = traces[backends[0]]
+    return BehaviourReport(
+        engines=tuple(backends),
+        joint_response=response,
+        standing=standing,
+        open_loop_rms_angle={e: float(np.sqrt(np.mean((tr[0] - ref_theta) ** 2))) for e, tr in traces.items()},
+        open_loop_max_angle={e: float(np.max(np.abs(tr[0] - ref_theta))) for e, tr in traces.items()},
+        open_loop_rms_com={e: float(np.sqrt(np.mean(np.sum((tr[1] - ref_com) ** 2, axis=1)))) for e, tr in traces.items()},
+        open_loop_fell={e: tr[2] for e, tr in traces.items()},
+    )
+
+
+def format_behaviour(report: BehaviourReport, joints: Sequence[str]) -> str:
+    e = report.engines
+    lines = [f"joint response to +{RESPONSE_SPEED} rad/s for 0.32 s, base held [rad] (ideal {RESPONSE_SPEED * 0.32:.3f}):"]
+    width = max(len(j) for j in report.joint_response)
+    lines.append("  " + "joint".ljust(width) + "".join(f"  {n:>9}" for n in e))
+    for joint, values in report.joint_response.items():
+        lines.append("  " + joint.ljust(width) + "".join(f"  {values[n]:+9.4f}" for n in e))
+    lines.append("standing 2 s with every joint held: " + ", ".join(f"{n} {'stands' if report.standing[n] else 'FALLS'}" for n in e))
+    lines.append(
+        f"open loop ({OPEN_LOOP_S:g} s of 0.3 rad/s sines on {', '.join(joints)}), difference to {e[0]}: "
+        + "; ".join(
+            f"{n}: RMS angle {report.open_loop_rms_angle[n]:.4f} rad (max {report.open_loop_max_angle[n]:.4f}), "
+            f"RMS CoM {report.open_loop_rms_com[n] * 1000:.2f} mm, fell {'yes' if report.open_loop_fell[n] else 'no'}"
+            for n in e[1:]
+        )
+    )
+    return "\n".join(lines)

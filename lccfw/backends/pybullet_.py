@@ -60,6 +60,7 @@ class PyBulletRobot(Robot):
     Engine settings (documented with their reasons in the robot README):
     - URDF inertias are used as written (``URDF_USE_INERTIA_FROM_FILE``), not recomputed from
       collision shapes; PyBullet's default linear/angular damping of 0.04 is set to 0 on every link.
+    - Self-collision on for every pair but parent/child, the pairs MuJoCo collides by default.
     - Floor friction 1.0 and link friction from ``robot.toml``: Bullet multiplies the two, so the
       foot/floor Coulomb coefficient is the robot's ``lateral_friction``.
     - Velocity motors (``VELOCITY_CONTROL``) with force limit = URDF effort; held joints use
@@ -112,7 +113,9 @@ class PyBulletRobot(Robot):
                 str(self.description.urdf),
                 basePosition=[0, 0, 0],
                 useFixedBase=bool(state.fixed_base),
-                flags=pybullet.URDF_USE_INERTIA_FROM_FILE,
+                flags=pybullet.URDF_USE_INERTIA_FROM_FILE
+                | pybullet.URDF_USE_SELF_COLLISION
+                | pybullet.URDF_USE_SELF_COLLISION_EXCLUDE_PARENT,
             )
         except pybullet.error as exc:
             raise SimulationError(f"PyBullet could not load {self.description.urdf}: {exc}") from exc

@@ -28,6 +28,9 @@ def check(
     robot: Annotated[str, typer.Option(help="Robot name or folder.")] = "humanoid25",
     backend: Annotated[list[str] | None, typer.Option(help="Backend to check (repeatable). [default: every registered backend]")] = None,
     verbose: Annotated[bool, typer.Option("--verbose", "-v", help="Also list every link mass and joint axis.")] = False,
+    behaviour: Annotated[
+        bool, typer.Option("--behaviour", help="Also drive every engine with the same commands and measure how far they disagree.")
+    ] = False,
 ) -> None:
     """Print Pinocchio's and each engine's masses, CoM, joints, limits, axes and actuator limits side by side.
 
@@ -44,6 +47,18 @@ def check(
     typer.echo(f"robot {description.name} ({description.urdf})")
     typer.echo(format_report(checks, infos, verbose=verbose))
     failed = [c.quantity for c in checks if not c.ok]
+    if behaviour:
+        from lccfw.config import TaskConfig
+        from lccfw.parity import behaviour as run_behaviour
+        from lccfw.parity import format_behaviour
+
+        joints = TaskConfig().joints
+        report = run_behaviour(description, names, joints)
+        typer.echo("")
+        typer.echo(format_behaviour(report, joints))
+        wrong = [j for j, v in report.joint_response.items() if any(x <= 0 for x in v.values())]
+        failed += [f"joint response sign ({', '.join(wrong)})"] if wrong else []
+        failed += [f"standing ({n})" for n, ok in report.standing.items() if not ok]
     if failed:
         typer.echo(f"Error: engines disagree beyond tolerance on: {', '.join(failed)}", err=True)
         raise typer.Exit(code=1)
