@@ -114,3 +114,15 @@ def test_plugins_lists_every_name_with_kind_and_package():
     assert {(r[0], r[1]) for r in rows[1:]} == {
         ("backend", "mujoco"), ("backend", "pybullet"), ("controller", "linear"), ("controller", "pid"), ("learner", "wp")
     }
+
+
+def test_mujoco_run_writes_the_same_run_record(short_run, tmp_path):
+    out, _ = short_run
+    mj = tmp_path / "mj"
+    proc = lccfw("run", "--backend", "mujoco", "--seed", "3", "--out", str(mj), *SHORT)
+    assert proc.returncode == 0, proc.stderr
+    assert {p.name for p in mj.iterdir()} == {p.name for p in out.iterdir() if p.name != "evaluations"}
+    a, b = json.loads((out / "result.json").read_text()), json.loads((mj / "result.json").read_text())
+    assert set(a) == set(b) and b["backend"] == "mujoco" and "mujoco" in b["versions"]
+    assert b["evaluations"] == a["evaluations"]
+    assert "[backend]\nname = \"mujoco\"\nintegrator = \"implicitfast\"" in (mj / "config.toml").read_text()
