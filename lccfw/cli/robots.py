@@ -26,7 +26,7 @@ def list_robots() -> None:
 @reports_errors
 def check(
     robot: Annotated[str, typer.Option(help="Robot name or folder.")] = "humanoid25",
-    backend: Annotated[list[str] | None, typer.Option(help="Backend to check (repeatable). [default: every registered backend]")] = None,
+    backend: Annotated[list[str] | None, typer.Option(help="Backend to check (repeatable). (default: every registered backend)")] = None,
     verbose: Annotated[bool, typer.Option("--verbose", "-v", help="Also list every link mass and joint axis.")] = False,
     behaviour: Annotated[
         bool, typer.Option("--behaviour", help="Also drive every engine with the same commands and measure how far they disagree.")

@@ -19,13 +19,13 @@ if TYPE_CHECKING:
 
 @reports_errors
 def run(
-    backend: Annotated[str | None, typer.Option(help="Simulator backend (see `lccfw plugins`). [default: pybullet]")] = None,
-    learner: Annotated[str | None, typer.Option(help="Learner (see `lccfw plugins`). [default: wp]")] = None,
-    seed: Annotated[int | None, typer.Option(help="Integer all randomness derives from. [default: 0]")] = None,
+    backend: Annotated[str | None, typer.Option(help="Simulator backend (see `lccfw plugins`). (default: pybullet)")] = None,
+    learner: Annotated[str | None, typer.Option(help="Learner (see `lccfw plugins`). (default: wp)")] = None,
+    seed: Annotated[int | None, typer.Option(help="Integer all randomness derives from. (default: 0)")] = None,
     iterations: Annotated[
-        int | None, typer.Option(help="Learner iterations per learning stage (each stage-1 joint, and stage 2). [default: 40]")
+        int | None, typer.Option(help="Learner iterations per learning stage (each stage-1 joint, and stage 2). (default: 40)")
     ] = None,
-    out: Annotated[Path | None, typer.Option(help="Run directory to create. [default: runs/<time>-<backend>-<learner>-seed<seed>]")] = None,
+    out: Annotated[Path | None, typer.Option(help="Run directory to create. (default: runs/<time>-<backend>-<learner>-seed<seed>)")] = None,
     config: Annotated[Path | None, typer.Option("--config", help="TOML config file (e.g. a run's config.toml to repeat it).")] = None,
     set_: Annotated[
         list[str] | None, typer.Option("--set", help="Override a config value, e.g. --set task.duration=2 (repeatable).")
