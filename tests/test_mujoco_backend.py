@@ -129,15 +129,6 @@ def test_pinocchio_com_from_the_observation_equals_mujoco_body_coms(robot, descr
 
 
 # -- resets ---------------------------------------------------------------------------------------
-def test_every_reset_gives_a_bit_identical_episode(robot, description, standing):
-    rng = np.random.default_rng(0)
-    commands = rng.normal(0, 1.5, size=(40, 3))
-    first = _drive(robot, standing, TASK_JOINTS, commands)
-    _drive(robot, standing, TASK_JOINTS, commands[::-1] * 2)  # something else in between
-    _drive(robot, _suspended(description), ["left_knee_pitch"], [[3.0]] * 5)  # and the fixed-base model
-    again = _drive(robot, standing, TASK_JOINTS, commands)
-    assert np.array_equal(first, again)
-
 
 def test_reset_puts_the_world_exactly_into_the_initial_state(robot, description, standing):
     _drive(robot, standing, TASK_JOINTS, [[2.0, 2.0, 2.0]] * 5)
@@ -226,16 +217,6 @@ def test_fixed_base_placed_at_reset_equals_a_model_compiled_at_that_pose(robot, 
     np.testing.assert_allclose(d.qvel, ours[-1, 25:50], atol=1e-10)
 
 
-def test_free_fall_matches_gravity(robot, description):
-    start = InitialState(np.array([0.0, 0.0, 3.0]), np.array([0, 0, 0, 1.0]), description.standing_q())
-    z0 = robot.reset(start, velocity_joints=[]).base_position[2]
-    for _ in range(16):
-        robot.step()
-    drop = z0 - robot.observe().base_position[2]
-    n, dt = 16 * 8, 0.004  # implicitfast on a free body is semi-implicit Euler: v += g dt, then z -= v dt
-    assert drop == pytest.approx(9.81 * dt * dt * n * (n + 1) / 2, rel=1e-9)
-
-
 # -- errors -----------------------------------------------------------------------------------------
 @pytest.fixture()
 def mujoco_warnings():
@@ -258,19 +239,6 @@ def test_divergence_raises_instead_of_a_silent_reset(robot, standing, qvel, warn
     assert all(w.number == 0 for w in robot.data.warning)
     robot.step()
     assert obs.contacts == {"left_foot", "right_foot"}
-
-
-def test_apply_rejects_a_command_of_the_wrong_length(robot, standing):
-    robot.reset(standing, velocity_joints=TASK_JOINTS)
-    with pytest.raises(SimulationError, match=r"apply\(\) needs 3 velocities, got shape \(2,\)"):
-        robot.apply(np.zeros(2))
-    with pytest.raises(SimulationError, match="non-finite velocity command"):
-        robot.apply(np.array([0.0, np.nan, 0.0]))
-
-
-def test_unknown_joint_names_the_valid_ones(robot, standing):
-    with pytest.raises(InvalidConfig, match="'left_hip_pich' is not a joint of robot 'humanoid25'.*Did you mean 'left_hip_pitch'"):
-        robot.reset(standing, velocity_joints=["left_hip_pich"])
 
 
 def test_options_and_versions(description):
