@@ -1,0 +1,86 @@
+"""Stage 2 alone, for many iterations, from the PIDs a finished run learned.
+
+How many coordination iterations does the one-leg stand need? A full ``lccfw run --iterations N``
+also spends N iterations on every stage-1 joint; this measurement keeps the run's stage-1 PIDs
+and runs only stage 2 (same learner, options, seed derivation and backend as the run unless
+overridden), printing progress and, at the end, when the first evaluation that did not fall
+happened and what the selected W does.
+
+    python benchmarks/stage2_from_run.py RUN_DIR --iterations 400 [--seed 0] [--set key=value ...]
+        [--json OUT.json]
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import time
+from dataclasses import asdict
+from pathlib import Path
+
+import numpy as np
+
+from lccfw.config import load_config
+from lccfw.evaluate import load_run
+from lccfw.io import atomic_write_json
+from lccfw.protocol import EpisodeSpec, Evaluator, Experiment, _learn
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("run_dir", type=Path)
+    parser.add_argument("--iterations", type=int, required=True)
+    parser.add_argument("--seed", type=int, default=None, help="default: the run's seed")
+    parser.add_argument("--set", dest="overrides", action="append", default=[])
+    parser.add_argument("--json", type=Path, default=None, help="write the history and summary here")
+    args = parser.parse_args()
+
+    source = load_run(args.run_dir)
+    cli = {"protocol.iterations": args.iterations, "seed": args.seed}
+    exp = Experiment(load_config(args.run_dir / "config.toml", args.overrides, cli=cli))
+    joints = exp.task.joints
+    pid = tuple(float(source["pid_gains"][j][k]) for j in joints for k in ("kp", "kd", "ki"))
+    spec = EpisodeSpec("stage2", joints, fixed_base=False, pid_gains=pid, coordination=True)
+    # the same seed child the protocol gives stage 2
+    seed = np.random.SeedSequence(exp.config.seed).spawn(len(joints) + 1)[-1]
+    evaluator = Evaluator(exp)
+    history: list = []
+    started = time.perf_counter()
+    try:
+        result = _learn(
+            exp,
+            evaluator,
+            spec,
+            exp.initial_layer2_params(),
+            seed,
+            history,
+            lambda msg: print(f"[{time.perf_counter() - started:7.1f} s] {msg}", flush=True),
+            "stage 2",
+        )
+    finally:
+        evaluator.close()
+    first_standing = next((h.iteration for h in history if not h.fell), None)
+    ep = result.episode
+    summary = {
+        "run": str(args.run_dir),
+        "backend": exp.config.backend.name,
+        "seed": exp.config.seed,
+        "iterations": args.iterations,
+        "evaluations": len(history),
+        "wall_time_s": time.perf_counter() - started,
+        "first_iteration_with_an_evaluation_that_did_not_fall": first_standing,
+        "initial_cost": result.initial_cost,
+        "selected_cost": ep.cost,
+        "selected_W": result.params.reshape(len(joints), len(joints)).tolist(),
+        "selected_fell": ep.fell,
+        "selected_time_on_ground_s": ep.time_on_ground_s,
+        "selected_one_leg_stand": ep.one_leg_stand,
+        "selected_final_errors_rad": dict(zip(joints, ep.final_errors.tolist())),
+    }
+    print(json.dumps(summary, indent=2))
+    if args.json is not None:
+        atomic_write_json(args.json, {"summary": summary, "history": [asdict(h) for h in history]})
+
+
+if __name__ == "__main__":
+    main()
