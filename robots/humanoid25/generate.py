@@ -19,7 +19,6 @@ no timestamps), so ``--check`` can be run in CI.
 from __future__ import annotations
 
 import argparse
-import math
 import sys
 from pathlib import Path
 
