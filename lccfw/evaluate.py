@@ -23,11 +23,13 @@ from lccfw.io import atomic_save_npz, atomic_write_json
 from lccfw.protocol import EpisodeSpec, Evaluator, Experiment
 from lccfw.record import RESULT_FILE, episode_summary, library_versions, trajectory_arrays, write_config
 
-__all__ = ["Evaluation", "load_run", "evaluate_run"]
+__all__ = ["EvaluationRecord", "load_run", "evaluate_run"]
 
 
 @dataclass(frozen=True)
-class Evaluation:
+class EvaluationRecord:
+    """An evaluation written to RUN_DIR/evaluations/<backend>/ and what it measured."""
+
     out: Path
     experiment: Experiment
     baseline: EpisodeResult
@@ -59,7 +61,7 @@ def _evaluation_dir(run_dir: Path, backend: str) -> Path:
     return out
 
 
-def evaluate_run(run_dir: Path, *, backend: str, overrides: list[str] = (), progress=lambda msg: None) -> Evaluation:
+def evaluate_run(run_dir: Path, *, backend: str, overrides: list[str] = (), progress=lambda msg: None) -> EvaluationRecord:
     run_dir = Path(run_dir)
     source = load_run(run_dir)
     if source.get("kind") == "evaluation":
@@ -115,4 +117,4 @@ def evaluate_run(run_dir: Path, *, backend: str, overrides: list[str] = (), prog
         "versions": library_versions(experiment.backend_cls.versions()),
     }
     atomic_write_json(out / RESULT_FILE, doc)
-    return Evaluation(out, experiment, baseline, final, doc)
+    return EvaluationRecord(out, experiment, baseline, final, doc)
