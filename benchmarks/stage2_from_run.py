@@ -23,7 +23,7 @@ import numpy as np
 from lccfw.config import load_config
 from lccfw.evaluate import load_run
 from lccfw.io import atomic_write_json
-from lccfw.protocol import EpisodeSpec, Evaluator, Experiment, _learn
+from lccfw.protocol import EpisodeSpec, Evaluator, Experiment, learn_stage
 
 
 def main() -> None:
@@ -47,7 +47,7 @@ def main() -> None:
     history: list = []
     started = time.perf_counter()
     try:
-        result = _learn(
+        result = learn_stage(
             exp,
             evaluator,
             spec,

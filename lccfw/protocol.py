@@ -30,7 +30,7 @@ from lccfw.registry import Registry
 from lccfw.robot import InitialState, Robot, load_description
 from lccfw.task import Task
 
-__all__ = ["Experiment", "EpisodeSpec", "Evaluation", "StageResult", "ProtocolResult", "run_protocol"]
+__all__ = ["Experiment", "EpisodeSpec", "Evaluation", "Evaluator", "StageResult", "ProtocolResult", "learn_stage", "run_protocol"]
 
 IDENTITY_QUAT = np.array([0.0, 0.0, 0.0, 1.0])
 
@@ -228,7 +228,7 @@ class Evaluator:
 ProgressFn = Callable[[str], None]
 
 
-def _learn(
+def learn_stage(
     experiment: Experiment,
     evaluate: Evaluator,
     spec: EpisodeSpec,
@@ -238,6 +238,8 @@ def _learn(
     progress: ProgressFn,
     label: str,
 ) -> StageResult:
+    """Run one learning stage: ``protocol.iterations`` ask/evaluate/tell rounds from ``x0``, rows
+    appended to ``history``; then the selected parameters are evaluated once more (recorded)."""
     config = experiment.config
     learner = experiment.learner_cls(
         x0, options=experiment.learner_options, rng=np.random.default_rng(seed), bounds=experiment.bounds(spec)
@@ -287,7 +289,7 @@ def run_protocol(experiment: Experiment, *, progress: ProgressFn = lambda msg: N
                 fixed = joint in config.protocol.suspended_joints
                 spec = EpisodeSpec("stage1", (joint,), fixed_base=fixed)
                 where = "suspended" if fixed else "standing"
-                result = _learn(experiment, evaluate, spec, x0, seeds[k], history, progress, f"stage 1 {joint} ({where})")
+                result = learn_stage(experiment, evaluate, spec, x0, seeds[k], history, progress, f"stage 1 {joint} ({where})")
                 stage1.append(result)
                 gains[joint] = result.params
             else:
@@ -297,7 +299,7 @@ def run_protocol(experiment: Experiment, *, progress: ProgressFn = lambda msg: N
         coord = EpisodeSpec("stage2", task.joints, fixed_base=False, pid_gains=tuple(pid.tolist()), coordination=True)
         stage2 = None
         if config.protocol.stage2:
-            stage2 = _learn(experiment, evaluate, coord, w0, seeds[-1], history, progress, "stage 2 coordination")
+            stage2 = learn_stage(experiment, evaluate, coord, w0, seeds[-1], history, progress, "stage 2 coordination")
             w = stage2.params
         else:
             w = w0
