@@ -26,6 +26,8 @@ class Trajectory:
     command: np.ndarray  # (T+1, n) velocity command applied after the sample [rad/s]
     com: np.ndarray  # (T+1, 3) [m]; NaN when the base was fixed
     base_position: np.ndarray  # (T+1, 3) [m]
+    base_quat_xyzw: np.ndarray  # (T+1, 4)
+    q: np.ndarray  # (T+1, n_robot_joints) every joint angle, URDF order [rad] (enough to replay)
     on_ground: np.ndarray  # (T+1,) bool
     unsupported: np.ndarray  # (T+1,) bool
     support_margin: np.ndarray  # (T+1,) [m]
@@ -75,6 +77,8 @@ def run_episode(
     margin = np.full(n_steps + 1, np.nan)
     com = np.full((n_steps + 1, 3), np.nan)
     base = np.empty((n_steps + 1, 3))
+    quat = np.empty((n_steps + 1, 4))
+    q_all = np.empty((n_steps + 1, len(robot.joint_names)))
     contacts: list[frozenset[str]] = []
     diverged: str | None = None
     for t in range(n_steps + 1):
@@ -88,6 +92,8 @@ def run_episode(
             margin[t] = status.support_margin
         if record:
             base[t] = obs.base_position
+            quat[t] = obs.base_quat_xyzw
+            q_all[t] = obs.q
             contacts.append(obs.contacts)
         if t == n_steps:
             break
@@ -107,7 +113,7 @@ def run_episode(
             unsupported[rest] = check
             margin[rest] = margin[t]
             if record:
-                base[rest] = base[t]
+                base[rest], quat[rest], q_all[rest] = base[t], quat[t], q_all[t]
                 contacts.extend([contacts[-1]] * (n_steps - t))
             break
 
@@ -137,6 +143,8 @@ def run_episode(
             command=command,
             com=com,
             base_position=base,
+            base_quat_xyzw=quat,
+            q=q_all,
             on_ground=on_ground,
             unsupported=unsupported,
             support_margin=margin,

@@ -140,6 +140,8 @@ def trajectory_arrays(prefix: str, tr: Trajectory | None) -> dict[str, np.ndarra
         f"{prefix}/command": tr.command,
         f"{prefix}/com": tr.com,
         f"{prefix}/base_position": tr.base_position,
+        f"{prefix}/base_quat_xyzw": tr.base_quat_xyzw,
+        f"{prefix}/q": tr.q,
         f"{prefix}/on_ground": tr.on_ground,
         f"{prefix}/unsupported": tr.unsupported,
         f"{prefix}/support_margin": tr.support_margin,

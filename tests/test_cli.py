@@ -46,6 +46,7 @@ def test_run_writes_the_complete_run_record(short_run):
     traj = np.load(out / "trajectory.npz")
     assert traj["baseline/theta"].shape == (21, 3) and traj["final/com"].shape == (21, 3)
     assert "final/contacts" in traj and "baseline/on_ground" in traj
+    assert traj["final/q"].shape == (21, 25) and traj["final/base_quat_xyzw"].shape == (21, 4)
     assert (out / "cost_per_iteration.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
 
 
