@@ -11,6 +11,7 @@ from lccfw.com import CenterOfMassModel, FallChecker
 from lccfw.exceptions import InvalidConfig, SimulationError
 from lccfw.plugins import get_registry
 from lccfw.robot import InitialState
+from helpers import drive, suspended
 
 TASK_JOINTS = ["back_roll", "left_hip_pitch", "left_knee_pitch"]
 BACKENDS = get_registry().names("backend")
@@ -24,32 +25,17 @@ def robot(request, description):
     r.close()
 
 
-def _suspended(description):
-    return InitialState(description.standing_base_position + [0, 0, 0.1], np.array([0, 0, 0, 1.0]), description.standing_q(), fixed_base=True)
-
-
-def _drive(robot, start, joints, commands):
-    robot.reset(start, velocity_joints=joints)
-    rows = []
-    for v in commands:
-        robot.apply(np.asarray(v, dtype=float))
-        robot.step()
-        obs = robot.observe()
-        rows.append(np.concatenate([obs.q, obs.dq, obs.base_position, obs.base_quat_xyzw]))
-    return np.array(rows)
-
-
 def test_every_reset_gives_a_bit_identical_episode(robot, description, standing):
     commands = np.random.default_rng(0).normal(0, 1.5, size=(40, 3))
-    first = _drive(robot, standing, TASK_JOINTS, commands)
-    _drive(robot, standing, TASK_JOINTS, commands[::-1] * 2)  # something else in between
-    _drive(robot, _suspended(description), ["left_knee_pitch"], [[3.0]] * 5)  # and a fixed-base episode
-    again = _drive(robot, standing, TASK_JOINTS, commands)
+    first = drive(robot, standing, TASK_JOINTS, commands)
+    drive(robot, standing, TASK_JOINTS, commands[::-1] * 2)  # something else in between
+    drive(robot, suspended(description), ["left_knee_pitch"], [[3.0]] * 5)  # and a fixed-base episode
+    again = drive(robot, standing, TASK_JOINTS, commands)
     assert np.array_equal(first, again)
 
 
 def test_reset_puts_the_world_exactly_into_the_initial_state(robot, description, standing):
-    _drive(robot, standing, TASK_JOINTS, [[2.0, 2.0, 2.0]] * 5)
+    drive(robot, standing, TASK_JOINTS, [[2.0, 2.0, 2.0]] * 5)
     obs = robot.reset(standing, velocity_joints=[])
     np.testing.assert_allclose(obs.q, description.standing_q(), atol=1e-12)
     np.testing.assert_allclose(obs.dq, 0, atol=1e-12)
@@ -75,7 +61,7 @@ def test_pinocchio_com_from_the_observation_equals_the_engine_link_coms(robot, d
 
 @pytest.mark.parametrize("joint", TASK_JOINTS)
 def test_positive_velocity_command_increases_the_joint_angle_at_about_the_commanded_rate(robot, description, joint):
-    traj = _drive(robot, _suspended(description), [joint], [[0.5]] * 10)
+    traj = drive(robot, suspended(description), [joint], [[0.5]] * 10)
     k = description.joint_names.index(joint)
     assert traj[-1, k] - description.standing_q()[k] == pytest.approx(0.5 * 0.32, rel=0.1)
     others = np.delete(traj[-1, :25], k)
@@ -83,7 +69,7 @@ def test_positive_velocity_command_increases_the_joint_angle_at_about_the_comman
 
 
 def test_velocity_commands_are_clipped_to_the_urdf_velocity_limit(robot, description):
-    traj = _drive(robot, _suspended(description), ["left_knee_pitch"], [[50.0]] * 3)
+    traj = drive(robot, suspended(description), ["left_knee_pitch"], [[50.0]] * 3)
     k = description.joint_names.index("left_knee_pitch")
     assert 0 < traj[-1, 25 + k] <= 6.0 + 1e-6
 
@@ -101,8 +87,8 @@ def test_standing_robot_with_every_joint_held_stays_standing(robot, description,
 
 
 def test_fixed_base_stays_put(robot, description):
-    start = _suspended(description)
-    traj = _drive(robot, start, ["left_hip_pitch"], [[2.0]] * 20)
+    start = suspended(description)
+    traj = drive(robot, start, ["left_hip_pitch"], [[2.0]] * 20)
     np.testing.assert_allclose(traj[:, 50:53], np.tile(start.base_position, (20, 1)), atol=1e-12)
     assert traj[-1, description.joint_names.index("left_hip_pitch")] > 1.0  # it did move the leg
 

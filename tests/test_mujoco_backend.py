@@ -8,9 +8,10 @@ import pytest
 mujoco = pytest.importorskip("mujoco")
 
 from lccfw.backends.mujoco_ import MuJoCoOptions, MuJoCoRobot  # noqa: E402
-from lccfw.com import CenterOfMassModel, FallChecker  # noqa: E402
+from lccfw.com import CenterOfMassModel  # noqa: E402
 from lccfw.exceptions import InvalidConfig, SimulationError  # noqa: E402
 from lccfw.robot import InitialState  # noqa: E402
+from helpers import drive, suspended  # noqa: E402
 
 TASK_JOINTS = ["back_roll", "left_hip_pitch", "left_knee_pitch"]
 
@@ -20,21 +21,6 @@ def robot(description):
     r = MuJoCoRobot(description, physics_dt=0.004, control_dt=0.032)
     yield r
     r.close()
-
-
-def _suspended(description):
-    return InitialState(description.standing_base_position + [0, 0, 0.1], np.array([0, 0, 0, 1.0]), description.standing_q(), fixed_base=True)
-
-
-def _drive(robot, start, joints, commands):
-    robot.reset(start, velocity_joints=joints)
-    rows = []
-    for v in commands:
-        robot.apply(np.asarray(v, dtype=float))
-        robot.step()
-        obs = robot.observe()
-        rows.append(np.concatenate([obs.q, obs.dq, obs.base_position, obs.base_quat_xyzw]))
-    return np.array(rows)
 
 
 def _urdf_inertials(description):
@@ -131,7 +117,7 @@ def test_pinocchio_com_from_the_observation_equals_mujoco_body_coms(robot, descr
 # -- resets ---------------------------------------------------------------------------------------
 
 def test_reset_puts_the_world_exactly_into_the_initial_state(robot, description, standing):
-    _drive(robot, standing, TASK_JOINTS, [[2.0, 2.0, 2.0]] * 5)
+    drive(robot, standing, TASK_JOINTS, [[2.0, 2.0, 2.0]] * 5)
     obs = robot.reset(standing, velocity_joints=[])
     np.testing.assert_array_equal(obs.q, description.standing_q())
     np.testing.assert_array_equal(obs.dq, 0.0)
@@ -145,7 +131,7 @@ def test_reset_puts_the_world_exactly_into_the_initial_state(robot, description,
 # -- actuators --------------------------------------------------------------------------------------
 @pytest.mark.parametrize("joint", TASK_JOINTS)
 def test_positive_velocity_command_increases_the_joint_angle_at_the_commanded_rate(robot, description, joint):
-    traj = _drive(robot, _suspended(description), [joint], [[0.5]] * 10)
+    traj = drive(robot, suspended(description), [joint], [[0.5]] * 10)
     k = description.joint_names.index(joint)
     assert traj[-1, k] - description.standing_q()[k] == pytest.approx(0.5 * 0.32, rel=0.06)
     assert traj[-1, 25 + k] == pytest.approx(0.5, rel=0.1)  # kv = 10: error = gravity torque / kv (< 0.05 rad/s here)
@@ -154,10 +140,10 @@ def test_positive_velocity_command_increases_the_joint_angle_at_the_commanded_ra
 
 
 def test_velocity_commands_are_clipped_to_the_urdf_velocity_limit(robot, description):
-    robot.reset(_suspended(description), velocity_joints=["left_knee_pitch"])
+    robot.reset(suspended(description), velocity_joints=["left_knee_pitch"])
     robot.apply(np.array([50.0]))
     assert robot.data.ctrl[robot.model.actuator("left_knee_pitch").id] == 6.0
-    traj = _drive(robot, _suspended(description), ["left_knee_pitch"], [[50.0]] * 3)
+    traj = drive(robot, suspended(description), ["left_knee_pitch"], [[50.0]] * 3)
     k = description.joint_names.index("left_knee_pitch")
     assert 0 < traj[-1, 25 + k] <= 6.0 + 1e-6
 
@@ -175,22 +161,10 @@ def test_actuator_forces_never_exceed_the_torque_limit(robot, standing):
     assert peak == pytest.approx(10.0)  # the limit was reached, and never exceeded
 
 
-def test_standing_robot_with_all_joints_held_stays_standing(robot, description, standing):
-    checker = FallChecker(description)
-    obs = robot.reset(standing, velocity_joints=[])
-    for _ in range(63):  # 2 s
-        status = checker(obs)
-        assert not status.on_ground and not status.unsupported
-        robot.step()
-        obs = robot.observe()
-    np.testing.assert_allclose(obs.q, description.standing_q(), atol=0.005)
-    assert np.linalg.norm(obs.base_position - description.standing_base_position) < 0.003
-
-
 # -- base -------------------------------------------------------------------------------------------
 def test_fixed_base_stays_exactly_put(robot, description):
-    start = _suspended(description)
-    traj = _drive(robot, start, ["left_hip_pitch"], [[2.0]] * 20)
+    start = suspended(description)
+    traj = drive(robot, start, ["left_hip_pitch"], [[2.0]] * 20)
     np.testing.assert_array_equal(traj[:, 50:53], np.tile(start.base_position, (20, 1)))
     np.testing.assert_array_equal(traj[:, 53:57], np.tile(start.base_quat_xyzw, (20, 1)))
     np.testing.assert_array_equal(robot.data.xpos[robot.model.body("pelvis").id], start.base_position)
@@ -200,7 +174,7 @@ def test_fixed_base_stays_exactly_put(robot, description):
 def test_fixed_base_placed_at_reset_equals_a_model_compiled_at_that_pose(robot, description):
     start = InitialState(np.array([0.2, -0.1, 0.4]), np.array([0.0, 0.0, np.sin(0.3), np.cos(0.3)]), description.standing_q(), fixed_base=True)
     commands = [[1.5, -2.0, 3.0]] * 6
-    ours = _drive(robot, start, TASK_JOINTS, commands)
+    ours = drive(robot, start, TASK_JOINTS, commands)
     spec = robot._spec(fixed_base=True)
     spec.body("pelvis").pos = start.base_position
     spec.body("pelvis").quat = [np.cos(0.3), 0.0, 0.0, np.sin(0.3)]
@@ -259,7 +233,7 @@ def test_a_saturating_velocity_step_settles_without_a_limit_cycle(description):
     # light knee (shank + foot ~4e-3 kg m^2) on the stable side at kv = 10.
     def final_velocity(options):
         r = MuJoCoRobot(description, physics_dt=0.004, control_dt=0.032, options=options)
-        traj = _drive(r, _suspended(description), ["left_knee_pitch"], [[6.0]] * 3)
+        traj = drive(r, suspended(description), ["left_knee_pitch"], [[6.0]] * 3)
         return traj[-1, 25 + description.joint_names.index("left_knee_pitch")]
 
     assert final_velocity(MuJoCoOptions()) == pytest.approx(6.0, rel=0.05)
