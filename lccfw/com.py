@@ -192,22 +192,18 @@ def signed_distance_to_polygon(point: np.ndarray, polygon: np.ndarray) -> float:
     if len(polygon) == 0:
         return -np.inf
     p = np.asarray(point, dtype=float)
-    if len(polygon) < 3:
-        if len(polygon) == 1:
-            return -float(np.linalg.norm(p - polygon[0]))
-        return -_segment_distance(p, polygon[0], polygon[1])
-    a = polygon
-    b = np.roll(polygon, -1, axis=0)
+    a = np.asarray(polygon, dtype=float)
+    if len(a) == 1:
+        return -float(np.hypot(*(p - a[0])))
+    b = np.roll(a, -1, axis=0) if len(a) > 2 else a[::-1]
     edge = b - a
-    length = np.linalg.norm(edge, axis=1)
-    # inward normal of a CCW polygon is the edge rotated by +90 degrees
-    inside = (edge[:, 0] * (p[1] - a[:, 1]) - edge[:, 1] * (p[0] - a[:, 0])) / length
-    if np.all(inside >= 0):
-        return float(inside.min())
-    return -min(_segment_distance(p, a[i], b[i]) for i in range(len(a)))
-
-
-def _segment_distance(p: np.ndarray, a: np.ndarray, b: np.ndarray) -> float:
-    ab = b - a
-    t = np.clip(np.dot(p - a, ab) / max(np.dot(ab, ab), 1e-300), 0.0, 1.0)
-    return float(np.linalg.norm(p - (a + t * ab)))
+    ap = p - a
+    if len(a) > 2:
+        # inward normal of a CCW polygon is the edge rotated by +90 degrees
+        inside = (edge[:, 0] * ap[:, 1] - edge[:, 1] * ap[:, 0]) / np.hypot(edge[:, 0], edge[:, 1])
+        if np.all(inside >= 0):
+            return float(inside.min())
+    # outside: minus the distance to the nearest edge (all edges at once)
+    t = np.clip(np.einsum("ij,ij->i", ap, edge) / np.maximum(np.einsum("ij,ij->i", edge, edge), 1e-300), 0.0, 1.0)
+    gap = ap - t[:, None] * edge
+    return -float(np.sqrt(np.min(np.einsum("ij,ij->i", gap, gap))))

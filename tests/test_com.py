@@ -100,3 +100,16 @@ def test_support_polygon_shrinks_to_one_foot_when_one_foot_is_lifted(description
     assert signed_distance_to_polygon(com[:2], right) < 0
     width = both[:, 1].max() - both[:, 1].min()
     assert width == pytest.approx(0.045 * 2 + 0.07, abs=1e-9)
+
+
+def test_signed_distance_matches_a_brute_force_computation_on_random_polygons():
+    from matplotlib.path import Path
+
+    rng = np.random.default_rng(0)
+    for _ in range(20):
+        poly = convex_hull(rng.normal(size=(8, 2)))
+        for p in rng.normal(size=(50, 2)) * 2:
+            edges = [(poly[i], poly[(i + 1) % len(poly)]) for i in range(len(poly))]
+            dist = min(np.linalg.norm(p - (a + np.clip(np.dot(p - a, b - a) / np.dot(b - a, b - a), 0, 1) * (b - a))) for a, b in edges)
+            expected = dist if Path(poly).contains_point(p) else -dist
+            assert signed_distance_to_polygon(p, poly) == pytest.approx(expected, abs=1e-12)
