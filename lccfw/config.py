@@ -7,6 +7,7 @@ resolved config (plugin options included) is written into every run directory as
 
 from __future__ import annotations
 
+import copy
 import tomllib
 from pathlib import Path
 from typing import Any, Literal
@@ -124,21 +125,22 @@ def read_toml(path: Path) -> dict[str, Any]:
         raise InvalidConfig(f"config file '{path}' is not valid TOML: {exc}") from None
 
 
-def load_config(
-    path: Path | None = None,
-    overrides: list[str] = (),
-    cli: dict[str, Any] | None = None,
-    *,
-    data: dict[str, Any] | None = None,
-) -> Config:
-    """Defaults < file (or ``data`` read from it) < ``--set`` overrides < explicit CLI options."""
+#: (table, key naming the plugin, keys holding that plugin's options; None: every other key)
+_PLUGIN_CHOICES = (("backend", "name", None), ("learner", "name", None), ("controller", "layer1", ("layer1_options",)), ("controller", "layer2", ("layer2_options",)))
+
+
+def load_config(path: Path | None = None, overrides: list[str] = (), cli: dict[str, Any] | None = None) -> Config:
+    """Defaults < file < ``--set`` overrides < explicit CLI options (dotted key -> value).
+
+    When an override chooses another plugin than the file (``--backend mujoco`` on a PyBullet
+    run's config), the file's options for the plugin it named are dropped: they belong to that
+    plugin. Options given with ``--set`` are kept.
+    """
     origin: dict[str, str] = {}
-    if path is not None and data is None:
-        data = read_toml(path)
-    data = dict(data or {})
-    if path is not None:
-        for key in _flatten(data):
-            origin[key] = f"in {path}"
+    data: dict[str, Any] = copy.deepcopy(read_toml(path)) if path is not None else {}
+    for key in _flatten(data):
+        origin[key] = f"in {path}"
+    chosen = {(t, k): _chosen(data, t, k) for t, k, _ in _PLUGIN_CHOICES}
     for item in overrides:
         keys, value = parse_set(item)
         _assign(data, keys, value, item)
@@ -147,10 +149,34 @@ def load_config(
         if value is not None:
             _assign(data, key.split("."), value, key)
             origin[key] = f"from --{key.split('.')[0]}"
+    for table, key, option_keys in _PLUGIN_CHOICES:
+        section = data.get(table)
+        if path is None or not isinstance(section, dict) or _chosen(data, table, key) == chosen[(table, key)]:
+            continue
+        for name in [n for n in section if n != key and (option_keys is None or n in option_keys)]:
+            _drop_file_keys(section, name, f"{table}.{name}", origin)
     try:
         return Config.model_validate(data)
     except ValidationError as exc:
         raise InvalidConfig(_format_errors(exc, Config, origin)) from None
+
+
+def _drop_file_keys(table: dict[str, Any], name: str, full: str, origin: dict[str, str]) -> None:
+    """Remove ``table[name]`` where it came from the config file (recursively for tables)."""
+    value = table[name]
+    if isinstance(value, dict):
+        for sub in list(value):
+            _drop_file_keys(value, sub, f"{full}.{sub}", origin)
+        if not value:
+            table.pop(name)
+    elif origin.get(full, "").startswith("in "):
+        table.pop(name)
+
+
+def _chosen(data: dict[str, Any], table: str, key: str) -> Any:
+    section = data.get(table)
+    default = getattr(Config.model_fields[table].default, key)
+    return section.get(key, default) if isinstance(section, dict) else default
 
 
 def resolve_plugin_options(section: str, options_model: type[BaseModel], values: dict[str, Any]) -> BaseModel:

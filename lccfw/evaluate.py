@@ -16,7 +16,7 @@ from typing import Any
 
 import numpy as np
 
-from lccfw.config import dump_config, load_config, read_toml
+from lccfw.config import dump_config, load_config
 from lccfw.episode import EpisodeResult
 from lccfw.exceptions import InvalidConfig, RunDirectoryError
 from lccfw.io import atomic_save_npz, atomic_write_json
@@ -66,10 +66,8 @@ def evaluate_run(run_dir: Path, *, backend: str, overrides: list[str] = (), prog
     source = load_run(run_dir)
     if source.get("kind") == "evaluation":
         raise InvalidConfig(f"'{run_dir}' is an evaluation record; evaluate the run it came from ({source.get('source_run')})")
-    data = read_toml(run_dir / "config.toml")
-    if backend != source["backend"]:
-        data["backend"] = {"name": backend}  # the training engine's options do not apply to another
-    config = load_config(run_dir / "config.toml", list(overrides), cli={"backend.name": backend}, data=data)
+    # the training engine's options in the run's config do not carry over to another engine
+    config = load_config(run_dir / "config.toml", list(overrides), cli={"backend.name": backend})
     experiment = Experiment(config)
     joints = experiment.task.joints
     if list(joints) != source["task_joints"]:

@@ -69,3 +69,21 @@ def test_resolved_config_round_trips_through_toml(tmp_path):
     assert again.model_dump() == expected.model_dump()
     assert again.task.duration == 2.0
     assert again.learner.model_extra == {"sigma": 0.05, "eta": 0.05, "delta_max": 0.02}
+
+
+def test_choosing_another_plugin_drops_the_files_options_for_the_one_it_named(tmp_path):
+    path = tmp_path / "run.toml"
+    path.write_text(
+        '[backend]\nname = "pybullet"\nsolver_iterations = 50\n'
+        '[learner]\nname = "wp"\nsigma = 0.05\n'
+        '[controller]\nlayer2 = "linear"\n[controller.layer1_options]\ninitial_gains = [0.4, 0.0, 0.0]\n'
+    )
+    same = load_config(path)
+    assert same.backend.model_extra == {"solver_iterations": 50}
+    other = load_config(path, ["backend.integrator=implicit"], cli={"backend.name": "mujoco"})
+    assert other.backend.name == "mujoco"
+    assert other.backend.model_extra == {"integrator": "implicit"}  # --set options are kept
+    assert other.learner.model_extra == {"sigma": 0.05}  # the learner did not change
+    assert other.controller.layer1_options == {"initial_gains": [0.4, 0.0, 0.0]}
+    relayered = load_config(path, ["controller.layer1=other"])
+    assert relayered.controller.layer1_options == {}
