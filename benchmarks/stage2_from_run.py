@@ -7,7 +7,10 @@ overridden), printing progress and, at the end, when the first evaluation that d
 happened and what the selected W does.
 
     python benchmarks/stage2_from_run.py RUN_DIR --iterations 400 [--seed 0] [--set key=value ...]
-        [--json OUT.json]
+        [--json OUT.json] [--evaluate-on pybullet]
+
+``--evaluate-on BACKEND`` (repeatable) also runs the selected W, with the same PIDs, on another
+engine: does what was learned on one engine hold on the other?
 """
 
 from __future__ import annotations
@@ -33,6 +36,7 @@ def main() -> None:
     parser.add_argument("--seed", type=int, default=None, help="default: the run's seed")
     parser.add_argument("--set", dest="overrides", action="append", default=[])
     parser.add_argument("--json", type=Path, default=None, help="write the history and summary here")
+    parser.add_argument("--evaluate-on", action="append", default=[], help="also evaluate the selected W on this backend")
     args = parser.parse_args()
 
     source = load_run(args.run_dir)
@@ -61,6 +65,21 @@ def main() -> None:
         evaluator.close()
     first_standing = next((h.iteration for h in history if not h.fell), None)
     ep = result.episode
+    elsewhere = {}
+    for backend in args.evaluate_on:
+        other = Experiment(load_config(args.run_dir / "config.toml", args.overrides, cli={**cli, "backend.name": backend}))
+        ev = Evaluator(other)
+        try:
+            res = ev(EpisodeSpec("final", joints, False, pid, True), result.params)
+        finally:
+            ev.close()
+        elsewhere[backend] = {
+            "fell": res.fell,
+            "time_on_ground_s": res.time_on_ground_s,
+            "one_leg_time_s": res.one_leg_time_s,
+            "one_leg_stand": res.one_leg_stand,
+            "cost": res.cost,
+        }
     summary = {
         "run": str(args.run_dir),
         "backend": exp.config.backend.name,
@@ -75,6 +94,8 @@ def main() -> None:
         "selected_fell": ep.fell,
         "selected_time_on_ground_s": ep.time_on_ground_s,
         "selected_one_leg_stand": ep.one_leg_stand,
+        "selected_one_leg_time_s": ep.one_leg_time_s,
+        "selected_on_other_backends": elsewhere,
         "selected_final_errors_rad": dict(zip(joints, ep.final_errors.tolist())),
     }
     print(json.dumps(summary, indent=2))

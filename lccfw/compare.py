@@ -103,7 +103,8 @@ def comparison_rows(records: list[Record]) -> list[tuple[str, list[Any]]]:
         ("learned fell", col(lambda d: d["final"]["fell"])),
         ("time on ground W = I [s]", col(lambda d: d["baseline"]["time_on_ground_s"])),
         ("time on ground learned [s]", col(lambda d: d["final"]["time_on_ground_s"])),
-        ("learned stands on one leg", col(lambda d: d["final"]["one_leg_stand"])),
+        ("time on one leg learned [s]", col(lambda d: d["final"].get("one_leg_time_s", "-"))),
+        ("learned stands on one leg at the end", col(lambda d: d["final"]["one_leg_stand"])),
     ]
     rows += [(f"final error {j} [rad]", col(lambda d, j=j: d["final"]["final_errors_rad"][j])) for j in joints]
     rows += [

@@ -82,6 +82,8 @@ class ProtocolConfig(_Section):
     """The paper's two-stage learning protocol (section 4.3)."""
 
     iterations: int = Field(40, ge=0, description="learner iterations per learning stage (per joint in stage 1)")
+    stage1_iterations: int | None = Field(None, ge=0, description="stage-1 iterations per joint (default: iterations)")
+    stage2_iterations: int | None = Field(None, ge=0, description="stage-2 iterations (default: iterations)")
     stage1: bool = True
     stage2: bool = True
     suspended_joints: list[str] = Field(
@@ -189,7 +191,7 @@ def resolve_plugin_options(section: str, options_model: type[BaseModel], values:
 
 def dump_config(config: Config, resolved: dict[str, dict[str, Any]]) -> str:
     """TOML of the config, with each plugin section completed by its resolved options."""
-    data = config.model_dump(mode="json")
+    data = config.model_dump(mode="json", exclude_none=True)  # TOML has no null: unset stays unset
     for section, options in resolved.items():
         parts = section.split(".")
         target = data

@@ -30,6 +30,7 @@ class Trajectory:
     q: np.ndarray  # (T+1, n_robot_joints) every joint angle, URDF order [rad] (enough to replay)
     on_ground: np.ndarray  # (T+1,) bool
     unsupported: np.ndarray  # (T+1,) bool
+    on_one_leg: np.ndarray  # (T+1,) bool: only the stance foot touches the floor
     support_margin: np.ndarray  # (T+1,) [m]
     contact_links: tuple[str, ...]  # links that touched the floor at some point
     contacts: np.ndarray  # (T+1, len(contact_links)) bool
@@ -44,6 +45,7 @@ class EpisodeResult:
     longest_unsupported_s: float
     final_errors: np.ndarray  # theta* - theta at the end [rad]
     one_leg_stand: bool  # ends standing, lifted foot off the floor, CoM over the stance foot
+    one_leg_time_s: float  # time with only the stance foot on the floor and nothing else down [s]
     com_drift: float  # horizontal CoM displacement start -> end [m]
     trajectory: Trajectory | None = None
     diverged: str | None = None  # the engine's error when the simulation diverged (episode failed)
@@ -72,7 +74,9 @@ def run_episode(
     dtheta = np.empty_like(theta)
     command = np.zeros_like(theta)
     check = fall_checker is not None
+    feet = fall_checker.feet if check else frozenset()  # type: ignore[union-attr]
     on_ground = np.zeros(n_steps + 1, dtype=bool)
+    on_one_leg = np.zeros(n_steps + 1, dtype=bool)
     unsupported = np.zeros(n_steps + 1, dtype=bool)
     margin = np.full(n_steps + 1, np.nan)
     com = np.full((n_steps + 1, 3), np.nan)
@@ -90,6 +94,7 @@ def run_episode(
             on_ground[t] = status.on_ground
             unsupported[t] = status.unsupported
             margin[t] = status.support_margin
+            on_one_leg[t] = not status.on_ground and task.lifted_foot not in obs.contacts and bool(obs.contacts & feet)
         if record:
             base[t] = obs.base_position
             quat[t] = obs.base_quat_xyzw
@@ -110,6 +115,7 @@ def run_episode(
             rest = slice(t + 1, None)
             theta[rest], dtheta[rest], com[rest] = theta[t], 0.0, com[t]
             on_ground[rest] = True
+            on_one_leg[rest] = False
             unsupported[rest] = check
             margin[rest] = margin[t]
             if record:
@@ -147,6 +153,7 @@ def run_episode(
             q=q_all,
             on_ground=on_ground,
             unsupported=unsupported,
+            on_one_leg=on_one_leg,
             support_margin=margin,
             contact_links=links,
             contacts=np.array([[name in c for name in links] for c in contacts], dtype=bool).reshape(n_steps + 1, len(links)),
@@ -159,6 +166,7 @@ def run_episode(
         longest_unsupported_s=longest,
         final_errors=targets - theta[-1],
         one_leg_stand=one_leg,
+        one_leg_time_s=float(on_one_leg.sum()) * dt,
         com_drift=drift,
         trajectory=trajectory,
         diverged=diverged,

@@ -246,7 +246,8 @@ def learn_stage(
     )
     joint = spec.joints[0] if spec.stage == "stage1" else "all"
     initial_cost = None
-    iterations = config.protocol.iterations
+    per_stage = config.protocol.stage1_iterations if spec.stage == "stage1" else config.protocol.stage2_iterations
+    iterations = config.protocol.iterations if per_stage is None else per_stage
     every = max(1, iterations // 10)
     for it in range(iterations):
         candidates = learner.ask()

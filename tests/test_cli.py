@@ -81,7 +81,8 @@ def _assert_clean_error(proc, message):
         (
             ["--set", "protocol.iteratons=3"],
             "Error: invalid configuration: unknown config key 'protocol.iteratons' (from --set protocol.iteratons=3) "
-            "(valid keys here: iterations, stage1, stage2, suspended_joints, suspension_height, select). Did you mean 'iterations'?",
+            "(valid keys here: iterations, stage1_iterations, stage2_iterations, stage1, stage2, suspended_joints, suspension_height, select). "
+            "Did you mean 'iterations'?",
         ),
         (["--set", "task.joints=['back_roll', 'left_hip_pich']", "--set", "task.setpoints=[0.4, 1.5]"], None),
     ],

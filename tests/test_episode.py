@@ -17,12 +17,15 @@ class Integrator(Robot):
 
     backend_name = "integrator"
 
-    def __init__(self, description, fail_after=None):
+    def __init__(self, description, fail_after=None, contacts=frozenset()):
         super().__init__(description, physics_dt=0.032, control_dt=0.032)
         self.fail_after = fail_after
+        self.contacts = frozenset(contacts)
+        self.base = np.zeros(3)
 
     def reset(self, state, *, velocity_joints):
         self.q = np.array(state.q, dtype=float)
+        self.base = np.array(state.base_position, dtype=float)
         self.idx = self.joint_indices(velocity_joints)
         self.v = np.zeros(len(self.idx))
         self.t, self.steps = 0.0, 0
@@ -41,7 +44,7 @@ class Integrator(Robot):
     def observe(self):
         dq = np.zeros_like(self.q)
         dq[self.idx] = self.v
-        return Observation(self.t, self.q.copy(), dq, np.zeros(3), np.array([0, 0, 0, 1.0]), frozenset())
+        return Observation(self.t, self.q.copy(), dq, self.base.copy(), np.array([0, 0, 0, 1.0]), self.contacts)
 
     def close(self):
         pass
@@ -77,3 +80,20 @@ def test_a_diverged_simulation_fails_the_episode_with_a_finite_penalty(descripti
     assert res.time_on_ground_s == pytest.approx(6 * 0.032)  # samples 5..10 count as on the ground
     assert np.isfinite(res.cost) and res.cost > 100.0 * 6 * 0.032
     np.testing.assert_array_equal(res.trajectory.theta[5:], np.repeat(res.trajectory.theta[4:5], 6, axis=0))
+
+
+def test_time_on_one_leg_counts_samples_with_only_the_stance_foot_down(description):
+    from lccfw.com import FallChecker
+
+    _, task, ctrl, _ = _setup(description)
+    standing = InitialState(description.standing_base_position, np.array([0, 0, 0, 1.0]), description.standing_q())
+    checker = FallChecker(description)
+    on_right = run_episode(Integrator(description, contacts={"right_foot"}), task, ctrl, standing, fall_checker=checker)
+    assert on_right.one_leg_time_s == pytest.approx(11 * 0.032)
+    # the CoM stays between the feet, outside the right sole: unsupported for 0.352 s, under the
+    # 0.5 s that makes a fall, but the episode does not end balanced on one leg
+    assert not on_right.fell and not on_right.one_leg_stand
+    both = run_episode(Integrator(description, contacts={"right_foot", "left_foot"}), task, ctrl, standing, fall_checker=checker)
+    assert both.one_leg_time_s == 0.0 and not both.fell
+    hand = run_episode(Integrator(description, contacts={"right_foot", "left_hand"}), task, ctrl, standing, fall_checker=checker)
+    assert hand.one_leg_time_s == 0.0 and hand.fell and hand.time_on_ground_s == pytest.approx(11 * 0.032)

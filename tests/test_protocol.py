@@ -53,3 +53,9 @@ def test_initial_coordination_is_the_direct_solution():
 def test_suspended_joint_that_is_not_a_task_joint_is_rejected():
     with pytest.raises(InvalidConfig, match="protocol.suspended_joints lists 'right_knee_pitch', which is not a task joint"):
         Experiment(load_config(None, ["protocol.suspended_joints=['right_knee_pitch']"]))
+
+
+def test_stages_can_have_their_own_iteration_counts():
+    res = run_protocol(Experiment(load_config(None, TINY + ["protocol.stage1_iterations=1", "protocol.stage2_iterations=3"])))
+    assert [e.iteration for e in res.history if e.stage == "stage1" and e.joint == "back_roll"] == [0, 0, 1]
+    assert [e.iteration for e in res.history if e.stage == "stage2"] == [0, 0, 1, 1, 2, 2, 3]

@@ -35,5 +35,6 @@ def evaluate(
         label = "W = I  " if name == "baseline" else "learned"
         typer.echo(
             f"  {label}: fell {'yes' if s['fell'] else 'no '}  time on ground {s['time_on_ground_s']:6.2f} s  "
-            f"one-leg stand {'yes' if s['one_leg_stand'] else 'no'}  cost {s['cost']:.2f}"
+            f"on one leg {s['one_leg_time_s']:5.2f} s  stands on one leg at the end {'yes' if s['one_leg_stand'] else 'no'}  "
+            f"cost {s['cost']:.2f}"
         )

@@ -103,6 +103,7 @@ def summary(experiment: Experiment, result: ProtocolResult, run_dir: Path) -> st
         ("cost J", f"{b.cost:.2f}", f"{f.cost:.2f}"),
         ("fell", _yes(b.fell), _yes(f.fell)),
         ("time on ground [s]", f"{b.time_on_ground_s:.2f}", f"{f.time_on_ground_s:.2f}"),
+        ("time on one leg [s]", f"{b.one_leg_time_s:.2f}", f"{f.one_leg_time_s:.2f}"),
         ("stands on one leg at the end", _yes(b.one_leg_stand), _yes(f.one_leg_stand)),
         ("CoM drift [m]", f"{b.com_drift:.3f}", f"{f.com_drift:.3f}"),
     ]
