@@ -55,10 +55,10 @@ def run(
         if not quiet:
             typer.echo(f"[{time.perf_counter() - started:7.1f} s] {message}", err=True)
 
-    progress(
-        f"lccfw run: backend {cfg.backend.name}, learner {cfg.learner.name}, seed {cfg.seed}, "
-        f"{cfg.protocol.iterations} iterations per stage -> {run_dir}"
-    )
+    p = cfg.protocol
+    s1, s2 = (p.iterations if n is None else n for n in (p.stage1_iterations, p.stage2_iterations))
+    stages = f"{s1} iterations per stage" if s1 == s2 else f"{s1} iterations per stage-1 joint, {s2} in stage 2"
+    progress(f"lccfw run: backend {cfg.backend.name}, learner {cfg.learner.name}, seed {cfg.seed}, {stages} -> {run_dir}")
     try:
         result = run_protocol(experiment, progress=progress)
         progress("writing history, trajectories and plots")
