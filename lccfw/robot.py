@@ -14,7 +14,7 @@ from typing import ClassVar, NamedTuple
 import numpy as np
 from pydantic import BaseModel, ConfigDict
 
-from lccfw.exceptions import InvalidConfig, did_you_mean
+from lccfw.exceptions import InvalidConfig, SimulationError, did_you_mean
 
 __all__ = ["BackendOptions", "ModelInfo", "JointInfo", "RobotDescription", "InitialState", "Observation", "Robot", "available_robots", "load_description"]
 
@@ -235,6 +235,16 @@ class Robot(ABC):
         self.joint_names = description.joint_names
         self.velocity_limits = np.array([j.velocity for j in description.joints])
         self.effort_limits = np.array([j.effort for j in description.joints])
+
+    def checked_command(self, v: np.ndarray, velocity_limits: np.ndarray) -> np.ndarray:
+        """``v`` validated against the velocity joints of the last reset and clipped to their URDF
+        velocity limits [rad/s]: the part of :meth:`apply` every backend shares."""
+        v = np.asarray(v, dtype=float)
+        if v.shape != velocity_limits.shape:
+            raise SimulationError(f"apply() needs {velocity_limits.size} velocities, got shape {v.shape}")
+        if not np.all(np.isfinite(v)):
+            raise SimulationError(f"non-finite velocity command {v.tolist()}")
+        return np.clip(v, -velocity_limits, velocity_limits)
 
     def joint_indices(self, names: Sequence[str]) -> np.ndarray:
         """Positions of ``names`` in :attr:`joint_names` (clear error for an unknown name)."""

@@ -249,12 +249,7 @@ class MuJoCoRobot(Robot):
 
     # -- control loop ---------------------------------------------------------------------------
     def apply(self, v: np.ndarray) -> None:
-        v = np.asarray(v, dtype=float)
-        if v.shape != self._vel_act.shape:
-            raise SimulationError(f"apply() needs {self._vel_act.size} velocities, got shape {v.shape}")
-        if not np.all(np.isfinite(v)):
-            raise SimulationError(f"non-finite velocity command {v.tolist()}")
-        self.data.ctrl[self._vel_act] = np.clip(v, -self._vel_limit, self._vel_limit)
+        self.data.ctrl[self._vel_act] = self.checked_command(v, self._vel_limit)
 
     def step(self) -> None:
         m, d = self.model, self.data

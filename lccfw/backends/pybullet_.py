@@ -85,6 +85,7 @@ class PyBulletRobot(Robot):
         self._body = -1
         self._time = 0.0
         self._vel_idx = np.zeros(0, dtype=int)
+        self._vel_limit = np.zeros(0)
         self._link_names: dict[int, str] = {}
         self._push: tuple[int, list[float]] | None = None
 
@@ -172,17 +173,13 @@ class PyBulletRobot(Robot):
 
     # -- control loop ---------------------------------------------------------------------------
     def apply(self, v: np.ndarray) -> None:
-        v = np.asarray(v, dtype=float)
-        if v.shape != self._vel_idx.shape:
-            raise SimulationError(f"apply() needs {self._vel_idx.size} velocities, got shape {v.shape}")
-        if not np.all(np.isfinite(v)):
-            raise SimulationError(f"non-finite velocity command {v.tolist()}")
+        v = self.checked_command(v, self._vel_limit)
         if self._vel_idx.size:
             self._p.setJointMotorControlArray(
                 self._body,
                 self._vel_idx.tolist(),
                 pybullet.VELOCITY_CONTROL,
-                targetVelocities=np.clip(v, -self._vel_limit, self._vel_limit).tolist(),
+                targetVelocities=v.tolist(),
                 forces=self._vel_force.tolist(),
             )
 
