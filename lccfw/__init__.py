@@ -3,7 +3,7 @@
 Importing lccfw imports no simulator: backends are registered lazily and imported on first use.
 """
 
-from lccfw.controller import Controller, Layer, LayerOptions
+from lccfw.controller import Controller, Layer, LayerContext, LayerOptions
 from lccfw.exceptions import LccfwError
 from lccfw.learner import Candidate, Learner, LearnerOptions
 from lccfw.plugins import hookimpl
@@ -19,6 +19,7 @@ __all__ = [
     "Controller",
     "InitialState",
     "Layer",
+    "LayerContext",
     "LayerOptions",
     "LccfwError",
     "Learner",

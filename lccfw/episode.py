@@ -1,4 +1,8 @@
-"""One controlled episode: reset, then at every control step observe -> control -> apply -> step."""
+"""One controlled episode: reset, then at every control step observe -> control -> apply -> step.
+
+The controller sees the position errors of the task joints; layers that read the robot state
+(:meth:`lccfw.controller.Layer.observe`) get the step's observation right before.
+"""
 
 from __future__ import annotations
 
@@ -66,6 +70,7 @@ def run_episode(
     """
     obs = robot.reset(start, velocity_joints=task.joints)
     controller.reset()
+    observes = controller.observes  # a layer reads the state (False for PID + linear)
     idx = robot.joint_indices(task.joints)
     targets = task.targets
     n_steps = task.n_steps
@@ -102,6 +107,8 @@ def run_episode(
             contacts.append(obs.contacts)
         if t == n_steps:
             break
+        if observes:
+            controller.observe(obs)
         v = controller(targets - theta[t])
         command[t] = v
         try:

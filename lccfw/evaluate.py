@@ -72,7 +72,10 @@ def evaluate_run(run_dir: Path, *, backend: str, overrides: list[str] = (), prog
     joints = experiment.task.joints
     if list(joints) != source["task_joints"]:
         raise InvalidConfig(f"the run's task joints {source['task_joints']} differ from the config's {list(joints)}")
-    pid = np.concatenate([[source["pid_gains"][j][k] for k in ("kp", "kd", "ki")] for j in joints])
+    if "layer1_params" in source:
+        pid = np.concatenate([source["layer1_params"][j] for j in joints])
+    else:  # a record written before layer1_params existed (PID only)
+        pid = np.concatenate([[source["pid_gains"][j][k] for k in ("kp", "kd", "ki")] for j in joints])
     w = np.asarray(source["layer2_params"], dtype=float)
     out = _evaluation_dir(run_dir, config.backend.name)
     out.mkdir(parents=True)
@@ -103,8 +106,7 @@ def evaluate_run(run_dir: Path, *, backend: str, overrides: list[str] = (), prog
         "seed": source["seed"],
         "task_joints": list(joints),
         "setpoints_rad": list(experiment.task.setpoints),
-        "pid_gains": source["pid_gains"],
-        "W": source.get("W"),
+        **{key: source[key] for key in ("pid_gains", "layer1_params", "layer1_views", "W", "layer2_views") if key in source},
         "layer2_params": w.tolist(),
         "stage1": source.get("stage1"),
         "stage2": source.get("stage2"),

@@ -70,8 +70,8 @@ def _stage1_joints(experiment: Experiment, result: ProtocolResult) -> plt.Figure
         assert tr is not None
         ax.plot(tr.time, tr.theta[:, 0], color="tab:blue", label="angle")
         ax.axhline(targets[stage.joint], color="k", ls="--", lw=0.8, label="set point")
-        kp, kd, ki = stage.params
-        ax.set_title(f"{stage.joint}\nkp={kp:.3f} kd={kd:.3f} ki={ki:.4f}", fontsize=9)
+        text = " ".join(f"{k}={v:.4g}" for k, v in experiment.layer1_scalars(stage.params).items())
+        ax.set_title(f"{stage.joint}\n{text}", fontsize=9)
         ax.set_xlabel("time [s]")
         ax.set_ylabel("angle [rad]")
         ax.legend(fontsize=8, loc="lower right")

@@ -21,16 +21,27 @@ import numpy as np
 
 from lccfw.com import FallChecker
 from lccfw.config import Config, resolve_plugin_options
-from lccfw.controller import Controller, Layer
+from lccfw.controller import ROLES, Controller, Layer, LayerContext
 from lccfw.episode import EpisodeResult, run_episode
-from lccfw.exceptions import InvalidConfig, did_you_mean
+from lccfw.exceptions import InvalidConfig, PluginImportError, did_you_mean
 from lccfw.learner import Learner
 from lccfw.plugins import get_registry
 from lccfw.registry import Registry
 from lccfw.robot import InitialState, Robot, load_description
 from lccfw.task import Task
 
-__all__ = ["Experiment", "EpisodeSpec", "Evaluation", "Evaluator", "StageResult", "ProtocolResult", "learn_stage", "run_protocol"]
+__all__ = [
+    "Experiment",
+    "EpisodeSpec",
+    "Evaluation",
+    "Evaluator",
+    "StageResult",
+    "ProtocolResult",
+    "families_by_role",
+    "layer_role",
+    "learn_stage",
+    "run_protocol",
+]
 
 IDENTITY_QUAT = np.array([0.0, 0.0, 0.0, 1.0])
 
@@ -83,11 +94,12 @@ class ProtocolResult:
     baseline: EpisodeResult  # learned PIDs, initial coordination (W = I)
     final: EpisodeResult  # learned PIDs, learned coordination
     history: list[Evaluation]
-    pid_gains: dict[str, list[float]]
+    pid_gains: dict[str, list[float]]  # layer-1 parameters per joint (PID gains for pid)
     layer2_params: np.ndarray
     layer2_views: dict[str, Any]
     wall_time_s: float
     versions: dict[str, str] = field(default_factory=dict)
+    layer1_views: dict[str, dict[str, Any]] = field(default_factory=dict)  # per joint, by view name
 
     @property
     def evaluations(self) -> int:
@@ -115,6 +127,15 @@ class Experiment:
         self.learner_cls: type[Learner] = reg.load("learner", config.learner.name)
         self.layer1_cls: type[Layer] = reg.load("controller", config.controller.layer1)
         self.layer2_cls: type[Layer] = reg.load("controller", config.controller.layer2)
+        for slot, name, cls in (("layer1", config.controller.layer1, self.layer1_cls), ("layer2", config.controller.layer2, self.layer2_cls)):
+            role = layer_role(reg, name, cls)
+            if role != slot:
+                families = families_by_role(reg)
+                raise InvalidConfig(
+                    f"controller.{slot} is '{name}', a {_ROLE_WORDS[role]} family, not a {_ROLE_WORDS[slot]} one "
+                    f"(layer-1 families: {', '.join(families['layer1']) or 'none'}; "
+                    f"layer-2 families: {', '.join(families['layer2']) or 'none'})"
+                )
         self.learner_options = resolve_plugin_options("learner", self.learner_cls.Options, dict(config.learner.model_extra or {}))
         self.layer1_options = resolve_plugin_options("controller.layer1_options", self.layer1_cls.Options, config.controller.layer1_options)
         self.layer2_options = resolve_plugin_options("controller.layer2_options", self.layer2_cls.Options, config.controller.layer2_options)
@@ -180,6 +201,20 @@ class Experiment:
     def initial_pid_params(self, n: int) -> np.ndarray:
         return self.layer1_cls(n, self.layer1_options).params.copy()
 
+    def layer1_views(self, params: np.ndarray) -> dict[str, Any]:
+        """One joint's layer-1 parameters by view name (``{"kp": [0.5], ...}`` for pid)."""
+        layer = self.layer1_cls(1, self.layer1_options)
+        layer.set_params(params)
+        return layer.describe()
+
+    def layer1_scalars(self, params: np.ndarray) -> dict[str, float]:
+        """One joint's layer-1 parameters as named numbers: its views of one value (kp, kd, ki for
+        pid), or ``p0, p1, ...`` for a family without such views."""
+        layer = self.layer1_cls(1, self.layer1_options)
+        layer.set_params(params)
+        scalars = {k: float(v[0]) for k, v in layer.views().items() if v.shape == (1,)}
+        return scalars or {f"p{i}": float(v) for i, v in enumerate(layer.params)}
+
     def initial_layer2_params(self) -> np.ndarray:
         return self.layer2_cls(len(self.task.joints), self.layer2_options).params.copy()
 
@@ -190,15 +225,48 @@ class Experiment:
         return layer.bounds()
 
     def build_controller(self, spec: EpisodeSpec, x: np.ndarray) -> Controller:
+        """Layer 1 with ``x`` (stage 1), or layer 1 with the spec's fixed parameters and layer 2
+        with ``x``; bound to the robot and the spec's joints."""
         n = len(spec.joints)
         layer1 = self.layer1_cls(n, self.layer1_options)
         if not spec.coordination:
             layer1.set_params(x)
-            return Controller([layer1])
-        layer1.set_params(np.asarray(spec.pid_gains))
-        layer2 = self.layer2_cls(n, self.layer2_options)
-        layer2.set_params(x)
-        return Controller([layer1, layer2])
+            controller = Controller([layer1])
+        else:
+            layer1.set_params(np.asarray(spec.pid_gains))
+            layer2 = self.layer2_cls(n, self.layer2_options)
+            layer2.set_params(x)
+            controller = Controller([layer1, layer2])
+        controller.bind(LayerContext(self.description, tuple(spec.joints)))
+        return controller
+
+
+_ROLE_WORDS = {"layer1": "layer-1 (per-joint feedback)", "layer2": "layer-2 (coordination)"}
+
+
+def layer_role(registry: Registry, name: str, cls: type[Layer] | None = None) -> str:
+    """The slot ("layer1" or "layer2") that controller family ``name`` declares (:attr:`Layer.role`)."""
+    cls = cls if cls is not None else registry.load("controller", name)
+    role = getattr(cls, "role", "")
+    if role not in ROLES:
+        package = registry.get("controller", name).package
+        raise InvalidConfig(
+            f"controller family '{name}' ({package}) declares role {role!r}; "
+            f"a layer family must set role = 'layer1' or 'layer2' on its class"
+        )
+    return role
+
+
+def families_by_role(registry: Registry) -> dict[str, list[str]]:
+    """Registered controller families by role (families that fail to import are left out)."""
+    out: dict[str, list[str]] = {role: [] for role in ROLES}
+    for name in registry.names("controller"):
+        try:
+            role = layer_role(registry, name)
+        except (PluginImportError, InvalidConfig):
+            continue
+        out[role].append(name)
+    return out
 
 
 class Evaluator:
@@ -310,6 +378,7 @@ def run_protocol(experiment: Experiment, *, progress: ProgressFn = lambda msg: N
         layer2 = experiment.layer2_cls(len(task.joints), experiment.layer2_options)
         layer2.set_params(w)
         return ProtocolResult(
+            layer1_views={j: experiment.layer1_views(gains[j]) for j in task.joints},
             config=config,
             stage1=stage1,
             stage2=stage2,

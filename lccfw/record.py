@@ -97,8 +97,11 @@ def write_results(out: Path, experiment: Experiment, result: ProtocolResult) -> 
         "task_joints": list(joints),
         "setpoints_rad": list(experiment.task.setpoints),
         "pid_gains": {j: dict(zip(("kp", "kd", "ki"), g)) for j, g in result.pid_gains.items()},
+        "layer1_params": {j: list(g) for j, g in result.pid_gains.items()},
+        "layer1_views": result.layer1_views,
         "W": result.layer2_views.get("W"),
         "layer2_params": result.layer2_params.tolist(),
+        "layer2_views": result.layer2_views,
         "stage1": {
             s.joint: {"initial_cost": s.initial_cost, "cost": s.cost, "initial_params": s.initial_params.tolist(), "params": s.params.tolist()}
             for s in result.stage1
@@ -113,8 +116,10 @@ def write_results(out: Path, experiment: Experiment, result: ProtocolResult) -> 
         "wall_time_s": result.wall_time_s,
         "versions": library_versions(result.versions),
     }
-    if doc["W"] is None:
+    if doc["W"] is None:  # W is the linear layer's; other families have their own views
         doc.pop("W")
+    if config.controller.layer1 != "pid":  # pid_gains names kp, kd, ki: PID's parameters only
+        doc.pop("pid_gains")
     atomic_write_json(out / RESULT_FILE, doc)
     return doc
 

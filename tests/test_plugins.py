@@ -22,7 +22,7 @@ def test_builtins_register_through_the_hooks(fresh_plugins):
     reg = get_registry()
     assert reg.names("backend") == ["mujoco", "pybullet"]
     assert reg.names("learner") == ["wp"]
-    assert reg.names("controller") == ["linear", "pid"]
+    assert reg.names("controller") == ["linear", "mlp", "pid"]
     pid = reg.get("controller", "pid")
     assert pid.package.startswith("lccfw ") and pid.plugin == "lccfw-controllers"
     assert pid.reference == "lccfw.controllers.pid:PIDLayer"

@@ -7,11 +7,12 @@ from datetime import datetime
 from pathlib import Path
 from typing import TYPE_CHECKING, Annotated, Any
 
+import numpy as np
 import typer
 
 from lccfw.cli._errors import reports_errors
 from lccfw.config import dump_config, load_config
-from lccfw.exceptions import LccfwError
+from lccfw.exceptions import InvalidConfig, LccfwError
 
 if TYPE_CHECKING:
     from lccfw.protocol import Experiment, ProtocolResult
@@ -21,6 +22,12 @@ if TYPE_CHECKING:
 def run(
     backend: Annotated[str | None, typer.Option(help="Simulator backend (see `lccfw plugins`). (default: pybullet)")] = None,
     learner: Annotated[str | None, typer.Option(help="Learner (see `lccfw plugins`). (default: wp)")] = None,
+    controller: Annotated[
+        str | None,
+        typer.Option(help="A controller layer family; it takes the slot its class declares (e.g. mlp: layer 2). See `lccfw plugins`."),
+    ] = None,
+    layer1: Annotated[str | None, typer.Option(help="Layer-1 family (per-joint feedback, learned in stage 1). (default: pid)")] = None,
+    layer2: Annotated[str | None, typer.Option(help="Layer-2 family (coordination, learned in stage 2). (default: linear)")] = None,
     seed: Annotated[int | None, typer.Option(help="Integer all randomness derives from. (default: 0)")] = None,
     iterations: Annotated[
         int | None, typer.Option(help="Learner iterations per learning stage (each stage-1 joint, and stage 2). (default: 40)")
@@ -34,13 +41,23 @@ def run(
 ) -> None:
     """Learn the PIDs (stage 1) and the coordination layer (stage 2), then compare W = I with the learned W."""
     # imported here: `lccfw --help` and `lccfw plugins` must not load Pinocchio or a simulator
-    from lccfw.protocol import Experiment, run_protocol
+    from lccfw.plugins import get_registry
+    from lccfw.protocol import Experiment, layer_role, run_protocol
     from lccfw.record import RESULT_FILE, prepare_run_dir, write_config, write_results
 
+    layers = {"controller.layer1": layer1, "controller.layer2": layer2}
+    if controller is not None:
+        slot = f"controller.{layer_role(get_registry(), controller)}"
+        if layers[slot] is not None and layers[slot] != controller:
+            raise InvalidConfig(
+                f"--controller {controller} is a {slot.removeprefix('controller.')} family, and --{slot.removeprefix('controller.')} "
+                f"{layers[slot]} chooses that layer too; give one of them"
+            )
+        layers[slot] = controller
     cfg = load_config(
         config,
         set_ or [],
-        cli={"backend.name": backend, "learner.name": learner, "seed": seed, "protocol.iterations": iterations},
+        cli={"backend.name": backend, "learner.name": learner, "seed": seed, "protocol.iterations": iterations, **layers},
     )
     experiment = Experiment(cfg)
     config_text = dump_config(cfg, experiment.resolved_plugin_options())
@@ -58,7 +75,8 @@ def run(
     p = cfg.protocol
     s1, s2 = (p.iterations if n is None else n for n in (p.stage1_iterations, p.stage2_iterations))
     stages = f"{s1} iterations per stage" if s1 == s2 else f"{s1} iterations per stage-1 joint, {s2} in stage 2"
-    progress(f"lccfw run: backend {cfg.backend.name}, learner {cfg.learner.name}, seed {cfg.seed}, {stages} -> {run_dir}")
+    layers_text = f"{cfg.controller.layer1} + {cfg.controller.layer2}"
+    progress(f"lccfw run: backend {cfg.backend.name}, learner {cfg.learner.name}, controller {layers_text}, seed {cfg.seed}, {stages} -> {run_dir}")
     try:
         result = run_protocol(experiment, progress=progress)
         progress("writing history, trajectories and plots")
@@ -79,21 +97,34 @@ def _yes(flag: bool) -> str:
 def summary(experiment: Experiment, result: ProtocolResult, run_dir: Path) -> str:
     task = experiment.task
     lines = [f"Run finished in {result.wall_time_s:.1f} s, {result.evaluations} learning evaluations -> {run_dir}", ""]
-    lines.append("Stage 1, PID gains (kp, kd, ki) learned per joint, and cost before -> after:")
+    family1, family2 = experiment.config.controller.layer1, experiment.config.controller.layer2
+    scalars = {j: experiment.layer1_scalars(np.asarray(result.pid_gains[j])) for j in task.joints}
+    names = ", ".join(next(iter(scalars.values())))
+    what = "PID gains" if family1 == "pid" else f"{family1} parameters"
+    lines.append(f"Stage 1, {what} ({names}) learned per joint, and cost before -> after:")
     stage1 = {s.joint: s for s in result.stage1}
     for joint in task.joints:
-        kp, kd, ki = result.pid_gains[joint]
         s = stage1.get(joint)
         cost = f"J {s.initial_cost:10.2f} -> {s.cost:10.2f}" if s else "(not learned)"
-        lines.append(f"  {joint:<18} {kp:9.5f} {kd:9.5f} {ki:9.5f}   {cost}")
+        lines.append(f"  {joint:<18} " + " ".join(f"{v:9.5f}" for v in scalars[joint].values()) + f"   {cost}")
     lines.append("")
     views: dict[str, Any] = result.layer2_views
+    layer2 = experiment.layer2_cls(len(task.joints), experiment.layer2_options)
+    layer2.set_params(result.layer2_params)
     if "W" in views:
         lines.append("Stage 2, coordination W (row i: motor of joint i; column j: PID of joint j):")
-        for joint, row in zip(task.joints, views["W"]):
-            lines.append(f"  {joint:<18} " + " ".join(f"{v:9.5f}" for v in row))
+        matrix = np.asarray(views["W"])
     else:
-        lines.append(f"Stage 2, {experiment.config.controller.layer2} coordination parameters: {result.layer2_params.size}")
+        shapes = ", ".join(f"{k} {'x'.join(map(str, np.shape(v)))}" for k, v in views.items())
+        moved = np.max(np.abs(result.layer2_params - experiment.initial_layer2_params()), initial=0.0)
+        lines.append(f"Stage 2, {family2} coordination: {layer2.n_params} parameters ({shapes}), largest change {moved:.5f}")
+        jacobian = getattr(layer2, "jacobian", None)
+        matrix = np.asarray(jacobian()) if callable(jacobian) else None
+        if matrix is not None:
+            lines.append("  acts near u = 0 as the linear W = dv/du (row i: motor of joint i; column j: PID of joint j):")
+    if matrix is not None:
+        for joint, row in zip(task.joints, matrix):
+            lines.append(f"  {joint:<18} " + " ".join(f"{v:9.5f}" for v in row))
     if result.stage2 is not None:
         lines.append(f"  J {result.stage2.initial_cost:.2f} (initial) -> {result.stage2.cost:.2f} (learned)")
     lines.append("")

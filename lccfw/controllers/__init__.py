@@ -5,4 +5,8 @@ from lccfw.plugins import hookimpl
 
 @hookimpl
 def lccfw_register_controllers() -> dict[str, str]:
-    return {"pid": "lccfw.controllers.pid:PIDLayer", "linear": "lccfw.controllers.linear:LinearLayer"}
+    return {
+        "pid": "lccfw.controllers.pid:PIDLayer",
+        "linear": "lccfw.controllers.linear:LinearLayer",
+        "mlp": "lccfw.controllers.mlp:MLPLayer",
+    }

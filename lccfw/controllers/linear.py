@@ -17,6 +17,7 @@ class LinearLayer(Layer):
     """
 
     family = "linear"
+    role = "layer2"
 
     def initial_params(self) -> np.ndarray:
         return np.eye(self.n).ravel()
@@ -28,4 +29,4 @@ class LinearLayer(Layer):
         pass
 
     def __call__(self, u: np.ndarray) -> np.ndarray:
-        return self.params.reshape(self.n, self.n) @ np.asarray(u, dtype=float)
+        return self.params.reshape(self.n, self.n) @ self.check_input(u)

@@ -36,6 +36,7 @@ class PIDLayer(Layer):
     """
 
     family = "pid"
+    role = "layer1"
     Options = PIDOptions
 
     def __init__(self, n: int, options: PIDOptions | None = None) -> None:
@@ -61,7 +62,7 @@ class PIDLayer(Layer):
         self._first = True
 
     def __call__(self, e: np.ndarray) -> np.ndarray:
-        e = np.asarray(e, dtype=float)
+        e = self.check_input(e)
         if self._first:
             self._prev[:] = e
             self._first = False
