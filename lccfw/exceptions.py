@@ -13,6 +13,7 @@ from collections.abc import Iterable
 __all__ = [
     "LccfwError",
     "UnknownPluginError",
+    "SkippedPluginError",
     "DuplicatePluginError",
     "PluginImportError",
     "InvalidConfig",
@@ -32,6 +33,10 @@ class LccfwError(Exception):
 
 class UnknownPluginError(LccfwError, KeyError):
     """A backend, controller or learner name that no plugin registered."""
+
+
+class SkippedPluginError(UnknownPluginError):
+    """A name that comes from a plugin which was skipped (it failed to import or to register)."""
 
 
 class DuplicatePluginError(LccfwError, ValueError):

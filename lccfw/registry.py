@@ -5,15 +5,16 @@ from __future__ import annotations
 import importlib
 import importlib.metadata
 import inspect
+from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any
 
-from lccfw.exceptions import DuplicatePluginError, LccfwError, PluginImportError, UnknownPluginError, did_you_mean
+from lccfw.exceptions import DuplicatePluginError, PluginImportError, SkippedPluginError, UnknownPluginError, did_you_mean
 
 if TYPE_CHECKING:
     import pluggy
 
-__all__ = ["KINDS", "Registration", "Registry"]
+__all__ = ["KINDS", "Registration", "Registry", "SkippedPlugin"]
 
 #: plugin kind -> the hook that registers it.
 KINDS: dict[str, str] = {
@@ -67,54 +68,78 @@ class Registration:
         return obj
 
 
-class Registry:
-    """Every registered backend, controller and learner, by kind and name."""
+@dataclass(frozen=True)
+class SkippedPlugin:
+    """A plugin that was left out of the registry, and why.
 
-    def __init__(self, registrations: list[Registration]) -> None:
+    ``names`` are the ``(kind, name)`` pairs it registers when they are all known (a plugin that
+    registered a name another plugin has already); ``None`` when it failed before saying
+    (it did not import, or one of its hooks raised).
+    """
+
+    plugin: str  # the pluggy plugin name (the entry point's name)
+    package: str  # "distribution version"
+    reason: str
+    names: tuple[tuple[str, str], ...] | None = None
+
+    @property
+    def who(self) -> str:
+        return f"plugin '{self.plugin}' ({self.package})"
+
+    def __str__(self) -> str:
+        return f"{self.who} was skipped: {self.reason}"
+
+
+class Registry:
+    """Every registered backend, controller and learner, by kind and name.
+
+    :attr:`skipped` lists the plugins that were left out (see :meth:`from_plugin_manager`);
+    asking for a name one of them provides raises :class:`~lccfw.exceptions.SkippedPluginError`
+    naming it, its package and the reason.
+    """
+
+    def __init__(self, registrations: list[Registration], skipped: Sequence[SkippedPlugin] = ()) -> None:
         self._by_kind: dict[str, dict[str, Registration]] = {kind: {} for kind in KINDS}
+        self.skipped = tuple(skipped)
         for reg in registrations:
             table = self._by_kind[reg.kind]
             if reg.name in table:
-                other = table[reg.name]
-                raise DuplicatePluginError(
-                    f"{reg.kind} '{reg.name}' is registered twice: by plugin '{other.plugin}' "
-                    f"({other.package}) and by plugin '{reg.plugin}' ({reg.package}). "
-                    f"Uninstall one of them or rename the {reg.kind}."
-                )
+                raise DuplicatePluginError(_duplicate_message(reg, table[reg.name]))
             table[reg.name] = reg
 
     @classmethod
     def from_plugin_manager(cls, pm: pluggy.PluginManager) -> Registry:
+        """Call every plugin's registration hooks, plugin by plugin in registration order.
+
+        A plugin whose hook raises or returns something malformed, or which registers a name that
+        an earlier plugin registered (the built-ins come first), is skipped whole: none of its
+        names are registered, and it is listed in :attr:`skipped` with the reason. Plugins that
+        failed earlier, at entry-point loading, come from ``pm.skipped``
+        (:class:`lccfw.plugins.PluginManager`).
+        """
         packages = _plugin_packages(pm)
-        registrations = []
-        for kind, hook_name in KINDS.items():
-            hook = getattr(pm.hook, hook_name)
-            for impl in hook.get_hookimpls():
-                package = packages.get(impl.plugin_name) or _package_of(impl.plugin)
-                try:
-                    result = impl.function()
-                except Exception as exc:
-                    raise LccfwError(
-                        f"plugin '{impl.plugin_name}' ({package}) failed in {hook_name}: "
-                        f"{type(exc).__name__}: {exc}"
-                    ) from exc
-                if result is None:
-                    continue
-                if not isinstance(result, dict):
-                    raise LccfwError(
-                        f"plugin '{impl.plugin_name}' ({package}): {hook_name} must return a dict "
-                        f"of name -> class or 'module:Class', got {type(result).__name__}"
+        skipped = list(getattr(pm, "skipped", ()))
+        owners: dict[tuple[str, str], Registration] = {}
+        for plugin_name, plugin in pm.list_name_plugin():
+            if plugin is None:  # blocked
+                continue
+            package = packages.get(plugin_name) or _package_of(plugin)
+            regs, problem = _registrations_of(pm, plugin_name, plugin, package)
+            names: tuple[tuple[str, str], ...] | None = None
+            if problem is None:
+                names = tuple((r.kind, r.name) for r in regs)
+                clash = next((r for r in regs if (r.kind, r.name) in owners), None)
+                if clash is not None:
+                    other = owners[(clash.kind, clash.name)]
+                    problem = (
+                        f"it registers {clash.kind} '{clash.name}', which plugin '{other.plugin}' ({other.package}) "
+                        f"registers already. Uninstall one of them or rename the {clash.kind}."
                     )
-                for name, target in result.items():
-                    if not isinstance(name, str) or not name:
-                        raise LccfwError(f"plugin '{impl.plugin_name}' ({package}) registered an invalid {kind} name {name!r}")
-                    if not isinstance(target, str) and not inspect.isclass(target):
-                        raise LccfwError(
-                            f"plugin '{impl.plugin_name}' ({package}) registered {kind} '{name}' as "
-                            f"{target!r}; expected a class or a 'module:Class' string"
-                        )
-                    registrations.append(Registration(kind, name, target, impl.plugin_name, package))
-        return cls(registrations)
+            if problem is not None:
+                skipped.append(SkippedPlugin(plugin_name, package, problem, names))
+                continue
+            owners.update(((r.kind, r.name), r) for r in regs)
+        return cls(list(owners.values()), skipped)
 
     def names(self, kind: str) -> list[str]:
         return sorted(self._by_kind[kind])
@@ -125,9 +150,14 @@ class Registry:
     def get(self, kind: str, name: str) -> Registration:
         table = self._by_kind[kind]
         if name not in table:
+            for skip in self.skipped:
+                if skip.names is not None and (kind, name) in skip.names:
+                    raise SkippedPluginError(f"{kind} '{name}' comes from {skip.who}, which was skipped: {skip.reason}")
             known = ", ".join(sorted(table)) or "none"
+            unsure = [str(skip) for skip in self.skipped if skip.names is None]
+            maybe = f" Skipped plugins that may provide it: {'; '.join(unsure)}" if unsure else ""
             raise UnknownPluginError(
-                f"'{name}' is not a registered {kind} (registered: {known}).{did_you_mean(name, table)}"
+                f"'{name}' is not a registered {kind} (registered: {known}).{did_you_mean(name, table)}{maybe}"
             )
         return table[name]
 
@@ -135,9 +165,40 @@ class Registry:
         return self.get(kind, name).load()
 
 
+def _duplicate_message(reg: Registration, other: Registration) -> str:
+    return (
+        f"{reg.kind} '{reg.name}' is registered twice: by plugin '{other.plugin}' ({other.package}) "
+        f"and by plugin '{reg.plugin}' ({reg.package}). Uninstall one of them or rename the {reg.kind}."
+    )
+
+
+def _registrations_of(pm: pluggy.PluginManager, plugin_name: str, plugin: object, package: str) -> tuple[list[Registration], str | None]:
+    """The registrations one plugin makes through every registration hook, or the problem."""
+    out: list[Registration] = []
+    for kind, hook_name in KINDS.items():
+        for impl in getattr(pm.hook, hook_name).get_hookimpls():
+            if impl.plugin is not plugin:
+                continue
+            try:
+                result = impl.function()
+            except Exception as exc:
+                return out, f"{hook_name} raised {type(exc).__name__}: {exc}"
+            if result is None:
+                continue
+            if not isinstance(result, dict):
+                return out, f"{hook_name} must return a dict of name -> class or 'module:Class', got {type(result).__name__}"
+            for name, target in result.items():
+                if not isinstance(name, str) or not name:
+                    return out, f"{hook_name} registered an invalid {kind} name {name!r}"
+                if not isinstance(target, str) and not inspect.isclass(target):
+                    return out, f"{hook_name} registered {kind} '{name}' as {target!r}; expected a class or a 'module:Class' string"
+                out.append(Registration(kind, name, target, plugin_name, package))
+    return out, None
+
+
 def _plugin_packages(pm: pluggy.PluginManager) -> dict[str, str]:
     """pluggy plugin name -> "distribution version" for entry-point plugins."""
-    out = {}
+    out = dict(getattr(pm, "packages", {}))
     for plugin, dist in pm.list_plugin_distinfo():
         name = pm.get_name(plugin)
         if name is not None:

@@ -6,9 +6,15 @@ import textwrap
 import pytest
 
 import lccfw
-from lccfw.exceptions import DuplicatePluginError, PluginImportError, UnknownPluginError
+from lccfw.exceptions import DuplicatePluginError, PluginImportError, SkippedPluginError, UnknownPluginError
 from lccfw.plugins import get_plugin_manager, get_registry, reset
-from lccfw.registry import Registry
+from lccfw.registry import Registration, Registry
+
+
+def lccfw_package():
+    from importlib.metadata import version
+
+    return f"lccfw {version('lccfw')}"
 
 
 @pytest.fixture()
@@ -57,15 +63,39 @@ def test_a_plugin_registered_at_run_time_is_listed_and_loaded(fresh_plugins):
     assert reg.load("learner", "lazy") is collections.OrderedDict
 
 
-def test_duplicate_names_are_errors_naming_both_plugins(fresh_plugins):
+def test_a_plugin_registering_a_name_that_exists_is_skipped_naming_both_plugins(fresh_plugins):
     class Plugin:
         @lccfw.hookimpl
         def lccfw_register_backends(self):
             return {"pybullet": "somewhere:Else"}
 
+        @lccfw.hookimpl
+        def lccfw_register_learners(self):
+            return {"other": "somewhere:Learner"}
+
     fresh_plugins.register(Plugin(), name="impostor")
-    with pytest.raises(DuplicatePluginError, match="backend 'pybullet' is registered twice: by plugin 'lccfw-backends'.*and by plugin 'impostor'"):
-        Registry.from_plugin_manager(fresh_plugins)
+    reg = Registry.from_plugin_manager(fresh_plugins)
+    assert reg.get("backend", "pybullet").plugin == "lccfw-backends"  # the first registration stands
+    (skip,) = reg.skipped
+    assert str(skip) == (
+        f"plugin 'impostor' ({skip.package}) was skipped: it registers backend 'pybullet', which plugin "
+        f"'lccfw-backends' ({lccfw_package()}) registers already. Uninstall one of them or rename the backend."
+    )
+    # none of the skipped plugin's names is registered, and asking for one names the plugin
+    with pytest.raises(SkippedPluginError) as err:
+        reg.get("learner", "other")
+    assert str(err.value) == f"learner 'other' comes from plugin 'impostor' ({skip.package}), which was skipped: {skip.reason}"
+
+
+def test_registry_built_by_hand_refuses_duplicate_names_naming_both_plugins():
+    a = Registration("backend", "x", "m:A", "plugin-a", "pkg-a 1.0")
+    b = Registration("backend", "x", "m:B", "plugin-b", "pkg-b 2.0")
+    with pytest.raises(DuplicatePluginError) as err:
+        Registry([a, b])
+    assert str(err.value) == (
+        "backend 'x' is registered twice: by plugin 'plugin-a' (pkg-a 1.0) and by plugin 'plugin-b' (pkg-b 2.0). "
+        "Uninstall one of them or rename the backend."
+    )
 
 
 def test_misspelled_hook_implementation_fails_loudly(fresh_plugins):
@@ -144,3 +174,118 @@ def test_third_party_package_is_found_through_the_lccfw_entry_point_group(tmp_pa
     assert sum(" wp " in l for l in proc.stdout.splitlines()) == 1
     off = _run(code, env_extra={"LCCFW_DISABLE_PLUGIN_AUTOLOAD": "1"}, path=tmp_path)
     assert off.returncode == 0 and " demo " not in off.stdout and " wp " in off.stdout
+
+
+def _fake_distribution(root, dist, version, ep_name, module, source):
+    """A plugin module and a dist-info declaring it in the lccfw entry-point group, under ``root``."""
+    (root / f"{module}.py").write_text(textwrap.dedent(source))
+    info = root / f"{dist.replace('-', '_')}-{version}.dist-info"
+    info.mkdir()
+    (info / "METADATA").write_text(f"Metadata-Version: 2.1\nName: {dist}\nVersion: {version}\n")
+    (info / "entry_points.txt").write_text(f"[lccfw]\n{ep_name} = {module}\n")
+
+
+@pytest.fixture(scope="module")
+def broken_plugins(tmp_path_factory):
+    """One good third-party plugin beside four broken ones, each broken in its own way."""
+    root = tmp_path_factory.mktemp("site")
+    _fake_distribution(root, "lccfw-good", "1.0.0", "good", "lccfw_good", """
+        import lccfw
+        from lccfw.learners.weight_perturbation import WeightPerturbation
+
+        class Good(WeightPerturbation):
+            name = "good"
+
+        @lccfw.hookimpl
+        def lccfw_register_learners():
+            return {"good": Good}
+        """)
+    _fake_distribution(root, "lccfw-noimport", "0.1.0", "noimport", "lccfw_noimport", """
+        import lccfw
+        import not_a_module_xyz
+
+        @lccfw.hookimpl
+        def lccfw_register_learners():
+            return {"noimp": "lccfw_noimport:X"}
+        """)
+    _fake_distribution(root, "lccfw-raiser", "0.2.0", "raiser", "lccfw_raiser", """
+        import lccfw
+
+        @lccfw.hookimpl
+        def lccfw_register_controllers():
+            return {"fine": "lccfw_raiser:Fine"}
+
+        @lccfw.hookimpl
+        def lccfw_register_learners():
+            raise RuntimeError("boom")
+        """)
+    _fake_distribution(root, "lccfw-dup", "0.3.0", "dup", "lccfw_dup", """
+        import lccfw
+
+        @lccfw.hookimpl
+        def lccfw_register_learners():
+            return {"wp": "lccfw_dup:WP", "dupl": "lccfw_dup:Other"}
+        """)
+    _fake_distribution(root, "lccfw-typo", "0.4.0", "typo", "lccfw_typo", """
+        import lccfw
+
+        @lccfw.hookimpl
+        def lccfw_register_learner():
+            return {"typo": "lccfw_typo:T"}
+        """)
+    return root
+
+
+def _lccfw(args, path):
+    env = {k: v for k, v in os.environ.items() if k not in ("LCCFW_DISABLE_PLUGIN_AUTOLOAD", "LCCFW_DEBUG")}
+    env["PYTHONPATH"] = os.pathsep.join([str(path), env.get("PYTHONPATH", "")])
+    return subprocess.run([sys.executable, "-m", "lccfw", *args], capture_output=True, text=True, env=env, timeout=300)
+
+
+SKIPPED = [
+    "plugin 'noimport' (lccfw-noimport 0.1.0) was skipped: importing 'lccfw_noimport' failed: "
+    "ModuleNotFoundError: No module named 'not_a_module_xyz'",
+    "plugin 'typo' (lccfw-typo 0.4.0) was skipped: it implements 'lccfw_register_learner', which is not an lccfw hook "
+    "(hooks: lccfw_register_backends, lccfw_register_controllers, lccfw_register_learners). Did you mean 'lccfw_register_learners'?",
+    "plugin 'dup' (lccfw-dup 0.3.0) was skipped: it registers learner 'wp', which plugin 'lccfw-learners' ({lccfw}) "
+    "registers already. Uninstall one of them or rename the learner.",
+    "plugin 'raiser' (lccfw-raiser 0.2.0) was skipped: lccfw_register_learners raised RuntimeError: boom",
+]
+
+
+def test_broken_plugins_are_listed_as_skipped_with_the_reason_and_the_others_still_work(broken_plugins):
+    proc = _lccfw(["plugins"], broken_plugins)
+    assert proc.returncode == 0, proc.stderr
+    table, _, skipped = proc.stdout.partition("\n\n")
+    rows = {tuple(line.split()[:3]) for line in table.splitlines()[1:]}
+    assert ("learner", "good", "lccfw-good") in rows and ("learner", "wp", "lccfw") in rows
+    assert not {r[1] for r in rows} & {"noimp", "fine", "dupl", "typo"}  # nothing of a skipped plugin
+    lines = skipped.strip().splitlines()
+    assert lines[0] == "Skipped (none of their names is registered; every other plugin works):"
+    assert [line.strip() for line in lines[1:]] == [s.format(lccfw=lccfw_package()) for s in SKIPPED]
+
+
+def test_a_run_with_a_working_plugin_goes_on_and_warns_about_the_skipped_ones(broken_plugins, tmp_path):
+    out = tmp_path / "run"
+    proc = _lccfw(["run", "--backend", "mujoco", "--learner", "good", "--iterations", "1", "--set", "task.duration=0.32", "--quiet", "--out", str(out)], broken_plugins)
+    assert proc.returncode == 0, proc.stderr
+    assert proc.stderr.splitlines() == [f"Warning: {s.format(lccfw=lccfw_package())}" for s in SKIPPED]
+    assert (out / "result.json").is_file()
+
+
+def test_a_run_needing_a_skipped_plugin_names_it_its_package_and_why(broken_plugins, tmp_path):
+    out = tmp_path / "never"
+    proc = _lccfw(["run", "--learner", "dupl", "--out", str(out)], broken_plugins)
+    assert proc.returncode != 0 and not out.exists()
+    assert proc.stderr.splitlines() == [
+        f"Error: learner 'dupl' comes from plugin 'dup' (lccfw-dup 0.3.0), which was skipped: it registers learner 'wp', "
+        f"which plugin 'lccfw-learners' ({lccfw_package()}) registers already. Uninstall one of them or rename the learner."
+    ]
+    # a name no plugin is known to register: the plugins that failed before saying are named
+    proc = _lccfw(["run", "--learner", "noimp", "--out", str(out)], broken_plugins)
+    assert proc.returncode != 0 and not out.exists()
+    (line,) = proc.stderr.splitlines()
+    assert line == (
+        "Error: 'noimp' is not a registered learner (registered: good, wp). Skipped plugins that may provide it: "
+        + "; ".join(SKIPPED[i] for i in (0, 1, 3))
+    )

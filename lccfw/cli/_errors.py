@@ -26,3 +26,11 @@ def reports_errors(func: F) -> F:
             raise typer.Exit(code=2 if isinstance(exc, ValueError | KeyError) else 1) from None
 
     return wrapper  # type: ignore[return-value]
+
+
+def warn_skipped_plugins() -> None:
+    """One ``Warning:`` line on stderr per plugin that was skipped (the command goes on)."""
+    from lccfw.plugins import get_registry
+
+    for skip in get_registry().skipped:
+        typer.echo(f"Warning: {skip}", err=True)

@@ -8,7 +8,7 @@ from typing import Annotated
 
 import typer
 
-from lccfw.cli._errors import reports_errors
+from lccfw.cli._errors import reports_errors, warn_skipped_plugins
 
 
 @reports_errors
@@ -28,6 +28,7 @@ def evaluate(
             typer.echo(f"[{time.perf_counter() - started:7.1f} s] {message}", err=True)
 
     ev = evaluate_run(run_dir, backend=backend, overrides=set_ or [], progress=progress)
+    warn_skipped_plugins()
     doc = ev.document
     typer.echo(f"Evaluated {run_dir} (trained on {doc['trained_on']}) on {doc['backend']} -> {ev.out}")
     for name in ("baseline", "final"):

@@ -10,7 +10,7 @@ from typing import TYPE_CHECKING, Annotated, Any
 import numpy as np
 import typer
 
-from lccfw.cli._errors import reports_errors
+from lccfw.cli._errors import reports_errors, warn_skipped_plugins
 from lccfw.config import dump_config, load_config
 from lccfw.exceptions import InvalidConfig, LccfwError
 
@@ -60,6 +60,7 @@ def run(
         cli={"backend.name": backend, "learner.name": learner, "seed": seed, "protocol.iterations": iterations, **layers},
     )
     experiment = Experiment(cfg)
+    warn_skipped_plugins()
     config_text = dump_config(cfg, experiment.resolved_plugin_options())
     if out is None:
         stamp = datetime.now().strftime("%Y%m%d-%H%M%S")
