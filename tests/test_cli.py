@@ -85,6 +85,18 @@ def _assert_clean_error(proc, message):
             "Did you mean 'iterations'?",
         ),
         (["--set", "task.joints=['back_roll', 'left_hip_pich']", "--set", "task.setpoints=[0.4, 1.5]"], None),
+        (["--controller", "mpl"], "Error: 'mpl' is not a registered controller (registered: linear, mlp, pid). Did you mean 'mlp'?"),
+        (["--layer2", "lineal"], "Error: 'lineal' is not a registered controller (registered: linear, mlp, pid). Did you mean 'linear'?"),
+        (
+            ["--layer1", "mlp"],
+            "Error: controller.layer1 is 'mlp', a layer-2 (coordination) family, not a layer-1 (per-joint feedback) one "
+            "(layer-1 families: pid; layer-2 families: linear, mlp)",
+        ),
+        (["--controller", "mlp", "--layer2", "linear"], "Error: --controller mlp and --layer2 linear both choose layer 2; give one of them"),
+        (
+            ["--controller", "mlp", "--set", "controller.layer2_options.width=0"],
+            "Error: invalid configuration: controller.layer2_options.width input should be greater than or equal to 1, got 0",
+        ),
     ],
 )
 def test_bad_input_exits_non_zero_with_one_line_and_leaves_no_run_directory(tmp_path, args, message):
@@ -128,3 +140,29 @@ def test_mujoco_run_writes_the_same_run_record(short_run, tmp_path):
     assert set(a) == set(b) and b["backend"] == "mujoco" and "mujoco" in b["versions"]
     assert b["evaluations"] == a["evaluations"]
     assert "[backend]\nname = \"mujoco\"\nintegrator = \"implicitfast\"" in (mj / "config.toml").read_text()
+
+
+def test_controller_option_puts_mlp_in_layer_2_and_the_run_records_its_parameters(tmp_path):
+    out = tmp_path / "mlp"
+    proc = lccfw("run", "--backend", "mujoco", "--controller", "mlp", "--seed", "1", "--out", str(out), *SHORT)
+    assert proc.returncode == 0, proc.stderr
+    result = json.loads((out / "result.json").read_text())
+    assert result["controller"] == {"layer1": "pid", "layer2": "mlp"} and "W" not in result
+    views = result["layer2_views"]
+    assert [np.shape(views[k]) for k in ("W1", "b1", "W2", "b2")] == [(8, 3), (8,), (3, 8), (3,)]
+    flat = np.concatenate([np.ravel(views[k]) for k in ("W1", "b1", "W2", "b2")])
+    np.testing.assert_array_equal(flat, result["layer2_params"])
+    assert result["layer1_params"]["back_roll"] == [result["pid_gains"]["back_roll"][k] for k in ("kp", "kd", "ki")]
+    assert "Stage 2, mlp coordination: 59 parameters (W1 8x3, b1 8, W2 3x8, b2 3)" in proc.stdout
+    assert "acts near u = 0 as the linear W = dv/du" in proc.stdout
+    config = (out / "config.toml").read_text()
+    assert 'layer2 = "mlp"' in config and "[controller.layer2_options]\nwidth = 8\ninput_scale = 1.0" in config
+    rows = list(csv.DictReader((out / "history.csv").open()))
+    assert {len(r["params"].split()) for r in rows if r["stage"] == "stage2"} == {59}
+    again = tmp_path / "again"
+    assert lccfw("run", "--config", str(out / "config.toml"), "--out", str(again), "--quiet").returncode == 0
+    assert (again / "history.csv").read_text() == (out / "history.csv").read_text()
+    # evaluating it on its training backend reproduces its episodes (layer-1 and mlp parameters read back)
+    assert lccfw("evaluate", str(out), "--backend", "mujoco", "--quiet").returncode == 0
+    evaluation = json.loads((out / "evaluations" / "mujoco" / "result.json").read_text())
+    assert evaluation["final"] == result["final"] and evaluation["layer2_views"] == views

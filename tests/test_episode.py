@@ -97,3 +97,39 @@ def test_time_on_one_leg_counts_samples_with_only_the_stance_foot_down(descripti
     assert both.one_leg_time_s == 0.0 and not both.fell
     hand = run_episode(Integrator(description, contacts={"right_foot", "left_hand"}), task, ctrl, standing, fall_checker=checker)
     assert hand.one_leg_time_s == 0.0 and hand.fell and hand.time_on_ground_s == pytest.approx(11 * 0.032)
+
+
+class RecordsState(LinearLayer):
+    """A coordination layer that reads the robot state: v = u + gain * q[joint] (for the test)."""
+
+    family = "records-state"
+
+    def bind(self, context):
+        self.context = context
+        self.index = [context.description.joint_names.index(j) for j in context.joints]
+
+    def reset(self):
+        self.seen = []
+
+    def observe(self, obs):
+        self.seen.append(obs.time)
+        self.q = obs.q[self.index]
+
+    def __call__(self, u):
+        return super().__call__(u) + 0.5 * self.q
+
+
+def test_a_state_aware_layer_observes_every_step_right_before_it_is_called(description):
+    from lccfw.controller import LayerContext
+
+    robot, task, _, start = _setup(description)
+    pid = PIDLayer(1)
+    pid.set_params([1.0, 0.0, 0.0])
+    layer = RecordsState(1)
+    ctrl = Controller([pid, layer])
+    assert ctrl.observes and not Controller([PIDLayer(1), LinearLayer(1)]).observes
+    ctrl.bind(LayerContext(description, ("left_hip_pitch",)))
+    res = run_episode(robot, task, ctrl, start, record=True)
+    np.testing.assert_allclose(layer.seen, np.arange(10) * 0.032, atol=1e-12)  # one observation per command
+    theta = res.trajectory.theta[:, 0]
+    np.testing.assert_allclose(res.trajectory.command[:-1, 0], (1.0 - theta[:-1]) + 0.5 * theta[:-1], atol=1e-15)

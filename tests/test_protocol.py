@@ -59,3 +59,36 @@ def test_stages_can_have_their_own_iteration_counts():
     res = run_protocol(Experiment(load_config(None, TINY + ["protocol.stage1_iterations=1", "protocol.stage2_iterations=3"])))
     assert [e.iteration for e in res.history if e.stage == "stage1" and e.joint == "back_roll"] == [0, 0, 1]
     assert [e.iteration for e in res.history if e.stage == "stage2"] == [0, 0, 1, 1, 2, 2, 3]
+
+
+def test_mlp_coordination_starts_exactly_where_linear_starts_on_a_real_episode():
+    """Baseline with mlp's initial parameters = baseline with W = I, bit for bit (MuJoCo, 1 s)."""
+    results = {}
+    for family in ("linear", "mlp"):
+        exp = Experiment(load_config(None, ["task.duration=0.96", f"controller.layer2={family}"], cli={"backend.name": "mujoco"}))
+        ev = Evaluator(exp)
+        try:
+            spec = EpisodeSpec("baseline", exp.task.joints, fixed_base=False, pid_gains=(0.6, 0.02, 0.001) * 3, coordination=True)
+            results[family] = ev(spec, exp.initial_layer2_params(), record=True)
+        finally:
+            ev.close()
+    lin, mlp = results["linear"], results["mlp"]
+    assert lin.cost == mlp.cost
+    assert np.array_equal(lin.trajectory.command, mlp.trajectory.command) and np.array_equal(lin.trajectory.q, mlp.trajectory.q)
+
+
+def test_stage2_learns_the_mlp_parameters_with_the_learner():
+    res = run_protocol(Experiment(load_config(None, TINY + ["controller.layer2=mlp", "controller.layer2_options.width=4", "protocol.stage1=false"], cli={"backend.name": "mujoco"})))
+    stage2 = [e for e in res.history if e.stage == "stage2"]
+    assert all(len(e.params) == 4 * 3 + 4 + 3 * 4 + 3 for e in stage2)
+    assert set(res.layer2_views) == {"W1", "b1", "W2", "b2"}
+    assert np.asarray(res.layer2_views["W2"]).shape == (3, 4) and np.any(np.asarray(res.layer2_views["W2"]) != 0)
+
+
+def test_a_family_in_the_wrong_slot_is_rejected_naming_the_families_of_each_slot():
+    with pytest.raises(InvalidConfig) as err:
+        Experiment(load_config(None, ["controller.layer1=mlp"]))
+    assert str(err.value) == (
+        "controller.layer1 is 'mlp', a layer-2 (coordination) family, not a layer-1 (per-joint feedback) one "
+        "(layer-1 families: pid; layer-2 families: linear, mlp)"
+    )

@@ -39,7 +39,7 @@ def run(
     ] = None,
     quiet: Annotated[bool, typer.Option("--quiet", "-q", help="No progress lines.")] = False,
 ) -> None:
-    """Learn the PIDs (stage 1) and the coordination layer (stage 2), then compare W = I with the learned W."""
+    """Learn layer 1 per joint (stage 1; PIDs by default) and the coordination layer (stage 2), then compare the initial coordination (W = I) with the learned one."""
     # imported here: `lccfw --help` and `lccfw plugins` must not load Pinocchio or a simulator
     from lccfw.plugins import get_registry
     from lccfw.protocol import Experiment, layer_role, run_protocol
@@ -47,12 +47,10 @@ def run(
 
     layers = {"controller.layer1": layer1, "controller.layer2": layer2}
     if controller is not None:
-        slot = f"controller.{layer_role(get_registry(), controller)}"
+        role = layer_role(get_registry(), controller)
+        slot = f"controller.{role}"
         if layers[slot] is not None and layers[slot] != controller:
-            raise InvalidConfig(
-                f"--controller {controller} is a {slot.removeprefix('controller.')} family, and --{slot.removeprefix('controller.')} "
-                f"{layers[slot]} chooses that layer too; give one of them"
-            )
+            raise InvalidConfig(f"--controller {controller} and --{role} {layers[slot]} both choose layer {role[-1]}; give one of them")
         layers[slot] = controller
     cfg = load_config(
         config,

@@ -1,0 +1,168 @@
+"""lccfw.testing: the conformance checks pass on every registered controller and learner, and fail
+on layers and learners that break the contract (each check can fail)."""
+
+import numpy as np
+import pytest
+
+import lccfw
+from lccfw.controllers.linear import LinearLayer
+from lccfw.controllers.mlp import MLPLayer, MLPOptions
+from lccfw.controllers.pid import PIDLayer
+from lccfw.learners.weight_perturbation import WeightPerturbation
+from lccfw.plugins import get_registry
+from lccfw.testing import check_layer, check_learner
+
+REGISTRY = get_registry()
+
+
+@pytest.mark.parametrize("name", REGISTRY.names("controller"))
+def test_every_registered_controller_family_passes_the_layer_checks(name):
+    check_layer(REGISTRY.load("controller", name))
+
+
+@pytest.mark.parametrize("n", [1, 2, 5])
+def test_layer_checks_pass_for_other_sizes_and_options(n):
+    check_layer(PIDLayer, n=n)
+    check_layer(MLPLayer, n=n, options=MLPOptions(width=3, input_scale=2.0, init_seed=4))
+
+
+@pytest.mark.parametrize("name", REGISTRY.names("learner"))
+def test_every_registered_learner_passes_the_ask_tell_checks(name):
+    check_learner(REGISTRY.load("learner", name))
+
+
+def test_importing_lccfw_testing_imports_no_simulator():
+    import subprocess
+    import sys
+
+    code = "import sys, lccfw.testing; print(sorted(m for m in ('pybullet', 'mujoco', 'pinocchio') if m in sys.modules))"
+    assert subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout.strip() == "[]"
+
+
+# -- broken layers: each breaks one rule, and the check names it ---------------------------------
+
+
+class CopiedViews(LinearLayer):
+    family = "copied-views"
+
+    def views(self):
+        return {"W": self.params.reshape(self.n, self.n).copy()}
+
+
+class NotIdentity(LinearLayer):
+    family = "not-identity"
+
+    def initial_params(self):
+        return 0.9 * np.eye(self.n).ravel()
+
+
+class Noisy(LinearLayer):
+    family = "noisy"
+
+    def __call__(self, u):
+        return super().__call__(u) + np.random.normal(0.0, 1e-9, self.n)
+
+
+class Stateful(LinearLayer):
+    """Keeps a running sum that reset() forgets to clear."""
+
+    family = "stateful"
+
+    def __init__(self, n, options=None):
+        super().__init__(n, options)
+        self.total = np.zeros(n)
+
+    def __call__(self, u):
+        u = self.check_input(u)
+        self.total += u
+        return super().__call__(u) + 1e-3 * self.total
+
+
+class Broadcasts(LinearLayer):
+    family = "broadcasts"
+
+    def __call__(self, u):
+        return np.asarray(u, dtype=float) * np.diag(self.params.reshape(self.n, self.n))
+
+
+class Coupled(PIDLayer):
+    """A layer 1 whose joints see each other's errors: not what stage 1 can learn."""
+
+    family = "coupled"
+
+    def __call__(self, e):
+        return super().__call__(e) + 0.1 * np.roll(np.asarray(e, dtype=float), 1)
+
+
+class NoRole(LinearLayer):
+    family = "no-role"
+    role = ""
+
+
+@pytest.mark.parametrize(
+    ("cls", "message"),
+    [
+        (CopiedViews, "CopiedViews: view 'W' must be a view into params (writing it must write the parameters)"),
+        (NotIdentity, "NotIdentity: a layer-2 family's initial parameters must give v = u exactly (the direct solution W = I)"),
+        (Noisy, "Noisy: the same inputs after reset() gave other outputs (state carried over, or randomness)"),
+        (Stateful, "Stateful: the same inputs after reset() gave other outputs (state carried over, or randomness)"),
+        (Broadcasts, "Broadcasts: calling with an input of length 4 must raise lccfw.exceptions.ShapeError, raised ValueError"),
+        (Coupled, "Coupled: joint 0 of an n=3 layer-1 differs from a one-joint layer with its parameters (stage 1 learns joints alone)"),
+        (NoRole, "NoRole: role must be one of layer1, layer2, got ''"),
+    ],
+)
+def test_layer_checks_catch_a_broken_layer(cls, message):
+    with pytest.raises(AssertionError) as err:
+        check_layer(cls)
+    assert str(err.value).startswith(message), str(err.value)
+
+
+# -- broken learners -----------------------------------------------------------------------------
+
+
+class GlobalRandom(WeightPerturbation):
+    name = "global-random"
+
+    def ask(self):
+        z = np.random.normal(0.0, self.options.sigma, size=self.x.shape)
+        self._z = self.project(self.x + z) - self.x
+        return [lccfw.Candidate(self.x.copy(), "current"), lccfw.Candidate(self.x + self._z, "perturbed")]
+
+
+class Aliased(WeightPerturbation):
+    name = "aliased"
+
+    def ask(self):
+        candidates = super().ask()
+        return [lccfw.Candidate(self.x, "current"), candidates[1]]
+
+
+class IgnoresBounds(WeightPerturbation):
+    name = "ignores-bounds"
+
+    def project(self, x):
+        return x
+
+
+class ForgetsBest(WeightPerturbation):
+    name = "forgets-best"
+
+    def tell(self, candidates, costs):
+        super().tell(candidates, costs)
+        self.best_cost = float(costs[0])
+        self.best_x = candidates[0].x.copy()
+
+
+@pytest.mark.parametrize(
+    ("cls", "message"),
+    [
+        (GlobalRandom, "GlobalRandom: the same seed gave other candidates (randomness must come only from the rng passed in"),
+        (Aliased, "Aliased: ask() must return copies: changing a candidate's x changed the learner's x"),
+        (IgnoresBounds, "IgnoresBounds: a 'perturbed' candidate"),
+        (ForgetsBest, "ForgetsBest: best_cost / best_x must be the lowest cost told so far and its candidate"),
+    ],
+)
+def test_learner_checks_catch_a_broken_learner(cls, message):
+    with pytest.raises(AssertionError) as err:
+        check_learner(cls)
+    assert str(err.value).startswith(message), str(err.value)
