@@ -168,11 +168,12 @@ class Experiment:
         )
 
     def resolved_plugin_options(self) -> dict[str, dict[str, Any]]:
+        """Every plugin's options, for config.toml (TOML has no null: options left None are left out)."""
         return {
-            "backend": self.backend_options.model_dump(mode="json"),
-            "learner": self.learner_options.model_dump(mode="json"),
-            "controller.layer1_options": self.layer1_options.model_dump(mode="json"),
-            "controller.layer2_options": self.layer2_options.model_dump(mode="json"),
+            "backend": self.backend_options.model_dump(mode="json", exclude_none=True),
+            "learner": self.learner_options.model_dump(mode="json", exclude_none=True),
+            "controller.layer1_options": self.layer1_options.model_dump(mode="json", exclude_none=True),
+            "controller.layer2_options": self.layer2_options.model_dump(mode="json", exclude_none=True),
         }
 
     # -- building blocks --------------------------------------------------------------------------

@@ -38,10 +38,12 @@ from __future__ import annotations
 
 import json
 import random
+import tomllib
 from collections.abc import Callable
 from typing import Any
 
 import numpy as np
+import tomli_w
 
 from lccfw.controller import ROLES, Layer, LayerContext, LayerOptions
 from lccfw.exceptions import ShapeError
@@ -95,8 +97,13 @@ def _check_options(cls: type, base: type, options: Any) -> Any:
         except Exception as exc:  # noqa: BLE001
             _fail(cls, f"every option needs a default (Options() raised {type(exc).__name__}: {exc})")
     _expect(cls, isinstance(options, cls.Options), f"options must be an instance of {cls.__name__}.Options, got {type(options).__name__}")
-    dumped = options.model_dump(mode="json")
-    _expect(cls, cls.Options.model_validate(dumped) == options, f"options do not survive the config round trip: {dumped}")
+    dumped = options.model_dump(mode="json", exclude_none=True)  # as config.toml is written
+    try:
+        loaded = tomllib.loads(tomli_w.dumps({"options": dumped}))["options"]
+        same = cls.Options.model_validate(loaded) == options
+    except Exception as exc:  # noqa: BLE001
+        _fail(cls, f"options do not survive the config.toml round trip ({type(exc).__name__}: {exc}): {dumped}")
+    _expect(cls, same, f"options do not survive the config.toml round trip (an option left None needs the default None): {dumped}")
     return options
 
 

@@ -285,7 +285,9 @@ def test_a_run_needing_a_skipped_plugin_names_it_its_package_and_why(broken_plug
     proc = _lccfw(["run", "--learner", "noimp", "--out", str(out)], broken_plugins)
     assert proc.returncode != 0 and not out.exists()
     (line,) = proc.stderr.splitlines()
+    listed = _lccfw(["plugins"], broken_plugins).stdout.partition("\n\n")[0].splitlines()[1:]
+    learners = ", ".join(sorted(row.split()[1] for row in listed if row.startswith("learner ")))  # good, wp (+ any installed)
     assert line == (
-        "Error: 'noimp' is not a registered learner (registered: good, wp). Skipped plugins that may provide it: "
+        f"Error: 'noimp' is not a registered learner (registered: {learners}). Skipped plugins that may provide it: "
         + "; ".join(SKIPPED[i] for i in (0, 1, 3))
     )

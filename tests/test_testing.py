@@ -166,3 +166,16 @@ def test_learner_checks_catch_a_broken_learner(cls, message):
     with pytest.raises(AssertionError) as err:
         check_learner(cls)
     assert str(err.value).startswith(message), str(err.value)
+
+
+def test_options_that_do_not_survive_config_toml_are_caught():
+    class NoneOptions(lccfw.LearnerOptions):
+        popsize: int | None = 10  # None cannot be written to TOML: it would come back as 10
+
+    class NoneOption(WeightPerturbation):
+        name = "none-option"
+        Options = NoneOptions
+
+    with pytest.raises(AssertionError) as err:
+        check_learner(NoneOption, options=NoneOptions(popsize=None))
+    assert str(err.value) == "NoneOption: options do not survive the config.toml round trip (an option left None needs the default None): {}"
