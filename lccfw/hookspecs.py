@@ -13,8 +13,12 @@ The built-in backends, controllers and learners register through these same hook
 Registration is by name. The value for a name is either the class itself or, preferably, a
 lazy reference ``"package.module:ClassName"``: listing plugins (``lccfw plugins``) then never
 imports a simulator, and the first real use imports it and turns an ``ImportError`` into a clear
-"not installed" error. Two plugins registering the same name for the same kind is an error that
-names both.
+"not installed" error.
+
+A plugin that fails to import, whose hook raises or returns something malformed, or that
+registers a name another plugin registered first (the built-ins come first) is skipped whole,
+with a message naming it, its package and the reason; every other plugin keeps working. The
+guide for plugin authors, with a complete minimal plugin, is ``docs/plugins.md``.
 """
 
 from __future__ import annotations
@@ -46,8 +50,9 @@ def lccfw_register_controllers() -> Registrations:
 
     When it is called: once, when the plugin registry is first built.
     Receives: nothing.
-    Returns: a dict mapping family name (``controller.layer1`` / ``controller.layer2`` in the
-    config) to a subclass of :class:`lccfw.controller.Layer`, or to a lazy ``"module:Class"``.
+    Returns: a dict mapping family name (``--controller NAME``, ``controller.layer1`` /
+    ``controller.layer2`` in the config) to a subclass of :class:`lccfw.controller.Layer`, or to a
+    lazy ``"module:Class"``. The class's ``role`` ("layer1" or "layer2") says which slot it fills.
     """
 
 

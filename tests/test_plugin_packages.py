@@ -8,43 +8,16 @@ interpreters with that folder on PYTHONPATH and entry-point autoloading on.
 
 import importlib.util
 import json
-import os
-import shutil
 import subprocess
 import sys
 from pathlib import Path
 
 import pytest
 
+from helpers import lccfw, pip_install_target, with_plugins
+
 ROOT = Path(__file__).resolve().parents[1]
 PACKAGES = {"lccfw-pdgrav": "lccfw_pdgrav", "lccfw-cma": "lccfw_cma"}
-
-
-def pip_install_target(sources, target):
-    """``pip install --no-deps --target target`` of source folders (copied first: no build/ left behind)."""
-    copies = []
-    for src in sources:
-        copy = target.parent / f"src-{Path(src).name}"
-        shutil.copytree(src, copy, ignore=shutil.ignore_patterns("build", "*.egg-info", "__pycache__", ".pytest_cache"))
-        copies.append(str(copy))
-    proc = subprocess.run(
-        [sys.executable, "-m", "pip", "install", "--quiet", "--no-deps", "--disable-pip-version-check", "--target", str(target), *copies],
-        capture_output=True,
-        text=True,
-        timeout=600,
-    )
-    assert proc.returncode == 0, proc.stdout + proc.stderr
-
-
-def with_plugins(site):
-    """The environment of a user who installed the plugins in ``site``."""
-    env = {k: v for k, v in os.environ.items() if k not in ("LCCFW_DISABLE_PLUGIN_AUTOLOAD", "LCCFW_DEBUG")}
-    env["PYTHONPATH"] = os.pathsep.join([str(site), env.get("PYTHONPATH", "")])
-    return env
-
-
-def lccfw(site, *args, cwd=None):
-    return subprocess.run([sys.executable, "-m", "lccfw", *args], capture_output=True, text=True, env=with_plugins(site), cwd=cwd, timeout=600)
 
 
 @pytest.fixture(scope="session")

@@ -9,6 +9,7 @@ import lccfw
 from lccfw.exceptions import DuplicatePluginError, PluginImportError, SkippedPluginError, UnknownPluginError
 from lccfw.plugins import get_plugin_manager, get_registry, reset
 from lccfw.registry import Registration, Registry
+from helpers import lccfw as lccfw_cli
 
 
 def lccfw_package():
@@ -236,12 +237,6 @@ def broken_plugins(tmp_path_factory):
     return root
 
 
-def _lccfw(args, path):
-    env = {k: v for k, v in os.environ.items() if k not in ("LCCFW_DISABLE_PLUGIN_AUTOLOAD", "LCCFW_DEBUG")}
-    env["PYTHONPATH"] = os.pathsep.join([str(path), env.get("PYTHONPATH", "")])
-    return subprocess.run([sys.executable, "-m", "lccfw", *args], capture_output=True, text=True, env=env, timeout=300)
-
-
 SKIPPED = [
     "plugin 'noimport' (lccfw-noimport 0.1.0) was skipped: importing 'lccfw_noimport' failed: "
     "ModuleNotFoundError: No module named 'not_a_module_xyz'",
@@ -254,7 +249,7 @@ SKIPPED = [
 
 
 def test_broken_plugins_are_listed_as_skipped_with_the_reason_and_the_others_still_work(broken_plugins):
-    proc = _lccfw(["plugins"], broken_plugins)
+    proc = lccfw_cli(broken_plugins, "plugins")
     assert proc.returncode == 0, proc.stderr
     table, _, skipped = proc.stdout.partition("\n\n")
     rows = {tuple(line.split()[:3]) for line in table.splitlines()[1:]}
@@ -267,7 +262,7 @@ def test_broken_plugins_are_listed_as_skipped_with_the_reason_and_the_others_sti
 
 def test_a_run_with_a_working_plugin_goes_on_and_warns_about_the_skipped_ones(broken_plugins, tmp_path):
     out = tmp_path / "run"
-    proc = _lccfw(["run", "--backend", "mujoco", "--learner", "good", "--iterations", "1", "--set", "task.duration=0.32", "--quiet", "--out", str(out)], broken_plugins)
+    proc = lccfw_cli(broken_plugins, "run", "--backend", "mujoco", "--learner", "good", "--iterations", "1", "--set", "task.duration=0.32", "--quiet", "--out", str(out))
     assert proc.returncode == 0, proc.stderr
     assert proc.stderr.splitlines() == [f"Warning: {s.format(lccfw=lccfw_package())}" for s in SKIPPED]
     assert (out / "result.json").is_file()
@@ -275,17 +270,17 @@ def test_a_run_with_a_working_plugin_goes_on_and_warns_about_the_skipped_ones(br
 
 def test_a_run_needing_a_skipped_plugin_names_it_its_package_and_why(broken_plugins, tmp_path):
     out = tmp_path / "never"
-    proc = _lccfw(["run", "--learner", "dupl", "--out", str(out)], broken_plugins)
+    proc = lccfw_cli(broken_plugins, "run", "--learner", "dupl", "--out", str(out))
     assert proc.returncode != 0 and not out.exists()
     assert proc.stderr.splitlines() == [
         f"Error: learner 'dupl' comes from plugin 'dup' (lccfw-dup 0.3.0), which was skipped: it registers learner 'wp', "
         f"which plugin 'lccfw-learners' ({lccfw_package()}) registers already. Uninstall one of them or rename the learner."
     ]
     # a name no plugin is known to register: the plugins that failed before saying are named
-    proc = _lccfw(["run", "--learner", "noimp", "--out", str(out)], broken_plugins)
+    proc = lccfw_cli(broken_plugins, "run", "--learner", "noimp", "--out", str(out))
     assert proc.returncode != 0 and not out.exists()
     (line,) = proc.stderr.splitlines()
-    listed = _lccfw(["plugins"], broken_plugins).stdout.partition("\n\n")[0].splitlines()[1:]
+    listed = lccfw_cli(broken_plugins, "plugins").stdout.partition("\n\n")[0].splitlines()[1:]
     learners = ", ".join(sorted(row.split()[1] for row in listed if row.startswith("learner ")))  # good, wp (+ any installed)
     assert line == (
         f"Error: 'noimp' is not a registered learner (registered: {learners}). Skipped plugins that may provide it: "
