@@ -34,6 +34,14 @@ def test_installed_plugins_are_listed_with_their_packages(site):
     assert ("controller", "pdgrav", "lccfw-pdgrav", "0.1.0") in rows
     assert ("learner", "cma", "lccfw-cma", "0.1.0") in rows
     assert "Skipped" not in proc.stdout and proc.stderr == ""
+    # their registrations are lazy: listing imports neither Pinocchio nor cma (nor a simulator)
+    code = (
+        "import sys; from typer.testing import CliRunner; from lccfw.cli import app; "
+        "assert CliRunner().invoke(app, ['plugins']).exit_code == 0; "
+        "print(sorted(m for m in ('pinocchio', 'cma', 'mujoco', 'pybullet') if m in sys.modules))"
+    )
+    imported = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, env=with_plugins(site), timeout=120)
+    assert imported.stdout.strip() == "[]", imported.stderr
 
 
 def test_a_run_uses_a_plugin_layer_1_the_mlp_layer_2_and_the_cma_learner_end_to_end(site, tmp_path):
