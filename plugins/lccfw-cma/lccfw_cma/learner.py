@@ -52,7 +52,7 @@ class CMAES(Learner):
     ) -> None:
         super().__init__(x0, options=options, rng=rng, bounds=bounds)
         opts: dict = {
-            "randn": lambda *shape: self.rng.standard_normal(shape),
+            "randn": self._randn,  # a bound method, not a lambda: the learner stays picklable
             "seed": np.nan,  # no reseeding of numpy's global generator: all randomness is self.rng
             "verbose": -9,
             "verb_disp": 0,
@@ -68,6 +68,9 @@ class CMAES(Learner):
                 opts["maxstd_boundrange"] = np.inf
         self.es = cma.CMAEvolutionStrategy(self.x.tolist(), self.options.sigma0, opts)
         self._solutions: list[np.ndarray] = []
+
+    def _randn(self, *shape: int) -> np.ndarray:
+        return self.rng.standard_normal(shape)
 
     @property
     def popsize(self) -> int:

@@ -25,6 +25,26 @@ def test_one_iteration_is_one_cma_generation_plus_the_mean():
     np.testing.assert_array_equal(learner.x, learner.es.result.xfavorite)
 
 
+def test_a_pickled_learner_continues_exactly_like_the_original():
+    """lccfw checkpoints the learner after every iteration (pickle) and resumes from it."""
+    import pickle
+
+    def cost(c):
+        return float(np.sum((c.x - 0.3) ** 2))
+
+    learner = CMAES(np.array([0.5, 0.0, 0.0]), rng=np.random.default_rng(4), bounds=(np.zeros(3), np.full(3, np.inf)))
+    for _ in range(3):
+        cands = learner.ask()
+        learner.tell(cands, [cost(c) for c in cands])
+    copy = pickle.loads(pickle.dumps(learner))
+    for _ in range(3):
+        a, b = learner.ask(), copy.ask()
+        assert all(np.array_equal(x.x, y.x) for x, y in zip(a, b))
+        learner.tell(a, [cost(c) for c in a])
+        copy.tell(b, [cost(c) for c in b])
+    np.testing.assert_array_equal(learner.x, copy.x)
+
+
 def test_cma_converges_on_a_quadratic_inside_bounds():
     target = np.array([1.0, 0.2, -0.3])
     learner = CMAES(np.array([0.5, 0.0, 0.0]), rng=np.random.default_rng(1), bounds=(np.zeros(3), np.full(3, np.inf)))
