@@ -5,4 +5,7 @@ from lccfw.plugins import hookimpl
 
 @hookimpl
 def lccfw_register_learners() -> dict[str, str]:
-    return {"wp": "lccfw.learners.weight_perturbation:WeightPerturbation"}
+    return {
+        "wp": "lccfw.learners.weight_perturbation:WeightPerturbation",
+        "fd": "lccfw.learners.finite_differences:FiniteDifferences",
+    }
