@@ -19,6 +19,8 @@ __all__ = [
     "RunDirectoryError",
     "SimulationError",
     "ShapeError",
+    "ExecutionError",
+    "CheckpointError",
     "did_you_mean",
 ]
 
@@ -56,6 +58,14 @@ class SimulationError(LccfwError, RuntimeError):
 
 class ShapeError(LccfwError, ValueError):
     """An array has the wrong shape for the parameter or layer it is given to."""
+
+
+class ExecutionError(LccfwError, RuntimeError):
+    """An episode could not be evaluated by an executor (its worker died twice, or it raised)."""
+
+
+class CheckpointError(LccfwError, ValueError):
+    """A run directory cannot be resumed (no checkpoint, finished already, or another config)."""
 
 
 def did_you_mean(name: str, choices: Iterable[str]) -> str:

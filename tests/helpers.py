@@ -20,3 +20,63 @@ def drive(robot, start, joints, commands):
         obs = robot.observe()
         rows.append(np.concatenate([obs.q, obs.dq, obs.base_position, obs.base_quat_xyzw]))
     return np.array(rows)
+
+
+class DyingEvaluator:
+    """Evaluator factory for executor tests: its worker process exits, as a crash would.
+
+    ``LCCFW_TEST_DIE`` (inherited by the workers) says when:
+    ``once:PATH``  the first episode of any worker, once (PATH is created atomically as the flag);
+    ``identity``   every coordination episode with W = I (the first stage-2 candidate).
+    """
+
+    def __init__(self, config):
+        import os
+
+        from lccfw.protocol import evaluator_from_config
+
+        self.inner = evaluator_from_config(config)
+        self.rule = os.environ.get("LCCFW_TEST_DIE", "")
+
+    def __call__(self, spec, x, *, record=False):
+        import os
+
+        mode, _, arg = self.rule.partition(":")
+        if mode == "once":
+            try:
+                os.close(os.open(arg, os.O_CREAT | os.O_EXCL | os.O_WRONLY))
+            except FileExistsError:
+                pass
+            else:
+                os._exit(3)
+        n = len(spec.joints)
+        if mode == "identity" and spec.coordination and np.array_equal(x, np.eye(n).ravel()):
+            os._exit(4)
+        return self.inner(spec, x, record=record)
+
+    def close(self):
+        self.inner.close()
+
+
+class InterruptingEvaluator:
+    """Evaluator factory for resume tests: raises KeyboardInterrupt (as Ctrl-C would) on the
+    ``LCCFW_TEST_INTERRUPT_AT``-th coordination episode (1-based), once."""
+
+    def __init__(self, config):
+        import os
+
+        from lccfw.protocol import evaluator_from_config
+
+        self.inner = evaluator_from_config(config)
+        self.at = int(os.environ["LCCFW_TEST_INTERRUPT_AT"])
+        self.calls = 0
+
+    def __call__(self, spec, x, *, record=False):
+        if spec.coordination:
+            self.calls += 1
+            if self.calls == self.at:
+                raise KeyboardInterrupt
+        return self.inner(spec, x, record=record)
+
+    def close(self):
+        self.inner.close()

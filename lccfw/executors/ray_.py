@@ -1,0 +1,157 @@
+"""Ray: one actor per worker, each with its own simulator, one episode per remote call.
+
+``address`` connects to an existing cluster (``ray.init(address=...)``: ``"auto"``, ``"ray://host:10001"``,
+or ``RAY_ADDRESS`` set in the environment); without it a local Ray is started with one CPU per
+worker and stopped at the end. If Ray is already initialised in this process (a notebook, a
+script of your own), that Ray is used and left running. On a cluster, every node must have lccfw
+(and any plugin package the run uses) installed; a local Ray gets this process's ``sys.path``.
+
+Only the config (once per actor), specs, parameters and results travel. An actor that dies is
+replaced and its episode is run once more, as in the process pool.
+"""
+
+from __future__ import annotations
+
+import os
+import sys
+from collections import Counter, deque
+from collections.abc import Iterator, Sequence
+from typing import TYPE_CHECKING, Any
+
+from lccfw.exceptions import ExecutionError, PluginImportError
+from lccfw.executors import DEFAULT_EVALUATOR_FACTORY, Executor, Job, NotifyFn, describe_exception, load_factory
+
+try:
+    import ray
+    import ray.exceptions
+except ImportError as exc:  # pragma: no cover - exercised only without the extra
+    raise PluginImportError(
+        f"the ray executor needs Ray, which is not installed ({exc}); install it with: pip install 'lccfw[ray]'"
+    ) from None
+
+if TYPE_CHECKING:
+    from lccfw.config import Config
+    from lccfw.episode import EpisodeResult
+
+__all__ = ["RayExecutor"]
+
+
+class _RemoteEvaluator:
+    """Runs in a Ray worker process: one simulator, many episodes."""
+
+    def __init__(self, config: Config, factory: str) -> None:
+        self._evaluator = None
+        self._startup_error = None
+        try:
+            self._evaluator = load_factory(factory)(config)
+        except Exception as exc:  # reported by evaluate(): an actor that fails here looks dead to Ray
+            self._startup_error = describe_exception(exc)
+
+    def evaluate(self, spec: Any, x: Any, record: bool) -> Any:
+        if self._startup_error is not None:
+            return ("startup-error", self._startup_error)
+        try:
+            return ("ok", self._evaluator(spec, x, record=record))
+        except Exception as exc:
+            return ("error", describe_exception(exc))
+
+    def pid(self) -> int:
+        return os.getpid()
+
+
+class RayExecutor(Executor):
+    kind = "ray"
+
+    def __init__(
+        self,
+        config: Config,
+        *,
+        workers: int | None = None,
+        address: str | None = None,
+        notify: NotifyFn | None = None,
+        factory: str = DEFAULT_EVALUATOR_FACTORY,
+    ) -> None:
+        self._started_ray = False
+        if not ray.is_initialized():
+            try:
+                if address is not None or os.environ.get("RAY_ADDRESS"):
+                    ray.init(address=address, logging_level="ERROR", log_to_driver=False)
+                else:
+                    ray.init(
+                        num_cpus=workers or os.cpu_count() or 1,
+                        include_dashboard=False,
+                        logging_level="ERROR",
+                        log_to_driver=False,
+                        runtime_env={"env_vars": {"PYTHONPATH": os.pathsep.join(p for p in sys.path if p)}},
+                    )
+            except Exception as exc:  # ConnectionError, RuntimeError, ValueError from ray.init
+                where = f"the Ray cluster at '{address or os.environ.get('RAY_ADDRESS')}'" if address or os.environ.get("RAY_ADDRESS") else "a local Ray"
+                raise ExecutionError(f"cannot start or reach {where}: {exc}") from None
+            self._started_ray = True
+        if workers is None:
+            workers = max(1, int(ray.cluster_resources().get("CPU", 1)))
+        super().__init__(workers=workers, notify=notify)
+        self.address = address
+        self._config_ref = ray.put(config)
+        self._factory = factory
+        self._actor_cls = ray.remote(num_cpus=1, max_restarts=0, max_task_retries=0)(_RemoteEvaluator)
+        self._slots: list[Any] = [None] * workers
+
+    def _actor(self, slot: int) -> Any:
+        if self._slots[slot] is None:
+            self._slots[slot] = self._actor_cls.remote(self._config_ref, self._factory)
+        return self._slots[slot]
+
+    def pids(self) -> list[int | None]:
+        """Process ids of the actors (starts them)."""
+        return [ray.get(self._actor(slot).pid.remote()) for slot in range(self.workers)]
+
+    def imap(self, jobs: Sequence[Job]) -> Iterator[tuple[int, EpisodeResult]]:
+        queue = deque(range(len(jobs)))
+        deaths: Counter[int] = Counter()
+        busy: dict[Any, tuple[int, int]] = {}  # object ref -> (slot, job index)
+        try:
+            while queue or busy:
+                used = {slot for slot, _ in busy.values()}
+                for slot in range(self.workers):
+                    if slot not in used and queue:
+                        index = queue.popleft()
+                        job = jobs[index]
+                        busy[self._actor(slot).evaluate.remote(job.spec, job.x, job.record)] = (slot, index)
+                [ref], _ = ray.wait(list(busy), num_returns=1)
+                slot, index = busy.pop(ref)
+                try:
+                    kind, payload = ray.get(ref)
+                except ray.exceptions.RayActorError as exc:
+                    self._slots[slot] = None
+                    deaths[index] += 1
+                    if deaths[index] >= 2:
+                        raise ExecutionError(
+                            f"{jobs[index].label} killed its Ray worker twice ({type(exc).__name__}); the finished episodes are kept"
+                        ) from None
+                    self.notify(f"Ray worker {slot} died during {jobs[index].label}; restarted it, running the episode again")
+                    queue.appendleft(index)
+                    continue
+                if kind == "startup-error":
+                    raise ExecutionError(f"Ray worker {slot} could not build its simulator: {payload}")
+                if kind == "error":
+                    raise ExecutionError(f"{jobs[index].label} failed in Ray worker {slot}: {payload}")
+                yield index, payload
+        finally:
+            for slot, _ in busy.values():  # in flight after an early stop: discard those actors
+                if self._slots[slot] is not None:
+                    ray.kill(self._slots[slot])
+                    self._slots[slot] = None
+
+    def describe(self) -> str:
+        where = f"cluster {self.address}" if self.address else "local"
+        return f"ray ({where}), {self.workers} worker{'s' if self.workers != 1 else ''}"
+
+    def close(self) -> None:
+        for slot, actor in enumerate(self._slots):
+            if actor is not None:
+                ray.kill(actor)
+                self._slots[slot] = None
+        if self._started_ray:
+            ray.shutdown()
+            self._started_ray = False

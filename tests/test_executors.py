@@ -1,0 +1,111 @@
+"""Executors: serial, process pool and Ray give the same numbers, and survive a dying worker."""
+
+import hashlib
+
+import numpy as np
+import pytest
+
+from lccfw.config import load_config
+from lccfw.exceptions import ExecutionError, InvalidConfig
+from lccfw.executors import Job, make_executor
+from lccfw.protocol import EpisodeSpec, Experiment, run_protocol
+from lccfw.record import history_csv
+
+TINY = ["task.duration=0.32", "protocol.iterations=2"]
+
+
+def history_hash(result):
+    return hashlib.sha256(history_csv(result.history).encode()).hexdigest()
+
+
+@pytest.mark.parametrize("backend", ["mujoco", "pybullet"])
+def test_serial_process_pool_and_ray_give_bit_identical_histories(backend):
+    experiment = Experiment(load_config(None, TINY + [f"backend.name={backend}", "seed=3"]))
+    hashes = {}
+    finals = {}
+    for kind, workers in (("serial", None), ("process", 1), ("process", 2), ("ray", 2)):
+        with make_executor(experiment, kind=kind, workers=workers) as ex:
+            result = run_protocol(experiment, executor=ex)
+        hashes[(kind, workers)] = history_hash(result)
+        finals[(kind, workers)] = result.final.trajectory.q
+        assert result.execution == ex.describe()
+    assert len(set(hashes.values())) == 1, hashes
+    for q in finals.values():
+        np.testing.assert_array_equal(q, finals[("serial", None)])
+    assert len(result.history) == 3 * (2 * 2 + 1) + (2 * 2 + 1)
+
+
+def test_an_episode_gives_the_same_result_alone_and_in_a_batch_on_any_worker():
+    experiment = Experiment(load_config(None, TINY + ["backend.name=mujoco"]))
+    spec = EpisodeSpec("stage2", experiment.task.joints, fixed_base=False, pid_gains=(0.5, 0, 0) * 3, coordination=True)
+    rng = np.random.default_rng(0)
+    xs = [np.eye(3).ravel() + rng.normal(0, 0.05, 9) for _ in range(5)]
+    with make_executor(experiment, kind="process", workers=2) as ex:
+        batch = ex.run([Job(spec, x) for x in xs])
+        alone = [ex.run([Job(spec, x)])[0] for x in reversed(xs)][::-1]
+    with make_executor(experiment) as serial:
+        reference = serial.run([Job(spec, x) for x in xs])
+    assert [r.cost for r in batch] == [r.cost for r in alone] == [r.cost for r in reference]
+
+
+def test_a_worker_that_dies_is_replaced_and_its_episode_run_again(tmp_path, monkeypatch):
+    monkeypatch.setenv("LCCFW_TEST_DIE", f"once:{tmp_path / 'died'}")
+    experiment = Experiment(load_config(None, TINY + ["backend.name=mujoco"]))
+    notes = []
+    with make_executor(experiment, kind="process", workers=2, notify=notes.append, factory="helpers:DyingEvaluator") as ex:
+        result = run_protocol(experiment, executor=ex)
+        pids_after = ex.pids
+    assert (tmp_path / "died").exists()
+    assert len(notes) == 1 and "died (exit code 3) during episode 'stage 1 back_roll, iteration 0, candidate" in notes[0]
+    assert "restarted it, running the episode again" in notes[0]
+    assert all(pid is not None for pid in pids_after)
+    reference = run_protocol(experiment)
+    assert history_hash(result) == history_hash(reference)
+
+
+def test_an_episode_that_kills_its_worker_twice_is_an_error_naming_it(monkeypatch):
+    monkeypatch.setenv("LCCFW_TEST_DIE", "identity")
+    experiment = Experiment(load_config(None, TINY + ["backend.name=mujoco", "protocol.stage1=false"]))
+    with make_executor(experiment, kind="process", workers=2, factory="helpers:DyingEvaluator") as ex:
+        with pytest.raises(ExecutionError) as err:
+            run_protocol(experiment, executor=ex)
+    assert str(err.value) == (
+        "episode 'stage 2, iteration 0, candidate 0 (current)' killed its worker twice (last exit code 4); "
+        "the finished episodes are kept"
+    )
+
+
+def test_a_ray_worker_that_dies_is_replaced_and_its_episode_run_again(tmp_path, monkeypatch):
+    monkeypatch.setenv("LCCFW_TEST_DIE", f"once:{tmp_path / 'died'}")
+    experiment = Experiment(load_config(None, TINY + ["backend.name=mujoco", "protocol.stage1=false"]))
+    notes = []
+    with make_executor(experiment, kind="ray", workers=2, notify=notes.append, factory="helpers:DyingEvaluator") as ex:
+        result = run_protocol(experiment, executor=ex)
+    assert (tmp_path / "died").exists()
+    assert len(notes) == 1 and notes[0].startswith("Ray worker ") and "restarted it, running the episode again" in notes[0]
+    assert history_hash(result) == history_hash(run_protocol(experiment))
+
+
+def test_a_worker_that_cannot_build_its_simulator_is_reported_not_retried():
+    experiment = Experiment(load_config(None, TINY + ["backend.name=mujoco"]))
+    spec = EpisodeSpec("stage1", ("back_roll",), fixed_base=False)
+    with make_executor(experiment, kind="process", workers=1, factory="helpers:no_such_factory") as ex:
+        with pytest.raises(ExecutionError, match=r"^worker 0 could not build its simulator: AttributeError: .*no_such_factory"):
+            ex.run([Job(spec, np.array([0.5, 0.0, 0.0]))])
+
+
+@pytest.mark.parametrize(
+    ("kwargs", "message"),
+    [
+        ({"kind": "threads"}, "'threads' is not an executor (executors: serial, process, ray)."),
+        ({"kind": "proces"}, "'proces' is not an executor (executors: serial, process, ray). Did you mean 'process'?"),
+        ({"kind": "process", "workers": 0}, "--workers must be >= 1, got 0"),
+        ({"kind": "serial", "workers": 2}, "the serial executor runs 1 worker, got --workers 2; use --executor process"),
+        ({"kind": "process", "address": "auto"}, "a Ray address ('auto') needs the ray executor (--executor ray), not 'process'"),
+    ],
+)
+def test_bad_executor_choices_are_clear_errors(kwargs, message):
+    experiment = Experiment(load_config(None, TINY))
+    with pytest.raises(InvalidConfig) as err:
+        make_executor(experiment, **kwargs)
+    assert str(err.value) == message
