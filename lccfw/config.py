@@ -17,7 +17,7 @@ from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_valida
 
 from lccfw.exceptions import InvalidConfig, did_you_mean
 
-__all__ = ["Config", "load_config", "read_toml", "parse_set", "resolve_plugin_options", "dump_config"]
+__all__ = ["Config", "load_config", "read_toml", "parse_set", "resolve_plugin_options", "dump_config", "config_document"]
 
 
 class _Section(BaseModel):
@@ -92,6 +92,38 @@ class ProtocolConfig(_Section):
     )
     suspension_height: float = Field(0.1, ge=0, description="how far above standing the base is held [m]")
     select: Literal["best", "last"] = Field("best", description="keep the best evaluated or the last parameters")
+    # stopping criteria, checked at every iteration of every learning stage (iterations always apply)
+    max_evaluations: int | None = Field(
+        None, ge=1, description="a learning stage stops before an iteration that would take it past this many evaluations"
+    )
+    stage1_target_cost: float | None = Field(None, description="a stage-1 joint stops once an evaluation costs at most this")
+    stage2_target_cost: float | None = Field(None, description="stage 2 stops once an evaluation costs at most this")
+    patience: int | None = Field(None, ge=1, description="a stage stops after this many iterations without a new best cost")
+    stop_on_one_leg: bool = Field(False, description="stage 2 stops after the first iteration with a one-leg stand that did not fall")
+
+
+class ExecutionConfig(_Section):
+    """How episodes are evaluated. Results do not depend on it: it is not part of the config hash."""
+
+    executor: Literal["serial", "process", "ray"] | None = Field(None, description="default: process if workers > 1, else serial")
+    workers: int | None = Field(None, ge=1, description="worker processes or Ray actors (default: 1; ray: every CPU of the cluster)")
+    ray_address: str | None = Field(None, description="an existing Ray cluster ('auto', 'ray://host:10001'); default: start a local one")
+
+    @model_validator(mode="after")
+    def _consistent(self) -> ExecutionConfig:
+        if self.executor == "serial" and self.workers not in (None, 1):
+            raise ValueError(f"the serial executor runs 1 worker, but workers is {self.workers}; use the process or ray executor")
+        if self.ray_address is not None and self.executor not in (None, "ray"):
+            raise ValueError(f"a Ray address ('{self.ray_address}') needs the ray executor, not '{self.executor}'")
+        return self
+
+    @property
+    def kind(self) -> str:
+        if self.executor is not None:
+            return self.executor
+        if self.ray_address is not None:
+            return "ray"
+        return "process" if (self.workers or 1) > 1 else "serial"
 
 
 class Config(_Section):
@@ -103,6 +135,7 @@ class Config(_Section):
     task: TaskConfig = TaskConfig()
     fall: FallConfig = FallConfig()
     protocol: ProtocolConfig = ProtocolConfig()
+    execution: ExecutionConfig = ExecutionConfig()
 
 
 def parse_set(item: str) -> tuple[list[str], Any]:
@@ -189,16 +222,23 @@ def resolve_plugin_options(section: str, options_model: type[BaseModel], values:
         raise InvalidConfig(_format_errors(exc, options_model, {}, prefix=section)) from None
 
 
-def dump_config(config: Config, resolved: dict[str, dict[str, Any]]) -> str:
-    """TOML of the config, with each plugin section completed by its resolved options."""
-    data = config.model_dump(mode="json", exclude_none=True)  # TOML has no null: unset stays unset
+def config_document(config: Config, resolved: dict[str, dict[str, Any]], *, exclude: set[str] | None = None) -> dict[str, Any]:
+    """The config as plain data, each plugin section completed by its resolved options.
+
+    The same for a config and for that config written out and read back (``config.toml``)."""
+    data = config.model_dump(mode="json", exclude_none=True, exclude=exclude)  # TOML has no null: unset stays unset
     for section, options in resolved.items():
         parts = section.split(".")
         target = data
         for part in parts:
             target = target.setdefault(part, {})
         target.update(options)
-    return tomli_w.dumps(data)
+    return data
+
+
+def dump_config(config: Config, resolved: dict[str, dict[str, Any]]) -> str:
+    """TOML of the config, with each plugin section completed by its resolved options."""
+    return tomli_w.dumps(config_document(config, resolved))
 
 
 def _flatten(data: dict[str, Any], prefix: str = "") -> list[str]:

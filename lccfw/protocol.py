@@ -8,10 +8,17 @@ learned PIDs active, starting from its initial parameters (``W0 = I``).
 
 Everything is built from a :class:`~lccfw.config.Config`. Seeds derive from ``config.seed``
 through one ``numpy.random.SeedSequence``: one child per learning stage, in a fixed order.
+
+The candidates of each learner iteration are evaluated by an executor (:mod:`lccfw.executors`:
+serial, process pool or Ray), which changes the speed and never the numbers. With a checkpoint
+(:mod:`lccfw.checkpoint`) the learning state is saved after every iteration, and a resumed run
+ends with exactly the result of an uninterrupted one.
 """
 
 from __future__ import annotations
 
+import hashlib
+import json
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field, replace
@@ -20,17 +27,30 @@ from typing import Any
 import numpy as np
 
 from lccfw.com import FallChecker
-from lccfw.config import Config, resolve_plugin_options
+from lccfw.config import Config, config_document, resolve_plugin_options
 from lccfw.controller import Controller, Layer
+from lccfw.checkpoint import Checkpoint, RunState
 from lccfw.episode import EpisodeResult, run_episode
 from lccfw.exceptions import InvalidConfig, did_you_mean
-from lccfw.learner import Learner
+from lccfw.executors import Executor, Job, SerialExecutor
+from lccfw.learner import Candidate, Learner
 from lccfw.plugins import get_registry
 from lccfw.registry import Registry
 from lccfw.robot import InitialState, Robot, load_description
 from lccfw.task import Task
 
-__all__ = ["Experiment", "EpisodeSpec", "Evaluation", "Evaluator", "StageResult", "ProtocolResult", "learn_stage", "run_protocol"]
+__all__ = [
+    "Experiment",
+    "EpisodeSpec",
+    "Evaluation",
+    "Evaluator",
+    "evaluator_from_config",
+    "StagePlan",
+    "StageResult",
+    "ProtocolResult",
+    "ProtocolRunner",
+    "run_protocol",
+]
 
 IDENTITY_QUAT = np.array([0.0, 0.0, 0.0, 1.0])
 
@@ -61,6 +81,7 @@ class Evaluation:
     cost: float
     fell: bool
     time_on_ground_s: float
+    one_leg: bool  # ended standing on one leg and never fell (the task's success)
     params: tuple[float, ...]
 
 
@@ -73,6 +94,8 @@ class StageResult:
     initial_cost: float  # cost of the initial parameters (first evaluation)
     cost: float  # cost of the selected parameters, evaluated again
     episode: EpisodeResult  # the selected parameters' episode (recorded)
+    stop_reason: str = "iterations"  # iterations, evaluations, target cost, no improvement, one-leg stand
+    iterations: int = 0  # learner iterations run
 
 
 @dataclass
@@ -88,6 +111,7 @@ class ProtocolResult:
     layer2_views: dict[str, Any]
     wall_time_s: float
     versions: dict[str, str] = field(default_factory=dict)
+    execution: str = "serial"  # how the episodes were run (never changes the numbers)
 
     @property
     def evaluations(self) -> int:
@@ -145,6 +169,12 @@ class Experiment:
             fall_penalty_per_s=t.fall_penalty_per_s,
             lifted_foot=t.lifted_foot,
         )
+
+    def config_hash(self) -> str:
+        """SHA-256 of everything that determines the results: the config with every plugin option
+        resolved, without ``[execution]`` (how episodes are run never changes them)."""
+        data = config_document(self.config, self.resolved_plugin_options(), exclude={"execution"})
+        return hashlib.sha256(json.dumps(data, sort_keys=True).encode()).hexdigest()
 
     def resolved_plugin_options(self) -> dict[str, dict[str, Any]]:
         return {
@@ -225,103 +255,290 @@ class Evaluator:
         self.robot.close()
 
 
+def evaluator_from_config(config: Config) -> Evaluator:
+    """What each executor worker builds once, from the run's config (the default evaluator factory)."""
+    return Evaluator(Experiment(config))
+
+
 ProgressFn = Callable[[str], None]
 
 
-def learn_stage(
-    experiment: Experiment,
-    evaluate: Evaluator,
-    spec: EpisodeSpec,
-    x0: np.ndarray,
-    seed: np.random.SeedSequence,
-    history: list[Evaluation],
-    progress: ProgressFn,
-    label: str,
-) -> StageResult:
-    """Run one learning stage: ``protocol.iterations`` ask/evaluate/tell rounds from ``x0``, rows
-    appended to ``history``; then the selected parameters are evaluated once more (recorded)."""
-    config = experiment.config
-    learner = experiment.learner_cls(
-        x0, options=experiment.learner_options, rng=np.random.default_rng(seed), bounds=experiment.bounds(spec)
-    )
-    joint = spec.joints[0] if spec.stage == "stage1" else "all"
-    initial_cost = None
-    per_stage = config.protocol.stage1_iterations if spec.stage == "stage1" else config.protocol.stage2_iterations
-    iterations = config.protocol.iterations if per_stage is None else per_stage
-    every = max(1, iterations // 10)
-    for it in range(iterations):
-        candidates = learner.ask()
-        costs = []
-        for cand in candidates:
-            res = evaluate(spec, cand.x)
-            costs.append(res.cost)
-            if initial_cost is None:
-                initial_cost = res.cost
-            history.append(
-                Evaluation(len(history), spec.stage, joint, it, cand.role, res.cost, res.fell, res.time_on_ground_s, tuple(cand.x.tolist()))
-            )
-        learner.tell(candidates, costs)
-        if (it + 1) % every == 0 or it + 1 == iterations:
-            progress(f"{label}: iteration {it + 1}/{iterations}  J = {costs[0]:.2f}  best = {learner.best_cost:.2f}")
-    chosen = learner.best_x if config.protocol.select == "best" and np.isfinite(learner.best_cost) else learner.x
-    episode = evaluate(spec, chosen, record=True)
-    history.append(
-        Evaluation(len(history), spec.stage, joint, iterations, "selected", episode.cost, episode.fell, episode.time_on_ground_s, tuple(chosen.tolist()))
-    )
-    if initial_cost is None:  # zero iterations: the initial parameters are the selected ones
-        initial_cost = episode.cost
-    return StageResult(spec.stage, joint, x0, chosen.copy(), float(initial_cost), episode.cost, episode)
+@dataclass(frozen=True)
+class StagePlan:
+    """One learning stage of the protocol: what it learns, from where, with which seed."""
+
+    spec: EpisodeSpec
+    label: str
+    seed: np.random.SeedSequence
+
+    @property
+    def joint(self) -> str:
+        return self.spec.joints[0] if self.spec.stage == "stage1" else "all"
 
 
-def run_protocol(experiment: Experiment, *, progress: ProgressFn = lambda msg: None) -> ProtocolResult:
-    """Run stage 1, stage 2 and the baseline/final comparison; return everything measured."""
-    config = experiment.config
-    task = experiment.task
-    started = time.perf_counter()
-    history: list[Evaluation] = []
-    seeds = np.random.SeedSequence(config.seed).spawn(len(task.joints) + 1)
-    evaluate = Evaluator(experiment)
-    try:
-        gains: dict[str, np.ndarray] = {}
-        stage1: list[StageResult] = []
-        for k, joint in enumerate(task.joints):
-            x0 = experiment.initial_pid_params(1)
-            if config.protocol.stage1:
+class _Interrupted(Exception):
+    """Internal: carries the results finished in an iteration cut short, to save them."""
+
+
+def _job_label(spec: EpisodeSpec, joint: str, iteration: int, k: int, role: str) -> str:
+    where = f"stage 1 {joint}" if spec.stage == "stage1" else spec.stage.replace("stage2", "stage 2")
+    return f"episode '{where}, iteration {iteration}, candidate {k} ({role})'"
+
+
+class ProtocolRunner:
+    """Runs the protocol's learning stages through an executor, checkpointing every iteration.
+
+    ``executor`` defaults to a serial one owned by the runner. With ``checkpoint``, the state is
+    saved after every learner iteration and :meth:`run` continues from it when ``resume`` is true.
+    """
+
+    def __init__(
+        self,
+        experiment: Experiment,
+        *,
+        executor: Executor | None = None,
+        checkpoint: Checkpoint | None = None,
+        resume: bool = False,
+        progress: ProgressFn = lambda msg: None,
+    ) -> None:
+        self.experiment = experiment
+        self.config = experiment.config
+        self.progress = progress
+        self._own_executor = executor is None
+        self.executor = executor if executor is not None else SerialExecutor(experiment, notify=progress)
+        self.checkpoint = checkpoint
+        self.resume = resume
+        self.history: list[Evaluation] = []
+        self.stages: list[StageResult] = []  # finished learning stages, in plan order
+        self.saved_evaluations = 0  # history rows in the last saved checkpoint
+
+    # -- the plan -------------------------------------------------------------------------------
+    def stage1_plans(self) -> list[StagePlan]:
+        config, task = self.config, self.experiment.task
+        seeds = np.random.SeedSequence(config.seed).spawn(len(task.joints) + 1)
+        plans = []
+        if config.protocol.stage1:
+            for k, joint in enumerate(task.joints):
                 fixed = joint in config.protocol.suspended_joints
-                spec = EpisodeSpec("stage1", (joint,), fixed_base=fixed)
                 where = "suspended" if fixed else "standing"
-                result = learn_stage(experiment, evaluate, spec, x0, seeds[k], history, progress, f"stage 1 {joint} ({where})")
-                stage1.append(result)
-                gains[joint] = result.params
-            else:
-                gains[joint] = x0
-        pid = np.concatenate([gains[j] for j in task.joints])
-        w0 = experiment.initial_layer2_params()
-        coord = EpisodeSpec("stage2", task.joints, fixed_base=False, pid_gains=tuple(pid.tolist()), coordination=True)
-        stage2 = None
-        if config.protocol.stage2:
-            stage2 = learn_stage(experiment, evaluate, coord, w0, seeds[-1], history, progress, "stage 2 coordination")
-            w = stage2.params
-        else:
-            w = w0
-        progress("evaluating the initial coordination (baseline) and the learned one (final)")
-        baseline = evaluate(replace(coord, stage="baseline"), w0, record=True)
-        final = evaluate(replace(coord, stage="final"), w, record=True)
-        layer2 = experiment.layer2_cls(len(task.joints), experiment.layer2_options)
-        layer2.set_params(w)
-        return ProtocolResult(
-            config=config,
-            stage1=stage1,
-            stage2=stage2,
-            baseline=baseline,
-            final=final,
-            history=history,
-            pid_gains={j: gains[j].tolist() for j in task.joints},
-            layer2_params=w.copy(),
-            layer2_views=layer2.describe(),
-            wall_time_s=time.perf_counter() - started,
-            versions=experiment.backend_cls.versions(),
-        )
-    finally:
-        evaluate.close()
+                plans.append(StagePlan(EpisodeSpec("stage1", (joint,), fixed_base=fixed), f"stage 1 {joint} ({where})", seeds[k]))
+        return plans
 
+    def pid_gains(self) -> dict[str, np.ndarray]:
+        learned = {s.joint: s.params for s in self.stages if s.stage == "stage1"}
+        return {j: learned.get(j, self.experiment.initial_pid_params(1)) for j in self.experiment.task.joints}
+
+    def coordination_spec(self) -> EpisodeSpec:
+        gains = self.pid_gains()
+        pid = np.concatenate([gains[j] for j in self.experiment.task.joints])
+        return EpisodeSpec("stage2", self.experiment.task.joints, fixed_base=False, pid_gains=tuple(pid.tolist()), coordination=True)
+
+    def plan(self, index: int) -> StagePlan | None:
+        """The learning stage at ``index`` (stage 2 depends on the stage-1 results before it)."""
+        stage1 = self.stage1_plans()
+        if index < len(stage1):
+            return stage1[index]
+        if index == len(stage1) and self.config.protocol.stage2:
+            seed = np.random.SeedSequence(self.config.seed).spawn(len(self.experiment.task.joints) + 1)[-1]
+            return StagePlan(self.coordination_spec(), "stage 2 coordination", seed)
+        return None
+
+    # -- running --------------------------------------------------------------------------------
+    def run(self) -> ProtocolResult:
+        started = time.perf_counter()
+        state = self._start_state()
+        before = state.wall_time_s
+        try:
+            while (plan := self.plan(state.stage_index)) is not None:
+                self._learn(plan, state, started, before)
+                state = RunState(
+                    config_hash=state.config_hash,
+                    stage_index=state.stage_index + 1,
+                    history_rows=len(self.history),
+                    history_bytes=state.history_bytes,
+                    wall_time_s=before + time.perf_counter() - started,
+                )
+                if self.checkpoint is not None:
+                    self.checkpoint.save_state(state)
+                    self.saved_evaluations = state.history_rows
+            self.progress("evaluating the initial coordination (baseline) and the learned one (final)")
+            coord = self.coordination_spec()
+            w0 = self.experiment.initial_layer2_params()
+            stage2 = next((s for s in self.stages if s.stage == "stage2"), None)
+            w = stage2.params if stage2 is not None else w0
+            baseline, final = self.executor.run(
+                [
+                    Job(replace(coord, stage="baseline"), w0, record=True, label="the baseline episode (initial coordination)"),
+                    Job(replace(coord, stage="final"), w, record=True, label="the final episode (learned coordination)"),
+                ]
+            )
+            layer2 = self.experiment.layer2_cls(len(self.experiment.task.joints), self.experiment.layer2_options)
+            layer2.set_params(w)
+            return ProtocolResult(
+                config=self.config,
+                stage1=[s for s in self.stages if s.stage == "stage1"],
+                stage2=stage2,
+                baseline=baseline,
+                final=final,
+                history=self.history,
+                pid_gains={j: g.tolist() for j, g in self.pid_gains().items()},
+                layer2_params=w.copy(),
+                layer2_views=layer2.describe(),
+                wall_time_s=before + time.perf_counter() - started,
+                versions=self.experiment.backend_cls.versions(),
+                execution=self.executor.describe(),
+            )
+        finally:
+            if self.checkpoint is not None:
+                self.checkpoint.close()
+            if self._own_executor:
+                self.executor.close()
+
+    def learn_stage(self, plan: StagePlan) -> StageResult:
+        """Run one learning stage on its own (no checkpoint), e.g. stage 2 from given PIDs; its
+        rows are appended to :attr:`history`."""
+        state = RunState(config_hash=self.experiment.config_hash(), stage_index=len(self.stages))
+        started = time.perf_counter()
+        self._learn(plan, state, started, 0.0)
+        return self.stages[-1]
+
+    def _start_state(self) -> RunState:
+        config_hash = self.experiment.config_hash()
+        if self.checkpoint is None:
+            return RunState(config_hash=config_hash)
+        if not self.resume:
+            self.checkpoint.create()
+            state = RunState(config_hash=config_hash)
+            self.checkpoint.save_state(state)
+            return state
+        state, self.history, self.stages = self.checkpoint.load(config_hash)
+        self.saved_evaluations = state.history_rows
+        plan = self.plan(state.stage_index)
+        where = "the baseline and final episodes" if plan is None else f"{plan.label}, iteration {state.iteration}"
+        self.progress(f"resuming after {len(self.history)} evaluations: {where}")
+        return state
+
+    def _learn(self, plan: StagePlan, state: RunState, started: float, before: float) -> None:
+        """Run (or continue) one learning stage; append its finished result to :attr:`stages`."""
+        exp, config, spec = self.experiment, self.config, plan.spec
+        p = config.protocol
+        per_stage = p.stage1_iterations if spec.stage == "stage1" else p.stage2_iterations
+        iterations = p.iterations if per_stage is None else per_stage
+        target = p.stage1_target_cost if spec.stage == "stage1" else p.stage2_target_cost
+        x0 = exp.initial_pid_params(1) if spec.stage == "stage1" else exp.initial_layer2_params()
+        if state.learner is None:
+            state.learner = exp.learner_cls(x0, options=exp.learner_options, rng=np.random.default_rng(plan.seed), bounds=exp.bounds(spec))
+        learner = state.learner
+        every = max(1, iterations // 10)
+        while state.stop_reason is None:
+            if state.iteration >= iterations:
+                state.stop_reason = "iterations"
+                break
+            if target is not None and state.best_cost <= target:
+                state.stop_reason = "target cost"
+                break
+            if p.patience is not None and state.stalled >= p.patience:
+                state.stop_reason = "no improvement"
+                break
+            candidates = learner.ask()
+            told = len(candidates)
+            if state.iteration == 0 and not any(np.array_equal(c.x, x0) for c in candidates):
+                # a learner that never evaluates its iterate (antithetic sampling): J(x0) is
+                # evaluated once, for the stage's initial cost; the learner is not told it
+                candidates = [*candidates, Candidate(x0.copy(), "initial")]
+            if p.max_evaluations is not None and state.stage_evaluations + len(candidates) > p.max_evaluations:
+                state.stop_reason = "evaluations"
+                break
+            results = self._evaluate(plan, state, candidates)
+            it = state.iteration
+            rows = [
+                Evaluation(
+                    len(self.history) + k, spec.stage, plan.joint, it, c.role, r.cost, r.fell, r.time_on_ground_s,
+                    r.one_leg_stand and not r.fell, tuple(c.x.tolist()),
+                )
+                for k, (c, r) in enumerate(zip(candidates, results))
+            ]
+            costs = [r.cost for r in results]
+            learner.tell(candidates[:told], costs[:told])
+            if state.initial_cost is None:
+                state.initial_cost = next(cost for c, cost in zip(candidates, costs) if np.array_equal(c.x, x0))
+            improved = min(costs) < state.best_cost
+            state.best_cost = min(state.best_cost, min(costs))
+            state.stalled = 0 if improved else state.stalled + 1
+            state.iteration += 1
+            state.stage_evaluations += len(rows)
+            if p.stop_on_one_leg and spec.stage == "stage2" and any(row.one_leg for row in rows):
+                state.stop_reason = "one-leg stand"
+            self._commit(state, rows, started, before)
+            if state.iteration % every == 0 or state.iteration == iterations:
+                self.progress(f"{plan.label}: iteration {state.iteration}/{iterations}  J = {costs[0]:.2f}  best = {learner.best_cost:.2f}")
+        reason = state.stop_reason
+        if self.checkpoint is not None:
+            self.checkpoint.save_state(state)
+        chosen = learner.best_x if p.select == "best" and np.isfinite(learner.best_cost) else learner.x
+        label = f"the selected parameters of {plan.label}"
+        (episode,) = self.executor.run([Job(spec, chosen, record=True, label=f"episode '{label}'")])
+        row = Evaluation(
+            len(self.history), spec.stage, plan.joint, state.iteration, "selected", episode.cost, episode.fell,
+            episode.time_on_ground_s, episode.one_leg_stand and not episode.fell, tuple(chosen.tolist()),
+        )
+        if reason != "iterations":
+            self.progress(f"{plan.label}: stopped after {state.iteration} iterations ({reason})")
+        initial_cost = episode.cost if state.initial_cost is None else state.initial_cost  # zero iterations
+        result = StageResult(spec.stage, plan.joint, x0, chosen.copy(), float(initial_cost), episode.cost, episode, reason, state.iteration)
+        self.stages.append(result)
+        if self.checkpoint is not None:
+            self.checkpoint.save_stage(state.stage_index, result)
+        self._commit(state, [row], started, before, save_state=False)
+
+    def _evaluate(self, plan: StagePlan, state: RunState, candidates: list[Candidate]) -> list[EpisodeResult]:
+        spec = plan.spec
+        done: dict[int, EpisodeResult] = {}
+        if state.partial and len(state.partial_candidates) == len(candidates) and all(
+            np.array_equal(a, c.x) for a, c in zip(state.partial_candidates, candidates)
+        ):
+            done.update(state.partial)  # finished before the run was stopped
+        state.partial, state.partial_candidates = {}, []
+        jobs = [
+            Job(spec, c.x, label=_job_label(spec, plan.joint, state.iteration, k, c.role)) for k, c in enumerate(candidates)
+        ]
+        todo = [k for k in range(len(jobs)) if k not in done]
+        try:
+            for i, result in self.executor.imap([jobs[k] for k in todo]):
+                done[todo[i]] = result
+        except BaseException:
+            if self.checkpoint is not None and done:
+                # keep what finished: a resumed run asks for the same candidates and reuses it.
+                # The saved state is the one before this iteration's ask() (the live learner has
+                # drawn its perturbations already), with the finished results added.
+                saved = self.checkpoint.read_state()
+                saved.partial = dict(done)
+                saved.partial_candidates = [c.x.copy() for c in candidates]
+                self.checkpoint.save_state(saved)
+            raise
+        return [done[k] for k in range(len(jobs))]
+
+    def _commit(self, state: RunState, rows: list[Evaluation], started: float, before: float, *, save_state: bool = True) -> None:
+        self.history.extend(rows)
+        state.history_rows = len(self.history)
+        state.wall_time_s = before + time.perf_counter() - started
+        if self.checkpoint is not None:
+            state.history_bytes = self.checkpoint.append_history(rows)
+            if save_state:
+                self.checkpoint.save_state(state)
+                self.saved_evaluations = state.history_rows
+
+
+def run_protocol(
+    experiment: Experiment,
+    *,
+    executor: Executor | None = None,
+    checkpoint: Checkpoint | None = None,
+    resume: bool = False,
+    progress: ProgressFn = lambda msg: None,
+) -> ProtocolResult:
+    """Run stage 1, stage 2 and the baseline/final comparison; return everything measured.
+
+    See :class:`ProtocolRunner` for ``executor``, ``checkpoint`` and ``resume``.
+    """
+    return ProtocolRunner(experiment, executor=executor, checkpoint=checkpoint, resume=resume, progress=progress).run()

@@ -18,12 +18,12 @@ import numpy as np
 from lccfw.episode import EpisodeResult, Trajectory
 from lccfw.exceptions import RunDirectoryError
 from lccfw.io import atomic_save_npz, atomic_write_json, atomic_write_text
-from lccfw.protocol import Experiment, ProtocolResult
+from lccfw.protocol import Evaluation, Experiment, ProtocolResult
 
-__all__ = ["trajectory_arrays", "prepare_run_dir", "write_config", "write_results", "episode_summary", "library_versions", "RESULT_FILE"]
+__all__ = ["trajectory_arrays", "prepare_run_dir", "write_config", "write_results", "episode_summary", "library_versions", "history_csv", "RESULT_FILE"]
 
 RESULT_FILE = "result.json"
-HISTORY_COLUMNS = ["evaluation", "stage", "joint", "iteration", "role", "cost", "fell", "time_on_ground_s", "params"]
+HISTORY_COLUMNS = ["evaluation", "stage", "joint", "iteration", "role", "cost", "fell", "time_on_ground_s", "one_leg", "params"]
 
 
 def prepare_run_dir(out: Path) -> Path:
@@ -77,7 +77,7 @@ def write_results(out: Path, experiment: Experiment, result: ProtocolResult) -> 
     from lccfw import plots  # matplotlib is imported only when a run is written
 
     joints = experiment.task.joints
-    _write_history(out / "history.csv", result)
+    atomic_write_text(out / "history.csv", history_csv(result.history))
     arrays: dict[str, np.ndarray] = {}
     for name, ep in (("baseline", result.baseline), ("final", result.final)):
         arrays.update(trajectory_arrays(name, ep.trajectory))
@@ -100,17 +100,31 @@ def write_results(out: Path, experiment: Experiment, result: ProtocolResult) -> 
         "W": result.layer2_views.get("W"),
         "layer2_params": result.layer2_params.tolist(),
         "stage1": {
-            s.joint: {"initial_cost": s.initial_cost, "cost": s.cost, "initial_params": s.initial_params.tolist(), "params": s.params.tolist()}
+            s.joint: {
+                "initial_cost": s.initial_cost,
+                "cost": s.cost,
+                "initial_params": s.initial_params.tolist(),
+                "params": s.params.tolist(),
+                "iterations": s.iterations,
+                "stop_reason": s.stop_reason,
+            }
             for s in result.stage1
         },
         "stage2": None
         if result.stage2 is None
-        else {"initial_cost": result.stage2.initial_cost, "cost": result.stage2.cost},
+        else {
+            "initial_cost": result.stage2.initial_cost,
+            "cost": result.stage2.cost,
+            "iterations": result.stage2.iterations,
+            "stop_reason": result.stage2.stop_reason,
+        },
+        "first_one_leg_evaluation": next((e.evaluation for e in result.history if e.one_leg), None),
         "baseline": episode_summary(result.baseline, joints),
         "final": episode_summary(result.final, joints),
         "evaluations": result.evaluations,
         "iterations_per_stage": config.protocol.iterations,
         "wall_time_s": result.wall_time_s,
+        "execution": result.execution,
         "versions": library_versions(result.versions),
     }
     if doc["W"] is None:
@@ -119,15 +133,19 @@ def write_results(out: Path, experiment: Experiment, result: ProtocolResult) -> 
     return doc
 
 
-def _write_history(path: Path, result: ProtocolResult) -> None:
+def history_csv(history: list[Evaluation]) -> str:
+    """history.csv's text: one row per evaluation; floats as ``repr`` (they read back exactly)."""
     buf = io.StringIO()
     writer = csv.writer(buf, lineterminator="\n")
     writer.writerow(HISTORY_COLUMNS)
-    for e in result.history:
+    for e in history:
         writer.writerow(
-            [e.evaluation, e.stage, e.joint, e.iteration, e.role, repr(e.cost), int(e.fell), repr(e.time_on_ground_s), " ".join(repr(v) for v in e.params)]
+            [
+                e.evaluation, e.stage, e.joint, e.iteration, e.role, repr(e.cost), int(e.fell), repr(e.time_on_ground_s),
+                int(e.one_leg), " ".join(repr(v) for v in e.params),
+            ]
         )
-    atomic_write_text(path, buf.getvalue())
+    return buf.getvalue()
 
 
 def trajectory_arrays(prefix: str, tr: Trajectory | None) -> dict[str, np.ndarray]:

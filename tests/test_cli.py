@@ -41,7 +41,7 @@ def test_run_writes_the_complete_run_record(short_run):
     rows = list(csv.DictReader((out / "history.csv").open()))
     # stage 1: 3 joints x (1 iteration x 2 candidates + 1 selected); stage 2: 2 + 1
     assert len(rows) == result["evaluations"] == 12
-    assert list(rows[0]) == ["evaluation", "stage", "joint", "iteration", "role", "cost", "fell", "time_on_ground_s", "params"]
+    assert list(rows[0]) == ["evaluation", "stage", "joint", "iteration", "role", "cost", "fell", "time_on_ground_s", "one_leg", "params"]
     assert [r["stage"] for r in rows].count("stage2") == 3
     traj = np.load(out / "trajectory.npz")
     assert traj["baseline/theta"].shape == (21, 3) and traj["final/com"].shape == (21, 3)
@@ -75,16 +75,29 @@ def _assert_clean_error(proc, message):
     ("args", "message"),
     [
         (["--backend", "mujoko"], "Error: 'mujoko' is not a registered backend (registered: mujoco, pybullet). Did you mean 'mujoco'?"),
-        (["--learner", "wpp"], "Error: 'wpp' is not a registered learner (registered: wp). Did you mean 'wp'?"),
+        (["--learner", "wpp"], "Error: 'wpp' is not a registered learner (registered: fd, wp). Did you mean 'wp'?"),
         (["--set", "task.duration=0"], "Error: invalid configuration: task.duration input should be greater than 0, got 0 (from --set task.duration=0)"),
         (["--set", "learner.sigma=-0.1"], "Error: invalid configuration: learner.sigma input should be greater than 0, got -0.1"),
         (
             ["--set", "protocol.iteratons=3"],
             "Error: invalid configuration: unknown config key 'protocol.iteratons' (from --set protocol.iteratons=3) "
-            "(valid keys here: iterations, stage1_iterations, stage2_iterations, stage1, stage2, suspended_joints, suspension_height, select). "
+            "(valid keys here: iterations, stage1_iterations, stage2_iterations, stage1, stage2, suspended_joints, suspension_height, select, "
+            "max_evaluations, stage1_target_cost, stage2_target_cost, patience, stop_on_one_leg). "
             "Did you mean 'iterations'?",
         ),
         (["--set", "task.joints=['back_roll', 'left_hip_pich']", "--set", "task.setpoints=[0.4, 1.5]"], None),
+        (["--workers", "0"], "Error: invalid execution options: --workers input should be greater than or equal to 1, got 0"),
+        (["--executor", "threads"], "Error: invalid execution options: --executor input should be 'serial', 'process' or 'ray', got 'threads'"),
+        (
+            ["--executor", "serial", "--workers", "2"],
+            "Error: invalid execution options: the serial executor runs 1 worker, but workers is 2; use the process or ray executor",
+        ),
+        (
+            ["--executor", "process", "--ray-address", "auto"],
+            "Error: invalid execution options: a Ray address ('auto') needs the ray executor, not 'process'",
+        ),
+        (["--set", "protocol.patience=0"], "Error: invalid configuration: protocol.patience input should be greater than or equal to 1, got 0 (from --set protocol.patience=0)"),
+        (["--learner", "fd", "--set", "learner.step=[0.1, -1]"], "Error: invalid configuration: learner.step must be finite and > 0 (one value, or one per parameter), got [0.1, -1.0]"),
     ],
 )
 def test_bad_input_exits_non_zero_with_one_line_and_leaves_no_run_directory(tmp_path, args, message):
@@ -128,3 +141,17 @@ def test_mujoco_run_writes_the_same_run_record(short_run, tmp_path):
     assert set(a) == set(b) and b["backend"] == "mujoco" and "mujoco" in b["versions"]
     assert b["evaluations"] == a["evaluations"]
     assert "[backend]\nname = \"mujoco\"\nintegrator = \"implicitfast\"" in (mj / "config.toml").read_text()
+
+
+def test_run_learns_with_finite_differences_end_to_end(tmp_path):
+    out = tmp_path / "fd"
+    proc = lccfw(
+        "run", "--backend", "mujoco", "--learner", "fd", "--set", "learner.variant=central",
+        "--set", "task.duration=0.32", "--iterations", "1", "--out", str(out), "--quiet",
+    )
+    assert proc.returncode == 0, proc.stderr
+    result = json.loads((out / "result.json").read_text())
+    assert result["learner"] == "fd" and result["evaluations"] == 3 * (7 + 1) + (19 + 1)
+    rows = list(csv.DictReader((out / "history.csv").open()))
+    assert [r["role"] for r in rows[:8]] == ["current", "plus0", "minus0", "plus1", "minus1", "plus2", "minus2", "selected"]
+    assert 'variant = "central"' in (out / "config.toml").read_text()

@@ -59,3 +59,75 @@ def test_stages_can_have_their_own_iteration_counts():
     res = run_protocol(Experiment(load_config(None, TINY + ["protocol.stage1_iterations=1", "protocol.stage2_iterations=3"])))
     assert [e.iteration for e in res.history if e.stage == "stage1" and e.joint == "back_roll"] == [0, 0, 1]
     assert [e.iteration for e in res.history if e.stage == "stage2"] == [0, 0, 1, 1, 2, 2, 3]
+
+
+# -- stopping criteria: the logic around the executor, with a fake one (no simulator) ----------
+
+from lccfw.episode import EpisodeResult  # noqa: E402
+from lccfw.executors import Executor  # noqa: E402
+
+
+class FakeExecutor(Executor):
+    """Costs from a formula of the parameters: the stopping logic, not physics, is under test."""
+
+    kind = "fake"
+
+    def __init__(self, cost, one_leg=lambda spec, x: False):
+        super().__init__(workers=1)
+        self.cost, self.one_leg = cost, one_leg
+        self.episodes = 0
+
+    def imap(self, jobs):
+        for i, job in enumerate(jobs):
+            self.episodes += 1
+            n = len(job.spec.joints)
+            yield i, EpisodeResult(
+                cost=float(self.cost(job.spec, job.x)), joint_costs=np.zeros(n), fell=False, time_on_ground_s=0.0,
+                longest_unsupported_s=0.0, final_errors=np.zeros(n), one_leg_stand=bool(self.one_leg(job.spec, job.x)),
+                one_leg_time_s=0.0, com_drift=0.0,
+            )
+
+
+def fake_run(settings, cost=lambda spec, x: float(np.sum(x**2)), one_leg=lambda spec, x: False):
+    experiment = Experiment(load_config(None, ["protocol.iterations=10"] + settings))
+    return run_protocol(experiment, executor=FakeExecutor(cost, one_leg))
+
+
+def stage_rows(result, stage, joint=None):
+    return [e for e in result.history if e.stage == stage and (joint is None or e.joint == joint) and e.role != "selected"]
+
+
+def test_a_stage_stops_before_an_iteration_that_would_exceed_max_evaluations():
+    result = fake_run(["protocol.max_evaluations=5"])
+    for stage in result.stage1 + [result.stage2]:
+        assert (stage.iterations, stage.stop_reason) == (2, "evaluations")
+    assert len(stage_rows(result, "stage2")) == 4
+
+
+def test_a_stage_stops_after_patience_iterations_without_a_new_best():
+    result = fake_run(["protocol.patience=3", "protocol.stage1=false"], cost=lambda spec, x: 7.0)
+    assert (result.stage2.iterations, result.stage2.stop_reason) == (4, "no improvement")
+
+
+def test_a_stage_stops_once_it_reaches_its_target_cost():
+    result = fake_run(["protocol.stage2_target_cost=3.0", "protocol.stage1_target_cost=0.0"], cost=lambda spec, x: float(np.sum(x)))
+    assert (result.stage2.iterations, result.stage2.stop_reason) == (1, "target cost")  # J(W = I) = 3
+    assert all(s.stop_reason == "iterations" and s.iterations == 10 for s in result.stage1)
+
+
+def test_stage_2_can_stop_at_the_first_one_leg_stand_and_the_history_marks_it():
+    def one_leg(spec, x):
+        return spec.coordination and not np.array_equal(x, np.eye(3).ravel())  # every perturbed W
+
+    result = fake_run(["protocol.stop_on_one_leg=true", "protocol.stage1=false"], one_leg=one_leg)
+    assert (result.stage2.iterations, result.stage2.stop_reason) == (1, "one-leg stand")
+    assert [e.one_leg for e in stage_rows(result, "stage2")] == [False, True]
+    untouched = fake_run(["protocol.stage1=false"], one_leg=one_leg)
+    assert untouched.stage2.iterations == 10
+
+
+def test_a_learner_that_never_evaluates_its_iterate_gets_one_initial_evaluation():
+    result = fake_run(["protocol.stage1=false", "learner.antithetic=true", "protocol.iterations=3"])
+    roles = [(e.iteration, e.role) for e in result.history if e.stage == "stage2"]
+    assert roles == [(0, "plus"), (0, "minus"), (0, "initial"), (1, "plus"), (1, "minus"), (2, "plus"), (2, "minus"), (3, "selected")]
+    assert result.stage2.initial_cost == 3.0  # sum of squares of W = I

@@ -8,6 +8,7 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Annotated, Any
 
 import typer
+from pydantic import ValidationError
 
 from lccfw.cli._errors import reports_errors
 from lccfw.config import dump_config, load_config
@@ -15,6 +16,9 @@ from lccfw.exceptions import LccfwError
 
 if TYPE_CHECKING:
     from lccfw.protocol import Experiment, ProtocolResult
+
+
+RESUME_FORBIDDEN = ("backend", "learner", "seed", "iterations", "out", "config", "set")
 
 
 @reports_errors
@@ -30,25 +34,73 @@ def run(
     set_: Annotated[
         list[str] | None, typer.Option("--set", help="Override a config value, e.g. --set task.duration=2 (repeatable).")
     ] = None,
+    workers: Annotated[
+        int | None, typer.Option(help="Episodes evaluated in parallel (worker processes, or Ray actors). (default: 1)")
+    ] = None,
+    executor: Annotated[
+        str | None, typer.Option(help="serial, process or ray. (default: process if --workers > 1, else serial)")
+    ] = None,
+    ray_address: Annotated[
+        str | None, typer.Option(help="Connect the ray executor to this cluster ('auto', 'ray://host:10001'). (default: start a local Ray)")
+    ] = None,
+    resume: Annotated[
+        Path | None, typer.Option(help="Continue the interrupted run in this directory (only --workers/--executor/--ray-address/--quiet may be given).")
+    ] = None,
     quiet: Annotated[bool, typer.Option("--quiet", "-q", help="No progress lines.")] = False,
 ) -> None:
-    """Learn the PIDs (stage 1) and the coordination layer (stage 2), then compare W = I with the learned W."""
+    """Learn the PIDs (stage 1) and the coordination layer (stage 2), then compare W = I with the learned W.
+
+    The learning state is saved after every iteration: an interrupted run (Ctrl-C, or killed)
+    continues with --resume RUN_DIR and ends with exactly the result of an uninterrupted run.
+    Results do not depend on --workers or --executor.
+    """
     # imported here: `lccfw --help` and `lccfw plugins` must not load Pinocchio or a simulator
-    from lccfw.protocol import Experiment, run_protocol
+    from lccfw.checkpoint import Checkpoint
+    from lccfw.config import ExecutionConfig
+    from lccfw.exceptions import CheckpointError, InvalidConfig
+    from lccfw.executors import make_executor
+    from lccfw.protocol import Experiment, ProtocolRunner
     from lccfw.record import RESULT_FILE, prepare_run_dir, write_config, write_results
 
-    cfg = load_config(
-        config,
-        set_ or [],
-        cli={"backend.name": backend, "learner.name": learner, "seed": seed, "protocol.iterations": iterations},
-    )
+    given = {"executor": executor, "workers": workers, "ray_address": ray_address}
+    if resume is not None:
+        named = {"backend": backend, "learner": learner, "seed": seed, "iterations": iterations, "out": out, "config": config, "set": set_}
+        clash = [f"--{k}" for k in RESUME_FORBIDDEN if named[k]]
+        if clash:
+            raise InvalidConfig(
+                f"--resume continues a run with its own config; {', '.join(clash)} cannot be given with it "
+                "(only --workers, --executor, --ray-address and --quiet)"
+            )
+        run_dir = resume
+        if not (run_dir / "config.toml").is_file():
+            raise CheckpointError(f"--resume '{run_dir}' is not a run directory (it has no config.toml)")
+        if (run_dir / RESULT_FILE).exists():
+            raise CheckpointError(f"--resume '{run_dir}' is a finished run (it has {RESULT_FILE}); there is nothing to resume")
+        cfg = load_config(run_dir / "config.toml")
+    else:
+        cfg = load_config(
+            config,
+            set_ or [],
+            cli={"backend.name": backend, "learner.name": learner, "seed": seed, "protocol.iterations": iterations},
+        )
+    if any(v is not None for v in given.values()):  # the command line replaces the file's [execution]
+        try:
+            execution = ExecutionConfig(**{k: v for k, v in given.items() if v is not None})
+        except ValidationError as exc:
+            raise InvalidConfig(_execution_error(exc)) from None
+        cfg = cfg.model_copy(update={"execution": execution})
     experiment = Experiment(cfg)
-    config_text = dump_config(cfg, experiment.resolved_plugin_options())
-    if out is None:
-        stamp = datetime.now().strftime("%Y%m%d-%H%M%S")
-        out = Path("runs") / f"{stamp}-{cfg.backend.name}-{cfg.learner.name}-seed{cfg.seed}"
-    run_dir = prepare_run_dir(out)
-    write_config(run_dir, config_text)
+    checkpoint: Checkpoint
+    if resume is None:
+        config_text = dump_config(cfg, experiment.resolved_plugin_options())
+        if out is None:
+            stamp = datetime.now().strftime("%Y%m%d-%H%M%S")
+            out = Path("runs") / f"{stamp}-{cfg.backend.name}-{cfg.learner.name}-seed{cfg.seed}"
+        run_dir = prepare_run_dir(out)
+        write_config(run_dir, config_text)
+    checkpoint = Checkpoint(run_dir)
+    if resume is not None and not checkpoint.exists():
+        raise CheckpointError(f"--resume '{run_dir}' has no checkpoint ({checkpoint.dir / 'state.pkl'} is missing)")
     started = time.perf_counter()
 
     def progress(message: str) -> None:
@@ -58,18 +110,42 @@ def run(
     p = cfg.protocol
     s1, s2 = (p.iterations if n is None else n for n in (p.stage1_iterations, p.stage2_iterations))
     stages = f"{s1} iterations per stage" if s1 == s2 else f"{s1} iterations per stage-1 joint, {s2} in stage 2"
-    progress(f"lccfw run: backend {cfg.backend.name}, learner {cfg.learner.name}, seed {cfg.seed}, {stages} -> {run_dir}")
+    ex = cfg.execution
+    pool = make_executor(experiment, kind=ex.kind, workers=ex.workers, address=ex.ray_address, notify=progress)
+    verb = "resuming" if resume is not None else "lccfw run"
+    progress(
+        f"{verb}: backend {cfg.backend.name}, learner {cfg.learner.name}, seed {cfg.seed}, {stages}, "
+        f"executor {pool.describe()} -> {run_dir}"
+    )
+    runner = ProtocolRunner(experiment, executor=pool, checkpoint=checkpoint, resume=resume is not None, progress=progress)
+    again = f"resume with: lccfw run --resume {run_dir}"
     try:
-        result = run_protocol(experiment, progress=progress)
+        result = runner.run()
         progress("writing history, trajectories and plots")
         write_results(run_dir, experiment, result)
+        checkpoint.remove()
     except KeyboardInterrupt:
-        typer.echo(f"\nInterrupted: {run_dir} is incomplete (it has no {RESULT_FILE}).", err=True)
+        typer.echo(f"\nInterrupted after {runner.saved_evaluations} evaluations; the learning state is saved. To continue, {again}", err=True)
         raise typer.Exit(code=130) from None
-    except LccfwError:
-        typer.echo(f"The run stopped: {run_dir} is incomplete (it has no {RESULT_FILE}).", err=True)
+    except CheckpointError:
         raise
+    except LccfwError:
+        typer.echo(f"The run stopped after {runner.saved_evaluations} evaluations; the learning state is saved. To continue, {again}", err=True)
+        raise
+    finally:
+        pool.close()
     typer.echo(summary(experiment, result, run_dir))
+
+
+def _execution_error(exc: ValidationError) -> str:
+    parts = []
+    for err in exc.errors():
+        key = ".".join(str(p) for p in err["loc"])
+        flag = f"--{key.replace('_', '-')}" if key else ""
+        msg = err["msg"].removeprefix("Value error, ")
+        msg = msg[0].lower() + msg[1:]
+        parts.append(f"{flag} {msg}, got {err.get('input')!r}" if flag else msg)
+    return "invalid execution options: " + "; ".join(parts)
 
 
 def _yes(flag: bool) -> str:
