@@ -7,7 +7,7 @@ overridden), printing progress and, at the end, when the first evaluation that d
 happened and what the selected W does.
 
     python benchmarks/stage2_from_run.py RUN_DIR --iterations 400 [--seed 0] [--set key=value ...]
-        [--json OUT.json] [--evaluate-on pybullet]
+        [--json OUT.json] [--evaluate-on pybullet] [--workers 2]
 
 ``--evaluate-on BACKEND`` (repeatable) also runs the selected W, with the same PIDs, on another
 engine: does what was learned on one engine hold on the other?
@@ -26,7 +26,8 @@ import numpy as np
 from lccfw.config import load_config
 from lccfw.evaluate import load_run
 from lccfw.io import atomic_write_json
-from lccfw.protocol import EpisodeSpec, Evaluator, Experiment, learn_stage
+from lccfw.executors import make_executor
+from lccfw.protocol import EpisodeSpec, Evaluator, Experiment, ProtocolRunner, StagePlan
 
 
 def main() -> None:
@@ -37,6 +38,7 @@ def main() -> None:
     parser.add_argument("--set", dest="overrides", action="append", default=[])
     parser.add_argument("--json", type=Path, default=None, help="write the history and summary here")
     parser.add_argument("--evaluate-on", action="append", default=[], help="also evaluate the selected W on this backend")
+    parser.add_argument("--workers", type=int, default=1, help="episodes in parallel (process pool)")
     args = parser.parse_args()
 
     source = load_run(args.run_dir)
@@ -47,22 +49,11 @@ def main() -> None:
     spec = EpisodeSpec("stage2", joints, fixed_base=False, pid_gains=pid, coordination=True)
     # the same seed child the protocol gives stage 2
     seed = np.random.SeedSequence(exp.config.seed).spawn(len(joints) + 1)[-1]
-    evaluator = Evaluator(exp)
-    history: list = []
     started = time.perf_counter()
-    try:
-        result = learn_stage(
-            exp,
-            evaluator,
-            spec,
-            exp.initial_layer2_params(),
-            seed,
-            history,
-            lambda msg: print(f"[{time.perf_counter() - started:7.1f} s] {msg}", flush=True),
-            "stage 2",
-        )
-    finally:
-        evaluator.close()
+    with make_executor(exp, kind="process" if args.workers > 1 else "serial", workers=args.workers) as executor:
+        runner = ProtocolRunner(exp, executor=executor, progress=lambda msg: print(f"[{time.perf_counter() - started:7.1f} s] {msg}", flush=True))
+        result = runner.learn_stage(StagePlan(spec, "stage 2", seed))
+    history = runner.history
     first_standing = next((h.iteration for h in history if not h.fell), None)
     ep = result.episode
     elsewhere = {}
