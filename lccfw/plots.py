@@ -34,11 +34,26 @@ def write_all(out: Path, experiment: Experiment, result: ProtocolResult) -> list
 
 
 def _cost_per_iteration(result: ProtocolResult) -> plt.Figure:
-    """Cost J(w) of the current parameters at each iteration, per learning stage (Figs. 4 and 6a)."""
+    """Cost J(w) of the current parameters at each iteration, per learning stage (Figs. 4 and 6a).
+
+    For a learner that never evaluates its iterate (antithetic sampling) the curve is the mean
+    cost of each iteration's evaluations instead, and says so."""
     groups: dict[tuple[str, str], list[tuple[int, float, bool]]] = {}
+    labels: dict[tuple[str, str], str] = {}
+    by_stage: dict[tuple[str, str], list] = {}
     for e in result.history:
-        if e.role == "current":
-            groups.setdefault((e.stage, e.joint), []).append((e.iteration, e.cost, e.fell))
+        if e.role not in ("selected", "initial"):
+            by_stage.setdefault((e.stage, e.joint), []).append(e)
+    for key, rows in by_stage.items():
+        current = [(e.iteration, e.cost, e.fell) for e in rows if e.role == "current"]
+        if current:
+            groups[key], labels[key] = current, "J(w)"
+        else:
+            per_it: dict[int, list] = {}
+            for e in rows:
+                per_it.setdefault(e.iteration, []).append(e)
+            groups[key] = [(it, float(np.mean([e.cost for e in es])), any(e.fell for e in es)) for it, es in per_it.items()]
+            labels[key] = "mean J of the iteration's evaluations"
     n = max(1, len(groups))
     fig, axes = plt.subplots(1, n, figsize=(4.2 * n, 3.4), squeeze=False)
     for ax, ((stage, joint), rows) in zip(axes[0], groups.items()):
@@ -47,7 +62,7 @@ def _cost_per_iteration(result: ProtocolResult) -> plt.Figure:
         ax.plot(it[fell.astype(bool)], cost[fell.astype(bool)], "x", color="tab:red", label="fell")
         ax.set_title(f"{stage}: {joint}")
         ax.set_xlabel("iteration")
-        ax.set_ylabel("J(w)")
+        ax.set_ylabel(labels[(stage, joint)])
         if np.all(cost > 0) and cost.max() / max(cost.min(), 1e-12) > 50:
             ax.set_yscale("log")
         if fell.any():

@@ -171,7 +171,12 @@ def summary(experiment: Experiment, result: ProtocolResult, run_dir: Path) -> st
     else:
         lines.append(f"Stage 2, {experiment.config.controller.layer2} coordination parameters: {result.layer2_params.size}")
     if result.stage2 is not None:
-        lines.append(f"  J {result.stage2.initial_cost:.2f} (initial) -> {result.stage2.cost:.2f} (learned)")
+        s2 = result.stage2
+        stop = "" if s2.stop_reason == "iterations" else f", stopped early: {s2.stop_reason}"
+        lines.append(f"  J {s2.initial_cost:.2f} (initial) -> {s2.cost:.2f} (learned), {s2.iterations} iterations{stop}")
+    first = next((e for e in result.history if e.one_leg), None)
+    if first is not None:
+        lines.append(f"  first evaluation that ended on one leg without falling: #{first.evaluation + 1} ({first.stage}, iteration {first.iteration})")
     lines.append("")
     b, f = result.baseline, result.final
     rows: list[tuple[str, str, str]] = [
