@@ -1,6 +1,8 @@
 """Executors: serial, process pool and Ray give the same numbers, and survive a dying worker."""
 
 import hashlib
+import json
+import os
 
 import numpy as np
 import pytest
@@ -109,3 +111,58 @@ def test_bad_executor_choices_are_clear_errors(kwargs, message):
     with pytest.raises(InvalidConfig) as err:
         make_executor(experiment, **kwargs)
     assert str(err.value) == message
+
+
+def test_the_ray_executor_connects_to_an_existing_cluster_given_its_address(tmp_path):
+    import contextlib
+    import secrets
+    import shutil
+    import signal
+    import tempfile
+    import socket
+    import subprocess
+    import sys
+    import time
+    from pathlib import Path
+
+    ray_cli = Path(sys.executable).with_name("ray")
+    assert ray_cli.exists(), "the test extra installs Ray"
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        port = s.getsockname()[1]
+    # Ray >= 2.59 authenticates with a token: the cluster and this client share one
+    env = {k: v for k, v in os.environ.items() if k != "RAY_ADDRESS"}
+    env.update(RAY_AUTH_MODE="token", RAY_AUTH_TOKEN=secrets.token_hex(32))
+    ray_tmp = tempfile.mkdtemp(prefix="lccfw-ray-", dir="/tmp")  # short: Ray's socket paths have a length limit
+    # --block keeps the head node in this process group, so the test stops exactly this cluster
+    # (`ray stop` would stop every Ray on the machine)
+    head = subprocess.Popen(
+        [str(ray_cli), "start", "--head", "--block", f"--port={port}", "--num-cpus=2", "--include-dashboard=false",
+         "--disable-usage-stats", f"--temp-dir={ray_tmp}"],
+        stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, env=env, start_new_session=True,
+    )
+    try:
+        deadline = time.monotonic() + 120
+        while subprocess.run([str(ray_cli), "status", f"--address=127.0.0.1:{port}"], capture_output=True, env=env).returncode != 0:
+            assert head.poll() is None and time.monotonic() < deadline, "the Ray head node did not start"
+            time.sleep(1)
+        args = ["--backend", "mujoco", "--set", "task.duration=0.32", "--iterations", "1", "--quiet"]
+        remote = subprocess.run(
+            [sys.executable, "-m", "lccfw", "run", *args, "--executor", "ray", "--ray-address", f"127.0.0.1:{port}", "--out", str(tmp_path / "on-ray")],
+            capture_output=True, text=True, env=env, timeout=300,
+        )
+        assert remote.returncode == 0, remote.stderr
+        local = subprocess.run([sys.executable, "-m", "lccfw", "run", *args, "--out", str(tmp_path / "serial")], capture_output=True, text=True, env=env)
+        assert local.returncode == 0, local.stderr
+        assert (tmp_path / "on-ray" / "history.csv").read_bytes() == (tmp_path / "serial" / "history.csv").read_bytes()
+        doc = json.loads((tmp_path / "on-ray" / "result.json").read_text())
+        assert doc["execution"] == f"ray (cluster 127.0.0.1:{port}), 2 workers"
+    finally:
+        with contextlib.suppress(ProcessLookupError):
+            os.killpg(head.pid, signal.SIGTERM)
+        try:
+            head.wait(timeout=60)
+        except subprocess.TimeoutExpired:
+            os.killpg(head.pid, signal.SIGKILL)
+            head.wait()
+        shutil.rmtree(ray_tmp, ignore_errors=True)
