@@ -99,7 +99,7 @@ class ProtocolConfig(_Section):
     stage1_target_cost: float | None = Field(None, description="a stage-1 joint stops once an evaluation costs at most this")
     stage2_target_cost: float | None = Field(None, description="stage 2 stops once an evaluation costs at most this")
     patience: int | None = Field(None, ge=1, description="a stage stops after this many iterations without a new best cost")
-    stop_on_one_leg: bool = Field(False, description="stage 2 stops after the first iteration with a one-leg stand that did not fall")
+    stop_on_one_leg: bool = Field(False, description="stage 2 stops after the first iteration with a one-leg stand that did not fall, and keeps it")
 
 
 class ExecutionConfig(_Section):

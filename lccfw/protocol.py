@@ -476,6 +476,9 @@ class ProtocolRunner:
         if self.checkpoint is not None:
             self.checkpoint.save_state(state)
         chosen = learner.best_x if p.select == "best" and np.isfinite(learner.best_cost) else learner.x
+        if reason == "one-leg stand":  # keep what the stage stopped for: its first one-leg stand
+            stand = next(e for e in self.history if e.stage == spec.stage and e.iteration == state.iteration - 1 and e.one_leg)
+            chosen = np.array(stand.params)
         label = f"the selected parameters of {plan.label}"
         (episode,) = self.executor.run([Job(spec, chosen, record=True, label=f"episode '{label}'")])
         row = Evaluation(

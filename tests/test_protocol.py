@@ -122,6 +122,9 @@ def test_stage_2_can_stop_at_the_first_one_leg_stand_and_the_history_marks_it():
     result = fake_run(["protocol.stop_on_one_leg=true", "protocol.stage1=false"], one_leg=one_leg)
     assert (result.stage2.iterations, result.stage2.stop_reason) == (1, "one-leg stand")
     assert [e.one_leg for e in stage_rows(result, "stage2")] == [False, True]
+    # the stage keeps the candidate it stopped for, not the lowest cost (here W = I)
+    np.testing.assert_array_equal(result.stage2.params, stage_rows(result, "stage2")[1].params)
+    assert not np.array_equal(result.stage2.params, np.eye(3).ravel())
     untouched = fake_run(["protocol.stage1=false"], one_leg=one_leg)
     assert untouched.stage2.iterations == 10
 
