@@ -166,3 +166,13 @@ def test_the_ray_executor_connects_to_an_existing_cluster_given_its_address(tmp_
             os.killpg(head.pid, signal.SIGKILL)
             head.wait()
         shutil.rmtree(ray_tmp, ignore_errors=True)
+
+
+def test_only_the_ray_executor_imports_ray():
+    import subprocess
+    import sys
+
+    code = "import sys, lccfw.executors, lccfw.executors.process; print('ray' in sys.modules)"
+    proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
+    assert proc.returncode == 0, proc.stderr
+    assert proc.stdout.strip() == "False"
