@@ -49,6 +49,8 @@ class Learner(ABC):
 
     name: ClassVar[str] = ""
     Options: ClassVar[type[LearnerOptions]] = LearnerOptions
+    #: True for a learner that draws no random numbers (its candidates do not depend on the seed)
+    deterministic: ClassVar[bool] = False
 
     def __init__(
         self,

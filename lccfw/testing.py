@@ -31,7 +31,8 @@ and the broken rule at the first violation. What they check:
   ``best_cost`` of everything told; candidates and iterates stay inside bounds; a start outside
   them is a ``ShapeError``; the same seed gives bit-identical candidates whatever the global
   ``numpy.random`` and ``random`` states (all randomness from the generator passed in), another
-  seed gives others (``stochastic=False`` to skip); the best cost improves on a quadratic.
+  seed gives others (unless the class says ``deterministic = True``, or ``stochastic=False``);
+  the best cost improves on a quadratic.
 """
 
 from __future__ import annotations
@@ -238,7 +239,7 @@ def check_learner(
     dim: int = 4,
     seed: int = 0,
     iterations: int = 20,
-    stochastic: bool = True,
+    stochastic: bool | None = None,
 ) -> None:
     """Check that ``cls`` follows the :class:`lccfw.learner.Learner` ask/tell contract (module docstring)."""
     _expect(cls, isinstance(cls, type) and issubclass(cls, Learner), "must subclass lccfw.Learner")
@@ -288,7 +289,7 @@ def check_learner(
     again, b = _run_learner(cls, options, x0, seed, iterations, cost)
     same = len(first) == len(again) and all(r1 == r2 and np.array_equal(x1, x2) for (r1, x1), (r2, x2) in zip(first, again))
     _expect(cls, same and np.array_equal(a.x, b.x), "the same seed gave other candidates (randomness must come only from the rng passed in, not numpy.random or random)")
-    if stochastic:
+    if stochastic if stochastic is not None else not cls.deterministic:
         other, _ = _run_learner(cls, options, x0, seed + 1, iterations, cost)
         _expect(cls, any(not np.array_equal(x1, x2) for (_, x1), (_, x2) in zip(first, other)), "another seed gave the same candidates (is the rng used?)")
 
