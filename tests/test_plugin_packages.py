@@ -56,9 +56,10 @@ def test_a_run_uses_a_plugin_layer_1_the_mlp_layer_2_and_the_cma_learner_end_to_
     # stage 1: 3 joints x (mean + 4 samples + selected); stage 2 the same
     assert result["evaluations"] == 4 * 6
     assert "Stage 1, pdgrav parameters (kp, kd, kg) learned per joint" in proc.stdout
-    # the resolved config repeats the run bit for bit
+    # the resolved config repeats the run bit for bit, also on 2 worker processes (each loads the plugins)
     again = tmp_path / "again"
-    assert lccfw(site, "run", "--config", str(out / "config.toml"), "--out", str(again), "--quiet").returncode == 0
+    proc = lccfw(site, "run", "--config", str(out / "config.toml"), "--out", str(again), "--quiet", "--workers", "2")
+    assert proc.returncode == 0, proc.stderr
     assert (again / "history.csv").read_text() == (out / "history.csv").read_text()
 
 
