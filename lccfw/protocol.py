@@ -114,7 +114,6 @@ class ProtocolResult:
     wall_time_s: float
     versions: dict[str, str] = field(default_factory=dict)
     execution: str = "serial"  # how the episodes were run (never changes the numbers)
-    layer1_views: dict[str, dict[str, Any]] = field(default_factory=dict)  # per joint, by view name
 
     @property
     def evaluations(self) -> int:
@@ -223,17 +222,19 @@ class Experiment:
     def initial_pid_params(self, n: int) -> np.ndarray:
         return self.layer1_cls(n, self.layer1_options).params.copy()
 
-    def layer1_views(self, params: np.ndarray) -> dict[str, Any]:
-        """One joint's layer-1 parameters by view name (``{"kp": [0.5], ...}`` for pid)."""
+    def _one_joint_layer1(self, params: np.ndarray) -> Layer:
         layer = self.layer1_cls(1, self.layer1_options)
         layer.set_params(params)
-        return layer.describe()
+        return layer
+
+    def layer1_views(self, params: np.ndarray) -> dict[str, Any]:
+        """One joint's layer-1 parameters by view name (``{"kp": [0.5], ...}`` for pid)."""
+        return self._one_joint_layer1(params).describe()
 
     def layer1_scalars(self, params: np.ndarray) -> dict[str, float]:
         """One joint's layer-1 parameters as named numbers: its views of one value (kp, kd, ki for
         pid), or ``p0, p1, ...`` for a family without such views."""
-        layer = self.layer1_cls(1, self.layer1_options)
-        layer.set_params(params)
+        layer = self._one_joint_layer1(params)
         scalars = {k: float(v[0]) for k, v in layer.views().items() if v.shape == (1,)}
         return scalars or {f"p{i}": float(v) for i, v in enumerate(layer.params)}
 
@@ -435,7 +436,6 @@ class ProtocolRunner:
             layer2 = self.experiment.layer2_cls(len(self.experiment.task.joints), self.experiment.layer2_options)
             layer2.set_params(w)
             return ProtocolResult(
-                layer1_views={j: self.experiment.layer1_views(g) for j, g in self.pid_gains().items()},
                 config=self.config,
                 stage1=[s for s in self.stages if s.stage == "stage1"],
                 stage2=stage2,

@@ -98,7 +98,7 @@ def write_results(out: Path, experiment: Experiment, result: ProtocolResult) -> 
         "setpoints_rad": list(experiment.task.setpoints),
         "pid_gains": {j: dict(zip(("kp", "kd", "ki"), g)) for j, g in result.pid_gains.items()},
         "layer1_params": {j: list(g) for j, g in result.pid_gains.items()},
-        "layer1_views": result.layer1_views,
+        "layer1_views": {j: experiment.layer1_views(np.asarray(g)) for j, g in result.pid_gains.items()},
         "W": result.layer2_views.get("W"),
         "layer2_params": result.layer2_params.tolist(),
         "layer2_views": result.layer2_views,

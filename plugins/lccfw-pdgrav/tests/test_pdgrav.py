@@ -99,10 +99,11 @@ def test_pdgrav_is_registered_through_the_entry_point_and_learns_in_both_stages(
         reg = plugins.get_registry()
         assert reg.get("controller", "pdgrav").package.startswith("lccfw-pdgrav ")
         overrides = ["controller.layer1=pdgrav", "task.duration=0.64", "protocol.iterations=2", "protocol.suspended_joints=['left_hip_pitch']"]
-        res = run_protocol(Experiment(load_config(None, overrides, cli={"backend.name": "mujoco"})))
+        experiment = Experiment(load_config(None, overrides, cli={"backend.name": "mujoco"}))
+        res = run_protocol(experiment)
     finally:
         plugins.reset()
     assert [s.joint for s in res.stage1] == list(JOINTS)
     assert {len(p) for p in res.pid_gains.values()} == {3}
     assert any(p[2] != 0.0 for p in res.pid_gains.values())  # kg was learned
-    assert res.layer1_views["back_roll"]["kg"] == [res.pid_gains["back_roll"][2]]
+    assert experiment.layer1_views(res.pid_gains["back_roll"])["kg"] == [res.pid_gains["back_roll"][2]]
