@@ -32,12 +32,14 @@ and the broken rule at the first violation. What they check:
   them is a ``ShapeError``; the same seed gives bit-identical candidates whatever the global
   ``numpy.random`` and ``random`` states (all randomness from the generator passed in), another
   seed gives others (unless the class says ``deterministic = True``, or ``stochastic=False``);
-  the best cost improves on a quadratic.
+  the best cost improves on a quadratic; a pickled copy (as checkpoints make) goes on exactly
+  like the original.
 """
 
 from __future__ import annotations
 
 import json
+import pickle
 import random
 import tomllib
 from collections.abc import Callable
@@ -292,6 +294,17 @@ def check_learner(
     if stochastic if stochastic is not None else not cls.deterministic:
         other, _ = _run_learner(cls, options, x0, seed + 1, iterations, cost)
         _expect(cls, any(not np.array_equal(x1, x2) for (_, x1), (_, x2) in zip(first, other)), "another seed gave the same candidates (is the rng used?)")
+
+    # checkpoints pickle the learner after every iteration: a copy must go on exactly the same
+    try:
+        copy = pickle.loads(pickle.dumps(a))
+    except Exception as exc:  # noqa: BLE001
+        _fail(cls, f"the learner must be picklable (lccfw checkpoints it every iteration): {type(exc).__name__}: {exc}")
+    for _ in range(3):
+        ca, cb = a.ask(), copy.ask()
+        _expect(cls, len(ca) == len(cb) and all(np.array_equal(x.x, y.x) for x, y in zip(ca, cb)), "a pickled copy of the learner asked for other candidates than the original")
+        a.tell(ca, [cost(c.x) for c in ca])
+        copy.tell(cb, [cost(c.x) for c in cb])
 
     # bounds: a box around the start, with the optimum far outside it
     lower, upper = x0 - 0.05, x0 + 0.05

@@ -153,9 +153,18 @@ class ForgetsBest(WeightPerturbation):
         self.best_x = candidates[0].x.copy()
 
 
+class Unpicklable(WeightPerturbation):
+    name = "unpicklable"
+
+    def __init__(self, x0, **kwargs):
+        super().__init__(x0, **kwargs)
+        self.noise = lambda: self.rng.normal()
+
+
 @pytest.mark.parametrize(
     ("cls", "message"),
     [
+        (Unpicklable, "Unpicklable: the learner must be picklable (lccfw checkpoints it every iteration)"),
         (GlobalRandom, "GlobalRandom: the same seed gave other candidates (randomness must come only from the rng passed in"),
         (Aliased, "Aliased: ask() must return copies: changing a candidate's x changed the learner's x"),
         (IgnoresBounds, "IgnoresBounds: a 'perturbed' candidate"),
