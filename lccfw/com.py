@@ -74,6 +74,15 @@ class CenterOfMassModel:
         oMf = pin.updateFramePlacement(self.model, self.data, self._feet[foot])
         return self._sole_corners @ oMf.rotation.T + oMf.translation
 
+    def link_positions(self, base_position: np.ndarray, base_quat_xyzw: np.ndarray, q: np.ndarray) -> np.ndarray:
+        """World positions (k, 3) [m] of every link frame origin and of every sole corner (for
+        camera framing and motion measures; no simulator needed)."""
+        cfg = self.configuration(base_position, base_quat_xyzw, q)
+        pin.framesForwardKinematics(self.model, self.data, cfg)
+        links = [self.data.oMf[i].translation for i, f in enumerate(self.model.frames) if f.type == pin.FrameType.BODY]
+        corners = [self.sole_corners(foot) for foot in self._feet]
+        return np.vstack([np.array(links), *corners])
+
     def support_polygon(self, feet_in_contact: Iterable[str]) -> np.ndarray:
         """Convex hull (k, 2) of the sole corners of the feet in contact (from the last :meth:`com`)."""
         pts = [self.sole_corners(f)[:, :2] for f in feet_in_contact]

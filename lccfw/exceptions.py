@@ -19,6 +19,7 @@ __all__ = [
     "RunDirectoryError",
     "SimulationError",
     "ShapeError",
+    "RenderError",
     "did_you_mean",
 ]
 
@@ -56,6 +57,10 @@ class SimulationError(LccfwError, RuntimeError):
 
 class ShapeError(LccfwError, ValueError):
     """An array has the wrong shape for the parameter or layer it is given to."""
+
+
+class RenderError(LccfwError, RuntimeError):
+    """An image or a window cannot be made (no OpenGL stack, no display, a backend that cannot render)."""
 
 
 def did_you_mean(name: str, choices: Iterable[str]) -> str:

@@ -9,12 +9,15 @@ from abc import ABC, abstractmethod
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import ClassVar, NamedTuple
+from typing import TYPE_CHECKING, ClassVar, NamedTuple
 
 import numpy as np
 from pydantic import BaseModel, ConfigDict
 
-from lccfw.exceptions import InvalidConfig, SimulationError, did_you_mean
+from lccfw.exceptions import InvalidConfig, RenderError, SimulationError, did_you_mean
+
+if TYPE_CHECKING:
+    from lccfw.render import Camera, Renderer, Viewer
 
 __all__ = ["BackendOptions", "ModelInfo", "JointInfo", "RobotDescription", "InitialState", "Observation", "Robot", "available_robots", "load_description"]
 
@@ -278,6 +281,18 @@ class Robot(ABC):
     def versions(cls) -> dict[str, str]:
         """Versions of the simulator libraries this backend uses (for run records)."""
         return {}
+
+    @classmethod
+    def renderer(cls, description: RobotDescription, *, width: int, height: int) -> Renderer:
+        """A headless :class:`lccfw.render.Renderer` drawing ``description`` with this engine
+        (optional capability; :class:`RenderError` if the engine or its graphics stack cannot)."""
+        raise RenderError(f"backend '{cls.backend_name}' cannot render images")
+
+    @classmethod
+    def viewer(cls, description: RobotDescription, *, camera: Camera) -> Viewer:
+        """A :class:`lccfw.render.Viewer` window of this engine (optional capability;
+        :class:`RenderError` when there is no display or the backend has no GUI)."""
+        raise RenderError(f"backend '{cls.backend_name}' has no interactive viewer")
 
     def __enter__(self) -> Robot:
         return self

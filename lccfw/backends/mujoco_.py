@@ -19,17 +19,26 @@ the whole tree, so this equals compiling the model at that pose (tested).
 
 from __future__ import annotations
 
+import os
+import re
+import sys
 from collections.abc import Sequence
 from typing import Literal
 
-import mujoco
-import numpy as np
-from pydantic import Field
+# MuJoCo picks its OpenGL platform when it is imported. EGL renders headless (no display needed);
+# a user's own MUJOCO_GL (osmesa, glfw) wins. Simulation does not use OpenGL at all.
+if sys.platform.startswith("linux"):
+    os.environ.setdefault("MUJOCO_GL", "egl")
 
-from lccfw.exceptions import SimulationError
-from lccfw.robot import BackendOptions, InitialState, ModelInfo, Observation, Robot, RobotDescription
+import mujoco  # noqa: E402
+import numpy as np  # noqa: E402
+from pydantic import Field  # noqa: E402
 
-__all__ = ["MuJoCoOptions", "MuJoCoRobot"]
+from lccfw.exceptions import RenderError, SimulationError  # noqa: E402
+from lccfw.render import Camera, Pose, Renderer, Viewer  # noqa: E402
+from lccfw.robot import BackendOptions, InitialState, ModelInfo, Observation, Robot, RobotDescription  # noqa: E402
+
+__all__ = ["MuJoCoOptions", "MuJoCoRobot", "MuJoCoRenderer", "MuJoCoViewer"]
 
 GRAVITY = -9.81  # [m/s^2]
 FLOOR = "floor"
@@ -128,6 +137,14 @@ class MuJoCoRobot(Robot):
     @classmethod
     def versions(cls) -> dict[str, str]:
         return {"mujoco": mujoco.__version__}
+
+    @classmethod
+    def renderer(cls, description: RobotDescription, *, width: int, height: int) -> MuJoCoRenderer:
+        return MuJoCoRenderer(description, width=width, height=height)
+
+    @classmethod
+    def viewer(cls, description: RobotDescription, *, camera: Camera) -> MuJoCoViewer:
+        return MuJoCoViewer(description, camera=camera)
 
     # -- world construction -------------------------------------------------------------------
     def _world(self, *, fixed_base: bool) -> _World:
@@ -321,3 +338,141 @@ class MuJoCoRobot(Robot):
         bodies = range(1, m.nbody)  # body 0 is the world
         names = [m.body(b).name for b in bodies]
         return names, m.body_mass[1:].copy(), d.xipos[1:].copy()
+
+
+# -- pictures ---------------------------------------------------------------------------------------
+class _PosedModel:
+    """A model made for drawing: the URDF's visual geoms (MuJoCo's URDF import drops them unless
+    told otherwise), a checkered floor, a light, a free base; posed by writing ``qpos``."""
+
+    def __init__(self, description: RobotDescription, *, width: int = 640, height: int = 480) -> None:
+        text = description.urdf.read_text()
+        # the URDF extension element <mujoco><compiler .../></mujoco> keeps the visual geoms
+        text, n = re.subn(r"(<robot\b[^>]*>)", r'\1<mujoco><compiler discardvisual="false" fusestatic="false"/></mujoco>', text, count=1)
+        try:
+            if n != 1:
+                raise ValueError("no <robot> element")
+            spec = mujoco.MjSpec.from_string(text)
+            spec.meshdir = str(description.urdf.parent)
+        except Exception as exc:
+            raise SimulationError(f"MuJoCo could not load {description.urdf} for drawing: {exc}") from exc
+        for geom in spec.geoms:
+            if geom.contype or geom.conaffinity:
+                geom.group = 3  # collision geometry: hidden (the visual geoms are group 1)
+        base = spec.body(description.base_link)
+        base.add_freejoint(name="base_free_joint")
+        spec.add_texture(
+            name="lccfw_floor", type=mujoco.mjtTexture.mjTEXTURE_2D, builtin=mujoco.mjtBuiltin.mjBUILTIN_CHECKER,
+            rgb1=[0.92, 0.92, 0.95], rgb2=[0.62, 0.70, 0.88], width=256, height=256,
+        )
+        mat = spec.add_material(name="lccfw_floor", texrepeat=[1.0, 1.0], texuniform=True, reflectance=0.0)
+        mat.textures[mujoco.mjtTextureRole.mjTEXROLE_RGB] = "lccfw_floor"
+        spec.worldbody.add_geom(name="floor", type=mujoco.mjtGeom.mjGEOM_PLANE, size=[0.0, 0.0, 1.0], material="lccfw_floor", group=2)
+        spec.add_texture(
+            name="lccfw_sky", type=mujoco.mjtTexture.mjTEXTURE_SKYBOX, builtin=mujoco.mjtBuiltin.mjBUILTIN_GRADIENT,
+            rgb1=[1.0, 1.0, 1.0], rgb2=[0.75, 0.8, 0.9], width=64, height=64,
+        )
+        # no shadows: on a software OpenGL (llvmpipe, as on headless servers) they cost 100 ms a frame
+        spec.worldbody.add_light(type=mujoco.mjtLightType.mjLIGHT_DIRECTIONAL, pos=[0, 0, 3], dir=[-0.4, 0.2, -1.0], castshadow=False, diffuse=[0.6, 0.6, 0.6])
+        spec.visual.headlight.ambient = [0.35, 0.35, 0.35]
+        spec.visual.headlight.diffuse = [0.4, 0.4, 0.4]
+        spec.visual.global_.offwidth = max(640, int(width))
+        spec.visual.global_.offheight = max(480, int(height))
+        spec.visual.map.zfar = 200.0
+        self.model = spec.compile()
+        self.data = mujoco.MjData(self.model)
+        m = self.model
+        self.qadr = np.array([m.jnt_qposadr[m.joint(n).id] for n in description.joint_names], dtype=int)
+        self.base_adr = m.jnt_qposadr[m.joint("base_free_joint").id]
+
+    def place(self, pose: Pose) -> None:
+        d, a = self.data, self.base_adr
+        x, y, z, w = np.asarray(pose.base_quat_xyzw, dtype=float)
+        d.qpos[a:a + 3] = pose.base_position
+        d.qpos[a + 3:a + 7] = np.array([w, x, y, z]) / np.linalg.norm([w, x, y, z])
+        d.qpos[self.qadr] = pose.q
+        mujoco.mj_kinematics(self.model, d)
+        mujoco.mj_camlight(self.model, d)
+
+    def free_camera(self, camera: Camera, cam: mujoco.MjvCamera | None = None) -> mujoco.MjvCamera:
+        """lccfw's camera as MuJoCo's free camera (its azimuth/elevation are the viewing direction)."""
+        cam = cam if cam is not None else mujoco.MjvCamera()
+        cam.type = mujoco.mjtCamera.mjCAMERA_FREE
+        cam.lookat[:] = camera.target
+        cam.distance = camera.distance
+        cam.azimuth = camera.azimuth_deg + 180.0
+        cam.elevation = -camera.elevation_deg
+        self.model.vis.global_.fovy = camera.fovy_deg
+        return cam
+
+
+def _gl_hint() -> str:
+    # the platform MuJoCo chose when it was first imported (a later MUJOCO_GL has no effect)
+    chosen = sys.modules.get("mujoco.rendering.classic.gl_context")
+    gl = getattr(chosen, "_MUJOCO_GL", os.environ.get("MUJOCO_GL", ""))
+    return (
+        f"MUJOCO_GL={gl!r} when mujoco was imported; headless rendering needs EGL (Debian/Ubuntu: apt-get install libegl1) or OSMesa "
+        "(apt-get install libosmesa6, then MUJOCO_GL=osmesa); or render with --backend pybullet, which needs no OpenGL"
+    )
+
+
+class MuJoCoRenderer(Renderer):
+    """MuJoCo's own OpenGL renderer (``mujoco.Renderer``), headless through ``MUJOCO_GL=egl``."""
+
+    engine = "mujoco"
+
+    def __init__(self, description: RobotDescription, *, width: int, height: int) -> None:
+        super().__init__(width=width, height=height)
+        self._posed = _PosedModel(description, width=width, height=height)
+        self._renderer = None
+        try:
+            self._renderer = mujoco.Renderer(self._posed.model, height=self.height, width=self.width)
+        except Exception as exc:  # ImportError, RuntimeError, mujoco.FatalError: no usable OpenGL context
+            raise RenderError(f"MuJoCo cannot render: {type(exc).__name__}: {exc} ({_gl_hint()})") from None
+        self._camera = mujoco.MjvCamera()
+        self._option = mujoco.MjvOption()
+
+    def render(self, pose: Pose, camera: Camera) -> np.ndarray:
+        self._posed.place(pose)
+        cam = self._posed.free_camera(camera, self._camera)
+        self._renderer.update_scene(self._posed.data, camera=cam, scene_option=self._option)
+        return np.array(self._renderer.render(), dtype=np.uint8, copy=True)
+
+    def close(self) -> None:
+        if self._renderer is not None:
+            self._renderer.close()
+            self._renderer = None
+
+
+class MuJoCoViewer(Viewer):
+    """MuJoCo's interactive viewer (``mujoco.viewer.launch_passive``; needs a display)."""
+
+    def __init__(self, description: RobotDescription, *, camera: Camera) -> None:
+        if not (os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY")) and sys.platform.startswith("linux"):
+            raise RenderError(
+                "no display: neither $DISPLAY nor $WAYLAND_DISPLAY is set, so the MuJoCo viewer cannot open a window "
+                "(run it in a desktop session or with X forwarding; `lccfw render` makes images headless)"
+            )
+        self._posed = _PosedModel(description)
+        try:
+            import mujoco.viewer
+
+            self._handle = mujoco.viewer.launch_passive(self._posed.model, self._posed.data, show_left_ui=False, show_right_ui=False)
+        except Exception as exc:
+            raise RenderError(f"the MuJoCo viewer could not open a window: {type(exc).__name__}: {exc}") from None
+        with self._handle.lock():
+            self._posed.free_camera(camera, self._handle.cam)
+
+    def show(self, pose: Pose, time: float) -> None:
+        with self._handle.lock():
+            self._posed.place(pose)
+            self._posed.data.time = time
+        self._handle.sync()
+
+    def is_running(self) -> bool:
+        return self._handle is not None and self._handle.is_running()
+
+    def close(self) -> None:
+        if self._handle is not None:
+            self._handle.close()
+            self._handle = None

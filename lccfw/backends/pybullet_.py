@@ -40,12 +40,13 @@ with _silence_c_output():
     import pybullet
     from pybullet_utils.bullet_client import BulletClient
 
-from lccfw.exceptions import SimulationError
+from lccfw.exceptions import RenderError, SimulationError
 from pydantic import Field
 
+from lccfw.render import Camera, Pose, Renderer, Viewer
 from lccfw.robot import BackendOptions, InitialState, ModelInfo, Observation, Robot, RobotDescription
 
-__all__ = ["PyBulletRobot"]
+__all__ = ["PyBulletRobot", "PyBulletRenderer", "PyBulletViewer"]
 
 GRAVITY = -9.81  # [m/s^2]
 
@@ -78,10 +79,11 @@ class PyBulletRobot(Robot):
         physics_dt: float,
         control_dt: float,
         options: PyBulletOptions | None = None,
+        connection_mode: int = pybullet.DIRECT,
     ) -> None:
         super().__init__(description, physics_dt=physics_dt, control_dt=control_dt, options=options)
         with _silence_c_output():
-            self._p = BulletClient(connection_mode=pybullet.DIRECT)
+            self._p = BulletClient(connection_mode=connection_mode)
         self._body = -1
         self._time = 0.0
         self._vel_idx = np.zeros(0, dtype=int)
@@ -94,6 +96,14 @@ class PyBulletRobot(Robot):
         from importlib.metadata import version
 
         return {"pybullet": version("pybullet"), "bullet_api": str(pybullet.getAPIVersion())}
+
+    @classmethod
+    def renderer(cls, description: RobotDescription, *, width: int, height: int) -> PyBulletRenderer:
+        return PyBulletRenderer(description, width=width, height=height)
+
+    @classmethod
+    def viewer(cls, description: RobotDescription, *, camera: Camera) -> PyBulletViewer:
+        return PyBulletViewer(description, camera=camera)
 
     # -- world construction -------------------------------------------------------------------
     def _build(self, state: InitialState) -> None:
@@ -275,3 +285,86 @@ class PyBulletRobot(Robot):
         target, force = self._push  # type: ignore[misc]
         at = p.getBasePositionAndOrientation(body)[0] if target == -1 else p.getLinkState(body, target)[0]
         p.applyExternalForce(body, target, force, list(at), pybullet.WORLD_FRAME)
+
+
+# -- pictures ---------------------------------------------------------------------------------------
+class _PosedWorld:
+    """A PyBullet world (floor and robot, base fixed) whose robot is put into poses by hand."""
+
+    def __init__(self, description: RobotDescription, connection_mode: int) -> None:
+        self.robot = PyBulletRobot(description, physics_dt=0.004, control_dt=0.004, connection_mode=connection_mode)
+        start = InitialState(description.standing_base_position, np.array([0.0, 0.0, 0.0, 1.0]), description.standing_q(), fixed_base=True)
+        self.robot._build(start)
+
+    def place(self, pose: Pose) -> None:
+        r = self.robot
+        p, body = r._p, r._body
+        pos, orn = r._link_to_inertial(np.asarray(pose.base_position, dtype=float), np.asarray(pose.base_quat_xyzw, dtype=float))
+        p.resetBasePositionAndOrientation(body, pos, orn)
+        for k, j in enumerate(r._idx):
+            p.resetJointState(body, int(j), float(pose.q[k]), 0.0)
+
+    def close(self) -> None:
+        self.robot.close()
+
+
+class PyBulletRenderer(Renderer):
+    """PyBullet's TinyRenderer (software, needs no OpenGL) drawing the URDF's visual shapes."""
+
+    engine = "pybullet"
+
+    def __init__(self, description: RobotDescription, *, width: int, height: int) -> None:
+        super().__init__(width=width, height=height)
+        self._world = _PosedWorld(description, pybullet.DIRECT)
+
+    def render(self, pose: Pose, camera: Camera) -> np.ndarray:
+        self._world.place(pose)
+        view = camera.view_matrix().T.ravel().tolist()  # OpenGL matrices are column-major
+        proj = camera.projection_matrix(self.width / self.height).T.ravel().tolist()
+        _, _, rgb, _, _ = self._world.robot._p.getCameraImage(
+            self.width,
+            self.height,
+            viewMatrix=view,
+            projectionMatrix=proj,
+            renderer=pybullet.ER_TINY_RENDERER,
+            shadow=1,
+            lightDirection=[2.0, -1.0, 3.0],
+            flags=pybullet.ER_NO_SEGMENTATION_MASK,
+        )
+        return np.reshape(np.asarray(rgb, dtype=np.uint8), (self.height, self.width, 4))[:, :, :3].copy()
+
+    def close(self) -> None:
+        self._world.close()
+
+
+class PyBulletViewer(Viewer):
+    """PyBullet's OpenGL GUI window (needs a display: ``$DISPLAY``)."""
+
+    def __init__(self, description: RobotDescription, *, camera: Camera) -> None:
+        if not os.environ.get("DISPLAY"):
+            raise RenderError(
+                "no display: $DISPLAY is not set, so the PyBullet GUI cannot open a window "
+                "(run it in a desktop session or with X forwarding; `lccfw render` makes images headless)"
+            )
+        try:
+            self._world = _PosedWorld(description, pybullet.GUI)
+        except pybullet.error as exc:
+            raise RenderError(f"the PyBullet GUI could not open a window on display {os.environ['DISPLAY']}: {exc}") from None
+        p = self._world.robot._p
+        p.configureDebugVisualizer(pybullet.COV_ENABLE_GUI, 0)
+        # PyBullet's yaw 0 looks along +y (the eye on -y); lccfw's azimuth is the eye's direction
+        p.resetDebugVisualizerCamera(camera.distance, camera.azimuth_deg + 90.0, -camera.elevation_deg, list(camera.target))
+        self._text = -1
+
+    def show(self, pose: Pose, time: float) -> None:
+        p = self._world.robot._p
+        self._world.place(pose)
+        position = [float(pose.base_position[0]), float(pose.base_position[1]), 0.65]
+        self._text = p.addUserDebugText(f"t = {time:5.2f} s", position, textColorRGB=[0, 0, 0], replaceItemUniqueId=self._text)
+
+    def is_running(self) -> bool:
+        p = self._world.robot._p
+        return p is not None and bool(p.isConnected())
+
+    def close(self) -> None:
+        self._world.close()
