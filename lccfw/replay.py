@@ -270,7 +270,9 @@ def render_recording(path: Path, *, backend: str | None = None, episodes: Sequen
     with cls.renderer(rec.description, width=width, height=height) as renderer:
         for n in names:
             progress(f"drawing episode '{n}' with {engine}")
-            results.append(render_episode(rec, n, renderer, out_dir=out, frames=frames, fps=fps, overlay=overlay))
+            r = render_episode(rec, n, renderer, out_dir=out, frames=frames, fps=fps, overlay=overlay)
+            progress(f"wrote {r.filmstrip} and {r.gif} ({r.gif_frames} GIF frames, {r.seconds:.1f} s)")
+            results.append(r)
     return results
 
 

@@ -31,6 +31,7 @@ def run(
         list[str] | None, typer.Option("--set", help="Override a config value, e.g. --set task.duration=2 (repeatable).")
     ] = None,
     quiet: Annotated[bool, typer.Option("--quiet", "-q", help="No progress lines.")] = False,
+    render: Annotated[bool, typer.Option("--render", help="At the end, draw the baseline and final episodes into RUN_DIR/renders (see `lccfw render`).")] = False,
 ) -> None:
     """Learn the PIDs (stage 1) and the coordination layer (stage 2), then compare W = I with the learned W."""
     # imported here: `lccfw --help` and `lccfw plugins` must not load Pinocchio or a simulator
@@ -70,6 +71,10 @@ def run(
         typer.echo(f"The run stopped: {run_dir} is incomplete (it has no {RESULT_FILE}).", err=True)
         raise
     typer.echo(summary(experiment, result, run_dir))
+    if render:
+        from lccfw.replay import render_after_run
+
+        render_after_run(run_dir, backend=cfg.backend.name, progress=progress)
 
 
 def _yes(flag: bool) -> str:

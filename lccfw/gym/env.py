@@ -1,0 +1,254 @@
+"""The one-leg equilibrium task as a Gymnasium environment, on any lccfw backend."""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any
+
+import gymnasium
+import numpy as np
+from gymnasium import spaces
+
+from lccfw.config import load_config
+from lccfw.exceptions import InvalidConfig, LccfwError, ShapeError, SimulationError
+from lccfw.protocol import Experiment
+from lccfw.robot import InitialState, Observation
+
+__all__ = ["OneLegEquilibriumEnv"]
+
+#: how far past its URDF limit a joint angle may be reported [rad]: the engines enforce limits
+#: with soft constraints (measured: at most 3.2 mrad past a limit while the robot falls, MuJoCo)
+JOINT_LIMIT_SLACK = 0.1
+#: rounding slack of the reported unit quaternion
+QUAT_SLACK = 1e-6
+
+
+class OneLegEquilibriumEnv(gymnasium.Env[np.ndarray, np.ndarray]):
+    """lccfw's task (by default the paper's one-leg equilibrium) as a Gymnasium environment.
+
+    - **Action** ``(m,)`` [rad/s]: the velocity commands of the action joints (the task joints by
+      default, or ``joints``), bounded by their URDF velocity limits; the backend clips to them.
+      Every other joint is held at its starting angle by the backend's position servo, exactly as
+      in ``lccfw run`` / ``lccfw evaluate``.
+    - **Observation** ``(2 n + 10,)`` float64, laid out as :attr:`observation_index` says: every
+      joint angle ``q`` [rad] and velocity ``dq`` [rad/s] (URDF joint order, :attr:`joint_names`),
+      the base position [m] and orientation (x, y, z, w), and the centre of mass [m] computed by
+      Pinocchio from that state.
+    - **Reward**: minus the task cost of each new sample (``lccfw.task.Task``, eq. 10 plus the fall
+      penalty per second on the ground); the first step also carries the cost of the sample at
+      reset. The return of a whole episode is minus the cost ``lccfw evaluate`` reports for the same
+      commands (to rounding); ``info["episode_cost"]`` at the end is that cost computed exactly as
+      ``lccfw.episode.run_episode`` computes it.
+    - **Termination**: on a fall as the Pinocchio check judges it (a non-foot link on the floor, the
+      CoM below its threshold, or the CoM outside the support polygon for ``fall.max_unsupported_s``),
+      or when the engine diverges. With ``terminate_on_fall=False`` the episode runs its full
+      duration whatever happens, as lccfw's own episodes do (time on the ground then costs
+      ``task.fall_penalty_per_s``), so the return equals minus the cost of ``lccfw evaluate``.
+    - **Truncation**: after ``task.duration`` (``task.duration / task.control_dt`` steps).
+    - **Seeding**: the simulation is deterministic; ``reset(seed=...)`` seeds :attr:`np_random`,
+      which draws the only randomness: ``initial_noise`` [rad], a uniform perturbation of every
+      starting joint angle (default 0: every episode starts from the standing pose).
+
+    The configuration is lccfw's own: ``config`` (a TOML file, e.g. a run's ``config.toml``),
+    ``overrides`` (``["task.duration=2"]``, as ``--set``) and ``backend`` (as ``--backend``).
+    """
+
+    metadata = {"render_modes": ["rgb_array"], "render_fps": 1 / 0.032}
+
+    def __init__(
+        self,
+        *,
+        backend: str | None = None,
+        config: str | Path | None = None,
+        overrides: Sequence[str] = (),
+        joints: Sequence[str] | None = None,
+        terminate_on_fall: bool = True,
+        initial_noise: float = 0.0,
+        render_mode: str | None = None,
+        width: int = 320,
+        height: int = 240,
+    ) -> None:
+        if render_mode is not None and render_mode not in self.metadata["render_modes"]:
+            raise InvalidConfig(f"render_mode must be one of {self.metadata['render_modes']} or None, got {render_mode!r}")
+        if not initial_noise >= 0:
+            raise InvalidConfig(f"initial_noise must be >= 0 rad, got {initial_noise}")
+        cfg = load_config(Path(config) if config is not None else None, list(overrides), cli={"backend.name": backend})
+        self.experiment = exp = Experiment(cfg)
+        self.task = exp.task
+        self.terminate_on_fall = bool(terminate_on_fall)
+        self.initial_noise = float(initial_noise)
+        self.render_mode = render_mode
+        self.width, self.height = int(width), int(height)
+        self.robot = exp.make_robot()
+        self.fall_checker = exp.make_fall_checker(self.robot)
+        desc = exp.description
+        self.joint_names: tuple[str, ...] = tuple(self.robot.joint_names)
+        self.action_joints: tuple[str, ...] = tuple(desc.joint(n).name for n in (joints if joints is not None else self.task.joints))
+        if not self.action_joints or len(set(self.action_joints)) != len(self.action_joints):
+            raise InvalidConfig(f"joints must name at least one joint, each once, got {list(self.action_joints)}")
+        self._task_idx = self.robot.joint_indices(self.task.joints)
+        vlim = self.robot.velocity_limits[self.robot.joint_indices(self.action_joints)]
+        self.action_space = spaces.Box(-vlim, vlim, dtype=np.float64)
+
+        n = len(self.joint_names)
+        lower = np.array([j.lower for j in desc.joints]) - JOINT_LIMIT_SLACK
+        upper = np.array([j.upper for j in desc.joints]) + JOINT_LIMIT_SLACK
+        inf3 = np.full(3, np.inf)
+        quat = np.full(4, 1.0 + QUAT_SLACK)
+        low = np.concatenate([lower, np.full(n, -np.inf), -inf3, -quat, -inf3])
+        high = np.concatenate([upper, np.full(n, np.inf), inf3, quat, inf3])
+        self.observation_space = spaces.Box(low, high, dtype=np.float64)
+        self.observation_index = {
+            "q": slice(0, n),
+            "dq": slice(n, 2 * n),
+            "base_position": slice(2 * n, 2 * n + 3),
+            "base_quat_xyzw": slice(2 * n + 3, 2 * n + 7),
+            "com": slice(2 * n + 7, 2 * n + 10),
+        }
+        self.metadata = {**self.metadata, "render_fps": 1.0 / self.task.control_dt}
+        self._start = exp.start_state(fixed_base=False)
+        self._renderer = None
+        self._obs: Observation | None = None
+        self._done = True
+
+    # -- Gymnasium API ----------------------------------------------------------------------------
+    def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None) -> tuple[np.ndarray, dict[str, Any]]:
+        super().reset(seed=seed)
+        q0 = self._start.q.copy()
+        if self.initial_noise > 0:
+            desc = self.experiment.description
+            lower, upper = np.array([j.lower for j in desc.joints]), np.array([j.upper for j in desc.joints])
+            q0 = np.clip(q0 + self.np_random.uniform(-self.initial_noise, self.initial_noise, q0.shape), lower, upper)
+        state = InitialState(self._start.base_position.copy(), self._start.base_quat_xyzw.copy(), q0)
+        obs = self.robot.reset(state, velocity_joints=self.action_joints)
+        self._t = 0
+        self._theta = [obs.q[self._task_idx]]
+        self._dtheta = [obs.dq[self._task_idx]]
+        self._on_ground = []
+        self._unsupported_run = 0
+        self._fell = False
+        self._diverged: str | None = None
+        self._done = False
+        status = self._record(obs)
+        self._pending = self._sample_cost(self._theta[-1], self._dtheta[-1], status.on_ground)
+        return self._observation(obs, status.com), self._info(obs, status)
+
+    def step(self, action: np.ndarray) -> tuple[np.ndarray, float, bool, bool, dict[str, Any]]:
+        if self._done:
+            raise LccfwError("the episode is over (terminated or truncated, or never reset): call reset() first")
+        task = self.task
+        a = np.asarray(action, dtype=np.float64)
+        if a.shape != self.action_space.shape:
+            raise ShapeError(f"the action must have shape {self.action_space.shape} (velocities of {', '.join(self.action_joints)}), got {a.shape}")
+        if not np.all(np.isfinite(a)):
+            raise InvalidConfig(f"the action must be finite, got {a.tolist()}")
+        try:
+            self.robot.apply(a)
+            self.robot.step()
+            obs = self.robot.observe()
+        except SimulationError as exc:
+            return self._diverge(str(exc))
+        self._t += 1
+        self._theta.append(obs.q[self._task_idx])
+        self._dtheta.append(obs.dq[self._task_idx])
+        status = self._record(obs)
+        reward = -(self._pending + self._sample_cost(self._theta[-1], self._dtheta[-1], status.on_ground))
+        self._pending = 0.0
+        terminated = self.terminate_on_fall and self._fell
+        truncated = self._t >= task.n_steps and not terminated
+        self._done = terminated or truncated
+        info = self._info(obs, status)
+        if self._done:
+            info.update(self._episode_info())
+        return self._observation(obs, status.com), float(reward), bool(terminated), bool(truncated), info
+
+    def render(self) -> np.ndarray | None:
+        if self.render_mode != "rgb_array":
+            return None
+        if self._obs is None:
+            raise LccfwError("render() needs a state: call reset() first")
+        from lccfw.render import Camera, Overlay, Pose, draw_overlay
+
+        if self._renderer is None:
+            self._renderer = self.experiment.backend_cls.renderer(self.experiment.description, width=self.width, height=self.height)
+        obs = self._obs
+        base = obs.base_position
+        camera = Camera(target=(float(base[0]), float(base[1]), 0.22), distance=1.5)
+        image = self._renderer.render(Pose(obs.base_position, obs.base_quat_xyzw, obs.q), camera)
+        model = self.fall_checker.com_model
+        com = model.com(obs.base_position, obs.base_quat_xyzw, obs.q)
+        polygon = model.support_polygon(sorted(self.fall_checker.feet & obs.contacts))
+        return draw_overlay(image, Overlay(com, polygon, bool(self._last_margin > 0)), camera)
+
+    def close(self) -> None:
+        if self._renderer is not None:
+            self._renderer.close()
+            self._renderer = None
+        if self.robot is not None:
+            self.robot.close()
+            self.robot = None  # type: ignore[assignment]
+
+    # -- helpers ----------------------------------------------------------------------------------
+    def _record(self, obs: Observation):
+        status = self.fall_checker(obs)
+        self._obs = obs
+        self._last_margin = status.support_margin
+        self._on_ground.append(bool(status.on_ground))
+        self._unsupported_run = self._unsupported_run + 1 if status.unsupported else 0
+        longest = self._unsupported_run * self.robot.control_dt
+        self._fell = self._fell or status.on_ground or longest >= self.fall_checker.max_unsupported_s - 1e-12
+        return status
+
+    def _sample_cost(self, theta: np.ndarray, dtheta: np.ndarray, on_ground: bool) -> float:
+        task = self.task
+        err = task.targets - theta
+        cost = task.error_weight * float(err @ err) + task.velocity_weight * float(dtheta @ dtheta)
+        return cost + (task.fall_penalty_per_s * self.robot.control_dt if on_ground else 0.0)
+
+    def _diverge(self, message: str) -> tuple[np.ndarray, float, bool, bool, dict[str, Any]]:
+        """The engine diverged: like ``run_episode``, the remaining samples keep the last good angles
+        at zero velocity and count as time on the ground; the episode terminates."""
+        remaining = self.task.n_steps - self._t
+        last = self._theta[-1]
+        cost = sum(self._sample_cost(last, np.zeros_like(last), True) for _ in range(remaining))
+        self._theta += [last] * remaining
+        self._dtheta += [np.zeros_like(last)] * remaining
+        self._on_ground += [True] * remaining
+        self._t = self.task.n_steps
+        self._fell, self._diverged, self._done = True, message, True
+        reward = -(self._pending + cost)
+        self._pending = 0.0
+        obs = self._obs
+        assert obs is not None
+        status = self.fall_checker(obs)
+        info = self._info(obs, status)
+        info.update(self._episode_info())
+        return self._observation(obs, status.com), float(reward), True, False, info
+
+    def _observation(self, obs: Observation, com: np.ndarray) -> np.ndarray:
+        return np.concatenate([obs.q, obs.dq, obs.base_position, obs.base_quat_xyzw, com]).astype(np.float64)
+
+    def _info(self, obs: Observation, status) -> dict[str, Any]:
+        return {
+            "time": float(self._t * self.robot.control_dt),
+            "on_ground": bool(status.on_ground),
+            "unsupported": bool(status.unsupported),
+            "support_margin": float(status.support_margin),
+            "contacts": sorted(obs.contacts),
+            "fell": bool(self._fell),
+        }
+
+    def _episode_info(self) -> dict[str, Any]:
+        """The episode's cost and fall outcome, computed as ``lccfw.episode.run_episode`` does."""
+        task = self.task
+        theta, dtheta = np.array(self._theta), np.array(self._dtheta)
+        on_ground = np.array(self._on_ground, dtype=bool)
+        time_on_ground = float(on_ground.sum()) * self.robot.control_dt
+        joint_costs = task.joint_costs(theta, dtheta)
+        return {
+            "episode_cost": float(joint_costs.sum() + task.fall_penalty(time_on_ground)),
+            "episode_joint_costs": dict(zip(task.joints, joint_costs.tolist())),
+            "time_on_ground_s": time_on_ground,
+            "diverged": self._diverged,
+        }
