@@ -245,7 +245,8 @@ def write_filmstrip(path: Path, frames: Sequence[np.ndarray], times: Sequence[fl
 
 
 def write_gif(path: Path, frames: Sequence[np.ndarray], times: Sequence[float], *, frame_duration_s: float, label: str = "") -> Path:
-    """An animated GIF (looping) with the time in the corner of every frame."""
+    """An animated GIF (looping) with the time in the corner of every frame, played back in real
+    time: frame k shows ``times[k]`` and lasts until ``times[k + 1]`` (the last ``frame_duration_s``)."""
     from PIL import Image, ImageDraw
 
     images = []
@@ -255,8 +256,13 @@ def write_gif(path: Path, frames: Sequence[np.ndarray], times: Sequence[float], 
         text = f"{label}  t = {t:5.2f} s" if label else f"t = {t:5.2f} s"
         draw.text((6, 5), text, fill=(0, 0, 0))
         images.append(img.convert("P", palette=Image.Palette.ADAPTIVE, colors=255))
+    # GIF delays are whole centiseconds: each frame gets the delay that keeps the cumulative
+    # playback time within 10 ms of the episode time (a 96 ms step plays as 90, 100, 100, 90, ...)
+    start = np.asarray(times, dtype=float) - float(times[0])
+    ends = np.r_[start[1:], start[-1] + frame_duration_s]
+    centis = np.diff(np.r_[0, np.maximum(np.round(ends * 100), 1)]).astype(int)
+    durations = [int(max(c, 1)) * 10 for c in centis]
     buf = io.BytesIO()
-    duration_ms = max(20, int(round(frame_duration_s * 1000)))
-    images[0].save(buf, format="GIF", save_all=True, append_images=images[1:], duration=duration_ms, loop=0, optimize=False)
+    images[0].save(buf, format="GIF", save_all=True, append_images=images[1:], duration=durations, loop=0, optimize=False)
     atomic_write_bytes(Path(path), buf.getvalue())
     return Path(path)

@@ -212,10 +212,7 @@ def render_episode(rec: Recording, name: str, renderer: Renderer, *, out_dir: Pa
     """Write ``<name>_<engine>.png`` (a filmstrip of ``frames`` frames, time under each) and
     ``<name>_<engine>.gif`` (every k-th sample, k = round(1 / (fps * control period)), played back in
     real time) into ``out_dir``."""
-    if frames < 1:
-        raise InvalidConfig(f"--frames must be at least 1, got {frames}")
-    if not fps > 0:
-        raise InvalidConfig(f"--fps must be > 0, got {fps}")
+    _check_counts(frames, fps)
     started = time.perf_counter()
     ep = rec.episode(name)
     links = _link_positions(rec.description, ep)
@@ -245,6 +242,13 @@ def render_episode(rec: Recording, name: str, renderer: Renderer, *, out_dir: Pa
                            time.perf_counter() - started)
 
 
+def _check_counts(frames: int, fps: float) -> None:
+    if frames < 1:
+        raise InvalidConfig(f"--frames must be at least 1, got {frames}")
+    if not fps > 0:
+        raise InvalidConfig(f"--fps must be > 0, got {fps}")
+
+
 def _backend_class(name: str) -> Any:
     from lccfw.plugins import get_registry
 
@@ -259,6 +263,7 @@ def render_recording(path: Path, *, backend: str | None = None, episodes: Sequen
     (default ``<path>/renders``)."""
     if width < 16 or height < 16:
         raise InvalidConfig(f"--width and --height must be at least 16 pixels, got {width} x {height}")
+    _check_counts(frames, fps)
     rec = load_recording(path)
     names = list(episodes) if episodes else [n for n in ("baseline", "final") if n in rec.episodes] or list(rec.episodes[:1])
     for n in names:
