@@ -104,18 +104,22 @@ def fit_camera(points: np.ndarray, *, width: int, height: int, azimuth_deg: floa
     grown = (pts[:, None, :] + offsets[None]).reshape(-1, 3)
     lo, hi = grown.min(axis=0), grown.max(axis=0)
     target = ((lo[0] + hi[0]) / 2, (lo[1] + hi[1]) / 2, (max(lo[2], 0.0) + hi[2]) / 2)
-    distance = 0.3
-    cam = Camera(target, distance, azimuth_deg, elevation_deg, fovy_deg)
-    for _ in range(200):
+
+    def fits(distance: float) -> bool:
         cam = Camera(target, distance, azimuth_deg, elevation_deg, fovy_deg)
-        depth = (grown - cam.eye) @ cam.forward
-        if np.all(depth > 0.05):
-            px = cam.project(grown, width, height)
-            if (px[:, 0].min() >= margin * width and px[:, 0].max() <= (1 - margin) * width
-                    and px[:, 1].min() >= margin * height and px[:, 1].max() <= (1 - margin) * height):
-                return cam
-        distance *= 1.03
-    return cam
+        if np.any((grown - cam.eye) @ cam.forward <= 0.05):
+            return False
+        px = cam.project(grown, width, height)
+        return bool(px[:, 0].min() >= margin * width and px[:, 0].max() <= (1 - margin) * width
+                    and px[:, 1].min() >= margin * height and px[:, 1].max() <= (1 - margin) * height)
+
+    near, far = 0.05, 1.0
+    while not fits(far) and far < 1e4:
+        near, far = far, far * 2
+    for _ in range(30):  # the image of the points shrinks as the camera backs away: bisect
+        mid = (near + far) / 2
+        near, far = (near, mid) if fits(mid) else (mid, far)
+    return Camera(target, far, azimuth_deg, elevation_deg, fovy_deg)
 
 
 class Renderer(ABC):

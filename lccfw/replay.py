@@ -178,7 +178,12 @@ def _overlays(description: RobotDescription, ep: RecordedEpisode, indices: Seque
 
 def episode_camera(description: RobotDescription, ep: RecordedEpisode, *, width: int, height: int) -> Camera:
     """One fixed camera for the whole episode that keeps every link in view (standing and fallen)."""
-    return fit_camera(_link_positions(description, ep).reshape(-1, 3), width=width, height=height)
+    return _fit(_link_positions(description, ep), width, height)
+
+
+def _fit(links: np.ndarray, width: int, height: int) -> Camera:
+    every = max(1, len(links) // 100)  # a hundred samples of the episode frame it as well as all
+    return fit_camera(np.r_[links[::every], links[-1:]].reshape(-1, 3), width=width, height=height)
 
 
 # -- writing images ---------------------------------------------------------------------------------
@@ -216,7 +221,7 @@ def render_episode(rec: Recording, name: str, renderer: Renderer, *, out_dir: Pa
     started = time.perf_counter()
     ep = rec.episode(name)
     links = _link_positions(rec.description, ep)
-    camera = fit_camera(links.reshape(-1, 3), width=renderer.width, height=renderer.height)
+    camera = _fit(links, renderer.width, renderer.height)
     motion = np.linalg.norm(np.diff(links, axis=0), axis=2).sum(axis=1)
     strip = select_frames(ep.time, motion, frames)
     dt = float(ep.time[1] - ep.time[0]) if len(ep) > 1 else 1.0
