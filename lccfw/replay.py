@@ -309,16 +309,24 @@ def replay_in_viewer(path: Path, *, episode: str = "final", backend: str | None 
     camera = episode_camera(rec.description, ep, width=640, height=480)
     viewer = cls.viewer(rec.description, camera=camera)
     progress(f"replaying '{episode}' ({ep.time[-1]:.2f} s, recorded on {rec.backend}) in the {engine} window; close it to stop")
+    offsets = ep.time - ep.time[0]
     try:
         while viewer.is_running():
+            # real time (times speed): a sample is shown when its time has come, samples the window
+            # is too slow to draw are skipped
             start = time.perf_counter()
-            for i in range(len(ep)):
-                if not viewer.is_running():
+            shown = -1
+            while viewer.is_running():
+                elapsed = (time.perf_counter() - start) * speed
+                i = int(np.searchsorted(offsets, elapsed, side="right")) - 1
+                if i >= len(ep) - 1 and shown == len(ep) - 1:
                     break
-                viewer.show(ep.pose(i), float(ep.time[i]))
-                wait = start + float(ep.time[i] - ep.time[0]) / speed - time.perf_counter()
-                if wait > 0:
-                    time.sleep(wait)
+                i = min(i, len(ep) - 1)
+                if i != shown:
+                    viewer.show(ep.pose(i), float(ep.time[i]))
+                    shown = i
+                nxt = offsets[min(i + 1, len(ep) - 1)] / speed - (time.perf_counter() - start)
+                time.sleep(min(max(nxt, 0.001), 0.1))
             if not loop:
                 break
             time.sleep(0.5)

@@ -22,6 +22,7 @@ from __future__ import annotations
 import os
 import re
 import sys
+import threading
 from collections.abc import Sequence
 from typing import Literal
 
@@ -457,7 +458,9 @@ class MuJoCoViewer(Viewer):
         try:
             import mujoco.viewer
 
+            before = set(threading.enumerate())
             self._handle = mujoco.viewer.launch_passive(self._posed.model, self._posed.data, show_left_ui=False, show_right_ui=False)
+            self._threads = [t for t in threading.enumerate() if t not in before]
         except Exception as exc:
             raise RenderError(f"the MuJoCo viewer could not open a window: {type(exc).__name__}: {exc}") from None
         with self._handle.lock():
@@ -474,5 +477,9 @@ class MuJoCoViewer(Viewer):
 
     def close(self) -> None:
         if self._handle is not None:
-            self._handle.close()
-            self._handle = None
+            handle, self._handle = self._handle, None
+            handle.close()
+            # the window closes on the viewer's own thread: wait for it to finish (exiting the
+            # process while it still tears down its window crashes the interpreter in GLFW)
+            for thread in self._threads:
+                thread.join(timeout=5.0)

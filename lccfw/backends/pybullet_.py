@@ -352,13 +352,16 @@ class PyBulletViewer(Viewer):
             raise RenderError(f"the PyBullet GUI could not open a window on display {os.environ['DISPLAY']}: {exc}") from None
         p = self._world.robot._p
         p.configureDebugVisualizer(pybullet.COV_ENABLE_GUI, 0)
+        p.configureDebugVisualizer(pybullet.COV_ENABLE_SHADOWS, 0)  # costly on a software OpenGL
         # PyBullet's yaw 0 looks along +y (the eye on -y); lccfw's azimuth is the eye's direction
         p.resetDebugVisualizerCamera(camera.distance, camera.azimuth_deg + 90.0, -camera.elevation_deg, list(camera.target))
         self._text = -1
 
     def show(self, pose: Pose, time: float) -> None:
         p = self._world.robot._p
+        p.configureDebugVisualizer(pybullet.COV_ENABLE_RENDERING, 0)  # one redraw per pose, not per joint
         self._world.place(pose)
+        p.configureDebugVisualizer(pybullet.COV_ENABLE_RENDERING, 1)
         position = [float(pose.base_position[0]), float(pose.base_position[1]), 0.65]
         self._text = p.addUserDebugText(f"t = {time:5.2f} s", position, textColorRGB=[0, 0, 0], replaceItemUniqueId=self._text)
 
@@ -367,4 +370,5 @@ class PyBulletViewer(Viewer):
         return p is not None and bool(p.isConnected())
 
     def close(self) -> None:
-        self._world.close()
+        with _silence_c_output():  # the GUI reports its threads stopping on stdout
+            self._world.close()
