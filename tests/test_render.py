@@ -228,3 +228,21 @@ def test_render_and_replay_modules_import_no_simulator():
     proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
     assert proc.returncode == 0, proc.stderr
     assert proc.stdout.strip() == "[]"
+
+
+def test_mujoco_renders_headless_even_when_mujoco_was_imported_first(description):
+    """``import mujoco`` before lccfw picks GLFW (no MUJOCO_GL yet); without a display lccfw uses EGL."""
+    code = (
+        "import mujoco, numpy as np\n"
+        "from lccfw.robot import load_description\n"
+        "from lccfw.render import Camera, Pose\n"
+        "from lccfw.backends.mujoco_ import MuJoCoRobot\n"
+        "d = load_description('humanoid25')\n"
+        "with MuJoCoRobot.renderer(d, width=64, height=48) as r:\n"
+        "    img = r.render(Pose(d.standing_base_position, np.array([0, 0, 0, 1.0]), d.standing_q()), Camera())\n"
+        "print(img.shape, int(img.std() > 10))\n"
+    )
+    env = {k: v for k, v in os.environ.items() if k not in ("MUJOCO_GL", "PYOPENGL_PLATFORM", "DISPLAY", "WAYLAND_DISPLAY")}
+    proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, env=env, timeout=120)
+    assert proc.returncode == 0, proc.stderr
+    assert proc.stdout.split()[-1] == "1" and "(48, 64, 3)" in proc.stdout

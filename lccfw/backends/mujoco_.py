@@ -407,42 +407,82 @@ class _PosedModel:
         return cam
 
 
-def _gl_hint() -> str:
-    # the platform MuJoCo chose when it was first imported (a later MUJOCO_GL has no effect)
+def _chosen_gl() -> str:
+    """The MUJOCO_GL that MuJoCo read when it was first imported (a later change has no effect)."""
     chosen = sys.modules.get("mujoco.rendering.classic.gl_context")
-    gl = getattr(chosen, "_MUJOCO_GL", os.environ.get("MUJOCO_GL", ""))
+    return str(getattr(chosen, "_MUJOCO_GL", os.environ.get("MUJOCO_GL", "")))
+
+
+def _gl_hint() -> str:
     return (
-        f"MUJOCO_GL={gl!r} when mujoco was imported; headless rendering needs EGL (Debian/Ubuntu: apt-get install libegl1) or OSMesa "
-        "(apt-get install libosmesa6, then MUJOCO_GL=osmesa); or render with --backend pybullet, which needs no OpenGL"
+        f"MUJOCO_GL={_chosen_gl()!r} when mujoco was imported; headless rendering needs EGL (Debian/Ubuntu: "
+        "apt-get install libegl1) or OSMesa (apt-get install libosmesa6, then MUJOCO_GL=osmesa); "
+        "or render with --backend pybullet, which needs no OpenGL"
     )
 
 
+def _gl_context(width: int, height: int):
+    """An OpenGL context for offscreen rendering: the platform MUJOCO_GL chose, except that when
+    mujoco was imported without MUJOCO_GL (so it chose GLFW, which needs a display) on a Linux
+    machine without a display, EGL is used, as lccfw's own import of mujoco would have chosen."""
+    from mujoco.rendering.classic import gl_context
+
+    headless = sys.platform.startswith("linux") and not (os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY"))
+    if _chosen_gl() == "" and headless:
+        from mujoco.egl import GLContext
+    else:
+        GLContext = getattr(gl_context, "GLContext", None)
+        if GLContext is None:
+            raise RenderError(f"MuJoCo has no OpenGL platform (MUJOCO_GL={_chosen_gl()!r})")
+    return GLContext(width, height)
+
+
 class MuJoCoRenderer(Renderer):
-    """MuJoCo's own OpenGL renderer (``mujoco.Renderer``), headless through ``MUJOCO_GL=egl``."""
+    """MuJoCo's OpenGL renderer (the calls of ``mujoco.Renderer``), headless through EGL."""
 
     engine = "mujoco"
 
     def __init__(self, description: RobotDescription, *, width: int, height: int) -> None:
         super().__init__(width=width, height=height)
         self._posed = _PosedModel(description, width=width, height=height)
-        self._renderer = None
+        self._gl = self._context = None
+        m = self._posed.model
         try:
-            self._renderer = mujoco.Renderer(self._posed.model, height=self.height, width=self.width)
+            self._gl = _gl_context(self.width, self.height)
+            self._gl.make_current()
+            self._context = mujoco.MjrContext(m, mujoco.mjtFontScale.mjFONTSCALE_150.value)
+            mujoco.mjr_setBuffer(mujoco.mjtFramebuffer.mjFB_OFFSCREEN.value, self._context)
+        except RenderError:
+            raise
         except Exception as exc:  # ImportError, RuntimeError, mujoco.FatalError: no usable OpenGL context
+            self.close()
             raise RenderError(f"MuJoCo cannot render: {type(exc).__name__}: {exc} ({_gl_hint()})") from None
+        self._scene = mujoco.MjvScene(m, maxgeom=1000)
+        self._rect = mujoco.MjrRect(0, 0, self.width, self.height)
         self._camera = mujoco.MjvCamera()
         self._option = mujoco.MjvOption()
 
     def render(self, pose: Pose, camera: Camera) -> np.ndarray:
-        self._posed.place(pose)
-        cam = self._posed.free_camera(camera, self._camera)
-        self._renderer.update_scene(self._posed.data, camera=cam, scene_option=self._option)
-        return np.array(self._renderer.render(), dtype=np.uint8, copy=True)
+        if self._context is None:
+            raise RenderError("the MuJoCo renderer was closed")
+        posed = self._posed
+        posed.place(pose)
+        cam = posed.free_camera(camera, self._camera)
+        self._gl.make_current()
+        mujoco.mjv_updateScene(posed.model, posed.data, self._option, None, cam, mujoco.mjtCatBit.mjCAT_ALL.value, self._scene)
+        mujoco.mjr_render(self._rect, self._scene, self._context)
+        rgb = np.empty((self.height, self.width, 3), dtype=np.uint8)
+        mujoco.mjr_readPixels(rgb, None, self._rect, self._context)
+        return np.flipud(rgb).copy()  # OpenGL's first row is the bottom one
 
     def close(self) -> None:
-        if self._renderer is not None:
-            self._renderer.close()
-            self._renderer = None
+        if self._context is not None:
+            self._gl.make_current()
+            self._context.free()
+            self._context = None
+        if self._gl is not None:
+            self._gl.free()
+            self._gl = None
 
 
 class MuJoCoViewer(Viewer):
