@@ -246,3 +246,14 @@ def test_mujoco_renders_headless_even_when_mujoco_was_imported_first(description
     proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, env=env, timeout=120)
     assert proc.returncode == 0, proc.stderr
     assert proc.stdout.split()[-1] == "1" and "(48, 64, 3)" in proc.stdout
+
+
+@pytest.mark.skipif(ctypes.util.find_library("OSMesa") is not None, reason="OSMesa is installed here, so it would render")
+def test_run_render_failure_says_the_run_is_complete(tmp_path):
+    out = tmp_path / "run"
+    env = dict(os.environ, MUJOCO_GL="osmesa")
+    proc = lccfw("run", "--backend", "mujoco", "--iterations", "0", "--set", "task.duration=0.32", "--out", str(out), "--quiet", "--render", env=env)
+    assert proc.returncode != 0 and "Traceback" not in proc.stderr
+    assert (out / "result.json").is_file() and "Run finished" in proc.stdout
+    last = proc.stderr.strip().splitlines()[-1]
+    assert last.startswith(f"Error: the run in {out} is complete, but its episodes could not be drawn: MuJoCo cannot render: ")
