@@ -192,14 +192,31 @@ def test_render_rejects_bad_input_in_one_line(mujoco_run, tmp_path):
     _assert_clean_error(lccfw("render", str(mujoco_run), "--frames", "0"), "Error: --frames must be at least 1, got 0")
 
 
-@pytest.mark.skipif(ctypes.util.find_library("OSMesa") is not None, reason="OSMesa is installed here, so it would render")
+def _env_without_egl():
+    """EGL made unusable for MuJoCo: PyOpenGL is told to use another platform."""
+    env = {k: v for k, v in os.environ.items() if k not in ("DISPLAY", "WAYLAND_DISPLAY")}
+    return dict(env, MUJOCO_GL="egl", PYOPENGL_PLATFORM="osmesa")
+
+
 def test_a_missing_opengl_stack_is_a_clear_error(mujoco_run, tmp_path):
-    env = dict(os.environ, MUJOCO_GL="osmesa")
-    proc = lccfw("render", str(mujoco_run), "--backend", "mujoco", "--out", str(tmp_path), "--quiet", env=env)
+    proc = lccfw("render", str(mujoco_run), "--backend", "mujoco", "--out", str(tmp_path), "--quiet", env=_env_without_egl())
     assert proc.returncode != 0 and "Traceback" not in proc.stderr
     lines = proc.stderr.strip().splitlines()
     assert len(lines) == 1 and lines[0].startswith("Error: MuJoCo cannot render: "), proc.stderr
-    assert "MUJOCO_GL='osmesa'" in lines[0] and "--backend pybullet" in lines[0]
+    assert "MUJOCO_GL='egl'" in lines[0] and "--backend pybullet" in lines[0]
+    # the other engine draws without OpenGL, in the same environment
+    proc = lccfw("render", str(mujoco_run), "--backend", "pybullet", "--episode", "final", "--out", str(tmp_path), "--quiet", env=_env_without_egl())
+    assert proc.returncode == 0, proc.stderr
+
+
+@pytest.mark.skipif(ctypes.util.find_library("OSMesa") is not None, reason="OSMesa is installed here")
+def test_a_mujoco_gl_naming_a_missing_platform_is_a_clear_error(mujoco_run, tmp_path):
+    env = {k: v for k, v in os.environ.items() if k != "PYOPENGL_PLATFORM"}
+    proc = lccfw("render", str(mujoco_run), "--backend", "mujoco", "--out", str(tmp_path), "--quiet", env=dict(env, MUJOCO_GL="osmesa"))
+    assert proc.returncode != 0 and "Traceback" not in proc.stderr
+    lines = proc.stderr.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith("Error: mujoco cannot be imported: "), proc.stderr
+    assert "MUJOCO_GL='osmesa'" in lines[0] and "unset MUJOCO_GL" in lines[0]
 
 
 @pytest.mark.parametrize("backend", BACKENDS)
@@ -248,10 +265,9 @@ def test_mujoco_renders_headless_even_when_mujoco_was_imported_first(description
     assert proc.stdout.split()[-1] == "1" and "(48, 64, 3)" in proc.stdout
 
 
-@pytest.mark.skipif(ctypes.util.find_library("OSMesa") is not None, reason="OSMesa is installed here, so it would render")
 def test_run_render_failure_says_the_run_is_complete(tmp_path):
     out = tmp_path / "run"
-    env = dict(os.environ, MUJOCO_GL="osmesa")
+    env = _env_without_egl()
     proc = lccfw("run", "--backend", "mujoco", "--iterations", "0", "--set", "task.duration=0.32", "--out", str(out), "--quiet", "--render", env=env)
     assert proc.returncode != 0 and "Traceback" not in proc.stderr
     assert (out / "result.json").is_file() and "Run finished" in proc.stdout

@@ -31,11 +31,20 @@ from typing import Literal
 if sys.platform.startswith("linux"):
     os.environ.setdefault("MUJOCO_GL", "egl")
 
-import mujoco  # noqa: E402
+from lccfw.exceptions import RenderError, SimulationError  # noqa: E402
+
+try:
+    import mujoco  # noqa: E402
+except ImportError:
+    raise
+except Exception as _exc:  # e.g. MUJOCO_GL=osmesa without OSMesa: PyOpenGL fails inside mujoco's import
+    raise RenderError(
+        f"mujoco cannot be imported: {type(_exc).__name__}: {_exc} (MUJOCO_GL={os.environ.get('MUJOCO_GL', '')!r} names an "
+        "OpenGL platform that does not work here; unset MUJOCO_GL, or install it: apt-get install libosmesa6 for osmesa, libegl1 for egl)"
+    ) from None
 import numpy as np  # noqa: E402
 from pydantic import Field  # noqa: E402
 
-from lccfw.exceptions import RenderError, SimulationError  # noqa: E402
 from lccfw.render import Camera, Pose, Renderer, Viewer  # noqa: E402
 from lccfw.robot import BackendOptions, InitialState, ModelInfo, Observation, Robot, RobotDescription  # noqa: E402
 
