@@ -176,3 +176,22 @@ def test_only_the_ray_executor_imports_ray():
     proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
     assert proc.returncode == 0, proc.stderr
     assert proc.stdout.strip() == "False"
+
+
+def test_without_ray_the_ray_executor_says_how_to_install_it(tmp_path):
+    import subprocess
+    import sys
+
+    code = (
+        "import sys; sys.modules['ray'] = None\n"  # as if Ray were not installed
+        "from lccfw.cli import main\n"
+        f"sys.argv = ['lccfw', 'run', '--backend', 'mujoco', '--executor', 'ray', '--out', {str(tmp_path / 'run')!r}]\n"
+        "main()\n"
+    )
+    proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
+    assert proc.returncode == 1
+    assert proc.stderr.strip().splitlines() == [
+        "Error: the ray executor needs Ray, which is not installed (import of ray halted; None in sys.modules); "
+        "install it with: pip install 'lccfw[ray]'"
+    ]
+    assert not (tmp_path / "run").exists()

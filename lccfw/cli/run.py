@@ -90,17 +90,8 @@ def run(
             raise InvalidConfig(_execution_error(exc)) from None
         cfg = cfg.model_copy(update={"execution": execution})
     experiment = Experiment(cfg)
-    checkpoint: Checkpoint
-    if resume is None:
-        config_text = dump_config(cfg, experiment.resolved_plugin_options())
-        if out is None:
-            stamp = datetime.now().strftime("%Y%m%d-%H%M%S")
-            out = Path("runs") / f"{stamp}-{cfg.backend.name}-{cfg.learner.name}-seed{cfg.seed}"
-        run_dir = prepare_run_dir(out)
-        write_config(run_dir, config_text)
-    checkpoint = Checkpoint(run_dir)
-    if resume is not None and not checkpoint.exists():
-        raise CheckpointError(f"--resume '{run_dir}' has no checkpoint ({checkpoint.dir / 'state.pkl'} is missing)")
+    if resume is not None and not Checkpoint(run_dir).exists():
+        raise CheckpointError(f"--resume '{run_dir}' has no checkpoint ({Checkpoint(run_dir).dir / 'state.pkl'} is missing)")
     started = time.perf_counter()
 
     def progress(message: str) -> None:
@@ -111,7 +102,20 @@ def run(
     s1, s2 = (p.iterations if n is None else n for n in (p.stage1_iterations, p.stage2_iterations))
     stages = f"{s1} iterations per stage" if s1 == s2 else f"{s1} iterations per stage-1 joint, {s2} in stage 2"
     ex = cfg.execution
+    # the executor first: an executor that cannot start (no Ray, no cluster) leaves no run directory
     pool = make_executor(experiment, kind=ex.kind, workers=ex.workers, address=ex.ray_address, notify=progress)
+    if resume is None:
+        try:
+            config_text = dump_config(cfg, experiment.resolved_plugin_options())
+            if out is None:
+                stamp = datetime.now().strftime("%Y%m%d-%H%M%S")
+                out = Path("runs") / f"{stamp}-{cfg.backend.name}-{cfg.learner.name}-seed{cfg.seed}"
+            run_dir = prepare_run_dir(out)
+            write_config(run_dir, config_text)
+        except BaseException:
+            pool.close()
+            raise
+    checkpoint = Checkpoint(run_dir)
     verb = "resuming" if resume is not None else "lccfw run"
     progress(
         f"{verb}: backend {cfg.backend.name}, learner {cfg.learner.name}, seed {cfg.seed}, {stages}, "
