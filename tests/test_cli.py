@@ -127,7 +127,7 @@ def test_plugins_lists_every_name_with_kind_and_package():
     assert rows[0] == ["KIND", "NAME", "PACKAGE", "OBJECT"]
     assert ["backend", "mujoco", "lccfw"] == rows[1][:3] and ["backend", "pybullet", "lccfw"] == rows[2][:3]
     assert {(r[0], r[1]) for r in rows[1:]} == {
-        ("backend", "mujoco"), ("backend", "pybullet"), ("controller", "linear"), ("controller", "pid"), ("learner", "wp")
+        ("backend", "mujoco"), ("backend", "pybullet"), ("controller", "linear"), ("controller", "pid"), ("learner", "fd"), ("learner", "wp")
     }
 
 
