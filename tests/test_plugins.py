@@ -21,7 +21,7 @@ def fresh_plugins():
 def test_builtins_register_through_the_hooks(fresh_plugins):
     reg = get_registry()
     assert reg.names("backend") == ["mujoco", "pybullet"]
-    assert reg.names("learner") == ["wp"]
+    assert reg.names("learner") == ["fd", "wp"]
     assert reg.names("controller") == ["linear", "pid"]
     pid = reg.get("controller", "pid")
     assert pid.package.startswith("lccfw ") and pid.plugin == "lccfw-controllers"
@@ -49,7 +49,7 @@ def test_a_plugin_registered_at_run_time_is_listed_and_loaded(fresh_plugins):
 
     fresh_plugins.register(Plugin(), name="my-plugin")
     reg = Registry.from_plugin_manager(fresh_plugins)
-    assert reg.names("learner") == ["lazy", "mine", "wp"]
+    assert reg.names("learner") == ["fd", "lazy", "mine", "wp"]
     assert reg.load("learner", "mine") is MyLearner
     assert reg.get("learner", "mine").plugin == "my-plugin"
     import collections
