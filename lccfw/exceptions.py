@@ -21,6 +21,7 @@ __all__ = [
     "ShapeError",
     "ExecutionError",
     "CheckpointError",
+    "RenderError",
     "did_you_mean",
 ]
 
@@ -66,6 +67,10 @@ class ExecutionError(LccfwError, RuntimeError):
 
 class CheckpointError(LccfwError, ValueError):
     """A run directory cannot be resumed (no checkpoint, finished already, or another config)."""
+
+
+class RenderError(LccfwError, RuntimeError):
+    """An image or a window cannot be made (no OpenGL stack, no display, a backend that cannot render)."""
 
 
 def did_you_mean(name: str, choices: Iterable[str]) -> str:

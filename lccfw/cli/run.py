@@ -47,6 +47,7 @@ def run(
         Path | None, typer.Option(help="Continue the interrupted run in this directory (only --workers/--executor/--ray-address/--quiet may be given).")
     ] = None,
     quiet: Annotated[bool, typer.Option("--quiet", "-q", help="No progress lines.")] = False,
+    render: Annotated[bool, typer.Option("--render", help="At the end, draw the baseline and final episodes into RUN_DIR/renders (see `lccfw render`).")] = False,
 ) -> None:
     """Learn the PIDs (stage 1) and the coordination layer (stage 2), then compare W = I with the learned W.
 
@@ -139,6 +140,10 @@ def run(
     finally:
         pool.close()
     typer.echo(summary(experiment, result, run_dir))
+    if render:
+        from lccfw.replay import render_after_run
+
+        render_after_run(run_dir, backend=cfg.backend.name, progress=progress)
 
 
 def _execution_error(exc: ValidationError) -> str:
