@@ -152,7 +152,7 @@ def test_resume_errors_are_one_line(uninterrupted, tmp_path):
         (
             ["--resume", str(uninterrupted), "--backend", "pybullet", "--seed", "1"],
             "Error: --resume continues a run with its own config; --backend, --seed cannot be given with it "
-            "(only --workers, --executor, --ray-address and --quiet)",
+            "(only --workers, --executor, --ray-address, --quiet and --render)",
         ),
     ]
     (tmp_path / "old").mkdir()

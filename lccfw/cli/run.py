@@ -44,7 +44,7 @@ def run(
         str | None, typer.Option(help="Connect the ray executor to this cluster ('auto', 'ray://host:10001'). (default: start a local Ray)")
     ] = None,
     resume: Annotated[
-        Path | None, typer.Option(help="Continue the interrupted run in this directory (only --workers/--executor/--ray-address/--quiet may be given).")
+        Path | None, typer.Option(help="Continue the interrupted run in this directory (only --workers/--executor/--ray-address/--quiet/--render may be given).")
     ] = None,
     quiet: Annotated[bool, typer.Option("--quiet", "-q", help="No progress lines.")] = False,
     render: Annotated[bool, typer.Option("--render", help="At the end, draw the baseline and final episodes into RUN_DIR/renders (see `lccfw render`).")] = False,
@@ -70,7 +70,7 @@ def run(
         if clash:
             raise InvalidConfig(
                 f"--resume continues a run with its own config; {', '.join(clash)} cannot be given with it "
-                "(only --workers, --executor, --ray-address and --quiet)"
+                "(only --workers, --executor, --ray-address, --quiet and --render)"
             )
         run_dir = resume
         if not (run_dir / "config.toml").is_file():
