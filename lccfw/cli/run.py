@@ -51,9 +51,10 @@ def run(
         str | None, typer.Option(help="Connect the ray executor to this cluster ('auto', 'ray://host:10001'). (default: start a local Ray)")
     ] = None,
     resume: Annotated[
-        Path | None, typer.Option(help="Continue the interrupted run in this directory (only --workers/--executor/--ray-address/--quiet may be given).")
+        Path | None, typer.Option(help="Continue the interrupted run in this directory (only --workers/--executor/--ray-address/--quiet/--render may be given).")
     ] = None,
     quiet: Annotated[bool, typer.Option("--quiet", "-q", help="No progress lines.")] = False,
+    render: Annotated[bool, typer.Option("--render", help="At the end, draw the baseline and final episodes into RUN_DIR/renders (see `lccfw render`).")] = False,
 ) -> None:
     """Learn layer 1 per joint (stage 1; PIDs by default) and the coordination layer (stage 2), then compare the initial coordination (W = I) with the learned one.
 
@@ -80,7 +81,7 @@ def run(
         if clash:
             raise InvalidConfig(
                 f"--resume continues a run with its own config; {', '.join(clash)} cannot be given with it "
-                "(only --workers, --executor, --ray-address and --quiet)"
+                "(only --workers, --executor, --ray-address, --quiet and --render)"
             )
         run_dir = resume
         if not (run_dir / "config.toml").is_file():
@@ -109,17 +110,8 @@ def run(
         cfg = cfg.model_copy(update={"execution": execution})
     experiment = Experiment(cfg)
     warn_skipped_plugins()
-    checkpoint: Checkpoint
-    if resume is None:
-        config_text = dump_config(cfg, experiment.resolved_plugin_options())
-        if out is None:
-            stamp = datetime.now().strftime("%Y%m%d-%H%M%S")
-            out = Path("runs") / f"{stamp}-{cfg.backend.name}-{cfg.learner.name}-seed{cfg.seed}"
-        run_dir = prepare_run_dir(out)
-        write_config(run_dir, config_text)
-    checkpoint = Checkpoint(run_dir)
-    if resume is not None and not checkpoint.exists():
-        raise CheckpointError(f"--resume '{run_dir}' has no checkpoint ({checkpoint.dir / 'state.pkl'} is missing)")
+    if resume is not None and not Checkpoint(run_dir).exists():
+        raise CheckpointError(f"--resume '{run_dir}' has no checkpoint ({Checkpoint(run_dir).dir / 'state.pkl'} is missing)")
     started = time.perf_counter()
 
     def progress(message: str) -> None:
@@ -130,7 +122,20 @@ def run(
     s1, s2 = (p.iterations if n is None else n for n in (p.stage1_iterations, p.stage2_iterations))
     stages = f"{s1} iterations per stage" if s1 == s2 else f"{s1} iterations per stage-1 joint, {s2} in stage 2"
     ex = cfg.execution
+    # the executor first: an executor that cannot start (no Ray, no cluster) leaves no run directory
     pool = make_executor(experiment, kind=ex.kind, workers=ex.workers, address=ex.ray_address, notify=progress)
+    if resume is None:
+        try:
+            config_text = dump_config(cfg, experiment.resolved_plugin_options())
+            if out is None:
+                stamp = datetime.now().strftime("%Y%m%d-%H%M%S")
+                out = Path("runs") / f"{stamp}-{cfg.backend.name}-{cfg.learner.name}-seed{cfg.seed}"
+            run_dir = prepare_run_dir(out)
+            write_config(run_dir, config_text)
+        except BaseException:
+            pool.close()
+            raise
+    checkpoint = Checkpoint(run_dir)
     verb = "resuming" if resume is not None else "lccfw run"
     layers_text = f"{cfg.controller.layer1} + {cfg.controller.layer2}"
     progress(
@@ -155,6 +160,10 @@ def run(
     finally:
         pool.close()
     typer.echo(summary(experiment, result, run_dir))
+    if render:
+        from lccfw.replay import render_after_run
+
+        render_after_run(run_dir, backend=cfg.backend.name, progress=progress)
 
 
 def _execution_error(exc: ValidationError) -> str:
