@@ -24,7 +24,7 @@ from pathlib import Path
 import numpy as np
 
 from lccfw.config import load_config
-from lccfw.evaluate import load_run
+from lccfw.evaluate import layer1_params, load_run
 from lccfw.io import atomic_write_json
 from lccfw.executors import make_executor
 from lccfw.protocol import EpisodeSpec, Evaluator, Experiment, ProtocolRunner, StagePlan
@@ -45,7 +45,7 @@ def main() -> None:
     cli = {"protocol.iterations": args.iterations, "seed": args.seed}
     exp = Experiment(load_config(args.run_dir / "config.toml", args.overrides, cli=cli))
     joints = exp.task.joints
-    pid = tuple(float(source["pid_gains"][j][k]) for j in joints for k in ("kp", "kd", "ki"))
+    pid = tuple(layer1_params(source, joints).tolist())
     spec = EpisodeSpec("stage2", joints, fixed_base=False, pid_gains=pid, coordination=True)
     # the same seed child the protocol gives stage 2
     seed = np.random.SeedSequence(exp.config.seed).spawn(len(joints) + 1)[-1]

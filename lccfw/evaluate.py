@@ -23,7 +23,7 @@ from lccfw.io import atomic_save_npz, atomic_write_json
 from lccfw.protocol import EpisodeSpec, Evaluator, Experiment
 from lccfw.record import RESULT_FILE, episode_summary, library_versions, trajectory_arrays, write_config
 
-__all__ = ["EvaluationRecord", "load_run", "evaluate_run"]
+__all__ = ["EvaluationRecord", "load_run", "layer1_params", "evaluate_run"]
 
 
 @dataclass(frozen=True)
@@ -51,6 +51,15 @@ def load_run(run_dir: Path) -> dict[str, Any]:
         raise RunDirectoryError(f"'{path}' is not valid JSON: {exc}") from None
 
 
+def layer1_params(doc: dict[str, Any], joints: tuple[str, ...] | list[str]) -> np.ndarray:
+    """A run's learned layer-1 parameters of ``joints``, concatenated in that order (what
+    ``EpisodeSpec.pid_gains`` takes), for any layer-1 family; records written before
+    ``layer1_params`` existed have PID gains only."""
+    if "layer1_params" in doc:
+        return np.concatenate([np.asarray(doc["layer1_params"][j], dtype=float) for j in joints])
+    return np.array([doc["pid_gains"][j][k] for j in joints for k in ("kp", "kd", "ki")], dtype=float)
+
+
 def _evaluation_dir(run_dir: Path, backend: str) -> Path:
     root = run_dir / "evaluations"
     out = root / backend
@@ -72,10 +81,7 @@ def evaluate_run(run_dir: Path, *, backend: str, overrides: list[str] = (), prog
     joints = experiment.task.joints
     if list(joints) != source["task_joints"]:
         raise InvalidConfig(f"the run's task joints {source['task_joints']} differ from the config's {list(joints)}")
-    if "layer1_params" in source:
-        pid = np.concatenate([source["layer1_params"][j] for j in joints])
-    else:  # a record written before layer1_params existed (PID only)
-        pid = np.concatenate([[source["pid_gains"][j][k] for k in ("kp", "kd", "ki")] for j in joints])
+    pid = layer1_params(source, joints)
     w = np.asarray(source["layer2_params"], dtype=float)
     out = _evaluation_dir(run_dir, config.backend.name)
     out.mkdir(parents=True)

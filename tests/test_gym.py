@@ -150,3 +150,29 @@ def test_a_configurable_joint_set_and_bad_actions():
     env.close()
     with pytest.raises(LccfwError, match="'back_rol' is not a joint of robot 'humanoid25'"):
         OneLegEquilibriumEnv(overrides=SHORT, joints=["back_rol"])
+
+
+def test_the_policy_passes_the_robot_state_to_layers_that_read_it():
+    """A state-aware layer (a gravity term needs every joint and the base) gets an Observation
+    rebuilt from the env's observation vector: q, dq, base position and orientation."""
+    from lccfw.controller import Controller
+    from lccfw.controllers.linear import LinearLayer
+    from lccfw.controllers.pid import PIDLayer
+
+    class ReadsState(LinearLayer):
+        family = "reads-state"
+
+        def observe(self, obs):
+            self.seen = obs
+
+    layer = ReadsState(1)
+    policy = LCCPolicy(Controller([PIDLayer(1), layer]), targets=np.array([1.0]), joint_index=np.array([3]), n_joints=25)
+    observation = np.arange(2 * 25 + 10, dtype=float)
+    policy.reset()
+    assert policy(observation)[0] == pytest.approx(0.5 * (1.0 - 3.0))
+    np.testing.assert_array_equal(layer.seen.q, observation[:25])
+    np.testing.assert_array_equal(layer.seen.dq, observation[25:50])
+    np.testing.assert_array_equal(layer.seen.base_position, observation[50:53])
+    np.testing.assert_array_equal(layer.seen.base_quat_xyzw, observation[53:57])
+    with pytest.raises(LccfwError, match="give LCCPolicy n_joints"):
+        LCCPolicy(Controller([PIDLayer(1), ReadsState(1)]), targets=np.array([1.0]), joint_index=np.array([3]))(observation)

@@ -8,9 +8,10 @@ import numpy as np
 
 from lccfw.config import load_config
 from lccfw.controller import Controller
-from lccfw.evaluate import load_run
+from lccfw.evaluate import layer1_params, load_run
 from lccfw.exceptions import InvalidConfig
 from lccfw.protocol import EpisodeSpec, Experiment
+from lccfw.robot import Observation
 
 __all__ = ["LCCPolicy"]
 
@@ -25,10 +26,11 @@ class LCCPolicy:
     ``lccfw evaluate`` (the env must act on the task joints, its default).
     """
 
-    def __init__(self, controller: Controller, *, targets: np.ndarray, joint_index: np.ndarray) -> None:
+    def __init__(self, controller: Controller, *, targets: np.ndarray, joint_index: np.ndarray, n_joints: int | None = None) -> None:
         self.controller = controller
         self.targets = np.asarray(targets, dtype=float)
         self.joint_index = np.asarray(joint_index, dtype=int)
+        self.n_joints = n_joints  # robot joints in the observation (needed by layers that read the state)
 
     @classmethod
     def from_run(cls, run_dir: str | Path, *, coordination: str = "final") -> LCCPolicy:
@@ -40,15 +42,25 @@ class LCCPolicy:
         doc = load_run(run_dir)
         exp = Experiment(load_config(run_dir / "config.toml"))
         joints = exp.task.joints
-        pid = tuple(float(doc["pid_gains"][j][k]) for j in joints for k in ("kp", "kd", "ki"))
+        pid = tuple(layer1_params(doc, joints).tolist())
         w = np.asarray(doc["layer2_params"], dtype=float) if coordination == "final" else exp.initial_layer2_params()
         controller = exp.build_controller(EpisodeSpec(coordination, joints, False, pid, True), w)
         index = np.array([exp.description.joint_names.index(j) for j in joints])
-        return cls(controller, targets=exp.task.targets, joint_index=index)
+        return cls(controller, targets=exp.task.targets, joint_index=index, n_joints=len(exp.description.joint_names))
 
     def reset(self) -> None:
         self.controller.reset()
 
     def __call__(self, observation: np.ndarray) -> np.ndarray:
-        theta = np.asarray(observation)[self.joint_index]  # q comes first in the observation
+        observation = np.asarray(observation)
+        if self.controller.observes:
+            # a layer that reads the robot state (e.g. a gravity term) gets it from the env's
+            # observation (q, dq, base position, base quaternion, CoM); time and contacts are not
+            # in it: 0 and none
+            if self.n_joints is None:
+                raise InvalidConfig("this controller reads the robot state: give LCCPolicy n_joints (from_run does)")
+            n = self.n_joints
+            o = observation
+            self.controller.observe(Observation(0.0, o[:n], o[n : 2 * n], o[2 * n : 2 * n + 3], o[2 * n + 3 : 2 * n + 7], frozenset()))
+        theta = observation[self.joint_index]  # q comes first in the observation
         return self.controller(self.targets - theta)
