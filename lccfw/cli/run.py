@@ -7,24 +7,31 @@ from datetime import datetime
 from pathlib import Path
 from typing import TYPE_CHECKING, Annotated, Any
 
+import numpy as np
 import typer
 from pydantic import ValidationError
 
-from lccfw.cli._errors import reports_errors
+from lccfw.cli._errors import reports_errors, warn_skipped_plugins
 from lccfw.config import dump_config, load_config
-from lccfw.exceptions import LccfwError
+from lccfw.exceptions import InvalidConfig, LccfwError
 
 if TYPE_CHECKING:
     from lccfw.protocol import Experiment, ProtocolResult
 
 
-RESUME_FORBIDDEN = ("backend", "learner", "seed", "iterations", "out", "config", "set")
+RESUME_FORBIDDEN = ("backend", "learner", "controller", "layer1", "layer2", "seed", "iterations", "out", "config", "set")
 
 
 @reports_errors
 def run(
     backend: Annotated[str | None, typer.Option(help="Simulator backend (see `lccfw plugins`). (default: pybullet)")] = None,
     learner: Annotated[str | None, typer.Option(help="Learner (see `lccfw plugins`). (default: wp)")] = None,
+    controller: Annotated[
+        str | None,
+        typer.Option(help="A controller layer family; it takes the slot its class declares (e.g. mlp: layer 2). See `lccfw plugins`."),
+    ] = None,
+    layer1: Annotated[str | None, typer.Option(help="Layer-1 family (per-joint feedback, learned in stage 1). (default: pid)")] = None,
+    layer2: Annotated[str | None, typer.Option(help="Layer-2 family (coordination, learned in stage 2). (default: linear)")] = None,
     seed: Annotated[int | None, typer.Option(help="Integer all randomness derives from. (default: 0)")] = None,
     iterations: Annotated[
         int | None, typer.Option(help="Learner iterations per learning stage (each stage-1 joint, and stage 2). (default: 40)")
@@ -49,7 +56,7 @@ def run(
     quiet: Annotated[bool, typer.Option("--quiet", "-q", help="No progress lines.")] = False,
     render: Annotated[bool, typer.Option("--render", help="At the end, draw the baseline and final episodes into RUN_DIR/renders (see `lccfw render`).")] = False,
 ) -> None:
-    """Learn the PIDs (stage 1) and the coordination layer (stage 2), then compare W = I with the learned W.
+    """Learn layer 1 per joint (stage 1; PIDs by default) and the coordination layer (stage 2), then compare the initial coordination (W = I) with the learned one.
 
     The learning state is saved after every iteration: an interrupted run (Ctrl-C, or killed)
     continues with --resume RUN_DIR and ends with exactly the result of an uninterrupted run.
@@ -58,14 +65,18 @@ def run(
     # imported here: `lccfw --help` and `lccfw plugins` must not load Pinocchio or a simulator
     from lccfw.checkpoint import Checkpoint
     from lccfw.config import ExecutionConfig
-    from lccfw.exceptions import CheckpointError, InvalidConfig
+    from lccfw.exceptions import CheckpointError
     from lccfw.executors import make_executor
-    from lccfw.protocol import Experiment, ProtocolRunner
+    from lccfw.plugins import get_registry
+    from lccfw.protocol import Experiment, ProtocolRunner, layer_role
     from lccfw.record import RESULT_FILE, prepare_run_dir, write_config, write_results
 
     given = {"executor": executor, "workers": workers, "ray_address": ray_address}
     if resume is not None:
-        named = {"backend": backend, "learner": learner, "seed": seed, "iterations": iterations, "out": out, "config": config, "set": set_}
+        named = {
+            "backend": backend, "learner": learner, "controller": controller, "layer1": layer1, "layer2": layer2,
+            "seed": seed, "iterations": iterations, "out": out, "config": config, "set": set_,
+        }
         clash = [f"--{k}" for k in RESUME_FORBIDDEN if named[k]]
         if clash:
             raise InvalidConfig(
@@ -79,10 +90,17 @@ def run(
             raise CheckpointError(f"--resume '{run_dir}' is a finished run (it has {RESULT_FILE}); there is nothing to resume")
         cfg = load_config(run_dir / "config.toml")
     else:
+        layers = {"controller.layer1": layer1, "controller.layer2": layer2}
+        if controller is not None:
+            role = layer_role(get_registry(), controller)
+            slot = f"controller.{role}"
+            if layers[slot] is not None and layers[slot] != controller:
+                raise InvalidConfig(f"--controller {controller} and --{role} {layers[slot]} both choose layer {role[-1]}; give one of them")
+            layers[slot] = controller
         cfg = load_config(
             config,
             set_ or [],
-            cli={"backend.name": backend, "learner.name": learner, "seed": seed, "protocol.iterations": iterations},
+            cli={"backend.name": backend, "learner.name": learner, "seed": seed, "protocol.iterations": iterations, **layers},
         )
     if any(v is not None for v in given.values()):  # the command line replaces the file's [execution]
         try:
@@ -91,6 +109,7 @@ def run(
             raise InvalidConfig(_execution_error(exc)) from None
         cfg = cfg.model_copy(update={"execution": execution})
     experiment = Experiment(cfg)
+    warn_skipped_plugins()
     if resume is not None and not Checkpoint(run_dir).exists():
         raise CheckpointError(f"--resume '{run_dir}' has no checkpoint ({Checkpoint(run_dir).dir / 'state.pkl'} is missing)")
     started = time.perf_counter()
@@ -118,8 +137,9 @@ def run(
             raise
     checkpoint = Checkpoint(run_dir)
     verb = "resuming" if resume is not None else "lccfw run"
+    layers_text = f"{cfg.controller.layer1} + {cfg.controller.layer2}"
     progress(
-        f"{verb}: backend {cfg.backend.name}, learner {cfg.learner.name}, seed {cfg.seed}, {stages}, "
+        f"{verb}: backend {cfg.backend.name}, learner {cfg.learner.name}, controller {layers_text}, seed {cfg.seed}, {stages}, "
         f"executor {pool.describe()} -> {run_dir}"
     )
     runner = ProtocolRunner(experiment, executor=pool, checkpoint=checkpoint, resume=resume is not None, progress=progress)
@@ -164,21 +184,34 @@ def _yes(flag: bool) -> str:
 def summary(experiment: Experiment, result: ProtocolResult, run_dir: Path) -> str:
     task = experiment.task
     lines = [f"Run finished in {result.wall_time_s:.1f} s, {result.evaluations} learning evaluations -> {run_dir}", ""]
-    lines.append("Stage 1, PID gains (kp, kd, ki) learned per joint, and cost before -> after:")
+    family1, family2 = experiment.config.controller.layer1, experiment.config.controller.layer2
+    scalars = {j: experiment.layer1_scalars(np.asarray(result.pid_gains[j])) for j in task.joints}
+    names = ", ".join(next(iter(scalars.values())))
+    what = "PID gains" if family1 == "pid" else f"{family1} parameters"
+    lines.append(f"Stage 1, {what} ({names}) learned per joint, and cost before -> after:")
     stage1 = {s.joint: s for s in result.stage1}
     for joint in task.joints:
-        kp, kd, ki = result.pid_gains[joint]
         s = stage1.get(joint)
         cost = f"J {s.initial_cost:10.2f} -> {s.cost:10.2f}" if s else "(not learned)"
-        lines.append(f"  {joint:<18} {kp:9.5f} {kd:9.5f} {ki:9.5f}   {cost}")
+        lines.append(f"  {joint:<18} " + " ".join(f"{v:9.5f}" for v in scalars[joint].values()) + f"   {cost}")
     lines.append("")
     views: dict[str, Any] = result.layer2_views
+    layer2 = experiment.layer2_cls(len(task.joints), experiment.layer2_options)
+    layer2.set_params(result.layer2_params)
     if "W" in views:
         lines.append("Stage 2, coordination W (row i: motor of joint i; column j: PID of joint j):")
-        for joint, row in zip(task.joints, views["W"]):
-            lines.append(f"  {joint:<18} " + " ".join(f"{v:9.5f}" for v in row))
+        matrix = np.asarray(views["W"])
     else:
-        lines.append(f"Stage 2, {experiment.config.controller.layer2} coordination parameters: {result.layer2_params.size}")
+        shapes = ", ".join(f"{k} {'x'.join(map(str, np.shape(v)))}" for k, v in views.items())
+        moved = np.max(np.abs(result.layer2_params - experiment.initial_layer2_params()), initial=0.0)
+        lines.append(f"Stage 2, {family2} coordination: {layer2.n_params} parameters ({shapes}), largest change {moved:.5f}")
+        jacobian = getattr(layer2, "jacobian", None)
+        matrix = np.asarray(jacobian()) if callable(jacobian) else None
+        if matrix is not None:
+            lines.append("  acts near u = 0 as the linear W = dv/du (row i: motor of joint i; column j: PID of joint j):")
+    if matrix is not None:
+        for joint, row in zip(task.joints, matrix):
+            lines.append(f"  {joint:<18} " + " ".join(f"{v:9.5f}" for v in row))
     if result.stage2 is not None:
         s2 = result.stage2
         stop = "" if s2.stop_reason == "iterations" else f", stopped early: {s2.stop_reason}"

@@ -56,6 +56,7 @@ class FiniteDifferencesOptions(LearnerOptions):
 
 class FiniteDifferences(Learner):
     name = "fd"
+    deterministic = True
     Options = FiniteDifferencesOptions
     options: FiniteDifferencesOptions
 
