@@ -17,8 +17,8 @@ from lccfw.executors import make_executor
 from lccfw.protocol import Experiment, run_protocol
 from lccfw.record import history_csv
 
-# long enough to be stopped in stage 2 (about 250 MuJoCo episodes of 0.32 s)
-RUN = ["--backend", "mujoco", "--set", "task.duration=0.32", "--iterations", "40", "--seed", "4"]
+# long enough to be stopped with seconds to spare (964 MuJoCo episodes of 0.64 s, several s on an idle core)
+RUN = ["--backend", "mujoco", "--set", "task.duration=0.64", "--iterations", "120", "--seed", "4"]
 VOLATILE = {"wall_time_s", "execution", "versions"}
 
 
