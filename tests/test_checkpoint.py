@@ -26,8 +26,16 @@ def lccfw(*args, **kwargs):
     return subprocess.run([sys.executable, "-m", "lccfw", *args], capture_output=True, text=True, **kwargs)
 
 
+def _default_sigint():
+    # a shell without job control starts background commands with SIGINT ignored, and Python
+    # then keeps ignoring it: give the child the default, as a terminal's foreground job has
+    signal.signal(signal.SIGINT, signal.SIG_DFL)
+
+
 def start(*args):
-    return subprocess.Popen([sys.executable, "-m", "lccfw", *args], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    return subprocess.Popen(
+        [sys.executable, "-m", "lccfw", *args], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, preexec_fn=_default_sigint
+    )
 
 
 def wait_for_stage(run_dir, stage_index, timeout=120.0):
@@ -91,6 +99,19 @@ def test_ctrl_c_stops_cleanly_says_how_to_resume_and_resumes_on_two_workers(unin
     assert (out / "history.csv").read_bytes() == (uninterrupted / "history.csv").read_bytes()
     assert result_doc(out) == result_doc(uninterrupted)
     assert json.loads((out / "result.json").read_text())["execution"] == "process, 2 workers"
+
+
+def test_sigterm_stops_like_ctrl_c_and_the_run_resumes_exactly(uninterrupted, tmp_path):
+    out = tmp_path / "terminated"
+    proc = start("run", *RUN, "--out", str(out), "--workers", "2")
+    wait_for_stage(out, 2)
+    proc.send_signal(signal.SIGTERM)
+    _, stderr = proc.communicate(timeout=60)
+    assert proc.returncode == 143, stderr
+    assert stderr.strip().splitlines()[-1].startswith("Terminated (SIGTERM) after ")
+    resumed = lccfw("run", "--resume", str(out), "--quiet")
+    assert resumed.returncode == 0, resumed.stderr
+    assert (out / "history.csv").read_bytes() == (uninterrupted / "history.csv").read_bytes()
 
 
 def test_results_finished_before_a_worker_failure_are_kept_and_reused_on_resume(tmp_path, monkeypatch):

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import signal
 import time
 from datetime import datetime
 from pathlib import Path
@@ -144,20 +145,29 @@ def run(
     )
     runner = ProtocolRunner(experiment, executor=pool, checkpoint=checkpoint, resume=resume is not None, progress=progress)
     again = f"resume with: lccfw run --resume {run_dir}"
+    terminated = []
+
+    def on_sigterm(signum: int, frame: object) -> None:  # a scheduler's stop (SLURM, kill): as Ctrl-C
+        terminated.append(signum)
+        raise KeyboardInterrupt
+
+    previous = signal.signal(signal.SIGTERM, on_sigterm)
     try:
         result = runner.run()
         progress("writing history, trajectories and plots")
         write_results(run_dir, experiment, result)
         checkpoint.remove()
     except KeyboardInterrupt:
-        typer.echo(f"\nInterrupted after {runner.saved_evaluations} evaluations; the learning state is saved. To continue, {again}", err=True)
-        raise typer.Exit(code=130) from None
+        why = "Terminated (SIGTERM)" if terminated else "Interrupted"
+        typer.echo(f"\n{why} after {runner.saved_evaluations} evaluations; the learning state is saved. To continue, {again}", err=True)
+        raise typer.Exit(code=143 if terminated else 130) from None
     except CheckpointError:
         raise
     except LccfwError:
         typer.echo(f"The run stopped after {runner.saved_evaluations} evaluations; the learning state is saved. To continue, {again}", err=True)
         raise
     finally:
+        signal.signal(signal.SIGTERM, previous)
         pool.close()
     typer.echo(summary(experiment, result, run_dir))
     if render:
