@@ -34,3 +34,17 @@ def warn_skipped_plugins() -> None:
 
     for skip in get_registry().skipped:
         typer.echo(f"Warning: {skip}", err=True)
+
+
+def progress_printer(quiet: bool) -> Callable[[str], None]:
+    """A progress function printing ``[   12.3 s] message`` lines to stderr (nothing if ``quiet``),
+    timed from now."""
+    import time
+
+    started = time.perf_counter()
+
+    def progress(message: str) -> None:
+        if not quiet:
+            typer.echo(f"[{time.perf_counter() - started:7.1f} s] {message}", err=True)
+
+    return progress

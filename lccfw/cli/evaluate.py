@@ -2,13 +2,12 @@
 
 from __future__ import annotations
 
-import time
 from pathlib import Path
 from typing import Annotated
 
 import typer
 
-from lccfw.cli._errors import reports_errors, warn_skipped_plugins
+from lccfw.cli._errors import progress_printer, reports_errors, warn_skipped_plugins
 
 
 @reports_errors
@@ -21,11 +20,7 @@ def evaluate(
     """Evaluate the run's W = I and learned controllers on BACKEND; write RUN_DIR/evaluations/BACKEND/."""
     from lccfw.evaluate import evaluate_run
 
-    started = time.perf_counter()
-
-    def progress(message: str) -> None:
-        if not quiet:
-            typer.echo(f"[{time.perf_counter() - started:7.1f} s] {message}", err=True)
+    progress = progress_printer(quiet)
 
     ev = evaluate_run(run_dir, backend=backend, overrides=set_ or [], progress=progress)
     warn_skipped_plugins()

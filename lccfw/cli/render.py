@@ -2,13 +2,12 @@
 
 from __future__ import annotations
 
-import time
 from pathlib import Path
 from typing import Annotated
 
 import typer
 
-from lccfw.cli._errors import reports_errors
+from lccfw.cli._errors import progress_printer, reports_errors
 
 
 @reports_errors
@@ -33,11 +32,7 @@ def render(
     """Write <episode>_<engine>.png (a filmstrip, time under each frame) and <episode>_<engine>.gif for each episode."""
     from lccfw.replay import render_recording
 
-    started = time.perf_counter()
-
-    def progress(message: str) -> None:
-        if not quiet:
-            typer.echo(f"[{time.perf_counter() - started:7.1f} s] {message}", err=True)
+    progress = progress_printer(quiet)
 
     results = render_recording(run_dir, backend=backend, episodes=episode or None, out_dir=out, width=width, height=height,
                                frames=frames, fps=fps, overlay=overlay, progress=progress)

@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import signal
-import time
 from datetime import datetime
 from pathlib import Path
 from typing import TYPE_CHECKING, Annotated, Any
@@ -12,7 +11,7 @@ import numpy as np
 import typer
 from pydantic import ValidationError
 
-from lccfw.cli._errors import reports_errors, warn_skipped_plugins
+from lccfw.cli._errors import progress_printer, reports_errors, warn_skipped_plugins
 from lccfw.config import dump_config, load_config
 from lccfw.exceptions import InvalidConfig, LccfwError
 
@@ -113,11 +112,7 @@ def run(
     warn_skipped_plugins()
     if resume is not None and not Checkpoint(run_dir).exists():
         raise CheckpointError(f"--resume '{run_dir}' has no checkpoint ({Checkpoint(run_dir).dir / 'state.pkl'} is missing)")
-    started = time.perf_counter()
-
-    def progress(message: str) -> None:
-        if not quiet:
-            typer.echo(f"[{time.perf_counter() - started:7.1f} s] {message}", err=True)
+    progress = progress_printer(quiet)
 
     p = cfg.protocol
     s1, s2 = (p.iterations if n is None else n for n in (p.stage1_iterations, p.stage2_iterations))
