@@ -72,6 +72,7 @@ class Checkpoint:
         self.run_dir = Path(run_dir)
         self.dir = self.run_dir / CHECKPOINT_DIR
         self._log: Any = None
+        self.saved_rows = 0  #: history rows of the last state saved or loaded
 
     # -- writing ------------------------------------------------------------------------------
     def create(self) -> None:
@@ -89,6 +90,7 @@ class Checkpoint:
     def save_state(self, state: RunState) -> None:
         doc = pickle.dumps({"format": FORMAT, "state": state}, protocol=pickle.HIGHEST_PROTOCOL)
         atomic_write_bytes(self.dir / "state.pkl", doc, durable=False)
+        self.saved_rows = state.history_rows
 
     def save_stage(self, index: int, result: StageResult) -> None:
         atomic_write_bytes(self.dir / f"stage-{index}.pkl", pickle.dumps(result, protocol=pickle.HIGHEST_PROTOCOL))
@@ -107,20 +109,21 @@ class Checkpoint:
         return (self.dir / "state.pkl").is_file()
 
     def read_state(self) -> RunState:
-        """The saved state as it is (no checks; :meth:`load` checks it)."""
-        return pickle.loads((self.dir / "state.pkl").read_bytes())["state"]
-
-    def load(self, config_hash: str) -> tuple[RunState, list[Evaluation], list[StageResult]]:
-        """The saved state, its history rows and finished stages; the log is cut back to the state."""
+        """The saved state (its format checked; :meth:`load` also checks the config and log)."""
         try:
             doc = pickle.loads((self.dir / "state.pkl").read_bytes())
         except FileNotFoundError:
             raise CheckpointError(f"'{self.run_dir}' has no checkpoint ({self.dir / 'state.pkl'} is missing)") from None
         except Exception as exc:
             raise CheckpointError(f"the checkpoint in '{self.dir}' cannot be read: {type(exc).__name__}: {exc}") from None
-        if not isinstance(doc, dict) or doc.get("format") != FORMAT:
-            raise CheckpointError(f"the checkpoint in '{self.dir}' has format {doc.get('format')!r}; this lccfw reads format {FORMAT}")
-        state: RunState = doc["state"]
+        found = doc.get("format") if isinstance(doc, dict) else None
+        if found != FORMAT:
+            raise CheckpointError(f"the checkpoint in '{self.dir}' has format {found!r}; this lccfw reads format {FORMAT}")
+        return doc["state"]
+
+    def load(self, config_hash: str) -> tuple[RunState, list[Evaluation], list[StageResult]]:
+        """The saved state, its history rows and finished stages; the log is cut back to the state."""
+        state = self.read_state()
         if state.config_hash != config_hash:
             raise CheckpointError(
                 f"'{self.run_dir / 'config.toml'}' is not the config the run started with "
@@ -142,4 +145,5 @@ class Checkpoint:
                 stages.append(pickle.loads((self.dir / f"stage-{k}.pkl").read_bytes()))
             except FileNotFoundError:
                 raise CheckpointError(f"the checkpoint in '{self.dir}' lacks finished stage {k} (stage-{k}.pkl)") from None
+        self.saved_rows = state.history_rows
         return state, history, stages

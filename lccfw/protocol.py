@@ -371,18 +371,27 @@ class ProtocolRunner:
         self.resume = resume
         self.history: list[Evaluation] = []
         self.stages: list[StageResult] = []  # finished learning stages, in plan order
-        self.saved_evaluations = 0  # history rows in the last saved checkpoint
+        # one seed child per learning stage, in a fixed order: stage-1 joints, then stage 2
+        self._seeds = np.random.SeedSequence(self.config.seed).spawn(len(experiment.task.joints) + 1)
+        self._t0 = time.perf_counter()  # wall_time_s counts from here (moved back on resume)
+
+    @property
+    def saved_evaluations(self) -> int:
+        """History rows in the last saved checkpoint (all rows without a checkpoint)."""
+        return len(self.history) if self.checkpoint is None else self.checkpoint.saved_rows
+
+    def _wall_time(self) -> float:
+        return time.perf_counter() - self._t0
 
     # -- the plan -------------------------------------------------------------------------------
     def stage1_plans(self) -> list[StagePlan]:
         config, task = self.config, self.experiment.task
-        seeds = np.random.SeedSequence(config.seed).spawn(len(task.joints) + 1)
         plans = []
         if config.protocol.stage1:
             for k, joint in enumerate(task.joints):
                 fixed = joint in config.protocol.suspended_joints
                 where = "suspended" if fixed else "standing"
-                plans.append(StagePlan(EpisodeSpec("stage1", (joint,), fixed_base=fixed), f"stage 1 {joint} ({where})", seeds[k]))
+                plans.append(StagePlan(EpisodeSpec("stage1", (joint,), fixed_base=fixed), f"stage 1 {joint} ({where})", self._seeds[k]))
         return plans
 
     def pid_gains(self) -> dict[str, np.ndarray]:
@@ -400,28 +409,26 @@ class ProtocolRunner:
         if index < len(stage1):
             return stage1[index]
         if index == len(stage1) and self.config.protocol.stage2:
-            seed = np.random.SeedSequence(self.config.seed).spawn(len(self.experiment.task.joints) + 1)[-1]
-            return StagePlan(self.coordination_spec(), "stage 2 coordination", seed)
+            return StagePlan(self.coordination_spec(), "stage 2 coordination", self._seeds[-1])
         return None
 
     # -- running --------------------------------------------------------------------------------
     def run(self) -> ProtocolResult:
-        started = time.perf_counter()
+        self._t0 = time.perf_counter()
         state = self._start_state()
-        before = state.wall_time_s
+        self._t0 -= state.wall_time_s  # a resumed run counts the time spent before it stopped
         try:
             while (plan := self.plan(state.stage_index)) is not None:
-                self._learn(plan, state, started, before)
+                self._learn(plan, state)
                 state = RunState(
                     config_hash=state.config_hash,
                     stage_index=state.stage_index + 1,
                     history_rows=len(self.history),
                     history_bytes=state.history_bytes,
-                    wall_time_s=before + time.perf_counter() - started,
+                    wall_time_s=self._wall_time(),
                 )
                 if self.checkpoint is not None:
                     self.checkpoint.save_state(state)
-                    self.saved_evaluations = state.history_rows
             self.progress("evaluating the initial coordination (baseline) and the learned one (final)")
             coord = self.coordination_spec()
             w0 = self.experiment.initial_layer2_params()
@@ -445,7 +452,7 @@ class ProtocolRunner:
                 pid_gains={j: g.tolist() for j, g in self.pid_gains().items()},
                 layer2_params=w.copy(),
                 layer2_views=layer2.describe(),
-                wall_time_s=before + time.perf_counter() - started,
+                wall_time_s=self._wall_time(),
                 versions=self.experiment.backend_cls.versions(),
                 execution=self.executor.describe(),
             )
@@ -459,8 +466,8 @@ class ProtocolRunner:
         """Run one learning stage on its own (no checkpoint), e.g. stage 2 from given PIDs; its
         rows are appended to :attr:`history`."""
         state = RunState(config_hash=self.experiment.config_hash(), stage_index=len(self.stages))
-        started = time.perf_counter()
-        self._learn(plan, state, started, 0.0)
+        self._t0 = time.perf_counter()
+        self._learn(plan, state)
         return self.stages[-1]
 
     def _start_state(self) -> RunState:
@@ -473,13 +480,12 @@ class ProtocolRunner:
             self.checkpoint.save_state(state)
             return state
         state, self.history, self.stages = self.checkpoint.load(config_hash)
-        self.saved_evaluations = state.history_rows
         plan = self.plan(state.stage_index)
         where = "the baseline and final episodes" if plan is None else f"{plan.label}, iteration {state.iteration}"
         self.progress(f"resuming after {len(self.history)} evaluations: {where}")
         return state
 
-    def _learn(self, plan: StagePlan, state: RunState, started: float, before: float) -> None:
+    def _learn(self, plan: StagePlan, state: RunState) -> None:
         """Run (or continue) one learning stage; append its finished result to :attr:`stages`."""
         exp, config, spec = self.experiment, self.config, plan.spec
         p = config.protocol
@@ -530,7 +536,7 @@ class ProtocolRunner:
             state.stage_evaluations += len(rows)
             if p.stop_on_one_leg and spec.stage == "stage2" and any(row.one_leg for row in rows):
                 state.stop_reason = "one-leg stand"
-            self._commit(state, rows, started, before)
+            self._commit(state, rows)
             if state.iteration % every == 0 or state.iteration == iterations:
                 self.progress(f"{plan.label}: iteration {state.iteration}/{iterations}  J = {costs[0]:.2f}  best = {learner.best_cost:.2f}")
         reason = state.stop_reason
@@ -553,7 +559,7 @@ class ProtocolRunner:
         self.stages.append(result)
         if self.checkpoint is not None:
             self.checkpoint.save_stage(state.stage_index, result)
-        self._commit(state, [row], started, before, save_state=False)
+        self._commit(state, [row], save_state=False)
 
     def _evaluate(self, plan: StagePlan, state: RunState, candidates: list[Candidate]) -> list[EpisodeResult]:
         spec = plan.spec
@@ -582,15 +588,14 @@ class ProtocolRunner:
             raise
         return [done[k] for k in range(len(jobs))]
 
-    def _commit(self, state: RunState, rows: list[Evaluation], started: float, before: float, *, save_state: bool = True) -> None:
+    def _commit(self, state: RunState, rows: list[Evaluation], *, save_state: bool = True) -> None:
         self.history.extend(rows)
         state.history_rows = len(self.history)
-        state.wall_time_s = before + time.perf_counter() - started
+        state.wall_time_s = self._wall_time()
         if self.checkpoint is not None:
             state.history_bytes = self.checkpoint.append_history(rows)
             if save_state:
                 self.checkpoint.save_state(state)
-                self.saved_evaluations = state.history_rows
 
 
 def run_protocol(

@@ -110,8 +110,9 @@ def run(
         cfg = cfg.model_copy(update={"execution": execution})
     experiment = Experiment(cfg)
     warn_skipped_plugins()
-    if resume is not None and not Checkpoint(run_dir).exists():
-        raise CheckpointError(f"--resume '{run_dir}' has no checkpoint ({Checkpoint(run_dir).dir / 'state.pkl'} is missing)")
+    checkpoint = Checkpoint(run_dir) if resume is not None else None
+    if checkpoint is not None and not checkpoint.exists():
+        raise CheckpointError(f"--resume '{run_dir}' has no checkpoint ({checkpoint.dir / 'state.pkl'} is missing)")
     progress = progress_printer(quiet)
 
     p = cfg.protocol
@@ -131,7 +132,7 @@ def run(
         except BaseException:
             pool.close()
             raise
-    checkpoint = Checkpoint(run_dir)
+        checkpoint = Checkpoint(run_dir)
     verb = "resuming" if resume is not None else "lccfw run"
     layers_text = f"{cfg.controller.layer1} + {cfg.controller.layer2}"
     progress(
