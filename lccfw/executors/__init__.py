@@ -26,13 +26,14 @@ import importlib
 import os
 import traceback
 from abc import ABC, abstractmethod
+from collections import Counter
 from collections.abc import Callable, Iterator, Sequence
 from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any, ClassVar
 
 import numpy as np
 
-from lccfw.exceptions import InvalidConfig, LccfwError
+from lccfw.exceptions import ExecutionError, InvalidConfig, LccfwError
 
 if TYPE_CHECKING:
     from lccfw.config import Config
@@ -96,6 +97,13 @@ class Executor(ABC):
 
     def describe(self) -> str:
         return f"{self.kind}, {self.workers} worker{'s' if self.workers != 1 else ''}"
+
+    def _worker_died(self, deaths: Counter[int], index: int, job: Job, worker: str, detail: str) -> None:
+        """The retry rule every executor follows: the first death of ``job``'s worker is told
+        (the caller then replaces the worker and queues the job again), the second is an error."""
+        deaths[index] += 1
+        if deaths[index] >= 2:
+            raise ExecutionError(f"{job.label} killed its {worker} twice ({detail}); the finished episodes are kept")
 
     def close(self) -> None:
         """Stop the workers (idempotent)."""

@@ -167,12 +167,7 @@ class ProcessPoolExecutor(Executor):
                             f"worker {slot} exited with code {code} while starting, before it built its simulator "
                             "(a script that starts workers needs an `if __name__ == '__main__':` guard; LCCFW_DEBUG=1 shows more)"
                         )
-                    deaths[index] += 1
-                    if deaths[index] >= 2:
-                        raise ExecutionError(
-                            f"{jobs[index].label} killed its worker twice (last exit code {code}); "
-                            "the finished episodes are kept"
-                        )
+                    self._worker_died(deaths, index, jobs[index], "worker", f"last exit code {code}")
                     self.notify(f"worker {slot} died (exit code {code}) during {jobs[index].label}; restarted it, running the episode again")
                     queue.appendleft(index)
         finally:

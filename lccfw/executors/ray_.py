@@ -124,11 +124,7 @@ class RayExecutor(Executor):
                     kind, payload = ray.get(ref)
                 except ray.exceptions.RayActorError as exc:
                     self._slots[slot] = None
-                    deaths[index] += 1
-                    if deaths[index] >= 2:
-                        raise ExecutionError(
-                            f"{jobs[index].label} killed its Ray worker twice ({type(exc).__name__}); the finished episodes are kept"
-                        ) from None
+                    self._worker_died(deaths, index, jobs[index], "Ray worker", type(exc).__name__)
                     self.notify(f"Ray worker {slot} died during {jobs[index].label}; restarted it, running the episode again")
                     queue.appendleft(index)
                     continue
