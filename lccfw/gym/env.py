@@ -201,10 +201,10 @@ class OneLegEquilibriumEnv(gymnasium.Env[np.ndarray, np.ndarray]):
         return status
 
     def _sample_cost(self, theta: np.ndarray, dtheta: np.ndarray, on_ground: bool) -> float:
+        """One sample's share of the task cost (eq. 10 and the fall penalty), by the task's own formulas."""
         task = self.task
-        err = task.targets - theta
-        cost = task.error_weight * float(err @ err) + task.velocity_weight * float(dtheta @ dtheta)
-        return cost + (task.fall_penalty_per_s * self.robot.control_dt if on_ground else 0.0)
+        cost = float(task.joint_costs(theta[None, :], dtheta[None, :]).sum())
+        return cost + task.fall_penalty(self.robot.control_dt if on_ground else 0.0)
 
     def _diverge(self, message: str) -> tuple[np.ndarray, float, bool, bool, dict[str, Any]]:
         """The engine diverged: like ``run_episode``, the remaining samples keep the last good angles
