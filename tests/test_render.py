@@ -215,7 +215,8 @@ def test_a_mujoco_gl_naming_a_missing_platform_is_a_clear_error(mujoco_run, tmp_
     proc = lccfw("render", str(mujoco_run), "--backend", "mujoco", "--out", str(tmp_path), "--quiet", env=dict(env, MUJOCO_GL="osmesa"))
     assert proc.returncode != 0 and "Traceback" not in proc.stderr
     lines = proc.stderr.strip().splitlines()
-    assert len(lines) == 1 and lines[0].startswith("Error: mujoco cannot be imported: "), proc.stderr
+    # mujoco < 4 fails on import; mujoco 4 imports and fails when the renderer makes its context
+    assert len(lines) == 1 and lines[0].startswith(("Error: mujoco cannot be imported: ", "Error: MuJoCo cannot render: ")), proc.stderr
     assert "MUJOCO_GL='osmesa'" in lines[0] and "unset MUJOCO_GL" in lines[0]
 
 

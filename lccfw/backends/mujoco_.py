@@ -424,9 +424,9 @@ def _chosen_gl() -> str:
 
 def _gl_hint() -> str:
     return (
-        f"MUJOCO_GL={_chosen_gl()!r} when mujoco was imported; headless rendering needs EGL (Debian/Ubuntu: "
-        "apt-get install libegl1) or OSMesa (apt-get install libosmesa6, then MUJOCO_GL=osmesa); "
-        "or render with --backend pybullet, which needs no OpenGL"
+        f"MUJOCO_GL={_chosen_gl()!r} when mujoco was imported; unset MUJOCO_GL for lccfw's default (egl), or install "
+        "what it names: headless rendering needs EGL (Debian/Ubuntu: apt-get install libegl1) or OSMesa (apt-get install "
+        "libosmesa6, then MUJOCO_GL=osmesa); or render with --backend pybullet, which needs no OpenGL"
     )
 
 
@@ -443,7 +443,14 @@ def _gl_context(width: int, height: int):
         GLContext = getattr(gl_context, "GLContext", None)
         if GLContext is None:
             raise RenderError(f"MuJoCo has no OpenGL platform (MUJOCO_GL={_chosen_gl()!r})")
-    return GLContext(width, height)
+    # A context whose __init__ fails (no libOSMesa, no EGL device) is still finalised, and mujoco's
+    # GLContext.__del__ then raises on the attribute __init__ never set, which Python prints as a
+    # traceback at exit. Give it a freeable empty state before __init__ runs.
+    context = GLContext.__new__(GLContext)
+    context._context = None
+    context._buffer = None
+    context.__init__(width, height)
+    return context
 
 
 class MuJoCoRenderer(Renderer):
