@@ -99,6 +99,7 @@ def comparison_rows(records: list[Record]) -> list[tuple[str, list[Any]]]:
     rows += [(f"stage 1 J {j}", col(lambda d, j=j: stage1(d, j))) for j in joints]
     rows += [
         ("stage 2 J", col(stage2)),
+        ("learned reaches the goal", col(lambda d: d["final"].get("goal_reached", "-"))),
         ("W = I fell", col(lambda d: d["baseline"]["fell"])),
         ("learned fell", col(lambda d: d["final"]["fell"])),
         ("time on ground W = I [s]", col(lambda d: d["baseline"]["time_on_ground_s"])),

@@ -8,6 +8,7 @@ resolved config (plugin options included) is written into every run directory as
 from __future__ import annotations
 
 import copy
+import os
 import tomllib
 from pathlib import Path
 from typing import Any, Literal
@@ -36,6 +37,12 @@ class TaskConfig(_Section):
     velocity_weight: float = Field(1.0, ge=0)
     fall_penalty_per_s: float = Field(100.0, ge=0, description="cost per second on the ground")
     lifted_foot: str = "left_foot"
+    goal_tolerance_rad: float = Field(
+        0.1, gt=0, description="the goal: every task joint within this of its set point at the end [rad] (and on the stance foot alone, CoM over it, never fell)"
+    )
+    end_on_fall: bool = Field(
+        True, description="stop simulating an episode once it has fallen and charge its remaining samples as time on the ground at the pose of the fall"
+    )
 
     @model_validator(mode="after")
     def _consistent(self) -> TaskConfig:
@@ -78,12 +85,22 @@ class LearnerSection(PluginSection):
     name: str = "wp"
 
 
+#: default learner iterations per stage-1 joint (the paper's stage 1: each PID alone)
+STAGE1_ITERATIONS = 40
+#: default stage-2 budget in learner iterations (2000 evaluations with wp); with stop_on_goal stage 2
+#: usually stops much earlier, at the first evaluation that reaches the goal
+STAGE2_ITERATIONS = 1000
+
+
 class ProtocolConfig(_Section):
     """The paper's two-stage learning protocol (section 4.3)."""
 
-    iterations: int = Field(40, ge=0, description="learner iterations per learning stage (per joint in stage 1)")
-    stage1_iterations: int | None = Field(None, ge=0, description="stage-1 iterations per joint (default: iterations)")
-    stage2_iterations: int | None = Field(None, ge=0, description="stage-2 iterations (default: iterations)")
+    iterations: int | None = Field(
+        None, ge=0, description="learner iterations of every learning stage (per joint in stage 1); unset: 40 per stage-1 joint, "
+        "and stage 2 until the goal (stop_on_goal) or 1000 iterations"
+    )
+    stage1_iterations: int | None = Field(None, ge=0, description="stage-1 iterations per joint (default: iterations, else 40)")
+    stage2_iterations: int | None = Field(None, ge=0, description="stage-2 iterations (default: iterations, else 1000)")
     stage1: bool = True
     stage2: bool = True
     suspended_joints: list[str] = Field(
@@ -100,13 +117,28 @@ class ProtocolConfig(_Section):
     stage2_target_cost: float | None = Field(None, description="stage 2 stops once an evaluation costs at most this")
     patience: int | None = Field(None, ge=1, description="a stage stops after this many iterations without a new best cost")
     stop_on_one_leg: bool = Field(False, description="stage 2 stops after the first iteration with a one-leg stand that did not fall, and keeps it")
+    stop_on_goal: bool = Field(True, description="stage 2 stops after the first iteration with an evaluation that reaches the goal, and keeps it")
+
+    def stage_iterations(self, stage: str) -> int:
+        """Learner iterations of ``stage`` ("stage1": per joint, or "stage2"): its own count, else
+        ``iterations``, else the defaults (:data:`STAGE1_ITERATIONS`, :data:`STAGE2_ITERATIONS`)."""
+        own = self.stage1_iterations if stage == "stage1" else self.stage2_iterations
+        if own is not None:
+            return own
+        if self.iterations is not None:
+            return self.iterations
+        return STAGE1_ITERATIONS if stage == "stage1" else STAGE2_ITERATIONS
+
+
+#: the default number of local workers is the number of cores, at most this
+MAX_DEFAULT_WORKERS = 8
 
 
 class ExecutionConfig(_Section):
     """How episodes are evaluated. Results do not depend on it: it is not part of the config hash."""
 
     executor: Literal["serial", "process", "ray"] | None = Field(None, description="default: process if workers > 1, else serial")
-    workers: int | None = Field(None, ge=1, description="worker processes or Ray actors (default: 1; ray: every CPU of the cluster)")
+    workers: int | None = Field(None, ge=1, description="worker processes or Ray actors (default: this machine's cores, at most 8; ray: every CPU of the cluster)")
     ray_address: str | None = Field(None, description="an existing Ray cluster ('auto', 'ray://host:10001'); default: start a local one")
 
     @model_validator(mode="after")
@@ -123,7 +155,18 @@ class ExecutionConfig(_Section):
             return self.executor
         if self.ray_address is not None:
             return "ray"
-        return "process" if (self.workers or 1) > 1 else "serial"
+        return "process" if self.local_workers > 1 else "serial"
+
+    @property
+    def local_workers(self) -> int:
+        """Workers on this machine: ``workers``, else (serial excepted) the cores this process may
+        use, at most :data:`MAX_DEFAULT_WORKERS` (a wp iteration has 2 candidates; a larger default
+        only starts idle processes)."""
+        if self.workers is not None:
+            return self.workers
+        if self.executor == "serial":
+            return 1
+        return max(1, min(MAX_DEFAULT_WORKERS, len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else (os.cpu_count() or 1)))
 
 
 class Config(_Section):

@@ -53,6 +53,8 @@ class EpisodeResult:
     com_drift: float  # horizontal CoM displacement start -> end [m]
     trajectory: Trajectory | None = None
     diverged: str | None = None  # the engine's error when the simulation diverged (episode failed)
+    goal_reached: bool = False  # the task's goal at T: see :func:`goal_reached`
+    ended_at_fall_s: float | None = None  # with Task.end_on_fall: when the simulation was stopped [s]
 
 
 def run_episode(
@@ -90,6 +92,11 @@ def run_episode(
     q_all = np.empty((n_steps + 1, len(robot.joint_names)))
     contacts: list[frozenset[str]] = []
     diverged: str | None = None
+    ended: float | None = None
+    end_on_fall = task.end_on_fall and check
+    max_unsupported = fall_checker.max_unsupported_s if check else np.inf  # type: ignore[union-attr]
+    limit = int(np.ceil(max_unsupported / dt - 1e-9)) if check else 0  # unsupported samples in a row that make a fall
+    streak = 0
     for t in range(n_steps + 1):
         theta[t] = obs.q[idx]
         dtheta[t] = obs.dq[idx]
@@ -107,6 +114,15 @@ def run_episode(
             contacts.append(obs.contacts)
         if t == n_steps:
             break
+        if end_on_fall:
+            streak = streak + 1 if unsupported[t] else 0
+            if on_ground[t] or streak >= limit:
+                ended = t * dt
+                _hold_rest(t, n_steps, theta, dtheta, com, on_ground, on_one_leg, unsupported, margin, True)
+                if record:
+                    base[t + 1:], quat[t + 1:], q_all[t + 1:] = base[t], quat[t], q_all[t]
+                    contacts.extend([contacts[-1]] * (n_steps - t))
+                break
         if observes:
             controller.observe(obs)
         v = controller(targets - theta[t])
@@ -119,21 +135,19 @@ def run_episode(
             # The engine diverged: the episode failed. Its remaining samples keep the last good
             # state and count as time on the ground, so the cost stays finite and comparable.
             diverged = f"{exc}"
-            rest = slice(t + 1, None)
-            theta[rest], dtheta[rest], com[rest] = theta[t], 0.0, com[t]
-            on_ground[rest] = True
-            on_one_leg[rest] = False
-            unsupported[rest] = check
-            margin[rest] = margin[t]
+            _hold_rest(t, n_steps, theta, dtheta, com, on_ground, on_one_leg, unsupported, margin, check)
             if record:
+                rest = slice(t + 1, None)
                 base[rest], quat[rest], q_all[rest] = base[t], quat[t], q_all[t]
                 contacts.extend([contacts[-1]] * (n_steps - t))
             break
 
-    joint_costs = task.joint_costs(theta, dtheta)
+    # an episode ended at its fall is charged for its simulated samples, and for the rest only as
+    # time on the ground (the pose it would reach on the floor is not simulated, so not guessed)
+    simulated = n_steps + 1 if ended is None else int(round(ended / dt)) + 1
+    joint_costs = task.joint_costs(theta[:simulated], dtheta[:simulated])
     time_on_ground = float(on_ground.sum()) * dt
     longest = _longest_run(unsupported) * dt
-    max_unsupported = fall_checker.max_unsupported_s if check else np.inf  # type: ignore[union-attr]
     fell = bool(on_ground.any()) or longest >= max_unsupported - 1e-12
     fell = fell or diverged is not None
     one_leg = bool(
@@ -144,6 +158,8 @@ def run_episode(
         and bool(obs.contacts & fall_checker.feet)  # type: ignore[union-attr]
         and not unsupported[-1]
     )
+    final_errors = targets - theta[-1]
+    goal = check and goal_reached(task, fell=fell, contacts=obs.contacts, feet=fall_checker.feet, unsupported=bool(unsupported[-1]), final_errors=final_errors)  # type: ignore[union-attr]
     drift = float(np.linalg.norm(com[-1, :2] - com[0, :2])) if check else 0.0
     trajectory = None
     if record:
@@ -171,13 +187,40 @@ def run_episode(
         fell=fell,
         time_on_ground_s=time_on_ground,
         longest_unsupported_s=longest,
-        final_errors=targets - theta[-1],
+        final_errors=final_errors,
         one_leg_stand=one_leg,
         one_leg_time_s=float(on_one_leg.sum()) * dt,
         com_drift=drift,
         trajectory=trajectory,
         diverged=diverged,
+        goal_reached=goal,
+        ended_at_fall_s=ended,
     )
+
+
+def goal_reached(task: Task, *, fell: bool, contacts: frozenset[str], feet: frozenset[str], unsupported: bool, final_errors: np.ndarray) -> bool:
+    """The paper's goal configuration at the end of an episode: the robot never fell, only the
+    stance foot (every foot but ``task.lifted_foot``) touches the floor, the CoM projection is
+    over the stance sole, and every task joint is within ``task.goal_tolerance_rad`` of its set
+    point."""
+    stance = feet - {task.lifted_foot}
+    return bool(
+        not fell
+        and contacts and contacts <= stance
+        and not unsupported
+        and np.all(np.abs(final_errors) <= task.goal_tolerance_rad)
+    )
+
+
+def _hold_rest(t: int, n_steps: int, theta, dtheta, com, on_ground, on_one_leg, unsupported, margin, unsupported_rest: bool) -> None:
+    """Samples after ``t`` of an episode whose simulation stopped (diverged, or ended at the fall):
+    the last angles with zero velocity, on the ground."""
+    rest = slice(t + 1, None)
+    theta[rest], dtheta[rest], com[rest] = theta[t], 0.0, com[t]
+    on_ground[rest] = True
+    on_one_leg[rest] = False
+    unsupported[rest] = unsupported_rest
+    margin[rest] = margin[t]
 
 
 def _longest_run(flags: np.ndarray) -> int:

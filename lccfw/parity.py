@@ -136,10 +136,97 @@ class BehaviourReport:
     open_loop_max_angle: dict[str, float]
     open_loop_rms_com: dict[str, float]  # [m]
     open_loop_fell: dict[str, bool]
+    hold_drift: dict[str, dict[str, dict[str, float]]]  # engine -> load case -> task joint -> |drift| over HOLD_S [rad]
+    step_tracking: dict[str, dict[str, dict[str, float]]]  # engine -> load case -> task joint -> relative velocity error
+
+    def failures(self) -> list[str]:
+        """The actuator targets this report misses (:data:`BEHAVIOUR_LIMITS`), one phrase each."""
+        out = []
+        for engine in self.engines:
+            for kind, table in (("hold_drift_rad", self.hold_drift), ("step_tracking_error", self.step_tracking)):
+                worst = max((v for case in table[engine].values() for v in case.values()), default=0.0)
+                if worst > BEHAVIOUR_LIMITS[kind]:
+                    out.append(f"{kind} {engine} {worst:.4f} > {BEHAVIOUR_LIMITS[kind]:g}")
+        for engine in self.engines[1:]:
+            for kind, table in (("open_loop_rms_rad", self.open_loop_rms_angle), ("open_loop_com_rms_m", self.open_loop_rms_com)):
+                if table[engine] > BEHAVIOUR_LIMITS[kind]:
+                    out.append(f"{kind} {engine} {table[engine]:.4f} > {BEHAVIOUR_LIMITS[kind]:g}")
+        return out
+
+    def to_json(self) -> dict:
+        """The machine-readable report (``lccfw robots check --behaviour --format json``)."""
+        others = self.engines[1:]
+        return {
+            "engines": list(self.engines),
+            "reference_engine": self.engines[0],
+            "limits": dict(BEHAVIOUR_LIMITS),
+            "hold_drift_rad": self.hold_drift,
+            "step_tracking_error": self.step_tracking,
+            "open_loop_rms_rad": {e: self.open_loop_rms_angle[e] for e in others},
+            "open_loop_max_rad": {e: self.open_loop_max_angle[e] for e in others},
+            "open_loop_com_rms_m": {e: self.open_loop_rms_com[e] for e in others},
+            "open_loop_fell": self.open_loop_fell,
+            "joint_response_rad": self.joint_response,
+            "standing": self.standing,
+            "failures": self.failures(),
+        }
 
 
 RESPONSE_SPEED = 0.5  # [rad/s] commanded in the joint-response test, for 10 control periods
 OPEN_LOOP_S = 4.0  # [s]
+HOLD_S = 12.0  # [s] of zero command in the hold test (one episode)
+TRACK_SPEED = 0.5  # [rad/s] commanded in the tracking test
+TRACK_STEPS = 20  # control periods of the tracking command; the velocity is measured over the second half
+#: the actuator targets: hold drift [rad], relative tracking error, open-loop difference between engines [rad], [m]
+BEHAVIOUR_LIMITS = {"hold_drift_rad": 0.01, "step_tracking_error": 0.05, "open_loop_rms_rad": 0.03, "open_loop_com_rms_m": 0.003}
+
+
+def load_cases(description: RobotDescription, joints: Sequence[str], setpoints: Sequence[float], suspended: Sequence[str], *, suspension_height: float = 0.1) -> dict[str, InitialState]:
+    """The two loaded cases of the actuator checks: standing on both feet, and the base held with
+    the suspended task joints at their set points (for humanoid25: hip and knee at 1.5 rad, the
+    leg's weight on the hip)."""
+    quat = np.array([0.0, 0.0, 0.0, 1.0])
+    q0 = description.standing_q()
+    q1 = q0.copy()
+    for name, target in zip(joints, setpoints):
+        if name in suspended:
+            q1[description.joint_names.index(name)] = target
+    return {
+        "standing": InitialState(description.standing_base_position.copy(), quat, q0),
+        "suspended_setpoints": InitialState(description.standing_base_position + [0.0, 0.0, suspension_height], quat.copy(), q1, fixed_base=True),
+    }
+
+
+def hold_and_track(robot, description: RobotDescription, joints: Sequence[str], cases: dict[str, InitialState]) -> tuple[dict[str, dict[str, float]], dict[str, dict[str, float]]]:
+    """Per load case and task joint: the drift of a zero velocity command over :data:`HOLD_S`, and
+    the relative error of the joint velocity reached under a :data:`TRACK_SPEED` command (towards
+    the farther joint limit; the other task joints commanded 0), averaged over the second half of
+    :data:`TRACK_STEPS` control periods."""
+    idx = robot.joint_indices(joints)
+    dt = robot.control_dt
+    drift: dict[str, dict[str, float]] = {}
+    track: dict[str, dict[str, float]] = {}
+    for case, state in cases.items():
+        q0 = robot.reset(state, velocity_joints=joints).q[idx]
+        for _ in range(int(round(HOLD_S / dt))):
+            robot.apply(np.zeros(len(joints)))
+            robot.step()
+        drift[case] = dict(zip(joints, np.abs(robot.observe().q[idx] - q0).tolist()))
+        track[case] = {}
+        for k, name in enumerate(joints):
+            info = description.joint(name)
+            start = robot.reset(state, velocity_joints=joints).q[idx[k]]
+            v = np.zeros(len(joints))
+            v[k] = TRACK_SPEED if info.upper - start >= start - info.lower else -TRACK_SPEED
+            angles = []
+            for _ in range(TRACK_STEPS):
+                robot.apply(v)
+                robot.step()
+                angles.append(robot.observe().q[idx[k]])
+            half = TRACK_STEPS // 2
+            reached = (angles[-1] - angles[half - 1]) / ((TRACK_STEPS - half) * dt)
+            track[case][name] = float(abs(reached - v[k]) / TRACK_SPEED)
+    return drift, track
 
 
 def open_loop_commands(n_joints: int, control_dt: float, duration: float = OPEN_LOOP_S) -> np.ndarray:
@@ -149,11 +236,25 @@ def open_loop_commands(n_joints: int, control_dt: float, duration: float = OPEN_
     return 0.3 * np.sin(2 * np.pi * t[:, None] / 4.0 + phase)
 
 
-def behaviour(description: RobotDescription, backends: Sequence[str], joints: Sequence[str], *, physics_dt: float = 0.004, control_dt: float = 0.032) -> BehaviourReport:
-    """Run the same commands in every engine: joint responses, standing, an open-loop sequence."""
+def behaviour(
+    description: RobotDescription,
+    backends: Sequence[str],
+    joints: Sequence[str],
+    *,
+    setpoints: Sequence[float] | None = None,
+    suspended: Sequence[str] = (),
+    options: dict[str, object] | None = None,
+    physics_dt: float = 0.004,
+    control_dt: float = 0.032,
+) -> BehaviourReport:
+    """Run the same commands in every engine: joint responses, standing, the actuators' hold and
+    tracking under load, an open-loop sequence. ``options`` are backend options by engine name."""
     from lccfw.com import FallChecker
 
     registry = get_registry()
+    cases = load_cases(description, joints, setpoints if setpoints is not None else [0.0] * len(joints), suspended)
+    drift: dict[str, dict[str, dict[str, float]]] = {}
+    track: dict[str, dict[str, dict[str, float]]] = {}
     base = description.standing_base_position
     quat = np.array([0.0, 0.0, 0.0, 1.0])
     q0 = description.standing_q()
@@ -165,8 +266,9 @@ def behaviour(description: RobotDescription, backends: Sequence[str], joints: Se
     traces: dict[str, tuple[np.ndarray, np.ndarray, bool]] = {}
     for name in backends:
         cls = registry.load("backend", name)
-        with cls(description, physics_dt=physics_dt, control_dt=control_dt) as robot:
+        with cls(description, physics_dt=physics_dt, control_dt=control_dt, options=(options or {}).get(name)) as robot:
             checker = FallChecker(description, robot.joint_names)
+            drift[name], track[name] = hold_and_track(robot, description, joints, cases)
             for k, joint in enumerate(description.joint_names):
                 robot.reset(suspended, velocity_joints=[joint])
                 for _ in range(10):
@@ -201,6 +303,8 @@ def behaviour(description: RobotDescription, backends: Sequence[str], joints: Se
         open_loop_max_angle={e: float(np.max(np.abs(tr[0] - ref_theta))) for e, tr in traces.items()},
         open_loop_rms_com={e: float(np.sqrt(np.mean(np.sum((tr[1] - ref_com) ** 2, axis=1)))) for e, tr in traces.items()},
         open_loop_fell={e: tr[2] for e, tr in traces.items()},
+        hold_drift=drift,
+        step_tracking=track,
     )
 
 
@@ -220,4 +324,13 @@ def format_behaviour(report: BehaviourReport, joints: Sequence[str]) -> str:
             for n in e[1:]
         )
     )
+    lines.append(
+        f"actuators under load (limits: drift {BEHAVIOUR_LIMITS['hold_drift_rad']:g} rad over {HOLD_S:g} s of zero command, "
+        f"tracking error {BEHAVIOUR_LIMITS['step_tracking_error']:.0%} of {TRACK_SPEED} rad/s):"
+    )
+    for n in e:
+        for case in report.hold_drift[n]:
+            drift = ", ".join(f"{j} {v:.4f}" for j, v in report.hold_drift[n][case].items())
+            track = ", ".join(f"{j} {v:.1%}" for j, v in report.step_tracking[n][case].items())
+            lines.append(f"  {n:<9} {case:<20} drift [rad]: {drift}; tracking error: {track}")
     return "\n".join(lines)

@@ -22,7 +22,7 @@ import json
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field, replace
-from typing import Any
+from typing import Any, NamedTuple
 
 import numpy as np
 
@@ -51,6 +51,7 @@ __all__ = [
     "StageResult",
     "ProtocolResult",
     "ProtocolRunner",
+    "StageProgress",
     "run_protocol",
 ]
 
@@ -83,8 +84,28 @@ class Evaluation:
     cost: float
     fell: bool
     time_on_ground_s: float
-    one_leg: bool  # ended standing on one leg and never fell (the task's success)
+    one_leg: bool  # ended standing on one leg and never fell
     params: tuple[float, ...]
+    goal: bool = False  # reached the goal configuration (EpisodeResult.goal_reached): the task's success
+    one_leg_time_s: float = 0.0  # time with only the stance foot on the floor [s]
+
+
+class StageProgress(NamedTuple):
+    """What a learning stage has done so far, after each learner iteration (for progress displays)."""
+
+    label: str  # "stage 1 back_roll (standing)", "stage 2 coordination"
+    stage_index: int  # position in the plan (stage-1 joints first, then stage 2)
+    stages: int  # learning stages in the plan
+    iteration: int  # learner iterations done in this stage
+    iterations: int  # the stage's iteration budget
+    evaluations: int  # evaluations done in this stage
+    budget: int  # the stage's evaluation budget (iterations x evaluations per iteration, or max_evaluations)
+    total_evaluations: int  # evaluations of the whole run so far
+    best_cost: float  # the lowest cost evaluated in this stage
+    best_one_leg_s: float  # time on one leg of that evaluation [s]
+    goal: bool  # an evaluation of this stage reached the goal
+    elapsed_s: float  # wall time of the run so far [s]
+    stage_elapsed_s: float  # wall time of this stage so far (since the run started or resumed) [s]
 
 
 @dataclass(frozen=True)
@@ -96,7 +117,7 @@ class StageResult:
     initial_cost: float  # cost of the initial parameters (first evaluation)
     cost: float  # cost of the selected parameters, evaluated again
     episode: EpisodeResult  # the selected parameters' episode (recorded)
-    stop_reason: str = "iterations"  # iterations, evaluations, target cost, no improvement, one-leg stand
+    stop_reason: str = "iterations"  # iterations, evaluations, target cost, no improvement, goal, one-leg stand
     iterations: int = 0  # learner iterations run
 
 
@@ -121,8 +142,14 @@ class ProtocolResult:
 
     @property
     def success(self) -> bool:
-        """The learned controller ends the episode standing on one leg, and never fell."""
-        return bool(self.final.one_leg_stand and not self.final.fell)
+        """The learned controller reaches the goal configuration on one leg (never fell, only the
+        stance foot down, CoM over it, every task joint within the goal tolerance at the end)."""
+        return bool(self.final.goal_reached)
+
+    @property
+    def first_goal_evaluation(self) -> int | None:
+        """The first learning evaluation that reached the goal (its number in history.csv)."""
+        return next((e.evaluation for e in self.history if e.goal), None)
 
 
 class Experiment:
@@ -179,6 +206,8 @@ class Experiment:
             velocity_weight=t.velocity_weight,
             fall_penalty_per_s=t.fall_penalty_per_s,
             lifted_foot=t.lifted_foot,
+            goal_tolerance_rad=t.goal_tolerance_rad,
+            end_on_fall=t.end_on_fall,
         )
 
     def config_hash(self) -> str:
@@ -361,8 +390,10 @@ class ProtocolRunner:
         checkpoint: Checkpoint | None = None,
         resume: bool = False,
         progress: ProgressFn = lambda msg: None,
+        on_iteration: Callable[[StageProgress], None] | None = None,
     ) -> None:
         self.experiment = experiment
+        self.on_iteration = on_iteration
         self.config = experiment.config
         self.progress = progress
         self._own_executor = executor is None
@@ -489,14 +520,18 @@ class ProtocolRunner:
         """Run (or continue) one learning stage; append its finished result to :attr:`stages`."""
         exp, config, spec = self.experiment, self.config, plan.spec
         p = config.protocol
-        per_stage = p.stage1_iterations if spec.stage == "stage1" else p.stage2_iterations
-        iterations = p.iterations if per_stage is None else per_stage
+        iterations = p.stage_iterations("stage1" if spec.stage == "stage1" else "stage2")
         target = p.stage1_target_cost if spec.stage == "stage1" else p.stage2_target_cost
         x0 = exp.initial_pid_params(1) if spec.stage == "stage1" else exp.initial_layer2_params()
         if state.learner is None:
             state.learner = exp.learner_cls(x0, options=exp.learner_options, rng=np.random.default_rng(plan.seed), bounds=exp.bounds(spec))
         learner = state.learner
         every = max(1, iterations // 10)
+        started = self._wall_time()
+        # the stage's best evaluation so far (a resumed stage has rows already), for progress displays
+        done = [e for e in self.history if e.stage == spec.stage and e.joint == plan.joint and e.role != "selected"]
+        best_row = min(done, key=lambda e: e.cost, default=None)
+        goal = any(e.goal for e in done)
         while state.stop_reason is None:
             if state.iteration >= iterations:
                 state.stop_reason = "iterations"
@@ -521,7 +556,7 @@ class ProtocolRunner:
             rows = [
                 Evaluation(
                     len(self.history) + k, spec.stage, plan.joint, it, c.role, r.cost, r.fell, r.time_on_ground_s,
-                    r.one_leg_stand and not r.fell, tuple(c.x.tolist()),
+                    r.one_leg_stand and not r.fell, tuple(c.x.tolist()), r.goal_reached, r.one_leg_time_s,
                 )
                 for k, (c, r) in enumerate(zip(candidates, results))
             ]
@@ -534,23 +569,31 @@ class ProtocolRunner:
             state.stalled = 0 if improved else state.stalled + 1
             state.iteration += 1
             state.stage_evaluations += len(rows)
-            if p.stop_on_one_leg and spec.stage == "stage2" and any(row.one_leg for row in rows):
+            if p.stop_on_goal and spec.stage == "stage2" and any(row.goal for row in rows):
+                state.stop_reason = "goal"
+            elif p.stop_on_one_leg and spec.stage == "stage2" and any(row.one_leg for row in rows):
                 state.stop_reason = "one-leg stand"
             self._commit(state, rows)
-            if state.iteration % every == 0 or state.iteration == iterations:
+            if self.on_iteration is not None:
+                best_row = min([*rows, *([best_row] if best_row is not None else [])], key=lambda e: e.cost)
+                goal = goal or any(e.goal for e in rows)
+                self.on_iteration(self._stage_progress(plan, state, iterations, len(rows), started, best_row, goal))
+            elif state.iteration % every == 0 or state.iteration == iterations:
                 self.progress(f"{plan.label}: iteration {state.iteration}/{iterations}  J = {costs[0]:.2f}  best = {learner.best_cost:.2f}")
         reason = state.stop_reason
         if self.checkpoint is not None:
             self.checkpoint.save_state(state)
         chosen = learner.best_x if p.select == "best" and np.isfinite(learner.best_cost) else learner.x
-        if reason == "one-leg stand":  # keep what the stage stopped for: its first one-leg stand
-            stand = next(e for e in self.history if e.stage == spec.stage and e.iteration == state.iteration - 1 and e.one_leg)
+        if reason in ("goal", "one-leg stand"):  # keep what the stage stopped for: the first such evaluation
+            hit = (lambda e: e.goal) if reason == "goal" else (lambda e: e.one_leg)
+            stand = next(e for e in self.history if e.stage == spec.stage and e.iteration == state.iteration - 1 and hit(e))
             chosen = np.array(stand.params)
         label = f"the selected parameters of {plan.label}"
         (episode,) = self.executor.run([Job(spec, chosen, record=True, label=f"episode '{label}'")])
         row = Evaluation(
             len(self.history), spec.stage, plan.joint, state.iteration, "selected", episode.cost, episode.fell,
-            episode.time_on_ground_s, episode.one_leg_stand and not episode.fell, tuple(chosen.tolist()),
+            episode.time_on_ground_s, episode.one_leg_stand and not episode.fell, tuple(chosen.tolist()), episode.goal_reached,
+            episode.one_leg_time_s,
         )
         if reason != "iterations":
             self.progress(f"{plan.label}: stopped after {state.iteration} iterations ({reason})")
@@ -560,6 +603,18 @@ class ProtocolRunner:
         if self.checkpoint is not None:
             self.checkpoint.save_stage(state.stage_index, result)
         self._commit(state, [row], save_state=False)
+
+    def _stage_progress(
+        self, plan: StagePlan, state: RunState, iterations: int, per_iteration: int, started: float, best: Evaluation, goal: bool
+    ) -> StageProgress:
+        budget = iterations * per_iteration
+        if self.config.protocol.max_evaluations is not None:
+            budget = min(budget, self.config.protocol.max_evaluations)
+        now = self._wall_time()
+        return StageProgress(
+            plan.label, state.stage_index, len(self.stage1_plans()) + int(self.config.protocol.stage2), state.iteration, iterations,
+            state.stage_evaluations, budget, len(self.history), best.cost, best.one_leg_time_s, goal, now, now - started,
+        )
 
     def _evaluate(self, plan: StagePlan, state: RunState, candidates: list[Candidate]) -> list[EpisodeResult]:
         spec = plan.spec

@@ -23,7 +23,7 @@ from lccfw.protocol import Evaluation, Experiment, ProtocolResult
 __all__ = ["trajectory_arrays", "prepare_run_dir", "write_config", "write_results", "episode_summary", "library_versions", "history_csv", "RESULT_FILE"]
 
 RESULT_FILE = "result.json"
-HISTORY_COLUMNS = ["evaluation", "stage", "joint", "iteration", "role", "cost", "fell", "time_on_ground_s", "one_leg", "params"]
+HISTORY_COLUMNS = ["evaluation", "stage", "joint", "iteration", "role", "cost", "fell", "time_on_ground_s", "one_leg", "goal", "one_leg_time_s", "params"]
 
 
 def prepare_run_dir(out: Path) -> Path:
@@ -64,11 +64,13 @@ def episode_summary(ep: EpisodeResult, joints: tuple[str, ...]) -> dict[str, Any
         "fell": ep.fell,
         "time_on_ground_s": ep.time_on_ground_s,
         "longest_unsupported_s": ep.longest_unsupported_s,
+        "goal_reached": ep.goal_reached,
         "one_leg_stand": ep.one_leg_stand,
         "one_leg_time_s": ep.one_leg_time_s,
         "final_errors_rad": dict(zip(joints, ep.final_errors.tolist())),
         "com_drift_m": ep.com_drift,
         "diverged": ep.diverged,
+        "ended_at_fall_s": ep.ended_at_fall_s,
     }
 
 
@@ -121,11 +123,14 @@ def write_results(out: Path, experiment: Experiment, result: ProtocolResult) -> 
             "iterations": result.stage2.iterations,
             "stop_reason": result.stage2.stop_reason,
         },
+        "goal_reached": result.final.goal_reached,
+        "goal_tolerance_rad": experiment.task.goal_tolerance_rad,
+        "first_goal_evaluation": result.first_goal_evaluation,
         "first_one_leg_evaluation": next((e.evaluation for e in result.history if e.one_leg), None),
         "baseline": episode_summary(result.baseline, joints),
         "final": episode_summary(result.final, joints),
         "evaluations": result.evaluations,
-        "iterations_per_stage": config.protocol.iterations,
+        "iterations_per_stage": {stage: config.protocol.stage_iterations(stage) for stage in ("stage1", "stage2")},
         "wall_time_s": result.wall_time_s,
         "execution": result.execution,
         "versions": library_versions(result.versions),
@@ -147,7 +152,7 @@ def history_csv(history: list[Evaluation]) -> str:
         writer.writerow(
             [
                 e.evaluation, e.stage, e.joint, e.iteration, e.role, repr(e.cost), int(e.fell), repr(e.time_on_ground_s),
-                int(e.one_leg), " ".join(repr(v) for v in e.params),
+                int(e.one_leg), int(e.goal), repr(e.one_leg_time_s), " ".join(repr(v) for v in e.params),
             ]
         )
     return buf.getvalue()

@@ -27,6 +27,13 @@ class Task:
     read as plain numbers per 32 ms sample, as in the paper. With exponential convergence
     e(t) = e0 exp(-k t) the two terms are e0^2/(2 k dt) and k e0^2/(2 dt): the unweighted sum is
     lowest at k = 1/s, a moderate speed, which is why the paper's weighting of 1 is kept.
+
+    With ``end_on_fall`` the simulation stops at the control step where the episode has fallen
+    (a non-foot link or a low CoM on the floor, or the CoM unsupported for ``max_unsupported_s``):
+    the squared errors and velocities are summed over the simulated samples only, and every
+    remaining sample counts as time on the ground (its recorded state is the pose of the fall). A
+    robot on the floor cannot get up in this task; what its joints would do lying there is not
+    simulated, so it is not charged either.
     """
 
     joints: tuple[str, ...]
@@ -37,6 +44,8 @@ class Task:
     velocity_weight: float = 1.0
     fall_penalty_per_s: float = 100.0
     lifted_foot: str = "left_foot"
+    goal_tolerance_rad: float = 0.1  # the goal: every task joint this close to its set point at T [rad]
+    end_on_fall: bool = False  # end the simulation at the fall; the rest is charged as time on the ground
 
     def __post_init__(self) -> None:
         if len(self.joints) != len(self.setpoints):

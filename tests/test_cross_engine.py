@@ -1,16 +1,24 @@
-"""Behavioural parity: the same commands in PyBullet and MuJoCo, and how far they disagree."""
+"""Behavioural parity: the same commands in PyBullet and MuJoCo, and how far they disagree; the
+actuator targets (hold a zero command under load, track a velocity command) on both engines."""
+
+import json
 
 import numpy as np
 import pytest
+from typer.testing import CliRunner
 
-from lccfw.parity import RESPONSE_SPEED, behaviour
+from lccfw.cli import app
+from lccfw.parity import BEHAVIOUR_LIMITS, RESPONSE_SPEED, behaviour
 
 TASK = ["back_roll", "left_hip_pitch", "left_knee_pitch"]
+SETPOINTS = [0.4, 1.5, 1.5]
+SUSPENDED = ["left_hip_pitch", "left_knee_pitch"]
+ENGINES = ("pybullet", "mujoco")
 
 
 @pytest.fixture(scope="module")
 def report(description):
-    return behaviour(description, ["pybullet", "mujoco"], TASK)
+    return behaviour(description, list(ENGINES), TASK, setpoints=SETPOINTS, suspended=SUSPENDED)
 
 
 def test_every_joint_commanded_positive_moves_positive_in_both_engines(report):
@@ -18,7 +26,7 @@ def test_every_joint_commanded_positive_moves_positive_in_both_engines(report):
     for joint, values in report.joint_response.items():
         assert values["pybullet"] > 0 and values["mujoco"] > 0, (joint, values)
     for joint in TASK:
-        for engine in ("pybullet", "mujoco"):
+        for engine in ENGINES:
             assert report.joint_response[joint][engine] == pytest.approx(ideal, rel=0.1), (joint, engine)
 
 
@@ -26,10 +34,44 @@ def test_the_standing_robot_stays_standing_in_both_engines(report):
     assert report.standing == {"pybullet": True, "mujoco": True}
 
 
-def test_open_loop_divergence_between_engines_is_measured_and_bounded(report):
-    # not zero: the engines' servos differ (see the robot README); the number is the point
-    assert report.open_loop_rms_angle["pybullet"] == 0.0
+@pytest.mark.parametrize("engine", ENGINES)
+def test_a_zero_command_holds_the_task_joints_under_load(report, engine):
+    # standing on both feet (PyBullet's plain velocity motors crept 0.08 / 0.31 / 0.41 rad here), and
+    # the base held with the leg at 1.5 / 1.5 rad (MuJoCo's damper servo sagged 0.65 rad at the hip)
+    assert set(report.hold_drift[engine]) == {"standing", "suspended_setpoints"}
+    for case, drift in report.hold_drift[engine].items():
+        assert set(drift) == set(TASK)
+        assert max(drift.values()) <= BEHAVIOUR_LIMITS["hold_drift_rad"] == 0.01, (case, drift)
+
+
+@pytest.mark.parametrize("engine", ENGINES)
+def test_a_velocity_command_is_tracked_within_5_percent_under_load(report, engine):
+    for case, errors in report.step_tracking[engine].items():
+        assert set(errors) == set(TASK)
+        assert max(errors.values()) <= BEHAVIOUR_LIMITS["step_tracking_error"] == 0.05, (case, errors)
+
+
+def test_open_loop_joint_angles_agree_between_engines(report):
+    assert report.open_loop_rms_angle["pybullet"] == 0.0  # the reference engine
     rms = report.open_loop_rms_angle["mujoco"]
-    assert np.isfinite(rms) and 1e-4 < rms < 0.2
-    assert report.open_loop_rms_com["mujoco"] < 0.03
+    assert 0 < rms <= BEHAVIOUR_LIMITS["open_loop_rms_rad"] == 0.03
     assert report.open_loop_fell == {"pybullet": False, "mujoco": False}
+
+
+def test_open_loop_com_difference_is_measured_and_reported_as_a_failure_above_its_limit(report):
+    # the sequence tips the standing robot back onto its heels with the feet slipping, where the
+    # engines' contact models part (see the robot README): measured, finite, and reported when above 3 mm
+    com = report.open_loop_rms_com["mujoco"]
+    assert np.isfinite(com) and com > 0
+    assert any(f.startswith("open_loop_com_rms_m mujoco") for f in report.failures()) == (com > BEHAVIOUR_LIMITS["open_loop_com_rms_m"])
+
+
+def test_behaviour_json_has_every_target_per_engine(description):
+    res = CliRunner().invoke(app, ["robots", "check", "--behaviour", "--backend", "mujoco", "--format", "json"])
+    doc = json.loads(res.stdout)
+    b = doc["behaviour"]
+    assert set(b["hold_drift_rad"]) == set(b["step_tracking_error"]) == {"mujoco"}
+    assert set(b["hold_drift_rad"]["mujoco"]) == {"standing", "suspended_setpoints"}
+    assert b["open_loop_rms_rad"] == {} and b["open_loop_com_rms_m"] == {}  # one engine: nothing to compare
+    assert b["limits"] == BEHAVIOUR_LIMITS
+    assert res.exit_code == (1 if doc["failed"] else 0), res.output

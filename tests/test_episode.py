@@ -99,6 +99,44 @@ def test_time_on_one_leg_counts_samples_with_only_the_stance_foot_down(descripti
     assert hand.one_leg_time_s == 0.0 and hand.fell and hand.time_on_ground_s == pytest.approx(11 * 0.032)
 
 
+def test_goal_needs_the_stance_foot_alone_the_com_over_it_and_every_joint_within_tolerance(description):
+    from lccfw.episode import goal_reached
+
+    task = Task(("back_roll",), (0.4,), duration=0.32, control_dt=0.032, goal_tolerance_rad=0.1)
+    feet = frozenset({"left_foot", "right_foot"})
+    ok = dict(fell=False, contacts=frozenset({"right_foot"}), feet=feet, unsupported=False, final_errors=np.array([0.1]))
+    assert goal_reached(task, **ok)
+    assert not goal_reached(task, **{**ok, "fell": True})
+    assert not goal_reached(task, **{**ok, "contacts": feet})  # both feet down
+    assert not goal_reached(task, **{**ok, "contacts": frozenset({"left_foot"})})  # on the lifted foot
+    assert not goal_reached(task, **{**ok, "contacts": frozenset()})  # in the air
+    assert not goal_reached(task, **{**ok, "unsupported": True})  # CoM outside the stance sole
+    assert not goal_reached(task, **{**ok, "final_errors": np.array([-0.1001])})
+
+
+def test_an_episode_ended_at_its_fall_charges_the_rest_as_time_on_the_ground(description):
+    from dataclasses import replace
+
+    from lccfw.com import FallChecker
+
+    _, task, ctrl, _ = _setup(description)
+    standing = InitialState(description.standing_base_position, np.array([0, 0, 0, 1.0]), description.standing_q())
+    checker = FallChecker(description)
+    full = run_episode(Integrator(description, contacts={"right_foot", "left_hand"}), task, ctrl, standing, fall_checker=checker, record=True)
+    robot = Integrator(description, contacts={"right_foot", "left_hand"})
+    ended = run_episode(robot, replace(task, end_on_fall=True), ctrl, standing, fall_checker=checker, record=True)
+    assert robot.steps == 0 and ended.ended_at_fall_s == 0.0 and full.ended_at_fall_s is None  # on the ground at t = 0
+    assert ended.fell and ended.time_on_ground_s == pytest.approx(11 * 0.032) == full.time_on_ground_s
+    # only the simulated sample's error and velocity are charged, then 100 per second on the ground
+    assert ended.cost == pytest.approx(1.0 + 100.0 * 11 * 0.032, abs=1e-12)
+    np.testing.assert_array_equal(ended.trajectory.theta, np.zeros((11, 1)))  # the pose of the fall, held
+    # an episode that does not fall runs to its end and costs the same either way
+    both = {"right_foot", "left_foot"}
+    a = run_episode(Integrator(description, contacts=both), task, ctrl, standing, fall_checker=checker)
+    b = run_episode(Integrator(description, contacts=both), replace(task, end_on_fall=True), ctrl, standing, fall_checker=checker)
+    assert (a.cost, a.fell, b.ended_at_fall_s) == (b.cost, False, None)
+
+
 class RecordsState(LinearLayer):
     """A coordination layer that reads the robot state: v = u + gain * q[joint] (for the test)."""
 

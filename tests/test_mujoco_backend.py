@@ -180,11 +180,12 @@ def test_fixed_base_placed_at_reset_equals_a_model_compiled_at_that_pose(robot, 
     spec.body("pelvis").quat = [np.cos(0.3), 0.0, 0.0, np.sin(0.3)]
     m = spec.compile()
     d = mujoco.MjData(m)
-    m.actuator_gainprm[:], m.actuator_biasprm[:] = robot.model.actuator_gainprm, robot.model.actuator_biasprm
     d.qpos[:] = description.standing_q()
-    d.ctrl[:] = description.standing_q()
+    d.act[:] = description.standing_q()  # the servo references start at the reset angles
     idx = [description.joint_names.index(j) for j in TASK_JOINTS]
+    lead = 10.0 / robot.options.servo_kp  # anti-windup: effort / kp, once per control period
     for v in commands:
+        d.act[idx] = np.clip(d.act[idx], d.qpos[idx] - lead, d.qpos[idx] + lead)
         d.ctrl[idx] = v
         mujoco.mj_step(m, d, nstep=robot.substeps)
     np.testing.assert_allclose(d.qpos, ours[-1, :25], atol=1e-12)

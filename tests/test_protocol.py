@@ -105,9 +105,9 @@ class FakeExecutor(Executor):
 
     kind = "fake"
 
-    def __init__(self, cost, one_leg=lambda spec, x: False):
+    def __init__(self, cost, one_leg=lambda spec, x: False, goal=lambda spec, x: False):
         super().__init__(workers=1)
-        self.cost, self.one_leg = cost, one_leg
+        self.cost, self.one_leg, self.goal = cost, one_leg, goal
         self.episodes = 0
 
     def imap(self, jobs):
@@ -117,13 +117,13 @@ class FakeExecutor(Executor):
             yield i, EpisodeResult(
                 cost=float(self.cost(job.spec, job.x)), joint_costs=np.zeros(n), fell=False, time_on_ground_s=0.0,
                 longest_unsupported_s=0.0, final_errors=np.zeros(n), one_leg_stand=bool(self.one_leg(job.spec, job.x)),
-                one_leg_time_s=0.0, com_drift=0.0,
+                one_leg_time_s=0.0, com_drift=0.0, goal_reached=bool(self.goal(job.spec, job.x)),
             )
 
 
-def fake_run(settings, cost=lambda spec, x: float(np.sum(x**2)), one_leg=lambda spec, x: False):
+def fake_run(settings, cost=lambda spec, x: float(np.sum(x**2)), one_leg=lambda spec, x: False, goal=lambda spec, x: False):
     experiment = Experiment(load_config(None, ["protocol.iterations=10"] + settings))
-    return run_protocol(experiment, executor=FakeExecutor(cost, one_leg))
+    return run_protocol(experiment, executor=FakeExecutor(cost, one_leg, goal))
 
 
 def stage_rows(result, stage, joint=None):
@@ -160,6 +160,29 @@ def test_stage_2_can_stop_at_the_first_one_leg_stand_and_the_history_marks_it():
     assert not np.array_equal(result.stage2.params, np.eye(3).ravel())
     untouched = fake_run(["protocol.stage1=false"], one_leg=one_leg)
     assert untouched.stage2.iterations == 10
+
+
+def test_stage_2_stops_at_the_first_evaluation_that_reaches_the_goal_and_keeps_it():
+    def goal(spec, x):  # the first perturbed W whose W[0, 1] moved up
+        return spec.coordination and x[1] > 0.02
+
+    result = fake_run(["protocol.stage1=false", "protocol.stage2_iterations=500"], goal=goal)
+    rows = stage_rows(result, "stage2")
+    first = next(e for e in rows if e.goal)
+    assert result.stage2.stop_reason == "goal" and rows[-1].iteration == first.iteration  # stopped after that iteration
+    assert result.stage2.iterations == first.iteration + 1 < 500
+    np.testing.assert_array_equal(result.stage2.params, first.params)
+    assert result.first_goal_evaluation == first.evaluation and result.success  # the final episode runs the kept W
+    assert fake_run(["protocol.stage1=false", "protocol.stop_on_goal=false"], goal=goal).stage2.iterations == 10
+
+
+def test_stage_iterations_default_to_40_per_joint_and_1000_in_stage_2_unless_iterations_is_set():
+    p = load_config(None).protocol
+    assert (p.iterations, p.stage_iterations("stage1"), p.stage_iterations("stage2")) == (None, 40, 1000)
+    p = load_config(None, ["protocol.iterations=3"]).protocol
+    assert (p.stage_iterations("stage1"), p.stage_iterations("stage2")) == (3, 3)
+    p = load_config(None, ["protocol.iterations=3", "protocol.stage2_iterations=7"]).protocol
+    assert (p.stage_iterations("stage1"), p.stage_iterations("stage2")) == (3, 7)
 
 
 def test_a_learner_that_never_evaluates_its_iterate_gets_one_initial_evaluation():

@@ -6,9 +6,10 @@ importer welds the root link to the world otherwise), a floor plane and one gene
 joint. Every engine setting and its reason is in the robot README ("Engine settings").
 
 Exact resets: ``mj_resetData`` clears the whole state (warm start and warning counters included),
-then the initial ``qpos`` is written and ``mj_forward`` computes the first observation. The model
-fields the backend changes per episode (actuator gains/biases and, for a fixed base, the base
-placement) are all rewritten at every reset, so equal inputs give bit-identical episodes (tested).
+then the initial ``qpos`` and the servo references (``act``) are written and ``mj_forward``
+computes the first observation. The one model field the backend changes per episode (for a fixed
+base, the base placement) is rewritten at every reset, so equal inputs give bit-identical episodes
+(tested).
 
 Fixed base: a second model is compiled from the same URDF *without* the free joint, so the base
 link is rigidly part of the world (exact: no soft weld constraint, no drift). Its placement is
@@ -78,13 +79,13 @@ class MuJoCoOptions(BackendOptions):
         description="MuJoCo integrator; implicitfast integrates the servo damping implicitly at about the cost of "
         "euler (euler and rk4 treat it explicitly: unstable for these gains on the light links; rk4 costs ~4x)",
     )
-    velocity_kv: float = Field(
-        10.0, gt=0, description="velocity servo gain [N m s/rad]: torque = kv (v* - v), clipped to the URDF effort"
+    servo_kp: float = Field(
+        500.0,
+        gt=0,
+        description="stiffness of every joint's servo [N m/rad]: torque = kp (r - q) - kv v, clipped to the URDF effort, "
+        "where the reference r integrates the velocity command (held joints: command 0, r = the reset angle)",
     )
-    position_kp: float = Field(
-        200.0, gt=0, description="position servo stiffness of held joints [N m/rad], torque clipped to the URDF effort"
-    )
-    position_kd: float = Field(2.0, ge=0, description="position servo damping of held joints [N m s/rad]")
+    servo_kv: float = Field(2.0, ge=0, description="damping of every joint's servo [N m s/rad] (integrated implicitly)")
     armature: float = Field(
         0.005,
         ge=0,
@@ -104,6 +105,7 @@ class _World:
         self.qadr = np.array([model.jnt_qposadr[model.joint(n).id] for n in names], dtype=int)
         self.vadr = np.array([model.jnt_dofadr[model.joint(n).id] for n in names], dtype=int)
         self.act = np.array([model.actuator(n).id for n in names], dtype=int)
+        self.actadr = model.actuator_actadr[self.act].astype(int)
         self.floor = model.geom(FLOOR).id
         self.base_body = model.body(description.base_link).id
         self.geom_link = [model.body(int(b)).name for b in model.geom_bodyid]
@@ -119,8 +121,10 @@ class MuJoCoRobot(Robot):
       static bodies, visual geoms discarded; joint damping 0.01 and the 10 N m effort come from the URDF.
     - Every robot geom and the floor get friction (``lateral_friction``, 0, 0) with condim 3: MuJoCo
       takes the maximum of the two geoms, so foot/floor is 0.8; no torsional or rolling friction.
-    - One general actuator per joint, force clipped to +-URDF effort: a velocity servo
-      ``kv (v* - v)`` for ``velocity_joints``, a position servo ``kp (q0 - q) - kd v`` otherwise.
+    - One servo per joint on an integrated velocity reference (MuJoCo's ``intvelocity``):
+      ``dr/dt = v*`` (the command; 0 for held joints, whose reference stays at the reset angle),
+      torque ``kp (r - q) - kv v`` clipped to +-URDF effort; the reference leads the joint by at
+      most ``effort / kp`` (anti-windup, once per control period).
     """
 
     backend_name = "mujoco"
@@ -140,8 +144,8 @@ class MuJoCoRobot(Robot):
         self._use(self._world(fixed_base=False))
         self._fixed = False
         self._time = 0.0
-        self._vel_act = np.zeros(0, dtype=int)
-        self._vel_limit = np.zeros(0)
+        self._vel_act = self._vel_actadr = self._vel_qadr = np.zeros(0, dtype=int)
+        self._vel_limit = self._windup = np.zeros(0)
         self._closed = False
 
     @classmethod
@@ -207,13 +211,25 @@ class MuJoCoRobot(Robot):
             if joint is None:
                 raise SimulationError(f"MuJoCo's model of {desc.urdf.name} lacks joint '{j.name}'")
             joint.armature = self.options.armature
+            # MuJoCo's intvelocity actuator: the activation r integrates the velocity command
+            # (dr/dt = ctrl, kept inside the joint range), torque kp (r - q) - kv v, clipped to +-effort
+            kp, kv = self.options.servo_kp, self.options.servo_kv
+            gain = np.zeros(10)
+            gain[0] = kp
+            bias = np.zeros(10)
+            bias[1:3] = -kp, -kv
             spec.add_actuator(
                 name=j.name,
                 target=j.name,
                 trntype=mujoco.mjtTrn.mjTRN_JOINT,
+                dyntype=mujoco.mjtDyn.mjDYN_INTEGRATOR,
                 gaintype=mujoco.mjtGain.mjGAIN_FIXED,
+                gainprm=gain,
                 biastype=mujoco.mjtBias.mjBIAS_AFFINE,
-                ctrllimited=mujoco.mjtLimited.mjLIMITED_FALSE,  # velocity or angle: clipped by the backend
+                biasprm=bias,
+                ctrllimited=mujoco.mjtLimited.mjLIMITED_FALSE,  # clipped to the URDF velocity by the backend
+                actlimited=mujoco.mjtLimited.mjLIMITED_TRUE,
+                actrange=[j.lower, j.upper],
                 forcelimited=mujoco.mjtLimited.mjLIMITED_TRUE,
                 forcerange=[-j.effort, j.effort],
             )
@@ -257,19 +273,15 @@ class MuJoCoRobot(Robot):
             d.qpos[3:7] = wxyz
         d.qpos[w.qadr] = q0
 
-        # actuator modes: velocity servo kv (ctrl - v) or position servo kp (ctrl - q) - kd v
-        o = self.options
-        act = w.act
-        is_vel = np.zeros(len(self.joint_names), dtype=bool)
-        is_vel[vel] = True
-        m.actuator_gainprm[act] = 0.0
-        m.actuator_biasprm[act] = 0.0
-        m.actuator_gainprm[act, 0] = np.where(is_vel, o.velocity_kv, o.position_kp)
-        m.actuator_biasprm[act, 1] = np.where(is_vel, 0.0, -o.position_kp)
-        m.actuator_biasprm[act, 2] = np.where(is_vel, -o.velocity_kv, -o.position_kd)
-        d.ctrl[act] = np.where(is_vel, 0.0, q0)
-        self._vel_act = act[vel]
+        # every joint's servo reference starts at its reset angle; held joints keep command 0
+        w_act = w.actadr
+        d.act[w_act] = q0
+        d.ctrl[w.act] = 0.0
+        self._vel_act = w.act[vel]
+        self._vel_actadr = w_act[vel]
+        self._vel_qadr = w.qadr[vel]
         self._vel_limit = self.velocity_limits[vel]
+        self._windup = self.effort_limits[vel] / self.options.servo_kp
         self._time = 0.0
         mujoco.mj_forward(m, d)  # kinematics and contacts of the initial state
         return self.observe()
@@ -280,6 +292,11 @@ class MuJoCoRobot(Robot):
 
     def step(self) -> None:
         m, d = self.model, self.data
+        # anti-windup: the reference leads the joint by at most the error that saturates the servo
+        # (effort / kp); a blocked joint does not wind its reference up and spring back later
+        q = d.qpos[self._vel_qadr]
+        r = d.act[self._vel_actadr]
+        d.act[self._vel_actadr] = np.clip(r, q - self._windup, q + self._windup)
         before = [d.warning[w].number for w in _DIVERGENCE_WARNINGS]
         mujoco.mj_step(m, d, nstep=self.substeps)
         t0 = self._time

@@ -52,7 +52,23 @@ GRAVITY = -9.81  # [m/s^2]
 
 
 class PyBulletOptions(BackendOptions):
-    solver_iterations: int = Field(50, ge=1, description="constraint solver iterations per physics step (PyBullet's default)")
+    solver_iterations: int = Field(
+        30, ge=1, description="constraint solver iterations per physics step (PyBullet's default is 50; with the servos' "
+        "position term 30 hold the standing robot within 3.3 mrad and 1 mm over 2 s, 20 let its ankles drift 9 mrad)"
+    )
+    servo_position_gain: float = Field(
+        0.5,
+        gt=0,
+        le=1,
+        description="PyBullet's positionGain of the task joints' servo: the fraction of the reference error corrected "
+        "per physics step (PyBullet's default 0.1 lets a hip flexing against a planted foot lag 30 % behind 0.5 rad/s)",
+    )
+    servo_windup: float = Field(
+        0.02,
+        gt=0,
+        description="largest lead of a task joint's integrated reference over its angle [rad] (anti-windup; "
+        "MuJoCo's is effort / servo_kp = 0.02 rad)",
+    )
 
 
 class PyBulletRobot(Robot):
@@ -64,8 +80,13 @@ class PyBulletRobot(Robot):
     - Self-collision on for every pair but parent/child, the pairs MuJoCo collides by default.
     - Floor friction 1.0 and link friction from ``robot.toml``: Bullet multiplies the two, so the
       foot/floor Coulomb coefficient is the robot's ``lateral_friction``.
-    - Velocity motors (``VELOCITY_CONTROL``) with force limit = URDF effort; held joints use
-      ``POSITION_CONTROL`` with the same force limit.
+    - Velocity-commanded joints: a servo on an integrated velocity reference. The reference r
+      integrates the command every physics step (``r += v* dt``, kept inside the joint range and
+      at most ``servo_windup`` ahead of the joint); PyBullet's ``POSITION_CONTROL`` constraint
+      drives the joint at ``v* + gain (r - q) / dt``, with force limit = URDF effort. A plain
+      ``VELOCITY_CONTROL`` motor creeps under load (its iterative solution leaks and nothing
+      corrects the position); the reference term corrects it. Held joints are the same servo
+      with command 0: ``POSITION_CONTROL`` at their reset angle, same gain and force limit.
     """
 
     backend_name = "pybullet"
@@ -88,6 +109,9 @@ class PyBulletRobot(Robot):
         self._time = 0.0
         self._vel_idx = np.zeros(0, dtype=int)
         self._vel_limit = np.zeros(0)
+        self._v = self._ref = self._ref_lo = self._ref_hi = np.zeros(0)
+        self._lower = np.array([j.lower for j in description.joints])
+        self._upper = np.array([j.upper for j in description.joints])
         self._link_names: dict[int, str] = {}
         self._push: tuple[int, list[float]] | None = None
 
@@ -166,7 +190,12 @@ class PyBulletRobot(Robot):
         self._vel_local = vel
         self._vel_idx = self._idx[vel]
         self._vel_limit = self.velocity_limits[vel]
-        self._vel_force = self.effort_limits[vel]
+        self._vel_force = self.effort_limits[vel].tolist()
+        self._vel_ids = self._vel_idx.tolist()
+        self._gains = [self.options.servo_position_gain] * vel.size
+        self._ones = [1.0] * vel.size
+        self._ref = q0[vel].copy()  # the servo references start at the reset angles
+        self._ref_lo, self._ref_hi = self._lower[vel], self._upper[vel]
         if held.size:
             p.setJointMotorControlArray(
                 body,
@@ -175,6 +204,7 @@ class PyBulletRobot(Robot):
                 targetPositions=q0[held].tolist(),
                 targetVelocities=[0.0] * held.size,
                 forces=self.effort_limits[held].tolist(),
+                positionGains=[self.options.servo_position_gain] * held.size,
             )
         self._time = 0.0
         self.apply(np.zeros(vel.size))
@@ -183,26 +213,34 @@ class PyBulletRobot(Robot):
 
     # -- control loop ---------------------------------------------------------------------------
     def apply(self, v: np.ndarray) -> None:
-        v = self.checked_command(v, self._vel_limit)
-        if self._vel_idx.size:
-            self._p.setJointMotorControlArray(
-                self._body,
-                self._vel_idx.tolist(),
-                pybullet.VELOCITY_CONTROL,
-                targetVelocities=v.tolist(),
-                forces=self._vel_force.tolist(),
-            )
+        self._v = self.checked_command(v, self._vel_limit)
 
     def step(self) -> None:
-        step = self._p.stepSimulation
-        if self._push is None:
-            for _ in range(self.substeps):
-                step()
-        else:
-            for _ in range(self.substeps):
+        p = self._p
+        step = p.stepSimulation
+        n = self._vel_idx.size
+        if n:
+            # anti-windup, once per control period: the reference leads the joint by at most servo_windup
+            q = np.fromiter((s[0] for s in p.getJointStates(self._body, self._vel_ids)), dtype=float, count=n)
+            lead = self.options.servo_windup
+            ref = np.clip(self._ref, q - lead, q + lead)
+            v, dt = self._v, self.physics_dt
+            velocities = v.tolist()
+        for _ in range(self.substeps):
+            if n:
+                # target the reference at the start of the physics step, with v* as feed-forward:
+                # the constraint's velocity is v* + gain (r - q) / dt, so a tracking joint moves at v*
+                p.setJointMotorControlArray(
+                    self._body, self._vel_ids, pybullet.POSITION_CONTROL, targetPositions=ref.tolist(),
+                    targetVelocities=velocities, forces=self._vel_force, positionGains=self._gains, velocityGains=self._ones,
+                )
+                ref = np.clip(ref + v * dt, self._ref_lo, self._ref_hi)
+            if self._push is not None:
                 self._apply_push()
-                step()
-            self._push = None
+            step()
+        self._push = None
+        if n:
+            self._ref = ref
         self._time += self.control_dt
 
     def observe(self) -> Observation:

@@ -31,35 +31,70 @@ def check(
     behaviour: Annotated[
         bool, typer.Option("--behaviour", help="Also drive every engine with the same commands and measure how far they disagree.")
     ] = False,
+    set_: Annotated[
+        list[str] | None,
+        typer.Option("--set", help="Config value for the behaviour checks, e.g. task.joints=[...] or backend.servo_kp=800 (repeatable)."),
+    ] = None,
+    format_: Annotated[str, typer.Option("--format", help="text, or json (one object on stdout).")] = "text",
 ) -> None:
     """Print Pinocchio's and each engine's masses, CoM, joints, limits, axes and actuator limits side by side.
 
-    Exits non-zero when an engine disagrees with Pinocchio beyond the stated tolerance.
+    Exits non-zero when an engine disagrees with Pinocchio beyond the stated tolerance, or (with
+    --behaviour) when an actuator misses its hold, tracking or cross-engine targets.
     """
+    import json
+
+    from lccfw.exceptions import InvalidConfig
     from lccfw.parity import model_infos, parity_checks, format_report
     from lccfw.plugins import get_registry
     from lccfw.robot import load_description
 
+    if format_ not in ("text", "json"):
+        raise InvalidConfig(f"--format must be text or json, got '{format_}'")
     description = load_description(robot)
     names = backend or get_registry().names("backend")
     infos = model_infos(description, names)
     checks = parity_checks(infos)
-    typer.echo(f"robot {description.name} ({description.urdf})")
-    typer.echo(format_report(checks, infos, verbose=verbose))
     failed = [c.quantity for c in checks if not c.ok]
+    doc: dict = {"robot": description.name, "urdf": str(description.urdf), "checks": [
+        {"quantity": c.quantity, "values": c.values, "max_diff": c.max_diff, "tolerance": c.tolerance, "ok": c.ok} for c in checks
+    ]}
+    text = [f"robot {description.name} ({description.urdf})", format_report(checks, infos, verbose=verbose)]
     if behaviour:
-        from lccfw.config import TaskConfig
+        from lccfw.config import load_config, resolve_plugin_options
         from lccfw.parity import behaviour as run_behaviour
         from lccfw.parity import format_behaviour
 
-        joints = TaskConfig().joints
-        report = run_behaviour(description, names, joints)
-        typer.echo("")
-        typer.echo(format_behaviour(report, joints))
+        config = load_config(None, list(set_ or []))
+        extra = dict(config.backend.model_extra or {})
+        registry = get_registry()
+        # backend.* options apply to every checked engine that has them (backend.name is ignored here)
+        options = {}
+        for name in names:
+            cls = registry.load("backend", name)
+            own = {k: v for k, v in extra.items() if k in cls.Options.model_fields}
+            options[name] = resolve_plugin_options("backend", cls.Options, own)
+        unknown = sorted(k for k in extra if not any(k in registry.load("backend", n).Options.model_fields for n in names))
+        if unknown:
+            raise InvalidConfig(f"backend option(s) {', '.join(unknown)} belong to none of the checked engines ({', '.join(names)})")
+        t = config.task
+        report = run_behaviour(
+            description, names, t.joints, setpoints=t.setpoints, suspended=config.protocol.suspended_joints, options=options,
+            physics_dt=t.physics_dt, control_dt=t.control_dt,
+        )
+        text += ["", format_behaviour(report, t.joints)]
         wrong = [j for j, v in report.joint_response.items() if any(x <= 0 for x in v.values())]
         failed += [f"joint response sign ({', '.join(wrong)})"] if wrong else []
         failed += [f"standing ({n})" for n, ok in report.standing.items() if not ok]
+        failed += report.failures()
+        doc["behaviour"] = report.to_json()
+    doc["failed"] = failed
+    if format_ == "json":
+        typer.echo(json.dumps(doc, indent=1))
+    else:
+        typer.echo("\n".join(text))
     if failed:
         typer.echo(f"Error: engines disagree beyond tolerance on: {', '.join(failed)}", err=True)
         raise typer.Exit(code=1)
-    typer.echo(f"all {len(checks)} checks within tolerance for {', '.join(infos)}")
+    if format_ == "text":
+        typer.echo(f"all {len(checks)} checks within tolerance for {', '.join(infos)}")

@@ -34,7 +34,8 @@ def run(
     layer2: Annotated[str | None, typer.Option(help="Layer-2 family (coordination, learned in stage 2). (default: linear)")] = None,
     seed: Annotated[int | None, typer.Option(help="Integer all randomness derives from. (default: 0)")] = None,
     iterations: Annotated[
-        int | None, typer.Option(help="Learner iterations per learning stage (each stage-1 joint, and stage 2). (default: 40)")
+        int | None,
+        typer.Option(help="Learner iterations per learning stage (each stage-1 joint, and stage 2). (default: 40 per stage-1 joint; stage 2 until the goal, at most 1000)"),
     ] = None,
     out: Annotated[Path | None, typer.Option(help="Run directory to create. (default: runs/<time>-<backend>-<learner>-seed<seed>)")] = None,
     config: Annotated[Path | None, typer.Option("--config", help="TOML config file (e.g. a run's config.toml to repeat it).")] = None,
@@ -113,14 +114,20 @@ def run(
     checkpoint = Checkpoint(run_dir) if resume is not None else None
     if checkpoint is not None and not checkpoint.exists():
         raise CheckpointError(f"--resume '{run_dir}' has no checkpoint ({checkpoint.dir / 'state.pkl'} is missing)")
-    progress = progress_printer(quiet)
+    from lccfw.cli._progress import LiveProgress, wants_live_display
+
+    live = LiveProgress(stop_on_goal=cfg.protocol.stop_on_goal) if wants_live_display(quiet) else None
+    progress = live.message if live is not None else progress_printer(quiet)
 
     p = cfg.protocol
-    s1, s2 = (p.iterations if n is None else n for n in (p.stage1_iterations, p.stage2_iterations))
+    s1, s2 = p.stage_iterations("stage1"), p.stage_iterations("stage2")
     stages = f"{s1} iterations per stage" if s1 == s2 else f"{s1} iterations per stage-1 joint, {s2} in stage 2"
+    if p.stop_on_goal and p.stage2:
+        stages += " (stage 2 stops at the goal)"
     ex = cfg.execution
     # the executor first: an executor that cannot start (no Ray, no cluster) leaves no run directory
-    pool = make_executor(experiment, kind=ex.kind, workers=ex.workers, address=ex.ray_address, notify=progress)
+    workers = ex.workers if ex.kind == "ray" else ex.local_workers
+    pool = make_executor(experiment, kind=ex.kind, workers=workers, address=ex.ray_address, notify=progress)
     if resume is None:
         try:
             config_text = dump_config(cfg, experiment.resolved_plugin_options())
@@ -139,7 +146,9 @@ def run(
         f"{verb}: backend {cfg.backend.name}, learner {cfg.learner.name}, controller {layers_text}, seed {cfg.seed}, {stages}, "
         f"executor {pool.describe()} -> {run_dir}"
     )
-    runner = ProtocolRunner(experiment, executor=pool, checkpoint=checkpoint, resume=resume is not None, progress=progress)
+    runner = ProtocolRunner(
+        experiment, executor=pool, checkpoint=checkpoint, resume=resume is not None, progress=progress, on_iteration=live
+    )
     again = f"resume with: lccfw run --resume {run_dir}"
     terminated = []
 
@@ -149,7 +158,11 @@ def run(
 
     previous = signal.signal(signal.SIGTERM, on_sigterm)
     try:
-        result = runner.run()
+        if live is not None:
+            with live:
+                result = runner.run()
+        else:
+            result = runner.run()
         progress("writing history, trajectories and plots")
         write_results(run_dir, experiment, result)
         checkpoint.remove()
@@ -222,6 +235,9 @@ def summary(experiment: Experiment, result: ProtocolResult, run_dir: Path) -> st
         s2 = result.stage2
         stop = "" if s2.stop_reason == "iterations" else f", stopped early: {s2.stop_reason}"
         lines.append(f"  J {s2.initial_cost:.2f} (initial) -> {s2.cost:.2f} (learned), {s2.iterations} iterations{stop}")
+    goal = next((e for e in result.history if e.goal), None)
+    if goal is not None:
+        lines.append(f"  first evaluation that reached the goal: #{goal.evaluation + 1} ({goal.stage}, iteration {goal.iteration})")
     first = next((e for e in result.history if e.one_leg), None)
     if first is not None:
         lines.append(f"  first evaluation that ended on one leg without falling: #{first.evaluation + 1} ({first.stage}, iteration {first.iteration})")
@@ -230,6 +246,7 @@ def summary(experiment: Experiment, result: ProtocolResult, run_dir: Path) -> st
     rows: list[tuple[str, str, str]] = [
         ("", "W = I", "learned"),
         ("cost J", f"{b.cost:.2f}", f"{f.cost:.2f}"),
+        ("goal reached", _yes(b.goal_reached), _yes(f.goal_reached)),
         ("fell", _yes(b.fell), _yes(f.fell)),
         ("time on ground [s]", f"{b.time_on_ground_s:.2f}", f"{f.time_on_ground_s:.2f}"),
         ("time on one leg [s]", f"{b.one_leg_time_s:.2f}", f"{f.one_leg_time_s:.2f}"),
@@ -241,9 +258,10 @@ def summary(experiment: Experiment, result: ProtocolResult, run_dir: Path) -> st
     width = max(len(r[0]) for r in rows)
     lines += [f"  {r[0]:<{width}}  {r[1]:>10}  {r[2]:>10}" for r in rows]
     lines.append("")
+    tol = task.goal_tolerance_rad
     lines.append(
-        "Success: the learned coordination stands on one leg."
+        f"Success: the learned coordination reaches the goal configuration on one leg (every task joint within {tol:g} rad of its set point)."
         if result.success
-        else "No success: the learned coordination does not end standing on one leg (see the table above)."
+        else f"No success: the learned coordination does not reach the goal configuration on one leg (never falling, every task joint within {tol:g} rad at the end; see the table above)."
     )
     return "\n".join(lines)
