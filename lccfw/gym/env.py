@@ -42,9 +42,12 @@ class OneLegEquilibriumEnv(gymnasium.Env[np.ndarray, np.ndarray]):
       ``lccfw.episode.run_episode`` computes it.
     - **Termination**: on a fall as the Pinocchio check judges it (a non-foot link on the floor, the
       CoM below its threshold, or the CoM outside the support polygon for ``fall.max_unsupported_s``),
-      or when the engine diverges. With ``terminate_on_fall=False`` the episode runs its full
-      duration whatever happens, as lccfw's own episodes do (time on the ground then costs
-      ``task.fall_penalty_per_s``), so the return equals minus the cost of ``lccfw evaluate``.
+      or when the engine diverges. A fall that ends the episode charges every remaining sample as
+      time on the ground in the last reward, so falling early never pays. With
+      ``terminate_on_fall=False`` and ``task.end_on_fall=false`` the episode runs its full duration
+      whatever happens (time on the ground then costs ``task.fall_penalty_per_s`` per second); with
+      ``task.end_on_fall`` (lccfw's default) it ends at the fall as lccfw's own episodes do. Either
+      way the return equals minus the cost of ``lccfw evaluate``.
     - **Truncation**: after ``task.duration`` (``task.duration / task.control_dt`` steps).
     - **Seeding**: the simulation is deterministic; ``reset(seed=...)`` seeds :attr:`np_random`,
       which draws the only randomness: ``initial_noise`` [rad], a uniform perturbation of every
@@ -129,6 +132,7 @@ class OneLegEquilibriumEnv(gymnasium.Env[np.ndarray, np.ndarray]):
         self._unsupported_run = 0
         self._fell = False
         self._diverged: str | None = None
+        self._simulated: int | None = None  # samples simulated, when the episode ended at its fall
         self._done = False
         status = self._record(obs)
         self._pending = self._sample_cost(self._theta[-1], self._dtheta[-1], status.on_ground)
@@ -155,7 +159,9 @@ class OneLegEquilibriumEnv(gymnasium.Env[np.ndarray, np.ndarray]):
         status = self._record(obs)
         reward = -(self._pending + self._sample_cost(self._theta[-1], self._dtheta[-1], status.on_ground))
         self._pending = 0.0
-        terminated = self.terminate_on_fall and self._fell
+        if self._fell and (self.terminate_on_fall or task.end_on_fall) and self._t < task.n_steps:
+            reward -= self._end_at_fall()
+        terminated = (self.terminate_on_fall or task.end_on_fall) and self._fell
         truncated = self._t >= task.n_steps and not terminated
         self._done = terminated or truncated
         info = self._info(obs, status)
@@ -206,6 +212,19 @@ class OneLegEquilibriumEnv(gymnasium.Env[np.ndarray, np.ndarray]):
         cost = float(task.joint_costs(theta[None, :], dtheta[None, :]).sum())
         return cost + task.fall_penalty(self.robot.control_dt if on_ground else 0.0)
 
+    def _end_at_fall(self) -> float:
+        """The episode fell: it ends here, and (as ``run_episode`` with ``task.end_on_fall``) every
+        remaining sample is charged as time on the ground, so that falling early never pays. Returns
+        that charge."""
+        remaining = self.task.n_steps - self._t
+        last = self._theta[-1]
+        self._simulated = self._t + 1
+        self._theta += [last] * remaining
+        self._dtheta += [np.zeros_like(last)] * remaining
+        self._on_ground += [True] * remaining
+        self._t = self.task.n_steps
+        return remaining * self.task.fall_penalty(self.robot.control_dt)
+
     def _diverge(self, message: str) -> tuple[np.ndarray, float, bool, bool, dict[str, Any]]:
         """The engine diverged: like ``run_episode``, the remaining samples keep the last good angles
         at zero velocity and count as time on the ground; the episode terminates."""
@@ -245,7 +264,8 @@ class OneLegEquilibriumEnv(gymnasium.Env[np.ndarray, np.ndarray]):
         theta, dtheta = np.array(self._theta), np.array(self._dtheta)
         on_ground = np.array(self._on_ground, dtype=bool)
         time_on_ground = float(on_ground.sum()) * self.robot.control_dt
-        joint_costs = task.joint_costs(theta, dtheta)
+        simulated = len(theta) if self._simulated is None else self._simulated
+        joint_costs = task.joint_costs(theta[:simulated], dtheta[:simulated])
         return {
             "episode_cost": float(joint_costs.sum() + task.fall_penalty(time_on_ground)),
             "episode_joint_costs": dict(zip(task.joints, joint_costs.tolist())),
