@@ -92,7 +92,7 @@ def run_episode(
     q_all = np.empty((n_steps + 1, len(robot.joint_names)))
     contacts: list[frozenset[str]] = []
     diverged: str | None = None
-    ended: float | None = None
+    stopped: int | None = None  # the last simulated sample, when the simulation stopped early
     end_on_fall = task.end_on_fall and check
     max_unsupported = fall_checker.max_unsupported_s if check else np.inf  # type: ignore[union-attr]
     limit = int(np.ceil(max_unsupported / dt - 1e-9)) if check else 0  # unsupported samples in a row that make a fall
@@ -116,12 +116,8 @@ def run_episode(
             break
         if end_on_fall:
             streak = streak + 1 if unsupported[t] else 0
-            if on_ground[t] or streak >= limit:
-                ended = t * dt
-                _hold_rest(t, n_steps, theta, dtheta, com, on_ground, on_one_leg, unsupported, margin, True)
-                if record:
-                    base[t + 1:], quat[t + 1:], q_all[t + 1:] = base[t], quat[t], q_all[t]
-                    contacts.extend([contacts[-1]] * (n_steps - t))
+            if on_ground[t] or streak >= limit:  # fallen: the rest is not simulated (Task.end_on_fall)
+                stopped = t
                 break
         if observes:
             controller.observe(obs)
@@ -135,17 +131,26 @@ def run_episode(
             # The engine diverged: the episode failed. Its remaining samples keep the last good
             # state and count as time on the ground, so the cost stays finite and comparable.
             diverged = f"{exc}"
-            _hold_rest(t, n_steps, theta, dtheta, com, on_ground, on_one_leg, unsupported, margin, check)
-            if record:
-                rest = slice(t + 1, None)
-                base[rest], quat[rest], q_all[rest] = base[t], quat[t], q_all[t]
-                contacts.extend([contacts[-1]] * (n_steps - t))
+            stopped = t
             break
+    if stopped is not None:
+        # the samples after the last simulated one keep its state, at zero velocity, on the ground
+        rest = slice(stopped + 1, None)
+        theta[rest], dtheta[rest], com[rest] = theta[stopped], 0.0, com[stopped]
+        on_ground[rest] = True
+        on_one_leg[rest] = False
+        unsupported[rest] = check
+        margin[rest] = margin[stopped]
+        if record:
+            base[rest], quat[rest], q_all[rest] = base[stopped], quat[stopped], q_all[stopped]
+            contacts.extend([contacts[-1]] * (n_steps - stopped))
 
-    # an episode ended at its fall is charged for its simulated samples, and for the rest only as
-    # time on the ground (the pose it would reach on the floor is not simulated, so not guessed)
-    simulated = n_steps + 1 if ended is None else int(round(ended / dt)) + 1
-    joint_costs = task.joint_costs(theta[:simulated], dtheta[:simulated])
+    # A diverged episode is charged its held errors to the end (as it always was); one ended at its
+    # fall only its simulated samples, the rest as time on the ground alone (what the joints of a
+    # robot lying on the floor would do is not simulated, so it is not guessed either).
+    ended = stopped if diverged is None else None
+    charged = n_steps + 1 if ended is None else ended + 1
+    joint_costs = task.joint_costs(theta[:charged], dtheta[:charged])
     time_on_ground = float(on_ground.sum()) * dt
     longest = _longest_run(unsupported) * dt
     fell = bool(on_ground.any()) or longest >= max_unsupported - 1e-12
@@ -194,7 +199,7 @@ def run_episode(
         trajectory=trajectory,
         diverged=diverged,
         goal_reached=goal,
-        ended_at_fall_s=ended,
+        ended_at_fall_s=None if ended is None else ended * dt,
     )
 
 
@@ -210,17 +215,6 @@ def goal_reached(task: Task, *, fell: bool, contacts: frozenset[str], feet: froz
         and not unsupported
         and np.all(np.abs(final_errors) <= task.goal_tolerance_rad)
     )
-
-
-def _hold_rest(t: int, n_steps: int, theta, dtheta, com, on_ground, on_one_leg, unsupported, margin, unsupported_rest: bool) -> None:
-    """Samples after ``t`` of an episode whose simulation stopped (diverged, or ended at the fall):
-    the last angles with zero velocity, on the ground."""
-    rest = slice(t + 1, None)
-    theta[rest], dtheta[rest], com[rest] = theta[t], 0.0, com[t]
-    on_ground[rest] = True
-    on_one_leg[rest] = False
-    unsupported[rest] = unsupported_rest
-    margin[rest] = margin[t]
 
 
 def _longest_run(flags: np.ndarray) -> int:

@@ -216,25 +216,27 @@ class OneLegEquilibriumEnv(gymnasium.Env[np.ndarray, np.ndarray]):
         """The episode fell: it ends here, and (as ``run_episode`` with ``task.end_on_fall``) every
         remaining sample is charged as time on the ground, so that falling early never pays. Returns
         that charge."""
+        self._simulated = self._t + 1
+        remaining = self._hold_to_end()
+        return remaining * self.task.fall_penalty(self.robot.control_dt)
+
+    def _hold_to_end(self) -> int:
+        """Fill the samples the simulation will not reach with the last angles at zero velocity,
+        on the ground (as ``run_episode`` does for an episode that stopped early); returns how many."""
         remaining = self.task.n_steps - self._t
         last = self._theta[-1]
-        self._simulated = self._t + 1
         self._theta += [last] * remaining
         self._dtheta += [np.zeros_like(last)] * remaining
         self._on_ground += [True] * remaining
         self._t = self.task.n_steps
-        return remaining * self.task.fall_penalty(self.robot.control_dt)
+        return remaining
 
     def _diverge(self, message: str) -> tuple[np.ndarray, float, bool, bool, dict[str, Any]]:
         """The engine diverged: like ``run_episode``, the remaining samples keep the last good angles
         at zero velocity and count as time on the ground; the episode terminates."""
-        remaining = self.task.n_steps - self._t
         last = self._theta[-1]
-        cost = sum(self._sample_cost(last, np.zeros_like(last), True) for _ in range(remaining))
-        self._theta += [last] * remaining
-        self._dtheta += [np.zeros_like(last)] * remaining
-        self._on_ground += [True] * remaining
-        self._t = self.task.n_steps
+        cost = sum(self._sample_cost(last, np.zeros_like(last), True) for _ in range(self.task.n_steps - self._t))
+        self._hold_to_end()
         self._fell, self._diverged, self._done = True, message, True
         reward = -(self._pending + cost)
         self._pending = 0.0
