@@ -281,7 +281,7 @@ def behaviour(
                 robot.step()
                 status = checker(robot.observe())
                 ok = ok and not status.on_ground and not status.unsupported
-            standing[name] = ok
+            standing[name] = bool(ok)
             obs = robot.reset(standing_state, velocity_joints=joints)
             idx = robot.joint_indices(joints)
             theta, com, fell = [obs.q[idx]], [checker(obs).com], False
@@ -293,7 +293,7 @@ def behaviour(
                 fell = fell or status.on_ground
                 theta.append(obs.q[idx])
                 com.append(status.com)
-            traces[name] = (np.array(theta), np.array(com), fell)
+            traces[name] = (np.array(theta), np.array(com), bool(fell))
     ref_theta, ref_com, _ = traces[backends[0]]
     return BehaviourReport(
         engines=tuple(backends),

@@ -86,7 +86,7 @@ def _assert_clean_error(proc, message):
             ["--set", "protocol.iteratons=3"],
             "Error: invalid configuration: unknown config key 'protocol.iteratons' (from --set protocol.iteratons=3) "
             "(valid keys here: iterations, stage1_iterations, stage2_iterations, stage1, stage2, suspended_joints, suspension_height, select, "
-            "max_evaluations, stage1_target_cost, stage2_target_cost, patience, stop_on_one_leg). "
+            "max_evaluations, stage1_target_cost, stage2_target_cost, patience, stop_on_one_leg, stop_on_goal). "
             "Did you mean 'iterations'?",
         ),
         (["--set", "task.joints=['back_roll', 'left_hip_pich']", "--set", "task.setpoints=[0.4, 1.5]"], None),

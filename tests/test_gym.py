@@ -47,7 +47,8 @@ def test_environment_passes_gymnasiums_env_checker(backend):
 
 @pytest.mark.parametrize("backend", BACKENDS)
 def test_spaces_describe_the_joints_and_observations_stay_inside(backend):
-    env = OneLegEquilibriumEnv(backend=backend, overrides=["task.duration=2.5"], terminate_on_fall=False)
+    # the whole episode is simulated: terminate_on_fall=False, and no end at the fall (task.end_on_fall)
+    env = OneLegEquilibriumEnv(backend=backend, overrides=["task.duration=2.5", "task.end_on_fall=false"], terminate_on_fall=False)
     n = len(env.joint_names)
     assert env.action_space.shape == (3,) and np.all(env.action_space.high == 6.0)
     assert env.observation_space.shape == (2 * n + 10,) and env.observation_space.dtype == np.float64
@@ -107,7 +108,9 @@ def test_lcc_controller_as_a_policy_reproduces_lccfw_evaluate(run_dir, backend):
         steps += 1
         if terminated or truncated:
             break
-    assert steps == 78 and truncated
+    # the policy falls: the episode ends at the fall as run_episode's does (task.end_on_fall, the default)
+    assert expected["fell"] and terminated and not truncated and steps < 78
+    assert steps * 0.032 == pytest.approx(expected["ended_at_fall_s"], abs=1e-12)
     assert info["episode_cost"] == expected["cost"]  # computed as run_episode computes it: bit for bit
     assert info["time_on_ground_s"] == expected["time_on_ground_s"]
     assert -total == pytest.approx(expected["cost"], rel=1e-12)  # the return, summed step by step
