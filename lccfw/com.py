@@ -27,7 +27,16 @@ import pinocchio as pin
 from lccfw.exceptions import InvalidConfig
 from lccfw.robot import ModelInfo, Observation, RobotDescription
 
-__all__ = ["pinocchio_model_info", "CenterOfMassModel", "FallStatus", "FallChecker", "convex_hull", "signed_distance_to_polygon"]
+__all__ = [
+    "pinocchio_model_info",
+    "CenterOfMassModel",
+    "FallStatus",
+    "FallChecker",
+    "EpisodeFallCheck",
+    "convex_hull",
+    "signed_distance_to_polygon",
+    "support_margins",
+]
 
 
 class CenterOfMassModel:
@@ -60,7 +69,7 @@ class CenterOfMassModel:
         cfg = self._q
         cfg[:3] = base_position
         quat = np.asarray(base_quat_xyzw, dtype=float)
-        cfg[3:7] = quat / np.linalg.norm(quat)
+        cfg[3:7] = quat / np.sqrt(quat.dot(quat))  # np.linalg.norm(quat) without its overhead (same arithmetic)
         cfg[self._q_idx] = q
         return cfg
 
@@ -170,6 +179,126 @@ class FallChecker:
         polygon = self.com_model.support_polygon(feet)
         margin = signed_distance_to_polygon(com[:2], polygon)
         return FallStatus(com, on_ground, margin < 0.0, margin)
+
+    def episode(self, n_samples: int) -> EpisodeFallCheck:
+        """A fall check of up to ``n_samples`` observations whose support margins are judged in one
+        vectorised pass at the end (the same numbers as calling this checker at every sample)."""
+        return EpisodeFallCheck(self, n_samples)
+
+
+class EpisodeFallCheck:
+    """The fall check of one episode, cheap per sample: :meth:`add` computes what needs the state
+    of that sample (Pinocchio CoM, sole corners of the feet in contact, ``on_ground``);
+    :meth:`margins` judges every support polygon at once (:func:`support_margins`). Both give
+    bit for bit what :class:`FallChecker` gives sample by sample (tested)."""
+
+    def __init__(self, checker: FallChecker, n_samples: int) -> None:
+        self.checker = checker
+        self._feet = sorted(checker.feet)
+        self._feet_set = checker.feet
+        self._corners = np.zeros((n_samples, len(self._feet), 4, 2))
+        self._touching = np.zeros((n_samples, len(self._feet)), dtype=bool)
+        self._com_xy = np.zeros((n_samples, 2))
+        self.count = 0
+
+    def add(self, obs: Observation) -> tuple[np.ndarray, bool]:
+        """Record one sample; return its CoM [m] and whether the robot is ``on_ground``."""
+        checker, t = self.checker, self.count
+        com = checker.com_model.com(obs.base_position, obs.base_quat_xyzw, obs.q)
+        contacts = obs.contacts
+        on_ground = bool(contacts - self._feet_set) or com[2] < checker.min_com_height
+        if contacts:
+            for j, foot in enumerate(self._feet):
+                if foot in contacts:
+                    self._corners[t, j] = checker.com_model.sole_corners(foot)[:, :2]
+                    self._touching[t, j] = True
+        self._com_xy[t] = com[:2]
+        self.count = t + 1
+        return com, on_ground
+
+    def margins(self) -> np.ndarray:
+        """Support margins [m] of the samples added so far (> 0 inside, ``-inf`` without a foot down)."""
+        n = self.count
+        out = np.full(n, -np.inf)
+        touching = self._touching[:n]
+        for pattern in np.unique(touching, axis=0):
+            if not pattern.any():
+                continue
+            rows = np.flatnonzero(np.all(touching == pattern, axis=1))
+            points = self._corners[rows][:, pattern].reshape(len(rows), -1, 2)
+            out[rows] = support_margins(points, self._com_xy[rows])
+        return out
+
+
+def support_margins(points: np.ndarray, com_xy: np.ndarray) -> np.ndarray:
+    """``signed_distance_to_polygon(com_xy[i], convex_hull(points[i]))`` for every row ``i`` of
+    ``points`` (N, k, 2), bit for bit, in one vectorised pass: the same rounding, the same
+    monotone chain decisions and the same per-element arithmetic as the functions it stands for.
+    Rows whose rounded points repeat or whose hull has fewer than 3 vertices use those functions."""
+    points = np.asarray(points, dtype=float)
+    com_xy = np.asarray(com_xy, dtype=float)
+    n, k = points.shape[:2]
+    out = np.empty(n)
+    if n == 0:
+        return out
+    pts = np.round(points, 12)
+    order = np.lexsort((pts[..., 1], pts[..., 0]), axis=-1)
+    pts = np.take_along_axis(pts, order[..., None], axis=1)
+    same = (pts[:, 1:, 0] == pts[:, :-1, 0]) & (pts[:, 1:, 1] == pts[:, :-1, 1])
+    lower, n_lower = _monotone_chain(pts, range(k))
+    upper, n_upper = _monotone_chain(pts, range(k - 1, -1, -1))
+    size = n_lower + n_upper - 2
+    slow = same.any(axis=1) | (size < 3) | ~np.all(np.isfinite(pts), axis=(1, 2)) | ~np.all(np.isfinite(com_xy), axis=1)
+    for i in np.flatnonzero(slow):
+        out[i] = signed_distance_to_polygon(com_xy[i], convex_hull(points[i]))
+    fast = ~slow
+    if not fast.any():
+        return out
+    # hull vertices row by row: lower[:-1] then upper[:-1], as convex_hull concatenates them
+    j = np.arange(k)
+    keep = np.concatenate([j < (n_lower - 1)[:, None], j < (n_upper - 1)[:, None]], axis=1) & fast[:, None]
+    index = np.concatenate([lower, upper], axis=1)
+    rows = np.nonzero(keep)[0]
+    a = pts[rows, index[keep]]
+    counts = keep.sum(axis=1)[fast]
+    starts = np.concatenate([[0], np.cumsum(counts)[:-1]])
+    following = np.arange(len(rows)) + 1
+    following[starts + counts - 1] = starts  # np.roll(a, -1) within each polygon
+    b = a[following]
+    edge = b - a
+    ap = com_xy[rows] - a
+    inside = (edge[:, 0] * ap[:, 1] - edge[:, 1] * ap[:, 0]) / np.hypot(edge[:, 0], edge[:, 1])
+    is_inside = np.logical_and.reduceat(inside >= 0, starts)
+    t = np.clip(np.einsum("ij,ij->i", ap, edge) / np.maximum(np.einsum("ij,ij->i", edge, edge), 1e-300), 0.0, 1.0)
+    gap = ap - t[:, None] * edge
+    outside = -np.sqrt(np.minimum.reduceat(np.einsum("ij,ij->i", gap, gap), starts))
+    out[fast] = np.where(is_inside, np.minimum.reduceat(inside, starts), outside)
+    return out
+
+
+def _monotone_chain(pts: np.ndarray, sequence: Iterable[int]) -> tuple[np.ndarray, np.ndarray]:
+    """One half of Andrew's monotone chain (``convex_hull``'s ``half``) on every row at once:
+    the stack of point indices (N, k) and its height (N,)."""
+    n, k = pts.shape[:2]
+    rows = np.arange(n)
+    stack = np.zeros((n, k), dtype=int)
+    height = np.zeros(n, dtype=int)
+    for i in sequence:
+        b = pts[:, i]
+        while True:
+            can = height >= 2
+            if not can.any():
+                break
+            o = pts[rows, stack[rows, np.maximum(height - 2, 0)]]
+            a = pts[rows, stack[rows, np.maximum(height - 1, 0)]]
+            cross = (a[:, 0] - o[:, 0]) * (b[:, 1] - o[:, 1]) - (a[:, 1] - o[:, 1]) * (b[:, 0] - o[:, 0])
+            pop = can & (cross <= 0)
+            if not pop.any():
+                break
+            height = height - pop
+        stack[rows, height] = i
+        height = height + 1
+    return stack, height
 
 
 def convex_hull(points: np.ndarray) -> np.ndarray:

@@ -10,7 +10,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from lccfw.com import FallChecker
+from lccfw.com import EpisodeFallCheck, FallChecker
 from lccfw.controller import Controller
 from lccfw.exceptions import SimulationError
 from lccfw.robot import InitialState, Robot
@@ -80,6 +80,7 @@ def run_episode(
     command = np.zeros_like(theta)
     check = fall_checker is not None
     feet = fall_checker.feet if check else frozenset()  # type: ignore[union-attr]
+    falls = fall_checker.episode(n_steps + 1) if check else None  # type: ignore[union-attr]
     on_ground = np.zeros(n_steps + 1, dtype=bool)
     on_one_leg = np.zeros(n_steps + 1, dtype=bool)
     unsupported = np.zeros(n_steps + 1, dtype=bool)
@@ -94,12 +95,9 @@ def run_episode(
         theta[t] = obs.q[idx]
         dtheta[t] = obs.dq[idx]
         if check:
-            status = fall_checker(obs)  # type: ignore[misc]
-            com[t] = status.com
-            on_ground[t] = status.on_ground
-            unsupported[t] = status.unsupported
-            margin[t] = status.support_margin
-            on_one_leg[t] = not status.on_ground and task.lifted_foot not in obs.contacts and bool(obs.contacts & feet)
+            com[t], down = falls.add(obs)  # type: ignore[union-attr]
+            on_ground[t] = down
+            on_one_leg[t] = not down and task.lifted_foot not in obs.contacts and bool(obs.contacts & feet)
         if record:
             base[t] = obs.base_position
             quat[t] = obs.base_quat_xyzw
@@ -124,11 +122,13 @@ def run_episode(
             on_ground[rest] = True
             on_one_leg[rest] = False
             unsupported[rest] = check
-            margin[rest] = margin[t]
             if record:
                 base[rest], quat[rest], q_all[rest] = base[t], quat[t], q_all[t]
                 contacts.extend([contacts[-1]] * (n_steps - t))
             break
+
+    if check:
+        _judge_support(falls, margin, unsupported)  # type: ignore[arg-type]
 
     joint_costs = task.joint_costs(theta, dtheta)
     time_on_ground = float(on_ground.sum()) * dt
@@ -178,6 +178,15 @@ def run_episode(
         trajectory=trajectory,
         diverged=diverged,
     )
+
+
+def _judge_support(falls: EpisodeFallCheck, margin: np.ndarray, unsupported: np.ndarray) -> None:
+    """Support margins and ``unsupported`` of the samples checked, in one vectorised pass; after a
+    divergence the remaining samples keep the last good sample's margin (and stay unsupported)."""
+    k = falls.count
+    margin[:k] = falls.margins()
+    unsupported[:k] = margin[:k] < 0.0
+    margin[k:] = margin[k - 1]
 
 
 def _longest_run(flags: np.ndarray) -> int:
