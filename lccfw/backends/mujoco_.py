@@ -19,6 +19,7 @@ the whole tree, so this equals compiling the model at that pose (tested).
 
 from __future__ import annotations
 
+import math
 import os
 import re
 import sys
@@ -70,6 +71,7 @@ _DIVERGENCE_WARNINGS = (
     mujoco.mjtWarning.mjWARN_BADQVEL,
     mujoco.mjtWarning.mjWARN_BADQPOS,
 )
+_DIVERGENCE_INDEX = np.array([int(w) for w in _DIVERGENCE_WARNINGS])
 
 
 class MuJoCoOptions(BackendOptions):
@@ -107,8 +109,13 @@ class _World:
         self.floor = model.geom(FLOOR).id
         self.base_body = model.body(description.base_link).id
         self.geom_link = [model.body(int(b)).name for b in model.geom_bodyid]
-        self.robot_geoms = [g for g in range(model.ngeom) if g != self.floor]
+        self.robot_geoms = np.array([g for g in range(model.ngeom) if g != self.floor], dtype=int)
+        # a geom whose bounding sphere (radius geom_rbound about geom_xpos) lies wholly above this
+        # height cannot be within CONTACT_DISTANCE of the floor (the plane z = 0): no distance asked
+        self.robot_rbound = model.geom_rbound[self.robot_geoms].copy()
+        self.near_floor = CONTACT_DISTANCE + 1e-6
         self.fromto = np.zeros(6)
+        self.warnings = self.data.warning.number  # a view of the data's warning counters
 
 
 class MuJoCoRobot(Robot):
@@ -280,12 +287,14 @@ class MuJoCoRobot(Robot):
 
     def step(self) -> None:
         m, d = self.model, self.data
-        before = [d.warning[w].number for w in _DIVERGENCE_WARNINGS]
+        warnings = self._w.warnings
+        before = warnings[_DIVERGENCE_INDEX].tolist()
         mujoco.mj_step(m, d, nstep=self.substeps)
         t0 = self._time
         self._time += self.control_dt
-        after = [d.warning[w].number for w in _DIVERGENCE_WARNINGS]
-        if after != before or not (np.all(np.isfinite(d.qpos)) and np.all(np.isfinite(d.qvel))):
+        after = warnings[_DIVERGENCE_INDEX].tolist()
+        # |qpos|, |qvel| < 1e10 unless MuJoCo warned (mjMAXVAL), so the sum is finite iff every entry is
+        if after != before or not math.isfinite(d.qpos.sum() + d.qvel.sum()):
             names = [w.name for w, a, b in zip(_DIVERGENCE_WARNINGS, after, before) if a != b]
             raise SimulationError(
                 f"MuJoCo simulation diverged between t={t0:.3f} s and t={self._time:.3f} s "
@@ -311,8 +320,9 @@ class MuJoCoRobot(Robot):
     def _contacts(self) -> frozenset[str]:
         m, d, w = self.model, self.data, self._w
         dist = mujoco.mj_geomDistance
+        near = w.robot_geoms[d.geom_xpos[w.robot_geoms, 2] - w.robot_rbound < w.near_floor]
         return frozenset(
-            w.geom_link[g] for g in w.robot_geoms if dist(m, d, g, w.floor, CONTACT_DISTANCE, w.fromto) < CONTACT_DISTANCE
+            w.geom_link[g] for g in near.tolist() if dist(m, d, g, w.floor, CONTACT_DISTANCE, w.fromto) < CONTACT_DISTANCE
         )
 
     def close(self) -> None:
