@@ -56,7 +56,10 @@ FLOOR = "floor"
 # Links whose collision geometry is closer to the floor than this are reported as contacts.
 # PyBullet reports links up to ~1 mm above the floor (measured: at 1 mm yes, at 2 mm no). MuJoCo's
 # own contact list (margin 0) only holds penetrating pairs, so the standing robot of a reset, whose
-# soles are exactly on z = 0, would report no contact; the distance is asked of mj_geomDistance.
+# soles are exactly on z = 0, would report no contact; the distance is asked of mj_geomDistance,
+# only for geoms whose bounding sphere comes that close to the floor (the same sets, 4 calls a step
+# instead of 15 standing). MuJoCo's own list, even with a floor margin, describes the state before
+# the last substep of mj_step, not the state reached, and a margin changes the model the physics runs.
 CONTACT_DISTANCE = 0.001  # [m]
 
 _INTEGRATORS = {
@@ -109,11 +112,15 @@ class _World:
         self.floor = model.geom(FLOOR).id
         self.base_body = model.body(description.base_link).id
         self.geom_link = [model.body(int(b)).name for b in model.geom_bodyid]
-        self.robot_geoms = np.array([g for g in range(model.ngeom) if g != self.floor], dtype=int)
+        self.robot_geoms = [g for g in range(model.ngeom) if g != self.floor]
         # a geom whose bounding sphere (radius geom_rbound about geom_xpos) lies wholly above this
         # height cannot be within CONTACT_DISTANCE of the floor (the plane z = 0): no distance asked
-        self.robot_rbound = model.geom_rbound[self.robot_geoms].copy()
+        self.rbound = model.geom_rbound.copy()
+        self.rbound[self.floor] = -np.inf  # never near itself
         self.near_floor = CONTACT_DISTANCE + 1e-6
+        # views of the data arrays read at every step (the data's buffers never move)
+        self.geom_z = self.data.geom_xpos[:, 2]
+        self.qpos, self.qvel = self.data.qpos, self.data.qvel
         self.fromto = np.zeros(6)
         self.warnings = self.data.warning.number  # a view of the data's warning counters
 
@@ -294,7 +301,7 @@ class MuJoCoRobot(Robot):
         self._time += self.control_dt
         after = warnings[_DIVERGENCE_INDEX].tolist()
         # |qpos|, |qvel| < 1e10 unless MuJoCo warned (mjMAXVAL), so the sum is finite iff every entry is
-        if after != before or not math.isfinite(d.qpos.sum() + d.qvel.sum()):
+        if after != before or not math.isfinite(self._w.qpos.sum() + self._w.qvel.sum()):
             names = [w.name for w, a, b in zip(_DIVERGENCE_WARNINGS, after, before) if a != b]
             raise SimulationError(
                 f"MuJoCo simulation diverged between t={t0:.3f} s and t={self._time:.3f} s "
@@ -306,23 +313,24 @@ class MuJoCoRobot(Robot):
         mujoco.mj_kinematics(m, d)
 
     def observe(self) -> Observation:
-        d = self.data
-        q = d.qpos[self._w.qadr].copy()
-        dq = d.qvel[self._w.vadr].copy()
+        world = self._w
+        qpos = world.qpos
+        q = qpos[world.qadr]
+        dq = world.qvel[world.vadr]
         if self._fixed:
-            pos = self.model.body_pos[self._w.base_body].copy()
-            w, x, y, z = self.model.body_quat[self._w.base_body]
+            pos = self.model.body_pos[world.base_body].copy()
+            w, x, y, z = self.model.body_quat[world.base_body]
         else:
-            pos = d.qpos[0:3].copy()
-            w, x, y, z = d.qpos[3:7]
+            pos = qpos[0:3].copy()
+            w, x, y, z = qpos[3:7]
         return Observation(self._time, q, dq, pos, np.array([x, y, z, w]), self._contacts())
 
     def _contacts(self) -> frozenset[str]:
         m, d, w = self.model, self.data, self._w
         dist = mujoco.mj_geomDistance
-        near = w.robot_geoms[d.geom_xpos[w.robot_geoms, 2] - w.robot_rbound < w.near_floor]
+        near = np.flatnonzero(w.geom_z - w.rbound < w.near_floor).tolist()
         return frozenset(
-            w.geom_link[g] for g in near.tolist() if dist(m, d, g, w.floor, CONTACT_DISTANCE, w.fromto) < CONTACT_DISTANCE
+            w.geom_link[g] for g in near if dist(m, d, g, w.floor, CONTACT_DISTANCE, w.fromto) < CONTACT_DISTANCE
         )
 
     def close(self) -> None:
