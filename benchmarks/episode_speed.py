@@ -68,7 +68,7 @@ def main() -> None:
     ev.close()
 
     print(f"backend {args.backend}: episode {args.duration} s = {n_steps} control steps x {robot.substeps} physics steps")
-    print(f"reset (world rebuilt): {reset * 1e3:.1f} ms")
+    print(f"reset: {reset * 1e3:.1f} ms")
     print(f"{'episode':<28} {'raw [s]':>8} {'harness [s]':>12} {'harness/raw':>12} {'episodes/s':>11}")
     for label, t_raw, t_full in rows:
         print(f"{label:<28} {t_raw:8.3f} {t_full:12.3f} {t_full / t_raw:12.2f} {1 / t_full:11.2f}")

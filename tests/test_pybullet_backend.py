@@ -34,3 +34,38 @@ def test_velocity_motors_creep_under_load_less_with_more_solver_iterations(descr
     default, stiff = _creep(description, standing, 50), _creep(description, standing, 400)
     assert default.max() > 0.02
     assert np.all(stiff < default / 2)
+
+
+def _episode_bytes(result):
+    tr = result.trajectory
+    return (result.cost, result.fell, result.time_on_ground_s, tr.q.tobytes(), tr.dtheta.tobytes(), tr.base_position.tobytes(), tr.contacts.tobytes())
+
+
+def test_kept_worlds_give_the_episodes_of_a_freshly_built_world_in_any_order():
+    from lccfw.config import load_config
+    from lccfw.protocol import EpisodeSpec, Evaluator, Experiment
+
+    exp = Experiment(load_config(None, ["task.duration=1.5"], cli={"backend.name": "pybullet"}))
+    joints = exp.task.joints
+    n = len(joints)
+    standing = EpisodeSpec("stage2", joints, fixed_base=False, pid_gains=(0.2, 0.0, 0.0) * n, coordination=True)
+    falling = EpisodeSpec("stage2", joints, fixed_base=False, pid_gains=(1.0, 0.0, 0.0) * n, coordination=True)
+    one_joint = EpisodeSpec("stage1", (joints[0],), fixed_base=False)
+    suspended = EpisodeSpec("stage1", ("left_hip_pitch",), fixed_base=True)
+    w = np.eye(n).ravel()
+    episodes = [(standing, np.zeros(n * n)), (one_joint, np.array([2.0, 0.1, 0.0])), (standing, np.zeros(n * n)),
+                (suspended, np.array([1.0, 0.0, 0.0])), (falling, w * 3), (standing, np.zeros(n * n)), (one_joint, np.array([2.0, 0.1, 0.0]))]
+    kept = Evaluator(exp)
+    try:
+        in_sequence = [_episode_bytes(kept(spec, x, record=True)) for spec, x in episodes]
+        assert len(kept.robot._worlds) == 2  # one world per base mode, kept
+    finally:
+        kept.close()
+    fresh = []
+    for spec, x in episodes:
+        ev = Evaluator(exp)
+        try:
+            fresh.append(_episode_bytes(ev(spec, x, record=True)))
+        finally:
+            ev.close()
+    assert [f == s for f, s in zip(fresh, in_sequence)] == [True] * len(episodes)

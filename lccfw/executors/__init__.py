@@ -3,7 +3,7 @@
 Every executor runs the same jobs, ``(EpisodeSpec, parameters, record)``, through the same
 :class:`~lccfw.protocol.Evaluator` code, so serial, process-pool and Ray execution give
 bit-identical episodes: an episode depends only on its spec and parameters, never on which worker
-ran it or what that worker ran before (PyBullet rebuilds its world at every reset, MuJoCo resets
+ran it or what that worker ran before (PyBullet resets a kept world exactly as a fresh one, MuJoCo resets
 its data).
 
 Lifecycle::
