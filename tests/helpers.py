@@ -113,3 +113,25 @@ def with_plugins(site):
 
 def lccfw(site, *args, cwd=None):
     return subprocess.run([sys.executable, "-m", "lccfw", *args], capture_output=True, text=True, env=with_plugins(site), cwd=cwd, timeout=600)
+
+
+def episode_digest(result):
+    """SHA-256 of everything an episode result holds (numbers bit for bit, trajectory included)."""
+    import dataclasses
+    import hashlib
+
+    h = hashlib.sha256()
+
+    def feed(value):
+        if dataclasses.is_dataclass(value):
+            for f in dataclasses.fields(value):
+                h.update(f.name.encode())
+                feed(getattr(value, f.name))
+        elif isinstance(value, np.ndarray):
+            h.update(str((value.dtype, value.shape)).encode())
+            h.update(np.ascontiguousarray(value).tobytes())
+        else:
+            h.update(repr(value).encode())
+
+    feed(result)
+    return h.hexdigest()

@@ -1,0 +1,109 @@
+"""The fast paths of the episode harness give bit for bit what the plain per-step code gives.
+
+The plain code is kept as the reference: :class:`lccfw.com.FallChecker` judged at every sample
+(the fall check before it was batched) and, on MuJoCo, the floor distance of every robot geom
+asked of ``mj_geomDistance`` at every step (before the bounding-sphere pre-test). Episodes are
+compared through a digest of everything their results hold, trajectories included.
+"""
+
+import numpy as np
+import pytest
+
+from lccfw.com import convex_hull, signed_distance_to_polygon, support_margins
+from lccfw.config import load_config
+from lccfw.protocol import EpisodeSpec, Evaluator, Experiment
+from helpers import episode_digest
+
+
+class PerStepFallCheck:
+    """The reference: FallChecker called at every sample, as run_episode did before batching."""
+
+    def __init__(self, checker, n_samples):
+        self.checker = checker
+        self.statuses = []
+
+    @property
+    def count(self):
+        return len(self.statuses)
+
+    def add(self, obs):
+        status = self.checker(obs)
+        self.statuses.append(status)
+        return status.com, status.on_ground
+
+    def margins(self):
+        return np.array([s.support_margin for s in self.statuses])
+
+
+def every_geom_contacts(robot):
+    """MuJoCo's contacts the plain way: every robot geom's distance to the floor."""
+    import mujoco
+
+    from lccfw.backends.mujoco_ import CONTACT_DISTANCE
+
+    m, d, w = robot.model, robot.data, robot._w
+    fromto = np.zeros(6)
+    return frozenset(
+        w.geom_link[g] for g in w.robot_geoms if mujoco.mj_geomDistance(m, d, g, w.floor, CONTACT_DISTANCE, fromto) < CONTACT_DISTANCE
+    )
+
+
+def episodes(exp):
+    joints = exp.task.joints
+    n = len(joints)
+    rng = np.random.default_rng(12)
+    coordination = [EpisodeSpec("stage2", joints, fixed_base=False, pid_gains=(1.0, 0.0, 0.0) * n, coordination=True)] * 3
+    xs = [np.eye(n).ravel() + rng.normal(0.0, 0.3 * k, n * n) for k in range(3)]  # falls forward, sideways, ...
+    return [
+        *zip(coordination, xs),
+        (EpisodeSpec("stage2", joints, fixed_base=False, pid_gains=(0.2, 0.0, 0.0) * n, coordination=True), np.zeros(n * n)),  # stands
+        (EpisodeSpec("stage1", (joints[0],), fixed_base=False), np.array([2.0, 0.1, 0.0])),
+        (EpisodeSpec("stage1", ("left_hip_pitch",), fixed_base=True), np.array([1.0, 0.0, 0.0])),
+    ]
+
+
+@pytest.mark.parametrize("backend,duration", [("mujoco", 4.0), ("pybullet", 1.5)])
+def test_batched_fall_check_gives_the_per_step_fall_checks_episodes_bit_for_bit(backend, duration):
+    exp = Experiment(load_config(None, [f"task.duration={duration}"], cli={"backend.name": backend}))
+    ev = Evaluator(exp)
+    try:
+        fast = [ev(spec, x, record=record) for spec, x in episodes(exp) for record in (True, False)]
+        ev.fall_checker.episode = lambda n: PerStepFallCheck(ev.fall_checker, n)
+        plain = [ev(spec, x, record=record) for spec, x in episodes(exp) for record in (True, False)]
+    finally:
+        ev.close()
+    assert any(r.fell for r in fast) and not all(r.fell for r in fast)
+    assert any(r.trajectory is not None and r.trajectory.unsupported.any() and not r.trajectory.on_ground.all() for r in fast)
+    assert [episode_digest(r) for r in fast] == [episode_digest(r) for r in plain]
+
+
+def test_mujoco_contacts_from_near_geoms_are_the_contacts_of_every_geom():
+    exp = Experiment(load_config(None, ["task.duration=4.0"], cli={"backend.name": "mujoco"}))
+    ev = Evaluator(exp)
+    robot = ev.robot
+    try:
+        fast = [ev(spec, x, record=True) for spec, x in episodes(exp)]
+        robot._contacts = lambda: every_geom_contacts(robot)
+        plain = [ev(spec, x, record=True) for spec, x in episodes(exp)]
+    finally:
+        ev.close()
+    assert max(len(r.trajectory.contact_links) for r in fast) > 4  # falls put more than the feet down
+    assert [episode_digest(r) for r in fast] == [episode_digest(r) for r in plain]
+
+
+def test_support_margins_equal_the_hull_and_distance_functions_bit_for_bit():
+    rng = np.random.default_rng(3)
+    cases = []
+    for k in (1, 2, 3, 4, 8):
+        points = rng.normal(0.0, 0.05, size=(300, k, 2))
+        points[:40] = np.round(points[:40], 2)  # repeated points
+        points[40:80, :, 1] = 0.01  # collinear: a segment
+        points[80:90] = points[80:90, :1]  # one point repeated
+        if k == 8:
+            points[90:150, 4:] = points[90:150, :4] + [0.0, 0.16]  # two soles side by side
+        cases.append((points, rng.normal(0.0, 0.05, size=(300, 2))))
+    for points, com in cases:
+        fast = support_margins(points, com)
+        plain = np.array([signed_distance_to_polygon(c, convex_hull(p)) for p, c in zip(points, com)])
+        assert fast.tobytes() == plain.tobytes()
+    assert (fast > 0).any() and (fast < 0).any()
