@@ -12,6 +12,7 @@ from lccfw.exceptions import ExecutionError, InvalidConfig
 from lccfw.executors import Job, make_executor
 from lccfw.protocol import EpisodeSpec, Experiment, run_protocol
 from lccfw.record import history_csv
+from helpers import episode_digest
 
 TINY = ["task.duration=0.32", "protocol.iterations=2"]
 
@@ -50,6 +51,21 @@ def test_an_episode_gives_the_same_result_alone_and_in_a_batch_on_any_worker():
     assert [r.cost for r in batch] == [r.cost for r in alone] == [r.cost for r in reference]
 
 
+def test_ray_batches_episodes_per_remote_call_and_gives_the_serial_results():
+    experiment = Experiment(load_config(None, TINY + ["backend.name=mujoco"]))
+    spec = EpisodeSpec("stage2", experiment.task.joints, fixed_base=False, pid_gains=(0.5, 0, 0) * 3, coordination=True)
+    rng = np.random.default_rng(1)
+    jobs = [Job(spec, np.eye(3).ravel() + rng.normal(0, 0.3, 9), record=k % 3 == 0) for k in range(10)]
+    with make_executor(experiment, kind="ray", workers=2) as ex:
+        batched = ex.run(jobs)
+        calls = ex.remote_calls
+    with make_executor(experiment) as serial:
+        reference = serial.run(jobs)
+    assert calls == 4  # batches of ceil(10 / (2 workers * 2)) = 3 episodes
+    assert [episode_digest(r) for r in batched] == [episode_digest(r) for r in reference]
+    assert len({r.cost for r in reference}) == len(jobs)
+
+
 def test_a_worker_that_dies_is_replaced_and_its_episode_run_again(tmp_path, monkeypatch):
     monkeypatch.setenv("LCCFW_TEST_DIE", f"once:{tmp_path / 'died'}")
     experiment = Experiment(load_config(None, TINY + ["backend.name=mujoco"]))
@@ -84,7 +100,7 @@ def test_a_ray_worker_that_dies_is_replaced_and_its_episode_run_again(tmp_path, 
     with make_executor(experiment, kind="ray", workers=2, notify=notes.append, factory="helpers:DyingEvaluator") as ex:
         result = run_protocol(experiment, executor=ex)
     assert (tmp_path / "died").exists()
-    assert len(notes) == 1 and notes[0].startswith("Ray worker ") and "restarted it, running the episode again" in notes[0]
+    assert len(notes) == 1 and notes[0].startswith("Ray worker ") and "; restarted it, running " in notes[0]
     assert history_hash(result) == history_hash(run_protocol(experiment))
 
 

@@ -1,4 +1,4 @@
-"""Ray: one actor per worker, each with its own simulator, one episode per remote call.
+"""Ray: one actor per worker, each with its own simulator, a batch of episodes per remote call.
 
 ``address`` connects to an existing cluster (``ray.init(address=...)``: ``"auto"``, ``"ray://host:10001"``,
 or ``RAY_ADDRESS`` set in the environment); without it a local Ray is started with one CPU per
@@ -6,12 +6,17 @@ worker and stopped at the end. If Ray is already initialised in this process (a 
 script of your own), that Ray is used and left running. On a cluster, every node must have lccfw
 (and any plugin package the run uses) installed; a local Ray gets this process's ``sys.path``.
 
-Only the config (once per actor), specs, parameters and results travel. An actor that dies is
-replaced and its episode is run once more, as in the process pool.
+Only the config (put in the object store once, read once by each actor), specs, parameters and
+results travel. The jobs of an ``imap`` are cut into batches of consecutive jobs, about two per
+worker (at most :data:`MAX_BATCH` episodes each), so that a remote call's latency is paid once
+per batch, not per episode, while the workers still share the load. An actor that dies is replaced;
+the episodes of its batch are then run again one per call, so that an episode that kills its
+worker a second time is named, as in the process pool.
 """
 
 from __future__ import annotations
 
+import math
 import os
 import sys
 from collections import Counter, deque
@@ -33,7 +38,10 @@ if TYPE_CHECKING:
     from lccfw.config import Config
     from lccfw.episode import EpisodeResult
 
-__all__ = ["RayExecutor"]
+__all__ = ["RayExecutor", "MAX_BATCH"]
+
+#: the most episodes one remote call evaluates
+MAX_BATCH = 16
 
 
 class _RemoteEvaluator:
@@ -54,6 +62,15 @@ class _RemoteEvaluator:
             return ("ok", self._evaluator(spec, x, record=record))
         except Exception as exc:
             return ("error", describe_exception(exc))
+
+    def evaluate_batch(self, jobs: list[tuple[Any, Any, bool]]) -> list[Any]:
+        """``evaluate`` of each job in order; stops after the first one that is not ``ok``."""
+        out = []
+        for spec, x, record in jobs:
+            out.append(self.evaluate(spec, x, record))
+            if out[-1][0] != "ok":
+                break
+        return out
 
     def pid(self) -> int:
         return os.getpid()
@@ -96,6 +113,7 @@ class RayExecutor(Executor):
         self._factory = factory
         self._actor_cls = ray.remote(num_cpus=1, max_restarts=0, max_task_retries=0)(_RemoteEvaluator)
         self._slots: list[Any] = [None] * workers
+        self.remote_calls = 0  # evaluate_batch calls made (for tests and benchmarks)
 
     def _actor(self, slot: int) -> Any:
         if self._slots[slot] is None:
@@ -108,31 +126,41 @@ class RayExecutor(Executor):
 
     def imap(self, jobs: Sequence[Job]) -> Iterator[tuple[int, EpisodeResult]]:
         queue = deque(range(len(jobs)))
+        size = max(1, min(MAX_BATCH, math.ceil(len(jobs) / (2 * self.workers))))
+        alone: set[int] = set()  # episodes of a batch whose actor died: run one per call
         deaths: Counter[int] = Counter()
-        busy: dict[Any, tuple[int, int]] = {}  # object ref -> (slot, job index)
+        busy: dict[Any, tuple[int, list[int]]] = {}  # object ref -> (slot, job indices)
         try:
             while queue or busy:
                 used = {slot for slot, _ in busy.values()}
                 for slot in range(self.workers):
                     if slot not in used and queue:
-                        index = queue.popleft()
-                        job = jobs[index]
-                        busy[self._actor(slot).evaluate.remote(job.spec, job.x, job.record)] = (slot, index)
+                        batch = [queue.popleft()]
+                        while queue and len(batch) < size and batch[0] not in alone and queue[0] not in alone:
+                            batch.append(queue.popleft())
+                        items = [(jobs[i].spec, jobs[i].x, jobs[i].record) for i in batch]
+                        busy[self._actor(slot).evaluate_batch.remote(items)] = (slot, batch)
+                        self.remote_calls += 1
                 [ref], _ = ray.wait(list(busy), num_returns=1)
-                slot, index = busy.pop(ref)
+                slot, batch = busy.pop(ref)
                 try:
-                    kind, payload = ray.get(ref)
+                    answers = ray.get(ref)
                 except ray.exceptions.RayActorError as exc:
                     self._slots[slot] = None
-                    self._worker_died(deaths, index, jobs[index], "Ray worker", type(exc).__name__)
-                    self.notify(f"Ray worker {slot} died during {jobs[index].label}; restarted it, running the episode again")
-                    queue.appendleft(index)
+                    for index in batch:
+                        self._worker_died(deaths, index, jobs[index], "Ray worker", type(exc).__name__)
+                    what = jobs[batch[0]].label if len(batch) == 1 else f"a batch of {len(batch)} episodes from {jobs[batch[0]].label}"
+                    again = "the episode" if len(batch) == 1 else "each episode on its own"
+                    self.notify(f"Ray worker {slot} died during {what}; restarted it, running {again} again")
+                    alone.update(batch)
+                    queue.extendleft(reversed(batch))
                     continue
-                if kind == "startup-error":
-                    raise ExecutionError(f"Ray worker {slot} could not build its simulator: {payload}")
-                if kind == "error":
-                    raise ExecutionError(f"{jobs[index].label} failed in Ray worker {slot}: {payload}")
-                yield index, payload
+                for index, (kind, payload) in zip(batch, answers):
+                    if kind == "startup-error":
+                        raise ExecutionError(f"Ray worker {slot} could not build its simulator: {payload}")
+                    if kind == "error":
+                        raise ExecutionError(f"{jobs[index].label} failed in Ray worker {slot}: {payload}")
+                    yield index, payload
         finally:
             for slot, _ in busy.values():  # in flight after an early stop: discard those actors
                 if self._slots[slot] is not None:
