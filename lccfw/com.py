@@ -35,6 +35,7 @@ __all__ = [
     "EpisodeFallCheck",
     "convex_hull",
     "signed_distance_to_polygon",
+    "support_margin",
     "support_margins",
 ]
 
@@ -176,8 +177,11 @@ class FallChecker:
         com = self.com_model.com(obs.base_position, obs.base_quat_xyzw, obs.q)
         feet = sorted(self.feet & obs.contacts)
         on_ground = bool(obs.contacts - self.feet) or com[2] < self.min_com_height
-        polygon = self.com_model.support_polygon(feet)
-        margin = signed_distance_to_polygon(com[:2], polygon)
+        if feet:
+            corners = np.vstack([self.com_model.sole_corners(f)[:, :2] for f in feet])
+            margin = support_margin(com[:2], corners)
+        else:
+            margin = -np.inf
         return FallStatus(com, on_ground, margin < 0.0, margin)
 
     def episode(self, n_samples: int) -> EpisodeFallCheck:
@@ -228,6 +232,40 @@ class EpisodeFallCheck:
             points = self._corners[rows][:, pattern].reshape(len(rows), -1, 2)
             out[rows] = support_margins(points, self._com_xy[rows])
         return out
+
+
+def support_margin(point: np.ndarray, points: np.ndarray) -> float:
+    """``signed_distance_to_polygon(point, convex_hull(points))`` bit for bit, for one sample at
+    a fraction of the cost: the hull's decisions and the inside distances in Python floats (the
+    same IEEE operations numpy applies element by element, the same ``np.hypot``); a point outside
+    and degenerate hulls go to those functions."""
+    pts = sorted(set(map(tuple, np.round(np.asarray(points, dtype=float), 12).tolist())))
+    if len(pts) < 3:
+        return signed_distance_to_polygon(point, convex_hull(points))
+
+    def half(seq: list) -> list:
+        out: list = []
+        for pt in seq:
+            while len(out) >= 2 and _cross(out[-2], out[-1], pt) <= 0:
+                out.pop()
+            out.append(pt)
+        return out
+
+    lower, upper = half(pts), half(pts[::-1])
+    hull = lower[:-1] + upper[:-1]
+    if len(hull) < 3:
+        return signed_distance_to_polygon(point, np.array(hull, dtype=float).reshape(-1, 2))
+    px, py = float(point[0]), float(point[1])
+    ex, ey, cross = [], [], []
+    for (ax, ay), (bx, by) in zip(hull, hull[1:] + hull[:1]):
+        dx, dy = bx - ax, by - ay
+        ex.append(dx)
+        ey.append(dy)
+        cross.append(dx * (py - ay) - dy * (px - ax))
+    inside = [c / h for c, h in zip(cross, np.hypot(ex, ey).tolist())]
+    if min(inside) >= 0:
+        return float(min(inside))
+    return signed_distance_to_polygon(point, np.array(hull, dtype=float))
 
 
 def support_margins(points: np.ndarray, com_xy: np.ndarray) -> np.ndarray:

@@ -1,7 +1,7 @@
 """The fast paths of the episode harness give bit for bit what the plain per-step code gives.
 
-The plain code is kept as the reference: :class:`lccfw.com.FallChecker` judged at every sample
-(the fall check before it was batched) and, on MuJoCo, the floor distance of every robot geom
+The plain code is kept as the reference: the per-sample fall check as it was before it was
+batched (``convex_hull`` and ``signed_distance_to_polygon`` at every sample) and, on MuJoCo, the floor distance of every robot geom
 asked of ``mj_geomDistance`` at every step (before the bounding-sphere pre-test). Episodes are
 compared through a digest of everything their results hold, trajectories included.
 """
@@ -9,14 +9,16 @@ compared through a digest of everything their results hold, trajectories include
 import numpy as np
 import pytest
 
-from lccfw.com import convex_hull, signed_distance_to_polygon, support_margins
+from lccfw.com import convex_hull, signed_distance_to_polygon, support_margin, support_margins
 from lccfw.config import load_config
 from lccfw.protocol import EpisodeSpec, Evaluator, Experiment
+from lccfw.robot import Observation
 from helpers import episode_digest
 
 
 class PerStepFallCheck:
-    """The reference: FallChecker called at every sample, as run_episode did before batching."""
+    """The reference: the fall check of every sample as FallChecker computed it before issue 12
+    (Pinocchio CoM, support polygon by convex_hull, signed_distance_to_polygon)."""
 
     def __init__(self, checker, n_samples):
         self.checker = checker
@@ -27,12 +29,15 @@ class PerStepFallCheck:
         return len(self.statuses)
 
     def add(self, obs):
-        status = self.checker(obs)
-        self.statuses.append(status)
-        return status.com, status.on_ground
+        checker = self.checker
+        com = checker.com_model.com(obs.base_position, obs.base_quat_xyzw, obs.q)
+        on_ground = bool(obs.contacts - checker.feet) or com[2] < checker.min_com_height
+        polygon = checker.com_model.support_polygon(sorted(checker.feet & obs.contacts))
+        self.statuses.append(signed_distance_to_polygon(com[:2], polygon))
+        return com, on_ground
 
     def margins(self):
-        return np.array([s.support_margin for s in self.statuses])
+        return np.array(self.statuses)
 
 
 def every_geom_contacts(robot):
@@ -91,7 +96,7 @@ def test_mujoco_contacts_from_near_geoms_are_the_contacts_of_every_geom():
     assert [episode_digest(r) for r in fast] == [episode_digest(r) for r in plain]
 
 
-def test_support_margins_equal_the_hull_and_distance_functions_bit_for_bit():
+def test_support_margins_and_support_margin_equal_the_hull_and_distance_functions_bit_for_bit():
     rng = np.random.default_rng(3)
     cases = []
     for k in (1, 2, 3, 4, 8):
@@ -104,6 +109,32 @@ def test_support_margins_equal_the_hull_and_distance_functions_bit_for_bit():
         cases.append((points, rng.normal(0.0, 0.05, size=(300, 2))))
     for points, com in cases:
         fast = support_margins(points, com)
+        one = np.array([support_margin(c, p) for p, c in zip(points, com)])
         plain = np.array([signed_distance_to_polygon(c, convex_hull(p)) for p, c in zip(points, com)])
         assert fast.tobytes() == plain.tobytes()
+        assert one.tobytes() == plain.tobytes()
     assert (fast > 0).any() and (fast < 0).any()
+
+
+def test_the_per_sample_fall_checker_gives_the_reference_status_on_real_episodes():
+    exp = Experiment(load_config(None, ["task.duration=4.0"], cli={"backend.name": "mujoco"}))
+    ev = Evaluator(exp)
+    try:
+        results = [ev(spec, x, record=True) for spec, x in episodes(exp) if not spec.fixed_base]
+    finally:
+        ev.close()
+    checker = ev.fall_checker
+    reference = PerStepFallCheck(checker, 0)
+    checked = 0
+    for r in results:
+        tr = r.trajectory
+        for t in range(len(tr.time)):
+            contacts = frozenset(name for name, c in zip(tr.contact_links, tr.contacts[t]) if c)
+            obs = Observation(tr.time[t], tr.q[t], np.zeros_like(tr.q[t]), tr.base_position[t], tr.base_quat_xyzw[t], contacts)
+            status = checker(obs)
+            com, on_ground = reference.add(obs)
+            assert (status.com.tobytes(), status.on_ground) == (com.tobytes(), on_ground)
+            assert np.float64(status.support_margin).tobytes() == np.float64(reference.statuses[-1]).tobytes()
+            assert status.support_margin == tr.support_margin[t] or (np.isinf(status.support_margin) and np.isinf(tr.support_margin[t]))
+            checked += 1
+    assert checked > 300
