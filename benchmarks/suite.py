@@ -1,0 +1,241 @@
+"""lccfw's speed against the engines' own, in one table (or one JSON object per line).
+
+Every ratio is measured side by side in this process, the raw reference and lccfw alternating,
+``--repeats`` times; the median of the per-pair ratios is reported (with the median times). The
+raw reference of a ratio steps the same engine model with the same commands and nothing else: the
+commands are the ones lccfw's own episode applied (recorded first), written straight into the
+engine (MuJoCo: ``d.ctrl`` then ``mj_step(nstep)``; PyBullet: ``setJointMotorControlArray`` then
+``stepSimulation`` per physics step), after the same ``reset``.
+
+Benchmarks:
+  episode          one task episode through ``run_episode`` (stage 2, W = I: the robot falls)
+                   against the raw loop of its commands
+  fall_check       the same episode with the fall check against without it (share = 1 - raw/lccfw)
+  reset            one ``robot.reset`` of the standing start (lccfw_s; no raw reference)
+  env_step         a Gymnasium env step (lccfw.gym) against the raw engine step of its command
+  executor         evaluations per second of each executor and worker count (raw_s: serial)
+  to_goal          evaluations and wall time of the protocol run to the one-leg stand (serial)
+
+    python benchmarks/suite.py [--backends mujoco pybullet] [--repeats 7] [--json] [--quick]
+        [--only episode fall_check ...] [--executors serial process ray] [--workers 1 2] [--episodes 24]
+        [--iterations 40] [--max-evaluations 2000]
+
+``--quick`` runs every benchmark at a tiny size (short episodes, few repeats): for checking that
+the suite runs, not for numbers. Timing is noisy on a shared machine: compare ratios, not times.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import statistics
+import sys
+import time
+from collections.abc import Callable, Iterator
+from typing import Any
+
+import numpy as np
+
+from lccfw.config import load_config
+from lccfw.episode import run_episode
+from lccfw.protocol import EpisodeSpec, Evaluator, Experiment
+
+BENCHMARKS = ("episode", "fall_check", "reset", "env_step", "executor", "to_goal")
+
+
+def experiment(backend: str, duration: float, extra: list[str] | None = None) -> Experiment:
+    return Experiment(load_config(None, [f"task.duration={duration}", *(extra or [])], cli={"backend.name": backend}))
+
+
+def coordination(exp: Experiment) -> tuple[EpisodeSpec, np.ndarray]:
+    n = len(exp.task.joints)
+    return EpisodeSpec("stage2", exp.task.joints, fixed_base=False, pid_gains=(1.0, 0.0, 0.0) * n, coordination=True), np.eye(n).ravel()
+
+
+def side_by_side(raw: Callable[[], Any], lccfw: Callable[[], Any], repeats: int) -> tuple[float, float, float]:
+    """Median raw time, median lccfw time and median of the per-pair ratios [s, s, -]."""
+    raw(), lccfw()  # warm up
+    raws, ours, ratios = [], [], []
+    for k in range(repeats):
+        pair = []
+        for fn in ((raw, lccfw) if k % 2 == 0 else (lccfw, raw)):
+            t = time.perf_counter()
+            fn()
+            pair.append((fn, time.perf_counter() - t))
+        r = next(s for f, s in pair if f is raw)
+        o = next(s for f, s in pair if f is lccfw)
+        raws.append(r)
+        ours.append(o)
+        ratios.append(o / r)
+    return statistics.median(raws), statistics.median(ours), statistics.median(ratios)
+
+
+class RawLoop:
+    """The engine stepping the robot's own model with a recorded command sequence, nothing else."""
+
+    def __init__(self, robot: Any, start: Any, joints: tuple[str, ...], commands: np.ndarray) -> None:
+        self.robot, self.start, self.joints = robot, start, joints
+        idx = robot.joint_indices(joints)
+        self.commands = np.clip(commands, -robot.velocity_limits[idx], robot.velocity_limits[idx])
+        self.engine = robot.backend_name
+        if self.engine not in ("mujoco", "pybullet"):
+            raise SystemExit(f"no raw loop for backend '{self.engine}'")
+
+    def __call__(self) -> np.ndarray:
+        robot = self.robot
+        robot.reset(self.start, velocity_joints=self.joints)
+        if self.engine == "mujoco":
+            import mujoco
+
+            m, d, act, n = robot.model, robot.data, robot._vel_act, robot.substeps
+            step = mujoco.mj_step
+            for v in self.commands:
+                d.ctrl[act] = v
+                step(m, d, nstep=n)
+            return d.qpos[robot._w.qadr].copy()
+        p, body, idx, forces = robot._p, robot._body, robot._vel_idx.tolist(), robot._vel_force.tolist()
+        import pybullet
+
+        motors, step, n = p.setJointMotorControlArray, p.stepSimulation, robot.substeps
+        for v in self.commands.tolist():
+            motors(body, idx, pybullet.VELOCITY_CONTROL, targetVelocities=v, forces=forces)
+            for _ in range(n):
+                step()
+        return np.array([s[0] for s in p.getJointStates(body, robot._idx.tolist())])
+
+
+def bench_episode(backend: str, args: argparse.Namespace) -> Iterator[dict]:
+    exp = experiment(backend, args.duration)
+    ev = Evaluator(exp)
+    spec, x = coordination(exp)
+    task = exp.task.subset(spec.joints)
+    start = ev._starts[False]
+    recorded = ev(spec, x, record=True)
+    raw = RawLoop(ev.robot, start, spec.joints, recorded.trajectory.command[:-1])  # type: ignore[union-attr]
+    same = bool(np.array_equal(raw(), recorded.trajectory.q[-1]))  # type: ignore[union-attr]
+    r, o, ratio = side_by_side(raw, lambda: ev(spec, x), args.repeats)
+    yield dict(name="episode", backend=backend, raw_s=r, lccfw_s=o, ratio=ratio, steps=task.n_steps, fell=recorded.fell, same_physics=same)
+    if "fall_check" in args.only:
+        nofall = lambda: run_episode(ev.robot, task, exp.build_controller(spec, x), start)  # noqa: E731
+        r, o, ratio = side_by_side(nofall, lambda: ev(spec, x), args.repeats)
+        yield dict(name="fall_check", backend=backend, raw_s=r, lccfw_s=o, ratio=ratio, share=1.0 - 1.0 / ratio)
+    if "reset" in args.only:
+        times = []
+        for _ in range(max(3, args.repeats)):
+            t = time.perf_counter()
+            ev.robot.reset(start, velocity_joints=spec.joints)
+            times.append(time.perf_counter() - t)
+        yield dict(name="reset", backend=backend, raw_s=None, lccfw_s=statistics.median(times), ratio=None, resets_per_s=1.0 / statistics.median(times))
+    ev.close()
+
+
+def bench_env_step(backend: str, args: argparse.Namespace) -> Iterator[dict]:
+    from lccfw.gym import OneLegEquilibriumEnv
+
+    env = OneLegEquilibriumEnv(backend=backend, overrides=[f"task.duration={args.duration}"], terminate_on_fall=False)
+    n = env.task.n_steps
+    lim = env.action_space.high
+    actions = np.random.default_rng(0).uniform(-0.2, 0.2, size=(n, lim.size)) * lim
+
+    def ours() -> None:
+        env.reset(seed=0)
+        for a in actions:
+            env.step(a)
+
+    raw = RawLoop(env.robot, env._start, env.action_joints, actions)
+    r, o, ratio = side_by_side(raw, ours, args.repeats)
+    yield dict(name="env_step", backend=backend, raw_s=r / n, lccfw_s=o / n, ratio=ratio, steps=n)
+    env.close()
+
+
+def bench_executors(backend: str, args: argparse.Namespace) -> Iterator[dict]:
+    """Evaluations per second: raw_s is serial's time per episode, lccfw_s the executor's."""
+    from lccfw.executors import Job, make_executor
+
+    exp = experiment(backend, args.duration)
+    spec, w = coordination(exp)
+    rng = np.random.default_rng(0)
+    jobs = [Job(spec, w + rng.normal(0.0, 0.032, w.size)) for _ in range(args.episodes)]
+
+    def rate(kind: str, workers: int | None) -> tuple[float, list[float]]:
+        with make_executor(exp, kind=kind, workers=workers) as ex:
+            ex.run(jobs[: max(2, workers or 1)])  # start and warm up every worker
+            t = time.perf_counter()
+            results = ex.run(jobs)
+            return (time.perf_counter() - t) / len(jobs), [r.cost for r in results]
+
+    serial, reference = rate("serial", None)
+    yield dict(name="executor", backend=backend, raw_s=serial, lccfw_s=serial, ratio=1.0, executor="serial", workers=1, evaluations_per_s=1.0 / serial, efficiency=1.0, same_costs=True)
+    for kind in args.executors:
+        if kind == "serial":
+            continue
+        for workers in args.workers:
+            per, costs = rate(kind, workers)
+            yield dict(
+                name="executor", backend=backend, raw_s=serial, lccfw_s=per, ratio=per / serial, executor=kind, workers=workers,
+                evaluations_per_s=1.0 / per, efficiency=serial / per / workers, overhead_ms=(per * workers - serial) * 1e3,
+                same_costs=costs == reference,
+            )
+
+
+def bench_to_goal(backend: str, args: argparse.Namespace) -> Iterator[dict]:
+    """The protocol run to the one-leg stand (stage 1, then stage 2 until an evaluation stands on one
+    leg or ``--max-evaluations``): evaluations used, success, wall time (serial)."""
+    from lccfw.protocol import run_protocol
+
+    exp = experiment(backend, args.duration, [
+        f"protocol.stage1_iterations={args.iterations}", "protocol.stage2_iterations=1000000",
+        f"protocol.max_evaluations={args.max_evaluations}", "protocol.stop_on_one_leg=true",
+    ])
+    t = time.perf_counter()
+    result = run_protocol(exp)
+    wall = time.perf_counter() - t
+    yield dict(name="to_goal", backend=backend, raw_s=None, lccfw_s=wall, ratio=None, evaluations=result.evaluations, success=bool(result.success), stage1_iterations=args.iterations, s_per_evaluation=wall / max(1, result.evaluations))
+
+
+def main(argv: list[str] | None = None) -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--backends", nargs="+", default=["mujoco", "pybullet"])
+    parser.add_argument("--repeats", type=int, default=7)
+    parser.add_argument("--duration", type=float, default=12.0, help="episode length [s]")
+    parser.add_argument("--only", nargs="+", choices=BENCHMARKS, default=list(BENCHMARKS))
+    parser.add_argument("--executors", nargs="+", default=["serial", "process", "ray"], choices=["serial", "process", "ray"])
+    parser.add_argument("--workers", type=int, nargs="+", default=[1, 2])
+    parser.add_argument("--episodes", type=int, default=24, help="episodes per executor measurement")
+    parser.add_argument("--iterations", type=int, default=40, help="stage-1 iterations per joint of the to_goal run")
+    parser.add_argument("--max-evaluations", type=int, default=2000, help="evaluation budget of the to_goal run")
+    parser.add_argument("--json", action="store_true", help="one JSON object per line per benchmark")
+    parser.add_argument("--quick", action="store_true", help="every benchmark at a tiny size (checks the suite runs)")
+    args = parser.parse_args(argv)
+    if args.quick:
+        args.repeats, args.duration, args.episodes, args.iterations, args.workers, args.max_evaluations = 1, 0.32, 2, 1, [1], 20
+    if not args.json:
+        print(f"{os.cpu_count()} CPUs, episodes of {args.duration} s, median of {args.repeats} side-by-side pairs", file=sys.stderr)
+    for backend in args.backends:
+        parts = []
+        if {"episode", "fall_check", "reset"} & set(args.only):
+            parts.append(bench_episode)
+        if "env_step" in args.only:
+            parts.append(bench_env_step)
+        if "executor" in args.only:
+            parts.append(bench_executors)
+        if "to_goal" in args.only:
+            parts.append(bench_to_goal)
+        for part in parts:
+            for row in part(backend, args):
+                emit(row, args.json)
+
+
+def emit(row: dict, as_json: bool) -> None:
+    if as_json:
+        print(json.dumps(row), flush=True)
+        return
+    ratio = f"{row['ratio']:.3f}" if row.get("ratio") is not None else "-"
+    raw = f"{row['raw_s']:.3g}" if row.get("raw_s") is not None else "-"
+    extra = ", ".join(f"{k}={v:.3g}" if isinstance(v, float) else f"{k}={v}" for k, v in row.items() if k not in ("name", "backend", "raw_s", "lccfw_s", "ratio"))
+    print(f"{row['name']:<10} {row['backend']:<9} raw_s {raw:>8}  lccfw_s {row['lccfw_s']:<8.3g}  ratio {ratio:>6}  {extra}", flush=True)
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,39 @@
+"""benchmarks/suite.py runs at its tiny size and prints what it promises (never a timing check)."""
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+SUITE = Path(__file__).resolve().parents[1] / "benchmarks" / "suite.py"
+
+
+def test_the_benchmark_suite_runs_quick_and_prints_one_json_object_per_benchmark():
+    proc = subprocess.run(
+        [sys.executable, str(SUITE), "--quick", "--json", "--backends", "mujoco", "pybullet", "--executors", "serial", "process"],
+        capture_output=True, text=True, timeout=600,
+    )
+    assert proc.returncode == 0, proc.stderr
+    rows = [json.loads(line) for line in proc.stdout.splitlines()]
+    for row in rows:
+        assert {"name", "backend", "raw_s", "lccfw_s", "ratio"} <= set(row)
+        assert row["lccfw_s"] > 0
+    names = {(row["name"], row["backend"]) for row in rows}
+    expected = {"episode", "fall_check", "reset", "env_step", "executor", "to_goal"}
+    assert names == {(name, backend) for name in expected for backend in ("mujoco", "pybullet")}
+    # the raw reference replays lccfw's own commands on the same model: it ends in the same state
+    assert all(row["same_physics"] for row in rows if row["name"] == "episode")
+    assert {(row["executor"], row["workers"]) for row in rows if row["name"] == "executor"} == {("serial", 1), ("process", 1)}
+    assert all(row["same_costs"] for row in rows if row["name"] == "executor")
+    assert all(row["evaluations"] > 0 for row in rows if row["name"] == "to_goal")
+
+
+def test_the_benchmark_suite_table_has_a_line_per_benchmark():
+    proc = subprocess.run(
+        [sys.executable, str(SUITE), "--quick", "--backends", "mujoco", "--only", "episode", "reset"],
+        capture_output=True, text=True, timeout=300,
+    )
+    assert proc.returncode == 0, proc.stderr
+    lines = proc.stdout.splitlines()
+    assert [line.split()[0] for line in lines] == ["episode", "reset"]
+    assert "ratio" in lines[0] and "same_physics=True" in lines[0]
