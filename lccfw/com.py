@@ -243,10 +243,14 @@ def support_margin(point: np.ndarray, points: np.ndarray) -> float:
     if len(pts) < 3:
         return signed_distance_to_polygon(point, convex_hull(points))
 
-    def half(seq: list) -> list:
+    def half(seq: list) -> list:  # convex_hull's, with _cross written out
         out: list = []
         for pt in seq:
-            while len(out) >= 2 and _cross(out[-2], out[-1], pt) <= 0:
+            bx, by = pt
+            while len(out) >= 2:
+                (ox, oy), (ax, ay) = out[-2], out[-1]
+                if not (ax - ox) * (by - oy) - (ay - oy) * (bx - ox) <= 0:
+                    break
                 out.pop()
             out.append(pt)
         return out
