@@ -75,6 +75,8 @@ _DIVERGENCE_WARNINGS = (
     mujoco.mjtWarning.mjWARN_BADQPOS,
 )
 _DIVERGENCE_INDEX = np.array([int(w) for w in _DIVERGENCE_WARNINGS])
+_XYZW = np.array([1, 2, 3, 0])  # MuJoCo's quaternions are (w, x, y, z)
+_QPOS_XYZW = _XYZW + 3  # the free joint's quaternion in qpos
 
 
 class MuJoCoOptions(BackendOptions):
@@ -319,11 +321,11 @@ class MuJoCoRobot(Robot):
         dq = world.qvel[world.vadr]
         if self._fixed:
             pos = self.model.body_pos[world.base_body].copy()
-            w, x, y, z = self.model.body_quat[world.base_body]
+            xyzw = self.model.body_quat[world.base_body][_XYZW]
         else:
             pos = qpos[0:3].copy()
-            w, x, y, z = qpos[3:7]
-        return Observation(self._time, q, dq, pos, np.array([x, y, z, w]), self._contacts())
+            xyzw = qpos[_QPOS_XYZW]
+        return Observation(self._time, q, dq, pos, xyzw, self._contacts())
 
     def _contacts(self) -> frozenset[str]:
         m, d, w = self.model, self.data, self._w
