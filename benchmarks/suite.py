@@ -13,7 +13,8 @@ Benchmarks:
   fall_check       the same episode with the fall check against without it (share = 1 - raw/lccfw)
   reset            one ``robot.reset`` of the standing start (lccfw_s; no raw reference)
   env_step         a Gymnasium env step (lccfw.gym) against the raw engine step of its command
-  executor         evaluations per second of each executor and worker count (raw_s: serial)
+  executor         evaluations per second of each executor and worker count (raw_s: serial's time
+                   per episode; efficiency against serial, and vs_process for Ray against the pool)
   to_goal          evaluations and wall time of the protocol run to the one-leg stand (serial)
 
     python benchmarks/suite.py [--backends mujoco pybullet] [--repeats 7] [--json] [--quick]
@@ -167,16 +168,22 @@ def bench_executors(backend: str, args: argparse.Namespace) -> Iterator[dict]:
 
     serial, reference = rate("serial", None)
     yield dict(name="executor", backend=backend, raw_s=serial, lccfw_s=serial, ratio=1.0, executor="serial", workers=1, evaluations_per_s=1.0 / serial, efficiency=1.0, same_costs=True)
+    pool: dict[int, float] = {}
     for kind in args.executors:
         if kind == "serial":
             continue
         for workers in args.workers:
             per, costs = rate(kind, workers)
-            yield dict(
+            row = dict(
                 name="executor", backend=backend, raw_s=serial, lccfw_s=per, ratio=per / serial, executor=kind, workers=workers,
                 evaluations_per_s=1.0 / per, efficiency=serial / per / workers, overhead_ms=(per * workers - serial) * 1e3,
                 same_costs=costs == reference,
             )
+            if kind == "process":
+                pool[workers] = per
+            elif workers in pool:
+                row["vs_process"] = pool[workers] / per  # efficiency against the process pool
+            yield row
 
 
 def bench_to_goal(backend: str, args: argparse.Namespace) -> Iterator[dict]:
