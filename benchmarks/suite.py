@@ -10,7 +10,8 @@ engine (MuJoCo: ``d.ctrl`` then ``mj_step(nstep)``; PyBullet: ``setJointMotorCon
 Benchmarks:
   episode          one task episode through ``run_episode`` (stage 2, W = I: the robot falls)
                    against the raw loop of its commands
-  fall_check       the same episode with the fall check against without it (share = 1 - raw/lccfw)
+  fall_check       the same episode with the fall check against without it (share = 1 - raw/lccfw),
+                   and the fall check alone on the episode's observations (direct_share of the episode)
   reset            one ``robot.reset`` of the standing start (lccfw_s; no raw reference)
   env_step         a Gymnasium env step (lccfw.gym) against the raw engine step of its command
   executor         evaluations per second of each executor and worker count (raw_s: serial's time
@@ -120,7 +121,22 @@ def bench_episode(backend: str, args: argparse.Namespace) -> Iterator[dict]:
     if "fall_check" in args.only:
         nofall = lambda: run_episode(ev.robot, task, exp.build_controller(spec, x), start)  # noqa: E731
         r, o, ratio = side_by_side(nofall, lambda: ev(spec, x), args.repeats)
-        yield dict(name="fall_check", backend=backend, raw_s=r, lccfw_s=o, ratio=ratio, share=1.0 - 1.0 / ratio)
+        # and the fall check alone: the episode's own observations through a fresh EpisodeFallCheck
+        observations = list(_observations(recorded.trajectory))
+
+        def fall_check() -> None:
+            checker = ev.fall_checker
+            if not hasattr(checker, "episode"):  # lccfw before the batched check: one call per sample
+                for obs in observations:
+                    checker(obs)
+                return
+            falls = checker.episode(len(observations))
+            for obs in observations:
+                falls.add(obs)
+            falls.margins()
+
+        _, alone, _ = side_by_side(fall_check, fall_check, args.repeats)
+        yield dict(name="fall_check", backend=backend, raw_s=r, lccfw_s=o, ratio=ratio, share=1.0 - 1.0 / ratio, fall_check_s=alone, direct_share=alone / o)
     if "reset" in args.only:
         times = []
         for _ in range(max(3, args.repeats)):
@@ -199,6 +215,14 @@ def bench_to_goal(backend: str, args: argparse.Namespace) -> Iterator[dict]:
     result = run_protocol(exp)
     wall = time.perf_counter() - t
     yield dict(name="to_goal", backend=backend, raw_s=None, lccfw_s=wall, ratio=None, evaluations=result.evaluations, success=bool(result.success), stage1_iterations=args.iterations, s_per_evaluation=wall / max(1, result.evaluations))
+
+
+def _observations(tr: Any) -> Iterator[Any]:
+    from lccfw.robot import Observation
+
+    for t in range(len(tr.time)):
+        contacts = frozenset(name for name, c in zip(tr.contact_links, tr.contacts[t]) if c)
+        yield Observation(float(tr.time[t]), tr.q[t], np.zeros_like(tr.q[t]), tr.base_position[t], tr.base_quat_xyzw[t], contacts)
 
 
 def main(argv: list[str] | None = None) -> None:
