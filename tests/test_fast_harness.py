@@ -138,3 +138,22 @@ def test_the_per_sample_fall_checker_gives_the_reference_status_on_real_episodes
             assert status.support_margin == tr.support_margin[t] or (np.isinf(status.support_margin) and np.isinf(tr.support_margin[t]))
             checked += 1
     assert checked > 300
+
+
+@pytest.mark.parametrize("contacts", [{"right_foot"}, {"right_foot", "left_foot"}])
+def test_a_diverged_episode_keeps_the_per_step_fall_checks_numbers(description, contacts):
+    from test_episode import Integrator, _setup
+
+    from lccfw.com import FallChecker
+    from lccfw.episode import run_episode
+    from lccfw.robot import InitialState
+
+    _, task, ctrl, _ = _setup(description)
+    standing = InitialState(description.standing_base_position, np.array([0, 0, 0, 1.0]), description.standing_q())
+    checker = FallChecker(description)
+    fast = run_episode(Integrator(description, fail_after=4, contacts=contacts), task, ctrl, standing, fall_checker=checker, record=True)
+    checker.episode = lambda n: PerStepFallCheck(checker, n)
+    plain = run_episode(Integrator(description, fail_after=4, contacts=contacts), task, ctrl, standing, fall_checker=checker, record=True)
+    assert fast.diverged == "diverged at t=0.128 s"
+    assert np.isfinite(fast.trajectory.support_margin).all() and fast.trajectory.unsupported[5:].all()
+    assert episode_digest(fast) == episode_digest(plain)
