@@ -10,7 +10,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from lccfw.com import FallChecker
+from lccfw.com import EpisodeFallCheck, FallChecker
 from lccfw.controller import Controller
 from lccfw.exceptions import SimulationError
 from lccfw.robot import InitialState, Robot
@@ -82,6 +82,7 @@ def run_episode(
     command = np.zeros_like(theta)
     check = fall_checker is not None
     feet = fall_checker.feet if check else frozenset()  # type: ignore[union-attr]
+    falls = fall_checker.episode(n_steps + 1) if check else None  # type: ignore[union-attr]
     on_ground = np.zeros(n_steps + 1, dtype=bool)
     on_one_leg = np.zeros(n_steps + 1, dtype=bool)
     unsupported = np.zeros(n_steps + 1, dtype=bool)
@@ -96,17 +97,15 @@ def run_episode(
     end_on_fall = task.end_on_fall and check
     max_unsupported = fall_checker.max_unsupported_s if check else np.inf  # type: ignore[union-attr]
     limit = int(np.ceil(max_unsupported / dt - 1e-9)) if check else 0  # unsupported samples in a row that make a fall
-    streak = 0
+    judged = 0  # with end_on_fall: samples whose support margins are judged already
+    run = 0  # unsupported samples in a row up to the last judged one
     for t in range(n_steps + 1):
         theta[t] = obs.q[idx]
         dtheta[t] = obs.dq[idx]
         if check:
-            status = fall_checker(obs)  # type: ignore[misc]
-            com[t] = status.com
-            on_ground[t] = status.on_ground
-            unsupported[t] = status.unsupported
-            margin[t] = status.support_margin
-            on_one_leg[t] = not status.on_ground and task.lifted_foot not in obs.contacts and bool(obs.contacts & feet)
+            com[t], down = falls.add(obs)  # type: ignore[union-attr]
+            on_ground[t] = down
+            on_one_leg[t] = not down and task.lifted_foot not in obs.contacts and bool(obs.contacts & feet)
         if record:
             base[t] = obs.base_position
             quat[t] = obs.base_quat_xyzw
@@ -114,10 +113,20 @@ def run_episode(
             contacts.append(obs.contacts)
         if t == n_steps:
             break
-        if end_on_fall:
-            streak = streak + 1 if unsupported[t] else 0
-            if on_ground[t] or streak >= limit:  # fallen: the rest is not simulated (Task.end_on_fall)
-                stopped = t
+        if end_on_fall and (on_ground[t] or t + 1 - judged >= limit):
+            # fallen? (Task.end_on_fall: the rest is not simulated). The support margins are judged
+            # in blocks, at least every `limit` samples and at once when the robot is on the ground:
+            # a block can only complete an unsupported run that makes a fall at its own samples, so
+            # the first fallen sample is found exactly (samples simulated past it are discarded).
+            margin[judged:t + 1] = falls.margins(judged)  # type: ignore[union-attr]
+            unsupported[judged:t + 1] = margin[judged:t + 1] < 0.0
+            for s in range(judged, t + 1):
+                run = run + 1 if unsupported[s] else 0
+                if on_ground[s] or run >= limit:
+                    stopped = s
+                    break
+            judged = t + 1
+            if stopped is not None:
                 break
         if observes:
             controller.observe(obs)
@@ -133,6 +142,8 @@ def run_episode(
             diverged = f"{exc}"
             stopped = t
             break
+    if check:
+        _judge_support(falls, margin, unsupported, judged)  # type: ignore[arg-type]
     if stopped is not None:
         # the samples after the last simulated one keep its state, at zero velocity, on the ground
         rest = slice(stopped + 1, None)
@@ -143,6 +154,7 @@ def run_episode(
         margin[rest] = margin[stopped]
         if record:
             base[rest], quat[rest], q_all[rest] = base[stopped], quat[stopped], q_all[stopped]
+            del contacts[stopped + 1:]
             contacts.extend([contacts[-1]] * (n_steps - stopped))
 
     # A diverged episode is charged its held errors to the end (as it always was); one ended at its
@@ -215,6 +227,17 @@ def goal_reached(task: Task, *, fell: bool, contacts: frozenset[str], feet: froz
         and not unsupported
         and np.all(np.abs(final_errors) <= task.goal_tolerance_rad)
     )
+
+
+def _judge_support(falls: EpisodeFallCheck, margin: np.ndarray, unsupported: np.ndarray, start: int = 0) -> None:
+    """Support margins and ``unsupported`` of the samples checked from ``start`` on (those before
+    are judged already), in one vectorised pass; the samples never simulated keep the last one's
+    margin (and are unsupported)."""
+    k = falls.count
+    if k > start:
+        margin[start:k] = falls.margins(start)
+        unsupported[start:k] = margin[start:k] < 0.0
+    margin[k:] = margin[k - 1]
 
 
 def _longest_run(flags: np.ndarray) -> int:

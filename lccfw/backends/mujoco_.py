@@ -20,6 +20,7 @@ the whole tree, so this equals compiling the model at that pose (tested).
 
 from __future__ import annotations
 
+import math
 import os
 import re
 import sys
@@ -56,7 +57,10 @@ FLOOR = "floor"
 # Links whose collision geometry is closer to the floor than this are reported as contacts.
 # PyBullet reports links up to ~1 mm above the floor (measured: at 1 mm yes, at 2 mm no). MuJoCo's
 # own contact list (margin 0) only holds penetrating pairs, so the standing robot of a reset, whose
-# soles are exactly on z = 0, would report no contact; the distance is asked of mj_geomDistance.
+# soles are exactly on z = 0, would report no contact; the distance is asked of mj_geomDistance,
+# only for geoms whose bounding sphere comes that close to the floor (the same sets, 4 calls a step
+# instead of 15 standing). MuJoCo's own list, even with a floor margin, describes the state before
+# the last substep of mj_step, not the state reached, and a margin changes the model the physics runs.
 CONTACT_DISTANCE = 0.001  # [m]
 
 _INTEGRATORS = {
@@ -71,6 +75,9 @@ _DIVERGENCE_WARNINGS = (
     mujoco.mjtWarning.mjWARN_BADQVEL,
     mujoco.mjtWarning.mjWARN_BADQPOS,
 )
+_DIVERGENCE_INDEX = np.array([int(w) for w in _DIVERGENCE_WARNINGS])
+_XYZW = np.array([1, 2, 3, 0])  # MuJoCo's quaternions are (w, x, y, z)
+_QPOS_XYZW = _XYZW + 3  # the free joint's quaternion in qpos
 
 
 class MuJoCoOptions(BackendOptions):
@@ -110,7 +117,16 @@ class _World:
         self.base_body = model.body(description.base_link).id
         self.geom_link = [model.body(int(b)).name for b in model.geom_bodyid]
         self.robot_geoms = [g for g in range(model.ngeom) if g != self.floor]
+        # a geom whose bounding sphere (radius geom_rbound about geom_xpos) lies wholly above this
+        # height cannot be within CONTACT_DISTANCE of the floor (the plane z = 0): no distance asked
+        self.rbound = model.geom_rbound.copy()
+        self.rbound[self.floor] = -np.inf  # never near itself
+        self.near_floor = CONTACT_DISTANCE + 1e-6
+        # views of the data arrays read at every step (the data's buffers never move)
+        self.geom_z = self.data.geom_xpos[:, 2]
+        self.qpos, self.qvel = self.data.qpos, self.data.qvel
         self.fromto = np.zeros(6)
+        self.warnings = self.data.warning.number  # a view of the data's warning counters
 
 
 class MuJoCoRobot(Robot):
@@ -297,12 +313,14 @@ class MuJoCoRobot(Robot):
         q = d.qpos[self._vel_qadr]
         r = d.act[self._vel_actadr]
         d.act[self._vel_actadr] = np.clip(r, q - self._windup, q + self._windup)
-        before = [d.warning[w].number for w in _DIVERGENCE_WARNINGS]
+        warnings = self._w.warnings
+        before = warnings[_DIVERGENCE_INDEX].tolist()
         mujoco.mj_step(m, d, nstep=self.substeps)
         t0 = self._time
         self._time += self.control_dt
-        after = [d.warning[w].number for w in _DIVERGENCE_WARNINGS]
-        if after != before or not (np.all(np.isfinite(d.qpos)) and np.all(np.isfinite(d.qvel))):
+        after = warnings[_DIVERGENCE_INDEX].tolist()
+        # |qpos|, |qvel| < 1e10 unless MuJoCo warned (mjMAXVAL), so the sum is finite iff every entry is
+        if after != before or not math.isfinite(self._w.qpos.sum() + self._w.qvel.sum()):
             names = [w.name for w, a, b in zip(_DIVERGENCE_WARNINGS, after, before) if a != b]
             raise SimulationError(
                 f"MuJoCo simulation diverged between t={t0:.3f} s and t={self._time:.3f} s "
@@ -314,22 +332,24 @@ class MuJoCoRobot(Robot):
         mujoco.mj_kinematics(m, d)
 
     def observe(self) -> Observation:
-        d = self.data
-        q = d.qpos[self._w.qadr].copy()
-        dq = d.qvel[self._w.vadr].copy()
+        world = self._w
+        qpos = world.qpos
+        q = qpos[world.qadr]
+        dq = world.qvel[world.vadr]
         if self._fixed:
-            pos = self.model.body_pos[self._w.base_body].copy()
-            w, x, y, z = self.model.body_quat[self._w.base_body]
+            pos = self.model.body_pos[world.base_body].copy()
+            xyzw = self.model.body_quat[world.base_body][_XYZW]
         else:
-            pos = d.qpos[0:3].copy()
-            w, x, y, z = d.qpos[3:7]
-        return Observation(self._time, q, dq, pos, np.array([x, y, z, w]), self._contacts())
+            pos = qpos[0:3].copy()
+            xyzw = qpos[_QPOS_XYZW]
+        return Observation(self._time, q, dq, pos, xyzw, self._contacts())
 
     def _contacts(self) -> frozenset[str]:
         m, d, w = self.model, self.data, self._w
         dist = mujoco.mj_geomDistance
+        near = np.flatnonzero(w.geom_z - w.rbound < w.near_floor).tolist()
         return frozenset(
-            w.geom_link[g] for g in w.robot_geoms if dist(m, d, g, w.floor, CONTACT_DISTANCE, w.fromto) < CONTACT_DISTANCE
+            w.geom_link[g] for g in near if dist(m, d, g, w.floor, CONTACT_DISTANCE, w.fromto) < CONTACT_DISTANCE
         )
 
     def close(self) -> None:
