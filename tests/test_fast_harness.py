@@ -67,9 +67,10 @@ def episodes(exp):
     ]
 
 
+@pytest.mark.parametrize("end_on_fall", [False, True])
 @pytest.mark.parametrize("backend,duration", [("mujoco", 4.0), ("pybullet", 1.5)])
-def test_batched_fall_check_gives_the_per_step_fall_checks_episodes_bit_for_bit(backend, duration):
-    exp = Experiment(load_config(None, [f"task.duration={duration}"], cli={"backend.name": backend}))
+def test_batched_fall_check_gives_the_per_step_fall_checks_episodes_bit_for_bit(backend, duration, end_on_fall):
+    exp = Experiment(load_config(None, [f"task.duration={duration}", f"task.end_on_fall={str(end_on_fall).lower()}"], cli={"backend.name": backend}))
     ev = Evaluator(exp)
     try:
         fast = [ev(spec, x, record=record) for spec, x in episodes(exp) for record in (True, False)]
@@ -83,7 +84,7 @@ def test_batched_fall_check_gives_the_per_step_fall_checks_episodes_bit_for_bit(
 
 
 def test_mujoco_contacts_from_near_geoms_are_the_contacts_of_every_geom():
-    exp = Experiment(load_config(None, ["task.duration=4.0"], cli={"backend.name": "mujoco"}))
+    exp = Experiment(load_config(None, ["task.duration=4.0", "task.end_on_fall=false"], cli={"backend.name": "mujoco"}))
     ev = Evaluator(exp)
     robot = ev.robot
     try:
@@ -94,6 +95,39 @@ def test_mujoco_contacts_from_near_geoms_are_the_contacts_of_every_geom():
         ev.close()
     assert max(len(r.trajectory.contact_links) for r in fast) > 4  # falls put more than the feet down
     assert [episode_digest(r) for r in fast] == [episode_digest(r) for r in plain]
+
+
+@pytest.mark.parametrize("backend", ["mujoco", "pybullet"])
+def test_an_episode_ended_at_its_fall_stops_at_the_first_fallen_sample_of_the_whole_episode(backend):
+    # the support margins of an episode that ends at its fall are judged in blocks: the sample it
+    # stops at must be the one a whole simulation first falls at (on the ground, or 16 samples of
+    # 32 ms in a row outside the support polygon), and everything up to it the same
+    whole = Experiment(load_config(None, ["task.duration=4.0", "task.end_on_fall=false"], cli={"backend.name": backend}))
+    ended = Experiment(load_config(None, ["task.duration=4.0", "task.end_on_fall=true"], cli={"backend.name": backend}))
+    a, b = Evaluator(whole), Evaluator(ended)
+    try:
+        for spec, x in episodes(whole):
+            full, cut = a(spec, x, record=True), b(spec, x, record=True)
+            tr = full.trajectory
+            run, first = 0, None
+            for t in range(len(tr.time)):
+                run = run + 1 if tr.unsupported[t] else 0
+                if not spec.fixed_base and (tr.on_ground[t] or run >= 16):
+                    first = t
+                    break
+            assert full.fell == cut.fell and full.ended_at_fall_s is None
+            if first is None:
+                assert cut.ended_at_fall_s is None and episode_digest(cut) == episode_digest(full)
+                continue
+            assert cut.ended_at_fall_s == pytest.approx(first * 0.032, abs=1e-12)
+            k = first + 1
+            np.testing.assert_array_equal(cut.trajectory.q[:k], tr.q[:k])
+            np.testing.assert_array_equal(cut.trajectory.support_margin[:k], tr.support_margin[:k])
+            np.testing.assert_array_equal(cut.trajectory.q[k:], np.repeat(tr.q[first:k], len(tr.time) - k, axis=0))
+            assert cut.time_on_ground_s == pytest.approx((len(tr.time) - first - (0 if tr.on_ground[first] else 1)) * 0.032, abs=1e-9)
+    finally:
+        a.close()
+        b.close()
 
 
 def test_support_margins_and_support_margin_equal_the_hull_and_distance_functions_bit_for_bit():
