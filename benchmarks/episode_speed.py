@@ -38,7 +38,8 @@ def main() -> None:
     parser.add_argument("--duration", type=float, default=12.0)
     args = parser.parse_args()
 
-    exp = Experiment(load_config(None, [f"task.duration={args.duration}"], cli={"backend.name": args.backend}))
+    # every episode simulated to its end (no end at the fall), like the raw loop it is compared with
+    exp = Experiment(load_config(None, [f"task.duration={args.duration}", "task.end_on_fall=false"], cli={"backend.name": args.backend}))
     ev = Evaluator(exp)
     robot = ev.robot
     task = exp.task

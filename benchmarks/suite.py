@@ -47,7 +47,9 @@ BENCHMARKS = ("episode", "fall_check", "reset", "env_step", "executor", "to_goal
 
 
 def experiment(backend: str, duration: float, extra: list[str] | None = None) -> Experiment:
-    return Experiment(load_config(None, [f"task.duration={duration}", *(extra or [])], cli={"backend.name": backend}))
+    # every episode simulated to its end (no end at the fall): the raw loop replays the same steps
+    overrides = [f"task.duration={duration}", "task.end_on_fall=false", *(extra or [])]
+    return Experiment(load_config(None, overrides, cli={"backend.name": backend}))
 
 
 def coordination(exp: Experiment) -> tuple[EpisodeSpec, np.ndarray]:
@@ -85,26 +87,36 @@ class RawLoop:
             raise SystemExit(f"no raw loop for backend '{self.engine}'")
 
     def __call__(self) -> np.ndarray:
+        """The engine and the servo model of lccfw's backend (the reference integrated from the
+        command, with its anti-windup), nothing else."""
         robot = self.robot
         robot.reset(self.start, velocity_joints=self.joints)
         if self.engine == "mujoco":
             import mujoco
 
             m, d, act, n = robot.model, robot.data, robot._vel_act, robot.substeps
+            actadr, qadr, lead = robot._vel_actadr, robot._vel_qadr, robot._windup
             step = mujoco.mj_step
             for v in self.commands:
+                d.act[actadr] = np.clip(d.act[actadr], d.qpos[qadr] - lead, d.qpos[qadr] + lead)
                 d.ctrl[act] = v
                 step(m, d, nstep=n)
             return d.qpos[robot._w.qadr].copy()
-        p, body, idx, forces = robot._p, robot._body, robot._vel_idx.tolist(), robot._vel_force.tolist()
         import pybullet
 
-        motors, step, n = p.setJointMotorControlArray, p.stepSimulation, robot.substeps
-        for v in self.commands.tolist():
-            motors(body, idx, pybullet.VELOCITY_CONTROL, targetVelocities=v, forces=forces)
+        p, body, ids, forces, gains, ones = robot._p, robot._body, robot._vel_ids, robot._vel_force, robot._gains, robot._ones
+        ref, lo, hi, lead, dt = robot._ref.copy(), robot._ref_lo, robot._ref_hi, robot.options.servo_windup, robot.physics_dt
+        motors, states, step, n = p.setJointMotorControlArray, p.getJointStates, p.stepSimulation, robot.substeps
+        for v in self.commands:
+            q = np.array([s[0] for s in states(body, ids)])
+            ref = np.clip(ref, q - lead, q + lead)
+            velocities = v.tolist()
             for _ in range(n):
+                motors(body, ids, pybullet.POSITION_CONTROL, targetPositions=ref.tolist(), targetVelocities=velocities,
+                       forces=forces, positionGains=gains, velocityGains=ones)
+                ref = np.clip(ref + v * dt, lo, hi)
                 step()
-        return np.array([s[0] for s in p.getJointStates(body, robot._idx.tolist())])
+        return np.array([s[0] for s in states(body, robot._idx.tolist())])
 
 
 def bench_episode(backend: str, args: argparse.Namespace) -> Iterator[dict]:
