@@ -7,7 +7,7 @@ that serial and parallel execution run the same algorithm and give the same numb
 from __future__ import annotations
 
 from abc import ABC, abstractmethod
-from typing import ClassVar, NamedTuple
+from typing import Any, ClassVar, NamedTuple
 
 import numpy as np
 from pydantic import BaseModel, ConfigDict
@@ -45,6 +45,13 @@ class Learner(ABC):
     All randomness comes from the generator passed in, so a seed gives bit-identical runs.
     ``bounds`` (optional, elementwise lower and upper arrays) is a box the learner keeps every
     candidate and iterate inside; :meth:`project` clips to it.
+
+    State: :meth:`state_dict` returns everything that the next ``ask()`` and ``tell()`` depend
+    on as plain data (numbers, strings, bools, None, lists, str-keyed dicts and numpy arrays of
+    numbers), the generator's ``bit_generator.state`` included; :meth:`load_state_dict` puts it
+    into a learner constructed with the same ``x0``, options and bounds (any generator), which
+    then goes on exactly like the original. lccfw checkpoints it after every iteration, as JSON.
+    A learner with more state extends both methods (``super()`` first).
     """
 
     name: ClassVar[str] = ""
@@ -75,6 +82,27 @@ class Learner(ABC):
         self.best_x = x0.copy()
         self.best_cost = np.inf
 
+    def state_dict(self) -> dict[str, Any]:
+        """The learner's state as plain data (copies: changing them does not change the learner)."""
+        return {
+            "x": self.x.copy(),
+            "iteration": int(self.iteration),
+            "best_x": self.best_x.copy(),
+            "best_cost": float(self.best_cost),
+            "rng": _copy_data(self.rng.bit_generator.state),
+        }
+
+    def load_state_dict(self, state: dict[str, Any]) -> None:
+        """Restore :meth:`state_dict` (into a learner made with the same x0, options and bounds)."""
+        x = np.array(state["x"], dtype=np.float64)
+        best_x = np.array(state["best_x"], dtype=np.float64)
+        if x.shape != self.x.shape or best_x.shape != self.x.shape:
+            raise ShapeError(f"a learner state for {x.size} parameters cannot be loaded into a learner of {self.x.size}")
+        self.x, self.best_x = x, best_x
+        self.iteration = int(state["iteration"])
+        self.best_cost = float(state["best_cost"])
+        self.rng.bit_generator.state = _copy_data(state["rng"])
+
     def project(self, x: np.ndarray) -> np.ndarray:
         """``x`` clipped into the bounds."""
         return np.clip(x, self.lower, self.upper)
@@ -97,3 +125,13 @@ class Learner(ABC):
                 self.best_x = c.x.copy()
         self._update(candidates, costs)
         self.iteration += 1
+
+
+def _copy_data(value: Any) -> Any:
+    if isinstance(value, dict):
+        return {k: _copy_data(v) for k, v in value.items()}
+    if isinstance(value, list | tuple):
+        return [_copy_data(v) for v in value]
+    if isinstance(value, np.ndarray):
+        return value.copy()
+    return value

@@ -29,14 +29,15 @@ import numpy as np
 from lccfw.com import FallChecker
 from lccfw.config import Config, config_document, resolve_plugin_options
 from lccfw.controller import ROLES, Controller, Layer, LayerContext
-from lccfw.checkpoint import Checkpoint, RunState
+from lccfw.checkpoint import Checkpoint, RunState, SavedLearner
 from lccfw.episode import EpisodeResult, run_episode
-from lccfw.exceptions import InvalidConfig, PluginImportError, did_you_mean
-from lccfw.executors import Executor, Job, SerialExecutor
+from lccfw.exceptions import CheckpointError, InvalidConfig, PluginImportError, did_you_mean
+from lccfw.executors import Executor, SerialExecutor
 from lccfw.learner import Candidate, Learner
 from lccfw.plugins import get_registry
+from lccfw.records import EpisodeSpec, Evaluation, Job, StageResult
 from lccfw.registry import Registry
-from lccfw.robot import InitialState, Robot, load_description
+from lccfw.robot import InitialState, Robot, load_description, robot_files_hash
 from lccfw.task import Task
 
 __all__ = [
@@ -55,49 +56,6 @@ __all__ = [
 ]
 
 IDENTITY_QUAT = np.array([0.0, 0.0, 0.0, 1.0])
-
-
-@dataclass(frozen=True)
-class EpisodeSpec:
-    """What one evaluation runs: which joints the controller drives and with which fixed parts.
-
-    Picklable and small, so that an executor can send it to a worker with the parameters.
-    """
-
-    stage: str  # "stage1", "stage2", "baseline", "final"
-    joints: tuple[str, ...]
-    fixed_base: bool
-    pid_gains: tuple[float, ...] | None = None  # fixed layer-1 parameters; None: x is layer 1
-    coordination: bool = False  # True: x (or layer2_params) feeds layer 2
-
-
-@dataclass(frozen=True)
-class Evaluation:
-    """One row of history.csv."""
-
-    evaluation: int
-    stage: str
-    joint: str
-    iteration: int
-    role: str
-    cost: float
-    fell: bool
-    time_on_ground_s: float
-    one_leg: bool  # ended standing on one leg and never fell (the task's success)
-    params: tuple[float, ...]
-
-
-@dataclass(frozen=True)
-class StageResult:
-    stage: str
-    joint: str
-    initial_params: np.ndarray
-    params: np.ndarray  # the selected (best or last) parameters
-    initial_cost: float  # cost of the initial parameters (first evaluation)
-    cost: float  # cost of the selected parameters, evaluated again
-    episode: EpisodeResult  # the selected parameters' episode (recorded)
-    stop_reason: str = "iterations"  # iterations, evaluations, target cost, no improvement, one-leg stand
-    iterations: int = 0  # learner iterations run
 
 
 @dataclass
@@ -187,6 +145,10 @@ class Experiment:
         data = config_document(self.config, self.resolved_plugin_options(), exclude={"execution"})
         return hashlib.sha256(json.dumps(data, sort_keys=True).encode()).hexdigest()
 
+    def robot_hash(self) -> str:
+        """SHA-256 of the robot's files (a resumed run checks that they did not change)."""
+        return robot_files_hash(self.description.folder)
+
     def resolved_plugin_options(self) -> dict[str, dict[str, Any]]:
         """Every plugin's options, for config.toml (TOML has no null: options left None are left out)."""
         return {
@@ -204,6 +166,10 @@ class Experiment:
             control_dt=self.config.task.control_dt,
             options=self.backend_options,
         )
+
+    def make_evaluator(self) -> Evaluator:
+        """An :class:`Evaluator` of this experiment (what the serial executor runs episodes with)."""
+        return Evaluator(self)
 
     def make_fall_checker(self, robot: Robot) -> FallChecker:
         return FallChecker(
@@ -425,6 +391,8 @@ class ProtocolRunner:
                     stage_index=state.stage_index + 1,
                     history_rows=len(self.history),
                     history_bytes=state.history_bytes,
+                    history_sha256=state.history_sha256,
+                    robot_hash=state.robot_hash,
                     wall_time_s=self._wall_time(),
                 )
                 if self.checkpoint is not None:
@@ -474,12 +442,13 @@ class ProtocolRunner:
         config_hash = self.experiment.config_hash()
         if self.checkpoint is None:
             return RunState(config_hash=config_hash)
+        robot_hash = self.experiment.robot_hash()
         if not self.resume:
             self.checkpoint.create()
-            state = RunState(config_hash=config_hash)
+            state = RunState(config_hash=config_hash, robot_hash=robot_hash)
             self.checkpoint.save_state(state)
             return state
-        state, self.history, self.stages = self.checkpoint.load(config_hash)
+        state, self.history, self.stages = self.checkpoint.load(config_hash, robot_hash)
         plan = self.plan(state.stage_index)
         where = "the baseline and final episodes" if plan is None else f"{plan.label}, iteration {state.iteration}"
         self.progress(f"resuming after {len(self.history)} evaluations: {where}")
@@ -493,8 +462,17 @@ class ProtocolRunner:
         iterations = p.iterations if per_stage is None else per_stage
         target = p.stage1_target_cost if spec.stage == "stage1" else p.stage2_target_cost
         x0 = exp.initial_pid_params(1) if spec.stage == "stage1" else exp.initial_layer2_params()
-        if state.learner is None:
+        if not isinstance(state.learner, Learner):
+            saved = state.learner
             state.learner = exp.learner_cls(x0, options=exp.learner_options, rng=np.random.default_rng(plan.seed), bounds=exp.bounds(spec))
+            if isinstance(saved, SavedLearner):  # resumed: the learner goes on from its saved state
+                try:
+                    state.learner.load_state_dict(saved.state)
+                except (KeyError, TypeError, ValueError, IndexError) as exc:
+                    raise CheckpointError(
+                        f"the learner state in the checkpoint of '{self.checkpoint.run_dir if self.checkpoint else '?'}' cannot be "
+                        f"loaded into learner '{exp.config.learner.name}': {type(exc).__name__}: {exc}"
+                    ) from None
         learner = state.learner
         every = max(1, iterations // 10)
         while state.stop_reason is None:
@@ -521,7 +499,7 @@ class ProtocolRunner:
             rows = [
                 Evaluation(
                     len(self.history) + k, spec.stage, plan.joint, it, c.role, r.cost, r.fell, r.time_on_ground_s,
-                    r.one_leg_stand and not r.fell, tuple(c.x.tolist()),
+                    r.one_leg_stand and not r.fell, tuple(c.x.tolist()), diverged=r.diverged is not None,
                 )
                 for k, (c, r) in enumerate(zip(candidates, results))
             ]
@@ -551,6 +529,7 @@ class ProtocolRunner:
         row = Evaluation(
             len(self.history), spec.stage, plan.joint, state.iteration, "selected", episode.cost, episode.fell,
             episode.time_on_ground_s, episode.one_leg_stand and not episode.fell, tuple(chosen.tolist()),
+            diverged=episode.diverged is not None,
         )
         if reason != "iterations":
             self.progress(f"{plan.label}: stopped after {state.iteration} iterations ({reason})")
@@ -594,6 +573,7 @@ class ProtocolRunner:
         state.wall_time_s = self._wall_time()
         if self.checkpoint is not None:
             state.history_bytes = self.checkpoint.append_history(rows)
+            state.history_sha256 = self.checkpoint.history_sha256
             if save_state:
                 self.checkpoint.save_state(state)
 

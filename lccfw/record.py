@@ -23,7 +23,7 @@ from lccfw.protocol import Evaluation, Experiment, ProtocolResult
 __all__ = ["trajectory_arrays", "prepare_run_dir", "write_config", "write_results", "episode_summary", "library_versions", "history_csv", "RESULT_FILE"]
 
 RESULT_FILE = "result.json"
-HISTORY_COLUMNS = ["evaluation", "stage", "joint", "iteration", "role", "cost", "fell", "time_on_ground_s", "one_leg", "params"]
+HISTORY_COLUMNS = ["evaluation", "stage", "joint", "iteration", "role", "cost", "fell", "time_on_ground_s", "one_leg", "params", "diverged"]
 
 
 def prepare_run_dir(out: Path) -> Path:
@@ -147,7 +147,7 @@ def history_csv(history: list[Evaluation]) -> str:
         writer.writerow(
             [
                 e.evaluation, e.stage, e.joint, e.iteration, e.role, repr(e.cost), int(e.fell), repr(e.time_on_ground_s),
-                int(e.one_leg), " ".join(repr(v) for v in e.params),
+                int(e.one_leg), " ".join(repr(v) for v in e.params), int(e.diverged),
             ]
         )
     return buf.getvalue()

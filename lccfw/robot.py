@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import hashlib
 import importlib.resources
 import tomllib
 import xml.etree.ElementTree as ET
@@ -79,6 +80,15 @@ def _robots_root() -> Path:
 def available_robots() -> list[str]:
     root = _robots_root()
     return sorted(p.name for p in root.iterdir() if (p / "robot.toml").is_file())
+
+
+def robot_files_hash(folder: Path) -> str:
+    """SHA-256 over the names and bytes of every file of a robot folder (caches left out)."""
+    h = hashlib.sha256()
+    for path in sorted(p for p in Path(folder).rglob("*") if p.is_file() and "__pycache__" not in p.parts):
+        h.update(path.relative_to(folder).as_posix().encode() + b"\0")
+        h.update(hashlib.sha256(path.read_bytes()).digest())
+    return h.hexdigest()
 
 
 def load_description(name_or_path: str | Path) -> RobotDescription:

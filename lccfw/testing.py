@@ -32,14 +32,15 @@ and the broken rule at the first violation. What they check:
   them is a ``ShapeError``; the same seed gives bit-identical candidates whatever the global
   ``numpy.random`` and ``random`` states (all randomness from the generator passed in), another
   seed gives others (unless the class says ``deterministic = True``, or ``stochastic=False``);
-  the best cost improves on a quadratic; a pickled copy (as checkpoints make) goes on exactly
-  like the original.
+  the best cost improves on a quadratic; ``state_dict()`` is plain data (numbers, strings, lists,
+  str-keyed dicts, numeric numpy arrays) that survives lccfw's JSON round trip, is a copy, and a
+  new learner (made with another seed) that loads it with ``load_state_dict()`` goes on exactly
+  like the original, as a resumed checkpoint does.
 """
 
 from __future__ import annotations
 
 import json
-import pickle
 import random
 import tomllib
 from collections.abc import Callable
@@ -295,16 +296,10 @@ def check_learner(
         other, _ = _run_learner(cls, options, x0, seed + 1, iterations, cost)
         _expect(cls, any(not np.array_equal(x1, x2) for (_, x1), (_, x2) in zip(first, other)), "another seed gave the same candidates (is the rng used?)")
 
-    # checkpoints pickle the learner after every iteration: a copy must go on exactly the same
-    try:
-        copy = pickle.loads(pickle.dumps(a))
-    except Exception as exc:  # noqa: BLE001
-        _fail(cls, f"the learner must be picklable (lccfw checkpoints it every iteration): {type(exc).__name__}: {exc}")
-    for _ in range(3):
-        ca, cb = a.ask(), copy.ask()
-        _expect(cls, len(ca) == len(cb) and all(np.array_equal(x.x, y.x) for x, y in zip(ca, cb)), "a pickled copy of the learner asked for other candidates than the original")
-        a.tell(ca, [cost(c.x) for c in ca])
-        copy.tell(cb, [cost(c.x) for c in cb])
+    # checkpoints save the learner's state_dict() after every iteration, as data: a fresh learner
+    # (another seed) that loads it must go on exactly the same
+    _check_learner_state(cls, options, a, x0, seed, cost)
+    _check_learner_state(cls, options, cls(x0.copy(), options=options, rng=np.random.default_rng(seed)), x0, seed, cost)
 
     # bounds: a box around the start, with the optimum far outside it
     lower, upper = x0 - 0.05, x0 + 0.05
@@ -314,3 +309,35 @@ def check_learner(
         _expect(cls, bool(np.all(x >= lower) and np.all(x <= upper)), f"a '{role}' candidate {x.tolist()} left the bounds [{lower.tolist()}, {upper.tolist()}]")
     _expect(cls, bool(np.all(bounded.x >= lower) and np.all(bounded.x <= upper)), "x left the bounds")
     _expect_shape_error(cls, "a start outside the bounds", lambda: cls(x0 + 1.0, options=options, rng=np.random.default_rng(seed), bounds=(lower, upper)))
+
+
+def _check_learner_state(cls: type, options: Any, a: Learner, x0: np.ndarray, seed: int, cost: Callable[[np.ndarray], float]) -> None:
+    from lccfw.datafile import DataError, decode_document, encode_document
+
+    try:
+        state = a.state_dict()
+    except Exception as exc:  # noqa: BLE001
+        _fail(cls, f"state_dict() raised {type(exc).__name__}: {exc}")
+    _expect(cls, isinstance(state, dict), f"state_dict() must return a dict, got {type(state).__name__}")
+    try:
+        data, _ = encode_document("learner-state", state)
+        restored = decode_document(data, "learner-state")
+    except DataError as exc:
+        _fail(cls, f"state_dict() must be plain data (lccfw checkpoints it as JSON): {exc}")
+    before = {k: (v.copy() if isinstance(v, np.ndarray) else v) for k, v in state.items()}
+    for v in state.values():
+        if isinstance(v, np.ndarray) and v.dtype.kind == "f":
+            v[...] += 1000.0  # a caller may scribble on what it was given
+    _expect(cls, np.array_equal(a.x, before["x"]) if "x" in before else True, "state_dict() must return copies: changing its x changed the learner's x")
+    copy = cls(x0.copy(), options=options, rng=np.random.default_rng(seed + 1000))
+    try:
+        copy.load_state_dict(restored)
+    except Exception as exc:  # noqa: BLE001
+        _fail(cls, f"load_state_dict(state_dict()) raised {type(exc).__name__}: {exc}")
+    _expect(cls, copy.iteration == a.iteration and copy.best_cost == a.best_cost and np.array_equal(copy.x, a.x), "a learner loaded with load_state_dict() must have the original's x, iteration and best_cost")
+    for _ in range(3):
+        ca, cb = a.ask(), copy.ask()
+        _expect(cls, len(ca) == len(cb) and all(np.array_equal(x.x, y.x) for x, y in zip(ca, cb)), "a learner restored with load_state_dict(state_dict()) asked for other candidates than the original")
+        a.tell(ca, [cost(c.x) for c in ca])
+        copy.tell(cb, [cost(c.x) for c in cb])
+    _expect(cls, np.array_equal(a.x, copy.x) and np.array_equal(a.best_x, copy.best_x), "a learner restored with load_state_dict(state_dict()) ended elsewhere than the original")

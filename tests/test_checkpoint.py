@@ -2,7 +2,6 @@
 
 import json
 import os
-import pickle
 import signal
 import subprocess
 import sys
@@ -40,12 +39,11 @@ def start(*args):
 
 def wait_for_stage(run_dir, stage_index, timeout=120.0):
     """Poll the checkpoint until the run is in learning stage ``stage_index`` (some iterations done)."""
-    state_file = run_dir / "checkpoint" / "state.pkl"
     deadline = time.monotonic() + timeout
     while time.monotonic() < deadline:
         try:
-            state = pickle.loads(state_file.read_bytes())["state"]
-        except (FileNotFoundError, EOFError, pickle.UnpicklingError):
+            state = Checkpoint(run_dir).read_state()
+        except CheckpointError:
             state = None
         if state is not None and state.stage_index >= stage_index and state.iteration >= 3:
             return state
@@ -122,7 +120,7 @@ def test_results_finished_before_a_worker_failure_are_kept_and_reused_on_resume(
     with make_executor(experiment, kind="process", workers=2, factory="helpers:DyingEvaluator") as ex:
         with pytest.raises(ExecutionError, match=r"stage 2, iteration 0, candidate 0 \(current\)' killed its worker twice"):
             run_protocol(experiment, executor=ex, checkpoint=Checkpoint(tmp_path))
-    state = pickle.loads((tmp_path / "checkpoint" / "state.pkl").read_bytes())["state"]
+    state = Checkpoint(tmp_path).read_state()
     assert state.stage_index == 3 and state.iteration == 0
     assert state.history_rows == 15  # the three stage-1 joints: 2 x 2 + 1 selected each
     assert list(state.partial) == [1]  # the perturbed candidate finished in the other worker
@@ -178,7 +176,7 @@ def test_resume_errors_are_one_line(uninterrupted, tmp_path):
     ]
     (tmp_path / "old").mkdir()
     (tmp_path / "old" / "config.toml").write_text((uninterrupted / "config.toml").read_text())
-    cases.append((["--resume", str(tmp_path / "old")], f"Error: --resume '{tmp_path / 'old'}' has no checkpoint ({tmp_path / 'old' / 'checkpoint' / 'state.pkl'} is missing)"))
+    cases.append((["--resume", str(tmp_path / "old")], f"Error: --resume '{tmp_path / 'old'}' has no checkpoint ({tmp_path / 'old' / 'checkpoint' / 'state.json'} is missing)"))
     for args, message in cases:
         proc = lccfw("run", *args)
         assert proc.returncode != 0
@@ -191,7 +189,7 @@ def test_the_checkpoint_state_stays_small_and_the_history_is_an_append_only_log(
     checkpoint = Checkpoint(tmp_path)
     run_protocol(Experiment(config), checkpoint=checkpoint)
     log = (tmp_path / "checkpoint" / "history.log").stat().st_size
-    state = (tmp_path / "checkpoint" / "state.pkl").stat().st_size
+    state = (tmp_path / "checkpoint" / "state.json").stat().st_size
     assert state < 4096, state  # learner and counters only
     assert 30 * 2 * 9 * 8 < log < 61 * 2000, log
-    assert os.path.getsize(tmp_path / "checkpoint" / "stage-0.pkl") > 0
+    assert os.path.getsize(tmp_path / "checkpoint" / "stage-0.json") > 0

@@ -153,18 +153,34 @@ class ForgetsBest(WeightPerturbation):
         self.best_x = candidates[0].x.copy()
 
 
-class Unpicklable(WeightPerturbation):
-    name = "unpicklable"
+class NotData(WeightPerturbation):
+    name = "not-data"
+
+    def state_dict(self):
+        return {**super().state_dict(), "noise": lambda: self.rng.normal()}
+
+
+class ForgetsMomentum(WeightPerturbation):
+    """Has state of its own (a momentum) that its state_dict() leaves out."""
+
+    name = "forgets-momentum"
 
     def __init__(self, x0, **kwargs):
         super().__init__(x0, **kwargs)
-        self.noise = lambda: self.rng.normal()
+        self.momentum = np.zeros_like(self.x)
+
+    def _update(self, candidates, costs):
+        before = self.x.copy()
+        super()._update(candidates, costs)
+        self.momentum = 0.5 * self.momentum + 0.5 * (self.x - before)  # heavy ball
+        self.x = self.project(self.x + self.momentum)
 
 
 @pytest.mark.parametrize(
     ("cls", "message"),
     [
-        (Unpicklable, "Unpicklable: the learner must be picklable (lccfw checkpoints it every iteration)"),
+        (NotData, "NotData: state_dict() must be plain data (lccfw checkpoints it as JSON): function is not data lccfw can store"),
+        (ForgetsMomentum, "ForgetsMomentum: a learner restored with load_state_dict(state_dict()) asked for other candidates than the original"),
         (GlobalRandom, "GlobalRandom: the same seed gave other candidates (randomness must come only from the rng passed in"),
         (Aliased, "Aliased: ask() must return copies: changing a candidate's x changed the learner's x"),
         (IgnoresBounds, "IgnoresBounds: a 'perturbed' candidate"),

@@ -63,7 +63,7 @@ def run(
     Results do not depend on --workers or --executor.
     """
     # imported here: `lccfw --help` and `lccfw plugins` must not load Pinocchio or a simulator
-    from lccfw.checkpoint import Checkpoint
+    from lccfw.checkpoint import STATE_FILE, Checkpoint
     from lccfw.config import ExecutionConfig
     from lccfw.exceptions import CheckpointError
     from lccfw.executors import make_executor
@@ -112,7 +112,8 @@ def run(
     warn_skipped_plugins()
     checkpoint = Checkpoint(run_dir) if resume is not None else None
     if checkpoint is not None and not checkpoint.exists():
-        raise CheckpointError(f"--resume '{run_dir}' has no checkpoint ({checkpoint.dir / 'state.pkl'} is missing)")
+        checkpoint.read_state()  # an old pickle checkpoint is named as such
+        raise CheckpointError(f"--resume '{run_dir}' has no checkpoint ({checkpoint.dir / STATE_FILE} is missing)")
     progress = progress_printer(quiet)
 
     p = cfg.protocol

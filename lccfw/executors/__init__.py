@@ -28,17 +28,15 @@ import traceback
 from abc import ABC, abstractmethod
 from collections import Counter
 from collections.abc import Callable, Iterator, Sequence
-from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any, ClassVar
 
-import numpy as np
-
 from lccfw.exceptions import ExecutionError, InvalidConfig, LccfwError
+from lccfw.records import Job
 
 if TYPE_CHECKING:
     from lccfw.config import Config
     from lccfw.episode import EpisodeResult
-    from lccfw.protocol import EpisodeSpec, Experiment
+    from lccfw.protocol import Experiment
 
 __all__ = ["Job", "Executor", "SerialExecutor", "make_executor", "EXECUTORS", "DEFAULT_EVALUATOR_FACTORY"]
 
@@ -48,16 +46,6 @@ DEFAULT_EVALUATOR_FACTORY = "lccfw.protocol:evaluator_from_config"
 EXECUTORS = ("serial", "process", "ray")
 
 NotifyFn = Callable[[str], None]
-
-
-@dataclass(frozen=True)
-class Job:
-    """One episode to evaluate: what to run, with which parameters, and how to name it in errors."""
-
-    spec: EpisodeSpec
-    x: np.ndarray
-    record: bool = False
-    label: str = "episode"
 
 
 def load_factory(reference: str) -> Callable[[Config], Any]:
@@ -129,9 +117,7 @@ class SerialExecutor(Executor):
     def imap(self, jobs: Sequence[Job]) -> Iterator[tuple[int, EpisodeResult]]:
         if self._evaluator is None:
             if self._factory is None:
-                from lccfw.protocol import Evaluator
-
-                self._evaluator = Evaluator(self._experiment)
+                self._evaluator = self._experiment.make_evaluator()
             else:
                 self._evaluator = load_factory(self._factory)(self._experiment.config)
         for i, job in enumerate(jobs):

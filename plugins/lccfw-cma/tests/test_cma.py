@@ -25,24 +25,38 @@ def test_one_iteration_is_one_cma_generation_plus_the_mean():
     np.testing.assert_array_equal(learner.x, learner.es.result.xfavorite)
 
 
-def test_a_pickled_learner_continues_exactly_like_the_original():
-    """lccfw checkpoints the learner after every iteration (pickle) and resumes from it."""
-    import pickle
+def test_a_learner_restored_from_its_state_continues_exactly_like_the_original():
+    """lccfw checkpoints the learner's state_dict() as JSON after every iteration and resumes from it."""
+    from lccfw.datafile import decode_document, encode_document
 
     def cost(c):
         return float(np.sum((c.x - 0.3) ** 2))
 
-    learner = CMAES(np.array([0.5, 0.0, 0.0]), rng=np.random.default_rng(4), bounds=(np.zeros(3), np.full(3, np.inf)))
+    bounds = (np.zeros(3), np.full(3, np.inf))
+    learner = CMAES(np.array([0.5, 0.0, 0.0]), rng=np.random.default_rng(4), bounds=bounds)
     for _ in range(3):
         cands = learner.ask()
         learner.tell(cands, [cost(c) for c in cands])
-    copy = pickle.loads(pickle.dumps(learner))
+    data, _ = encode_document("state", learner.state_dict())
+    copy = CMAES(np.array([0.5, 0.0, 0.0]), rng=np.random.default_rng(99), bounds=bounds)
+    copy.load_state_dict(decode_document(data, "state"))
+    assert copy.es.countiter == 3
     for _ in range(3):
         a, b = learner.ask(), copy.ask()
         assert all(np.array_equal(x.x, y.x) for x, y in zip(a, b))
         learner.tell(a, [cost(c) for c in a])
         copy.tell(b, [cost(c) for c in b])
     np.testing.assert_array_equal(learner.x, copy.x)
+
+
+def test_a_state_that_does_not_replay_is_refused():
+    learner = CMAES(np.array([0.5, 0.0, 0.0]), rng=np.random.default_rng(4))
+    cands = learner.ask()
+    learner.tell(cands, [1.0] * len(cands))
+    state = learner.state_dict()
+    state["rng"] = np.random.default_rng(5).bit_generator.state
+    with pytest.raises(ValueError, match=r"^replaying the saved generations did not reproduce the saved generator state"):
+        CMAES(np.array([0.5, 0.0, 0.0]), rng=np.random.default_rng(4)).load_state_dict(state)
 
 
 def test_cma_converges_on_a_quadratic_inside_bounds():
