@@ -17,6 +17,8 @@ __all__ = ["atomic_write_bytes", "atomic_write_text", "atomic_write_json", "atom
 def atomic_write_bytes(path: Path, data: bytes, *, durable: bool = True) -> None:
     """Write to a temporary file beside ``path``, fsync it, then rename it over ``path``.
 
+    The file gets the mode a plain ``open(path, "w")`` would give (0666 less the umask).
+
     The rename makes the write atomic for every reader and against the writer being killed.
     ``durable=False`` skips the two fsyncs (file and directory), which only matter if the
     operating system itself crashes; they cost several milliseconds each on a virtual disk.
@@ -24,6 +26,7 @@ def atomic_write_bytes(path: Path, data: bytes, *, durable: bool = True) -> None
     path = Path(path)
     fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
     try:
+        os.fchmod(fd, 0o666 & ~_umask())  # mkstemp makes 0600: give the mode open() would
         with os.fdopen(fd, "wb") as f:
             f.write(data)
             f.flush()
@@ -43,6 +46,12 @@ def atomic_write_bytes(path: Path, data: bytes, *, durable: bool = True) -> None
         os.fsync(dir_fd)
     finally:
         os.close(dir_fd)
+
+
+def _umask() -> int:
+    mask = os.umask(0o022)
+    os.umask(mask)
+    return mask
 
 
 def atomic_write_text(path: Path, text: str) -> None:

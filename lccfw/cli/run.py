@@ -67,6 +67,7 @@ def run(
     from lccfw.config import ExecutionConfig
     from lccfw.exceptions import CheckpointError
     from lccfw.executors import make_executor
+    from lccfw.lock import RunDirectoryLock
     from lccfw.plugins import get_registry
     from lccfw.protocol import Experiment, ProtocolRunner, layer_role
     from lccfw.record import RESULT_FILE, prepare_run_dir, write_config, write_results
@@ -122,6 +123,7 @@ def run(
     ex = cfg.execution
     # the executor first: an executor that cannot start (no Ray, no cluster) leaves no run directory
     pool = make_executor(experiment, kind=ex.kind, workers=ex.workers, address=ex.ray_address, notify=progress)
+    lock = None  # one writer per run directory, held until the end
     if resume is None:
         try:
             config_text = dump_config(cfg, experiment.resolved_plugin_options())
@@ -129,11 +131,20 @@ def run(
                 stamp = datetime.now().strftime("%Y%m%d-%H%M%S")
                 out = Path("runs") / f"{stamp}-{cfg.backend.name}-{cfg.learner.name}-seed{cfg.seed}"
             run_dir = prepare_run_dir(out)
+            lock = RunDirectoryLock(run_dir).acquire()
             write_config(run_dir, config_text)
         except BaseException:
+            if lock is not None:
+                lock.release()
             pool.close()
             raise
         checkpoint = Checkpoint(run_dir)
+    else:
+        try:
+            lock = RunDirectoryLock(run_dir).acquire()
+        except BaseException:
+            pool.close()
+            raise
     verb = "resuming" if resume is not None else "lccfw run"
     layers_text = f"{cfg.controller.layer1} + {cfg.controller.layer2}"
     progress(
@@ -166,6 +177,7 @@ def run(
     finally:
         signal.signal(signal.SIGTERM, previous)
         pool.close()
+        lock.release()
     typer.echo(summary(experiment, result, run_dir))
     if render:
         from lccfw.replay import render_after_run
