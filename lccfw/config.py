@@ -8,6 +8,7 @@ resolved config (plugin options included) is written into every run directory as
 from __future__ import annotations
 
 import copy
+import math
 import tomllib
 from pathlib import Path
 from typing import Any, Literal
@@ -20,8 +21,17 @@ from lccfw.exceptions import InvalidConfig, did_you_mean
 __all__ = ["Config", "load_config", "read_toml", "parse_set", "resolve_plugin_options", "dump_config", "config_document"]
 
 
+#: the largest integer TOML (and so config.toml) can hold
+TOML_INT_MAX = 2**63 - 1
+#: bounds on the size of one episode and of one run (far beyond any real use; they catch typos
+#: such as task.duration=1e9, which would allocate hundreds of GiB)
+MAX_DURATION_S = 3600.0
+MAX_CONTROL_STEPS = 1_000_000
+MAX_ITERATIONS = 1_000_000
+
+
 class _Section(BaseModel):
-    model_config = ConfigDict(extra="forbid", validate_assignment=True)
+    model_config = ConfigDict(extra="forbid", validate_assignment=True, allow_inf_nan=False)
 
 
 class TaskConfig(_Section):
@@ -29,9 +39,9 @@ class TaskConfig(_Section):
 
     joints: list[str] = Field(["back_roll", "left_hip_pitch", "left_knee_pitch"], min_length=1)
     setpoints: list[float] = Field([0.4, 1.5, 1.5], min_length=1, description="[rad]")
-    duration: float = Field(12.0, gt=0, description="episode length [s]")
-    control_dt: float = Field(0.032, gt=0, description="control period [s]")
-    physics_dt: float = Field(0.004, gt=0, description="physics step [s]")
+    duration: float = Field(12.0, gt=0, le=MAX_DURATION_S, description="episode length [s]")
+    control_dt: float = Field(0.032, gt=0, le=1.0, description="control period [s]")
+    physics_dt: float = Field(0.004, ge=1e-5, le=1.0, description="physics step [s]")
     error_weight: float = Field(1.0, ge=0)
     velocity_weight: float = Field(1.0, ge=0)
     fall_penalty_per_s: float = Field(100.0, ge=0, description="cost per second on the ground")
@@ -48,6 +58,11 @@ class TaskConfig(_Section):
             )
         if self.duration < self.control_dt:
             raise ValueError(f"task.duration ({self.duration} s) must be at least one control period ({self.control_dt} s)")
+        if self.duration / self.control_dt > MAX_CONTROL_STEPS:
+            raise ValueError(
+                f"task.duration ({self.duration} s) is more than {MAX_CONTROL_STEPS} control periods of {self.control_dt} s; "
+                "shorten it or lengthen task.control_dt"
+            )
         return self
 
 
@@ -66,7 +81,7 @@ class ControllerConfig(_Section):
 class PluginSection(BaseModel):
     """``name`` selects the plugin; every other key is validated by that plugin's options model."""
 
-    model_config = ConfigDict(extra="allow")
+    model_config = ConfigDict(extra="allow", allow_inf_nan=False)
     name: str
 
 
@@ -81,24 +96,24 @@ class LearnerSection(PluginSection):
 class ProtocolConfig(_Section):
     """The paper's two-stage learning protocol (section 4.3)."""
 
-    iterations: int = Field(40, ge=0, description="learner iterations per learning stage (per joint in stage 1)")
-    stage1_iterations: int | None = Field(None, ge=0, description="stage-1 iterations per joint (default: iterations)")
-    stage2_iterations: int | None = Field(None, ge=0, description="stage-2 iterations (default: iterations)")
+    iterations: int = Field(40, ge=0, le=MAX_ITERATIONS, description="learner iterations per learning stage (per joint in stage 1)")
+    stage1_iterations: int | None = Field(None, ge=0, le=MAX_ITERATIONS, description="stage-1 iterations per joint (default: iterations)")
+    stage2_iterations: int | None = Field(None, ge=0, le=MAX_ITERATIONS, description="stage-2 iterations (default: iterations)")
     stage1: bool = True
     stage2: bool = True
     suspended_joints: list[str] = Field(
         ["left_hip_pitch", "left_knee_pitch"],
         description="joints whose stage-1 PID learns with the base held in the air (no risk of falling)",
     )
-    suspension_height: float = Field(0.1, ge=0, description="how far above standing the base is held [m]")
+    suspension_height: float = Field(0.1, ge=0, le=10, description="how far above standing the base is held [m]")
     select: Literal["best", "last"] = Field("best", description="keep the best evaluated or the last parameters")
     # stopping criteria, checked at every iteration of every learning stage (iterations always apply)
     max_evaluations: int | None = Field(
-        None, ge=1, description="a learning stage stops before an iteration that would take it past this many evaluations"
+        None, ge=1, le=TOML_INT_MAX, description="a learning stage stops before an iteration that would take it past this many evaluations"
     )
     stage1_target_cost: float | None = Field(None, description="a stage-1 joint stops once an evaluation costs at most this")
     stage2_target_cost: float | None = Field(None, description="stage 2 stops once an evaluation costs at most this")
-    patience: int | None = Field(None, ge=1, description="a stage stops after this many iterations without a new best cost")
+    patience: int | None = Field(None, ge=1, le=TOML_INT_MAX, description="a stage stops after this many iterations without a new best cost")
     stop_on_one_leg: bool = Field(False, description="stage 2 stops after the first iteration with a one-leg stand that did not fall, and keeps it")
 
 
@@ -106,7 +121,7 @@ class ExecutionConfig(_Section):
     """How episodes are evaluated. Results do not depend on it: it is not part of the config hash."""
 
     executor: Literal["serial", "process", "ray"] | None = Field(None, description="default: process if workers > 1, else serial")
-    workers: int | None = Field(None, ge=1, description="worker processes or Ray actors (default: 1; ray: every CPU of the cluster)")
+    workers: int | None = Field(None, ge=1, le=4096, description="worker processes or Ray actors (default: 1; ray: every CPU of the cluster)")
     ray_address: str | None = Field(None, description="an existing Ray cluster ('auto', 'ray://host:10001'); default: start a local one")
 
     @model_validator(mode="after")
@@ -127,7 +142,7 @@ class ExecutionConfig(_Section):
 
 
 class Config(_Section):
-    seed: int = Field(0, ge=0)
+    seed: int = Field(0, ge=0, le=TOML_INT_MAX)
     robot: str = "humanoid25"
     backend: BackendSection = BackendSection()
     learner: LearnerSection = LearnerSection()
@@ -164,6 +179,30 @@ def read_toml(path: Path) -> dict[str, Any]:
 _PLUGIN_CHOICES = (("backend", "name", None), ("learner", "name", None), ("controller", "layer1", ("layer1_options",)), ("controller", "layer2", ("layer2_options",)))
 
 
+#: the command-line option behind each key ``cli`` can set (for "(from --iterations)")
+_CLI_FLAGS = {"backend.name": "backend", "learner.name": "learner", "protocol.iterations": "iterations", "controller.layer1": "layer1", "controller.layer2": "layer2"}
+
+
+def check_data(data: Any, path: str = "", origin: dict[str, str] | None = None, *, top: str = "") -> None:
+    """Every float finite and every integer one TOML can hold, anywhere in ``data`` (a config
+    document, plugin options included); else :class:`InvalidConfig` naming the dotted path."""
+    top = top or path
+    if isinstance(data, dict):
+        for k, v in data.items():
+            check_data(v, f"{path}.{k}" if path else str(k), origin)
+        return
+    if isinstance(data, list | tuple):
+        for i, v in enumerate(data):
+            check_data(v, f"{path}[{i}]", origin, top=top)
+        return
+    where = (origin or {}).get(top, "")
+    where = f" ({where})" if where else ""
+    if isinstance(data, int) and not isinstance(data, bool) and not -TOML_INT_MAX - 1 <= data <= TOML_INT_MAX:
+        raise InvalidConfig(f"invalid configuration: {path} is {data}, larger than a config file can hold (|n| < 2**63){where}")
+    if isinstance(data, float) and not math.isfinite(data):
+        raise InvalidConfig(f"invalid configuration: {path} must be a finite number, got {data}{where}")
+
+
 def load_config(path: Path | None = None, overrides: list[str] = (), cli: dict[str, Any] | None = None) -> Config:
     """Defaults < file < ``--set`` overrides < explicit CLI options (dotted key -> value).
 
@@ -183,13 +222,14 @@ def load_config(path: Path | None = None, overrides: list[str] = (), cli: dict[s
     for key, value in (cli or {}).items():
         if value is not None:
             _assign(data, key.split("."), value, key)
-            origin[key] = f"from --{key.split('.')[0]}"
+            origin[key] = f"from --{_CLI_FLAGS.get(key, key)}"
     for table, key, option_keys in _PLUGIN_CHOICES:
         section = data.get(table)
         if path is None or not isinstance(section, dict) or _chosen(data, table, key) == chosen[(table, key)]:
             continue
         for name in [n for n in section if n != key and (option_keys is None or n in option_keys)]:
             _drop_file_keys(section, name, f"{table}.{name}", origin)
+    check_data(data, origin=origin)
     try:
         return Config.model_validate(data)
     except ValidationError as exc:

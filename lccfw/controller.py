@@ -36,7 +36,7 @@ ROLES = ("layer1", "layer2")
 class LayerOptions(BaseModel):
     """Options of a layer family, from the ``[controller.layer1_options]`` (or layer2) table."""
 
-    model_config = ConfigDict(extra="forbid", frozen=True)
+    model_config = ConfigDict(extra="forbid", frozen=True, allow_inf_nan=False)
 
 
 @dataclass(frozen=True)

@@ -20,7 +20,7 @@ __all__ = ["Learner", "LearnerOptions", "Candidate"]
 class LearnerOptions(BaseModel):
     """Options of a learner, from the ``[learner]`` table of the config (``name`` excluded)."""
 
-    model_config = ConfigDict(extra="forbid", frozen=True)
+    model_config = ConfigDict(extra="forbid", frozen=True, allow_inf_nan=False)
 
 
 class Candidate(NamedTuple):

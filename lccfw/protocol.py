@@ -27,11 +27,11 @@ from typing import Any
 import numpy as np
 
 from lccfw.com import FallChecker
-from lccfw.config import Config, config_document, resolve_plugin_options
+from lccfw.config import Config, check_data, config_document, resolve_plugin_options
 from lccfw.controller import ROLES, Controller, Layer, LayerContext
 from lccfw.checkpoint import Checkpoint, RunState, SavedLearner
 from lccfw.episode import EpisodeResult, run_episode
-from lccfw.exceptions import CheckpointError, InvalidConfig, PluginImportError, did_you_mean
+from lccfw.exceptions import CheckpointError, InvalidConfig, LccfwError, PluginImportError, did_you_mean
 from lccfw.executors import Executor, SerialExecutor
 from lccfw.learner import Candidate, Learner
 from lccfw.plugins import get_registry
@@ -115,8 +115,13 @@ class Experiment:
         self.backend_options = resolve_plugin_options("backend", self.backend_cls.Options, dict(config.backend.model_extra or {}))
         self.description = load_description(config.robot)
         t = config.task
-        for name in t.joints:
-            self.description.joint(name)
+        for k, (name, setpoint) in enumerate(zip(t.joints, t.setpoints)):
+            joint = self.description.joint(name)
+            if joint.lower < joint.upper and not joint.lower <= setpoint <= joint.upper:
+                raise InvalidConfig(
+                    f"invalid configuration: task.setpoints[{k}] is {setpoint} rad for joint '{name}', outside its limits "
+                    f"[{joint.lower}, {joint.upper}] rad (robot '{self.description.name}')"
+                )
         for name in config.protocol.suspended_joints:
             if name not in t.joints:
                 raise InvalidConfig(
@@ -138,6 +143,54 @@ class Experiment:
             fall_penalty_per_s=t.fall_penalty_per_s,
             lifted_foot=t.lifted_foot,
         )
+        self._check_options()
+
+    def _check_options(self) -> None:
+        """Every option finite and TOML-sized, and the layers and the learner constructed once for
+        the parameters of each learning stage, so that an option that does not fit them (a step per
+        parameter of the wrong length, initial gains outside the bounds) is an error now, before
+        a run directory exists, not in the middle of a run."""
+        for section, options in self.resolved_plugin_options().items():
+            check_data(options, section)
+        n = len(self.task.joints)
+        stages = (("stage 1 (one joint's layer 1)", "layer1", 1), ("stage 2 (layer 2)", "layer2", n))
+        for where, slot, size in stages:
+            cls, options, name = (
+                (self.layer1_cls, self.layer1_options, self.config.controller.layer1)
+                if slot == "layer1"
+                else (self.layer2_cls, self.layer2_options, self.config.controller.layer2)
+            )
+            x0 = None
+            try:
+                layer = cls(size, options)
+                lower, upper = layer.bounds()
+                x0 = layer.params.copy()
+                if not np.all(np.isfinite(x0)) or np.any(x0 < lower) or np.any(x0 > upper):
+                    raise InvalidConfig(
+                        f"its initial parameters {x0.tolist()} are not inside its bounds "
+                        f"[{np.asarray(lower).tolist()}, {np.asarray(upper).tolist()}]"
+                    )
+                self.learner_cls(x0, options=self.learner_options, rng=np.random.default_rng(0), bounds=(lower, upper))
+            except LccfwError as exc:
+                count = f"the {x0.size} parameters of " if x0 is not None else ""
+                raise InvalidConfig(
+                    f"invalid configuration: learner '{self.config.learner.name}' cannot learn {count}{where} "
+                    f"with controller.{slot} '{name}': {exc}"
+                ) from None
+
+    def check_engine(self) -> None:
+        """Load the robot into the backend's engine once (and close it): a robot the engine
+        cannot load is an error before anything is written."""
+        try:
+            robot = self.make_robot()
+        except LccfwError:
+            raise
+        except Exception as exc:  # the engine's own error, at the backend boundary
+            raise InvalidConfig(
+                f"backend '{self.config.backend.name}' cannot load robot '{self.description.name}' "
+                f"({self.description.urdf}): {type(exc).__name__}: {exc}"
+            ) from None
+        robot.close()
 
     def config_hash(self) -> str:
         """SHA-256 of everything that determines the results: the config with every plugin option

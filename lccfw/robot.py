@@ -202,7 +202,7 @@ class ModelInfo(NamedTuple):
 class BackendOptions(BaseModel):
     """Engine settings of a backend, from the ``[backend]`` table of the config (``name`` excluded)."""
 
-    model_config = ConfigDict(extra="forbid", frozen=True)
+    model_config = ConfigDict(extra="forbid", frozen=True, allow_inf_nan=False)
 
 
 class Robot(ABC):

@@ -31,4 +31,33 @@ app.add_typer(_robots.app, name="robots")
 
 
 def main() -> None:
-    app()
+    """The ``lccfw`` command: lccfw's errors (see :mod:`lccfw.cli._errors`) and the command line's
+    own usage errors (an unknown option, ``--seed 1.5``) are one ``Error:`` line each."""
+    import os
+    import sys
+
+    # Typer's click (its own copy in typer >= 0.22, click before): its exceptions by their bases
+    usage_error = next(c for c in typer.BadParameter.__mro__ if c.__name__ == "UsageError")
+    click_exception = next(c for c in typer.BadParameter.__mro__ if c.__name__ == "ClickException")
+    try:
+        if len(sys.argv) <= 1:  # no_args_is_help: the help, and click's exit code 2
+            app(["--help"], standalone_mode=False)
+            code = 2
+        else:
+            code = app(standalone_mode=False)
+    except usage_error as exc:
+        if os.environ.get("LCCFW_DEBUG", "") not in ("", "0"):
+            raise
+        command = exc.ctx.command_path if exc.ctx is not None else "lccfw"
+        typer.echo(f"Error: {exc.format_message()} (see '{command} --help')", err=True)
+        code = exc.exit_code
+    except typer.Abort:  # Ctrl-C before a command took over (start-up, a prompt)
+        typer.echo("Interrupted.", err=True)
+        code = 130
+    except KeyboardInterrupt:
+        typer.echo("Interrupted.", err=True)
+        code = 130
+    except click_exception as exc:
+        typer.echo(f"Error: {exc.format_message()}", err=True)
+        code = exc.exit_code
+    sys.exit(code if isinstance(code, int) else 0)

@@ -111,6 +111,7 @@ def run(
         cfg = cfg.model_copy(update={"execution": execution})
     experiment = Experiment(cfg)
     warn_skipped_plugins()
+    experiment.check_engine()  # the engine loads the robot: else an error before anything is written
     checkpoint = Checkpoint(run_dir) if resume is not None else None
     if checkpoint is not None and not checkpoint.exists():
         checkpoint.read_state()  # an old pickle checkpoint is named as such
