@@ -13,7 +13,7 @@ import numpy as np
 from lccfw.com import FallChecker
 from lccfw.controller import Controller
 from lccfw.exceptions import SimulationError
-from lccfw.robot import InitialState, Robot
+from lccfw.robot import DIVERGENCE_COM_BELOW_FLOOR, InitialState, Robot, check_state, divergence_speeds
 from lccfw.task import Task
 
 __all__ = ["Trajectory", "EpisodeResult", "run_episode"]
@@ -90,11 +90,13 @@ def run_episode(
     q_all = np.empty((n_steps + 1, len(robot.joint_names)))
     contacts: list[frozenset[str]] = []
     diverged: str | None = None
+    max_speed = divergence_speeds(robot.description)
+    status = None  # the fall checker's status of obs, when computed with its divergence check
     for t in range(n_steps + 1):
         theta[t] = obs.q[idx]
         dtheta[t] = obs.dq[idx]
         if check:
-            status = fall_checker(obs)  # type: ignore[misc]
+            status = fall_checker(obs) if status is None else status  # type: ignore[misc]
             com[t] = status.com
             on_ground[t] = status.on_ground
             unsupported[t] = status.unsupported
@@ -115,6 +117,12 @@ def run_episode(
             robot.apply(v)
             robot.step()
             obs = robot.observe()
+            status = None
+            check_state(obs, max_speed)  # blow-ups that the engine itself does not report
+            if check:
+                status = fall_checker(obs)  # type: ignore[misc]
+                if status.com[2] < -DIVERGENCE_COM_BELOW_FLOOR:
+                    raise SimulationError(f"the centre of mass went {-status.com[2]:.3g} m below the floor at t={obs.time:.3f} s")
         except SimulationError as exc:
             # The engine diverged: the episode failed. Its remaining samples keep the last good
             # state and count as time on the ground, so the cost stays finite and comparable.

@@ -125,6 +125,7 @@ def write_results(out: Path, experiment: Experiment, result: ProtocolResult) -> 
         "baseline": episode_summary(result.baseline, joints),
         "final": episode_summary(result.final, joints),
         "evaluations": result.evaluations,
+        "diverged_evaluations": sum(e.diverged for e in result.history),
         "iterations_per_stage": config.protocol.iterations,
         "wall_time_s": result.wall_time_s,
         "execution": result.execution,

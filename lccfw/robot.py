@@ -102,6 +102,16 @@ def load_description(name_or_path: str | Path) -> RobotDescription:
             f"robot '{name_or_path}' not found: expected a folder with robot.toml "
             f"(installed robots: {', '.join(known) or 'none'}).{did_you_mean(str(name_or_path), known)}"
         )
+    try:
+        return _read_description(folder)
+    except InvalidConfig:
+        raise
+    except (tomllib.TOMLDecodeError, ET.ParseError, KeyError, TypeError, ValueError, AttributeError, OSError) as exc:
+        cause = f"missing key {exc}" if isinstance(exc, KeyError) else f"{type(exc).__name__}: {exc}"
+        raise InvalidConfig(f"robot folder '{folder}' cannot be read: {cause}") from None
+
+
+def _read_description(folder: Path) -> RobotDescription:
     meta = tomllib.loads((folder / "robot.toml").read_text())
     urdf = folder / meta["urdf"]
     joints, links = _parse_urdf(urdf)
@@ -134,6 +144,11 @@ def load_description(name_or_path: str | Path) -> RobotDescription:
 def _parse_urdf(path: Path) -> tuple[list[JointInfo], list[str]]:
     root = ET.parse(path).getroot()
     links = [link.get("name", "") for link in root.findall("link")]
+    for link in root.findall("link"):
+        mass = link.find("inertial/mass")
+        value = float(mass.get("value", "nan")) if mass is not None else None
+        if value is not None and not (np.isfinite(value) and value > 0):
+            raise ValueError(f"link '{link.get('name', '')}' of {path.name} has mass {value} kg; a mass must be finite and > 0")
     joints = []
     for j in root.findall("joint"):
         if j.get("type") not in ("revolute", "continuous"):
@@ -176,6 +191,45 @@ class Observation(NamedTuple):
     base_position: np.ndarray  # base link frame origin in world [m]
     base_quat_xyzw: np.ndarray  # base link frame orientation, (x, y, z, w)
     contacts: frozenset[str]  # names of links touching the floor
+
+
+#: a joint moving faster than this many times its URDF velocity limit is an engine blow-up
+DIVERGENCE_SPEED_FACTOR = 20.0
+#: ... and faster than this [rad/s] for a joint without a velocity limit
+DIVERGENCE_MAX_SPEED = 200.0
+#: the base must stay within this horizontal distance of the origin and height range [m]
+DIVERGENCE_BOX_XY = 100.0
+DIVERGENCE_BOX_Z = (-1.0, 100.0)
+#: a centre of mass this far below the floor [m] means the robot went through it
+DIVERGENCE_COM_BELOW_FLOOR = 0.05
+
+
+def check_state(obs: Observation, max_speed: np.ndarray) -> None:
+    """Raise :class:`SimulationError` for a state no physics produces: non-finite numbers, a joint
+    far faster than its limit (``max_speed`` [rad/s], from :func:`divergence_speeds`), or the base
+    leaving a bounding box around the world's origin. Engines can blow up without an error
+    (MuJoCo with a large time step, PyBullet with a negative mass): this catches it."""
+    if not (np.all(np.isfinite(obs.q)) and np.all(np.isfinite(obs.dq)) and np.all(np.isfinite(obs.base_position))):
+        raise SimulationError(f"the state became non-finite at t={obs.time:.3f} s")
+    fast = np.abs(obs.dq) > max_speed
+    if fast.any():
+        i = int(np.argmax(np.abs(obs.dq) - max_speed))
+        raise SimulationError(
+            f"a joint moved at {abs(obs.dq[i]):.3g} rad/s at t={obs.time:.3f} s, far beyond its limit "
+            f"(blow-up threshold {max_speed[i]:.3g} rad/s)"
+        )
+    x, y, z = (float(v) for v in obs.base_position)
+    if max(abs(x), abs(y)) > DIVERGENCE_BOX_XY or not DIVERGENCE_BOX_Z[0] <= z <= DIVERGENCE_BOX_Z[1]:
+        raise SimulationError(
+            f"the base left the world's bounding box at t={obs.time:.3f} s (position [{x:.3g}, {y:.3g}, {z:.3g}] m; "
+            f"|x|, |y| <= {DIVERGENCE_BOX_XY:g} m, {DIVERGENCE_BOX_Z[0]:g} <= z <= {DIVERGENCE_BOX_Z[1]:g} m)"
+        )
+
+
+def divergence_speeds(description: RobotDescription) -> np.ndarray:
+    """Per joint, the speed [rad/s] beyond which :func:`check_state` calls a state a blow-up."""
+    limits = np.array([j.velocity for j in description.joints], dtype=float)
+    return np.where(limits > 0, DIVERGENCE_SPEED_FACTOR * limits, DIVERGENCE_MAX_SPEED)
 
 
 class ModelInfo(NamedTuple):

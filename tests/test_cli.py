@@ -41,7 +41,7 @@ def test_run_writes_the_complete_run_record(short_run):
     rows = list(csv.DictReader((out / "history.csv").open()))
     # stage 1: 3 joints x (1 iteration x 2 candidates + 1 selected); stage 2: 2 + 1
     assert len(rows) == result["evaluations"] == 12
-    assert list(rows[0]) == ["evaluation", "stage", "joint", "iteration", "role", "cost", "fell", "time_on_ground_s", "one_leg", "params"]
+    assert list(rows[0]) == ["evaluation", "stage", "joint", "iteration", "role", "cost", "fell", "time_on_ground_s", "one_leg", "params", "diverged"]
     assert [r["stage"] for r in rows].count("stage2") == 3
     traj = np.load(out / "trajectory.npz")
     assert traj["baseline/theta"].shape == (21, 3) and traj["final/com"].shape == (21, 3)

@@ -163,6 +163,8 @@ def run(
     previous = signal.signal(signal.SIGTERM, on_sigterm)
     try:
         result = runner.run()
+        for line in divergence_warnings(result):
+            typer.echo(line, err=True)
         progress("writing history, trajectories and plots")
         write_results(run_dir, experiment, result)
         checkpoint.remove()
@@ -195,6 +197,18 @@ def _execution_error(exc: ValidationError) -> str:
         msg = msg[0].lower() + msg[1:]
         parts.append(f"{flag} {msg}, got {err.get('input')!r}" if flag else msg)
     return "invalid execution options: " + "; ".join(parts)
+
+
+def divergence_warnings(result: ProtocolResult) -> list[str]:
+    """``Warning:`` lines for every episode the engine blew up in (empty when none did)."""
+    out = []
+    for name, ep in (("baseline episode (W = I)", result.baseline), ("final episode (learned)", result.final)):
+        if ep.diverged is not None:
+            out.append(f"Warning: the {name} DIVERGED: {ep.diverged}; its numbers are those of a fall, not of physics")
+    count = sum(e.diverged for e in result.history)
+    if count:
+        out.append(f"Warning: {count} of {len(result.history)} learning evaluations diverged in the engine (column 'diverged' of history.csv)")
+    return out
 
 
 def _yes(flag: bool) -> str:
@@ -249,12 +263,14 @@ def summary(experiment: Experiment, result: ProtocolResult, run_dir: Path) -> st
         ("time on one leg [s]", f"{b.one_leg_time_s:.2f}", f"{f.one_leg_time_s:.2f}"),
         ("stands on one leg at the end", _yes(b.one_leg_stand), _yes(f.one_leg_stand)),
         ("CoM drift [m]", f"{b.com_drift:.3f}", f"{f.com_drift:.3f}"),
+        ("diverged (engine blow-up)", _yes(b.diverged is not None), _yes(f.diverged is not None)),
     ]
     for k, joint in enumerate(task.joints):
         rows.append((f"final error {joint} [rad]", f"{b.final_errors[k]:+.3f}", f"{f.final_errors[k]:+.3f}"))
     width = max(len(r[0]) for r in rows)
     lines += [f"  {r[0]:<{width}}  {r[1]:>10}  {r[2]:>10}" for r in rows]
     lines.append("")
+    lines += divergence_warnings(result)
     lines.append(
         "Success: the learned coordination stands on one leg."
         if result.success
