@@ -11,7 +11,9 @@ from typing import Any
 
 import numpy as np
 
-from lccfw.evaluate import load_run
+from lccfw.datafile import DataError, read_npz
+from lccfw.evaluate import RUN_KEYS, load_run, require_keys
+from lccfw.record import RESULT_FILE
 from lccfw.exceptions import InvalidConfig, RunDirectoryError
 
 __all__ = ["Record", "load_record", "comparison_rows", "rms_difference", "format_table", "overlay_plot", "FORMATS"]
@@ -39,13 +41,20 @@ class Record:
 def load_record(path: Path) -> Record:
     path = Path(path)
     doc = load_run(path)
+    require_keys(doc, path / RESULT_FILE, RUN_KEYS[1:])
     npz = path / "trajectory.npz"
     if not npz.is_file():
         raise RunDirectoryError(f"'{path}' has no trajectory.npz")
-    with np.load(npz) as data:
-        trajectories = {k: data[k] for k in data.files if k.startswith(("baseline/", "final/"))}
+    try:
+        data = read_npz(npz.read_bytes())
+    except (DataError, OSError) as exc:
+        raise RunDirectoryError(f"'{npz}' cannot be read: {exc}") from None
+    trajectories = {k: v for k, v in data.items() if k.startswith(("baseline/", "final/"))}
+    lacking = [k for k in ("final/time", "final/theta", "final/com") if k not in trajectories]
+    if lacking:
+        raise RunDirectoryError(f"'{npz}' lacks the arrays {', '.join(lacking)}")
     if doc.get("kind") == "evaluation":
-        label = f"{Path(doc['source_run']).name} on {doc['backend']}"
+        label = f"{Path(str(doc.get('source_run'))).name} on {doc['backend']}"
     else:
         label = path.name
     return Record(label, path, doc, trajectories)
@@ -165,5 +174,8 @@ def overlay_plot(records: list[Record], path: Path) -> Path:
     fig.savefig(buf, format="png", dpi=110)
     plt.close(fig)
     path = Path(path)
-    atomic_write_bytes(path, buf.getvalue())
+    try:
+        atomic_write_bytes(path, buf.getvalue())
+    except OSError as exc:
+        raise RunDirectoryError(f"cannot write the plot '{path}': {exc.strerror or exc}") from None
     return path

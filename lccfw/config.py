@@ -168,9 +168,15 @@ def parse_set(item: str) -> tuple[list[str], Any]:
 
 def read_toml(path: Path) -> dict[str, Any]:
     try:
-        return tomllib.loads(Path(path).read_text())
+        return tomllib.loads(Path(path).read_bytes().decode("utf-8"))
     except FileNotFoundError:
         raise InvalidConfig(f"config file '{path}' does not exist") from None
+    except IsADirectoryError:
+        raise InvalidConfig(f"config file '{path}' is a directory, not a TOML file") from None
+    except OSError as exc:
+        raise InvalidConfig(f"config file '{path}' cannot be read: {exc.strerror or exc}") from None
+    except UnicodeDecodeError as exc:
+        raise InvalidConfig(f"config file '{path}' is not TOML: it is not UTF-8 text (byte {exc.start})") from None
     except tomllib.TOMLDecodeError as exc:
         raise InvalidConfig(f"config file '{path}' is not valid TOML: {exc}") from None
 

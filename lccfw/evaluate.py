@@ -9,6 +9,7 @@ evaluation record into ``RUN_DIR/evaluations/<backend>[-k]/`` and never touches 
 from __future__ import annotations
 
 import json
+import shutil
 import time
 from dataclasses import dataclass
 from pathlib import Path
@@ -18,7 +19,7 @@ import numpy as np
 
 from lccfw.config import dump_config, load_config
 from lccfw.episode import EpisodeResult
-from lccfw.exceptions import InvalidConfig, RunDirectoryError
+from lccfw.exceptions import InvalidConfig, LccfwError, RunDirectoryError
 from lccfw.io import atomic_save_npz, atomic_write_json
 from lccfw.protocol import EpisodeSpec, Evaluator, Experiment
 from lccfw.record import RESULT_FILE, episode_summary, library_versions, trajectory_arrays, write_config
@@ -46,9 +47,24 @@ def load_run(run_dir: Path) -> dict[str, Any]:
     if not path.is_file():
         raise RunDirectoryError(f"'{run_dir}' has no {RESULT_FILE}: it is not a finished run")
     try:
-        return json.loads(path.read_text())
-    except json.JSONDecodeError as exc:
+        doc = json.loads(path.read_bytes().decode("utf-8"))
+    except OSError as exc:
+        raise RunDirectoryError(f"'{path}' cannot be read: {exc.strerror or exc}") from None
+    except (UnicodeDecodeError, json.JSONDecodeError, RecursionError) as exc:
         raise RunDirectoryError(f"'{path}' is not valid JSON: {exc}") from None
+    if not isinstance(doc, dict):
+        raise RunDirectoryError(f"'{path}' is not a run record: it holds a JSON {type(doc).__name__}, not an object")
+    return doc
+
+
+#: the keys of result.json that evaluate and compare read
+RUN_KEYS = ("kind", "backend", "learner", "controller", "robot", "seed", "task_joints", "layer2_params", "baseline", "final", "evaluations")
+
+
+def require_keys(doc: dict[str, Any], path: Path, keys: tuple[str, ...] = RUN_KEYS) -> None:
+    missing = [k for k in keys if k not in doc]
+    if missing:
+        raise RunDirectoryError(f"'{path}' is not a complete run record: it lacks {', '.join(missing)}")
 
 
 def layer1_params(doc: dict[str, Any], joints: tuple[str, ...] | list[str]) -> np.ndarray:
@@ -75,16 +91,41 @@ def evaluate_run(run_dir: Path, *, backend: str, overrides: list[str] = (), prog
     source = load_run(run_dir)
     if source.get("kind") == "evaluation":
         raise InvalidConfig(f"'{run_dir}' is an evaluation record; evaluate the run it came from ({source.get('source_run')})")
+    require_keys(source, run_dir / RESULT_FILE)
     # the training engine's options in the run's config do not carry over to another engine
     config = load_config(run_dir / "config.toml", list(overrides), cli={"backend.name": backend})
     experiment = Experiment(config)
     joints = experiment.task.joints
     if list(joints) != source["task_joints"]:
         raise InvalidConfig(f"the run's task joints {source['task_joints']} differ from the config's {list(joints)}")
-    pid = layer1_params(source, joints)
-    w = np.asarray(source["layer2_params"], dtype=float)
+    try:
+        pid = layer1_params(source, joints)
+        w = np.asarray(source["layer2_params"], dtype=float)
+        experiment.build_controller(EpisodeSpec("final", joints, False, tuple(pid.tolist()), True), w)  # shapes checked
+    except (KeyError, TypeError, ValueError) as exc:
+        if isinstance(exc, LccfwError):
+            raise RunDirectoryError(f"'{run_dir / RESULT_FILE}' does not hold parameters this config can use: {exc}") from None
+        cause = f"it lacks {exc}" if isinstance(exc, KeyError) else f"{type(exc).__name__}: {exc}"
+        raise RunDirectoryError(f"'{run_dir / RESULT_FILE}' is not a run record lccfw can evaluate: {cause}") from None
+    experiment.check_engine()
     out = _evaluation_dir(run_dir, config.backend.name)
-    out.mkdir(parents=True)
+    created = [p for p in (out.parent, out) if not p.exists()]
+    try:
+        out.mkdir(parents=True)
+    except OSError as exc:
+        raise RunDirectoryError(f"cannot create evaluation directory '{out}': {exc.strerror or exc}") from None
+    try:
+        return _evaluate_into(out, run_dir, source, experiment, config, pid, w, progress)
+    except BaseException as exc:  # a failed evaluation leaves nothing behind (the next one is not <backend>-2)
+        for path in reversed(created):
+            shutil.rmtree(path, ignore_errors=True)
+        if isinstance(exc, OSError):
+            raise RunDirectoryError(f"cannot write the evaluation into '{out}': {exc.strerror or exc}") from None
+        raise
+
+
+def _evaluate_into(out: Path, run_dir: Path, source: dict[str, Any], experiment: Experiment, config: Any, pid: np.ndarray, w: np.ndarray, progress: Any) -> EvaluationRecord:
+    joints = experiment.task.joints
     write_config(out, dump_config(config, experiment.resolved_plugin_options()))
     started = time.perf_counter()
     evaluator = Evaluator(experiment)

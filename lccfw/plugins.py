@@ -76,7 +76,7 @@ class PluginManager(pluggy.PluginManager):
                 continue
             try:
                 plugin = ep.load()
-            except Exception as exc:  # any error of a third-party import is that plugin's problem
+            except (Exception, SystemExit) as exc:  # any error (or exit) of a third-party import is that plugin's problem
                 self.skipped.append(SkippedPlugin(name, package, f"importing '{ep.value}' failed: {type(exc).__name__}: {exc}"))
                 continue
             try:

@@ -23,6 +23,9 @@ KINDS: dict[str, str] = {
     "learner": "lccfw_register_learners",
 }
 
+#: the class every registration of a kind must be a subclass of ("module:Class")
+BASES: dict[str, str] = {"backend": "lccfw.robot:Robot", "controller": "lccfw.controller:Layer", "learner": "lccfw.learner:Learner"}
+
 #: import name -> pip name, for the "install it with" hint.
 _PIP_NAMES = {"pinocchio": "pin", "pybullet": "pybullet", "mujoco": "mujoco"}
 
@@ -44,7 +47,17 @@ class Registration:
         return f"{self.target.__module__}:{self.target.__qualname__}"
 
     def load(self) -> Any:
-        """Import (if lazy) and return the registered object."""
+        """Import (if lazy) and return the registered class (checked to be a class of its kind)."""
+        obj = self._load()
+        module_name, _, base_name = BASES[self.kind].partition(":")
+        base = getattr(importlib.import_module(module_name), base_name)
+        if not (inspect.isclass(obj) and issubclass(obj, base)):
+            raise PluginImportError(
+                f"{self.kind} '{self.name}' (from {self.package}) is {obj!r}, not a subclass of {base.__module__}.{base.__qualname__}"
+            )
+        return obj
+
+    def _load(self) -> Any:
         if not isinstance(self.target, str):
             return self.target
         module_name, _, attr = self.target.partition(":")
@@ -57,6 +70,11 @@ class Registration:
                 f"{self.kind} '{self.name}' (from {self.package}) cannot be used: "
                 f"module '{missing}' is not installed. Install it with: pip install {hint}"
             ) from exc
+        except (Exception, SystemExit) as exc:  # a third-party module failing (or exiting) on import
+            raise PluginImportError(
+                f"{self.kind} '{self.name}' (from {self.package}) cannot be used: importing '{module_name}' failed: "
+                f"{type(exc).__name__}: {exc}"
+            ) from None
         for part in attr.split(".") if attr else []:
             try:
                 obj = getattr(obj, part)
@@ -181,7 +199,7 @@ def _registrations_of(pm: pluggy.PluginManager, plugin_name: str, plugin: object
                 continue
             try:
                 result = impl.function()
-            except Exception as exc:
+            except (Exception, SystemExit) as exc:
                 return out, f"{hook_name} raised {type(exc).__name__}: {exc}"
             if result is None:
                 continue

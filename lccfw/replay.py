@@ -19,6 +19,7 @@ from typing import Any
 
 import numpy as np
 
+from lccfw.datafile import DataError, read_npz
 from lccfw.exceptions import InvalidConfig, LccfwError, RenderError, RunDirectoryError, did_you_mean
 from lccfw.render import Camera, Overlay, Pose, Renderer, draw_overlay, fit_camera, write_filmstrip, write_gif
 from lccfw.robot import RobotDescription, load_description
@@ -27,6 +28,8 @@ __all__ = ["RecordedEpisode", "Recording", "RenderedEpisode", "load_recording", 
            "render_recording", "replay_in_viewer", "timeline"]
 
 TRAJECTORY_FILE = "trajectory.npz"
+#: the largest frame side [pixels] drawn (an offscreen buffer beyond it fails in the GL driver)
+MAX_PIXELS = 4096
 _POSE_KEYS = ("time", "base_position", "base_quat_xyzw", "q", "com", "contacts", "contact_links", "support_margin", "on_ground")
 EPISODE_LABELS = {"baseline": "W = I (baseline)", "final": "learned W (final)"}
 
@@ -114,13 +117,15 @@ def load_recording(path: Path) -> Recording:
     doc: dict[str, Any] = {}
     if (path / "result.json").is_file():
         try:
-            doc = json.loads((path / "result.json").read_text())
-        except json.JSONDecodeError:
+            doc = json.loads((path / "result.json").read_bytes().decode("utf-8"))
+        except (json.JSONDecodeError, UnicodeDecodeError, OSError, RecursionError):
+            doc = {}
+        if not isinstance(doc, dict):
             doc = {}
     try:
-        arrays = np.load(npz)
-        names = sorted({k.split("/", 1)[0] for k in arrays.files if "/" in k})
-    except Exception as exc:  # a damaged file: zipfile.BadZipFile, ValueError, OSError
+        arrays = read_npz(npz.read_bytes())  # every array read now, without pickle
+        names = sorted({k.split("/", 1)[0] for k in arrays if "/" in k})
+    except (DataError, OSError) as exc:  # a damaged file
         raise RunDirectoryError(f"'{npz}' cannot be read: {exc}") from None
     order = {"baseline": 0, "final": 1}
     names.sort(key=lambda n: (order.get(n, 2), n))
@@ -250,8 +255,8 @@ def render_episode(rec: Recording, name: str, renderer: Renderer, *, out_dir: Pa
 def _check_counts(frames: int, fps: float) -> None:
     if frames < 1:
         raise InvalidConfig(f"--frames must be at least 1, got {frames}")
-    if not fps > 0:
-        raise InvalidConfig(f"--fps must be > 0, got {fps}")
+    if not (fps > 0 and np.isfinite(fps)):
+        raise InvalidConfig(f"--fps must be a finite number > 0, got {fps}")
 
 
 def _backend_class(name: str) -> Any:
@@ -268,6 +273,10 @@ def render_recording(path: Path, *, backend: str | None = None, episodes: Sequen
     (default ``<path>/renders``)."""
     if width < 16 or height < 16:
         raise InvalidConfig(f"--width and --height must be at least 16 pixels, got {width} x {height}")
+    if width > MAX_PIXELS or height > MAX_PIXELS:
+        raise InvalidConfig(f"--width and --height must be at most {MAX_PIXELS} pixels, got {width} x {height}")
+    if frames > 1000:
+        raise InvalidConfig(f"--frames must be at most 1000, got {frames}")
     _check_counts(frames, fps)
     rec = load_recording(path)
     names = list(episodes) if episodes else [n for n in ("baseline", "final") if n in rec.episodes] or list(rec.episodes[:1])
@@ -276,11 +285,18 @@ def render_recording(path: Path, *, backend: str | None = None, episodes: Sequen
     engine = backend or rec.backend
     cls = _backend_class(engine)
     out = Path(out_dir) if out_dir is not None else rec.path / "renders"
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise RunDirectoryError(f"cannot create the folder for the images '{out}': {exc.strerror or exc}") from None
     results = []
     with cls.renderer(rec.description, width=width, height=height) as renderer:
         for n in names:
             progress(f"drawing episode '{n}' with {engine}")
-            r = render_episode(rec, n, renderer, out_dir=out, frames=frames, fps=fps, overlay=overlay)
+            try:
+                r = render_episode(rec, n, renderer, out_dir=out, frames=frames, fps=fps, overlay=overlay)
+            except OSError as exc:
+                raise RunDirectoryError(f"cannot write the images into '{out}': {exc.strerror or exc}") from None
             progress(f"wrote {r.filmstrip} and {r.gif} ({r.gif_frames} GIF frames, {r.seconds:.1f} s)")
             results.append(r)
     return results

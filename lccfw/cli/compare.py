@@ -19,8 +19,14 @@ def compare(
     """Print a column per run or evaluation: backend, learner, seed, costs, falls, errors, CoM drift."""
     from lccfw.compare import format_table, load_record, overlay_plot
 
+    from lccfw.exceptions import RunDirectoryError
+
     loaded = [load_record(p) for p in records]
-    table = format_table(loaded, format)
+    try:
+        table = format_table(loaded, format)
+    except (KeyError, TypeError, IndexError) as exc:
+        cause = f"a record lacks {exc}" if isinstance(exc, KeyError) else f"{type(exc).__name__}: {exc}"
+        raise RunDirectoryError(f"the records cannot be compared: {cause} (is each a complete run or evaluation?)") from None
     path = overlay_plot(loaded, plot)
     typer.echo(table.rstrip("\n"))
     typer.echo(f"overlay plot: {path}", err=True)

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import shutil
 import signal
 from datetime import datetime
 from pathlib import Path
@@ -13,7 +14,7 @@ from pydantic import ValidationError
 
 from lccfw.cli._errors import progress_printer, reports_errors, warn_skipped_plugins
 from lccfw.config import dump_config, load_config
-from lccfw.exceptions import InvalidConfig, LccfwError
+from lccfw.exceptions import InvalidConfig, LccfwError, RunDirectoryError
 
 if TYPE_CHECKING:
     from lccfw.protocol import Experiment, ProtocolResult
@@ -131,13 +132,18 @@ def run(
             if out is None:
                 stamp = datetime.now().strftime("%Y%m%d-%H%M%S")
                 out = Path("runs") / f"{stamp}-{cfg.backend.name}-{cfg.learner.name}-seed{cfg.seed}"
+            existed = out.exists()
             run_dir = prepare_run_dir(out)
             lock = RunDirectoryLock(run_dir).acquire()
             write_config(run_dir, config_text)
-        except BaseException:
+        except BaseException as exc:
             if lock is not None:
                 lock.release()
+                if not existed:  # nothing is left of a run that could not start
+                    shutil.rmtree(run_dir, ignore_errors=True)
             pool.close()
+            if isinstance(exc, OSError):
+                raise RunDirectoryError(f"cannot write the run directory '{out}': {exc.strerror or exc}") from None
             raise
         checkpoint = Checkpoint(run_dir)
     else:
@@ -174,8 +180,15 @@ def run(
         raise typer.Exit(code=143 if terminated else 130) from None
     except CheckpointError:
         raise
-    except LccfwError:
-        typer.echo(f"The run stopped after {runner.saved_evaluations} evaluations; the learning state is saved. To continue, {again}", err=True)
+    except (LccfwError, OSError) as exc:  # one line: the cause, and how to go on when the state is saved
+        saved = checkpoint.exists() and not (run_dir / RESULT_FILE).exists()
+        hint = f"; the learning state is saved after {runner.saved_evaluations} evaluations. To continue, {again}" if saved else ""
+        if isinstance(exc, OSError):
+            where = f"'{exc.filename}'" if exc.filename else f"into '{run_dir}'"
+            if saved:
+                hint = f"; the learning state is saved after {runner.saved_evaluations} evaluations. To continue, free space (or fix the cause), then {again}"
+            raise RunDirectoryError(f"cannot write {where}: {exc.strerror or exc}{hint}") from None
+        exc.args = (f"{exc}{hint}",)
         raise
     finally:
         signal.signal(signal.SIGTERM, previous)
