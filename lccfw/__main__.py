@@ -1,5 +1,11 @@
 """``python -m lccfw`` is the ``lccfw`` command."""
 
-from lccfw.cli import main
+import sys
+
+try:
+    from lccfw.cli import main
+except KeyboardInterrupt:  # Ctrl-C while the command line is still being imported
+    print("Interrupted.", file=sys.stderr)
+    sys.exit(130)
 
 main()

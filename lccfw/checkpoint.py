@@ -217,6 +217,18 @@ class Checkpoint:
         """The saved state, its history rows and finished stages; the log is cut back to the state.
 
         ``robot_hash`` (of the robot's files) is checked against the one the run started with."""
+        state, history, stages, prefix = self._read_all(config_hash, robot_hash)
+        with open(self.dir / "history.log", "r+b") as f:
+            f.truncate(state.history_bytes)  # drop an iteration cut short after its rows were written
+        self._log_hash = hashlib.sha256(prefix)
+        self.saved_rows = state.history_rows
+        return state, history, stages
+
+    def verify(self, config_hash: str, robot_hash: str | None = None) -> RunState:
+        """Every check of :meth:`load`, changing nothing (before a resumed run says it resumes)."""
+        return self._read_all(config_hash, robot_hash)[0]
+
+    def _read_all(self, config_hash: str, robot_hash: str | None) -> tuple[RunState, list[Evaluation], list[StageResult], bytes]:
         state = self.read_state()
         if state.config_hash != config_hash:
             raise CheckpointError(
@@ -266,8 +278,4 @@ class Checkpoint:
             except DataError as exc:
                 raise CheckpointError(f"the checkpoint in '{self.dir}' is damaged: {name}: {exc}") from None
             stages.append(stage)
-        with open(log, "r+b") as f:
-            f.truncate(state.history_bytes)  # drop an iteration cut short after its rows were written
-        self._log_hash = hashlib.sha256(prefix)
-        self.saved_rows = state.history_rows
-        return state, history, stages
+        return state, history, stages, prefix

@@ -204,7 +204,7 @@ def check_data(data: Any, path: str = "", origin: dict[str, str] | None = None, 
     where = (origin or {}).get(top, "")
     where = f" ({where})" if where else ""
     if isinstance(data, int) and not isinstance(data, bool) and not -TOML_INT_MAX - 1 <= data <= TOML_INT_MAX:
-        raise InvalidConfig(f"invalid configuration: {path} is {data}, larger than a config file can hold (|n| < 2**63){where}")
+        raise InvalidConfig(f"invalid configuration: {path} is {data}, outside the integers a config file can hold (-2**63 to 2**63 - 1){where}")
     if isinstance(data, float) and not math.isfinite(data):
         raise InvalidConfig(f"invalid configuration: {path} must be a finite number, got {data}{where}")
 

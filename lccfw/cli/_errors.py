@@ -24,6 +24,11 @@ def reports_errors(func: F) -> F:
                 raise
             typer.echo(f"Error: {exc}", err=True)
             raise typer.Exit(code=2 if isinstance(exc, ValueError | KeyError) else 1) from None
+        except KeyboardInterrupt:  # Ctrl-C before the command's own handling (start-up, imports)
+            if os.environ.get("LCCFW_DEBUG", "") not in ("", "0"):
+                raise
+            typer.echo("Interrupted.", err=True)
+            raise typer.Exit(code=130) from None
 
     return wrapper  # type: ignore[return-value]
 

@@ -149,7 +149,10 @@ def run(
     else:
         try:
             lock = RunDirectoryLock(run_dir).acquire()
+            checkpoint.verify(experiment.config_hash(), experiment.robot_hash())  # damaged or changed: one line, now
         except BaseException:
+            if lock is not None:
+                lock.release()
             pool.close()
             raise
     verb = "resuming" if resume is not None else "lccfw run"
