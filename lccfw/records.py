@@ -8,10 +8,12 @@ re-exported from their old places (``lccfw.protocol.Evaluation``, ``lccfw.execut
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
 
-from lccfw.episode import EpisodeResult
+if TYPE_CHECKING:
+    from lccfw.episode import EpisodeResult
 
 __all__ = ["EpisodeSpec", "Evaluation", "StageResult", "Job"]
 
