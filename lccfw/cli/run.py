@@ -115,7 +115,8 @@ def run(
     experiment.check_engine()  # the engine loads the robot: else an error before anything is written
     checkpoint = Checkpoint(run_dir) if resume is not None else None
     if checkpoint is not None and not checkpoint.exists():
-        checkpoint.read_state()  # an old pickle checkpoint is named as such
+        if (checkpoint.dir / "state.pkl").exists():
+            checkpoint.read_state()  # an old pickle checkpoint is named as such (and never loaded)
         raise CheckpointError(f"--resume '{run_dir}' has no checkpoint ({checkpoint.dir / STATE_FILE} is missing)")
     progress = progress_printer(quiet)
 
