@@ -52,16 +52,20 @@ def test_a_plugin_registered_at_run_time_is_listed_and_loaded(fresh_plugins):
     class Plugin:
         @lccfw.hookimpl
         def lccfw_register_learners(self):
-            return {"mine": MyLearner, "lazy": "collections:OrderedDict"}
+            return {"mine": MyLearner, "lazy": "lccfw.learners.weight_perturbation:WeightPerturbation", "notone": "collections:OrderedDict"}
 
     fresh_plugins.register(Plugin(), name="my-plugin")
     reg = Registry.from_plugin_manager(fresh_plugins)
-    assert reg.names("learner") == ["fd", "lazy", "mine", "wp"]
+    assert reg.names("learner") == ["fd", "lazy", "mine", "notone", "wp"]
     assert reg.load("learner", "mine") is MyLearner
     assert reg.get("learner", "mine").plugin == "my-plugin"
-    import collections
+    from lccfw.learners.weight_perturbation import WeightPerturbation
 
-    assert reg.load("learner", "lazy") is collections.OrderedDict
+    assert reg.load("learner", "lazy") is WeightPerturbation
+    # what a lazy reference names is checked when it is loaded: a class of the right kind
+    with pytest.raises(PluginImportError) as err:
+        reg.load("learner", "notone")
+    assert str(err.value) == "learner 'notone' (from module test_plugins) is <class 'collections.OrderedDict'>, not a subclass of lccfw.learner.Learner"
 
 
 def test_a_plugin_registering_a_name_that_exists_is_skipped_naming_both_plugins(fresh_plugins):
