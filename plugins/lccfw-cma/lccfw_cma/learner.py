@@ -14,7 +14,8 @@ evaluation.
 Checkpoints: pycma's state is objects, not data; ``state_dict()`` holds the generator's state
 before the first generation and every generation's costs, and ``load_state_dict()`` replays them
 through a new ``CMAEvolutionStrategy`` (same samples, same updates), so a resumed run goes on
-exactly. The replay costs about a millisecond per generation.
+exactly. The replay costs about a millisecond per generation, and the state grows by one list
+of popsize costs per generation (a few kB for a typical run of tens of generations).
 
 Reproducibility: cma draws its samples through the ``randn`` option, which is given the
 ``numpy.random.Generator`` lccfw passes in, and cma's own seeding (which would reseed the global
