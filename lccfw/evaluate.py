@@ -119,7 +119,7 @@ def evaluate_run(run_dir: Path, *, backend: str, overrides: list[str] = (), prog
     except BaseException as exc:  # a failed evaluation leaves nothing behind (the next one is not <backend>-2)
         for path in reversed(created):
             shutil.rmtree(path, ignore_errors=True)
-        if isinstance(exc, OSError):
+        if isinstance(exc, OSError) and not isinstance(exc, LccfwError):
             raise RunDirectoryError(f"cannot write the evaluation into '{out}': {exc.strerror or exc}") from None
         raise
 

@@ -143,7 +143,7 @@ def run(
                 if not existed:  # nothing is left of a run that could not start
                     shutil.rmtree(run_dir, ignore_errors=True)
             pool.close()
-            if isinstance(exc, OSError):
+            if isinstance(exc, OSError) and not isinstance(exc, LccfwError):  # RunDirectoryError is an OSError too
                 raise RunDirectoryError(f"cannot write the run directory '{out}': {exc.strerror or exc}") from None
             raise
         checkpoint = Checkpoint(run_dir)
@@ -187,7 +187,7 @@ def run(
     except (LccfwError, OSError) as exc:  # one line: the cause, and how to go on when the state is saved
         saved = checkpoint.exists() and not (run_dir / RESULT_FILE).exists()
         hint = f"; the learning state is saved after {runner.saved_evaluations} evaluations. To continue, {again}" if saved else ""
-        if isinstance(exc, OSError):
+        if isinstance(exc, OSError) and not isinstance(exc, LccfwError):
             where = f"'{exc.filename}'" if exc.filename else f"into '{run_dir}'"
             if saved:
                 hint = f"; the learning state is saved after {runner.saved_evaluations} evaluations. To continue, free space (or fix the cause), then {again}"
