@@ -13,7 +13,7 @@ import numpy as np
 from lccfw.com import EpisodeFallCheck, FallChecker
 from lccfw.controller import Controller
 from lccfw.exceptions import SimulationError
-from lccfw.robot import InitialState, Robot
+from lccfw.robot import DIVERGENCE_COM_BELOW_FLOOR, InitialState, Robot, check_state, divergence_speeds
 from lccfw.task import Task
 
 __all__ = ["Trajectory", "EpisodeResult", "run_episode"]
@@ -99,11 +99,16 @@ def run_episode(
     limit = int(np.ceil(max_unsupported / dt - 1e-9)) if check else 0  # unsupported samples in a row that make a fall
     judged = 0  # with end_on_fall: samples whose support margins are judged already
     run = 0  # unsupported samples in a row up to the last judged one
+    max_speed = divergence_speeds(robot.description)
     for t in range(n_steps + 1):
         theta[t] = obs.q[idx]
         dtheta[t] = obs.dq[idx]
         if check:
             com[t], down = falls.add(obs)  # type: ignore[union-attr]
+            if t > 0 and com[t, 2] < -DIVERGENCE_COM_BELOW_FLOOR:  # a blow-up the engine does not report
+                diverged = f"the centre of mass went {-com[t, 2]:.3g} m below the floor at t={obs.time:.3f} s"
+                stopped = t - 1
+                break
             on_ground[t] = down
             on_one_leg[t] = not down and task.lifted_foot not in obs.contacts and bool(obs.contacts & feet)
         if record:
@@ -136,6 +141,7 @@ def run_episode(
             robot.apply(v)
             robot.step()
             obs = robot.observe()
+            check_state(obs, max_speed)  # blow-ups that the engine itself does not report
         except SimulationError as exc:
             # The engine diverged: the episode failed. Its remaining samples keep the last good
             # state and count as time on the ground, so the cost stays finite and comparable.

@@ -27,16 +27,17 @@ from typing import Any, NamedTuple
 import numpy as np
 
 from lccfw.com import FallChecker
-from lccfw.config import Config, config_document, resolve_plugin_options
+from lccfw.config import Config, check_data, config_document, resolve_plugin_options
 from lccfw.controller import ROLES, Controller, Layer, LayerContext
-from lccfw.checkpoint import Checkpoint, RunState
+from lccfw.checkpoint import Checkpoint, RunState, SavedLearner
 from lccfw.episode import EpisodeResult, run_episode
-from lccfw.exceptions import InvalidConfig, PluginImportError, did_you_mean
-from lccfw.executors import Executor, Job, SerialExecutor
+from lccfw.exceptions import CheckpointError, InvalidConfig, LccfwError, PluginImportError, did_you_mean
+from lccfw.executors import Executor, SerialExecutor
 from lccfw.learner import Candidate, Learner
 from lccfw.plugins import get_registry
+from lccfw.records import EpisodeSpec, Evaluation, Job, StageResult
 from lccfw.registry import Registry
-from lccfw.robot import InitialState, Robot, load_description
+from lccfw.robot import InitialState, Robot, load_description, robot_files_hash
 from lccfw.task import Task
 
 __all__ = [
@@ -58,38 +59,6 @@ __all__ = [
 IDENTITY_QUAT = np.array([0.0, 0.0, 0.0, 1.0])
 
 
-@dataclass(frozen=True)
-class EpisodeSpec:
-    """What one evaluation runs: which joints the controller drives and with which fixed parts.
-
-    Picklable and small, so that an executor can send it to a worker with the parameters.
-    """
-
-    stage: str  # "stage1", "stage2", "baseline", "final"
-    joints: tuple[str, ...]
-    fixed_base: bool
-    pid_gains: tuple[float, ...] | None = None  # fixed layer-1 parameters; None: x is layer 1
-    coordination: bool = False  # True: x (or layer2_params) feeds layer 2
-
-
-@dataclass(frozen=True)
-class Evaluation:
-    """One row of history.csv."""
-
-    evaluation: int
-    stage: str
-    joint: str
-    iteration: int
-    role: str
-    cost: float
-    fell: bool
-    time_on_ground_s: float
-    one_leg: bool  # ended standing on one leg and never fell
-    params: tuple[float, ...]
-    goal: bool = False  # reached the goal configuration (EpisodeResult.goal_reached): the task's success
-    one_leg_time_s: float = 0.0  # time with only the stance foot on the floor [s]
-
-
 class StageProgress(NamedTuple):
     """What a learning stage has done so far, after each learner iteration (for progress displays)."""
 
@@ -106,19 +75,6 @@ class StageProgress(NamedTuple):
     goal: bool  # an evaluation of this stage reached the goal
     elapsed_s: float  # wall time of the run so far [s]
     stage_elapsed_s: float  # wall time of this stage so far (since the run started or resumed) [s]
-
-
-@dataclass(frozen=True)
-class StageResult:
-    stage: str
-    joint: str
-    initial_params: np.ndarray
-    params: np.ndarray  # the selected (best or last) parameters
-    initial_cost: float  # cost of the initial parameters (first evaluation)
-    cost: float  # cost of the selected parameters, evaluated again
-    episode: EpisodeResult  # the selected parameters' episode (recorded)
-    stop_reason: str = "iterations"  # iterations, evaluations, target cost, no improvement, goal, one-leg stand
-    iterations: int = 0  # learner iterations run
 
 
 @dataclass
@@ -184,8 +140,13 @@ class Experiment:
         self.backend_options = resolve_plugin_options("backend", self.backend_cls.Options, dict(config.backend.model_extra or {}))
         self.description = load_description(config.robot)
         t = config.task
-        for name in t.joints:
-            self.description.joint(name)
+        for k, (name, setpoint) in enumerate(zip(t.joints, t.setpoints)):
+            joint = self.description.joint(name)
+            if joint.lower < joint.upper and not joint.lower <= setpoint <= joint.upper:
+                raise InvalidConfig(
+                    f"invalid configuration: task.setpoints[{k}] is {setpoint} rad for joint '{name}', outside its limits "
+                    f"[{joint.lower}, {joint.upper}] rad (robot '{self.description.name}')"
+                )
         for name in config.protocol.suspended_joints:
             if name not in t.joints:
                 raise InvalidConfig(
@@ -209,12 +170,64 @@ class Experiment:
             goal_tolerance_rad=t.goal_tolerance_rad,
             end_on_fall=t.end_on_fall,
         )
+        self._check_options()
+
+    def _check_options(self) -> None:
+        """Every option finite and TOML-sized, and the layers and the learner constructed once for
+        the parameters of each learning stage, so that an option that does not fit them (a step per
+        parameter of the wrong length, initial gains outside the bounds) is an error now, before
+        a run directory exists, not in the middle of a run."""
+        for section, options in self.resolved_plugin_options().items():
+            check_data(options, section)
+        n = len(self.task.joints)
+        stages = (("stage 1 (one joint's layer 1)", "layer1", 1), ("stage 2 (layer 2)", "layer2", n))
+        for where, slot, size in stages:
+            cls, options, name = (
+                (self.layer1_cls, self.layer1_options, self.config.controller.layer1)
+                if slot == "layer1"
+                else (self.layer2_cls, self.layer2_options, self.config.controller.layer2)
+            )
+            x0 = None
+            try:
+                layer = cls(size, options)
+                lower, upper = layer.bounds()
+                x0 = layer.params.copy()
+                if not np.all(np.isfinite(x0)) or np.any(x0 < lower) or np.any(x0 > upper):
+                    raise InvalidConfig(
+                        f"its initial parameters {x0.tolist()} are not inside its bounds "
+                        f"[{np.asarray(lower).tolist()}, {np.asarray(upper).tolist()}]"
+                    )
+                self.learner_cls(x0, options=self.learner_options, rng=np.random.default_rng(0), bounds=(lower, upper))
+            except LccfwError as exc:
+                count = f"the {x0.size} parameters of " if x0 is not None else ""
+                raise InvalidConfig(
+                    f"invalid configuration: learner '{self.config.learner.name}' cannot learn {count}{where} "
+                    f"with controller.{slot} '{name}': {exc}"
+                ) from None
+
+    def check_engine(self) -> None:
+        """Load the robot into the backend's engine once (and close it): a robot the engine
+        cannot load is an error before anything is written."""
+        try:
+            robot = self.make_robot()
+        except LccfwError:
+            raise
+        except Exception as exc:  # the engine's own error, at the backend boundary
+            raise InvalidConfig(
+                f"backend '{self.config.backend.name}' cannot load robot '{self.description.name}' "
+                f"({self.description.urdf}): {type(exc).__name__}: {exc}"
+            ) from None
+        robot.close()
 
     def config_hash(self) -> str:
         """SHA-256 of everything that determines the results: the config with every plugin option
         resolved, without ``[execution]`` (how episodes are run never changes them)."""
         data = config_document(self.config, self.resolved_plugin_options(), exclude={"execution"})
         return hashlib.sha256(json.dumps(data, sort_keys=True).encode()).hexdigest()
+
+    def robot_hash(self) -> str:
+        """SHA-256 of the robot's files (a resumed run checks that they did not change)."""
+        return robot_files_hash(self.description.folder)
 
     def resolved_plugin_options(self) -> dict[str, dict[str, Any]]:
         """Every plugin's options, for config.toml (TOML has no null: options left None are left out)."""
@@ -233,6 +246,10 @@ class Experiment:
             control_dt=self.config.task.control_dt,
             options=self.backend_options,
         )
+
+    def make_evaluator(self) -> Evaluator:
+        """An :class:`Evaluator` of this experiment (what the serial executor runs episodes with)."""
+        return Evaluator(self)
 
     def make_fall_checker(self, robot: Robot) -> FallChecker:
         return FallChecker(
@@ -456,6 +473,8 @@ class ProtocolRunner:
                     stage_index=state.stage_index + 1,
                     history_rows=len(self.history),
                     history_bytes=state.history_bytes,
+                    history_sha256=state.history_sha256,
+                    robot_hash=state.robot_hash,
                     wall_time_s=self._wall_time(),
                 )
                 if self.checkpoint is not None:
@@ -505,12 +524,13 @@ class ProtocolRunner:
         config_hash = self.experiment.config_hash()
         if self.checkpoint is None:
             return RunState(config_hash=config_hash)
+        robot_hash = self.experiment.robot_hash()
         if not self.resume:
             self.checkpoint.create()
-            state = RunState(config_hash=config_hash)
+            state = RunState(config_hash=config_hash, robot_hash=robot_hash)
             self.checkpoint.save_state(state)
             return state
-        state, self.history, self.stages = self.checkpoint.load(config_hash)
+        state, self.history, self.stages = self.checkpoint.load(config_hash, robot_hash)
         plan = self.plan(state.stage_index)
         where = "the baseline and final episodes" if plan is None else f"{plan.label}, iteration {state.iteration}"
         self.progress(f"resuming after {len(self.history)} evaluations: {where}")
@@ -523,8 +543,17 @@ class ProtocolRunner:
         iterations = p.stage_iterations("stage1" if spec.stage == "stage1" else "stage2")
         target = p.stage1_target_cost if spec.stage == "stage1" else p.stage2_target_cost
         x0 = exp.initial_pid_params(1) if spec.stage == "stage1" else exp.initial_layer2_params()
-        if state.learner is None:
+        if not isinstance(state.learner, Learner):
+            saved = state.learner
             state.learner = exp.learner_cls(x0, options=exp.learner_options, rng=np.random.default_rng(plan.seed), bounds=exp.bounds(spec))
+            if isinstance(saved, SavedLearner):  # resumed: the learner goes on from its saved state
+                try:
+                    state.learner.load_state_dict(saved.state)
+                except (KeyError, TypeError, ValueError, IndexError) as exc:
+                    raise CheckpointError(
+                        f"the learner state in the checkpoint of '{self.checkpoint.run_dir if self.checkpoint else '?'}' cannot be "
+                        f"loaded into learner '{exp.config.learner.name}': {type(exc).__name__}: {exc}"
+                    ) from None
         learner = state.learner
         every = max(1, iterations // 10)
         started = self._wall_time()
@@ -557,6 +586,7 @@ class ProtocolRunner:
                 Evaluation(
                     len(self.history) + k, spec.stage, plan.joint, it, c.role, r.cost, r.fell, r.time_on_ground_s,
                     r.one_leg_stand and not r.fell, tuple(c.x.tolist()), r.goal_reached, r.one_leg_time_s,
+                    diverged=r.diverged is not None,
                 )
                 for k, (c, r) in enumerate(zip(candidates, results))
             ]
@@ -593,7 +623,7 @@ class ProtocolRunner:
         row = Evaluation(
             len(self.history), spec.stage, plan.joint, state.iteration, "selected", episode.cost, episode.fell,
             episode.time_on_ground_s, episode.one_leg_stand and not episode.fell, tuple(chosen.tolist()), episode.goal_reached,
-            episode.one_leg_time_s,
+            episode.one_leg_time_s, diverged=episode.diverged is not None,
         )
         if reason != "iterations":
             self.progress(f"{plan.label}: stopped after {state.iteration} iterations ({reason})")
@@ -649,6 +679,7 @@ class ProtocolRunner:
         state.wall_time_s = self._wall_time()
         if self.checkpoint is not None:
             state.history_bytes = self.checkpoint.append_history(rows)
+            state.history_sha256 = self.checkpoint.history_sha256
             if save_state:
                 self.checkpoint.save_state(state)
 

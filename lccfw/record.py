@@ -23,7 +23,7 @@ from lccfw.protocol import Evaluation, Experiment, ProtocolResult
 __all__ = ["trajectory_arrays", "prepare_run_dir", "write_config", "write_results", "episode_summary", "library_versions", "history_csv", "RESULT_FILE"]
 
 RESULT_FILE = "result.json"
-HISTORY_COLUMNS = ["evaluation", "stage", "joint", "iteration", "role", "cost", "fell", "time_on_ground_s", "one_leg", "goal", "one_leg_time_s", "params"]
+HISTORY_COLUMNS = ["evaluation", "stage", "joint", "iteration", "role", "cost", "fell", "time_on_ground_s", "one_leg", "goal", "one_leg_time_s", "params", "diverged"]
 
 
 def prepare_run_dir(out: Path) -> Path:
@@ -130,6 +130,7 @@ def write_results(out: Path, experiment: Experiment, result: ProtocolResult) -> 
         "baseline": episode_summary(result.baseline, joints),
         "final": episode_summary(result.final, joints),
         "evaluations": result.evaluations,
+        "diverged_evaluations": sum(e.diverged for e in result.history),
         "iterations_per_stage": {stage: config.protocol.stage_iterations(stage) for stage in ("stage1", "stage2")},
         "wall_time_s": result.wall_time_s,
         "execution": result.execution,
@@ -152,7 +153,7 @@ def history_csv(history: list[Evaluation]) -> str:
         writer.writerow(
             [
                 e.evaluation, e.stage, e.joint, e.iteration, e.role, repr(e.cost), int(e.fell), repr(e.time_on_ground_s),
-                int(e.one_leg), int(e.goal), repr(e.one_leg_time_s), " ".join(repr(v) for v in e.params),
+                int(e.one_leg), int(e.goal), repr(e.one_leg_time_s), " ".join(repr(v) for v in e.params), int(e.diverged),
             ]
         )
     return buf.getvalue()

@@ -43,6 +43,7 @@ def test_run_writes_the_complete_run_record(short_run):
     assert len(rows) == result["evaluations"] == 12
     assert list(rows[0]) == [
         "evaluation", "stage", "joint", "iteration", "role", "cost", "fell", "time_on_ground_s", "one_leg", "goal", "one_leg_time_s", "params",
+        "diverged",
     ]
     assert result["goal_reached"] is result["success"] is result["final"]["goal_reached"] is False  # 1 iteration of 0.64 s episodes
     assert result["goal_tolerance_rad"] == 0.1 and result["first_goal_evaluation"] is None

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import shutil
 import signal
 from datetime import datetime
 from pathlib import Path
@@ -13,7 +14,7 @@ from pydantic import ValidationError
 
 from lccfw.cli._errors import progress_printer, reports_errors, warn_skipped_plugins
 from lccfw.config import dump_config, load_config
-from lccfw.exceptions import InvalidConfig, LccfwError
+from lccfw.exceptions import InvalidConfig, LccfwError, RunDirectoryError
 
 if TYPE_CHECKING:
     from lccfw.protocol import Experiment, ProtocolResult
@@ -64,10 +65,11 @@ def run(
     Results do not depend on --workers or --executor.
     """
     # imported here: `lccfw --help` and `lccfw plugins` must not load Pinocchio or a simulator
-    from lccfw.checkpoint import Checkpoint
+    from lccfw.checkpoint import STATE_FILE, Checkpoint
     from lccfw.config import ExecutionConfig
     from lccfw.exceptions import CheckpointError
     from lccfw.executors import make_executor
+    from lccfw.lock import RunDirectoryLock
     from lccfw.plugins import get_registry
     from lccfw.protocol import Experiment, ProtocolRunner, layer_role
     from lccfw.record import RESULT_FILE, prepare_run_dir, write_config, write_results
@@ -111,9 +113,12 @@ def run(
         cfg = cfg.model_copy(update={"execution": execution})
     experiment = Experiment(cfg)
     warn_skipped_plugins()
+    experiment.check_engine()  # the engine loads the robot: else an error before anything is written
     checkpoint = Checkpoint(run_dir) if resume is not None else None
     if checkpoint is not None and not checkpoint.exists():
-        raise CheckpointError(f"--resume '{run_dir}' has no checkpoint ({checkpoint.dir / 'state.pkl'} is missing)")
+        if (checkpoint.dir / "state.pkl").exists():
+            checkpoint.read_state()  # an old pickle checkpoint is named as such (and never loaded)
+        raise CheckpointError(f"--resume '{run_dir}' has no checkpoint ({checkpoint.dir / STATE_FILE} is missing)")
     from lccfw.cli._progress import LiveProgress, wants_live_display
 
     live = LiveProgress(stop_on_goal=cfg.protocol.stop_on_goal) if wants_live_display(quiet) else None
@@ -128,18 +133,36 @@ def run(
     # the executor first: an executor that cannot start (no Ray, no cluster) leaves no run directory
     workers = ex.workers if ex.kind == "ray" else ex.local_workers
     pool = make_executor(experiment, kind=ex.kind, workers=workers, address=ex.ray_address, notify=progress)
+    lock = None  # one writer per run directory, held until the end
     if resume is None:
         try:
             config_text = dump_config(cfg, experiment.resolved_plugin_options())
             if out is None:
                 stamp = datetime.now().strftime("%Y%m%d-%H%M%S")
                 out = Path("runs") / f"{stamp}-{cfg.backend.name}-{cfg.learner.name}-seed{cfg.seed}"
+            existed = out.exists()
             run_dir = prepare_run_dir(out)
+            lock = RunDirectoryLock(run_dir).acquire()
             write_config(run_dir, config_text)
-        except BaseException:
+        except BaseException as exc:
+            if lock is not None:
+                lock.release()
+                if not existed:  # nothing is left of a run that could not start
+                    shutil.rmtree(run_dir, ignore_errors=True)
             pool.close()
+            if isinstance(exc, OSError) and not isinstance(exc, LccfwError):  # RunDirectoryError is an OSError too
+                raise RunDirectoryError(f"cannot write the run directory '{out}': {exc.strerror or exc}") from None
             raise
         checkpoint = Checkpoint(run_dir)
+    else:
+        try:
+            lock = RunDirectoryLock(run_dir).acquire()
+            checkpoint.verify(experiment.config_hash(), experiment.robot_hash())  # damaged or changed: one line, now
+        except BaseException:
+            if lock is not None:
+                lock.release()
+            pool.close()
+            raise
     verb = "resuming" if resume is not None else "lccfw run"
     layers_text = f"{cfg.controller.layer1} + {cfg.controller.layer2}"
     progress(
@@ -163,6 +186,8 @@ def run(
                 result = runner.run()
         else:
             result = runner.run()
+        for line in divergence_warnings(result):
+            typer.echo(line, err=True)
         progress("writing history, trajectories and plots")
         write_results(run_dir, experiment, result)
         checkpoint.remove()
@@ -172,12 +197,20 @@ def run(
         raise typer.Exit(code=143 if terminated else 130) from None
     except CheckpointError:
         raise
-    except LccfwError:
-        typer.echo(f"The run stopped after {runner.saved_evaluations} evaluations; the learning state is saved. To continue, {again}", err=True)
+    except (LccfwError, OSError) as exc:  # one line: the cause, and how to go on when the state is saved
+        saved = checkpoint.exists() and not (run_dir / RESULT_FILE).exists()
+        hint = f"; the learning state is saved after {runner.saved_evaluations} evaluations. To continue, {again}" if saved else ""
+        if isinstance(exc, OSError) and not isinstance(exc, LccfwError):
+            where = f"'{exc.filename}'" if exc.filename else f"into '{run_dir}'"
+            if saved:
+                hint = f"; the learning state is saved after {runner.saved_evaluations} evaluations. To continue, free space (or fix the cause), then {again}"
+            raise RunDirectoryError(f"cannot write {where}: {exc.strerror or exc}{hint}") from None
+        exc.args = (f"{exc}{hint}",)
         raise
     finally:
         signal.signal(signal.SIGTERM, previous)
         pool.close()
+        lock.release()
     typer.echo(summary(experiment, result, run_dir))
     if render:
         from lccfw.replay import render_after_run
@@ -194,6 +227,18 @@ def _execution_error(exc: ValidationError) -> str:
         msg = msg[0].lower() + msg[1:]
         parts.append(f"{flag} {msg}, got {err.get('input')!r}" if flag else msg)
     return "invalid execution options: " + "; ".join(parts)
+
+
+def divergence_warnings(result: ProtocolResult) -> list[str]:
+    """``Warning:`` lines for every episode the engine blew up in (empty when none did)."""
+    out = []
+    for name, ep in (("baseline episode (W = I)", result.baseline), ("final episode (learned)", result.final)):
+        if ep.diverged is not None:
+            out.append(f"Warning: the {name} DIVERGED: {ep.diverged}; its numbers are those of a fall, not of physics")
+    count = sum(e.diverged for e in result.history)
+    if count:
+        out.append(f"Warning: {count} of {len(result.history)} learning evaluations diverged in the engine (column 'diverged' of history.csv)")
+    return out
 
 
 def _yes(flag: bool) -> str:
@@ -252,12 +297,14 @@ def summary(experiment: Experiment, result: ProtocolResult, run_dir: Path) -> st
         ("time on one leg [s]", f"{b.one_leg_time_s:.2f}", f"{f.one_leg_time_s:.2f}"),
         ("stands on one leg at the end", _yes(b.one_leg_stand), _yes(f.one_leg_stand)),
         ("CoM drift [m]", f"{b.com_drift:.3f}", f"{f.com_drift:.3f}"),
+        ("diverged (engine blow-up)", _yes(b.diverged is not None), _yes(f.diverged is not None)),
     ]
     for k, joint in enumerate(task.joints):
         rows.append((f"final error {joint} [rad]", f"{b.final_errors[k]:+.3f}", f"{f.final_errors[k]:+.3f}"))
     width = max(len(r[0]) for r in rows)
     lines += [f"  {r[0]:<{width}}  {r[1]:>10}  {r[2]:>10}" for r in rows]
     lines.append("")
+    lines += divergence_warnings(result)
     tol = task.goal_tolerance_rad
     lines.append(
         f"Success: the learned coordination reaches the goal configuration on one leg (every task joint within {tol:g} rad of its set point)."
