@@ -24,9 +24,13 @@ def lccfw(*args, env=None):
 
 @pytest.fixture(scope="module")
 def mujoco_run(tmp_path_factory):
-    """A short MuJoCo run (its W = I episode falls within the 2.5 s), drawn with --render."""
+    """A short MuJoCo run (its W = I episode falls within the 2.5 s), drawn with --render. Its
+    episodes are simulated to the end (no end at the fall), so that the fall is there to draw."""
     out = tmp_path_factory.mktemp("render") / "run"
-    proc = lccfw("run", "--backend", "mujoco", "--iterations", "1", "--set", "task.duration=2.5", "--out", str(out), "--quiet", "--render")
+    proc = lccfw(
+        "run", "--backend", "mujoco", "--iterations", "1", "--set", "task.duration=2.5", "--set", "task.end_on_fall=false",
+        "--out", str(out), "--quiet", "--render",
+    )
     assert proc.returncode == 0, proc.stderr
     return out
 
