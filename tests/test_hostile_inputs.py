@@ -343,7 +343,7 @@ BAD_RUNS = [
 def test_bad_input_is_one_line_before_anything_is_written(tmp_path, args, message):
     out = tmp_path / "never"
     proc = lccfw("run", "--backend", "mujoco", "--out", str(out), *args)
-    one_error_line(proc, message.format(prog=f"{os.path.basename(sys.executable)} -m lccfw"), 2)
+    one_error_line(proc, message.format(prog="lccfw"), 2)
     assert not out.exists()
 
 

@@ -48,7 +48,13 @@ def main() -> None:
     except usage_error as exc:
         if os.environ.get("LCCFW_DEBUG", "") not in ("", "0"):
             raise
-        command = exc.ctx.command_path if exc.ctx is not None else "lccfw"
+        # the command as a user types it ("lccfw run"), however this process was started (the
+        # program name click derives would be "python -m lccfw" or the interpreter's own name)
+        names, ctx = [], exc.ctx
+        while ctx is not None and ctx.parent is not None:
+            names.append(ctx.info_name)
+            ctx = ctx.parent
+        command = " ".join(["lccfw", *reversed(names)])
         typer.echo(f"Error: {exc.format_message()} (see '{command} --help')", err=True)
         code = exc.exit_code
     except typer.Abort:  # Ctrl-C before a command took over (start-up, a prompt)
