@@ -136,7 +136,7 @@ class BehaviourReport:
     open_loop_max_angle: dict[str, float]
     open_loop_rms_com: dict[str, float]  # [m]
     open_loop_fell: dict[str, bool]
-    hold_drift: dict[str, dict[str, dict[str, float]]]  # engine -> load case -> task joint -> |drift| over HOLD_S [rad]
+    hold_drift: dict[str, dict[str, dict[str, float]]]  # engine -> load case -> task joint, "held joints", "base tilt" -> |drift| over HOLD_S [rad]
     step_tracking: dict[str, dict[str, dict[str, float]]]  # engine -> load case -> task joint -> relative velocity error
 
     def failures(self) -> list[str]:
@@ -181,37 +181,134 @@ TRACK_STEPS = 20  # control periods of the tracking command; the velocity is mea
 BEHAVIOUR_LIMITS = {"hold_drift_rad": 0.01, "step_tracking_error": 0.05, "open_loop_rms_rad": 0.03, "open_loop_com_rms_m": 0.003}
 
 
-def load_cases(description: RobotDescription, joints: Sequence[str], setpoints: Sequence[float], suspended: Sequence[str], *, suspension_height: float = 0.1) -> dict[str, InitialState]:
-    """The two loaded cases of the actuator checks: standing on both feet, and the base held with
-    the suspended task joints at their set points (for humanoid25: hip and knee at 1.5 rad, the
-    leg's weight on the hip)."""
+def one_leg_state(description: RobotDescription, joints: Sequence[str], setpoints: Sequence[float], lifted_foot: str) -> InitialState | None:
+    """A static stance on the foot that is not ``lifted_foot``, with the task joints at their set
+    points (for humanoid25: back at 0.4 rad, left hip and knee at 1.5 rad, the left foot in the air).
+
+    The stance leg's highest and lowest roll joints (axes along the world x axis at the standing
+    pose: hip and ankle roll) are turned by +a and -a, which keeps the sole parallel to the pelvis
+    and shifts the pelvis sideways; ``a`` puts the CoM projection over the sole's centre line.
+    The base is level, with the stance sole on the floor. ``None`` when the robot has no single
+    stance foot or no two roll joints in its stance leg (the case is then not checked)."""
+    stance = [f for f in description.feet if f != lifted_foot]
+    if len(stance) != 1 or lifted_foot not in description.feet:
+        return None
+    foot = stance[0]
+    model = CenterOfMassModel(description)
+    names = description.joint_names
+    q = description.standing_q()
+    for name, target in zip(joints, setpoints):
+        q[names.index(name)] = target
+    level = np.array([0.0, 0.0, 0.0, 1.0])
+    by_child = {j.child: j for j in description.joints}
+    chain, link = [], foot
+    while link in by_child:  # the joints from the stance foot up to the base
+        chain.append(by_child[link])
+        link = by_child[link].parent
+    model.com(np.zeros(3), level, q)
+    pin_model, data = model.model, model.data
+    rolls = [
+        j for j in reversed(chain)
+        if abs((data.oMi[pin_model.getJointId(j.name)].rotation @ np.asarray(j.axis, dtype=float))[0]) > 0.99
+    ]
+    if len(rolls) < 2:
+        return None
+    top, bottom = names.index(rolls[0].name), names.index(rolls[-1].name)
+
+    def lateral_offset(a: float) -> tuple[float, np.ndarray]:
+        trial = q.copy()
+        trial[top] += a
+        trial[bottom] -= a
+        com = model.com(np.zeros(3), level, trial)
+        return float(com[1] - model.sole_corners(foot)[:, 1].mean()), trial
+
+    lo, hi = -0.5, 0.5
+    f_lo, f_hi = lateral_offset(lo)[0], lateral_offset(hi)[0]
+    if np.sign(f_lo) == np.sign(f_hi):
+        return None
+    for _ in range(50):  # bisection: the offset is monotonic in a over this range
+        mid = 0.5 * (lo + hi)
+        f_mid, _ = lateral_offset(mid)
+        if np.sign(f_mid) == np.sign(f_lo):
+            lo, f_lo = mid, f_mid
+        else:
+            hi = mid
+    _, q1 = lateral_offset(0.5 * (lo + hi))
+    sole_z = model.sole_corners(foot)[:, 2].min()
+    return InitialState(np.array([0.0, 0.0, -sole_z]), level, q1)
+
+
+def load_cases(
+    description: RobotDescription,
+    joints: Sequence[str],
+    setpoints: Sequence[float],
+    suspended: Sequence[str],
+    *,
+    lifted_foot: str | None = None,
+    suspension_height: float = 0.1,
+) -> dict[str, InitialState]:
+    """The loaded cases of the actuator checks: standing on both feet; the base held with the
+    suspended task joints at their set points (for humanoid25: hip and knee at 1.5 rad, the leg's
+    weight on the hip); and, given the ``lifted_foot``, standing on the other foot with every task
+    joint at its set point (:func:`one_leg_state`: the whole weight on one leg's held joints and on
+    one sole's contacts, the posture the task ends in)."""
     quat = np.array([0.0, 0.0, 0.0, 1.0])
     q0 = description.standing_q()
     q1 = q0.copy()
     for name, target in zip(joints, setpoints):
         if name in suspended:
             q1[description.joint_names.index(name)] = target
-    return {
+    cases = {
         "standing": InitialState(description.standing_base_position.copy(), quat, q0),
         "suspended_setpoints": InitialState(description.standing_base_position + [0.0, 0.0, suspension_height], quat.copy(), q1, fixed_base=True),
     }
+    one_leg = one_leg_state(description, joints, setpoints, lifted_foot) if lifted_foot is not None else None
+    if one_leg is not None:
+        cases["one_leg"] = one_leg
+    return cases
+
+
+def _tilt(quat_xyzw: np.ndarray, reference_xyzw: np.ndarray) -> float:
+    """Angle [rad] between the base's up axes of two orientations."""
+    def up(qt: np.ndarray) -> np.ndarray:
+        x, y, z, w = qt / np.linalg.norm(qt)
+        return np.array([2 * (x * z + w * y), 2 * (y * z - w * x), 1 - 2 * (x * x + y * y)])
+    return float(np.arccos(np.clip(up(quat_xyzw) @ up(reference_xyzw), -1.0, 1.0)))
+
+
+#: hold-drift entries beside the task joints: every other (held) joint, and the base's tilt (free base)
+HELD_JOINTS, BASE_TILT = "held joints", "base tilt"
+#: load cases whose velocity tracking is measured (a tracking command on one leg would topple the robot)
+TRACKED_CASES = ("standing", "suspended_setpoints")
 
 
 def hold_and_track(robot, description: RobotDescription, joints: Sequence[str], cases: dict[str, InitialState]) -> tuple[dict[str, dict[str, float]], dict[str, dict[str, float]]]:
-    """Per load case and task joint: the drift of a zero velocity command over :data:`HOLD_S`, and
-    the relative error of the joint velocity reached under a :data:`TRACK_SPEED` command (towards
-    the farther joint limit; the other task joints commanded 0), averaged over the second half of
+    """Per load case: the drift over :data:`HOLD_S` of a zero command of every task joint, of the
+    held joints (the largest, ``"held joints"``) and, with a free base, the largest tilt of the base
+    from its start (``"base tilt"``); and per task joint of the :data:`TRACKED_CASES`, the relative
+    error of the joint velocity reached under a :data:`TRACK_SPEED` command (towards the farther
+    joint limit; the other task joints commanded 0), averaged over the second half of
     :data:`TRACK_STEPS` control periods."""
     idx = robot.joint_indices(joints)
+    held = np.setdiff1d(np.arange(len(robot.joint_names)), idx)
     dt = robot.control_dt
     drift: dict[str, dict[str, float]] = {}
     track: dict[str, dict[str, float]] = {}
     for case, state in cases.items():
-        q0 = robot.reset(state, velocity_joints=joints).q[idx]
+        start = robot.reset(state, velocity_joints=joints)
+        tilt = 0.0
         for _ in range(int(round(HOLD_S / dt))):
             robot.apply(np.zeros(len(joints)))
             robot.step()
-        drift[case] = dict(zip(joints, np.abs(robot.observe().q[idx] - q0).tolist()))
+            if not state.fixed_base:
+                tilt = max(tilt, _tilt(robot.observe().base_quat_xyzw, start.base_quat_xyzw))
+        end = robot.observe()
+        drift[case] = dict(zip(joints, np.abs(end.q[idx] - start.q[idx]).tolist()))
+        drift[case][HELD_JOINTS] = float(np.max(np.abs(end.q[held] - start.q[held]), initial=0.0))
+        if not state.fixed_base:
+            drift[case][BASE_TILT] = tilt
+        if case not in TRACKED_CASES:
+            continue
         track[case] = {}
         for k, name in enumerate(joints):
             info = description.joint(name)
@@ -243,16 +340,18 @@ def behaviour(
     *,
     setpoints: Sequence[float] | None = None,
     suspended: Sequence[str] = (),
+    lifted_foot: str | None = None,
     options: dict[str, object] | None = None,
     physics_dt: float = 0.004,
     control_dt: float = 0.032,
 ) -> BehaviourReport:
     """Run the same commands in every engine: joint responses, standing, the actuators' hold and
-    tracking under load, an open-loop sequence. ``options`` are backend options by engine name."""
+    tracking under load (on one leg too, given the task's ``lifted_foot``), an open-loop sequence.
+    ``options`` are backend options by engine name."""
     from lccfw.com import FallChecker
 
     registry = get_registry()
-    cases = load_cases(description, joints, setpoints if setpoints is not None else [0.0] * len(joints), suspended)
+    cases = load_cases(description, joints, setpoints if setpoints is not None else [0.0] * len(joints), suspended, lifted_foot=lifted_foot)
     drift: dict[str, dict[str, dict[str, float]]] = {}
     track: dict[str, dict[str, dict[str, float]]] = {}
     base = description.standing_base_position
@@ -331,6 +430,6 @@ def format_behaviour(report: BehaviourReport, joints: Sequence[str]) -> str:
     for n in e:
         for case in report.hold_drift[n]:
             drift = ", ".join(f"{j} {v:.4f}" for j, v in report.hold_drift[n][case].items())
-            track = ", ".join(f"{j} {v:.1%}" for j, v in report.step_tracking[n][case].items())
-            lines.append(f"  {n:<9} {case:<20} drift [rad]: {drift}; tracking error: {track}")
+            track = ", ".join(f"{j} {v:.1%}" for j, v in report.step_tracking[n].get(case, {}).items())
+            lines.append(f"  {n:<9} {case:<20} drift [rad]: {drift}" + (f"; tracking error: {track}" if track else ""))
     return "\n".join(lines)

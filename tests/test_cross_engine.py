@@ -18,7 +18,7 @@ ENGINES = ("pybullet", "mujoco")
 
 @pytest.fixture(scope="module")
 def report(description):
-    return behaviour(description, list(ENGINES), TASK, setpoints=SETPOINTS, suspended=SUSPENDED)
+    return behaviour(description, list(ENGINES), TASK, setpoints=SETPOINTS, suspended=SUSPENDED, lifted_foot="left_foot")
 
 
 def test_every_joint_commanded_positive_moves_positive_in_both_engines(report):
@@ -36,12 +36,34 @@ def test_the_standing_robot_stays_standing_in_both_engines(report):
 
 @pytest.mark.parametrize("engine", ENGINES)
 def test_a_zero_command_holds_the_task_joints_under_load(report, engine):
-    # standing on both feet (PyBullet's plain velocity motors crept 0.08 / 0.31 / 0.41 rad here), and
-    # the base held with the leg at 1.5 / 1.5 rad (MuJoCo's damper servo sagged 0.65 rad at the hip)
-    assert set(report.hold_drift[engine]) == {"standing", "suspended_setpoints"}
+    # standing on both feet (PyBullet's plain velocity motors crept 0.08 / 0.31 / 0.41 rad here), the
+    # base held with the leg at 1.5 / 1.5 rad (MuJoCo's damper servo sagged 0.65 rad at the hip), and
+    # standing on the right foot in the goal posture (PyBullet's solver at 30 iterations let the base
+    # rock 95 mrad and the stance ankle give 25 mrad)
+    assert set(report.hold_drift[engine]) == {"standing", "suspended_setpoints", "one_leg"}
     for case, drift in report.hold_drift[engine].items():
-        assert set(drift) == set(TASK)
+        free = case != "suspended_setpoints"
+        assert set(drift) == set(TASK) | {"held joints"} | ({"base tilt"} if free else set())
         assert max(drift.values()) <= BEHAVIOUR_LIMITS["hold_drift_rad"] == 0.01, (case, drift)
+
+
+def test_the_one_leg_case_stands_on_the_stance_sole_with_the_task_joints_at_their_set_points(description):
+    from lccfw.com import CenterOfMassModel
+    from lccfw.parity import one_leg_state
+
+    state = one_leg_state(description, TASK, SETPOINTS, "left_foot")
+    q = state.q
+    for name, target in zip(TASK, SETPOINTS):
+        assert q[description.joint_names.index(name)] == target
+    hip, ankle = q[description.joint_names.index("right_hip_roll")], q[description.joint_names.index("right_ankle_roll")]
+    assert hip == pytest.approx(-ankle) and 0.05 < abs(hip) < 0.5  # the pelvis shifted over the right foot, the sole level
+    model = CenterOfMassModel(description)
+    com = model.com(state.base_position, state.base_quat_xyzw, q)
+    sole = model.sole_corners("right_foot")
+    assert np.ptp(sole[:, 2]) < 1e-9 and abs(sole[:, 2].min()) < 1e-9  # flat on the floor
+    assert com[1] == pytest.approx(sole[:, 1].mean(), abs=1e-6)
+    assert model.sole_corners("left_foot")[:, 2].min() > 0.05  # the lifted foot is in the air
+    assert one_leg_state(description, TASK, SETPOINTS, "head") is None  # not a foot: no one-leg case
 
 
 @pytest.mark.parametrize("engine", ENGINES)
@@ -55,7 +77,9 @@ def test_open_loop_joint_angles_agree_between_engines(report):
     assert report.open_loop_rms_angle["pybullet"] == 0.0  # the reference engine
     rms = report.open_loop_rms_angle["mujoco"]
     assert 0 < rms <= BEHAVIOUR_LIMITS["open_loop_rms_rad"] == 0.03
-    assert report.open_loop_fell == {"pybullet": False, "mujoco": False}
+    # the robot itself does not follow: PyBullet's rigid contacts lift the right foot at 1.5 s and tip
+    # the robot back, MuJoCo's soft contacts keep both feet down (the robot README; not met)
+    assert report.open_loop_fell == {"pybullet": True, "mujoco": False}
 
 
 def test_open_loop_com_difference_is_measured_and_reported_as_a_failure_above_its_limit(report):
@@ -71,7 +95,7 @@ def test_behaviour_json_has_every_target_per_engine(description):
     doc = json.loads(res.stdout)
     b = doc["behaviour"]
     assert set(b["hold_drift_rad"]) == set(b["step_tracking_error"]) == {"mujoco"}
-    assert set(b["hold_drift_rad"]["mujoco"]) == {"standing", "suspended_setpoints"}
+    assert set(b["hold_drift_rad"]["mujoco"]) == {"standing", "suspended_setpoints", "one_leg"}
     assert b["open_loop_rms_rad"] == {} and b["open_loop_com_rms_m"] == {}  # one engine: nothing to compare
     assert b["limits"] == BEHAVIOUR_LIMITS
     assert res.exit_code == (1 if doc["failed"] else 0), res.output

@@ -58,8 +58,9 @@ GRAVITY = -9.81  # [m/s^2]
 
 class PyBulletOptions(BackendOptions):
     solver_iterations: int = Field(
-        30, ge=1, description="constraint solver iterations per physics step (PyBullet's default is 50; with the servos' "
-        "position term 30 hold the standing robot within 3.3 mrad and 1 mm over 2 s, 20 let its ankles drift 9 mrad)"
+        100, ge=1, description="constraint solver iterations per physics step (PyBullet's default is 50). Fewer leave "
+        "the solver unconverged: standing on one leg with every joint held, 30 let the base rock 95 mrad and the "
+        "stance ankle give 25 mrad over 12 s, 60 16 mrad; 100 hold the base within 2 mrad (robot README)"
     )
     servo_position_gain: float = Field(
         0.5,

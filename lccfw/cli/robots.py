@@ -79,7 +79,8 @@ def check(
             raise InvalidConfig(f"backend option(s) {', '.join(unknown)} belong to none of the checked engines ({', '.join(names)})")
         t = config.task
         report = run_behaviour(
-            description, names, t.joints, setpoints=t.setpoints, suspended=config.protocol.suspended_joints, options=options,
+            description, names, t.joints, setpoints=t.setpoints, suspended=config.protocol.suspended_joints, lifted_foot=t.lifted_foot,
+            options=options,
             physics_dt=t.physics_dt, control_dt=t.control_dt,
         )
         text += ["", format_behaviour(report, t.joints)]
