@@ -39,7 +39,7 @@ def test_a_zero_command_holds_the_task_joints_under_load(report, engine):
     # standing on both feet (PyBullet's plain velocity motors crept 0.08 / 0.31 / 0.41 rad here), the
     # base held with the leg at 1.5 / 1.5 rad (MuJoCo's damper servo sagged 0.65 rad at the hip), and
     # standing on the right foot in the goal posture (PyBullet's solver at 30 iterations let the base
-    # rock 95 mrad and the stance ankle give 25 mrad)
+    # tilt 51 mrad and the held joints give 13 mrad)
     assert set(report.hold_drift[engine]) == {"standing", "suspended_setpoints", "one_leg"}
     for case, drift in report.hold_drift[engine].items():
         free = case != "suspended_setpoints"

@@ -58,9 +58,9 @@ GRAVITY = -9.81  # [m/s^2]
 
 class PyBulletOptions(BackendOptions):
     solver_iterations: int = Field(
-        100, ge=1, description="constraint solver iterations per physics step (PyBullet's default is 50). Fewer leave "
-        "the solver unconverged: standing on one leg with every joint held, 30 let the base rock 95 mrad and the "
-        "stance ankle give 25 mrad over 12 s, 60 16 mrad; 100 hold the base within 2 mrad (robot README)"
+        150, ge=1, description="constraint solver iterations per physics step (PyBullet's default is 50). Fewer leave "
+        "the solver unconverged and the held joints give: on one leg, 30 let the base tilt 51 mrad over 12 s, 150 "
+        "3 mrad, and MuJoCo's one-leg stands fall on PyBullet at 30 and stand at 150 (robot README)"
     )
     servo_position_gain: float = Field(
         0.5,
