@@ -282,13 +282,16 @@ HELD_JOINTS, BASE_TILT = "held joints", "base tilt"
 TRACKED_CASES = ("standing", "suspended_setpoints")
 
 
-def hold_and_track(robot, description: RobotDescription, joints: Sequence[str], cases: dict[str, InitialState]) -> tuple[dict[str, dict[str, float]], dict[str, dict[str, float]]]:
+def hold_and_track(
+    robot, description: RobotDescription, joints: Sequence[str], cases: dict[str, InitialState], *, hold_s: float = HOLD_S, track: bool = True
+) -> tuple[dict[str, dict[str, float]], dict[str, dict[str, float]]]:
     """Per load case: the drift over :data:`HOLD_S` of a zero command of every task joint, of the
     held joints (the largest, ``"held joints"``) and, with a free base, the largest tilt of the base
     from its start (``"base tilt"``); and per task joint of the :data:`TRACKED_CASES`, the relative
     error of the joint velocity reached under a :data:`TRACK_SPEED` command (towards the farther
     joint limit; the other task joints commanded 0), averaged over the second half of
-    :data:`TRACK_STEPS` control periods."""
+    :data:`TRACK_STEPS` control periods. ``hold_s`` shortens the hold, ``track=False`` skips the
+    tracking (for benchmarks)."""
     idx = robot.joint_indices(joints)
     held = np.setdiff1d(np.arange(len(robot.joint_names)), idx)
     dt = robot.control_dt
@@ -297,7 +300,7 @@ def hold_and_track(robot, description: RobotDescription, joints: Sequence[str], 
     for case, state in cases.items():
         start = robot.reset(state, velocity_joints=joints)
         tilt = 0.0
-        for _ in range(int(round(HOLD_S / dt))):
+        for _ in range(int(round(hold_s / dt))):
             robot.apply(np.zeros(len(joints)))
             robot.step()
             if not state.fixed_base:
@@ -307,7 +310,7 @@ def hold_and_track(robot, description: RobotDescription, joints: Sequence[str], 
         drift[case][HELD_JOINTS] = float(np.max(np.abs(end.q[held] - start.q[held]), initial=0.0))
         if not state.fixed_base:
             drift[case][BASE_TILT] = tilt
-        if case not in TRACKED_CASES:
+        if not track or case not in TRACKED_CASES:
             continue
         track[case] = {}
         for k, name in enumerate(joints):

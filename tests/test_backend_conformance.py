@@ -71,7 +71,9 @@ def test_positive_velocity_command_increases_the_joint_angle_at_about_the_comman
 def test_velocity_commands_are_clipped_to_the_urdf_velocity_limit(robot, description):
     traj = drive(robot, suspended(description), ["left_knee_pitch"], [[50.0]] * 3)
     k = description.joint_names.index("left_knee_pitch")
-    assert 0 < traj[-1, 25 + k] <= 6.0 + 1e-6
+    # the command is clipped to 6 rad/s; the servo's position term on top of it corrects the
+    # reference error, which converged PyBullet turns into 7e-6 rad/s more (measured)
+    assert 0 < traj[-1, 25 + k] <= 6.0 * (1 + 1e-5)
 
 
 def test_standing_robot_with_every_joint_held_stays_standing(robot, description, standing):

@@ -37,3 +37,18 @@ def test_the_benchmark_suite_table_has_a_line_per_benchmark():
     lines = proc.stdout.splitlines()
     assert [line.split()[0] for line in lines] == ["episode", "reset"]
     assert "ratio" in lines[0] and "same_physics=True" in lines[0]
+
+
+def test_the_pybullet_solver_benchmark_prints_the_hold_and_the_transfer_per_iteration_count(tmp_path):
+    script = SUITE.parent / "pybullet_solver.py"
+    proc = subprocess.run(
+        [sys.executable, str(script), "--iterations", "30", "150", "--hold-s", "1", "--json"],
+        capture_output=True, text=True, timeout=600,
+    )
+    assert proc.returncode == 0, proc.stderr
+    rows = [json.loads(line) for line in proc.stdout.splitlines()]
+    assert [row["iterations"] for row in rows] == [30, 150]
+    for row in rows:
+        assert {"one_leg_tilt_rad", "one_leg_held_rad", "standing_tilt_rad", "cpu_s", "ratio", "runs", "goal"} <= set(row)
+    # on one leg the unconverged solver lets the base rock: the reason the default is 150
+    assert rows[0]["one_leg_tilt_rad"] > 0.01 > rows[1]["one_leg_tilt_rad"]
