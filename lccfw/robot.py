@@ -7,7 +7,7 @@ import importlib.resources
 import tomllib
 import xml.etree.ElementTree as ET
 from abc import ABC, abstractmethod
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import TYPE_CHECKING, ClassVar, NamedTuple
@@ -20,7 +20,10 @@ from lccfw.exceptions import InvalidConfig, RenderError, SimulationError, did_yo
 if TYPE_CHECKING:
     from lccfw.render import Camera, Renderer, Viewer
 
-__all__ = ["BackendOptions", "ModelInfo", "JointInfo", "RobotDescription", "InitialState", "Observation", "Robot", "available_robots", "load_description"]
+__all__ = [
+    "BackendOptions", "ModelInfo", "JointInfo", "RobotDescription", "InitialState", "Observation", "Push", "Robot",
+    "PERTURBATIONS", "available_robots", "load_description",
+]
 
 
 @dataclass(frozen=True)
@@ -204,6 +207,16 @@ DIVERGENCE_BOX_Z = (-1.0, 100.0)
 DIVERGENCE_COM_BELOW_FLOOR = 0.05
 
 
+def unsupported_perturbation(backend: type[Robot], name: str, option: str | None = None) -> str:
+    """The message for a backend that cannot apply perturbation ``name`` (one of
+    :data:`PERTURBATIONS`), naming the command-line option ``option`` (default ``--NAME``)."""
+    supported = ", ".join(sorted(backend.perturbations)) or "none"
+    return (
+        f"backend '{backend.backend_name}' does not support {option or '--' + name} (its perturbations: {supported}; "
+        f"a backend supports one by listing it in Robot.perturbations and implementing Robot.perturb)"
+    )
+
+
 def check_state(obs: Observation, max_speed: np.ndarray) -> None:
     """Raise :class:`SimulationError` for a state no physics produces: non-finite numbers, a joint
     far faster than its limit (``max_speed`` [rad/s], from :func:`divergence_speeds`), or the base
@@ -253,6 +266,28 @@ class ModelInfo(NamedTuple):
         return self.link_masses @ self.link_coms_world / self.link_masses.sum()
 
 
+@dataclass(frozen=True)
+class Push:
+    """A constant world-frame force on one link's centre of mass during a time window of an
+    episode: applied in every physics step that starts at ``start_s <= t < start_s + duration_s``
+    (``t`` since the reset)."""
+
+    link: str
+    force: tuple[float, float, float]  # world frame [N]
+    start_s: float  # [s]
+    duration_s: float  # [s]
+
+    def physics_steps(self, physics_dt: float) -> range:
+        """The physics steps (counted from the reset, the first is 0) the push acts in: those
+        that start inside the window (a whole number of steps, the same rule in every backend)."""
+        first = int(np.ceil(self.start_s / physics_dt - 1e-9))
+        return range(first, first + int(round(self.duration_s / physics_dt)))
+
+
+#: the perturbations a backend may support (:attr:`Robot.perturbations`, :meth:`Robot.perturb`)
+PERTURBATIONS = ("mass", "friction", "push")
+
+
 class BackendOptions(BaseModel):
     """Engine settings of a backend, from the ``[backend]`` table of the config (``name`` excluded)."""
 
@@ -275,11 +310,23 @@ class Robot(ABC):
     position servo with the same torque limit. ``apply(v)`` sets the velocity targets [rad/s] of
     ``velocity_joints`` (in that order), clipped to the URDF velocity limit; ``step()`` advances
     one control period ``control_dt`` [s] made of ``control_dt / physics_dt`` physics steps.
+
+    Perturbations (optional capability, for ``lccfw robustness``): a backend that lists them in
+    :attr:`perturbations` implements :meth:`perturb`, whose conditions hold for every episode
+    from the next ``reset`` on, until the next ``perturb`` call; ``perturb()`` without arguments
+    restores the nominal robot exactly (an episode after it is bit-identical to one of a fresh
+    robot)::
+
+        robot.perturb(mass_scale={...}, friction_scale=0.9, push=Push(...))
+        robot.reset(...); (apply -> step -> observe)*      # perturbed episodes
+        robot.perturb()                                    # nominal again
     """
 
     #: the name the backend is registered under (set by subclasses, for records and errors)
     backend_name: ClassVar[str] = ""
     Options: ClassVar[type[BackendOptions]] = BackendOptions
+    #: the perturbations :meth:`perturb` supports (a subset of :data:`PERTURBATIONS`)
+    perturbations: ClassVar[frozenset[str]] = frozenset()
 
     def __init__(
         self,
@@ -336,6 +383,34 @@ class Robot(ABC):
     @abstractmethod
     def close(self) -> None:
         """Release the simulator."""
+
+    def perturb(
+        self,
+        *,
+        mass_scale: Mapping[str, float] | None = None,
+        friction_scale: float | None = None,
+        push: Push | None = None,
+    ) -> None:
+        """Perturb the robot for the episodes of the following resets (until the next call):
+
+        - ``mass_scale``: link name -> factor on that link's mass and its whole inertia tensor
+          (links not named keep theirs);
+        - ``friction_scale``: factor on the Coulomb friction coefficient of the foot/floor
+          contacts;
+        - ``push``: a :class:`Push` applied inside :meth:`step` during its time window.
+
+        ``None`` is nominal. Backends override this and list what they support in
+        :attr:`perturbations`; this default refuses any perturbation."""
+        self.check_perturbations(mass_scale=mass_scale, friction_scale=friction_scale, push=push)
+
+    def check_perturbations(self, **given: object) -> None:
+        """:class:`InvalidConfig` for a perturbation in ``given`` (name -> value, None = not
+        asked for) that this backend does not support."""
+        cls = type(self)
+        for name, value in given.items():
+            short = name.removesuffix("_scale")
+            if value is not None and short not in cls.perturbations:
+                raise InvalidConfig(unsupported_perturbation(cls, short))
 
     def model_info(self) -> ModelInfo:
         """The engine's own view of the model in the current state (after :meth:`reset`)."""

@@ -16,16 +16,25 @@ link is rigidly part of the world (exact: no soft weld constraint, no drift). It
 written to ``model.body_pos`` / ``model.body_quat`` at reset; the constants MuJoCo derives at
 compile time (``mj_setConst``: inverse weights, mean inertia) do not depend on a rigid motion of
 the whole tree, so this equals compiling the model at that pose (tested).
+
+Perturbations (``Robot.perturb``): masses and friction are changed in a *copy* of the compiled
+model (``body_mass``, ``body_inertia``, then ``mj_setConst`` for the constants derived from them;
+the feet's ``geom_friction`` with ``geom_priority`` 1, so that a foot/floor contact uses the
+foot's coefficient rather than MuJoCo's maximum of the two geoms), with its own data. The
+nominal model is never written, so a nominal episode after perturbed ones is that of a fresh
+robot (tested). A push is ``data.xfrc_applied`` on the link's body (a force at its centre of
+mass), set in each physics step of its window and cleared after it.
 """
 
 from __future__ import annotations
 
+import copy
 import math
 import os
 import re
 import sys
 import threading
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from typing import Literal
 
 # MuJoCo picks its OpenGL platform when it is imported. EGL renders headless (no display needed);
@@ -48,7 +57,7 @@ import numpy as np  # noqa: E402
 from pydantic import Field  # noqa: E402
 
 from lccfw.render import Camera, Pose, Renderer, Viewer  # noqa: E402
-from lccfw.robot import BackendOptions, InitialState, ModelInfo, Observation, Robot, RobotDescription  # noqa: E402
+from lccfw.robot import BackendOptions, InitialState, ModelInfo, Observation, Push, Robot, RobotDescription  # noqa: E402
 
 __all__ = ["MuJoCoOptions", "MuJoCoRobot", "MuJoCoRenderer", "MuJoCoViewer"]
 
@@ -146,6 +155,7 @@ class MuJoCoRobot(Robot):
     backend_name = "mujoco"
     Options = MuJoCoOptions
     options: MuJoCoOptions
+    perturbations = frozenset({"mass", "friction", "push"})
 
     def __init__(
         self,
@@ -163,6 +173,12 @@ class MuJoCoRobot(Robot):
         self._vel_act = self._vel_actadr = self._vel_qadr = np.zeros(0, dtype=int)
         self._vel_limit = self._windup = np.zeros(0)
         self._closed = False
+        self._mass_scale: dict[str, float] = {}
+        self._friction_scale: float | None = None
+        self._push: Push | None = None
+        self._push_body = -1
+        self._push_steps = range(0)
+        self._perturbed: dict[bool, _World] = {}  # per base mode, the perturbed model of the current perturb()
 
     @classmethod
     def versions(cls) -> dict[str, str]:
@@ -259,6 +275,51 @@ class MuJoCoRobot(Robot):
             raise SimulationError(f"MuJoCo could not compile {self.description.urdf.name}: {exc}") from exc
         return model
 
+    # -- perturbations ------------------------------------------------------------------------
+    def perturb(
+        self,
+        *,
+        mass_scale: Mapping[str, float] | None = None,
+        friction_scale: float | None = None,
+        push: Push | None = None,
+    ) -> None:
+        bodies = set(self.description.links)
+        for link, scale in (mass_scale or {}).items():
+            if link not in bodies:
+                raise SimulationError(f"mass_scale names '{link}', which is not a link of robot '{self.description.name}'")
+            if not (math.isfinite(scale) and scale > 0):
+                raise SimulationError(f"mass_scale of link '{link}' must be finite and > 0, got {scale}")
+        if friction_scale is not None and not (math.isfinite(friction_scale) and friction_scale > 0):
+            raise SimulationError(f"friction_scale must be finite and > 0, got {friction_scale}")
+        if push is not None and push.link not in bodies:
+            raise SimulationError(f"the push names '{push.link}', which is not a link of robot '{self.description.name}'")
+        self._mass_scale = {k: float(v) for k, v in (mass_scale or {}).items() if v != 1.0}
+        self._friction_scale = None if friction_scale in (None, 1.0) else float(friction_scale)
+        self._push = push
+        self._push_steps = push.physics_steps(self.physics_dt) if push is not None else range(0)
+        self._perturbed.clear()
+
+    def _perturbed_world(self, fixed_base: bool) -> _World:
+        """The world of the current perturbation: a copy of the nominal model, scaled."""
+        if fixed_base not in self._perturbed:
+            nominal = self._world(fixed_base=fixed_base)
+            m = copy.copy(nominal.model)  # mj_copyModel: the nominal model is never written
+            for link, scale in self._mass_scale.items():
+                b = m.body(link).id
+                m.body_mass[b] *= scale
+                m.body_inertia[b] *= scale
+            if self._friction_scale is not None:
+                feet = {m.body(f).id for f in self.description.feet}
+                for g in range(m.ngeom):
+                    if int(m.geom_bodyid[g]) in feet:
+                        m.geom_friction[g, 0] *= self._friction_scale
+                        m.geom_priority[g] = 1  # the foot's coefficient, not the larger of foot and floor
+            world = _World(m, self.description)
+            if self._mass_scale:
+                mujoco.mj_setConst(m, world.data)  # inverse weights, subtree masses, mean inertia
+            self._perturbed[fixed_base] = world
+        return self._perturbed[fixed_base]
+
     # -- episode --------------------------------------------------------------------------------
     def reset(self, state: InitialState, *, velocity_joints: Sequence[str]) -> Observation:
         if self._closed:
@@ -277,8 +338,11 @@ class MuJoCoRobot(Robot):
         vel = self.joint_indices(velocity_joints)
 
         self._fixed = bool(state.fixed_base)
-        w = self._world(fixed_base=self._fixed)
+        perturbed = bool(self._mass_scale) or self._friction_scale is not None
+        w = self._perturbed_world(self._fixed) if perturbed else self._world(fixed_base=self._fixed)
         self._use(w)
+        if self._push is not None:
+            self._push_body = w.model.body(self._push.link).id
         m, d = w.model, w.data
         mujoco.mj_resetData(m, d)  # zero state, warm start, contacts and warning counters
         if self._fixed:
@@ -315,7 +379,16 @@ class MuJoCoRobot(Robot):
         d.act[self._vel_actadr] = np.clip(r, q - self._windup, q + self._windup)
         warnings = self._w.warnings
         before = warnings[_DIVERGENCE_INDEX].tolist()
-        mujoco.mj_step(m, d, nstep=self.substeps)
+        first = int(round(self._time / self.physics_dt))
+        pushed = self._push_steps
+        if pushed and first < pushed.stop and first + self.substeps > pushed.start:
+            xfrc = d.xfrc_applied[self._push_body]
+            for k in range(first, first + self.substeps):  # one mj_step per physics step in the push's period
+                xfrc[:3] = self._push.force if k in pushed else 0.0  # type: ignore[union-attr]
+                mujoco.mj_step(m, d)
+            xfrc[:3] = 0.0
+        else:
+            mujoco.mj_step(m, d, nstep=self.substeps)
         t0 = self._time
         self._time += self.control_dt
         after = warnings[_DIVERGENCE_INDEX].tolist()
@@ -355,6 +428,7 @@ class MuJoCoRobot(Robot):
     def close(self) -> None:
         self._closed = True
         self._worlds.clear()
+        self._perturbed.clear()
 
     # -- checks and diagnostics -----------------------------------------------------------------
     def model_info(self) -> ModelInfo:

@@ -9,6 +9,14 @@ the kept robot's base and joints back and replaces the floor body, which drops e
 manifold with it. Episodes are bit-identical to those of a freshly built world, in any order of
 episodes and modes (tested), at about a tenth of the reset cost. A GUI connection (one per
 process) rebuilds its world at every reset instead.
+
+Perturbations (``Robot.perturb``) are written into the world at each reset that needs them, with
+``changeDynamics``: every link's ``mass`` and ``localInertiaDiagonal`` (the principal inertias,
+so the whole tensor scales), and the feet's ``lateralFriction`` (Bullet multiplies it with the
+floor's 1.0, so the foot/floor coefficient scales and no other contact changes). Returning to
+nominal writes back the values read from the freshly built world, exactly. A push is
+``applyExternalForce`` at the link's centre of mass in every physics step of its window (Bullet
+clears external forces after each step).
 """
 
 from __future__ import annotations
@@ -16,7 +24,7 @@ from __future__ import annotations
 import contextlib
 import os
 import sys
-from collections.abc import Iterator, Sequence
+from collections.abc import Iterator, Mapping, Sequence
 from dataclasses import dataclass
 
 import numpy as np
@@ -49,7 +57,7 @@ from lccfw.exceptions import RenderError, SimulationError
 from pydantic import Field
 
 from lccfw.render import Camera, Pose, Renderer, Viewer
-from lccfw.robot import BackendOptions, InitialState, ModelInfo, Observation, Robot, RobotDescription
+from lccfw.robot import BackendOptions, InitialState, ModelInfo, Observation, Push, Robot, RobotDescription
 
 __all__ = ["PyBulletRobot", "PyBulletRenderer", "PyBulletViewer"]
 
@@ -98,6 +106,7 @@ class PyBulletRobot(Robot):
     backend_name = "pybullet"
     Options = PyBulletOptions
     options: PyBulletOptions
+    perturbations = frozenset({"mass", "friction", "push"})
 
     def __init__(
         self,
@@ -122,6 +131,13 @@ class PyBulletRobot(Robot):
         self._upper = np.array([j.upper for j in description.joints])
         self._link_names: dict[int, str] = {}
         self._push: tuple[int, list[float]] | None = None
+        # perturbations: what perturb() asked for, and per base mode the world's nominal dynamics
+        # (link -> mass, local inertia diagonal, lateral friction) and the key of what it holds now
+        self._wanted: tuple = ((), None)
+        self._scheduled: tuple[int, list[float], range] | None = None
+        self._scheduled_push: Push | None = None
+        self._nominal_dynamics: dict[bool, dict[int, tuple]] = {}
+        self._applied: dict[bool, tuple] = {}
 
     @classmethod
     def versions(cls) -> dict[str, str]:
@@ -144,6 +160,7 @@ class PyBulletRobot(Robot):
         fixed = bool(state.fixed_base)
         if self._connection_mode != pybullet.DIRECT:
             self._build(state)
+            self._record_nominal(fixed)
             return
         kept = self._worlds.get(fixed)
         if kept is None:
@@ -152,6 +169,7 @@ class PyBulletRobot(Robot):
                     self._p = BulletClient(connection_mode=self._connection_mode)
             self._build(state)
             self._worlds[fixed] = _KeptWorld.of(self)
+            self._record_nominal(fixed)
             return
         kept.restore(self)
         p = self._p
@@ -204,10 +222,66 @@ class PyBulletRobot(Robot):
         self._inertial_pos, self._inertial_orn = info[3], info[4]
         self._inertial_identity = np.allclose(info[3], 0) and np.allclose(info[4], [0, 0, 0, 1])
 
+    # -- perturbations ------------------------------------------------------------------------
+    def perturb(
+        self,
+        *,
+        mass_scale: Mapping[str, float] | None = None,
+        friction_scale: float | None = None,
+        push: Push | None = None,
+    ) -> None:
+        links = set(self.description.links)
+        for link, scale in (mass_scale or {}).items():
+            if link not in links:
+                raise SimulationError(f"mass_scale names '{link}', which is not a link of robot '{self.description.name}'")
+            if not (np.isfinite(scale) and scale > 0):
+                raise SimulationError(f"mass_scale of link '{link}' must be finite and > 0, got {scale}")
+        if friction_scale is not None and not (np.isfinite(friction_scale) and friction_scale > 0):
+            raise SimulationError(f"friction_scale must be finite and > 0, got {friction_scale}")
+        if push is not None and push.link not in links:
+            raise SimulationError(f"the push names '{push.link}', which is not a link of robot '{self.description.name}'")
+        masses = tuple(sorted((k, float(v)) for k, v in (mass_scale or {}).items() if v != 1.0))
+        self._wanted = (masses, None if friction_scale in (None, 1.0) else float(friction_scale))
+        self._scheduled_push = push
+
+    def _record_nominal(self, fixed: bool) -> None:
+        p, body = self._p, self._body
+        self._nominal_dynamics[fixed] = {
+            link: (info[0], tuple(info[2]), info[1])
+            for link in range(-1, p.getNumJoints(body))
+            for info in [p.getDynamicsInfo(body, link)]
+        }
+        self._applied[fixed] = ((), None)
+
+    def _apply_perturbation(self, fixed: bool) -> None:
+        """Write what perturb() asked for into the current world (nothing when it holds it already)."""
+        if self._applied.get(fixed) == self._wanted:
+            return
+        p, body = self._p, self._body
+        masses, friction = dict(self._wanted[0]), self._wanted[1]
+        feet = set(self.description.feet)
+        for link, (mass, inertia, mu) in self._nominal_dynamics[fixed].items():
+            name = self._link_names[link]
+            s = masses.get(name)
+            if s is None:
+                p.changeDynamics(body, link, mass=mass, localInertiaDiagonal=list(inertia))
+            else:
+                p.changeDynamics(body, link, mass=mass * s, localInertiaDiagonal=[i * s for i in inertia])
+            if name in feet:
+                p.changeDynamics(body, link, lateralFriction=mu if friction is None else mu * friction)
+        self._applied[fixed] = self._wanted
+
     def reset(self, state: InitialState, *, velocity_joints: Sequence[str]) -> Observation:
         if self._p is None:
             raise SimulationError("the PyBullet robot was closed")
         self._world(state)
+        self._apply_perturbation(bool(state.fixed_base))
+        push = self._scheduled_push
+        if push is None:
+            self._scheduled = None
+        else:
+            target = next(k for k, n in self._link_names.items() if n == push.link)
+            self._scheduled = (target, [float(f) for f in push.force], push.physics_steps(self.physics_dt))
         p, body = self._p, self._body
         q0 = np.asarray(state.q, dtype=float)
         if q0.shape != (len(self.joint_names),):
@@ -258,7 +332,9 @@ class PyBulletRobot(Robot):
             ref = np.clip(self._ref, q - lead, q + lead)
             v, dt = self._v, self.physics_dt
             velocities = v.tolist()
-        for _ in range(self.substeps):
+        first = int(round(self._time / self.physics_dt))
+        scheduled = self._scheduled
+        for k in range(first, first + self.substeps):
             if n:
                 # target the reference at the start of the physics step, with v* as feed-forward:
                 # the constraint's velocity is v* + gain (r - q) / dt, so a tracking joint moves at v*
@@ -269,6 +345,8 @@ class PyBulletRobot(Robot):
                 ref = np.clip(ref + v * dt, self._ref_lo, self._ref_hi)
             if self._push is not None:
                 self._apply_push()
+            if scheduled is not None and k in scheduled[2]:
+                self._apply_push(scheduled[:2])
             step()
         self._push = None
         if n:
@@ -354,9 +432,9 @@ class PyBulletRobot(Robot):
         target = -1 if link is None else next(k for k, n in self._link_names.items() if n == link)
         self._push = (target, [float(f) for f in force])
 
-    def _apply_push(self) -> None:
+    def _apply_push(self, push: tuple[int, list[float]] | None = None) -> None:
         p, body = self._p, self._body
-        target, force = self._push  # type: ignore[misc]
+        target, force = push if push is not None else self._push  # type: ignore[misc]
         at = p.getBasePositionAndOrientation(body)[0] if target == -1 else p.getLinkState(body, target)[0]
         p.applyExternalForce(body, target, force, list(at), pybullet.WORLD_FRAME)
 
