@@ -10,6 +10,7 @@ from lccfw.cli import plugins as _plugins
 from lccfw.cli import render as _render
 from lccfw.cli import replay as _replay
 from lccfw.cli import robots as _robots
+from lccfw.cli import robustness as _robustness
 from lccfw.cli import run as _run
 
 __all__ = ["app", "main"]
@@ -24,6 +25,7 @@ app = typer.Typer(
 app.command("run")(_run.run)
 app.command("evaluate")(_evaluate.evaluate)
 app.command("compare")(_compare.compare)
+app.command("robustness")(_robustness.robustness)
 app.command("render")(_render.render)
 app.command("replay")(_replay.replay)
 app.command("plugins")(_plugins.plugins)
