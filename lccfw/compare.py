@@ -5,7 +5,7 @@ from __future__ import annotations
 import csv
 import io
 import json
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
@@ -16,7 +16,7 @@ from lccfw.evaluate import RUN_KEYS, load_run, require_keys
 from lccfw.record import RESULT_FILE
 from lccfw.exceptions import InvalidConfig, RunDirectoryError
 
-__all__ = ["Record", "load_record", "comparison_rows", "rms_difference", "format_table", "overlay_plot", "FORMATS"]
+__all__ = ["Record", "load_record", "comparison_rows", "robustness_rows", "rms_difference", "format_table", "overlay_plot", "FORMATS"]
 
 FORMATS = ("markdown", "csv", "json")
 
@@ -27,6 +27,11 @@ class Record:
     path: Path
     doc: dict[str, Any]
     trajectories: dict[str, np.ndarray]
+    #: the goal reached by the learned controller per engine: the record's own, and for a run
+    #: that of each of its evaluations (RUN/evaluations/<backend>/)
+    transfer: dict[str, bool] = field(default_factory=dict)
+    #: (robustness name, backend) -> that backend's section of RUN/robustness/<name>/robustness.json
+    robustness: dict[tuple[str, str], dict[str, Any]] = field(default_factory=dict)
 
     def theta(self, episode: str = "final") -> np.ndarray:
         return self.trajectories[f"{episode}/theta"]
@@ -57,7 +62,39 @@ def load_record(path: Path) -> Record:
         label = f"{Path(str(doc.get('source_run'))).name} on {doc['backend']}"
     else:
         label = path.name
-    return Record(label, path, doc, trajectories)
+    transfer = {str(doc["backend"]): bool(doc["final"].get("goal_reached", False))}
+    if doc.get("kind") != "evaluation":
+        for ev in sorted((path / "evaluations").glob("*/" + RESULT_FILE)):
+            other = _read_json(ev)
+            try:
+                transfer.setdefault(str(other["backend"]), bool(other["final"]["goal_reached"]))
+            except (KeyError, TypeError) as exc:
+                raise RunDirectoryError(f"'{ev}' is not an evaluation record: it lacks {exc}") from None
+    return Record(label, path, doc, trajectories, transfer, _robustness_of(path))
+
+
+def _read_json(path: Path) -> Any:
+    try:
+        return json.loads(path.read_bytes().decode("utf-8"))
+    except OSError as exc:
+        raise RunDirectoryError(f"'{path}' cannot be read: {exc.strerror or exc}") from None
+    except (UnicodeDecodeError, json.JSONDecodeError, RecursionError) as exc:
+        raise RunDirectoryError(f"'{path}' is not valid JSON: {exc}") from None
+
+
+def _robustness_of(path: Path) -> dict[tuple[str, str], dict[str, Any]]:
+    """Every ``lccfw robustness`` result of a run directory, by (name, backend)."""
+    out: dict[tuple[str, str], dict[str, Any]] = {}
+    for file in sorted((path / "robustness").glob("*/robustness.json")):
+        doc = _read_json(file)
+        try:
+            for backend, section in doc["backends"].items():
+                for key in ("learned", "identity"):
+                    section[key]["goal_rate"], section[key]["fall_rate"], section[key]["samples"]  # noqa: B018
+                out[(file.parent.name, str(backend))] = section
+        except (KeyError, TypeError, AttributeError) as exc:
+            raise RunDirectoryError(f"'{file}' is not a robustness record: it lacks {exc}") from None
+    return out
 
 
 def rms_difference(a: Record, b: Record, episode: str = "final") -> float:
@@ -121,6 +158,26 @@ def comparison_rows(records: list[Record]) -> list[tuple[str, list[Any]]]:
         ("CoM drift learned [m]", col(lambda d: d["final"]["com_drift_m"])),
         (f"RMS angle diff vs {records[0].label} [rad]", [rms_difference(records[0], r) for r in records]),
     ]
+    return rows + robustness_rows(records)
+
+
+def robustness_rows(records: list[Record]) -> list[tuple[str, list[Any]]]:
+    """Transfer and robustness side by side: whether the learned controller reaches the goal on
+    each engine (the record's own, and the run's evaluations), then for every ``lccfw robustness``
+    result of any record (by name and backend) the goal and fall rates of the learned controller
+    and of W = I ("-" where a record has no such result)."""
+    engines = sorted({b for r in records for b in r.transfer})
+    rows: list[tuple[str, list[Any]]] = [
+        (f"learned reaches the goal on {b}", [r.transfer.get(b, "-") for r in records]) for b in engines
+    ]
+    keys = sorted({k for r in records for k in r.robustness})
+    for name, backend in keys:
+        where = f"[{name} on {backend}]"
+        sections = [r.robustness.get((name, backend)) for r in records]
+        rows.append((f"robustness samples {where}", [s["samples"] if s else "-" for s in sections]))
+        for key, label in (("learned", "learned"), ("identity", "W = I")):
+            rows.append((f"goal rate {label} {where}", [s[key]["goal_rate"] if s else "-" for s in sections]))
+            rows.append((f"fall rate {label} {where}", [s[key]["fall_rate"] if s else "-" for s in sections]))
     return rows
 
 

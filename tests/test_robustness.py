@@ -303,3 +303,24 @@ def test_a_backend_without_a_perturbation_is_an_error_naming_the_option(run_dir)
     finally:
         reset()
 
+
+def test_compare_shows_transfer_and_robustness_side_by_side(run_dir, tmp_path):
+    from lccfw.compare import format_table, load_record
+
+    _robustness(run_dir, "--backend", "mujoco", "--samples", "2", "--workers", "1", "--mass", "0.1", "--name", "cmp")
+    res = runner.invoke(app, ["evaluate", str(run_dir), "--backend", "pybullet", "--quiet"])
+    assert res.exit_code == 0, res.output
+    doc = json.loads((run_dir / "robustness" / "cmp" / "robustness.json").read_text())["backends"]["mujoco"]
+    src = json.loads((run_dir / "result.json").read_text())
+    ev = json.loads(sorted((run_dir / "evaluations").glob("pybullet*/result.json"))[0].read_text())
+    for fmt in ("csv", "markdown", "json"):
+        res = runner.invoke(app, ["compare", str(run_dir), "--format", fmt, "--plot", str(tmp_path / "o.png")])
+        assert res.exit_code == 0, res.output
+    table = json.loads(format_table([load_record(run_dir)], "json"))[0]
+    assert table["learned reaches the goal on mujoco"] == src["final"]["goal_reached"]
+    assert table["learned reaches the goal on pybullet"] == ev["final"]["goal_reached"]
+    assert table["robustness samples [cmp on mujoco]"] == 2
+    assert table["goal rate learned [cmp on mujoco]"] == doc["learned"]["goal_rate"]
+    assert table["fall rate W = I [cmp on mujoco]"] == doc["identity"]["fall_rate"]
+    rows = list(csv.reader(io.StringIO(runner.invoke(app, ["compare", str(run_dir), "--format", "csv", "--plot", str(tmp_path / "o.png")]).stdout)))
+    assert ["goal rate learned [cmp on mujoco]", f"{doc['learned']['goal_rate']:.4g}"] in rows
