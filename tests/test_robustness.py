@@ -14,7 +14,7 @@ from lccfw.controller import Controller
 from lccfw.controllers.linear import LinearLayer
 from lccfw.exceptions import InvalidConfig
 from lccfw.plugins import get_registry
-from lccfw.robot import InitialState, Push, Robot
+from lccfw.robot import Push, Robot
 from lccfw.robustness import PerturbedController, RobustnessOptions, draw_conditions
 from helpers import drive
 
