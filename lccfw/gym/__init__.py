@@ -22,13 +22,17 @@ except ImportError as exc:  # pragma: no cover - exercised only without the extr
         "lccfw.gym needs gymnasium, which is not installed. Install it with: pip install 'lccfw[gym]'"
     ) from exc
 
-__all__ = ["ENV_IDS", "OneLegEquilibriumEnv", "LCCPolicy"]
+__all__ = ["ENV_IDS", "MAX_EPISODE_STEPS", "OneLegEquilibriumEnv", "LCCPolicy"]
 
 #: every environment id this package registers
 ENV_IDS = ("lccfw/OneLegEquilibrium-v0",)
 
+#: steps of the default task (12 s at 32 ms): the TimeLimit ``gym.make`` applies. The env truncates
+#: itself after ``task.duration``; for a longer task pass ``max_episode_steps`` to ``gym.make``.
+MAX_EPISODE_STEPS = 375
+
 if ENV_IDS[0] not in gymnasium.registry:
-    gymnasium.register(id=ENV_IDS[0], entry_point="lccfw.gym.env:OneLegEquilibriumEnv")
+    gymnasium.register(id=ENV_IDS[0], entry_point="lccfw.gym.env:OneLegEquilibriumEnv", max_episode_steps=MAX_EPISODE_STEPS)
 
 
 def __getattr__(name: str):  # the classes import Pinocchio; load them on first use

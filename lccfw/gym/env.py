@@ -11,7 +11,7 @@ import numpy as np
 from gymnasium import spaces
 
 from lccfw.config import load_config
-from lccfw.exceptions import InvalidConfig, LccfwError, ShapeError, SimulationError
+from lccfw.exceptions import InvalidConfig, LccfwError, RenderError, ShapeError, SimulationError
 from lccfw.protocol import Experiment
 from lccfw.robot import InitialState, Observation
 
@@ -22,6 +22,14 @@ __all__ = ["OneLegEquilibriumEnv"]
 JOINT_LIMIT_SLACK = 0.1
 #: rounding slack of the reported unit quaternion
 QUAT_SLACK = 1e-6
+
+
+def _has_display() -> bool:
+    """Can a window open here? (Linux needs $DISPLAY or $WAYLAND_DISPLAY.)"""
+    import os
+    import sys
+
+    return not sys.platform.startswith("linux") or bool(os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY"))
 
 
 class OneLegEquilibriumEnv(gymnasium.Env[np.ndarray, np.ndarray]):
@@ -57,7 +65,7 @@ class OneLegEquilibriumEnv(gymnasium.Env[np.ndarray, np.ndarray]):
     ``overrides`` (``["task.duration=2"]``, as ``--set``) and ``backend`` (as ``--backend``).
     """
 
-    metadata = {"render_modes": ["rgb_array"], "render_fps": 1 / 0.032}
+    metadata = {"render_modes": ["human", "rgb_array"], "render_fps": 1 / 0.032}
 
     def __init__(
         self,
@@ -68,14 +76,26 @@ class OneLegEquilibriumEnv(gymnasium.Env[np.ndarray, np.ndarray]):
         joints: Sequence[str] | None = None,
         terminate_on_fall: bool = True,
         initial_noise: float = 0.0,
+        normalize_reward: bool = False,
+        dtype: type | str = np.float32,
         render_mode: str | None = None,
         width: int = 320,
         height: int = 240,
     ) -> None:
+        self._closed = False
+        self.robot = None  # type: ignore[assignment]  # (close() works on a half-built env)
+        self._renderer = None
+        self._viewer = None
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
             raise InvalidConfig(f"render_mode must be one of {self.metadata['render_modes']} or None, got {render_mode!r}")
         if not initial_noise >= 0:
             raise InvalidConfig(f"initial_noise must be >= 0 rad, got {initial_noise}")
+        try:
+            self.dtype = np.dtype(dtype)
+        except TypeError:
+            self.dtype = None  # type: ignore[assignment]
+        if self.dtype not in (np.dtype(np.float32), np.dtype(np.float64)):
+            raise InvalidConfig(f"dtype must be float32 or float64, got {dtype!r}")
         cfg = load_config(Path(config) if config is not None else None, list(overrides), cli={"backend.name": backend})
         self.experiment = exp = Experiment(cfg)
         self.task = exp.task
@@ -83,6 +103,16 @@ class OneLegEquilibriumEnv(gymnasium.Env[np.ndarray, np.ndarray]):
         self.initial_noise = float(initial_noise)
         self.render_mode = render_mode
         self.width, self.height = int(width), int(height)
+        #: every reward is divided by this (1, or with ``normalize_reward`` the cost of a whole
+        #: episode on the ground, ``task.fall_penalty_per_s * task.duration``)
+        self.reward_scale = 1.0
+        if normalize_reward:
+            self.reward_scale = float(self.task.fall_penalty(self.task.duration))
+            if not self.reward_scale > 0:
+                raise InvalidConfig(
+                    f"normalize_reward=True divides rewards by task.fall_penalty_per_s x task.duration, which is "
+                    f"{self.reward_scale}: it needs task.fall_penalty_per_s > 0"
+                )
         self.robot = exp.make_robot()
         self.fall_checker = exp.make_fall_checker(self.robot)
         desc = exp.description
@@ -92,7 +122,7 @@ class OneLegEquilibriumEnv(gymnasium.Env[np.ndarray, np.ndarray]):
             raise InvalidConfig(f"joints must name at least one joint, each once, got {list(self.action_joints)}")
         self._task_idx = self.robot.joint_indices(self.task.joints)
         vlim = self.robot.velocity_limits[self.robot.joint_indices(self.action_joints)]
-        self.action_space = spaces.Box(-vlim, vlim, dtype=np.float64)
+        self.action_space = spaces.Box((-vlim).astype(self.dtype), vlim.astype(self.dtype), dtype=self.dtype)
 
         n = len(self.joint_names)
         lower = np.array([j.lower for j in desc.joints]) - JOINT_LIMIT_SLACK
@@ -101,7 +131,7 @@ class OneLegEquilibriumEnv(gymnasium.Env[np.ndarray, np.ndarray]):
         quat = np.full(4, 1.0 + QUAT_SLACK)
         low = np.concatenate([lower, np.full(n, -np.inf), -inf3, -quat, -inf3])
         high = np.concatenate([upper, np.full(n, np.inf), inf3, quat, inf3])
-        self.observation_space = spaces.Box(low, high, dtype=np.float64)
+        self.observation_space = spaces.Box(low.astype(self.dtype), high.astype(self.dtype), dtype=self.dtype)
         self.observation_index = {
             "q": slice(0, n),
             "dq": slice(n, 2 * n),
@@ -109,14 +139,42 @@ class OneLegEquilibriumEnv(gymnasium.Env[np.ndarray, np.ndarray]):
             "base_quat_xyzw": slice(2 * n + 3, 2 * n + 7),
             "com": slice(2 * n + 7, 2 * n + 10),
         }
-        self.metadata = {**self.metadata, "render_fps": 1.0 / self.task.control_dt}
+        # The class lists "human" so that gym.make passes it to the env (which opens the engine's
+        # window, or says why it cannot) instead of silently wrapping an rgb_array env; an
+        # instance lists it only where a window can open (a display), which is what
+        # Gymnasium's env checker then tries.
+        modes = [m for m in self.metadata["render_modes"] if m != "human" or _has_display()]
+        self.metadata = {**self.metadata, "render_modes": modes, "render_fps": 1.0 / self.task.control_dt}
         self._start = exp.start_state(fixed_base=False)
-        self._renderer = None
         self._obs: Observation | None = None
         self._done = True
+        if render_mode == "human":
+            # the engine's own window; without a display this is one clear RenderError now
+            # (rather than no window and no error)
+            self._viewer = exp.backend_cls.viewer(desc, camera=self._camera(self._start.base_position))
+
+    # -- copies -----------------------------------------------------------------------------------
+    def _refuse_copy(self, what: str) -> None:
+        raise LccfwError(
+            f"an OneLegEquilibriumEnv cannot be {what}: its state lives in the physics engine "
+            f"('{self.experiment.config.backend.name}'), which a copy would share. Make another environment instead "
+            "(gym.make with the same arguments), or give a vector env the constructor, not the env"
+        )
+
+    def __deepcopy__(self, memo: dict) -> OneLegEquilibriumEnv:
+        self._refuse_copy("deep-copied")
+        raise AssertionError("unreachable")
+
+    def __copy__(self) -> OneLegEquilibriumEnv:
+        self._refuse_copy("copied")
+        raise AssertionError("unreachable")
+
+    def __reduce_ex__(self, protocol: Any) -> Any:
+        self._refuse_copy("pickled")
 
     # -- Gymnasium API ----------------------------------------------------------------------------
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None) -> tuple[np.ndarray, dict[str, Any]]:
+        self._check_open("reset()")
         super().reset(seed=seed)
         q0 = self._start.q.copy()
         if self.initial_noise > 0:
@@ -136,9 +194,12 @@ class OneLegEquilibriumEnv(gymnasium.Env[np.ndarray, np.ndarray]):
         self._done = False
         status = self._record(obs)
         self._pending = self._sample_cost(self._theta[-1], self._dtheta[-1], status.on_ground)
+        if self._viewer is not None:
+            self._show()
         return self._observation(obs, status.com), self._info(obs, status)
 
     def step(self, action: np.ndarray) -> tuple[np.ndarray, float, bool, bool, dict[str, Any]]:
+        self._check_open("step()")
         if self._done:
             raise LccfwError("the episode is over (terminated or truncated, or never reset): call reset() first")
         task = self.task
@@ -157,30 +218,40 @@ class OneLegEquilibriumEnv(gymnasium.Env[np.ndarray, np.ndarray]):
         self._theta.append(obs.q[self._task_idx])
         self._dtheta.append(obs.dq[self._task_idx])
         status = self._record(obs)
-        reward = -(self._pending + self._sample_cost(self._theta[-1], self._dtheta[-1], status.on_ground))
+        cost = self._pending + self._sample_cost(self._theta[-1], self._dtheta[-1], status.on_ground)
         self._pending = 0.0
         if self._fell and (self.terminate_on_fall or task.end_on_fall) and self._t < task.n_steps:
-            reward -= self._end_at_fall()
+            cost += self._end_at_fall()
         terminated = (self.terminate_on_fall or task.end_on_fall) and self._fell
         truncated = self._t >= task.n_steps and not terminated
         self._done = terminated or truncated
         info = self._info(obs, status)
+        info["cost"] = float(cost)
         if self._done:
             info.update(self._episode_info())
-        return self._observation(obs, status.com), float(reward), bool(terminated), bool(truncated), info
+        if self._viewer is not None:
+            self._show()
+        return self._observation(obs, status.com), float(-cost / self.reward_scale), bool(terminated), bool(truncated), info
 
     def render(self) -> np.ndarray | None:
+        """``rgb_array``: the current state drawn by the backend's renderer, with the CoM and the
+        support polygon; ``human``: the engine's window shows it (it is refreshed at every step
+        anyway) and None is returned; no render mode: None."""
+        self._check_open("render()")
+        if self.render_mode == "human":
+            if self._obs is not None:
+                self._show()
+            return None
         if self.render_mode != "rgb_array":
             return None
         if self._obs is None:
             raise LccfwError("render() needs a state: call reset() first")
-        from lccfw.render import Camera, Overlay, Pose, draw_overlay
+        from lccfw.render import Overlay, Pose, draw_overlay
 
         if self._renderer is None:
             self._renderer = self.experiment.backend_cls.renderer(self.experiment.description, width=self.width, height=self.height)
         obs = self._obs
-        base = obs.base_position
-        camera = Camera(target=(float(base[0]), float(base[1]), 0.22), distance=1.5)
+        camera = self._camera(obs.base_position)
         image = self._renderer.render(Pose(obs.base_position, obs.base_quat_xyzw, obs.q), camera)
         model = self.fall_checker.com_model
         com = model.com(obs.base_position, obs.base_quat_xyzw, obs.q)
@@ -188,12 +259,38 @@ class OneLegEquilibriumEnv(gymnasium.Env[np.ndarray, np.ndarray]):
         return draw_overlay(image, Overlay(com, polygon, bool(self._last_margin > 0)), camera)
 
     def close(self) -> None:
-        if self._renderer is not None:
-            self._renderer.close()
-            self._renderer = None
-        if self.robot is not None:
-            self.robot.close()
-            self.robot = None  # type: ignore[assignment]
+        """Release the engine, the renderer and the window. Closing twice is harmless; after it,
+        ``reset()``, ``step()`` and ``render()`` raise :class:`~lccfw.exceptions.LccfwError`.
+        A renderer or window that fails while closing does not make ``close()`` raise (the
+        engine is released whatever happens)."""
+        self._closed = True
+        for name in ("_renderer", "_viewer", "robot"):
+            thing = getattr(self, name, None)
+            setattr(self, name, None)
+            if thing is None:
+                continue
+            try:
+                thing.close()
+            except Exception as exc:  # noqa: BLE001 - an OpenGL context already gone (EGL), a closed window
+                import warnings
+
+                warnings.warn(f"closing the environment's {name.strip('_')} failed: {type(exc).__name__}: {exc}", RuntimeWarning, stacklevel=2)
+
+    def _check_open(self, call: str) -> None:
+        if self._closed:
+            raise LccfwError(f"{call} on a closed environment: close() released its engine; make a new environment")
+
+    def _camera(self, base: np.ndarray):
+        from lccfw.render import Camera
+
+        return Camera(target=(float(base[0]), float(base[1]), 0.22), distance=1.5)
+
+    def _show(self) -> None:
+        from lccfw.render import Pose
+
+        obs = self._obs
+        assert obs is not None and self._viewer is not None
+        self._viewer.show(Pose(obs.base_position, obs.base_quat_xyzw, obs.q), obs.time)
 
     # -- helpers ----------------------------------------------------------------------------------
     def _record(self, obs: Observation):
@@ -238,17 +335,18 @@ class OneLegEquilibriumEnv(gymnasium.Env[np.ndarray, np.ndarray]):
         cost = sum(self._sample_cost(last, np.zeros_like(last), True) for _ in range(self.task.n_steps - self._t))
         self._hold_to_end()
         self._fell, self._diverged, self._done = True, message, True
-        reward = -(self._pending + cost)
+        cost += self._pending
         self._pending = 0.0
         obs = self._obs
         assert obs is not None
         status = self.fall_checker(obs)
         info = self._info(obs, status)
+        info["cost"] = float(cost)
         info.update(self._episode_info())
-        return self._observation(obs, status.com), float(reward), True, False, info
+        return self._observation(obs, status.com), float(-cost / self.reward_scale), True, False, info
 
     def _observation(self, obs: Observation, com: np.ndarray) -> np.ndarray:
-        return np.concatenate([obs.q, obs.dq, obs.base_position, obs.base_quat_xyzw, com]).astype(np.float64)
+        return np.concatenate([obs.q, obs.dq, obs.base_position, obs.base_quat_xyzw, com]).astype(self.dtype)
 
     def _info(self, obs: Observation, status) -> dict[str, Any]:
         return {
