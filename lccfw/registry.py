@@ -39,6 +39,7 @@ class Registration:
     target: Any  # a class, or "module:attr"
     plugin: str  # the pluggy plugin name
     package: str  # the distribution that provides the plugin, "name version"
+    module: str = ""  # the module holding the plugin's hook implementations
 
     @property
     def reference(self) -> str:
@@ -65,6 +66,16 @@ class Registration:
             obj: Any = importlib.import_module(module_name)
         except ImportError as exc:
             missing = exc.name or module_name
+            parts = module_name.split(".")
+            home = self.module.split(".")[0]
+            if parts[0] == home and missing in {".".join(parts[: k + 1]) for k in range(len(parts))}:
+                # the reference names a module that the plugin's own package does not have (a typo
+                # in the hook's "module:Class"), not a dependency that is not installed
+                raise PluginImportError(
+                    f"{self.kind} '{self.name}' (from {self.package}) refers to '{self.target}', but module "
+                    f"'{missing}' was not found in the plugin's package '{home}': check the "
+                    f"\"module:Class\" reference that its hook registers"
+                ) from None
             hint = _PIP_NAMES.get(missing.split(".")[0], missing.split(".")[0])
             raise PluginImportError(
                 f"{self.kind} '{self.name}' (from {self.package}) cannot be used: "
@@ -210,7 +221,7 @@ def _registrations_of(pm: pluggy.PluginManager, plugin_name: str, plugin: object
                     return out, f"{hook_name} registered an invalid {kind} name {name!r}"
                 if not isinstance(target, str) and not inspect.isclass(target):
                     return out, f"{hook_name} registered {kind} '{name}' as {target!r}; expected a class or a 'module:Class' string"
-                out.append(Registration(kind, name, target, plugin_name, package))
+                out.append(Registration(kind, name, target, plugin_name, package, _module_of(plugin)))
     return out, None
 
 
@@ -222,6 +233,11 @@ def _plugin_packages(pm: pluggy.PluginManager) -> dict[str, str]:
         if name is not None:
             out[name] = f"{dist.metadata['Name']} {dist.version}"
     return out
+
+
+def _module_of(plugin: object) -> str:
+    """The module a plugin's hook implementations live in (the plugin object itself, or its class's)."""
+    return getattr(plugin, "__name__", None) or type(plugin).__module__
 
 
 def _package_of(plugin: object) -> str:

@@ -78,6 +78,28 @@ def _fail(cls: type, message: str) -> None:
     raise AssertionError(f"{cls.__name__}: {message}")
 
 
+def _show(a: Any) -> str:
+    """An array (or number) for a failure message: every value up to 12, then the first 12."""
+    arr = np.asarray(a, dtype=float)
+    flat = arr.ravel()
+    text = np.array2string(flat[:12], precision=6, separator=", ", max_line_width=10**6)
+    more = f" ... ({flat.size} values, shape {arr.shape})" if flat.size > 12 else ""
+    return text + more
+
+
+def _mismatch(inputs: np.ndarray, expected: np.ndarray, got: np.ndarray) -> str:
+    """'at call k: input [...], expected [...], got [...] (max |difference| d)' for the first call
+    whose output differs (rows of ``inputs``, ``expected`` and ``got`` are calls)."""
+    expected, got = np.asarray(expected, dtype=float), np.asarray(got, dtype=float)
+    if expected.shape != got.shape:
+        return f"expected shape {expected.shape}, got {got.shape}"
+    bad = ~np.isclose(expected, got, rtol=0.0, atol=0.0, equal_nan=True)
+    rows = np.flatnonzero(bad.reshape(len(expected), -1).any(axis=1)) if bad.ndim > 1 else np.flatnonzero(bad)
+    k = int(rows[0]) if rows.size else 0
+    diff = float(np.nanmax(np.abs(expected - got))) if expected.size else 0.0
+    return f"at call {k}: input {_show(inputs[k])}, expected {_show(expected[k])}, got {_show(got[k])} (max |difference| {diff:.3g})"
+
+
 def _expect(cls: type, condition: bool, message: str) -> None:
     if not condition:
         _fail(cls, message)
@@ -137,7 +159,28 @@ def check_layer(
     observation: Observation | None = None,
     expect_identity: bool = True,
 ) -> None:
-    """Check that ``cls`` follows the :class:`lccfw.controller.Layer` contract (module docstring)."""
+    """Check that ``cls`` follows the :class:`lccfw.controller.Layer` contract (module docstring).
+
+    Raises :class:`AssertionError` at the first violation, naming the class and the rule, with
+    the parameters and inputs used, what was expected and what was got.
+
+    Args:
+        cls: the layer family (a subclass of :class:`lccfw.Layer`) to check.
+        options: an instance of ``cls.Options`` to check it with (default: ``cls.Options()``,
+            which also checks that every option has a default).
+        n: the number of joints of the layer under test (layer-1 families are also checked at
+            n = 1 for separability); >= 1.
+        seed: seed of the random parameters and inputs the check draws (another seed checks
+            other values; the check itself is deterministic for a seed).
+        context: the :class:`lccfw.LayerContext` to ``bind`` the layer to (robot and joints).
+            Default: lccfw's ``humanoid25`` with the one-leg task joints first, for layers that
+            override ``observe``; layers that do not are not bound.
+        observation: the :class:`lccfw.Observation` passed to ``observe`` before each call.
+            Default: that robot standing still (``standing_observation(context)``).
+        expect_identity: layer-2 families only: check that the initial parameters give
+            ``v = u`` exactly (the paper's W = I). Pass False for a coordination family that
+            deliberately starts elsewhere (the run's baseline then is not W = I).
+    """
     _expect(cls, isinstance(cls, type) and issubclass(cls, Layer), "must subclass lccfw.Layer")
     _expect(cls, isinstance(cls.family, str) and bool(cls.family), "must set the class attribute family (its registered name)")
     _expect(cls, cls.role in ROLES, f"role must be one of {', '.join(ROLES)}, got {cls.role!r}")
@@ -163,16 +206,16 @@ def check_layer(
     p0 = params.copy()
     _expect(cls, p0.size > 0 and layer.n_params == p0.size, f"n_params ({layer.n_params}) must equal params.size ({p0.size}) and be > 0")
     _expect(cls, np.all(np.isfinite(p0)), f"initial params must be finite, got {p0.tolist()}")
-    _expect(cls, np.array_equal(make(n).params, p0), "initial params differ between two instances (they must be deterministic)")
+    _expect(cls, np.array_equal(make(n).params, p0), f"initial params differ between two instances (they must be deterministic): first {_show(p0)}, second {_show(make(n).params)}")
     lower, upper = (np.asarray(b, dtype=float) for b in layer.bounds())
     _expect(cls, lower.shape == p0.shape and upper.shape == p0.shape, f"bounds() must be two arrays of shape {p0.shape}, got {lower.shape} and {upper.shape}")
-    _expect(cls, bool(np.all(lower <= p0) and np.all(p0 <= upper)), "initial params must lie inside bounds()")
+    _expect(cls, bool(np.all(lower <= p0) and np.all(p0 <= upper)), f"initial params must lie inside bounds(): params {_show(p0)}, lower {_show(lower)}, upper {_show(upper)}")
 
     # parameters: round trip, copy, shape errors, views
     x = _sample_params(layer, rng)
     given = x.copy()
     layer.set_params(given)
-    _expect(cls, np.array_equal(layer.params, x), "set_params(x) then params does not give x back exactly")
+    _expect(cls, np.array_equal(layer.params, x), f"set_params(x) then params does not give x back exactly: x {_show(x)}, got {_show(layer.params)}")
     given[:] = 12345.0
     _expect(cls, np.array_equal(layer.params, x), "set_params must copy its input (changing the array afterwards changed the layer)")
     _expect_shape_error(cls, f"set_params of {p0.size + 1} values", lambda: layer.set_params(np.zeros(p0.size + 1)))
@@ -196,15 +239,19 @@ def check_layer(
     _expect_shape_error(cls, f"calling with an input of length {n + 1}", lambda: layer(np.zeros(n + 1)))
     first = _run_layer(layer, inputs, obs)
     _expect(cls, first.shape == (len(inputs), n), f"each call must return shape ({n},), got {first.shape[1:]}")
-    _expect(cls, bool(np.all(np.isfinite(first))), "outputs must be finite for finite inputs")
-    _expect(cls, np.array_equal(_run_layer(layer, inputs, obs), first), "the same inputs after reset() gave other outputs (state carried over, or randomness)")
+    if not np.all(np.isfinite(first)):
+        k = int(np.flatnonzero(~np.isfinite(first).all(axis=1))[0])
+        _fail(cls, f"outputs must be finite for finite inputs: at call {k} with params {_show(x)}, input {_show(inputs[k])}, got {_show(first[k])}")
+    again = _run_layer(layer, inputs, obs)
+    _expect(cls, np.array_equal(again, first), f"the same inputs after reset() gave other outputs (state carried over, or randomness), params {_show(x)}: {_mismatch(inputs, first, again)}")
     twin = make(n)
     twin.set_params(x)
-    _expect(cls, np.array_equal(_run_layer(twin, inputs, obs), first), "a second instance with the same parameters gave other outputs")
+    second = _run_layer(twin, inputs, obs)
+    _expect(cls, np.array_equal(second, first), f"a second instance with the same parameters {_show(x)} gave other outputs: {_mismatch(inputs, first, second)}")
 
     if cls.role == "layer1":
         one = make(1, None if context is None else LayerContext(context.description, context.joints[:1]))
-        _expect(cls, np.array_equal(p0, np.tile(one.params, n)), f"a layer-1 family's initial params for n={n} must be n copies of those for n=1 (joint-major, separable)")
+        _expect(cls, np.array_equal(p0, np.tile(one.params, n)), f"a layer-1 family's initial params for n={n} must be n copies of those for n=1 (joint-major, separable): expected {_show(np.tile(one.params, n))}, got {_show(p0)}")
         lo1, up1 = one.bounds()
         _expect(cls, np.array_equal(lower, np.tile(lo1, n)) and np.array_equal(upper, np.tile(up1, n)), "a layer-1 family's bounds must be separable per joint like its params")
         k = one.n_params
@@ -213,11 +260,16 @@ def check_layer(
             single.set_params(x[j * k : (j + 1) * k])
             alone = _run_layer(single, inputs[:, j : j + 1], obs)
             if not np.allclose(alone[:, 0], first[:, j], rtol=1e-12, atol=1e-12):
-                _fail(cls, f"joint {j} of an n={n} layer-1 differs from a one-joint layer with its parameters (stage 1 learns joints alone)")
+                _fail(
+                    cls,
+                    f"joint {j} of an n={n} layer-1 differs from a one-joint layer with its parameters (stage 1 learns joints alone): "
+                    f"params {_show(x[j * k : (j + 1) * k])}, expected the one-joint layer's output, got the n-joint layer's "
+                    f"{_mismatch(inputs[:, j : j + 1], alone[:, :1], first[:, j : j + 1])}",
+                )
     elif expect_identity:
         start = make(n)
         out = _run_layer(start, inputs, obs)
-        _expect(cls, np.array_equal(out, inputs), "a layer-2 family's initial parameters must give v = u exactly (the direct solution W = I)")
+        _expect(cls, np.array_equal(out, inputs), f"a layer-2 family's initial parameters must give v = u exactly (the direct solution W = I): {_mismatch(inputs, inputs, out)}; pass expect_identity=False for a family that starts elsewhere on purpose")
 
 
 def _quadratic(target: np.ndarray) -> Callable[[np.ndarray], float]:
@@ -244,7 +296,25 @@ def check_learner(
     iterations: int = 20,
     stochastic: bool | None = None,
 ) -> None:
-    """Check that ``cls`` follows the :class:`lccfw.learner.Learner` ask/tell contract (module docstring)."""
+    """Check that ``cls`` follows the :class:`lccfw.learner.Learner` ask/tell contract (module docstring).
+
+    Raises :class:`AssertionError` at the first violation, naming the class and the rule, with
+    the start, seed and candidates involved, what was expected and what was got. The learner is
+    run on the quadratic ``sum(linspace(1, 3, dim) * (x - target)**2)`` from
+    ``x0 = linspace(0.5, 0.1, dim)``, ``target = x0 + linspace(0.3, -0.2, dim)``.
+
+    Args:
+        cls: the learner (a subclass of :class:`lccfw.Learner`) to check.
+        options: an instance of ``cls.Options`` to check it with (default: ``cls.Options()``,
+            which also checks that every option has a default).
+        dim: the number of parameters of the problems it is run on; >= 1.
+        seed: seed of the ``numpy.random.Generator`` given to the learner (the check also
+            uses ``seed + 1`` to see that another seed gives other candidates).
+        iterations: ask/tell iterations of each run; the best cost must improve on the
+            quadratic within them (raise it for a learner that needs longer).
+        stochastic: whether another seed must give other candidates. Default (None): unless
+            the class says ``deterministic = True``. False skips that check; True forces it.
+    """
     _expect(cls, isinstance(cls, type) and issubclass(cls, Learner), "must subclass lccfw.Learner")
     _expect(cls, isinstance(cls.name, str) and bool(cls.name), "must set the class attribute name (its registered name)")
     options = _check_options(cls, LearnerOptions, options)
@@ -277,11 +347,11 @@ def check_learner(
         costs = [cost(c.x) for c in candidates]
         told.extend((f, c.x.copy()) for f, c in zip(costs, candidates))
         learner.tell(candidates, costs)
-        _expect(cls, learner.iteration == it + 1, f"iteration must count tell() calls: {learner.iteration} after {it + 1}")
+        _expect(cls, learner.iteration == it + 1, f"iteration must count tell() calls: expected {it + 1}, got {learner.iteration}")
         best = min(told, key=lambda t: t[0])
-        _expect(cls, learner.best_cost == best[0] and np.array_equal(learner.best_x, best[1]), "best_cost / best_x must be the lowest cost told so far and its candidate")
+        _expect(cls, learner.best_cost == best[0] and np.array_equal(learner.best_x, best[1]), f"best_cost / best_x must be the lowest cost told so far and its candidate: after iteration {it + 1} expected {best[0]!r} at {_show(best[1])}, got {learner.best_cost!r} at {_show(learner.best_x)}")
         _expect(cls, isinstance(learner.x, np.ndarray) and learner.x.shape == (dim,) and bool(np.all(np.isfinite(learner.x))), "x must stay a finite vector of the start's shape")
-    _expect(cls, learner.best_cost < cost(x0), f"after {iterations} iterations on a quadratic the best cost ({learner.best_cost}) must be below the start's ({cost(x0)})")
+    _expect(cls, learner.best_cost < cost(x0), f"after {iterations} iterations on the quadratic sum(linspace(1, 3, {dim}) * (x - {_show(target)})**2) from x0 {_show(x0)}, the best cost must be below the start's: expected < {cost(x0)!r}, got {learner.best_cost!r} at {_show(learner.best_x)}")
 
     # determinism: only the generator passed in
     np.random.seed(1)
@@ -291,7 +361,14 @@ def check_learner(
     random.seed(2)
     again, b = _run_learner(cls, options, x0, seed, iterations, cost)
     same = len(first) == len(again) and all(r1 == r2 and np.array_equal(x1, x2) for (r1, x1), (r2, x2) in zip(first, again))
-    _expect(cls, same and np.array_equal(a.x, b.x), "the same seed gave other candidates (randomness must come only from the rng passed in, not numpy.random or random)")
+    if not (same and np.array_equal(a.x, b.x)):
+        k = next((i for i, ((r1, x1), (r2, x2)) in enumerate(zip(first, again)) if r1 != r2 or not np.array_equal(x1, x2)), min(len(first), len(again)))
+        where = (
+            f"candidate {k} (seed {seed}, x0 {_show(x0)}): expected {first[k][0]!r} {_show(first[k][1])}, got {again[k][0]!r} {_show(again[k][1])}"
+            if k < min(len(first), len(again))
+            else f"{len(first)} candidates, then {len(again)}; final x expected {_show(a.x)}, got {_show(b.x)}"
+        )
+        _fail(cls, f"the same seed gave other candidates (randomness must come only from the rng passed in, not numpy.random or random): {where}")
     if stochastic if stochastic is not None else not cls.deterministic:
         other, _ = _run_learner(cls, options, x0, seed + 1, iterations, cost)
         _expect(cls, any(not np.array_equal(x1, x2) for (_, x1), (_, x2) in zip(first, other)), "another seed gave the same candidates (is the rng used?)")
@@ -306,8 +383,8 @@ def check_learner(
     far = _quadratic(x0 + 10.0)
     asked, bounded = _run_learner(cls, options, x0, seed, iterations, far, bounds=(lower, upper))
     for role, x in asked:
-        _expect(cls, bool(np.all(x >= lower) and np.all(x <= upper)), f"a '{role}' candidate {x.tolist()} left the bounds [{lower.tolist()}, {upper.tolist()}]")
-    _expect(cls, bool(np.all(bounded.x >= lower) and np.all(bounded.x <= upper)), "x left the bounds")
+        _expect(cls, bool(np.all(x >= lower) and np.all(x <= upper)), f"a '{role}' candidate {x.tolist()} left the bounds [{lower.tolist()}, {upper.tolist()}] (x0 {x0.tolist()}, optimum at x0 + 10)")
+    _expect(cls, bool(np.all(bounded.x >= lower) and np.all(bounded.x <= upper)), f"x left the bounds: x {bounded.x.tolist()}, bounds [{lower.tolist()}, {upper.tolist()}]")
     _expect_shape_error(cls, "a start outside the bounds", lambda: cls(x0 + 1.0, options=options, rng=np.random.default_rng(seed), bounds=(lower, upper)))
 
 
@@ -334,10 +411,10 @@ def _check_learner_state(cls: type, options: Any, a: Learner, x0: np.ndarray, se
         copy.load_state_dict(restored)
     except Exception as exc:  # noqa: BLE001
         _fail(cls, f"load_state_dict(state_dict()) raised {type(exc).__name__}: {exc}")
-    _expect(cls, copy.iteration == a.iteration and copy.best_cost == a.best_cost and np.array_equal(copy.x, a.x), "a learner loaded with load_state_dict() must have the original's x, iteration and best_cost")
+    _expect(cls, copy.iteration == a.iteration and copy.best_cost == a.best_cost and np.array_equal(copy.x, a.x), f"a learner loaded with load_state_dict() must have the original's x, iteration and best_cost: expected {_show(a.x)}, {a.iteration}, {a.best_cost!r}, got {_show(copy.x)}, {copy.iteration}, {copy.best_cost!r}")
     for _ in range(3):
         ca, cb = a.ask(), copy.ask()
-        _expect(cls, len(ca) == len(cb) and all(np.array_equal(x.x, y.x) for x, y in zip(ca, cb)), "a learner restored with load_state_dict(state_dict()) asked for other candidates than the original")
+        _expect(cls, len(ca) == len(cb) and all(np.array_equal(x.x, y.x) for x, y in zip(ca, cb)), f"a learner restored with load_state_dict(state_dict()) asked for other candidates than the original: expected {[_show(c.x) for c in ca]}, got {[_show(c.x) for c in cb]}")
         a.tell(ca, [cost(c.x) for c in ca])
         copy.tell(cb, [cost(c.x) for c in cb])
-    _expect(cls, np.array_equal(a.x, copy.x) and np.array_equal(a.best_x, copy.best_x), "a learner restored with load_state_dict(state_dict()) ended elsewhere than the original")
+    _expect(cls, np.array_equal(a.x, copy.x) and np.array_equal(a.best_x, copy.best_x), f"a learner restored with load_state_dict(state_dict()) ended elsewhere than the original: expected x {_show(a.x)}, got {_show(copy.x)}")

@@ -290,3 +290,29 @@ def test_a_run_needing_a_skipped_plugin_names_it_its_package_and_why(broken_plug
         f"Error: 'noimp' is not a registered learner (registered: {learners}). Skipped plugins that may provide it: "
         + "; ".join(SKIPPED[i] for i in (0, 1, 3))
     )
+
+
+def test_a_typo_in_a_lazy_reference_names_the_plugins_package_not_pip(fresh_plugins, tmp_path, monkeypatch):
+    package = tmp_path / "lccfw_typo_plugin"
+    package.mkdir()
+    (package / "__init__.py").write_text("")
+    (package / "learner.py").write_text("from lccfw.learners.weight_perturbation import WeightPerturbation as MyLearner\n")
+    (package / "hooks.py").write_text(
+        "import lccfw\n\n\n@lccfw.hookimpl\ndef lccfw_register_learners():\n"
+        "    return {'typo': 'lccfw_typo_plugin.lerner:MyLearner', 'right': 'lccfw_typo_plugin.learner:MyLearner'}\n"
+    )
+    monkeypatch.syspath_prepend(str(tmp_path))
+    import importlib
+
+    fresh_plugins.register(importlib.import_module("lccfw_typo_plugin.hooks"), name="typo-plugin")
+    reg = Registry.from_plugin_manager(fresh_plugins)
+    with pytest.raises(PluginImportError) as err:
+        reg.load("learner", "typo")
+    package_name = reg.get("learner", "typo").package
+    assert str(err.value) == (
+        f"learner 'typo' (from {package_name}) refers to 'lccfw_typo_plugin.lerner:MyLearner', but module "
+        "'lccfw_typo_plugin.lerner' was not found in the plugin's package 'lccfw_typo_plugin': check the "
+        "\"module:Class\" reference that its hook registers"
+    )
+    assert "pip install" not in str(err.value)
+    assert reg.load("learner", "right").__name__ == "WeightPerturbation"
