@@ -22,9 +22,9 @@ from lccfw.episode import EpisodeResult
 from lccfw.exceptions import InvalidConfig, LccfwError, RunDirectoryError
 from lccfw.io import atomic_save_npz, atomic_write_json
 from lccfw.protocol import EpisodeSpec, Evaluator, Experiment
-from lccfw.record import RESULT_FILE, episode_summary, library_versions, trajectory_arrays, write_config
+from lccfw.record import RESULT_FILE, episode_summary, library_versions, plugins_record, trajectory_arrays, write_config
 
-__all__ = ["EvaluationRecord", "load_run", "layer1_params", "evaluate_run"]
+__all__ = ["EvaluationRecord", "load_run", "layer1_params", "evaluate_episodes", "evaluate_run"]
 
 
 @dataclass(frozen=True)
@@ -86,7 +86,19 @@ def _evaluation_dir(run_dir: Path, backend: str) -> Path:
     return out
 
 
-def evaluate_run(run_dir: Path, *, backend: str, overrides: list[str] = (), progress=lambda msg: None) -> EvaluationRecord:
+@dataclass(frozen=True)
+class _Prepared:
+    run_dir: Path
+    source: dict[str, Any]
+    config: Any
+    experiment: Experiment
+    pid: np.ndarray
+    w: np.ndarray
+
+
+def _prepare(run_dir: Path, backend: str | None, overrides: list[str] | tuple[str, ...]) -> _Prepared:
+    """Read a finished run and build the experiment that evaluates it on ``backend`` (None: the
+    run's own). The run's learner is not loaded: evaluating never needs it."""
     run_dir = Path(run_dir)
     source = load_run(run_dir)
     if source.get("kind") == "evaluation":
@@ -94,7 +106,7 @@ def evaluate_run(run_dir: Path, *, backend: str, overrides: list[str] = (), prog
     require_keys(source, run_dir / RESULT_FILE)
     # the training engine's options in the run's config do not carry over to another engine
     config = load_config(run_dir / "config.toml", list(overrides), cli={"backend.name": backend})
-    experiment = Experiment(config)
+    experiment = Experiment(config, learner=False)
     joints = experiment.task.joints
     if list(joints) != source["task_joints"]:
         raise InvalidConfig(f"the run's task joints {source['task_joints']} differ from the config's {list(joints)}")
@@ -108,14 +120,48 @@ def evaluate_run(run_dir: Path, *, backend: str, overrides: list[str] = (), prog
         cause = f"it lacks {exc}" if isinstance(exc, KeyError) else f"{type(exc).__name__}: {exc}"
         raise RunDirectoryError(f"'{run_dir / RESULT_FILE}' is not a run record lccfw can evaluate: {cause}") from None
     experiment.check_engine()
-    out = _evaluation_dir(run_dir, config.backend.name)
+    return _Prepared(run_dir, source, config, experiment, pid, w)
+
+
+def evaluate_episodes(
+    run_dir: Path, *, backend: str | None = None, overrides: list[str] | tuple[str, ...] = (), record: bool = False, progress=lambda msg: None
+) -> tuple[Experiment, EpisodeResult, EpisodeResult]:
+    """Run a finished run's two controllers (its learned layer 1 with the initial coordination,
+    W = I, and with the learned one) on ``backend`` with the run's config and ``overrides``;
+    return ``(experiment, baseline, final)``. Writes nothing."""
+    prep = _prepare(run_dir, backend, overrides)
+    baseline, final = _episodes(prep, record, progress)
+    return prep.experiment, baseline, final
+
+
+def _episodes(prep: _Prepared, record: bool, progress: Any) -> tuple[EpisodeResult, EpisodeResult]:
+    experiment = prep.experiment
+    joints = experiment.task.joints
+    name = prep.config.backend.name
+    evaluator = Evaluator(experiment)
+    try:
+        spec = EpisodeSpec("baseline", joints, fixed_base=False, pid_gains=tuple(prep.pid.tolist()), coordination=True)
+        progress(f"baseline (initial coordination) on {name}")
+        baseline = evaluator(spec, experiment.initial_layer2_params(), record=record)
+        progress(f"final (learned coordination) on {name}")
+        final = evaluator(EpisodeSpec("final", joints, False, spec.pid_gains, True), prep.w, record=record)
+    finally:
+        evaluator.close()
+    return baseline, final
+
+
+def evaluate_run(run_dir: Path, *, backend: str, overrides: list[str] = (), progress=lambda msg: None) -> EvaluationRecord:
+    """Evaluate a finished run's two controllers on ``backend`` and write the evaluation into
+    ``RUN_DIR/evaluations/<backend>[-k]/`` (config.toml, trajectory.npz, result.json)."""
+    prep = _prepare(Path(run_dir), backend, overrides)
+    out = _evaluation_dir(prep.run_dir, prep.config.backend.name)
     created = [p for p in (out.parent, out) if not p.exists()]
     try:
         out.mkdir(parents=True)
     except OSError as exc:
         raise RunDirectoryError(f"cannot create evaluation directory '{out}': {exc.strerror or exc}") from None
     try:
-        return _evaluate_into(out, run_dir, source, experiment, config, pid, w, progress)
+        return _evaluate_into(out, prep, progress)
     except BaseException as exc:  # a failed evaluation leaves nothing behind (the next one is not <backend>-2)
         for path in reversed(created):
             shutil.rmtree(path, ignore_errors=True)
@@ -124,33 +170,28 @@ def evaluate_run(run_dir: Path, *, backend: str, overrides: list[str] = (), prog
         raise
 
 
-def _evaluate_into(out: Path, run_dir: Path, source: dict[str, Any], experiment: Experiment, config: Any, pid: np.ndarray, w: np.ndarray, progress: Any) -> EvaluationRecord:
+def _evaluate_into(out: Path, prep: _Prepared, progress: Any) -> EvaluationRecord:
+    experiment, config, source, w = prep.experiment, prep.config, prep.source, prep.w
     joints = experiment.task.joints
     write_config(out, dump_config(config, experiment.resolved_plugin_options()))
     started = time.perf_counter()
-    evaluator = Evaluator(experiment)
-    try:
-        spec = EpisodeSpec("baseline", joints, fixed_base=False, pid_gains=tuple(pid.tolist()), coordination=True)
-        progress(f"baseline (initial coordination) on {config.backend.name}")
-        baseline = evaluator(spec, experiment.initial_layer2_params(), record=True)
-        progress(f"final (learned coordination) on {config.backend.name}")
-        final = evaluator(EpisodeSpec("final", joints, False, spec.pid_gains, True), w, record=True)
-    finally:
-        evaluator.close()
+    baseline, final = _episodes(prep, True, progress)
     arrays: dict[str, np.ndarray] = {}
     arrays.update(trajectory_arrays("baseline", baseline.trajectory))
     arrays.update(trajectory_arrays("final", final.trajectory))
     atomic_save_npz(out / "trajectory.npz", **arrays)
+    learner = (source.get("plugins") or {}).get("used", {}).get("learner") or {"name": source["learner"], "plugin": "unknown", "package": "unknown (not loaded: evaluation does not use it)"}
     doc = {
         "kind": "evaluation",
-        "source_run": str(run_dir),
+        "source_run": str(prep.run_dir),
         "trained_on": source["backend"],
         "success": bool(final.goal_reached),
         "goal_reached": bool(final.goal_reached),
         "backend": config.backend.name,
         "learner": source["learner"],
         "controller": source["controller"],
-        "robot": source["robot"],
+        "robot": experiment.description.name,  # the robot evaluated on (--set robot=... may change it)
+        "trained_robot": source["robot"],
         "seed": source["seed"],
         "task_joints": list(joints),
         "setpoints_rad": list(experiment.task.setpoints),
@@ -163,6 +204,7 @@ def _evaluate_into(out: Path, run_dir: Path, source: dict[str, Any], experiment:
         "evaluations": source["evaluations"],
         "wall_time_s": time.perf_counter() - started,
         "versions": library_versions(experiment.backend_cls.versions()),
+        "plugins": plugins_record(experiment, learner=learner),
     }
     atomic_write_json(out / RESULT_FILE, doc)
     return EvaluationRecord(out, experiment, baseline, final, doc)

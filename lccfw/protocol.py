@@ -111,17 +111,22 @@ class ProtocolResult:
 class Experiment:
     """A validated experiment: robot, task, plugin classes and options, ready to evaluate episodes."""
 
-    def __init__(self, config: Config, *, registry: Registry | None = None) -> None:
+    def __init__(self, config: Config, *, registry: Registry | None = None, learner: bool = True) -> None:
+        """``learner=False``: an experiment that only evaluates episodes (``lccfw evaluate``), so
+        the config's learner need not be installed; :attr:`learner_cls` is then None and the
+        learner's options are kept as the config gives them."""
         self.config = config
         reg = registry if registry is not None else get_registry()
+        self.registry = reg
+        self.learns = bool(learner)
         for kind, name in (
             ("backend", config.backend.name),
-            ("learner", config.learner.name),
+            *((("learner", config.learner.name),) if learner else ()),
             ("controller", config.controller.layer1),
             ("controller", config.controller.layer2),
         ):
             reg.get(kind, name)  # every name is checked before anything heavy is imported
-        self.learner_cls: type[Learner] = reg.load("learner", config.learner.name)
+        self.learner_cls: type[Learner] | None = reg.load("learner", config.learner.name) if learner else None
         self.layer1_cls: type[Layer] = reg.load("controller", config.controller.layer1)
         self.layer2_cls: type[Layer] = reg.load("controller", config.controller.layer2)
         for slot, name, cls in (("layer1", config.controller.layer1, self.layer1_cls), ("layer2", config.controller.layer2, self.layer2_cls)):
@@ -133,7 +138,10 @@ class Experiment:
                     f"(layer-1 families: {', '.join(families['layer1']) or 'none'}; "
                     f"layer-2 families: {', '.join(families['layer2']) or 'none'})"
                 )
-        self.learner_options = resolve_plugin_options("learner", self.learner_cls.Options, dict(config.learner.model_extra or {}))
+        if self.learner_cls is not None:
+            self.learner_options = resolve_plugin_options("learner", self.learner_cls.Options, dict(config.learner.model_extra or {}))
+        else:
+            self.learner_options = None
         self.layer1_options = resolve_plugin_options("controller.layer1_options", self.layer1_cls.Options, config.controller.layer1_options)
         self.layer2_options = resolve_plugin_options("controller.layer2_options", self.layer2_cls.Options, config.controller.layer2_options)
         self.backend_cls: type[Robot] = reg.load("backend", config.backend.name)
@@ -197,13 +205,28 @@ class Experiment:
                         f"its initial parameters {x0.tolist()} are not inside its bounds "
                         f"[{np.asarray(lower).tolist()}, {np.asarray(upper).tolist()}]"
                     )
-                self.learner_cls(x0, options=self.learner_options, rng=np.random.default_rng(0), bounds=(lower, upper))
+                if self.learner_cls is not None:
+                    self.learner_cls(x0, options=self.learner_options, rng=np.random.default_rng(0), bounds=(lower, upper))
             except LccfwError as exc:
                 count = f"the {x0.size} parameters of " if x0 is not None else ""
                 raise InvalidConfig(
                     f"invalid configuration: learner '{self.config.learner.name}' cannot learn {count}{where} "
                     f"with controller.{slot} '{name}': {exc}"
                 ) from None
+
+    def plugin_packages(self) -> dict[str, dict[str, str]]:
+        """Which plugin and package provide each part of this experiment (for result.json, as
+        pytest's header names its plugins): ``{"backend": {"name", "plugin", "package"}, "learner":
+        ..., "layer1": ..., "layer2": ...}`` (no learner entry when it was not loaded)."""
+        parts = [("backend", "backend", self.config.backend.name)]
+        if self.learner_cls is not None:
+            parts.append(("learner", "learner", self.config.learner.name))
+        parts += [("layer1", "controller", self.config.controller.layer1), ("layer2", "controller", self.config.controller.layer2)]
+        out = {}
+        for key, kind, name in parts:
+            reg = self.registry.get(kind, name)
+            out[key] = {"name": name, "plugin": reg.plugin, "package": reg.package}
+        return out
 
     def check_engine(self) -> None:
         """Load the robot into the backend's engine once (and close it): a robot the engine
@@ -231,9 +254,14 @@ class Experiment:
 
     def resolved_plugin_options(self) -> dict[str, dict[str, Any]]:
         """Every plugin's options, for config.toml (TOML has no null: options left None are left out)."""
+        learner = (
+            self.learner_options.model_dump(mode="json", exclude_none=True)
+            if self.learner_options is not None
+            else dict(self.config.learner.model_extra or {})  # not loaded (evaluation only): as given
+        )
         return {
             "backend": self.backend_options.model_dump(mode="json", exclude_none=True),
-            "learner": self.learner_options.model_dump(mode="json", exclude_none=True),
+            "learner": learner,
             "controller.layer1_options": self.layer1_options.model_dump(mode="json", exclude_none=True),
             "controller.layer2_options": self.layer2_options.model_dump(mode="json", exclude_none=True),
         }

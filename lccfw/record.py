@@ -20,7 +20,7 @@ from lccfw.exceptions import RunDirectoryError
 from lccfw.io import atomic_save_npz, atomic_write_json, atomic_write_text
 from lccfw.protocol import Evaluation, Experiment, ProtocolResult
 
-__all__ = ["trajectory_arrays", "prepare_run_dir", "write_config", "write_results", "episode_summary", "library_versions", "history_csv", "RESULT_FILE"]
+__all__ = ["trajectory_arrays", "prepare_run_dir", "write_config", "write_results", "episode_summary", "library_versions", "plugins_record", "history_csv", "RESULT_FILE"]
 
 RESULT_FILE = "result.json"
 HISTORY_COLUMNS = ["evaluation", "stage", "joint", "iteration", "role", "cost", "fell", "time_on_ground_s", "one_leg", "goal", "one_leg_time_s", "params", "diverged"]
@@ -55,6 +55,18 @@ def library_versions(extra: dict[str, str]) -> dict[str, str]:
             out[dist] = "not installed"
     out.update(extra)
     return out
+
+
+def plugins_record(experiment: Experiment, *, learner: dict[str, str] | None = None) -> dict[str, Any]:
+    """result.json's ``plugins``: which plugin and package provide each part of the experiment
+    (``used``: backend, learner, layer1, layer2, each ``{"name", "plugin", "package"}``) and every
+    plugin registered in the process with its package (``installed``), as pytest's header names
+    its plugins. ``learner`` fills the learner entry of an experiment that did not load one."""
+    used = experiment.plugin_packages()
+    if "learner" not in used and learner is not None:
+        used = {"backend": used["backend"], "learner": learner, **{k: v for k, v in used.items() if k != "backend"}}
+    installed = {reg.plugin: reg.package for reg in experiment.registry.all()}
+    return {"used": used, "installed": dict(sorted(installed.items()))}
 
 
 def episode_summary(ep: EpisodeResult, joints: tuple[str, ...]) -> dict[str, Any]:
@@ -135,6 +147,7 @@ def write_results(out: Path, experiment: Experiment, result: ProtocolResult) -> 
         "wall_time_s": result.wall_time_s,
         "execution": result.execution,
         "versions": library_versions(result.versions),
+        "plugins": plugins_record(experiment),
     }
     if doc["W"] is None:  # W is the linear layer's; other families have their own views
         doc.pop("W")

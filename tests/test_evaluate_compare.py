@@ -7,7 +7,7 @@ import pytest
 from typer.testing import CliRunner
 
 from lccfw.cli import app
-from lccfw.compare import format_table, load_record
+from lccfw.comparison import format_table, load_record
 
 runner = CliRunner()
 
@@ -49,6 +49,14 @@ def test_compare_prints_one_column_per_record_in_every_format(run_dir, tmp_path)
                 "W = I fell", "learned fell", "time on ground learned [s]", "final error back_roll [rad]", "CoM drift learned [m]"):
         assert key in metrics, key
     assert metrics["record"] == ["run", "evaluation"]
+    # what only training measured is not repeated under the evaluation; its own costs are
+    src = json.loads((run_dir / "result.json").read_text())
+    ev = json.loads((run_dir / "evaluations" / "pybullet" / "result.json").read_text())
+    assert metrics["stage 2 J"][1] == "-" and metrics["stage 2 J"][0] != "-"
+    assert metrics["stage 1 J back_roll"][1] == "-" and metrics["learning evaluations"][1] == "-"
+    assert metrics["cost learned"] == [f"{src['final']['cost']:.4g}", f"{ev['final']['cost']:.4g}"]
+    assert metrics["cost W = I"] == [f"{src['baseline']['cost']:.4g}", f"{ev['baseline']['cost']:.4g}"]
+    assert metrics["robot"] == ["humanoid25", "humanoid25"]
     assert metrics["RMS angle diff vs run [rad]"] == ["0", "0"]
     assert plot.read_bytes()[:4] == b"\x89PNG"
     md = format_table([load_record(p) for p in records], "markdown").splitlines()
@@ -60,7 +68,7 @@ def test_compare_prints_one_column_per_record_in_every_format(run_dir, tmp_path)
 def test_rms_difference_measures_angle_disagreement(run_dir):
     rec = load_record(run_dir)
     shifted = type(rec)("shifted", rec.path, rec.doc, {**rec.trajectories, "final/theta": rec.theta() + 0.1})
-    from lccfw.compare import rms_difference
+    from lccfw.comparison import rms_difference
 
     assert rms_difference(rec, shifted) == pytest.approx(0.1)
 
@@ -72,3 +80,36 @@ def test_compare_and_evaluate_reject_bad_input_clearly(run_dir, tmp_path):
     assert res.exit_code != 0 and "has no result.json: it is not a finished run" in res.output
     res = runner.invoke(app, ["evaluate", str(run_dir), "--backend", "bullet"])
     assert res.exit_code != 0 and "'bullet' is not a registered backend" in res.output
+
+
+def test_compare_writes_a_plot_only_where_plot_says(run_dir, tmp_path, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    res = runner.invoke(app, ["compare", str(run_dir)])
+    assert res.exit_code == 0, res.output
+    assert list(tmp_path.iterdir()) == []  # no compare.png in the current directory
+    assert "overlay plot" not in res.output
+
+
+def test_an_evaluation_needs_no_learner_and_names_the_robot_and_plugins(run_dir, tmp_path):
+    """Evaluating never uses the learner: a run whose learner plugin is gone evaluates, and its
+    result.json names the plugin packages that produced it."""
+    import shutil
+
+    copy = tmp_path / "run"
+    shutil.copytree(run_dir, copy, ignore=shutil.ignore_patterns("evaluations"))
+    src = json.loads((copy / "result.json").read_text())
+    assert src["plugins"]["used"]["learner"] == {"name": "wp", "plugin": "lccfw-learners", "package": src["plugins"]["used"]["backend"]["package"]}
+    assert src["plugins"]["used"]["backend"]["package"].startswith("lccfw ")
+    assert set(src["plugins"]["installed"]) == {"lccfw-backends", "lccfw-controllers", "lccfw-learners"}
+    for name in ("config.toml", "result.json"):  # as if trained with a learner 'es11' from a plugin that is not installed
+        path = copy / name
+        path.write_text(path.read_text().replace('name = "wp"', 'name = "es11"').replace('"learner": "wp"', '"learner": "es11"'))
+    res = runner.invoke(app, ["evaluate", str(copy), "--backend", "pybullet", "--quiet"])
+    assert res.exit_code == 0, res.output
+    doc = json.loads((copy / "evaluations" / "pybullet" / "result.json").read_text())
+    assert doc["learner"] == "es11" and doc["robot"] == "humanoid25" and doc["trained_robot"] == "humanoid25"
+    assert doc["plugins"]["used"]["backend"]["name"] == "pybullet"
+    assert doc["final"]["cost"] == src["final"]["cost"]
+    # a learning run with that config does need it
+    res = runner.invoke(app, ["run", "--config", str(copy / "config.toml"), "--out", str(tmp_path / "again"), "--quiet"])
+    assert res.exit_code != 0 and "'es11' is not a registered learner" in res.output

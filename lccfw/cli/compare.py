@@ -14,10 +14,10 @@ from lccfw.cli._errors import reports_errors
 def compare(
     records: Annotated[list[Path], typer.Argument(help="Run directories and/or evaluation directories (RUN/evaluations/BACKEND).")],
     format: Annotated[str, typer.Option("--format", "-f", help="markdown, csv or json.")] = "markdown",
-    plot: Annotated[Path, typer.Option(help="Where to write the overlay plot of the learned controllers.")] = Path("compare.png"),
+    plot: Annotated[Path | None, typer.Option(help="Write the overlay plot of the learned controllers to this PNG file (none without it).")] = None,
 ) -> None:
     """Print a column per run or evaluation: backend, learner, seed, costs, falls, errors, CoM drift."""
-    from lccfw.compare import format_table, load_record, overlay_plot
+    from lccfw.comparison import format_table, load_record, overlay_plot
 
     from lccfw.exceptions import RunDirectoryError
 
@@ -27,6 +27,7 @@ def compare(
     except (KeyError, TypeError, IndexError) as exc:
         cause = f"a record lacks {exc}" if isinstance(exc, KeyError) else f"{type(exc).__name__}: {exc}"
         raise RunDirectoryError(f"the records cannot be compared: {cause} (is each a complete run or evaluation?)") from None
-    path = overlay_plot(loaded, plot)
+    path = overlay_plot(loaded, plot) if plot is not None else None
     typer.echo(table.rstrip("\n"))
-    typer.echo(f"overlay plot: {path}", err=True)
+    if path is not None:
+        typer.echo(f"overlay plot: {path}", err=True)

@@ -1,4 +1,7 @@
-"""Side-by-side comparison of runs and evaluations: one table, one overlay plot, RMS differences."""
+"""Side-by-side comparison of runs and evaluations: one table, one overlay plot, RMS differences.
+
+(Named comparison, not compare, so that the submodule never shadows the function ``lccfw.compare``.)
+"""
 
 from __future__ import annotations
 
@@ -87,6 +90,11 @@ def comparison_rows(records: list[Record]) -> list[tuple[str, list[Any]]]:
     def col(fn):
         return [fn(r.doc) for r in records]
 
+    def training(fn):
+        # what only the training run measured: an evaluation's column shows "-", not the numbers
+        # of the run it came from (they would read as the evaluation's own)
+        return lambda d: "-" if d.get("kind") == "evaluation" else fn(d)
+
     def stage1(doc, joint):
         s = (doc.get("stage1") or {}).get(joint)
         return f"{s['initial_cost']:.4g} -> {s['cost']:.4g}" if s else "-"
@@ -99,15 +107,18 @@ def comparison_rows(records: list[Record]) -> list[tuple[str, list[Any]]]:
         ("record", col(lambda d: d.get("kind", "run"))),
         ("backend", col(lambda d: d["backend"])),
         ("trained on", col(lambda d: d.get("trained_on", d["backend"]))),
+        ("robot", col(lambda d: d["robot"])),
         ("learner", col(lambda d: d["learner"])),
         ("controller", col(lambda d: f"{d['controller']['layer1']} + {d['controller']['layer2']}")),
         ("seed", col(lambda d: d["seed"])),
-        ("learning evaluations", col(lambda d: d["evaluations"])),
+        ("learning evaluations", col(training(lambda d: d["evaluations"]))),
         ("wall time [s]", col(lambda d: round(d["wall_time_s"], 1))),
     ]
-    rows += [(f"stage 1 J {j}", col(lambda d, j=j: stage1(d, j))) for j in joints]
+    rows += [(f"stage 1 J {j}", col(training(lambda d, j=j: stage1(d, j)))) for j in joints]
     rows += [
-        ("stage 2 J", col(stage2)),
+        ("stage 2 J", col(training(stage2))),
+        ("cost W = I", col(lambda d: d["baseline"]["cost"])),
+        ("cost learned", col(lambda d: d["final"]["cost"])),
         ("learned reaches the goal", col(lambda d: d["final"].get("goal_reached", "-"))),
         ("W = I fell", col(lambda d: d["baseline"]["fell"])),
         ("learned fell", col(lambda d: d["final"]["fell"])),
