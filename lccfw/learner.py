@@ -41,10 +41,22 @@ class Learner(ABC):
             costs = [evaluate(c.x) for c in candidates]
             learner.tell(candidates, costs)     # one tell is one iteration
 
-    ``x`` is the current iterate; ``best_x`` / ``best_cost`` the lowest-cost candidate told so far.
-    All randomness comes from the generator passed in, so a seed gives bit-identical runs.
-    ``bounds`` (optional, elementwise lower and upper arrays) is a box the learner keeps every
-    candidate and iterate inside; :meth:`project` clips to it.
+    Attributes a learner may read and (``x``) write; the base class keeps the others:
+
+    - ``x`` (float64 array): the current iterate; the learner moves it in :meth:`_update`.
+    - ``iteration`` (int): ``tell()`` calls so far (the base class counts them).
+    - ``best_x`` / ``best_cost``: the lowest-cost candidate told so far and its cost (kept by
+      ``tell``; ``inf`` before the first).
+    - ``options``: the validated :attr:`Options` instance (``self.options.sigma``).
+    - ``rng`` (``numpy.random.Generator``): the only source of randomness, derived from the run's
+      seed, so a seed gives bit-identical runs.
+    - ``lower`` / ``upper`` (float64 arrays, ``-inf`` / ``inf`` when unbounded): the box
+      (``bounds``) the learner keeps every candidate and iterate inside; :meth:`project` clips to it.
+    - class attributes ``name`` (its registered name), ``Options`` (a :class:`LearnerOptions`
+      subclass) and ``deterministic`` (True for a learner that draws no random numbers).
+
+    What it reports: :meth:`recommend` (its current solution and that solution's cost, for the
+    progress lines and ``cost_per_iteration.png``).
 
     State: :meth:`state_dict` returns everything that the next ``ask()`` and ``tell()`` depend
     on as plain data (numbers, strings, bools, None, lists, str-keyed dicts and numpy arrays of
@@ -81,6 +93,7 @@ class Learner(ABC):
         self.iteration = 0
         self.best_x = x0.copy()
         self.best_cost = np.inf
+        self._current: tuple[np.ndarray, float] | None = None  # the last "current" candidate told
 
     def state_dict(self) -> dict[str, Any]:
         """The learner's state as plain data (copies: changing them does not change the learner)."""
@@ -103,6 +116,21 @@ class Learner(ABC):
         self.best_cost = float(state["best_cost"])
         self.rng.bit_generator.state = _copy_data(state["rng"])
 
+    def recommend(self) -> tuple[np.ndarray, float]:
+        """The learner's current solution and its cost after the last ``tell()``, as nevergrad's
+        ``recommend`` or ray.tune's best result: what the progress lines print as ``J`` and
+        ``cost_per_iteration.png`` plots per iteration.
+
+        Default: the candidate of role ``"current"`` of the last ``tell()`` (the paper's
+        J(w)) when there was one, else ``best_x`` / ``best_cost`` (the best told so far). A
+        learner that never evaluates its iterate (an evolution strategy) may override it, e.g.
+        to report the best offspring of its last generation; the cost must be one it was told
+        (lccfw evaluates nothing extra for it)."""
+        if self._current is not None:
+            x, cost = self._current
+            return x.copy(), cost
+        return self.best_x.copy(), float(self.best_cost)
+
     def project(self, x: np.ndarray) -> np.ndarray:
         """``x`` clipped into the bounds."""
         return np.clip(x, self.lower, self.upper)
@@ -116,13 +144,19 @@ class Learner(ABC):
         """Move :attr:`x` given the costs of the candidates of :meth:`ask`."""
 
     def tell(self, candidates: list[Candidate], costs: list[float] | np.ndarray) -> None:
+        """Give the costs of the candidates of the last :meth:`ask` (one per candidate, same
+        order); one ``tell`` is one iteration. Keeps ``best_x`` / ``best_cost``, calls
+        :meth:`_update` and counts :attr:`iteration`."""
         costs = np.asarray(costs, dtype=np.float64)
         if costs.shape != (len(candidates),):
             raise ShapeError(f"tell() needs one cost per candidate ({len(candidates)}), got shape {costs.shape}")
+        self._current = None
         for c, cost in zip(candidates, costs):
             if cost < self.best_cost:
                 self.best_cost = float(cost)
                 self.best_x = c.x.copy()
+            if c.role == "current":
+                self._current = (c.x.copy(), float(cost))
         self._update(candidates, costs)
         self.iteration += 1
 

@@ -36,8 +36,10 @@ def write_all(out: Path, experiment: Experiment, result: ProtocolResult) -> list
 def _cost_per_iteration(result: ProtocolResult) -> plt.Figure:
     """Cost J(w) of the current parameters at each iteration, per learning stage (Figs. 4 and 6a).
 
-    For a learner that never evaluates its iterate (antithetic sampling) the curve is the mean
-    cost of each iteration's evaluations instead, and says so."""
+    For a learner that never evaluates its iterate (antithetic sampling, an evolution strategy)
+    the curve is the cost the learner reports after each iteration (:meth:`Learner.recommend`:
+    by default the best cost told so far), and says so; histories without it (older runs) show
+    the mean cost of each iteration's evaluations."""
     groups: dict[tuple[str, str], list[tuple[int, float, bool]]] = {}
     labels: dict[tuple[str, str], str] = {}
     by_stage: dict[tuple[str, str], list] = {}
@@ -46,8 +48,16 @@ def _cost_per_iteration(result: ProtocolResult) -> plt.Figure:
             by_stage.setdefault((e.stage, e.joint), []).append(e)
     for key, rows in by_stage.items():
         current = [(e.iteration, e.cost, e.fell) for e in rows if e.role == "current"]
+        reported: dict[int, list] = {}
+        for e in rows:
+            if e.reported_cost is not None:
+                reported.setdefault(e.iteration, []).append(e)
         if current:
             groups[key], labels[key] = current, "J(w)"
+        elif reported:
+            # a learner that never evaluates its iterate: the cost it reports (Learner.recommend)
+            groups[key] = [(it, es[0].reported_cost, any(e.fell for e in es)) for it, es in reported.items()]
+            labels[key] = "J reported by the learner"
         else:
             per_it: dict[int, list] = {}
             for e in rows:

@@ -620,6 +620,8 @@ class ProtocolRunner:
             ]
             costs = [r.cost for r in results]
             learner.tell(candidates[:told], costs[:told])
+            reported = _reported_cost(learner)
+            rows = [replace(row, reported_cost=reported) for row in rows]
             if state.initial_cost is None:
                 state.initial_cost = next(cost for c, cost in zip(candidates, costs) if np.array_equal(c.x, x0))
             improved = min(costs) < state.best_cost
@@ -637,7 +639,7 @@ class ProtocolRunner:
                 goal = goal or any(e.goal for e in rows)
                 self.on_iteration(self._stage_progress(plan, state, iterations, len(rows), started, best_row, goal))
             elif state.iteration % every == 0 or state.iteration == iterations:
-                self.progress(f"{plan.label}: iteration {state.iteration}/{iterations}  J = {costs[0]:.2f}  best = {learner.best_cost:.2f}")
+                self.progress(f"{plan.label}: iteration {state.iteration}/{iterations}  J = {reported:.2f}  best = {learner.best_cost:.2f}")
         reason = state.stop_reason
         if self.checkpoint is not None:
             self.checkpoint.save_state(state)
@@ -710,6 +712,19 @@ class ProtocolRunner:
             state.history_sha256 = self.checkpoint.history_sha256
             if save_state:
                 self.checkpoint.save_state(state)
+
+
+def _reported_cost(learner: Learner) -> float:
+    """The cost of the learner's :meth:`~lccfw.learner.Learner.recommend` (checked to be a number)."""
+    name = learner.name or type(learner).__name__
+    try:
+        _, cost = learner.recommend()
+        cost = float(cost)
+    except (TypeError, ValueError) as exc:
+        raise InvalidConfig(f"learner '{name}': recommend() must return (x, cost) with a numeric cost: {exc}") from None
+    if not np.isfinite(cost):
+        raise InvalidConfig(f"learner '{name}': recommend() must report a finite cost (one it was told), got {cost}")
+    return cost
 
 
 def run_protocol(

@@ -49,6 +49,7 @@ class Evaluation:
     goal: bool = False  # reached the goal configuration (EpisodeResult.goal_reached): the task's success
     one_leg_time_s: float = 0.0  # time with only the stance foot on the floor [s]
     diverged: bool = False  # the engine blew up in this episode (its cost is that of a fall)
+    reported_cost: float | None = None  # what the learner reported after this iteration (Learner.recommend)
 
 
 @dataclass(frozen=True)

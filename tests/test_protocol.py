@@ -190,3 +190,31 @@ def test_a_learner_that_never_evaluates_its_iterate_gets_one_initial_evaluation(
     roles = [(e.iteration, e.role) for e in result.history if e.stage == "stage2"]
     assert roles == [(0, "plus"), (0, "minus"), (0, "initial"), (1, "plus"), (1, "minus"), (2, "plus"), (2, "minus"), (3, "selected")]
     assert result.stage2.initial_cost == 3.0  # sum of squares of W = I
+
+
+def test_a_learner_that_never_evaluates_its_iterate_reports_its_best_for_progress_and_the_plot(tmp_path):
+    """Antithetic weight perturbation never evaluates w: each iteration's rows carry what the
+    learner reports (Learner.recommend: by default the best cost told so far), the progress lines
+    print it as J, and cost_per_iteration.png plots it."""
+    from lccfw import plots
+    from lccfw.plots import _cost_per_iteration
+
+    messages = []
+    exp = Experiment(load_config(None, ["task.duration=0.32", "protocol.iterations=3", "learner.antithetic=true", "backend.name=mujoco"]))
+    res = run_protocol(exp, progress=messages.append)
+    for stage in ("stage1", "stage2"):
+        rows = [e for e in res.history if e.stage == stage and e.joint == ("all" if stage == "stage2" else "back_roll")]
+        learned = [e for e in rows if e.role in ("plus", "minus")]
+        assert learned and all(e.role != "current" for e in rows)
+        for it in range(3):
+            told = [e.cost for e in learned if e.iteration <= it]
+            assert {e.reported_cost for e in rows if e.iteration == it and e.role != "selected"} == {min(told)}
+    last = [m for m in messages if m.startswith("stage 2 coordination: iteration 3/3")]
+    best = min(e.cost for e in res.history if e.stage == "stage2" and e.role in ("plus", "minus"))
+    assert last == [f"stage 2 coordination: iteration 3/3  J = {best:.2f}  best = {best:.2f}"]
+    fig = _cost_per_iteration(res)
+    labels = {ax.get_ylabel() for ax in fig.axes}
+    assert labels == {"J reported by the learner"}
+    line = fig.axes[-1].lines[0]
+    assert list(line.get_ydata()) == [min(e.cost for e in res.history if e.stage == "stage2" and e.role in ("plus", "minus") and e.iteration <= it) for it in range(3)]
+    plots.plt.close(fig)

@@ -1,6 +1,8 @@
 """lccfw.testing: the conformance checks pass on every registered controller and learner, and fail
 on layers and learners that break the contract (each check can fail)."""
 
+import re
+
 import numpy as np
 import pytest
 
@@ -204,3 +206,95 @@ def test_options_that_do_not_survive_config_toml_are_caught():
     with pytest.raises(AssertionError) as err:
         check_learner(NoneOption, options=NoneOptions(popsize=None))
     assert str(err.value) == "NoneOption: options do not survive the config.toml round trip (an option left None needs the default None): {}"
+
+
+# -- failure messages show the inputs, what was expected and what was got ------------------------
+
+
+def _floats(text):
+    return np.array([float(v) for v in text.strip("[]").split(",")])
+
+
+def test_a_layer_failure_shows_the_input_the_expected_and_the_got_output():
+    import re
+
+    with pytest.raises(AssertionError) as err:
+        check_layer(NotIdentity)
+    m = re.search(r"at call 0: input (\[[^\]]*\]), expected (\[[^\]]*\]), got (\[[^\]]*\]) \(max \|difference\| ([0-9.e+-]+)\)", str(err.value))
+    assert m, str(err.value)
+    u, expected, got = (_floats(m.group(k)) for k in (1, 2, 3))
+    np.testing.assert_array_equal(u, expected)  # v = u is what was expected
+    np.testing.assert_allclose(got, 0.9 * u, atol=1e-6)  # and 0.9 u what NotIdentity gave
+    assert str(err.value).endswith("pass expect_identity=False for a family that starts elsewhere on purpose")
+    check_layer(NotIdentity, expect_identity=False)  # the documented way out passes
+
+    with pytest.raises(AssertionError) as err:
+        check_layer(Coupled)
+    m = re.search(r"params (\[[^\]]*\]), expected the one-joint layer's output, got the n-joint layer's at call 0: input (\[[^\]]*\]), expected (\[[^\]]*\]), got (\[[^\]]*\])", str(err.value))
+    assert m, str(err.value)
+    assert _floats(m.group(1)).size == 3 and not np.allclose(_floats(m.group(3)), _floats(m.group(4)))
+
+
+def test_a_learner_failure_shows_what_was_expected_and_what_was_got():
+    import re
+
+    with pytest.raises(AssertionError) as err:
+        check_learner(ForgetsBest)
+    m = re.search(r"after iteration (\d+) expected ([0-9.e+-]+) at \[[^\]]*\], got ([0-9.e+-]+) at", str(err.value))
+    assert m and float(m.group(2)) < float(m.group(3)), str(err.value)
+    with pytest.raises(AssertionError) as err:
+        check_learner(GlobalRandom)
+    assert re.search(r": candidate \d+ \(seed 0, x0 \[[^\]]*\]\): expected 'perturbed' \[[^\]]*\], got 'perturbed' \[[^\]]*\]$", str(err.value)), str(err.value)
+
+
+def test_every_argument_of_the_checks_is_documented_in_their_docstrings_and_the_plugin_guide():
+    import inspect
+    from pathlib import Path
+
+    guide = (Path(__file__).resolve().parents[1] / "docs" / "plugins.md").read_text()
+    for fn in (check_layer, check_learner):
+        names = list(inspect.signature(fn).parameters)
+        assert len(names) > 3
+        signature = ", ".join(["cls", "*", *(f"{p}={inspect.signature(fn).parameters[p].default!r}" for p in names[1:])])
+        assert f"`{fn.__name__}({signature})`" in guide, signature
+        for name in names:
+            assert re.search(rf"^        {name}: \S", fn.__doc__, flags=re.M), f"{fn.__name__}'s docstring does not document {name}"
+            assert f"| `{name}` |" in guide, f"docs/plugins.md does not document {fn.__name__}'s {name}"
+
+
+# -- recommend(): what a learner reports as its current solution ---------------------------------
+
+
+def test_the_default_recommendation_is_the_current_candidate_else_the_best_told():
+    from lccfw.learners.weight_perturbation import WeightPerturbation
+
+    wp = WeightPerturbation(np.zeros(2), rng=np.random.default_rng(0))
+    candidates = wp.ask()
+    assert [c.role for c in candidates] == ["current", "perturbed"]
+    wp.tell(candidates, [5.0, 1.0])
+    x, cost = wp.recommend()
+    assert cost == 5.0 and np.array_equal(x, candidates[0].x)  # J(w), not the better perturbation
+    antithetic = WeightPerturbation(np.zeros(2), options=WeightPerturbation.Options(antithetic=True), rng=np.random.default_rng(0))
+    candidates = antithetic.ask()
+    assert "current" not in [c.role for c in candidates]
+    antithetic.tell(candidates, [3.0, 2.0])
+    x, cost = antithetic.recommend()
+    assert cost == 2.0 and np.array_equal(x, candidates[1].x)
+
+
+def test_the_learner_example_of_the_plugin_guide_passes_the_checks_and_reports_its_generation():
+    from pathlib import Path
+
+    guide = (Path(__file__).resolve().parents[1] / "docs" / "plugins.md").read_text()
+    section = guide.split("### A learner example", 1)[1]
+    code = re.search(r"```python\n(.*?)^```", section, flags=re.M | re.S).group(1)
+    namespace: dict = {}
+    exec(compile(code, "docs/plugins.md (learner example)", "exec"), namespace)
+    es = namespace["MuLambdaES"]
+    check_learner(es)
+    learner = es(np.zeros(3), rng=np.random.default_rng(1))
+    candidates = learner.ask()
+    costs = [float(np.sum((c.x - 1.0) ** 2)) for c in candidates]
+    learner.tell(candidates, costs)
+    x, cost = learner.recommend()
+    assert cost == min(costs) and np.array_equal(x, candidates[int(np.argmin(costs))].x)
