@@ -1,8 +1,14 @@
 """lccfw: Layered Cooperative Control of a simulated humanoid, learned by black-box policy search.
 
 Importing lccfw imports no simulator: backends are registered lazily and imported on first use.
+
+The Python API (:mod:`lccfw.api`): :func:`load_run` reads a finished run directory,
+:meth:`RunRecord.evaluate` runs its controllers on any backend, :func:`learn` runs the protocol,
+:func:`compare` tabulates runs and evaluations. Plugin authors use :func:`hookimpl`,
+:class:`Layer`, :class:`Learner` and their options models (see docs/plugins.md).
 """
 
+from lccfw.api import LearnedController, RunEvaluation, RunRecord, compare, learn, load_run
 from lccfw.controller import Controller, Layer, LayerContext, LayerOptions
 from lccfw.exceptions import LccfwError
 from lccfw.learner import Candidate, Learner, LearnerOptions
@@ -15,6 +21,12 @@ __version__ = "0.1.0"
 __all__ = [
     "__version__",
     "hookimpl",
+    "load_run",
+    "learn",
+    "compare",
+    "RunRecord",
+    "RunEvaluation",
+    "LearnedController",
     "Candidate",
     "Controller",
     "InitialState",

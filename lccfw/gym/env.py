@@ -39,13 +39,15 @@ class OneLegEquilibriumEnv(gymnasium.Env[np.ndarray, np.ndarray]):
       default, or ``joints``), bounded by their URDF velocity limits; the backend clips to them.
       Every other joint is held at its starting angle by the backend's position servo, exactly as
       in ``lccfw run`` / ``lccfw evaluate``.
-    - **Observation** ``(2 n + 10,)`` float64, laid out as :attr:`observation_index` says: every
+    - **Observation** ``(2 n + 10,)`` float32 (``dtype=np.float64`` for the exact values, which
+      :class:`~lccfw.gym.LCCPolicy` needs to reproduce ``lccfw evaluate`` bit for bit), laid out as :attr:`observation_index` says: every
       joint angle ``q`` [rad] and velocity ``dq`` [rad/s] (URDF joint order, :attr:`joint_names`),
       the base position [m] and orientation (x, y, z, w), and the centre of mass [m] computed by
       Pinocchio from that state.
     - **Reward**: minus the task cost of each new sample (``lccfw.task.Task``, eq. 10 plus the fall
-      penalty per second on the ground); the first step also carries the cost of the sample at
-      reset. The return of a whole episode is minus the cost ``lccfw evaluate`` reports for the same
+      penalty per second on the ground; ``info["cost"]``), divided by :attr:`reward_scale` (1; with
+      ``normalize_reward=True`` the cost of a whole episode on the ground, 1200 by default); the
+      first step also carries the cost of the sample at reset. The return of a whole episode is minus the cost ``lccfw evaluate`` reports for the same
       commands (to rounding); ``info["episode_cost"]`` at the end is that cost computed exactly as
       ``lccfw.episode.run_episode`` computes it.
     - **Termination**: on a fall as the Pinocchio check judges it (a non-foot link on the floor, the
@@ -56,7 +58,15 @@ class OneLegEquilibriumEnv(gymnasium.Env[np.ndarray, np.ndarray]):
       whatever happens (time on the ground then costs ``task.fall_penalty_per_s`` per second); with
       ``task.end_on_fall`` (lccfw's default) it ends at the fall as lccfw's own episodes do. Either
       way the return equals minus the cost of ``lccfw evaluate``.
-    - **Truncation**: after ``task.duration`` (``task.duration / task.control_dt`` steps).
+    - **Truncation**: after ``task.duration`` (``task.duration / task.control_dt`` steps). The
+      registered id has ``max_episode_steps=375`` (the default 12 s); pass a task's own step count
+      to ``gym.make`` for a longer one.
+    - **Rendering**: ``"rgb_array"`` (the backend's headless renderer, CoM and support polygon
+      drawn) or ``"human"`` (the engine's window, refreshed every step; without a display the
+      constructor raises :class:`~lccfw.exceptions.RenderError`).
+    - **Copies**: ``copy``, ``deepcopy`` and ``pickle`` are refused (:class:`LccfwError`): the
+      engine's state cannot be shared or copied; make another env instead. After :meth:`close`,
+      ``reset``, ``step`` and ``render`` raise :class:`LccfwError`.
     - **Seeding**: the simulation is deterministic; ``reset(seed=...)`` seeds :attr:`np_random`,
       which draws the only randomness: ``initial_noise`` [rad], a uniform perturbation of every
       starting joint angle (default 0: every episode starts from the standing pose).
