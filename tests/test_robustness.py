@@ -305,7 +305,7 @@ def test_a_backend_without_a_perturbation_is_an_error_naming_the_option(run_dir)
 
 
 def test_compare_shows_transfer_and_robustness_side_by_side(run_dir, tmp_path):
-    from lccfw.compare import format_table, load_record
+    from lccfw.comparison import format_table, load_record
 
     _robustness(run_dir, "--backend", "mujoco", "--samples", "2", "--workers", "1", "--mass", "0.1", "--name", "cmp")
     res = runner.invoke(app, ["evaluate", str(run_dir), "--backend", "pybullet", "--quiet"])
