@@ -19,6 +19,7 @@ The time on the ground is the number of ``on_ground`` steps times the control pe
 from __future__ import annotations
 
 from collections.abc import Iterable, Sequence
+from math import sqrt
 from typing import NamedTuple
 
 import numpy as np
@@ -70,7 +71,7 @@ class CenterOfMassModel:
         cfg = self._q
         cfg[:3] = base_position
         quat = np.asarray(base_quat_xyzw, dtype=float)
-        cfg[3:7] = quat / np.sqrt(quat.dot(quat))  # np.linalg.norm(quat) without its overhead (same arithmetic)
+        cfg[3:7] = quat / sqrt(quat.dot(quat))  # np.linalg.norm(quat) without its overhead (same arithmetic)
         cfg[self._q_idx] = q
         return cfg
 
@@ -207,18 +208,18 @@ class EpisodeFallCheck:
 
     def add(self, obs: Observation) -> tuple[np.ndarray, bool]:
         """Record one sample; return its CoM [m] and whether the robot is ``on_ground``."""
-        checker, t = self.checker, self.count
-        com = checker.com_model.com(obs.base_position, obs.base_quat_xyzw, obs.q)
+        checker, t, model = self.checker, self.count, self.checker.com_model
+        com = model.com(obs.base_position, obs.base_quat_xyzw, obs.q)
         contacts = obs.contacts
-        on_ground = bool(contacts - self._feet_set) or com[2] < checker.min_com_height
+        on_ground = not contacts <= self._feet_set or com[2] < checker.min_com_height
         if contacts:
             for j, foot in enumerate(self._feet):
                 if foot in contacts:
-                    self._corners[t, j] = checker.com_model.sole_corners(foot)[:, :2]
+                    self._corners[t, j] = model.sole_corners(foot)[:, :2]
                     self._touching[t, j] = True
         self._com_xy[t] = com[:2]
         self.count = t + 1
-        return com, on_ground
+        return com, bool(on_ground)
 
     def margins(self, start: int = 0) -> np.ndarray:
         """Support margins [m] of the samples added so far from ``start`` on (> 0 inside, ``-inf``

@@ -31,6 +31,7 @@ __all__ = ["Layer", "LayerContext", "LayerOptions", "Controller", "ROLES"]
 
 #: the controller slots a layer family can fill (:attr:`Layer.role`)
 ROLES = ("layer1", "layer2")
+_FLOAT64 = np.dtype(np.float64)
 
 
 class LayerOptions(BaseModel):
@@ -129,6 +130,8 @@ class Layer(ABC):
 
     def check_input(self, x: np.ndarray) -> np.ndarray:
         """``x`` as a float array, or a :class:`~lccfw.exceptions.ShapeError` if it is not (n,)."""
+        if type(x) is np.ndarray and x.dtype == _FLOAT64 and x.shape == (self.n,):
+            return x  # what np.asarray returns for it, without the call (once per layer and step)
         x = np.asarray(x, dtype=float)
         if x.shape != (self.n,):
             raise ShapeError(f"{self.family} layer with n={self.n} takes an input of shape ({self.n},), got shape {x.shape}")

@@ -100,17 +100,23 @@ def run_episode(
     judged = 0  # with end_on_fall: samples whose support margins are judged already
     run = 0  # unsupported samples in a row up to the last judged one
     max_speed = divergence_speeds(robot.description)
+    # the loop runs once per control step: what it calls is looked up once
+    add = falls.add if check else None  # type: ignore[union-attr]
+    observe_layers, apply, step, observe = controller.observe, robot.apply, robot.step, robot.observe
+    lifted, below_floor = task.lifted_foot, -DIVERGENCE_COM_BELOW_FLOOR
     for t in range(n_steps + 1):
-        theta[t] = obs.q[idx]
+        angles = obs.q[idx]
+        theta[t] = angles
         dtheta[t] = obs.dq[idx]
         if check:
-            com[t], down = falls.add(obs)  # type: ignore[union-attr]
-            if t > 0 and com[t, 2] < -DIVERGENCE_COM_BELOW_FLOOR:  # a blow-up the engine does not report
+            c, down = add(obs)  # type: ignore[misc]
+            com[t] = c
+            if t > 0 and c[2] < below_floor:  # a blow-up the engine does not report
                 diverged = f"the centre of mass went {-com[t, 2]:.3g} m below the floor at t={obs.time:.3f} s"
                 stopped = t - 1
                 break
             on_ground[t] = down
-            on_one_leg[t] = not down and task.lifted_foot not in obs.contacts and bool(obs.contacts & feet)
+            on_one_leg[t] = not down and lifted not in obs.contacts and not obs.contacts.isdisjoint(feet)
         if record:
             base[t] = obs.base_position
             quat[t] = obs.base_quat_xyzw
@@ -118,7 +124,7 @@ def run_episode(
             contacts.append(obs.contacts)
         if t == n_steps:
             break
-        if end_on_fall and (on_ground[t] or t + 1 - judged >= limit):
+        if end_on_fall and (down or t + 1 - judged >= limit):
             # fallen? (Task.end_on_fall: the rest is not simulated). The support margins are judged
             # in blocks, at least every `limit` samples and at once when the robot is on the ground:
             # a block can only complete an unsupported run that makes a fall at its own samples, so
@@ -134,13 +140,13 @@ def run_episode(
             if stopped is not None:
                 break
         if observes:
-            controller.observe(obs)
-        v = controller(targets - theta[t])
+            observe_layers(obs)
+        v = controller(targets - angles)
         command[t] = v
         try:
-            robot.apply(v)
-            robot.step()
-            obs = robot.observe()
+            apply(v)
+            step()
+            obs = observe()
             check_state(obs, max_speed)  # blow-ups that the engine itself does not report
         except SimulationError as exc:
             # The engine diverged: the episode failed. Its remaining samples keep the last good

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import hashlib
 import importlib.resources
+from math import isfinite
 import tomllib
 import xml.etree.ElementTree as ET
 from abc import ABC, abstractmethod
@@ -21,6 +22,12 @@ if TYPE_CHECKING:
     from lccfw.render import Camera, Renderer, Viewer
 
 __all__ = ["BackendOptions", "ModelInfo", "JointInfo", "RobotDescription", "InitialState", "Observation", "Robot", "available_robots", "load_description"]
+
+#: ``np.clip`` without its Python wrapper: the ufunc it calls for float bounds (same results, a
+#: fifth of the cost on the 3-vectors of a control step); ``np.clip`` where numpy does not expose it
+clip = getattr(getattr(np, "_core", None), "umath", None)
+clip = getattr(clip, "clip", None) or getattr(getattr(getattr(np, "core", None), "umath", None), "clip", None) or np.clip
+_LESS_EQUAL, _ABS, _ALL, _FLOAT64 = np.less_equal, np.abs, np.logical_and.reduce, np.dtype(np.float64)
 
 
 @dataclass(frozen=True)
@@ -208,7 +215,28 @@ def check_state(obs: Observation, max_speed: np.ndarray) -> None:
     """Raise :class:`SimulationError` for a state no physics produces: non-finite numbers, a joint
     far faster than its limit (``max_speed`` [rad/s], from :func:`divergence_speeds`), or the base
     leaving a bounding box around the world's origin. Engines can blow up without an error
-    (MuJoCo with a large time step, PyBullet with a negative mass): this catches it."""
+    (MuJoCo with a large time step, PyBullet with a negative mass): this catches it.
+
+    It runs at every control step, so a state that passes is recognised with a few cheap tests
+    first (each one fails on NaN, so a non-finite state always reaches the full check below, which
+    alone decides and words the error)."""
+    try:
+        x, y, z = obs.base_position.tolist()
+        ok = (
+            isfinite(sum(obs.q.tolist()) + sum(obs.dq.tolist()))  # a NaN or an infinity makes it non-finite
+            and _ALL(_LESS_EQUAL(_ABS(obs.dq), max_speed))
+            and abs(x) <= DIVERGENCE_BOX_XY
+            and abs(y) <= DIVERGENCE_BOX_XY
+            and DIVERGENCE_BOX_Z[0] <= z <= DIVERGENCE_BOX_Z[1]  # False for NaN
+        )
+    except (AttributeError, TypeError, ValueError):  # not float arrays of the usual shapes
+        ok = False
+    if not ok:
+        _check_state(obs, max_speed)
+
+
+def _check_state(obs: Observation, max_speed: np.ndarray) -> None:
+    """:func:`check_state` without its fast test (the reference it is tested against)."""
     if not (np.all(np.isfinite(obs.q)) and np.all(np.isfinite(obs.dq)) and np.all(np.isfinite(obs.base_position))):
         raise SimulationError(f"the state became non-finite at t={obs.time:.3f} s")
     fast = np.abs(obs.dq) > max_speed
@@ -306,12 +334,16 @@ class Robot(ABC):
     def checked_command(self, v: np.ndarray, velocity_limits: np.ndarray) -> np.ndarray:
         """``v`` validated against the velocity joints of the last reset and clipped to their URDF
         velocity limits [rad/s]: the part of :meth:`apply` every backend shares."""
+        if type(v) is np.ndarray and v.dtype == _FLOAT64 and v.shape == velocity_limits.shape and isfinite(sum(v.tolist())):
+            # the usual command (a float vector of the right size, finite: a NaN or an infinity
+            # makes the sum non-finite), checked without the general path's conversions
+            return clip(v, -velocity_limits, velocity_limits)
         v = np.asarray(v, dtype=float)
         if v.shape != velocity_limits.shape:
             raise SimulationError(f"apply() needs {velocity_limits.size} velocities, got shape {v.shape}")
         if not np.all(np.isfinite(v)):
             raise SimulationError(f"non-finite velocity command {v.tolist()}")
-        return np.clip(v, -velocity_limits, velocity_limits)
+        return clip(v, -velocity_limits, velocity_limits)
 
     def joint_indices(self, names: Sequence[str]) -> np.ndarray:
         """Positions of ``names`` in :attr:`joint_names` (clear error for an unknown name)."""

@@ -191,3 +191,197 @@ def test_a_diverged_episode_keeps_the_per_step_fall_checks_numbers(description, 
     assert fast.diverged == "diverged at t=0.128 s"
     assert np.isfinite(fast.trajectory.support_margin).all() and fast.trajectory.unsupported[5:].all()
     assert episode_digest(fast) == episode_digest(plain)
+
+
+# -- the per-step fast paths (issue 12, second part) -------------------------------------------------
+# Each is compared with the plain code it replaced, kept here as the reference.
+
+
+def reference_checked_command(self, v, velocity_limits):
+    """Robot.checked_command before its fast path."""
+    from lccfw.exceptions import SimulationError
+
+    v = np.asarray(v, dtype=float)
+    if v.shape != velocity_limits.shape:
+        raise SimulationError(f"apply() needs {velocity_limits.size} velocities, got shape {v.shape}")
+    if not np.all(np.isfinite(v)):
+        raise SimulationError(f"non-finite velocity command {v.tolist()}")
+    return np.clip(v, -velocity_limits, velocity_limits)
+
+
+def reference_pid_reset(self):
+    self.ref_prev, self.ref_sum, self.ref_first = np.zeros(self.n), np.zeros(self.n), True
+
+
+def reference_pid_call(self, e):
+    """PIDLayer.__call__ before it computed in Python floats: the array formula."""
+    e = self.check_input(e)
+    if self.ref_first:
+        self.ref_prev[:] = e
+        self.ref_first = False
+    self.ref_sum += e
+    g = self.params.reshape(self.n, 3)
+    u = g[:, 0] * e + g[:, 1] * (e - self.ref_prev) + g[:, 2] * self.ref_sum
+    self.ref_prev[:] = e
+    return u
+
+
+def reference_mujoco_step(self):
+    """MuJoCoRobot.step before its fast path (np.clip, index arrays, the counters read twice)."""
+    import math
+
+    import mujoco
+
+    from lccfw.backends.mujoco_ import _DIVERGENCE_INDEX
+    from lccfw.exceptions import SimulationError
+
+    m, d = self.model, self.data
+    q = d.qpos[self._vel_qadr]
+    r = d.act[self._vel_actadr]
+    d.act[self._vel_actadr] = np.clip(r, q - self._windup, q + self._windup)
+    before = self._w.warnings[_DIVERGENCE_INDEX].tolist()
+    mujoco.mj_step(m, d, nstep=self.substeps)
+    self._time += self.control_dt
+    if self._w.warnings[_DIVERGENCE_INDEX].tolist() != before or not math.isfinite(self._w.qpos.sum() + self._w.qvel.sum()):
+        raise SimulationError("diverged")
+    mujoco.mj_kinematics(m, d)
+
+
+def reference_mujoco_observe(self):
+    """MuJoCoRobot.observe before its fast path (index arrays; contacts pre-tested as z - r < near)."""
+    import mujoco
+
+    from lccfw.backends.mujoco_ import _XYZW, CONTACT_DISTANCE
+
+    w, m, d = self._w, self.model, self.data
+    q, dq = w.qpos[w.qadr], w.qvel[w.vadr]
+    if self._fixed:
+        pos, xyzw = m.body_pos[w.base_body].copy(), m.body_quat[w.base_body][_XYZW]
+    else:
+        pos, xyzw = w.qpos[0:3].copy(), w.qpos[_XYZW + 3]
+    near = np.flatnonzero(w.geom_z - w.rbound < w.near_floor).tolist()
+    contacts = frozenset(
+        w.geom_link[g] for g in near if mujoco.mj_geomDistance(m, d, g, w.floor, CONTACT_DISTANCE, w.fromto) < CONTACT_DISTANCE
+    )
+    return Observation(self._time, q, dq, pos, xyzw, contacts)
+
+
+def plain_harness(monkeypatch, backend):
+    """Every per-step fast path replaced by the plain code it stands for."""
+    import lccfw.episode
+    from lccfw.controllers.pid import PIDLayer
+    from lccfw.robot import Robot, _check_state
+
+    monkeypatch.setattr(lccfw.episode, "check_state", _check_state)
+    monkeypatch.setattr(Robot, "checked_command", reference_checked_command)
+    monkeypatch.setattr(PIDLayer, "reset", reference_pid_reset)
+    monkeypatch.setattr(PIDLayer, "__call__", reference_pid_call)
+    if backend == "mujoco":
+        from lccfw.backends.mujoco_ import MuJoCoRobot
+
+        monkeypatch.setattr(MuJoCoRobot, "step", reference_mujoco_step)
+        monkeypatch.setattr(MuJoCoRobot, "observe", reference_mujoco_observe)
+
+
+@pytest.mark.parametrize("layer2", ["linear", "mlp"])
+@pytest.mark.parametrize("backend,duration", [("mujoco", 4.0), ("pybullet", 0.8)])
+def test_the_per_step_fast_paths_give_the_plain_codes_episodes_bit_for_bit(monkeypatch, backend, duration, layer2):
+    exp = Experiment(load_config(None, [f"task.duration={duration}", "task.end_on_fall=false", f"controller.layer2={layer2}"], cli={"backend.name": backend}))
+    cases = [(spec, x) for spec, x in episodes(exp) if layer2 == "linear" or not spec.coordination]
+    if layer2 == "mlp":  # the mlp's own parameters, perturbed: its tanh units act
+        spec = episodes(exp)[0][0]
+        size = exp.build_controller(spec, exp.initial_layer2_params()).params.size - 3 * len(spec.joints)
+        cases.append((spec, np.random.default_rng(1).normal(0.0, 0.2, size)))
+    ev = Evaluator(exp)
+    try:
+        fast = [ev(spec, x, record=True) for spec, x in cases]
+        with monkeypatch.context() as patch:
+            plain_harness(patch, backend)
+            plain = [ev(spec, x, record=True) for spec, x in cases]
+    finally:
+        ev.close()
+    assert any(r.fell for r in fast) or backend == "pybullet"  # (0.8 s is too short to fall)
+    assert sum(r.trajectory.command.any() for r in fast) >= len(fast) - 1  # (W = 0: commands 0)
+    assert [episode_digest(r) for r in fast] == [episode_digest(r) for r in plain]
+
+
+def test_the_pid_layer_in_floats_gives_the_array_formula_bit_for_bit():
+    from lccfw.controllers.pid import PIDLayer
+
+    rng = np.random.default_rng(5)
+    for n in (1, 3, 7):
+        fast, plain = PIDLayer(n), PIDLayer(n)
+        for episode in range(3):
+            gains = rng.normal(0.0, 2.0, 3 * n) * rng.choice([0.0, 1.0, 1e-8, 1e8], 3 * n)
+            fast.set_params(gains)
+            plain.set_params(gains)
+            fast.reset()
+            reference_pid_reset(plain)
+            for t in range(60):
+                e = rng.normal(0.0, 10.0 ** rng.integers(-12, 3), n)
+                e[rng.random(n) < 0.1] = 0.0
+                u, ref = fast(e), reference_pid_call(plain, e)
+                assert u.dtype == ref.dtype and u.shape == ref.shape and u.tobytes() == ref.tobytes()
+    assert PIDLayer(2)([0.1, -0.2]).tolist() == [0.05, -0.1]  # lists are inputs too
+
+
+def outcome(fn, *args):
+    """What a call gives: its result's bytes, or its error's type and message."""
+    try:
+        result = fn(*args)
+    except Exception as exc:  # noqa: BLE001 - the reference's error is part of what is compared
+        return (type(exc).__name__, str(exc))
+    return None if result is None else (np.asarray(result).dtype, np.asarray(result).shape, np.asarray(result).tobytes())
+
+
+def test_checked_command_gives_the_plain_checks_result_or_error_for_every_input(description):
+    from lccfw.robot import Robot
+
+    class Stub(Robot):
+        reset = apply = step = observe = close = lambda self, *a, **k: None
+
+    robot = Stub(description, physics_dt=0.004, control_dt=0.032)
+    limits = np.array([6.0, 0.5, 3.0])
+    nan, inf, big = float("nan"), float("inf"), 1e308
+    inputs = [
+        np.array([0.1, -0.7, 3.0]), np.array([7.0, 0.5, -3.0]), np.array([-0.0, 0.0, -6.1]), np.array([big, big, -big]),
+        np.array([nan, 0.0, 0.0]), np.array([inf, -inf, 0.0]), np.array([0.0, inf, 0.0]), np.zeros(2), np.zeros((3, 1)),
+        np.array([1, 2, -9]), np.array([0.2, 0.4, 9.0], dtype=np.float32), [0.1, 7.0, -1.0], (1.0, 2.0, 3.0), 0.5,
+        np.array([1.0, 2.0, 3.0, 4.0])[::2].copy(), np.array([1.0, 2.0, 3.0, 4.0, 5.0, 6.0])[::2],
+    ]
+    for v in inputs:
+        assert outcome(robot.checked_command, v, limits) == outcome(reference_checked_command, robot, v, limits), v
+
+
+def test_check_state_gives_the_plain_checks_verdict_and_message_for_every_state():
+    from lccfw.robot import DIVERGENCE_BOX_XY, DIVERGENCE_BOX_Z, _check_state, check_state
+
+    rng = np.random.default_rng(8)
+    max_speed = np.array([120.0, 40.0, 200.0, 60.0])
+    nan, inf = float("nan"), float("inf")
+    states = []
+    for _ in range(200):
+        q, dq, pos = rng.normal(0, 1, 4), rng.normal(0, 30, 4), rng.normal(0, 1, 3)
+        states.append((q, dq, pos))
+    for bad in (nan, inf, -inf, 1e308):
+        for k in range(3):
+            q, dq, pos = (a.copy() for a in states[k])
+            (q, dq, pos)[k][1] = bad
+            states.append((q, dq, pos))
+    base = states[0]
+    states += [
+        (base[0], np.array([120.0, 40.0, 200.0, -60.0]), base[2]),  # at the limits: passes
+        (base[0], np.array([120.0, 40.0000001, 0.0, 0.0]), base[2]),
+        (base[0], base[1], np.array([DIVERGENCE_BOX_XY, -DIVERGENCE_BOX_XY, DIVERGENCE_BOX_Z[0]])),
+        (base[0], base[1], np.array([0.0, 100.0000001, 1.0])),
+        (base[0], base[1], np.array([0.0, 0.0, DIVERGENCE_BOX_Z[1] + 1e-9])),
+        (np.array([1e308, 1e308, 0.0, 0.0]), base[1], base[2]),  # finite, with a sum that is not
+        (list(base[0]), list(base[1]), list(base[2])),  # lists, not arrays
+    ]
+    passed = 0
+    for q, dq, pos in states:
+        obs = Observation(0.256, q, dq, pos, np.array([0, 0, 0, 1.0]), frozenset())
+        verdict = outcome(check_state, obs, max_speed)
+        assert verdict == outcome(_check_state, obs, max_speed), (q, dq, pos)
+        passed += verdict is None
+    assert 0 < passed < len(states)

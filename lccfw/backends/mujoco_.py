@@ -48,7 +48,7 @@ import numpy as np  # noqa: E402
 from pydantic import Field  # noqa: E402
 
 from lccfw.render import Camera, Pose, Renderer, Viewer  # noqa: E402
-from lccfw.robot import BackendOptions, InitialState, ModelInfo, Observation, Robot, RobotDescription  # noqa: E402
+from lccfw.robot import BackendOptions, InitialState, ModelInfo, Observation, Robot, RobotDescription, clip  # noqa: E402
 
 __all__ = ["MuJoCoOptions", "MuJoCoRobot", "MuJoCoRenderer", "MuJoCoViewer"]
 
@@ -76,7 +76,11 @@ _DIVERGENCE_WARNINGS = (
     mujoco.mjtWarning.mjWARN_BADQPOS,
 )
 _DIVERGENCE_INDEX = np.array([int(w) for w in _DIVERGENCE_WARNINGS])
+# ... read as one slice of the warning counters (they are neighbours in mjtWarning)
+_DIVERGENCE_SLICE = slice(int(_DIVERGENCE_INDEX.min()), int(_DIVERGENCE_INDEX.max()) + 1)
+assert sorted(_DIVERGENCE_INDEX.tolist()) == list(range(_DIVERGENCE_SLICE.start, _DIVERGENCE_SLICE.stop))
 _XYZW = np.array([1, 2, 3, 0])  # MuJoCo's quaternions are (w, x, y, z)
+_sum = np.add.reduce  # ndarray.sum without its Python wrapper
 _QPOS_XYZW = _XYZW + 3  # the free joint's quaternion in qpos
 
 
@@ -122,11 +126,25 @@ class _World:
         self.rbound = model.geom_rbound.copy()
         self.rbound[self.floor] = -np.inf  # never near itself
         self.near_floor = CONTACT_DISTANCE + 1e-6
+        # ... tested as geom_z < rbound + near_floor (one comparison a step; the 1 um of slack above
+        # CONTACT_DISTANCE is far more than the rounding of either form, so the same geoms are asked)
+        self.near_z = self.rbound + self.near_floor
+        self.near = np.zeros(model.ngeom, dtype=bool)
         # views of the data arrays read at every step (the data's buffers never move)
         self.geom_z = self.data.geom_xpos[:, 2]
         self.qpos, self.qvel = self.data.qpos, self.data.qvel
         self.fromto = np.zeros(6)
         self.warnings = self.data.warning.number  # a view of the data's warning counters
+        # the joints' addresses as slices where they are consecutive (as MuJoCo numbers a URDF's
+        # joints): a slice copy costs less than an index array's gather, and reads the same values
+        self.q_at, self.dq_at = _as_slice(self.qadr), _as_slice(self.vadr)
+
+
+def _as_slice(index: np.ndarray) -> slice | np.ndarray:
+    """``index`` as the slice it is (consecutive, increasing), else itself."""
+    if index.size and np.array_equal(index, np.arange(index[0], index[0] + index.size)):
+        return slice(int(index[0]), int(index[0]) + index.size)
+    return index
 
 
 class MuJoCoRobot(Robot):
@@ -307,20 +325,21 @@ class MuJoCoRobot(Robot):
         self.data.ctrl[self._vel_act] = self.checked_command(v, self._vel_limit)
 
     def step(self) -> None:
-        m, d = self.model, self.data
+        m, d, w = self.model, self.data, self._w
         # anti-windup: the reference leads the joint by at most the error that saturates the servo
         # (effort / kp); a blocked joint does not wind its reference up and spring back later
-        q = d.qpos[self._vel_qadr]
-        r = d.act[self._vel_actadr]
-        d.act[self._vel_actadr] = np.clip(r, q - self._windup, q + self._windup)
-        warnings = self._w.warnings
-        before = warnings[_DIVERGENCE_INDEX].tolist()
+        q = w.qpos[self._vel_qadr]
+        actadr, lead = self._vel_actadr, self._windup
+        d.act[actadr] = clip(d.act[actadr], q - lead, q + lead)
+        warnings = w.warnings
+        before = warnings[_DIVERGENCE_SLICE].tolist()
         mujoco.mj_step(m, d, nstep=self.substeps)
         t0 = self._time
         self._time += self.control_dt
-        after = warnings[_DIVERGENCE_INDEX].tolist()
+        after = warnings[_DIVERGENCE_SLICE].tolist()
         # |qpos|, |qvel| < 1e10 unless MuJoCo warned (mjMAXVAL), so the sum is finite iff every entry is
-        if after != before or not math.isfinite(self._w.qpos.sum() + self._w.qvel.sum()):
+        if after != before or not math.isfinite(_sum(w.qpos) + _sum(w.qvel)):
+            after, before = warnings[_DIVERGENCE_INDEX].tolist(), [before[i - _DIVERGENCE_SLICE.start] for i in _DIVERGENCE_INDEX]
             names = [w.name for w, a, b in zip(_DIVERGENCE_WARNINGS, after, before) if a != b]
             raise SimulationError(
                 f"MuJoCo simulation diverged between t={t0:.3f} s and t={self._time:.3f} s "
@@ -334,8 +353,10 @@ class MuJoCoRobot(Robot):
     def observe(self) -> Observation:
         world = self._w
         qpos = world.qpos
-        q = qpos[world.qadr]
-        dq = world.qvel[world.vadr]
+        q = qpos[world.q_at]
+        dq = world.qvel[world.dq_at]
+        if world.q_at.__class__ is slice:
+            q, dq = q.copy(), dq.copy()
         if self._fixed:
             pos = self.model.body_pos[world.base_body].copy()
             xyzw = self.model.body_quat[world.base_body][_XYZW]
@@ -347,7 +368,7 @@ class MuJoCoRobot(Robot):
     def _contacts(self) -> frozenset[str]:
         m, d, w = self.model, self.data, self._w
         dist = mujoco.mj_geomDistance
-        near = np.flatnonzero(w.geom_z - w.rbound < w.near_floor).tolist()
+        near = np.less(w.geom_z, w.near_z, out=w.near).nonzero()[0].tolist()
         return frozenset(
             w.geom_link[g] for g in near if dist(m, d, g, w.floor, CONTACT_DISTANCE, w.fromto) < CONTACT_DISTANCE
         )

@@ -49,7 +49,7 @@ from lccfw.exceptions import RenderError, SimulationError
 from pydantic import Field
 
 from lccfw.render import Camera, Pose, Renderer, Viewer
-from lccfw.robot import BackendOptions, InitialState, ModelInfo, Observation, Robot, RobotDescription
+from lccfw.robot import BackendOptions, InitialState, ModelInfo, Observation, Robot, RobotDescription, clip
 
 __all__ = ["PyBulletRobot", "PyBulletRenderer", "PyBulletViewer"]
 
@@ -255,7 +255,7 @@ class PyBulletRobot(Robot):
             # anti-windup, once per control period: the reference leads the joint by at most servo_windup
             q = np.fromiter((s[0] for s in p.getJointStates(self._body, self._vel_ids)), dtype=float, count=n)
             lead = self.options.servo_windup
-            ref = np.clip(self._ref, q - lead, q + lead)
+            ref = clip(self._ref, q - lead, q + lead)
             v, dt = self._v, self.physics_dt
             velocities = v.tolist()
         for _ in range(self.substeps):
@@ -266,7 +266,7 @@ class PyBulletRobot(Robot):
                     self._body, self._vel_ids, pybullet.POSITION_CONTROL, targetPositions=ref.tolist(),
                     targetVelocities=velocities, forces=self._vel_force, positionGains=self._gains, velocityGains=self._ones,
                 )
-                ref = np.clip(ref + v * dt, self._ref_lo, self._ref_hi)
+                ref = clip(ref + v * dt, self._ref_lo, self._ref_hi)
             if self._push is not None:
                 self._apply_push()
             step()

@@ -41,8 +41,11 @@ class PIDLayer(Layer):
 
     def __init__(self, n: int, options: PIDOptions | None = None) -> None:
         super().__init__(n, options)
-        self._prev = np.zeros(self.n)
-        self._sum = np.zeros(self.n)
+        # the previous error and the error sum, per joint, as Python floats: on a few joints the
+        # arithmetic of a step costs less in floats than in numpy calls, and it is the same IEEE
+        # arithmetic element by element (tested against the array formula)
+        self._prev = [0.0] * self.n
+        self._sum = [0.0] * self.n
         self._first = True
 
     def initial_params(self) -> np.ndarray:
@@ -57,17 +60,22 @@ class PIDLayer(Layer):
         return {"gains": gains, "kp": gains[:, 0], "kd": gains[:, 1], "ki": gains[:, 2]}
 
     def reset(self) -> None:
-        self._prev[:] = 0.0
-        self._sum[:] = 0.0
+        self._prev = [0.0] * self.n
+        self._sum = [0.0] * self.n
         self._first = True
 
     def __call__(self, e: np.ndarray) -> np.ndarray:
-        e = self.check_input(e)
+        # u = kp e + kd (e - prev) + ki sum, evaluated in this order for each joint
+        errors = self.check_input(e).tolist()
         if self._first:
-            self._prev[:] = e
+            self._prev = errors
             self._first = False
-        self._sum += e
-        g = self.params.reshape(self.n, 3)
-        u = g[:, 0] * e + g[:, 1] * (e - self._prev) + g[:, 2] * self._sum
-        self._prev[:] = e
-        return u
+        prev, total, g = self._prev, self._sum, self.params.tolist()
+        u = []
+        for i, x in enumerate(errors):
+            s = total[i] + x
+            total[i] = s
+            k = 3 * i
+            u.append(g[k] * x + g[k + 1] * (x - prev[i]) + g[k + 2] * s)
+        self._prev = errors
+        return np.array(u)
