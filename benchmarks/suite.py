@@ -162,7 +162,8 @@ def bench_episode(backend: str, args: argparse.Namespace) -> Iterator[dict]:
 def bench_env_step(backend: str, args: argparse.Namespace) -> Iterator[dict]:
     from lccfw.gym import OneLegEquilibriumEnv
 
-    env = OneLegEquilibriumEnv(backend=backend, overrides=[f"task.duration={args.duration}"], terminate_on_fall=False)
+    # every step simulated (no end at the fall): the raw loop replays every action
+    env = OneLegEquilibriumEnv(backend=backend, overrides=[f"task.duration={args.duration}", "task.end_on_fall=false"], terminate_on_fall=False)
     n = env.task.n_steps
     lim = env.action_space.high
     actions = np.random.default_rng(0).uniform(-0.2, 0.2, size=(n, lim.size)) * lim

@@ -179,7 +179,7 @@ class FallChecker:
         feet = sorted(self.feet & obs.contacts)
         on_ground = bool(obs.contacts - self.feet) or com[2] < self.min_com_height
         if feet:
-            corners = np.vstack([self.com_model.sole_corners(f)[:, :2] for f in feet])
+            corners = np.concatenate([self.com_model.sole_corners(f)[:, :2] for f in feet])  # np.vstack's result
             margin = support_margin(com[:2], corners)
         else:
             margin = -np.inf

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 from collections.abc import Sequence
+from math import isfinite
 from pathlib import Path
 from typing import Any
 
@@ -145,7 +146,7 @@ class OneLegEquilibriumEnv(gymnasium.Env[np.ndarray, np.ndarray]):
         a = np.asarray(action, dtype=np.float64)
         if a.shape != self.action_space.shape:
             raise ShapeError(f"the action must have shape {self.action_space.shape} (velocities of {', '.join(self.action_joints)}), got {a.shape}")
-        if not np.all(np.isfinite(a)):
+        if not isfinite(sum(a.tolist())) and not np.all(np.isfinite(a)):  # (a finite sum: every entry is finite)
             raise InvalidConfig(f"the action must be finite, got {a.tolist()}")
         try:
             self.robot.apply(a)
