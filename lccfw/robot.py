@@ -4,12 +4,12 @@ from __future__ import annotations
 
 import hashlib
 import importlib.resources
-from math import isfinite
 import tomllib
 import xml.etree.ElementTree as ET
 from abc import ABC, abstractmethod
 from collections.abc import Sequence
 from dataclasses import dataclass, field
+from math import isfinite
 from pathlib import Path
 from typing import TYPE_CHECKING, ClassVar, NamedTuple
 

@@ -340,7 +340,7 @@ class MuJoCoRobot(Robot):
         # |qpos|, |qvel| < 1e10 unless MuJoCo warned (mjMAXVAL), so the sum is finite iff every entry is
         if after != before or not math.isfinite(_sum(w.qpos) + _sum(w.qvel)):
             after, before = warnings[_DIVERGENCE_INDEX].tolist(), [before[i - _DIVERGENCE_SLICE.start] for i in _DIVERGENCE_INDEX]
-            names = [w.name for w, a, b in zip(_DIVERGENCE_WARNINGS, after, before) if a != b]
+            names = [warning.name for warning, a, b in zip(_DIVERGENCE_WARNINGS, after, before) if a != b]
             raise SimulationError(
                 f"MuJoCo simulation diverged between t={t0:.3f} s and t={self._time:.3f} s "
                 f"({', '.join(names) or 'non-finite state'}; MuJoCo would have reset it silently)"
