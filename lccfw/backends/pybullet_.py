@@ -57,7 +57,7 @@ from lccfw.exceptions import RenderError, SimulationError
 from pydantic import Field
 
 from lccfw.render import Camera, Pose, Renderer, Viewer
-from lccfw.robot import BackendOptions, InitialState, ModelInfo, Observation, Push, Robot, RobotDescription
+from lccfw.robot import BackendOptions, InitialState, ModelInfo, Observation, Push, Robot, RobotDescription, clip
 
 __all__ = ["PyBulletRobot", "PyBulletRenderer", "PyBulletViewer"]
 
@@ -329,7 +329,7 @@ class PyBulletRobot(Robot):
             # anti-windup, once per control period: the reference leads the joint by at most servo_windup
             q = np.fromiter((s[0] for s in p.getJointStates(self._body, self._vel_ids)), dtype=float, count=n)
             lead = self.options.servo_windup
-            ref = np.clip(self._ref, q - lead, q + lead)
+            ref = clip(self._ref, q - lead, q + lead)
             v, dt = self._v, self.physics_dt
             velocities = v.tolist()
         first = int(round(self._time / self.physics_dt))
@@ -342,7 +342,7 @@ class PyBulletRobot(Robot):
                     self._body, self._vel_ids, pybullet.POSITION_CONTROL, targetPositions=ref.tolist(),
                     targetVelocities=velocities, forces=self._vel_force, positionGains=self._gains, velocityGains=self._ones,
                 )
-                ref = np.clip(ref + v * dt, self._ref_lo, self._ref_hi)
+                ref = clip(ref + v * dt, self._ref_lo, self._ref_hi)
             if self._push is not None:
                 self._apply_push()
             if scheduled is not None and k in scheduled[2]:
