@@ -435,6 +435,25 @@ class Robot(ABC):
         :attr:`perturbations`; this default refuses any perturbation."""
         self.check_perturbations(mass_scale=mass_scale, friction_scale=friction_scale, push=push)
 
+    def checked_perturbation(
+        self, mass_scale: Mapping[str, float] | None, friction_scale: float | None, push: Push | None
+    ) -> tuple[dict[str, float], float | None]:
+        """The arguments of :meth:`perturb` checked against this robot (:class:`SimulationError`
+        for a link it lacks or a factor that is not finite and > 0), as the mass factors that
+        differ from 1 and the friction factor (``None`` when nominal). For backends' ``perturb``."""
+        links = set(self.description.links)
+        for link, scale in (mass_scale or {}).items():
+            if link not in links:
+                raise SimulationError(f"mass_scale names '{link}', which is not a link of robot '{self.description.name}'")
+            if not (isfinite(scale) and scale > 0):
+                raise SimulationError(f"mass_scale of link '{link}' must be finite and > 0, got {scale}")
+        if friction_scale is not None and not (isfinite(friction_scale) and friction_scale > 0):
+            raise SimulationError(f"friction_scale must be finite and > 0, got {friction_scale}")
+        if push is not None and push.link not in links:
+            raise SimulationError(f"the push names '{push.link}', which is not a link of robot '{self.description.name}'")
+        masses = {k: float(v) for k, v in (mass_scale or {}).items() if v != 1.0}
+        return masses, None if friction_scale in (None, 1.0) else float(friction_scale)
+
     def check_perturbations(self, **given: object) -> None:
         """:class:`InvalidConfig` for a perturbation in ``given`` (name -> value, None = not
         asked for) that this backend does not support."""

@@ -301,18 +301,7 @@ class MuJoCoRobot(Robot):
         friction_scale: float | None = None,
         push: Push | None = None,
     ) -> None:
-        bodies = set(self.description.links)
-        for link, scale in (mass_scale or {}).items():
-            if link not in bodies:
-                raise SimulationError(f"mass_scale names '{link}', which is not a link of robot '{self.description.name}'")
-            if not (math.isfinite(scale) and scale > 0):
-                raise SimulationError(f"mass_scale of link '{link}' must be finite and > 0, got {scale}")
-        if friction_scale is not None and not (math.isfinite(friction_scale) and friction_scale > 0):
-            raise SimulationError(f"friction_scale must be finite and > 0, got {friction_scale}")
-        if push is not None and push.link not in bodies:
-            raise SimulationError(f"the push names '{push.link}', which is not a link of robot '{self.description.name}'")
-        self._mass_scale = {k: float(v) for k, v in (mass_scale or {}).items() if v != 1.0}
-        self._friction_scale = None if friction_scale in (None, 1.0) else float(friction_scale)
+        self._mass_scale, self._friction_scale = self.checked_perturbation(mass_scale, friction_scale, push)
         self._push = push
         self._push_steps = push.physics_steps(self.physics_dt) if push is not None else range(0)
         self._perturbed.clear()

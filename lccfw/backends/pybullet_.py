@@ -230,18 +230,8 @@ class PyBulletRobot(Robot):
         friction_scale: float | None = None,
         push: Push | None = None,
     ) -> None:
-        links = set(self.description.links)
-        for link, scale in (mass_scale or {}).items():
-            if link not in links:
-                raise SimulationError(f"mass_scale names '{link}', which is not a link of robot '{self.description.name}'")
-            if not (np.isfinite(scale) and scale > 0):
-                raise SimulationError(f"mass_scale of link '{link}' must be finite and > 0, got {scale}")
-        if friction_scale is not None and not (np.isfinite(friction_scale) and friction_scale > 0):
-            raise SimulationError(f"friction_scale must be finite and > 0, got {friction_scale}")
-        if push is not None and push.link not in links:
-            raise SimulationError(f"the push names '{push.link}', which is not a link of robot '{self.description.name}'")
-        masses = tuple(sorted((k, float(v)) for k, v in (mass_scale or {}).items() if v != 1.0))
-        self._wanted = (masses, None if friction_scale in (None, 1.0) else float(friction_scale))
+        masses, friction = self.checked_perturbation(mass_scale, friction_scale, push)
+        self._wanted = (tuple(sorted(masses.items())), friction)
         self._scheduled_push = push
 
     def _record_nominal(self, fixed: bool) -> None:
