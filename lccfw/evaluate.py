@@ -76,6 +76,29 @@ def layer1_params(doc: dict[str, Any], joints: tuple[str, ...] | list[str]) -> n
     return np.array([doc["pid_gains"][j][k] for j in joints for k in ("kp", "kd", "ki")], dtype=float)
 
 
+
+def check_task_joints(source: dict[str, Any], experiment: Experiment) -> None:
+    """:class:`InvalidConfig` when the run's task joints are not the experiment's."""
+    joints = list(experiment.task.joints)
+    if joints != source["task_joints"]:
+        raise InvalidConfig(f"the run's task joints {source['task_joints']} differ from the config's {joints}")
+
+
+def learned_params(source: dict[str, Any], experiment: Experiment, result_file: Path) -> tuple[np.ndarray, np.ndarray]:
+    """The run's learned layer-1 and layer-2 parameters, checked by building the learned
+    controller of ``experiment`` with them (:class:`RunDirectoryError` naming ``result_file``)."""
+    joints = experiment.task.joints
+    try:
+        pid = layer1_params(source, joints)
+        w = np.asarray(source["layer2_params"], dtype=float)
+        experiment.build_controller(EpisodeSpec("final", joints, False, tuple(pid.tolist()), True), w)  # shapes checked
+    except (KeyError, TypeError, ValueError) as exc:
+        if isinstance(exc, LccfwError):
+            raise RunDirectoryError(f"'{result_file}' does not hold parameters this config can use: {exc}") from None
+        cause = f"it lacks {exc}" if isinstance(exc, KeyError) else f"{type(exc).__name__}: {exc}"
+        raise RunDirectoryError(f"'{result_file}' is not a run record lccfw can evaluate: {cause}") from None
+    return pid, w
+
 def _evaluation_dir(run_dir: Path, backend: str) -> Path:
     root = run_dir / "evaluations"
     out = root / backend
@@ -107,18 +130,8 @@ def _prepare(run_dir: Path, backend: str | None, overrides: list[str] | tuple[st
     # the training engine's options in the run's config do not carry over to another engine
     config = load_config(run_dir / "config.toml", list(overrides), cli={"backend.name": backend})
     experiment = Experiment(config, learner=False)
-    joints = experiment.task.joints
-    if list(joints) != source["task_joints"]:
-        raise InvalidConfig(f"the run's task joints {source['task_joints']} differ from the config's {list(joints)}")
-    try:
-        pid = layer1_params(source, joints)
-        w = np.asarray(source["layer2_params"], dtype=float)
-        experiment.build_controller(EpisodeSpec("final", joints, False, tuple(pid.tolist()), True), w)  # shapes checked
-    except (KeyError, TypeError, ValueError) as exc:
-        if isinstance(exc, LccfwError):
-            raise RunDirectoryError(f"'{run_dir / RESULT_FILE}' does not hold parameters this config can use: {exc}") from None
-        cause = f"it lacks {exc}" if isinstance(exc, KeyError) else f"{type(exc).__name__}: {exc}"
-        raise RunDirectoryError(f"'{run_dir / RESULT_FILE}' is not a run record lccfw can evaluate: {cause}") from None
+    check_task_joints(source, experiment)
+    pid, w = learned_params(source, experiment, run_dir / RESULT_FILE)
     experiment.check_engine()
     return _Prepared(run_dir, source, config, experiment, pid, w)
 

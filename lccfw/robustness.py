@@ -51,7 +51,7 @@ import numpy as np
 from lccfw.config import Config, config_document, load_config
 from lccfw.controller import Controller
 from lccfw.episode import EpisodeResult, run_episode
-from lccfw.evaluate import layer1_params, load_run, require_keys
+from lccfw.evaluate import check_task_joints, learned_params, load_run, require_keys
 from lccfw.exceptions import InvalidConfig, LccfwError, RunDirectoryError
 from lccfw.io import atomic_write_bytes, atomic_write_json, atomic_write_text
 from lccfw.protocol import Evaluator, Experiment
@@ -385,22 +385,11 @@ def robustness_run(
         for perturbation, value in (("mass", options.mass), ("friction", options.friction), ("push", options.push)):
             if value and perturbation not in experiment.backend_cls.perturbations:
                 raise InvalidConfig(unsupported_perturbation(experiment.backend_cls, perturbation, _option_of(perturbation)))
-        joints = experiment.task.joints
-        if list(joints) != source["task_joints"]:
-            raise InvalidConfig(f"the run's task joints {source['task_joints']} differ from the config's {list(joints)}")
+        check_task_joints(source, experiment)
         options.check(n_steps=experiment.task.n_steps)
         chosen.append(_Backend(b, config, experiment))
     first = chosen[0].experiment
-    joints = first.task.joints
-    try:
-        pid = layer1_params(source, joints)
-        w = np.asarray(source["layer2_params"], dtype=float)
-        first.build_controller(EpisodeSpec("final", joints, False, tuple(pid.tolist()), True), w)  # shapes checked
-    except (KeyError, TypeError, ValueError) as exc:
-        if isinstance(exc, LccfwError):
-            raise RunDirectoryError(f"'{run_dir / RESULT_FILE}' does not hold parameters this config can use: {exc}") from None
-        cause = f"it lacks {exc}" if isinstance(exc, KeyError) else f"{type(exc).__name__}: {exc}"
-        raise RunDirectoryError(f"'{run_dir / RESULT_FILE}' is not a run record lccfw can evaluate: {cause}") from None
+    pid, w = learned_params(source, first, run_dir / RESULT_FILE)
     for b in chosen:
         b.experiment.check_engine()
     desc = first.description
