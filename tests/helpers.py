@@ -4,6 +4,7 @@ import os
 import shutil
 import subprocess
 import sys
+import textwrap
 from pathlib import Path
 
 import numpy as np
@@ -135,3 +136,12 @@ def episode_digest(result):
 
     feed(result)
     return h.hexdigest()
+
+
+def fake_distribution(root, dist, version, ep_name, module, source):
+    """A plugin module and a dist-info declaring it in the lccfw entry-point group, under ``root``."""
+    (root / f"{module}.py").write_text(textwrap.dedent(source))
+    info = root / f"{dist.replace('-', '_')}-{version}.dist-info"
+    info.mkdir()
+    (info / "METADATA").write_text(f"Metadata-Version: 2.1\nName: {dist}\nVersion: {version}\n")
+    (info / "entry_points.txt").write_text(f"[lccfw]\n{ep_name} = {module}\n")

@@ -13,17 +13,15 @@ import shutil
 import signal
 import subprocess
 import sys
-import textwrap
 import time
-import zipfile
 
 import numpy as np
 import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from helpers import with_plugins
-from lccfw.checkpoint import Checkpoint, RunState
+from helpers import fake_distribution, with_plugins
+from lccfw.checkpoint import Checkpoint
 from lccfw.config import dump_config, load_config
 from lccfw.datafile import DataError, decode_document, encode_document
 from lccfw.exceptions import InvalidConfig, RunDirectoryError, SimulationError
@@ -608,20 +606,12 @@ def test_ctrl_c_during_start_up_is_one_line_without_a_traceback(tmp_path):
 # -- plugins that exit or register garbage ------------------------------------------------------------------
 
 
-def _fake_distribution(root, dist, version, ep_name, module, source):
-    (root / f"{module}.py").write_text(textwrap.dedent(source))
-    info = root / f"{dist.replace('-', '_')}-{version}.dist-info"
-    info.mkdir()
-    (info / "METADATA").write_text(f"Metadata-Version: 2.1\nName: {dist}\nVersion: {version}\n")
-    (info / "entry_points.txt").write_text(f"[lccfw]\n{ep_name} = {module}\n")
-
-
 def test_plugins_that_exit_or_register_a_non_class_are_skipped_or_refused_with_one_line(tmp_path):
-    _fake_distribution(tmp_path, "lccfw-exiter", "0.1.0", "exiter", "lccfw_exiter", """
+    fake_distribution(tmp_path, "lccfw-exiter", "0.1.0", "exiter", "lccfw_exiter", """
         import sys
         sys.exit(7)
         """)
-    _fake_distribution(tmp_path, "lccfw-hookexit", "0.1.0", "hookexit", "lccfw_hookexit", """
+    fake_distribution(tmp_path, "lccfw-hookexit", "0.1.0", "hookexit", "lccfw_hookexit", """
         import sys
         import lccfw
 
@@ -629,7 +619,7 @@ def test_plugins_that_exit_or_register_a_non_class_are_skipped_or_refused_with_o
         def lccfw_register_learners():
             sys.exit(8)
         """)
-    _fake_distribution(tmp_path, "lccfw-nonclass", "0.1.0", "nonclass", "lccfw_nonclass", """
+    fake_distribution(tmp_path, "lccfw-nonclass", "0.1.0", "nonclass", "lccfw_nonclass", """
         import lccfw
 
         @lccfw.hookimpl

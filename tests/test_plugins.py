@@ -9,6 +9,7 @@ import lccfw
 from lccfw.exceptions import DuplicatePluginError, PluginImportError, SkippedPluginError, UnknownPluginError
 from lccfw.plugins import get_plugin_manager, get_registry, reset
 from lccfw.registry import Registration, Registry
+from helpers import fake_distribution
 from helpers import lccfw as lccfw_cli
 
 
@@ -181,20 +182,11 @@ def test_third_party_package_is_found_through_the_lccfw_entry_point_group(tmp_pa
     assert off.returncode == 0 and " demo " not in off.stdout and " wp " in off.stdout
 
 
-def _fake_distribution(root, dist, version, ep_name, module, source):
-    """A plugin module and a dist-info declaring it in the lccfw entry-point group, under ``root``."""
-    (root / f"{module}.py").write_text(textwrap.dedent(source))
-    info = root / f"{dist.replace('-', '_')}-{version}.dist-info"
-    info.mkdir()
-    (info / "METADATA").write_text(f"Metadata-Version: 2.1\nName: {dist}\nVersion: {version}\n")
-    (info / "entry_points.txt").write_text(f"[lccfw]\n{ep_name} = {module}\n")
-
-
 @pytest.fixture(scope="module")
 def broken_plugins(tmp_path_factory):
     """One good third-party plugin beside four broken ones, each broken in its own way."""
     root = tmp_path_factory.mktemp("site")
-    _fake_distribution(root, "lccfw-good", "1.0.0", "good", "lccfw_good", """
+    fake_distribution(root, "lccfw-good", "1.0.0", "good", "lccfw_good", """
         import lccfw
         from lccfw.learners.weight_perturbation import WeightPerturbation
 
@@ -205,7 +197,7 @@ def broken_plugins(tmp_path_factory):
         def lccfw_register_learners():
             return {"good": Good}
         """)
-    _fake_distribution(root, "lccfw-noimport", "0.1.0", "noimport", "lccfw_noimport", """
+    fake_distribution(root, "lccfw-noimport", "0.1.0", "noimport", "lccfw_noimport", """
         import lccfw
         import not_a_module_xyz
 
@@ -213,7 +205,7 @@ def broken_plugins(tmp_path_factory):
         def lccfw_register_learners():
             return {"noimp": "lccfw_noimport:X"}
         """)
-    _fake_distribution(root, "lccfw-raiser", "0.2.0", "raiser", "lccfw_raiser", """
+    fake_distribution(root, "lccfw-raiser", "0.2.0", "raiser", "lccfw_raiser", """
         import lccfw
 
         @lccfw.hookimpl
@@ -224,14 +216,14 @@ def broken_plugins(tmp_path_factory):
         def lccfw_register_learners():
             raise RuntimeError("boom")
         """)
-    _fake_distribution(root, "lccfw-dup", "0.3.0", "dup", "lccfw_dup", """
+    fake_distribution(root, "lccfw-dup", "0.3.0", "dup", "lccfw_dup", """
         import lccfw
 
         @lccfw.hookimpl
         def lccfw_register_learners():
             return {"wp": "lccfw_dup:WP", "dupl": "lccfw_dup:Other"}
         """)
-    _fake_distribution(root, "lccfw-typo", "0.4.0", "typo", "lccfw_typo", """
+    fake_distribution(root, "lccfw-typo", "0.4.0", "typo", "lccfw_typo", """
         import lccfw
 
         @lccfw.hookimpl

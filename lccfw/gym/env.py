@@ -12,7 +12,7 @@ import numpy as np
 from gymnasium import spaces
 
 from lccfw.config import load_config
-from lccfw.exceptions import InvalidConfig, LccfwError, RenderError, ShapeError, SimulationError
+from lccfw.exceptions import InvalidConfig, LccfwError, ShapeError, SimulationError
 from lccfw.protocol import Experiment
 from lccfw.robot import InitialState, Observation
 
