@@ -18,6 +18,7 @@ The time on the ground is the number of ``on_ground`` steps times the control pe
 
 from __future__ import annotations
 
+import xml.etree.ElementTree as ET
 from collections.abc import Iterable, Sequence
 from math import sqrt
 from typing import NamedTuple
@@ -66,6 +67,7 @@ class CenterOfMassModel:
         c = description.sole_center
         self._sole_corners = np.array([c + [sx * hx, sy * hy, 0.0] for sx in (-1, 1) for sy in (-1, 1)])
         self.total_mass = float(pin.computeTotalMass(self.model))
+        self._inertials: dict[str, tuple[float, np.ndarray]] | None = None
 
     def configuration(self, base_position: np.ndarray, base_quat_xyzw: np.ndarray, q: np.ndarray) -> np.ndarray:
         cfg = self._q
@@ -106,17 +108,32 @@ class CenterOfMassModel:
     ) -> dict[str, tuple[float, np.ndarray]]:
         """Mass [kg] and world CoM [m] of each body, by URDF link name (for parity checks).
 
-        Each link of this robot hangs on its own joint (no fixed joints), so a joint's inertia is
-        exactly its child link's."""
+        Each link's own ``<inertial>`` from the URDF, placed by Pinocchio's kinematics of its link
+        frame. (Pinocchio merges a link on a fixed joint into its parent joint's inertia, so the
+        joint inertias would count such a link twice; a link without ``<inertial>`` has mass 0.)"""
         cfg = self.configuration(base_position, base_quat_xyzw, q)
-        pin.forwardKinematics(self.model, self.data, cfg)
+        pin.framesForwardKinematics(self.model, self.data, cfg)
+        inertials = self._link_inertials()
         out = {}
-        for frame in self.model.frames:
+        for i, frame in enumerate(self.model.frames):
             if frame.type == pin.FrameType.BODY:
-                inertia = self.model.inertias[frame.parentJoint]
-                com = self.data.oMi[frame.parentJoint].act(inertia.lever)
-                out[frame.name] = (float(inertia.mass), np.array(com))
+                mass, lever = inertials.get(frame.name, (0.0, np.zeros(3)))
+                out[frame.name] = (mass, np.array(self.data.oMf[i].act(lever)))
         return out
+
+    def _link_inertials(self) -> dict[str, tuple[float, np.ndarray]]:
+        """Mass [kg] and CoM in the link frame [m] of every URDF link with an ``<inertial>``."""
+        if self._inertials is None:
+            root = ET.parse(self.description.urdf).getroot()
+            self._inertials = {}
+            for link in root.findall("link"):
+                mass = link.find("inertial/mass")
+                if mass is None:
+                    continue
+                origin = link.find("inertial/origin")
+                xyz = origin.get("xyz", "0 0 0") if origin is not None else "0 0 0"
+                self._inertials[link.get("name", "")] = (float(mass.get("value", "0")), np.array([float(v) for v in xyz.split()]))
+        return self._inertials
 
 
 def _joint_axis(joint: pin.JointModel) -> np.ndarray:

@@ -387,8 +387,9 @@ class PyBulletRobot(Robot):
             lower.append(info[8])
             upper.append(info[9])
             effort.append(info[10])
-            # jointAxis is in the child link frame, which is the URDF joint frame
-            orn = p.getLinkState(body, int(j), computeForwardKinematics=True)[5]
+            # jointAxis is in the child's inertial (CoM) frame, which PyBullet's multibody uses as
+            # the link frame: rotate by that frame (index 1), not by the URDF link frame (index 5)
+            orn = p.getLinkState(body, int(j), computeForwardKinematics=True)[1]
             rot = np.array(p.getMatrixFromQuaternion(orn)).reshape(3, 3)
             axes.append(rot @ np.asarray(info[13]))
         names, masses, coms = self.link_world_coms()
