@@ -52,7 +52,10 @@ class CenterOfMassModel:
 
     def __init__(self, description: RobotDescription, joint_names: Sequence[str] | None = None) -> None:
         self.description = description
-        self.model = pin.buildModelFromUrdf(str(description.urdf), pin.JointModelFreeFlyer())
+        try:
+            self.model = pin.buildModelFromUrdf(str(description.urdf), pin.JointModelFreeFlyer())
+        except ValueError as exc:  # urdfdom prints its reason on stderr
+            raise InvalidConfig(f"Pinocchio cannot read {description.urdf}: {exc}".rstrip(".") + " (urdfdom's reason is printed above)") from None
         self.data = self.model.createData()
         names = list(joint_names if joint_names is not None else description.joint_names)
         idx = []
@@ -134,6 +137,56 @@ class CenterOfMassModel:
                 xyz = origin.get("xyz", "0 0 0") if origin is not None else "0 0 0"
                 self._inertials[link.get("name", "")] = (float(mass.get("value", "0")), np.array([float(v) for v in xyz.split()]))
         return self._inertials
+
+
+#: a sole corner further than this from the floor at the standing pose [m] is not on the floor
+SOLE_ON_FLOOR_TOL = 0.002
+#: collision shapes closer than this [m] are in contact (the engines would push them apart)
+CONTACT_DISTANCE = 0.0005
+
+
+def pose_problems(model: CenterOfMassModel, poses: dict[str, np.ndarray]) -> list[str]:
+    """What is wrong in the robot's poses, one line each: the soles of the standing pose not on
+    the floor (robot.toml's ``standing.base_position``), and collision shapes of two links that are
+    not parent and child (the pairs both engines collide) in contact in any of ``poses`` (name ->
+    every joint angle in the description's order, the base at its standing placement): a pair in
+    contact at the standing pose is pressed apart by the engines from the first step, and one along
+    the task motion locks a joint."""
+    d = model.description
+    base, quat = d.standing_base_position, np.array([0.0, 0.0, 0.0, 1.0])
+    problems = []
+    model.com(base, quat, d.standing_q())
+    for foot in d.feet:
+        z = model.sole_corners(foot)[:, 2]
+        if np.max(np.abs(z)) > SOLE_ON_FLOOR_TOL:
+            problems.append(
+                f"the {foot} sole is at z = {z.min():+.4f} .. {z.max():+.4f} m at the standing pose, not on the floor "
+                f"(robot.toml standing.base_position = {list(map(float, base))}; every corner must be within {SOLE_ON_FLOOR_TOL} m of z = 0)"
+            )
+    if not pin.WITH_COLLISION:
+        return problems + ["collisions at the standing pose not checked: this Pinocchio has no collision support"]
+    m = model.model
+    try:
+        geometry = pin.buildGeomFromUrdf(m, str(d.urdf), pin.GeometryType.COLLISION, package_dirs=[str(d.urdf.parent)])
+    except (RuntimeError, ValueError) as exc:
+        return problems + [f"collisions not checked: Pinocchio could not read the collision shapes of {d.urdf.name} ({exc})"]
+    objects = list(geometry.geometryObjects)
+    for a in range(len(objects)):
+        for b in range(a + 1, len(objects)):
+            ja, jb = objects[a].parentJoint, objects[b].parentJoint
+            if ja != jb and m.parents[ja] != jb and m.parents[jb] != ja:
+                geometry.addCollisionPair(pin.CollisionPair(a, b))
+    data, geometry_data = m.createData(), pin.GeometryData(geometry)
+    link = {i: m.frames[o.parentFrame].name for i, o in enumerate(objects)}
+    seen = set()
+    for pose, q in poses.items():
+        pin.computeDistances(m, data, geometry, geometry_data, model.configuration(base, quat, q))
+        for result, pair in zip(geometry_data.distanceResults, geometry.collisionPairs):
+            links = (link[pair.first], link[pair.second])
+            if result.min_distance < CONTACT_DISTANCE and links not in seen:
+                seen.add(links)
+                problems.append(f"links {links[0]} and {links[1]} are in contact (distance {result.min_distance * 1000:+.1f} mm) at the {pose}")
+    return problems
 
 
 def _joint_axis(joint: pin.JointModel) -> np.ndarray:

@@ -12,11 +12,12 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from lccfw.com import CenterOfMassModel, pinocchio_model_info
+from lccfw.com import CenterOfMassModel, pinocchio_model_info, pose_problems
+from lccfw.exceptions import InvalidConfig
 from lccfw.plugins import get_registry
-from lccfw.robot import InitialState, ModelInfo, RobotDescription
+from lccfw.robot import InitialState, ModelInfo, RobotDescription, urdf_problems
 
-__all__ = ["TOLERANCES", "ParityCheck", "model_infos", "parity_checks", "format_report"]
+__all__ = ["TOLERANCES", "ParityCheck", "model_infos", "model_problems", "parity_checks", "format_report"]
 
 #: quantity -> tolerance (absolute, in the quantity's unit)
 TOLERANCES = {
@@ -54,6 +55,32 @@ def model_infos(description: RobotDescription, backends: Sequence[str], *, physi
             robot.reset(InitialState(base.copy(), quat.copy(), q.copy()), velocity_joints=[])
             infos[name] = robot.model_info()
     return infos
+
+
+#: samples of the task motion checked for collisions, from the standing pose to the set points
+TASK_MOTION_SAMPLES = 10
+
+
+def model_problems(description: RobotDescription, task_joints: Sequence[str] = (), setpoints: Sequence[float] = ()) -> list[str]:
+    """Everything wrong with the robot files before any engine runs, one line each
+    (:func:`lccfw.robot.urdf_problems`, :func:`lccfw.com.pose_problems`): the collision check covers
+    the standing pose and the task motion, the task joints moved from standing to their set points
+    in :data:`TASK_MOTION_SAMPLES` equal steps (when the robot has every task joint)."""
+    problems = urdf_problems(description)
+    q0 = description.standing_q()
+    poses = {"standing pose": q0}
+    names = description.joint_names
+    if task_joints and all(j in names for j in task_joints):
+        idx = [names.index(j) for j in task_joints]
+        for k in range(1, TASK_MOTION_SAMPLES + 1):
+            q = q0.copy()
+            q[idx] += k / TASK_MOTION_SAMPLES * (np.asarray(setpoints, dtype=float) - q0[idx])
+            poses[f"task motion, {k}/{TASK_MOTION_SAMPLES} of the way to the set points"] = q
+    try:
+        model = CenterOfMassModel(description)
+    except InvalidConfig as exc:
+        return problems + [str(exc)]
+    return problems + pose_problems(model, poses)
 
 
 def _by_name(info: ModelInfo) -> dict[str, tuple[float, np.ndarray]]:

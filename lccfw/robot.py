@@ -182,6 +182,48 @@ def _parse_urdf(path: Path) -> tuple[list[JointInfo], list[str]]:
     return joints, links
 
 
+#: effort [N m] or velocity [rad/s] limits at or above this are the placeholders vendor URDFs carry
+#: (1000, 10000, 1e6 ...), not a real actuator's
+PLACEHOLDER_LIMIT = 1000.0
+
+
+def urdf_problems(description: RobotDescription) -> list[str]:
+    """What in the robot's URDF and robot.toml makes the engines' physics wrong or different,
+    one line each (empty when nothing is found): a ``base_link`` that is no link; links without
+    mass or inertia (PyBullet silently gives such a link 1 kg, MuJoCo merges or rejects it);
+    joints without ``<limit>``, or with a zero or placeholder effort or velocity limit (the motor
+    would have 0 N m, or no limit at all)."""
+    path = description.urdf
+    root = ET.parse(path).getroot()
+    problems = []
+    if description.base_link not in description.links:
+        problems.append(f"base_link '{description.base_link}' of robot.toml is not a link of {path.name}")
+    for link in root.findall("link"):
+        name = link.get("name", "")
+        inertial = link.find("inertial")
+        if inertial is None or inertial.find("mass") is None:
+            problems.append(f"link '{name}' of {path.name} has no <inertial> mass (PyBullet would give it 1 kg)")
+            continue
+        inertia = inertial.find("inertia")
+        diagonal = [float(inertia.get(k, "0")) for k in ("ixx", "iyy", "izz")] if inertia is not None else [0.0]
+        if not all(np.isfinite(v) and v > 0 for v in diagonal):
+            problems.append(f"link '{name}' of {path.name} has no positive <inertia> diagonal (ixx, iyy, izz)")
+    for j in root.findall("joint"):
+        if j.get("type") not in ("revolute", "continuous"):
+            continue
+        name, limit = j.get("name", ""), j.find("limit")
+        if limit is None:
+            problems.append(f"joint '{name}' of {path.name} has no <limit>: its motor would have 0 N m and no velocity limit")
+            continue
+        for key, unit in (("effort", "N m"), ("velocity", "rad/s")):
+            value = float(limit.get(key, "0"))
+            if not value > 0:
+                problems.append(f"joint '{name}' of {path.name} has {key} limit {value:g} {unit}: its motor could not move it")
+            elif value >= PLACEHOLDER_LIMIT:
+                problems.append(f"joint '{name}' of {path.name} has {key} limit {value:g} {unit}, a placeholder: give the actuator's real limit")
+    return problems
+
+
 @dataclass(frozen=True)
 class InitialState:
     """Where an episode starts. Quaternions are (x, y, z, w) everywhere in lccfw's interfaces."""

@@ -1,4 +1,7 @@
+import json
+
 import numpy as np
+import pytest
 from typer.testing import CliRunner
 
 from lccfw.cli import app
@@ -76,3 +79,68 @@ def test_rotated_inertial_frames_and_a_fixed_link_are_read_alike(tmp_path):
     assert masses == {"base": 2.0, "imu": 0.1, "thigh": 0.5, "foot": 0.3}
     # the hip axis y turned by the joint's 0.3 rad yaw, in the world frame
     np.testing.assert_allclose(infos["pybullet"].joint_axes_world[0], [-np.sin(0.3), np.cos(0.3), 0.0], atol=1e-9)
+
+
+def _tiny_robot(folder, urdf=None, **toml):
+    """The tiny robot standing with its sole on the floor (knee not rolled), edited by ``urdf``
+    (a function of the URDF text) and robot.toml keys."""
+    text = TINY_URDF.replace('<origin xyz="0 0 -0.2" rpy="0.2 0 0"/>', '<origin xyz="0 0 -0.2" rpy="0 0 0"/>')
+    folder.mkdir()
+    (folder / "tiny.urdf").write_text(urdf(text) if urdf else text)
+    meta = {"base_link": '"base"', "feet": '["foot"]', "base_position": "[0.0, 0.0, 0.27]", **toml}
+    (folder / "robot.toml").write_text(
+        f'name = "tiny"\nurdf = "tiny.urdf"\nbase_link = {meta["base_link"]}\nfeet = {meta["feet"]}\n'
+        f'[sole]\ncenter = [0.02, 0.0, -0.02]\nhalf_extents = [0.05, 0.03]\n[standing]\nbase_position = {meta["base_position"]}\n'
+    )
+    return folder
+
+
+def test_model_problems_of_humanoid25_and_of_a_sound_robot(tmp_path):
+    from lccfw.parity import model_problems
+    from lccfw.robot import load_description
+
+    assert model_problems(load_description("humanoid25"), ["back_roll", "left_hip_pitch", "left_knee_pitch"], [0.4, 1.5, 1.5]) == []
+    assert model_problems(load_description(_tiny_robot(tmp_path / "tiny")), ["hip"], [0.5]) == []
+
+
+@pytest.mark.parametrize(
+    "edit, toml, expected",
+    [
+        (lambda u: u.replace('<inertial><mass value="0.1"/><inertia ixx="1e-4" iyy="1e-4" izz="1e-4" ixy="0" ixz="0" iyz="0"/></inertial>', ""), {},
+         "link 'imu' of tiny.urdf has no <inertial> mass (PyBullet would give it 1 kg)"),
+        (lambda u: u.replace('ixx="0.002" iyy="0.003"', 'ixx="0" iyy="0.003"'), {}, "link 'thigh' of tiny.urdf has no positive <inertia> diagonal"),
+        (lambda u: u.replace('<limit lower="-1" upper="1" effort="5" velocity="6"/></joint>\n  <link name="foot">', '</joint>\n  <link name="foot">'), {},
+         "joint 'hip' of tiny.urdf has no <limit>: its motor would have 0 N m"),
+        (lambda u: u.replace('effort="5"', 'effort="1000"', 1), {}, "joint 'hip' of tiny.urdf has effort limit 1000 N m, a placeholder"),
+        (lambda u: u.replace('velocity="6"', 'velocity="0"', 1), {}, "joint 'hip' of tiny.urdf has velocity limit 0 rad/s"),
+        (None, {"base_link": '"pelvis"'}, "base_link 'pelvis' of robot.toml is not a link of tiny.urdf"),
+        (None, {"base_position": "[0.0, 0.0, 0.0]"}, "the foot sole is at z = -0.2700 .. -0.2700 m at the standing pose, not on the floor"),
+        (lambda u: u.replace(
+            '<collision><origin xyz="0.02 0 -0.01"/>',
+            '<collision><origin xyz="0 0 0.2"/><geometry><box size="0.03 0.03 0.1"/></geometry></collision>\n    <collision><origin xyz="0.02 0 -0.01"/>'), {},
+         "links base and foot are in contact (distance"),
+    ],
+    ids=["massless", "no-inertia", "no-limit", "placeholder-effort", "zero-velocity", "base-link", "buried", "overlap"],
+)
+def test_model_problems_name_the_file_and_what_is_wrong(tmp_path, edit, toml, expected):
+    from lccfw.parity import model_problems
+    from lccfw.robot import load_description
+
+    problems = model_problems(load_description(_tiny_robot(tmp_path / "tiny", edit, **toml)), ["hip"], [0.5])
+    assert problems[0].startswith(expected), problems
+    if "no <limit>" in expected:  # not a valid URDF for urdfdom either
+        assert len(problems) == 2 and problems[1].startswith("Pinocchio cannot read ") and problems[1].endswith("tiny.urdf does not contain a valid URDF model (urdfdom's reason is printed above)")
+    else:
+        assert len(problems) == 1, problems
+
+
+def test_robots_check_fails_on_a_problem_with_one_line_each(tmp_path):
+    folder = _tiny_robot(tmp_path / "tiny", lambda u: u.replace('effort="5"', 'effort="10000"'))
+    res = CliRunner().invoke(app, ["robots", "check", "--robot", str(folder), "--format", "text"])
+    assert res.exit_code == 1
+    problems = [line for line in res.output.splitlines() if line.startswith("problem: ")]
+    assert len(problems) == 2 and all("a placeholder" in p for p in problems), res.output
+    assert "Error: 2 problem(s) in the robot files (the 'problem:' lines)" in res.output
+    res = CliRunner().invoke(app, ["robots", "check", "--robot", str(folder), "--format", "json"])
+    doc = json.loads(res.stdout)
+    assert res.exit_code == 1 and len(doc["problems"]) == 2 and doc["failed"] == ["robot model"]

@@ -44,8 +44,9 @@ def check(
     """
     import json
 
+    from lccfw.config import load_config
     from lccfw.exceptions import InvalidConfig
-    from lccfw.parity import model_infos, parity_checks, format_report
+    from lccfw.parity import format_report, model_infos, model_problems, parity_checks
     from lccfw.plugins import get_registry
     from lccfw.robot import load_description
 
@@ -53,19 +54,22 @@ def check(
         raise InvalidConfig(f"--format must be text or json, got '{format_}'")
     description = load_description(robot)
     names = backend or get_registry().names("backend")
+    config = load_config(None, list(set_ or []))
+    problems = model_problems(description, config.task.joints, config.task.setpoints)
     infos = model_infos(description, names)
     checks = parity_checks(infos)
     failed = [c.quantity for c in checks if not c.ok]
-    doc: dict = {"robot": description.name, "urdf": str(description.urdf), "checks": [
+    doc: dict = {"robot": description.name, "urdf": str(description.urdf), "problems": problems, "checks": [
         {"quantity": c.quantity, "values": c.values, "max_diff": c.max_diff, "tolerance": c.tolerance, "ok": c.ok} for c in checks
     ]}
-    text = [f"robot {description.name} ({description.urdf})", format_report(checks, infos, verbose=verbose)]
+    text = [f"robot {description.name} ({description.urdf})"]
+    text += [f"problem: {p}" for p in problems]
+    text += [format_report(checks, infos, verbose=verbose)]
     if behaviour:
-        from lccfw.config import load_config, resolve_plugin_options
+        from lccfw.config import resolve_plugin_options
         from lccfw.parity import behaviour as run_behaviour
         from lccfw.parity import format_behaviour
 
-        config = load_config(None, list(set_ or []))
         extra = dict(config.backend.model_extra or {})
         registry = get_registry()
         # backend.* options apply to every checked engine that has them (backend.name is ignored here)
@@ -89,13 +93,15 @@ def check(
         failed += [f"standing ({n})" for n, ok in report.standing.items() if not ok]
         failed += report.failures()
         doc["behaviour"] = report.to_json()
-    doc["failed"] = failed
+    doc["failed"] = failed + (["robot model"] if problems else [])
     if format_ == "json":
         typer.echo(json.dumps(doc, indent=1))
     else:
         typer.echo("\n".join(text))
-    if failed:
-        typer.echo(f"Error: engines disagree beyond tolerance on: {', '.join(failed)}", err=True)
+    if failed or problems:
+        why = [f"{len(problems)} problem(s) in the robot files (the 'problem:' lines)"] if problems else []
+        why += [f"engines disagree beyond tolerance on: {', '.join(failed)}"] if failed else []
+        typer.echo(f"Error: {'; '.join(why)}", err=True)
         raise typer.Exit(code=1)
     if format_ == "text":
         typer.echo(f"all {len(checks)} checks within tolerance for {', '.join(infos)}")
