@@ -116,34 +116,63 @@ def load_description(name_or_path: str | Path) -> RobotDescription:
         return _read_description(folder)
     except InvalidConfig:
         raise
-    except (tomllib.TOMLDecodeError, ET.ParseError, KeyError, TypeError, ValueError, AttributeError, OSError) as exc:
+    except (KeyError, TypeError, ValueError, AttributeError, OSError) as exc:  # what the checks below did not foresee
         cause = f"missing key {exc}" if isinstance(exc, KeyError) else f"{type(exc).__name__}: {exc}"
         raise InvalidConfig(f"robot folder '{folder}' cannot be read: {cause}") from None
 
 
+def _numbers(where: Path, key: str, value: object, n: int, *, positive: bool = False) -> np.ndarray:
+    """``value`` as ``n`` finite floats (> 0 with ``positive``), else an InvalidConfig naming the key."""
+    ok = isinstance(value, list) and len(value) == n and all(isinstance(v, (int, float)) and not isinstance(v, bool) and isfinite(v) for v in value)
+    if ok and positive:
+        ok = all(v > 0 for v in value)  # type: ignore[union-attr]
+    if not ok:
+        what = f"a list of {n} finite numbers" + (" > 0" if positive else "")
+        raise InvalidConfig(f"{where}: {key} must be {what}, got {value!r}")
+    return np.asarray(value, dtype=float)
+
+
 def _read_description(folder: Path) -> RobotDescription:
-    meta = tomllib.loads((folder / "robot.toml").read_text())
+    toml = folder / "robot.toml"
+    try:
+        meta = tomllib.loads(toml.read_text())
+    except (tomllib.TOMLDecodeError, UnicodeDecodeError) as exc:
+        raise InvalidConfig(f"{toml} is not valid TOML: {exc}") from None
+    for key, kind in (("name", str), ("urdf", str), ("base_link", str), ("feet", list), ("sole", dict)):
+        if key not in meta:
+            hint = {"sole": " (a [sole] table with center = [x, y, z] and half_extents = [hx, hy] in each foot frame [m])",
+                    "feet": " (the links whose floor contact is allowed, e.g. feet = [\"left_foot\", \"right_foot\"])"}.get(key, "")
+            raise InvalidConfig(f"{toml}: missing key '{key}'{hint}")
+        if not isinstance(meta[key], kind) or (kind is str and not meta[key]):
+            raise InvalidConfig(f"{toml}: '{key}' must be a {'non-empty string' if kind is str else kind.__name__}, got {meta[key]!r}")
     urdf = folder / meta["urdf"]
-    joints, links = _parse_urdf(urdf)
+    if not urdf.is_file():
+        raise InvalidConfig(f"{toml}: urdf = '{meta['urdf']}', but {urdf} does not exist")
+    try:
+        joints, links = _parse_urdf(urdf)
+    except ET.ParseError as exc:
+        raise InvalidConfig(f"{urdf} is not well-formed XML: {exc}") from None
     sole = meta["sole"]
     standing = meta.get("standing", {})
     names = {j.name for j in joints}
     standing_joints = {str(k): float(v) for k, v in standing.get("joints", {}).items()}
     for key in standing_joints:
         if key not in names:
-            raise InvalidConfig(f"{folder / 'robot.toml'}: standing.joints has unknown joint '{key}'")
+            raise InvalidConfig(f"{toml}: standing.joints has unknown joint '{key}'")
+    if not meta["feet"] or not all(isinstance(f, str) for f in meta["feet"]):
+        raise InvalidConfig(f"{toml}: feet must be a non-empty list of link names, got {meta['feet']!r}")
     for foot in meta["feet"]:
         if foot not in links:
-            raise InvalidConfig(f"{folder / 'robot.toml'}: foot link '{foot}' is not a link of {urdf.name}")
+            raise InvalidConfig(f"{toml}: foot link '{foot}' is not a link of {urdf.name}")
     return RobotDescription(
         name=meta["name"],
         folder=folder,
         urdf=urdf,
         base_link=meta["base_link"],
         feet=tuple(meta["feet"]),
-        sole_center=np.asarray(sole["center"], dtype=float),
-        sole_half_extents=np.asarray(sole["half_extents"], dtype=float),
-        standing_base_position=np.asarray(standing.get("base_position", [0.0, 0.0, 0.0]), dtype=float),
+        sole_center=_numbers(toml, "sole.center", sole.get("center"), 3),
+        sole_half_extents=_numbers(toml, "sole.half_extents", sole.get("half_extents"), 2, positive=True),
+        standing_base_position=_numbers(toml, "standing.base_position", standing.get("base_position", [0.0, 0.0, 0.0]), 3),
         standing_joints=standing_joints,
         lateral_friction=float(meta.get("contact", {}).get("lateral_friction", 1.0)),
         joints=tuple(joints),
@@ -153,30 +182,51 @@ def _read_description(folder: Path) -> RobotDescription:
 
 def _parse_urdf(path: Path) -> tuple[list[JointInfo], list[str]]:
     root = ET.parse(path).getroot()
+    if root.tag != "robot":
+        raise InvalidConfig(f"{path} is not a URDF: its root element is <{root.tag}>, not <robot>")
     links = [link.get("name", "") for link in root.findall("link")]
+
+    def number(element: ET.Element | None, key: str, default: str, what: str) -> float:
+        text = element.get(key, default) if element is not None else default
+        try:
+            return float(text)
+        except ValueError:
+            raise InvalidConfig(f"{path}: {what} has {key}='{text}', not a number") from None
+
     for link in root.findall("link"):
         mass = link.find("inertial/mass")
-        value = float(mass.get("value", "nan")) if mass is not None else None
+        value = number(mass, "value", "nan", f"link '{link.get('name', '')}'") if mass is not None else None
         if value is not None and not (np.isfinite(value) and value > 0):
-            raise ValueError(f"link '{link.get('name', '')}' of {path.name} has mass {value} kg; a mass must be finite and > 0")
+            raise InvalidConfig(f"{path}: link '{link.get('name', '')}' has mass {value} kg; a mass must be finite and > 0")
     joints = []
     for j in root.findall("joint"):
+        name = j.get("name", "")
+        for end in ("parent", "child"):
+            element = j.find(end)
+            if element is None or element.get("link") not in links:
+                given = "no <" + end + ">" if element is None else f"<{end} link='{element.get('link')}'>, which is not a link"
+                raise InvalidConfig(f"{path}: joint '{name}' has {given}")
         if j.get("type") not in ("revolute", "continuous"):
             continue
-        axis = j.find("axis")
-        limit = j.find("limit")
-        dyn = j.find("dynamics")
+        axis, limit, dyn, what = j.find("axis"), j.find("limit"), j.find("dynamics"), f"joint '{name}'"
+        xyz = (axis.get("xyz", "1 0 0") if axis is not None else "1 0 0").split()
+        try:
+            direction = tuple(float(v) for v in xyz)
+        except ValueError:
+            direction = ()
+        if len(direction) != 3 or not all(isfinite(v) for v in direction) or not any(direction):
+            raise InvalidConfig(f"{path}: joint '{name}' has <axis xyz='{' '.join(xyz)}'>, not three numbers of a non-zero vector")
         joints.append(
             JointInfo(
-                name=j.get("name", ""),
+                name=name,
                 parent=j.find("parent").get("link", ""),  # type: ignore[union-attr]
                 child=j.find("child").get("link", ""),  # type: ignore[union-attr]
-                axis=tuple(float(v) for v in (axis.get("xyz", "1 0 0") if axis is not None else "1 0 0").split()),  # type: ignore[arg-type]
-                lower=float(limit.get("lower", "0")) if limit is not None else -np.inf,
-                upper=float(limit.get("upper", "0")) if limit is not None else np.inf,
-                effort=float(limit.get("effort", "0")) if limit is not None else 0.0,
-                velocity=float(limit.get("velocity", "0")) if limit is not None else 0.0,
-                damping=float(dyn.get("damping", "0")) if dyn is not None else 0.0,
+                axis=direction,  # type: ignore[arg-type]
+                lower=number(limit, "lower", "0", what) if limit is not None else -np.inf,
+                upper=number(limit, "upper", "0", what) if limit is not None else np.inf,
+                effort=number(limit, "effort", "0", what) if limit is not None else 0.0,
+                velocity=number(limit, "velocity", "0", what) if limit is not None else 0.0,
+                damping=number(dyn, "damping", "0", what) if dyn is not None else 0.0,
             )
         )
     return joints, links

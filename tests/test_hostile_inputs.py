@@ -396,19 +396,28 @@ def test_a_config_that_is_a_directory_or_binary_is_one_line(tmp_path):
         assert not out.exists()
 
 
+def _edit(path, old, new):
+    text = path.read_text()
+    assert old in text
+    path.write_text(text.replace(old, new, 1))
+
+
 @pytest.mark.parametrize(
     ("edit", "message"),
     [
-        (lambda r: (r / "robot.toml").write_bytes(b"\xff\x00"), "Error: robot folder '{r}' cannot be read: UnicodeDecodeError: 'utf-8' codec can't decode byte 0xff in position 0: invalid start byte"),
-        (lambda r: (r / "robot.toml").write_text('name = "x"\n'), "Error: robot folder '{r}' cannot be read: missing key 'urdf'"),
-        (lambda r: (r / "humanoid25.urdf").write_text("<robot><link"), "Error: robot folder '{r}' cannot be read: ParseError: unclosed token: line 1, column 7"),
-        (
-            lambda r: (r / "humanoid25.urdf").write_text((r / "humanoid25.urdf").read_text().replace('<mass value="', '<mass value="-', 1)),
-            "Error: robot folder '{r}' cannot be read: ValueError: link 'pelvis' of humanoid25.urdf has mass -",
-        ),
+        (lambda r: (r / "robot.toml").write_bytes(b"\xff\x00"), "Error: {r}/robot.toml is not valid TOML: 'utf-8' codec can't decode byte 0xff in position 0: invalid start byte"),
+        (lambda r: (r / "robot.toml").write_text('name = "x"\n'), "Error: {r}/robot.toml: missing key 'urdf'"),
+        (lambda r: _edit(r / "robot.toml", "[sole]", "[soles]"), "Error: {r}/robot.toml: missing key 'sole' (a [sole] table with center = [x, y, z]"),
+        (lambda r: _edit(r / "robot.toml", "center = [0.015, 0.0, -0.035]", "center = [0.015, 0.0]"), "Error: {r}/robot.toml: sole.center must be a list of 3 finite numbers, got [0.015, 0.0]"),
+        (lambda r: _edit(r / "robot.toml", 'urdf = "humanoid25.urdf"', 'urdf = "h25.urdf"'), "Error: {r}/robot.toml: urdf = 'h25.urdf', but {r}/h25.urdf does not exist"),
+        (lambda r: (r / "humanoid25.urdf").write_text("<robot><link"), "Error: {r}/humanoid25.urdf is not well-formed XML: unclosed token: line 1, column 7"),
+        (lambda r: _edit(r / "humanoid25.urdf", '<mass value="', '<mass value="-'), "Error: {r}/humanoid25.urdf: link 'pelvis' has mass -"),
+        (lambda r: _edit(r / "humanoid25.urdf", '<parent link="pelvis"/>', ""), "Error: {r}/humanoid25.urdf: joint 'back_roll' has no <parent>"),
+        (lambda r: _edit(r / "humanoid25.urdf", 'effort="10"', 'effort="ten"'), "Error: {r}/humanoid25.urdf: joint 'back_roll' has effort='ten', not a number"),
     ],
 )
 def test_broken_robot_files_are_one_line_before_anything_is_written(tmp_path, edit, message):
+    """Each names the file and what is wrong in it."""
     robot = tmp_path / "robot"
     shutil.copytree(load_description("humanoid25").folder, robot, ignore=shutil.ignore_patterns("__pycache__"))
     edit(robot)
