@@ -278,11 +278,51 @@ def load_config(path: Path | None = None, overrides: list[str] = (), cli: dict[s
             continue
         for name in [n for n in section if n != key and (option_keys is None or n in option_keys)]:
             _drop_file_keys(section, name, f"{table}.{name}", origin)
+    _robot_task_defaults(data, origin)
     check_data(data, origin=origin)
     try:
         return Config.model_validate(data)
     except ValidationError as exc:
         raise InvalidConfig(_format_errors(exc, Config, origin)) from None
+
+
+#: robot.toml ``[task]`` key -> the config key it gives a default to
+ROBOT_TASK_KEYS = {
+    "joints": "task.joints",
+    "setpoints": "task.setpoints",
+    "lifted_foot": "task.lifted_foot",
+    "suspended_joints": "protocol.suspended_joints",
+}
+
+
+def _robot_task_defaults(data: dict[str, Any], origin: dict[str, str]) -> None:
+    """The chosen robot's ``[task]`` table (robot.toml) as defaults of the task keys that the file,
+    ``--set`` and the options left unset: defaults < robot < file < --set < options. The joints and
+    their set points go together, and the suspended joints with the joints: giving either of the
+    first two takes none of the three from the robot."""
+    robot = data.get("robot", Config.model_fields["robot"].default)
+    if not isinstance(robot, str):
+        return  # the model's validation names it
+    from lccfw.robot import load_description
+
+    table = load_description(robot).task_defaults
+    if not table:
+        return
+    given = {key for key in ROBOT_TASK_KEYS.values() if _has(data, key)}
+    paired = {"task.joints", "task.setpoints", "protocol.suspended_joints"}
+    for name, key in ROBOT_TASK_KEYS.items():
+        if name not in table or key in given or (key in paired and given & {"task.joints", "task.setpoints"}):
+            continue
+        section, field = key.split(".")
+        target = data.setdefault(section, {})
+        if isinstance(target, dict):
+            target[field] = copy.deepcopy(table[name])
+            origin[key] = f"from the [task] table of robot '{robot}'"
+
+
+def _has(data: dict[str, Any], key: str) -> bool:
+    section, field = key.split(".")
+    return isinstance(data.get(section), dict) and field in data[section]
 
 
 def _drop_file_keys(table: dict[str, Any], name: str, full: str, origin: dict[str, str]) -> None:

@@ -11,7 +11,7 @@ from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from math import isfinite
 from pathlib import Path
-from typing import TYPE_CHECKING, ClassVar, NamedTuple
+from typing import TYPE_CHECKING, Any, ClassVar, NamedTuple
 
 import numpy as np
 from pydantic import BaseModel, ConfigDict
@@ -64,6 +64,8 @@ class RobotDescription:
     lateral_friction: float
     joints: tuple[JointInfo, ...] = field(repr=False)
     links: tuple[str, ...] = field(repr=False)
+    #: robot.toml's ``[task]`` table: this robot's defaults of the task keys (see lccfw.config.ROBOT_TASK_KEYS)
+    task_defaults: dict[str, Any] = field(default_factory=dict, repr=False)
 
     @property
     def joint_names(self) -> tuple[str, ...]:
@@ -177,7 +179,31 @@ def _read_description(folder: Path) -> RobotDescription:
         lateral_friction=float(meta.get("contact", {}).get("lateral_friction", 1.0)),
         joints=tuple(joints),
         links=tuple(links),
+        task_defaults=_task_defaults(toml, meta.get("task", {}), {j.name for j in joints}, links),
     )
+
+
+def _task_defaults(toml: Path, table: object, joints: set[str], links: list[str]) -> dict[str, Any]:
+    """robot.toml's ``[task]`` table, checked: known keys, names of this robot's joints and links."""
+    from lccfw.config import ROBOT_TASK_KEYS
+
+    if not isinstance(table, dict):
+        raise InvalidConfig(f"{toml}: task must be a table, got {table!r}")
+    unknown = sorted(set(table) - set(ROBOT_TASK_KEYS))
+    if unknown:
+        raise InvalidConfig(f"{toml}: [task] has unknown key '{unknown[0]}' (valid: {', '.join(ROBOT_TASK_KEYS)}).{did_you_mean(unknown[0], list(ROBOT_TASK_KEYS))}")
+    for key in ("joints", "suspended_joints"):
+        names = table.get(key, [])
+        if not isinstance(names, list) or not all(isinstance(n, str) for n in names):
+            raise InvalidConfig(f"{toml}: task.{key} must be a list of joint names, got {names!r}")
+        for n in names:
+            if n not in joints:
+                raise InvalidConfig(f"{toml}: task.{key} has '{n}', which is not a joint of the robot.{did_you_mean(n, sorted(joints))}")
+    if "setpoints" in table:
+        _numbers(toml, "task.setpoints", table["setpoints"], len(table.get("joints", table["setpoints"])))
+    if "lifted_foot" in table and table["lifted_foot"] not in links:
+        raise InvalidConfig(f"{toml}: task.lifted_foot '{table['lifted_foot']}' is not a link of the robot")
+    return dict(table)
 
 
 def _parse_urdf(path: Path) -> tuple[list[JointInfo], list[str]]:

@@ -145,3 +145,45 @@ def fake_distribution(root, dist, version, ep_name, module, source):
     info.mkdir()
     (info / "METADATA").write_text(f"Metadata-Version: 2.1\nName: {dist}\nVersion: {version}\n")
     (info / "entry_points.txt").write_text(f"[lccfw]\n{ep_name} = {module}\n")
+
+
+# a three-link robot with what humanoid25 lacks: rotated inertial frames, a massive link on a fixed joint
+TINY_URDF = """<?xml version="1.0"?>
+<robot name="tiny">
+  <link name="base">
+    <inertial><mass value="2.0"/><inertia ixx="0.01" iyy="0.01" izz="0.01" ixy="0" ixz="0" iyz="0"/></inertial>
+    <collision><geometry><box size="0.1 0.1 0.1"/></geometry></collision>
+  </link>
+  <link name="imu">
+    <inertial><mass value="0.1"/><inertia ixx="1e-4" iyy="1e-4" izz="1e-4" ixy="0" ixz="0" iyz="0"/></inertial>
+  </link>
+  <joint name="imu_fixed" type="fixed"><parent link="base"/><child link="imu"/><origin xyz="0 0 0.05"/></joint>
+  <link name="thigh">
+    <inertial><origin xyz="0.01 0 -0.1" rpy="0.4 0.7 0.2"/><mass value="0.5"/><inertia ixx="0.002" iyy="0.003" izz="0.001" ixy="0" ixz="0" iyz="0"/></inertial>
+    <collision><origin xyz="0 0 -0.1"/><geometry><box size="0.04 0.04 0.2"/></geometry></collision>
+  </link>
+  <joint name="hip" type="revolute"><parent link="base"/><child link="thigh"/><origin xyz="0 0 -0.05" rpy="0 0 0.3"/>
+    <axis xyz="0 1 0"/><limit lower="-1" upper="1" effort="5" velocity="6"/></joint>
+  <link name="foot">
+    <inertial><origin xyz="0.02 0 -0.01" rpy="1.0 0 0.5"/><mass value="0.3"/><inertia ixx="0.001" iyy="0.002" izz="0.0015" ixy="0" ixz="0" iyz="0"/></inertial>
+    <collision><origin xyz="0.02 0 -0.01"/><geometry><box size="0.1 0.06 0.02"/></geometry></collision>
+  </link>
+  <joint name="knee" type="revolute"><parent link="thigh"/><child link="foot"/><origin xyz="0 0 -0.2" rpy="0.2 0 0"/>
+    <axis xyz="1 0 0"/><limit lower="-1" upper="1" effort="5" velocity="6"/></joint>
+</robot>
+"""
+
+
+def tiny_robot(folder, urdf=None, task=None, **toml):
+    """The tiny robot standing with its sole on the floor (knee not rolled), edited by ``urdf``
+    (a function of the URDF text), robot.toml keys and the lines of a [task] table."""
+    text = TINY_URDF.replace('<origin xyz="0 0 -0.2" rpy="0.2 0 0"/>', '<origin xyz="0 0 -0.2" rpy="0 0 0"/>')
+    folder.mkdir()
+    (folder / "tiny.urdf").write_text(urdf(text) if urdf else text)
+    meta = {"base_link": '"base"', "feet": '["foot"]', "base_position": "[0.0, 0.0, 0.27]", **toml}
+    (folder / "robot.toml").write_text(
+        f'name = "tiny"\nurdf = "tiny.urdf"\nbase_link = {meta["base_link"]}\nfeet = {meta["feet"]}\n'
+        f'[sole]\ncenter = [0.02, 0.0, -0.02]\nhalf_extents = [0.05, 0.03]\n[standing]\nbase_position = {meta["base_position"]}\n'
+        + (f"[task]\n{task}\n" if task else "")
+    )
+    return folder

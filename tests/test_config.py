@@ -3,6 +3,8 @@ import pytest
 from lccfw.config import dump_config, load_config, parse_set
 from lccfw.exceptions import InvalidConfig
 
+from helpers import tiny_robot
+
 
 def test_defaults_are_the_papers_task():
     cfg = load_config()
@@ -87,3 +89,34 @@ def test_choosing_another_plugin_drops_the_files_options_for_the_one_it_named(tm
     assert other.controller.layer1_options == {"initial_gains": [0.4, 0.0, 0.0]}
     relayered = load_config(path, ["controller.layer1=other"])
     assert relayered.controller.layer1_options == {}
+
+
+TINY_TASK = 'joints = ["hip"]\nsetpoints = [0.5]\nlifted_foot = "foot"\nsuspended_joints = []'
+
+
+def test_a_robots_task_table_gives_the_task_defaults(tmp_path):
+    robot = tiny_robot(tmp_path / "tiny", task=TINY_TASK)
+    c = load_config(None, [f"robot='{robot}'"])
+    assert (c.task.joints, c.task.setpoints, c.task.lifted_foot, c.protocol.suspended_joints) == (["hip"], [0.5], "foot", [])
+    # what the user gives wins; joints and set points (and with them the suspended joints) go together
+    c = load_config(None, [f"robot='{robot}'", "task.joints=['knee']", "task.setpoints=[0.2]", "task.lifted_foot=base"])
+    assert (c.task.joints, c.task.setpoints, c.task.lifted_foot) == (["knee"], [0.2], "base")
+    assert c.protocol.suspended_joints == ["left_hip_pitch", "left_knee_pitch"]  # the defaults, not the robot's
+    # a robot without the table, and the default robot, keep the config defaults
+    assert load_config(None, [f"robot='{tiny_robot(tmp_path / 'plain')}'"]).task.joints == load_config().task.joints
+
+
+@pytest.mark.parametrize(
+    "task, message",
+    [
+        ('joint = ["hip"]', "[task] has unknown key 'joint' (valid: joints, setpoints, lifted_foot, suspended_joints). Did you mean 'joints'?"),
+        ('joints = ["hips"]\nsetpoints = [0.5]', "task.joints has 'hips', which is not a joint of the robot. Did you mean 'hip'?"),
+        ('joints = ["hip"]\nsetpoints = [0.5, 1.0]', "task.setpoints must be a list of 1 finite numbers, got [0.5, 1.0]"),
+        ('lifted_foot = "hand"', "task.lifted_foot 'hand' is not a link of the robot"),
+    ],
+)
+def test_a_bad_robot_task_table_is_one_error_naming_robot_toml(tmp_path, task, message):
+    robot = tiny_robot(tmp_path / "tiny", task=task)
+    with pytest.raises(InvalidConfig) as err:
+        load_config(None, [f"robot='{robot}'"])
+    assert str(err.value) == f"{robot / 'robot.toml'}: {message}"

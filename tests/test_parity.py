@@ -7,6 +7,8 @@ from typer.testing import CliRunner
 from lccfw.cli import app
 from lccfw.parity import model_infos, parity_checks
 
+from helpers import TINY_URDF, tiny_robot
+
 
 def test_pybullet_and_mujoco_read_the_urdf_like_pinocchio(description):
     infos = model_infos(description, ["pybullet", "mujoco"])
@@ -34,32 +36,6 @@ def test_robots_check_command_prints_the_table_and_exits_zero():
     assert "total mass [kg]" in res.output and "FAIL" not in res.output
 
 
-TINY_URDF = """<?xml version="1.0"?>
-<robot name="tiny">
-  <link name="base">
-    <inertial><mass value="2.0"/><inertia ixx="0.01" iyy="0.01" izz="0.01" ixy="0" ixz="0" iyz="0"/></inertial>
-    <collision><geometry><box size="0.1 0.1 0.1"/></geometry></collision>
-  </link>
-  <link name="imu">
-    <inertial><mass value="0.1"/><inertia ixx="1e-4" iyy="1e-4" izz="1e-4" ixy="0" ixz="0" iyz="0"/></inertial>
-  </link>
-  <joint name="imu_fixed" type="fixed"><parent link="base"/><child link="imu"/><origin xyz="0 0 0.05"/></joint>
-  <link name="thigh">
-    <inertial><origin xyz="0.01 0 -0.1" rpy="0.4 0.7 0.2"/><mass value="0.5"/><inertia ixx="0.002" iyy="0.003" izz="0.001" ixy="0" ixz="0" iyz="0"/></inertial>
-    <collision><origin xyz="0 0 -0.1"/><geometry><box size="0.04 0.04 0.2"/></geometry></collision>
-  </link>
-  <joint name="hip" type="revolute"><parent link="base"/><child link="thigh"/><origin xyz="0 0 -0.05" rpy="0 0 0.3"/>
-    <axis xyz="0 1 0"/><limit lower="-1" upper="1" effort="5" velocity="6"/></joint>
-  <link name="foot">
-    <inertial><origin xyz="0.02 0 -0.01" rpy="1.0 0 0.5"/><mass value="0.3"/><inertia ixx="0.001" iyy="0.002" izz="0.0015" ixy="0" ixz="0" iyz="0"/></inertial>
-    <collision><origin xyz="0.02 0 -0.01"/><geometry><box size="0.1 0.06 0.02"/></geometry></collision>
-  </link>
-  <joint name="knee" type="revolute"><parent link="thigh"/><child link="foot"/><origin xyz="0 0 -0.2" rpy="0.2 0 0"/>
-    <axis xyz="1 0 0"/><limit lower="-1" upper="1" effort="5" velocity="6"/></joint>
-</robot>
-"""
-
-
 def test_rotated_inertial_frames_and_a_fixed_link_are_read_alike(tmp_path):
     """Two things humanoid25 does not have: link inertial frames rotated and offset from the link
     frame (PyBullet's joint axis is given in that inertial frame) and a massive link on a fixed joint
@@ -81,26 +57,12 @@ def test_rotated_inertial_frames_and_a_fixed_link_are_read_alike(tmp_path):
     np.testing.assert_allclose(infos["pybullet"].joint_axes_world[0], [-np.sin(0.3), np.cos(0.3), 0.0], atol=1e-9)
 
 
-def _tiny_robot(folder, urdf=None, **toml):
-    """The tiny robot standing with its sole on the floor (knee not rolled), edited by ``urdf``
-    (a function of the URDF text) and robot.toml keys."""
-    text = TINY_URDF.replace('<origin xyz="0 0 -0.2" rpy="0.2 0 0"/>', '<origin xyz="0 0 -0.2" rpy="0 0 0"/>')
-    folder.mkdir()
-    (folder / "tiny.urdf").write_text(urdf(text) if urdf else text)
-    meta = {"base_link": '"base"', "feet": '["foot"]', "base_position": "[0.0, 0.0, 0.27]", **toml}
-    (folder / "robot.toml").write_text(
-        f'name = "tiny"\nurdf = "tiny.urdf"\nbase_link = {meta["base_link"]}\nfeet = {meta["feet"]}\n'
-        f'[sole]\ncenter = [0.02, 0.0, -0.02]\nhalf_extents = [0.05, 0.03]\n[standing]\nbase_position = {meta["base_position"]}\n'
-    )
-    return folder
-
-
 def test_model_problems_of_humanoid25_and_of_a_sound_robot(tmp_path):
     from lccfw.parity import model_problems
     from lccfw.robot import load_description
 
     assert model_problems(load_description("humanoid25"), ["back_roll", "left_hip_pitch", "left_knee_pitch"], [0.4, 1.5, 1.5]) == []
-    assert model_problems(load_description(_tiny_robot(tmp_path / "tiny")), ["hip"], [0.5]) == []
+    assert model_problems(load_description(tiny_robot(tmp_path / "tiny")), ["hip"], [0.5]) == []
 
 
 @pytest.mark.parametrize(
@@ -126,7 +88,7 @@ def test_model_problems_name_the_file_and_what_is_wrong(tmp_path, edit, toml, ex
     from lccfw.parity import model_problems
     from lccfw.robot import load_description
 
-    problems = model_problems(load_description(_tiny_robot(tmp_path / "tiny", edit, **toml)), ["hip"], [0.5])
+    problems = model_problems(load_description(tiny_robot(tmp_path / "tiny", edit, **toml)), ["hip"], [0.5])
     assert problems[0].startswith(expected), problems
     if "no <limit>" in expected:  # not a valid URDF for urdfdom either
         assert len(problems) == 2 and problems[1].startswith("Pinocchio cannot read ") and problems[1].endswith("tiny.urdf does not contain a valid URDF model (urdfdom's reason is printed above)")
@@ -135,7 +97,7 @@ def test_model_problems_name_the_file_and_what_is_wrong(tmp_path, edit, toml, ex
 
 
 def test_robots_check_fails_on_a_problem_with_one_line_each(tmp_path):
-    folder = _tiny_robot(tmp_path / "tiny", lambda u: u.replace('effort="5"', 'effort="10000"'))
+    folder = tiny_robot(tmp_path / "tiny", lambda u: u.replace('effort="5"', 'effort="10000"'))
     res = CliRunner().invoke(app, ["robots", "check", "--robot", str(folder), "--format", "text"])
     assert res.exit_code == 1
     problems = [line for line in res.output.splitlines() if line.startswith("problem: ")]
