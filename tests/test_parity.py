@@ -106,3 +106,11 @@ def test_robots_check_fails_on_a_problem_with_one_line_each(tmp_path):
     res = CliRunner().invoke(app, ["robots", "check", "--robot", str(folder), "--format", "json"])
     doc = json.loads(res.stdout)
     assert res.exit_code == 1 and len(doc["problems"]) == 2 and doc["failed"] == ["robot model"]
+
+
+def test_robots_check_behaviour_takes_the_robots_task_joints(tmp_path):
+    folder = tiny_robot(tmp_path / "tiny", task='joints = ["hip"]\nsetpoints = [0.5]\nlifted_foot = "foot"\nsuspended_joints = []')
+    res = CliRunner().invoke(app, ["robots", "check", "--robot", str(folder), "--behaviour", "--backend", "mujoco", "--format", "json"])
+    doc = json.loads(res.stdout)
+    assert doc["problems"] == [] and set(doc["behaviour"]["hold_drift_rad"]["mujoco"]["standing"]) >= {"hip"}
+    assert "left_hip_pitch" not in res.stdout

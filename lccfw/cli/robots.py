@@ -54,7 +54,7 @@ def check(
         raise InvalidConfig(f"--format must be text or json, got '{format_}'")
     description = load_description(robot)
     names = backend or get_registry().names("backend")
-    config = load_config(None, list(set_ or []))
+    config = load_config(None, list(set_ or []), cli={"robot": robot})  # the robot's [task] table gives the task joints
     problems = model_problems(description, config.task.joints, config.task.setpoints)
     infos = model_infos(description, names)
     checks = parity_checks(infos)
