@@ -66,9 +66,10 @@ class CenterOfMassModel:
         self._q_idx = np.array(idx, dtype=int)
         self._q = pin.neutral(self.model)
         self._feet = {f: self.model.getFrameId(f) for f in description.feet}
-        hx, hy = description.sole_half_extents
-        c = description.sole_center
-        self._sole_corners = np.array([c + [sx * hx, sy * hy, 0.0] for sx in (-1, 1) for sy in (-1, 1)])
+        self._sole_corners = {
+            foot: np.array([c + [sx * hx, sy * hy, 0.0] for sx in (-1, 1) for sy in (-1, 1)])
+            for foot, (c, (hx, hy)) in description.soles.items()
+        }
         self.total_mass = float(pin.computeTotalMass(self.model))
         self._inertials: dict[str, tuple[float, np.ndarray]] | None = None
 
@@ -88,7 +89,7 @@ class CenterOfMassModel:
     def sole_corners(self, foot: str) -> np.ndarray:
         """World positions (4, 3) of a foot's sole corners, from the last :meth:`com` call."""
         oMf = pin.updateFramePlacement(self.model, self.data, self._feet[foot])
-        return self._sole_corners @ oMf.rotation.T + oMf.translation
+        return self._sole_corners[foot] @ oMf.rotation.T + oMf.translation
 
     def link_positions(self, base_position: np.ndarray, base_quat_xyzw: np.ndarray, q: np.ndarray) -> np.ndarray:
         """World positions (k, 3) [m] of every link frame origin and of every sole corner (for

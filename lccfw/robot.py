@@ -57,8 +57,7 @@ class RobotDescription:
     urdf: Path
     base_link: str
     feet: tuple[str, ...]
-    sole_center: np.ndarray  # in each foot link frame [m]
-    sole_half_extents: np.ndarray  # (x, y) [m]
+    soles: dict[str, tuple[np.ndarray, np.ndarray]]  # foot -> sole centre (in its link frame) and (x, y) half extents [m]
     standing_base_position: np.ndarray  # pelvis origin with soles on z = 0 [m]
     standing_joints: dict[str, float]  # standing pose [rad]; joints not listed are 0
     lateral_friction: float
@@ -66,6 +65,16 @@ class RobotDescription:
     links: tuple[str, ...] = field(repr=False)
     #: robot.toml's ``[task]`` table: this robot's defaults of the task keys (see lccfw.config.ROBOT_TASK_KEYS)
     task_defaults: dict[str, Any] = field(default_factory=dict, repr=False)
+
+    @property
+    def sole_center(self) -> np.ndarray:
+        """The first foot's sole centre in its link frame [m] (every foot's: :attr:`soles`)."""
+        return self.soles[self.feet[0]][0]
+
+    @property
+    def sole_half_extents(self) -> np.ndarray:
+        """The first foot's sole half extents (x, y) [m] (every foot's: :attr:`soles`)."""
+        return self.soles[self.feet[0]][1]
 
     @property
     def joint_names(self) -> tuple[str, ...]:
@@ -172,8 +181,7 @@ def _read_description(folder: Path) -> RobotDescription:
         urdf=urdf,
         base_link=meta["base_link"],
         feet=tuple(meta["feet"]),
-        sole_center=_numbers(toml, "sole.center", sole.get("center"), 3),
-        sole_half_extents=_numbers(toml, "sole.half_extents", sole.get("half_extents"), 2, positive=True),
+        soles=_soles(toml, sole, meta["feet"]),
         standing_base_position=_numbers(toml, "standing.base_position", standing.get("base_position", [0.0, 0.0, 0.0]), 3),
         standing_joints=standing_joints,
         lateral_friction=float(meta.get("contact", {}).get("lateral_friction", 1.0)),
@@ -181,6 +189,27 @@ def _read_description(folder: Path) -> RobotDescription:
         links=tuple(links),
         task_defaults=_task_defaults(toml, meta.get("task", {}), {j.name for j in joints}, links),
     )
+
+
+def _soles(toml: Path, table: dict, feet: list[str]) -> dict[str, tuple[np.ndarray, np.ndarray]]:
+    """Each foot's sole: ``[sole]``'s center and half_extents, overridden per foot by a
+    ``[sole.<foot>]`` table (real soles are mirrored, or differ)."""
+    unknown = sorted(k for k in table if k not in ("center", "half_extents") and k not in feet)
+    if unknown:
+        raise InvalidConfig(f"{toml}: [sole] has unknown key '{unknown[0]}' (valid: center, half_extents, or a table per foot: {', '.join(feet)})")
+    soles = {}
+    for foot in feet:
+        own = table.get(foot, {})
+        if not isinstance(own, dict) or set(own) - {"center", "half_extents"}:
+            raise InvalidConfig(f"{toml}: sole.{foot} must be a table with center and/or half_extents, got {own!r}")
+        values = []
+        for key, n in (("center", 3), ("half_extents", 2)):
+            value = own.get(key, table.get(key))
+            if value is None:
+                raise InvalidConfig(f"{toml}: no sole {key} for foot '{foot}': give [sole] {key} or [sole.{foot}] {key}")
+            values.append(_numbers(toml, f"sole.{foot}.{key}" if key in own else f"sole.{key}", value, n, positive=key == "half_extents"))
+        soles[foot] = (values[0], values[1])
+    return soles
 
 
 def _task_defaults(toml: Path, table: object, joints: set[str], links: list[str]) -> dict[str, Any]:

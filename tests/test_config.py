@@ -1,3 +1,6 @@
+import shutil
+
+import numpy as np
 import pytest
 
 from lccfw.config import dump_config, load_config, parse_set
@@ -120,3 +123,24 @@ def test_a_bad_robot_task_table_is_one_error_naming_robot_toml(tmp_path, task, m
     with pytest.raises(InvalidConfig) as err:
         load_config(None, [f"robot='{robot}'"])
     assert str(err.value) == f"{robot / 'robot.toml'}: {message}"
+
+
+def test_per_foot_soles_override_the_common_one(tmp_path):
+    from lccfw.com import CenterOfMassModel
+    from lccfw.robot import load_description
+
+    robot = tmp_path / "two"
+    shutil.copytree(load_description("humanoid25").folder, robot, ignore=shutil.ignore_patterns("__pycache__"))
+    toml = robot / "robot.toml"
+    toml.write_text(toml.read_text().replace("[standing]", "[sole.left_foot]\nhalf_extents = [0.05, 0.03]\n\n[standing]", 1))
+    d = load_description(robot)
+    np.testing.assert_array_equal(d.soles["left_foot"][1], [0.05, 0.03])
+    np.testing.assert_array_equal(d.soles["right_foot"][1], [0.06, 0.035])
+    np.testing.assert_array_equal(d.soles["left_foot"][0], d.soles["right_foot"][0])  # the common centre
+    m = CenterOfMassModel(d)
+    m.com(d.standing_base_position, np.array([0.0, 0.0, 0.0, 1.0]), d.standing_q())
+    left, right = m.sole_corners("left_foot"), m.sole_corners("right_foot")
+    assert np.ptp(left[:, 0]) == pytest.approx(0.10) and np.ptp(right[:, 0]) == pytest.approx(0.12)
+    toml.write_text(toml.read_text().replace("[sole.left_foot]", "[sole.left_fot]"))
+    with pytest.raises(InvalidConfig, match=r"\[sole\] has unknown key 'left_fot' \(valid: center, half_extents, or a table per foot: left_foot, right_foot\)"):
+        load_description(robot)
