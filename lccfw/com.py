@@ -179,7 +179,7 @@ def pose_problems(model: CenterOfMassModel, poses: dict[str, np.ndarray]) -> lis
                 geometry.addCollisionPair(pin.CollisionPair(a, b))
     data, geometry_data = m.createData(), pin.GeometryData(geometry)
     link = {i: m.frames[o.parentFrame].name for i, o in enumerate(objects)}
-    seen = set()
+    seen = {pair for a, b in d.contact_exclude for pair in ((a, b), (b, a))}  # robot.toml [contact] exclude
     for pose, q in poses.items():
         pin.computeDistances(m, data, geometry, geometry_data, model.configuration(base, quat, q))
         for result, pair in zip(geometry_data.distanceResults, geometry.collisionPairs):

@@ -63,6 +63,8 @@ class RobotDescription:
     lateral_friction: float
     joints: tuple[JointInfo, ...] = field(repr=False)
     links: tuple[str, ...] = field(repr=False)
+    #: robot.toml's ``[contact] exclude``: pairs of links that never collide with each other, in every engine
+    contact_exclude: tuple[tuple[str, str], ...] = field(default=(), repr=False)
     #: robot.toml's ``[task]`` table: this robot's defaults of the task keys (see lccfw.config.ROBOT_TASK_KEYS)
     task_defaults: dict[str, Any] = field(default_factory=dict, repr=False)
 
@@ -185,6 +187,7 @@ def _read_description(folder: Path) -> RobotDescription:
         standing_base_position=_numbers(toml, "standing.base_position", standing.get("base_position", [0.0, 0.0, 0.0]), 3),
         standing_joints=standing_joints,
         lateral_friction=float(meta.get("contact", {}).get("lateral_friction", 1.0)),
+        contact_exclude=_contact_exclude(toml, meta.get("contact", {}).get("exclude", []), links),
         joints=tuple(joints),
         links=tuple(links),
         task_defaults=_task_defaults(toml, meta.get("task", {}), {j.name for j in joints}, links),
@@ -210,6 +213,21 @@ def _soles(toml: Path, table: dict, feet: list[str]) -> dict[str, tuple[np.ndarr
             values.append(_numbers(toml, f"sole.{foot}.{key}" if key in own else f"sole.{key}", value, n, positive=key == "half_extents"))
         soles[foot] = (values[0], values[1])
     return soles
+
+
+def _contact_exclude(toml: Path, pairs: object, links: list[str]) -> tuple[tuple[str, str], ...]:
+    """``[contact] exclude = [["a", "b"], ...]``, checked: pairs of two different links."""
+    if not isinstance(pairs, list):
+        raise InvalidConfig(f"{toml}: contact.exclude must be a list of [link, link] pairs, got {pairs!r}")
+    out = []
+    for pair in pairs:
+        if not (isinstance(pair, list) and len(pair) == 2 and all(isinstance(n, str) for n in pair) and pair[0] != pair[1]):
+            raise InvalidConfig(f"{toml}: contact.exclude has {pair!r}; each entry is a pair of two different link names")
+        for n in pair:
+            if n not in links:
+                raise InvalidConfig(f"{toml}: contact.exclude names '{n}', which is not a link of the robot.{did_you_mean(n, links)}")
+        out.append((pair[0], pair[1]))
+    return tuple(out)
 
 
 def _task_defaults(toml: Path, table: object, joints: set[str], links: list[str]) -> dict[str, Any]:

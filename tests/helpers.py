@@ -174,9 +174,9 @@ TINY_URDF = """<?xml version="1.0"?>
 """
 
 
-def tiny_robot(folder, urdf=None, task=None, **toml):
+def tiny_robot(folder, urdf=None, task=None, contact=None, **toml):
     """The tiny robot standing with its sole on the floor (knee not rolled), edited by ``urdf``
-    (a function of the URDF text), robot.toml keys and the lines of a [task] table."""
+    (a function of the URDF text), robot.toml keys and the lines of a [contact] and a [task] table."""
     text = TINY_URDF.replace('<origin xyz="0 0 -0.2" rpy="0.2 0 0"/>', '<origin xyz="0 0 -0.2" rpy="0 0 0"/>')
     folder.mkdir()
     (folder / "tiny.urdf").write_text(urdf(text) if urdf else text)
@@ -184,6 +184,7 @@ def tiny_robot(folder, urdf=None, task=None, **toml):
     (folder / "robot.toml").write_text(
         f'name = "tiny"\nurdf = "tiny.urdf"\nbase_link = {meta["base_link"]}\nfeet = {meta["feet"]}\n'
         f'[sole]\ncenter = [0.02, 0.0, -0.02]\nhalf_extents = [0.05, 0.03]\n[standing]\nbase_position = {meta["base_position"]}\n'
+        + (f"[contact]\n{contact}\n" if contact else "")
         + (f"[task]\n{task}\n" if task else "")
     )
     return folder

@@ -57,6 +57,12 @@ def test_rotated_inertial_frames_and_a_fixed_link_are_read_alike(tmp_path):
     np.testing.assert_allclose(infos["pybullet"].joint_axes_world[0], [-np.sin(0.3), np.cos(0.3), 0.0], atol=1e-9)
 
 
+BUMPER = (  # a box on the foot reaching up into the base: base and foot (not parent and child) overlap
+    '<collision><origin xyz="0.02 0 -0.01"/>',
+    '<collision><origin xyz="0 0 0.2"/><geometry><box size="0.03 0.03 0.1"/></geometry></collision>\n    <collision><origin xyz="0.02 0 -0.01"/>',
+)
+
+
 def test_model_problems_of_humanoid25_and_of_a_sound_robot(tmp_path):
     from lccfw.parity import model_problems
     from lccfw.robot import load_description
@@ -77,10 +83,7 @@ def test_model_problems_of_humanoid25_and_of_a_sound_robot(tmp_path):
         (lambda u: u.replace('velocity="6"', 'velocity="0"', 1), {}, "joint 'hip' of tiny.urdf has velocity limit 0 rad/s"),
         (None, {"base_link": '"pelvis"'}, "base_link 'pelvis' of robot.toml is not a link of tiny.urdf"),
         (None, {"base_position": "[0.0, 0.0, 0.0]"}, "the foot sole is at z = -0.2700 .. -0.2700 m at the standing pose, not on the floor"),
-        (lambda u: u.replace(
-            '<collision><origin xyz="0.02 0 -0.01"/>',
-            '<collision><origin xyz="0 0 0.2"/><geometry><box size="0.03 0.03 0.1"/></geometry></collision>\n    <collision><origin xyz="0.02 0 -0.01"/>'), {},
-         "links base and foot are in contact (distance"),
+        (lambda u: u.replace(*BUMPER), {}, "links base and foot are in contact (distance"),
     ],
     ids=["massless", "no-inertia", "no-limit", "placeholder-effort", "zero-velocity", "base-link", "buried", "overlap"],
 )
@@ -114,3 +117,37 @@ def test_robots_check_behaviour_takes_the_robots_task_joints(tmp_path):
     doc = json.loads(res.stdout)
     assert doc["problems"] == [] and set(doc["behaviour"]["hold_drift_rad"]["mujoco"]["standing"]) >= {"hip"}
     assert "left_hip_pitch" not in res.stdout
+
+
+def test_contact_exclude_pairs_apply_in_every_engine_and_in_the_check(tmp_path):
+    import mujoco
+
+    from lccfw.backends.mujoco_ import MuJoCoRobot
+    from lccfw.backends.pybullet_ import PyBulletRobot
+    from lccfw.parity import model_problems
+    from lccfw.robot import InitialState, load_description
+
+    def contacts(description):
+        """Base-foot contacts of each engine after one control step from the standing pose."""
+        out = {}
+        state = InitialState(description.standing_base_position.copy(), np.array([0.0, 0.0, 0.0, 1.0]), description.standing_q())
+        for cls in (PyBulletRobot, MuJoCoRobot):
+            with cls(description, physics_dt=0.004, control_dt=0.032) as robot:
+                robot.reset(state, velocity_joints=[])
+                robot.step()
+                if cls is PyBulletRobot:
+                    p, body = robot._p, robot._body  # base is link -1, foot link 2; a pair is reported in either order
+                    out["pybullet"] = len(p.getContactPoints(body, body, -1, 2)) + len(p.getContactPoints(body, body, 2, -1))
+                else:
+                    m, d = robot.model, robot.data
+                    base, foot = (mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, n) for n in ("base", "foot"))
+                    out["mujoco"] = sum({m.geom_bodyid[c.geom1], m.geom_bodyid[c.geom2]} == {base, foot} for c in d.contact[: d.ncon])
+        return out
+
+    plain = load_description(tiny_robot(tmp_path / "plain", lambda u: u.replace(*BUMPER)))
+    assert model_problems(plain)[0].startswith("links base and foot are in contact")
+    assert all(n > 0 for n in contacts(plain).values()), contacts(plain)
+    excluded = load_description(tiny_robot(tmp_path / "excluded", lambda u: u.replace(*BUMPER), contact='exclude = [["foot", "base"]]'))
+    assert excluded.contact_exclude == (("foot", "base"),)
+    assert model_problems(excluded) == []
+    assert contacts(excluded) == {"pybullet": 0, "mujoco": 0}

@@ -249,6 +249,8 @@ class MuJoCoRobot(Robot):
                 spec.add_exclude(bodyname1=desc.base_link, bodyname2=child)
         else:
             base.add_freejoint(name="base_free_joint")
+        for a, b in desc.contact_exclude:  # robot.toml [contact] exclude (every link is a body: fusestatic off)
+            spec.add_exclude(bodyname1=a, bodyname2=b)
         mu = desc.lateral_friction
         for geom in spec.geoms:  # the robot's collision geoms (the floor is added below)
             geom.friction = [mu, 0.0, 0.0]

@@ -213,6 +213,9 @@ class PyBulletRobot(Robot):
         if missing:
             raise SimulationError(f"PyBullet's model of {self.description.urdf.name} lacks joints {missing}")
         self._idx = np.array([names[n] for n in self.joint_names], dtype=int)
+        link_index = {name: k for k, name in self._link_names.items()}
+        for a, b in self.description.contact_exclude:  # robot.toml [contact] exclude
+            p.setCollisionFilterPair(body, body, link_index[a], link_index[b], enableCollision=0)
         # Separate calls: PyBullet silently ignores a whole changeDynamics call on a link (index
         # >= 0) that also passes linearDamping/angularDamping, which apply to the body as a whole.
         p.changeDynamics(body, -1, linearDamping=0.0, angularDamping=0.0)
