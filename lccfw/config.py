@@ -10,9 +10,10 @@ from __future__ import annotations
 import copy
 import math
 import os
+import re
 import tomllib
 from pathlib import Path
-from typing import Any, Literal
+from typing import Any, Literal, get_args
 
 import tomli_w
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
@@ -100,6 +101,48 @@ class LearnerSection(PluginSection):
     name: str = "wp"
 
 
+#: the name a condition may not take: history.csv's rows of the learner's aggregate cost
+AGGREGATE_ROW = "aggregate"
+#: the name of the one condition of a run without ``protocol.conditions`` (history.csv's ``condition``)
+NOMINAL_CONDITION = "nominal"
+#: the perturbation keys of a condition: (key, the limit it stays below, what the value is), as
+#: ``lccfw robustness`` validates its options of the same names
+CONDITION_PERTURBATIONS = (
+    ("mass", 1.0, "a fraction in [0, 1): every mass stays > 0"),
+    ("friction", 1.0, "a fraction in [0, 1): friction stays > 0"),
+    ("joint_noise", math.pi, "an angle in [0, pi) rad"),
+    ("delay", math.inf, "a whole number of control steps >= 0"),
+    ("sensor_noise", math.inf, "a standard deviation >= 0 rad"),
+    ("push", math.inf, "a force >= 0 N"),
+)
+_CONDITION_NAME = re.compile(r"^[A-Za-z0-9][A-Za-z0-9._+-]{0,63}$")
+
+
+class ConditionConfig(_Section):
+    """One condition the candidates are evaluated under (``[[protocol.conditions]]``): an engine
+    and the perturbations of ``lccfw robustness`` (:mod:`lccfw.robustness`), drawn afresh for
+    every evaluation (``per_evaluation``), once per learner iteration and shared by its candidates
+    (``per_iteration``), or once for the whole run (``fixed``)."""
+
+    name: str
+    backend: str | None = Field(None, description="a registered backend; default: the run's backend.name")
+    options: dict[str, Any] | None = Field(
+        None, description="the backend's options for this condition; default: the run's [backend] options on the run's backend, "
+        "the engine's defaults on another one"
+    )
+    draw: Literal["per_evaluation", "per_iteration", "fixed"] = "per_evaluation"
+    mass: float = Field(0.0, description="FRAC: every link's mass and inertia times a factor uniform in [1 - FRAC, 1 + FRAC]")
+    friction: float = Field(0.0, description="FRAC: the foot/floor friction times a factor uniform in [1 - FRAC, 1 + FRAC]")
+    joint_noise: float = Field(0.0, description="every joint's initial angle plus uniform noise in [-RAD, RAD] [rad]")
+    delay: int = Field(0, description="commands applied this many control steps late")
+    sensor_noise: float = Field(0.0, description="Gaussian noise of this standard deviation on the measured task joint angles [rad]")
+    push: float = Field(0.0, description="a horizontal push of this force on the torso, 0.1 s at a random time [N]")
+
+    @property
+    def perturbed(self) -> bool:
+        return any(getattr(self, key) for key, _, _ in CONDITION_PERTURBATIONS)
+
+
 #: default learner iterations per stage-1 joint (the paper's stage 1: each PID alone)
 STAGE1_ITERATIONS = 40
 #: default stage-2 budget in learner iterations (2000 evaluations with wp); with stop_on_goal stage 2
@@ -133,6 +176,37 @@ class ProtocolConfig(_Section):
     patience: int | None = Field(None, ge=1, le=TOML_INT_MAX, description="a stage stops after this many iterations without a new best cost")
     stop_on_one_leg: bool = Field(False, description="stage 2 stops after the first iteration with a one-leg stand that did not fall, and keeps it")
     stop_on_goal: bool = Field(True, description="stage 2 stops after the first iteration with an evaluation that reaches the goal, and keeps it")
+    conditions: list[ConditionConfig] | None = Field(
+        None, description="evaluate every candidate under each of these conditions (default: the paper's single nominal condition)"
+    )
+    aggregate: Literal["mean", "max"] = Field("mean", description="a candidate's cost under several conditions: the mean or the max of theirs")
+
+    @model_validator(mode="after")
+    def _conditions(self) -> ProtocolConfig:
+        if self.conditions is None:
+            return self
+        if not self.conditions:
+            raise ValueError(
+                "protocol.conditions is an empty list; give at least one [[protocol.conditions]] table, "
+                "or leave the key out for the single nominal condition"
+            )
+        seen: dict[str, int] = {}
+        for k, c in enumerate(self.conditions):
+            where = f"protocol.conditions[{k}]"
+            if not _CONDITION_NAME.match(c.name):
+                raise ValueError(
+                    f"{where}.name must be 1 to 64 letters, digits, '.', '_', '+' or '-' (not starting with one of the last four), got {c.name!r}"
+                )
+            if c.name == AGGREGATE_ROW:
+                raise ValueError(f"{where}.name cannot be '{AGGREGATE_ROW}': history.csv names the rows of the aggregate cost so")
+            if c.name in seen:
+                raise ValueError(f"{where}.name '{c.name}' is the name of protocol.conditions[{seen[c.name]}] already; each condition needs its own name")
+            seen[c.name] = k
+            for key, upper, what in CONDITION_PERTURBATIONS:
+                value = getattr(c, key)
+                if not (math.isfinite(value) and 0 <= value < upper):
+                    raise ValueError(f"{where}.{key} ('{c.name}') must be {what}, got {value}")
+        return self
 
     def stage_iterations(self, stage: str) -> int:
         """Learner iterations of ``stage`` ("stage1": per joint, or "stage2"): its own count, else
@@ -317,6 +391,10 @@ def config_document(config: Config, resolved: dict[str, dict[str, Any]], *, excl
     The same for a config and for that config written out and read back (``config.toml``)."""
     data = config.model_dump(mode="json", exclude_none=True, exclude=exclude)  # TOML has no null: unset stays unset
     for section, options in resolved.items():
+        if section == "protocol.conditions":  # a list: each condition's resolved engine options
+            for table, values in zip(data.get("protocol", {}).get("conditions", []), options):
+                table["options"] = dict(values)
+            continue
         parts = section.split(".")
         target = data
         for part in parts:
@@ -348,22 +426,43 @@ def _assign(data: dict[str, Any], keys: list[str], value: Any, item: str) -> Non
     target[keys[-1]] = value
 
 
+def _model_in(ann: Any) -> type[BaseModel] | None:
+    """The model a field holds: itself, or inside ``list[...]`` / ``... | None``."""
+    if isinstance(ann, type) and issubclass(ann, BaseModel):
+        return ann
+    for arg in get_args(ann):
+        found = _model_in(arg)
+        if found is not None:
+            return found
+    return None
+
+
 def _fields_at(model: type[BaseModel], loc: tuple) -> list[str]:
     for part in loc:
         field = model.model_fields.get(str(part))
-        ann = getattr(field, "annotation", None) if field else None
-        if not (isinstance(ann, type) and issubclass(ann, BaseModel)):
+        inner = _model_in(getattr(field, "annotation", None)) if field else None
+        if inner is None:
             return []
-        model = ann
+        model = inner
     return list(model.model_fields)
+
+
+def _dotted(loc: tuple) -> str:
+    """``("protocol", "conditions", 0, "mass")`` -> ``protocol.conditions[0].mass``."""
+    out = ""
+    for p in loc:
+        out += f"[{p}]" if isinstance(p, int) else (f".{p}" if out else str(p))
+    return out
 
 
 def _format_errors(exc: ValidationError, model: type[BaseModel], origin: dict[str, str], prefix: str = "") -> str:
     lines = []
     for err in exc.errors():
         loc = tuple(p for p in err["loc"] if not isinstance(p, int) or err["type"] != "extra_forbidden")
-        path = ".".join(str(p) for p in ((prefix,) if prefix else ()) + tuple(err["loc"]))
-        where = origin.get(".".join(str(p) for p in err["loc"]), "")
+        path = _dotted(((prefix,) if prefix else ()) + tuple(err["loc"]))
+        head = tuple(err["loc"])
+        head = head[: next((i for i, p in enumerate(head) if isinstance(p, int)), len(head))]  # origin: up to a list
+        where = origin.get(".".join(str(p) for p in err["loc"]), "") or origin.get(".".join(str(p) for p in head), "")
         where = f" ({where})" if where else ""
         if err["type"] == "extra_forbidden":
             name = str(loc[-1])

@@ -51,9 +51,9 @@ class DataError(ValueError):
 
 def _records() -> dict[str, type]:
     from lccfw.episode import EpisodeResult, Trajectory
-    from lccfw.records import EpisodeSpec, Evaluation, StageResult
+    from lccfw.records import ConditionOutcome, EpisodeSpec, Evaluation, StageResult
 
-    return {cls.__name__: cls for cls in (EpisodeResult, Trajectory, EpisodeSpec, Evaluation, StageResult)}
+    return {cls.__name__: cls for cls in (EpisodeResult, Trajectory, EpisodeSpec, Evaluation, StageResult, ConditionOutcome)}
 
 
 #: the only classes a document can build (by name), each a frozen dataclass of data fields

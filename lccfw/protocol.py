@@ -22,7 +22,7 @@ import json
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field, replace
-from typing import Any, NamedTuple
+from typing import TYPE_CHECKING, Any, NamedTuple
 
 import numpy as np
 
@@ -39,6 +39,9 @@ from lccfw.records import EpisodeSpec, Evaluation, Job, StageResult
 from lccfw.registry import Registry
 from lccfw.robot import InitialState, Robot, load_description, robot_files_hash
 from lccfw.task import Task
+
+if TYPE_CHECKING:
+    from lccfw.conditions import ConditionResult, ConditionSetting
 
 __all__ = [
     "Experiment",
@@ -91,6 +94,9 @@ class ProtocolResult:
     wall_time_s: float
     versions: dict[str, str] = field(default_factory=dict)
     execution: str = "serial"  # how the episodes were run (never changes the numbers)
+    #: under ``protocol.conditions``: the baseline and final episodes under each condition
+    #: (``baseline`` and ``final`` above are then the first condition's); [] : one nominal condition
+    conditions: list[ConditionResult] = field(default_factory=list)
 
     @property
     def evaluations(self) -> int:
@@ -99,7 +105,10 @@ class ProtocolResult:
     @property
     def success(self) -> bool:
         """The learned controller reaches the goal configuration on one leg (never fell, only the
-        stance foot down, CoM over it, every task joint within the goal tolerance at the end)."""
+        stance foot down, CoM over it, every task joint within the goal tolerance at the end),
+        under every condition of ``protocol.conditions``."""
+        if self.conditions:
+            return all(bool(c.final.goal_reached) for c in self.conditions)
         return bool(self.final.goal_reached)
 
     @property
@@ -178,6 +187,10 @@ class Experiment:
             goal_tolerance_rad=t.goal_tolerance_rad,
             end_on_fall=t.end_on_fall,
         )
+        from lccfw.conditions import resolve_conditions
+
+        #: the run's ``protocol.conditions``, resolved; () : the paper's single nominal condition
+        self.conditions: tuple[ConditionSetting, ...] = resolve_conditions(self)
         self._check_options()
 
     def _check_options(self) -> None:
@@ -241,6 +254,13 @@ class Experiment:
                 f"({self.description.urdf}): {type(exc).__name__}: {exc}"
             ) from None
         robot.close()
+        from lccfw.conditions import condition_experiment
+
+        checked = {(self.config.backend.name, json.dumps(self.resolved_plugin_options()["backend"], sort_keys=True))}
+        for setting in self.conditions:
+            if setting.engine_key not in checked:
+                checked.add(setting.engine_key)
+                condition_experiment(self, setting).check_engine()
 
     def config_hash(self) -> str:
         """SHA-256 of everything that determines the results: the config with every plugin option
@@ -259,12 +279,15 @@ class Experiment:
             if self.learner_options is not None
             else dict(self.config.learner.model_extra or {})  # not loaded (evaluation only): as given
         )
-        return {
+        out: dict[str, Any] = {
             "backend": self.backend_options.model_dump(mode="json", exclude_none=True),
             "learner": learner,
             "controller.layer1_options": self.layer1_options.model_dump(mode="json", exclude_none=True),
             "controller.layer2_options": self.layer2_options.model_dump(mode="json", exclude_none=True),
         }
+        if self.conditions:  # each condition's engine options (a list: one per condition)
+            out["protocol.conditions"] = [dict(c.backend_options) for c in self.conditions]
+        return out
 
     # -- building blocks --------------------------------------------------------------------------
     def make_robot(self) -> Robot:
@@ -276,7 +299,12 @@ class Experiment:
         )
 
     def make_evaluator(self) -> Evaluator:
-        """An :class:`Evaluator` of this experiment (what the serial executor runs episodes with)."""
+        """An :class:`Evaluator` of this experiment (what the serial executor runs episodes with);
+        with ``protocol.conditions`` a :class:`~lccfw.conditions.ConditionsEvaluator`."""
+        if self.conditions:
+            from lccfw.conditions import ConditionsEvaluator
+
+            return ConditionsEvaluator(self)  # type: ignore[return-value]
         return Evaluator(self)
 
     def make_fall_checker(self, robot: Robot) -> FallChecker:
@@ -392,7 +420,7 @@ class Evaluator:
 
 def evaluator_from_config(config: Config) -> Evaluator:
     """What each executor worker builds once, from the run's config (the default evaluator factory)."""
-    return Evaluator(Experiment(config))
+    return Experiment(config).make_evaluator()
 
 
 ProgressFn = Callable[[str], None]
@@ -512,12 +540,25 @@ class ProtocolRunner:
             w0 = self.experiment.initial_layer2_params()
             stage2 = next((s for s in self.stages if s.stage == "stage2"), None)
             w = stage2.params if stage2 is not None else w0
-            baseline, final = self.executor.run(
-                [
-                    Job(replace(coord, stage="baseline"), w0, record=True, label="the baseline episode (initial coordination)"),
-                    Job(replace(coord, stage="final"), w, record=True, label="the final episode (learned coordination)"),
+            pair = [
+                (replace(coord, stage="baseline"), w0, "the baseline episode (initial coordination)"),
+                (replace(coord, stage="final"), w, "the final episode (learned coordination)"),
+            ]
+            jobs = [job for spec, x, label in pair for job in self._condition_jobs(spec, x, label, record=True, evaluation=None)]
+            episodes = self.executor.run(jobs)
+            m = max(1, len(self.experiment.conditions))
+            baseline, final = episodes[0], episodes[m]
+            conditions = []
+            if self.experiment.conditions:
+                from lccfw.conditions import ConditionResult, draw
+
+                conditions = [
+                    ConditionResult(
+                        setting, draw(self.experiment, setting, evaluation=None), episodes[j], episodes[m + j],
+                        tuple(self.experiment.description.joint_names),
+                    )
+                    for j, setting in enumerate(self.experiment.conditions)
                 ]
-            )
             layer2 = self.experiment.layer2_cls(len(self.experiment.task.joints), self.experiment.layer2_options)
             layer2.set_params(w)
             return ProtocolResult(
@@ -533,6 +574,7 @@ class ProtocolRunner:
                 wall_time_s=self._wall_time(),
                 versions=self.experiment.backend_cls.versions(),
                 execution=self.executor.describe(),
+                conditions=conditions,
             )
         finally:
             if self.checkpoint is not None:
@@ -611,14 +653,10 @@ class ProtocolRunner:
             results = self._evaluate(plan, state, candidates)
             it = state.iteration
             rows = [
-                Evaluation(
-                    len(self.history) + k, spec.stage, plan.joint, it, c.role, r.cost, r.fell, r.time_on_ground_s,
-                    r.one_leg_stand and not r.fell, tuple(c.x.tolist()), r.goal_reached, r.one_leg_time_s,
-                    diverged=r.diverged is not None,
-                )
+                self._row(len(self.history) + k, spec.stage, plan.joint, it, c.role, c.x, r)
                 for k, (c, r) in enumerate(zip(candidates, results))
             ]
-            costs = [r.cost for r in results]
+            costs = [row.cost for row in rows]
             learner.tell(candidates[:told], costs[:told])
             reported = _reported_cost(learner)
             rows = [replace(row, reported_cost=reported) for row in rows]
@@ -649,16 +687,18 @@ class ProtocolRunner:
             stand = next(e for e in self.history if e.stage == spec.stage and e.iteration == state.iteration - 1 and hit(e))
             chosen = np.array(stand.params)
         label = f"the selected parameters of {plan.label}"
-        (episode,) = self.executor.run([Job(spec, chosen, record=True, label=f"episode '{label}'")])
-        row = Evaluation(
-            len(self.history), spec.stage, plan.joint, state.iteration, "selected", episode.cost, episode.fell,
-            episode.time_on_ground_s, episode.one_leg_stand and not episode.fell, tuple(chosen.tolist()), episode.goal_reached,
-            episode.one_leg_time_s, diverged=episode.diverged is not None,
+        jobs = self._condition_jobs(
+            spec, chosen, f"episode '{label}'", record=True, evaluation=len(self.history), stage_index=state.stage_index, iteration=state.iteration
         )
+        episodes = self.executor.run(jobs)
+        episode = episodes[0]
+        row = self._row(len(self.history), spec.stage, plan.joint, state.iteration, "selected", chosen, episodes)
         if reason != "iterations":
             self.progress(f"{plan.label}: stopped after {state.iteration} iterations ({reason})")
-        initial_cost = episode.cost if state.initial_cost is None else state.initial_cost  # zero iterations
-        result = StageResult(spec.stage, plan.joint, x0, chosen.copy(), float(initial_cost), episode.cost, episode, reason, state.iteration)
+        initial_cost = row.cost if state.initial_cost is None else state.initial_cost  # zero iterations
+        result = StageResult(
+            spec.stage, plan.joint, x0, chosen.copy(), float(initial_cost), row.cost, episode, reason, state.iteration, conditions=row.conditions
+        )
         self.stages.append(result)
         if self.checkpoint is not None:
             self.checkpoint.save_stage(state.stage_index, result)
@@ -684,8 +724,14 @@ class ProtocolRunner:
         ):
             done.update(state.partial)  # finished before the run was stopped
         state.partial, state.partial_candidates = {}, []
+        first = len(self.history)
         jobs = [
-            Job(spec, c.x, label=_job_label(spec, plan.joint, state.iteration, k, c.role)) for k, c in enumerate(candidates)
+            job
+            for k, c in enumerate(candidates)
+            for job in self._condition_jobs(
+                spec, c.x, _job_label(spec, plan.joint, state.iteration, k, c.role), evaluation=first + k,
+                stage_index=state.stage_index, iteration=state.iteration,
+            )
         ]
         todo = [k for k in range(len(jobs)) if k not in done]
         try:
@@ -701,7 +747,39 @@ class ProtocolRunner:
                 saved.partial_candidates = [c.x.copy() for c in candidates]
                 self.checkpoint.save_state(saved)
             raise
-        return [done[k] for k in range(len(jobs))]
+        m = max(1, len(self.experiment.conditions))  # episodes per candidate
+        return [[done[k * m + j] for j in range(m)] for k in range(len(candidates))]
+
+    def _condition_jobs(
+        self, spec: EpisodeSpec, x: np.ndarray, label: str, *, record: bool = False, evaluation: int | None, stage_index: int = 0, iteration: int = 0
+    ) -> list[Job]:
+        """The jobs of one evaluation: one per condition (its perturbation drawn for this
+        evaluation), or the one nominal job without conditions."""
+        if not self.experiment.conditions:
+            return [Job(spec, x, record=record, label=label)]
+        from lccfw.conditions import condition_spec, draw
+
+        exp = self.experiment
+        return [
+            Job(
+                condition_spec(spec, setting, draw(exp, setting, evaluation=evaluation, stage_index=stage_index, iteration=iteration)),
+                x, record=record, label=f"{label[:-1]}, condition {setting.name}'" if label.endswith("'") else f"{label} (condition {setting.name})",
+            )
+            for setting in exp.conditions
+        ]
+
+    def _row(self, evaluation: int, stage: str, joint: str, iteration: int, role: str, x: np.ndarray, results: list[EpisodeResult]) -> Evaluation:
+        """The history row of one evaluation: its episode's, or the aggregate over the conditions."""
+        if not self.experiment.conditions:
+            (r,) = results
+            return Evaluation(
+                evaluation, stage, joint, iteration, role, r.cost, r.fell, r.time_on_ground_s, r.one_leg_stand and not r.fell,
+                tuple(x.tolist()), r.goal_reached, r.one_leg_time_s, diverged=r.diverged is not None,
+            )
+        from lccfw.conditions import aggregate_row, outcome
+
+        outcomes = [outcome(s.name, r) for s, r in zip(self.experiment.conditions, results)]
+        return aggregate_row(evaluation, stage, joint, iteration, role, x, outcomes, self.config.protocol.aggregate)
 
     def _commit(self, state: RunState, rows: list[Evaluation], *, save_state: bool = True) -> None:
         self.history.extend(rows)

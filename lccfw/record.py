@@ -15,6 +15,7 @@ from typing import Any
 
 import numpy as np
 
+from lccfw.config import AGGREGATE_ROW, NOMINAL_CONDITION
 from lccfw.episode import EpisodeResult, Trajectory
 from lccfw.exceptions import RunDirectoryError
 from lccfw.io import atomic_save_npz, atomic_write_json, atomic_write_text
@@ -23,7 +24,10 @@ from lccfw.protocol import Evaluation, Experiment, ProtocolResult
 __all__ = ["trajectory_arrays", "prepare_run_dir", "write_config", "write_results", "episode_summary", "library_versions", "plugins_record", "history_csv", "RESULT_FILE"]
 
 RESULT_FILE = "result.json"
-HISTORY_COLUMNS = ["evaluation", "stage", "joint", "iteration", "role", "cost", "fell", "time_on_ground_s", "one_leg", "goal", "one_leg_time_s", "params", "diverged"]
+HISTORY_COLUMNS = [
+    "evaluation", "stage", "joint", "iteration", "role", "cost", "fell", "time_on_ground_s", "one_leg", "goal", "one_leg_time_s", "params", "diverged",
+    "condition",
+]
 
 
 def prepare_run_dir(out: Path) -> Path:
@@ -95,6 +99,9 @@ def write_results(out: Path, experiment: Experiment, result: ProtocolResult) -> 
     arrays: dict[str, np.ndarray] = {}
     for name, ep in (("baseline", result.baseline), ("final", result.final)):
         arrays.update(trajectory_arrays(name, ep.trajectory))
+    for c in result.conditions:  # every condition's episodes, "final@<condition>" ("final" is the first's)
+        for name, ep in (("baseline", c.baseline), ("final", c.final)):
+            arrays.update(trajectory_arrays(f"{name}@{c.setting.name}", ep.trajectory))
     for stage in result.stage1:
         arrays.update(trajectory_arrays(f"stage1_{stage.joint}", stage.episode.trajectory))
     atomic_save_npz(out / "trajectory.npz", **arrays)
@@ -124,6 +131,7 @@ def write_results(out: Path, experiment: Experiment, result: ProtocolResult) -> 
                 "params": s.params.tolist(),
                 "iterations": s.iterations,
                 "stop_reason": s.stop_reason,
+                **({"condition_costs": {o.condition: o.cost for o in s.conditions}} if s.conditions else {}),
             }
             for s in result.stage1
         },
@@ -134,13 +142,16 @@ def write_results(out: Path, experiment: Experiment, result: ProtocolResult) -> 
             "cost": result.stage2.cost,
             "iterations": result.stage2.iterations,
             "stop_reason": result.stage2.stop_reason,
+            **({"condition_costs": {o.condition: o.cost for o in result.stage2.conditions}} if result.stage2.conditions else {}),
         },
-        "goal_reached": result.final.goal_reached,
+        "goal_reached": result.success,
         "goal_tolerance_rad": experiment.task.goal_tolerance_rad,
         "first_goal_evaluation": result.first_goal_evaluation,
         "first_one_leg_evaluation": next((e.evaluation for e in result.history if e.one_leg), None),
         "baseline": episode_summary(result.baseline, joints),
         "final": episode_summary(result.final, joints),
+        "conditions": conditions_table(result, joints),
+        "aggregate": config.protocol.aggregate if result.conditions else None,
         "evaluations": result.evaluations,
         "diverged_evaluations": sum(e.diverged for e in result.history),
         "iterations_per_stage": {stage: config.protocol.stage_iterations(stage) for stage in ("stage1", "stage2")},
@@ -157,18 +168,42 @@ def write_results(out: Path, experiment: Experiment, result: ProtocolResult) -> 
     return doc
 
 
+def conditions_table(result: ProtocolResult, joints: tuple[str, ...]) -> list[dict[str, Any]] | None:
+    """result.json's ``conditions``: each condition's setting, the perturbation its baseline and
+    final episodes ran under, and their summaries (None for the single nominal condition)."""
+    if not result.conditions:
+        return None
+    out = []
+    for c in result.conditions:
+        out.append({
+            **c.setting.document(),
+            "goal_reached": bool(c.final.goal_reached),
+            "drawn": c.drawn_document,
+            "baseline": episode_summary(c.baseline, joints),
+            "final": episode_summary(c.final, joints),
+        })
+    return out
+
+
 def history_csv(history: list[Evaluation]) -> str:
-    """history.csv's text: one row per evaluation; floats as ``repr`` (they read back exactly)."""
+    """history.csv's text: one row per evaluation and condition; floats as ``repr`` (they read back
+    exactly). Without conditions one row per evaluation, condition ``nominal``; with them each
+    condition's row, then the row of the aggregate the learner was told (condition ``aggregate``)."""
     buf = io.StringIO()
     writer = csv.writer(buf, lineterminator="\n")
     writer.writerow(HISTORY_COLUMNS)
     for e in history:
-        writer.writerow(
-            [
-                e.evaluation, e.stage, e.joint, e.iteration, e.role, repr(e.cost), int(e.fell), repr(e.time_on_ground_s),
-                int(e.one_leg), int(e.goal), repr(e.one_leg_time_s), " ".join(repr(v) for v in e.params), int(e.diverged),
-            ]
-        )
+        params = " ".join(repr(v) for v in e.params)
+        head = [e.evaluation, e.stage, e.joint, e.iteration, e.role]
+        for o in e.conditions:
+            writer.writerow([
+                *head, repr(o.cost), int(o.fell), repr(o.time_on_ground_s), int(o.one_leg), int(o.goal), repr(o.one_leg_time_s), params,
+                int(o.diverged), o.condition,
+            ])
+        writer.writerow([
+            *head, repr(e.cost), int(e.fell), repr(e.time_on_ground_s), int(e.one_leg), int(e.goal), repr(e.one_leg_time_s), params,
+            int(e.diverged), AGGREGATE_ROW if e.conditions else NOMINAL_CONDITION,
+        ])
     return buf.getvalue()
 
 

@@ -15,7 +15,7 @@ import numpy as np
 if TYPE_CHECKING:
     from lccfw.episode import EpisodeResult
 
-__all__ = ["EpisodeSpec", "Evaluation", "StageResult", "Job"]
+__all__ = ["EpisodeSpec", "ConditionOutcome", "Evaluation", "StageResult", "Job"]
 
 
 @dataclass(frozen=True)
@@ -30,6 +30,20 @@ class EpisodeSpec:
     fixed_base: bool
     pid_gains: tuple[float, ...] | None = None  # fixed layer-1 parameters; None: x is layer 1
     coordination: bool = False  # True: x (or layer2_params) feeds layer 2
+
+
+@dataclass(frozen=True)
+class ConditionOutcome:
+    """One evaluation's episode under one of ``protocol.conditions`` (a row of history.csv)."""
+
+    condition: str  # the condition's name
+    cost: float
+    fell: bool
+    time_on_ground_s: float
+    one_leg: bool  # ended standing on one leg and never fell
+    goal: bool
+    one_leg_time_s: float
+    diverged: bool
 
 
 @dataclass(frozen=True)
@@ -50,6 +64,10 @@ class Evaluation:
     one_leg_time_s: float = 0.0  # time with only the stance foot on the floor [s]
     diverged: bool = False  # the engine blew up in this episode (its cost is that of a fall)
     reported_cost: float | None = None  # what the learner reported after this iteration (Learner.recommend)
+    #: under ``protocol.conditions``: the episode under each condition, in their order; the fields
+    #: above are then the aggregate the learner saw (cost: the mean or max; fell, diverged: under
+    #: any condition; one_leg, goal: under every one; times: the means). () : one nominal condition
+    conditions: tuple[ConditionOutcome, ...] = ()
 
 
 @dataclass(frozen=True)
@@ -63,6 +81,9 @@ class StageResult:
     episode: EpisodeResult  # the selected parameters' episode (recorded)
     stop_reason: str = "iterations"  # iterations, evaluations, target cost, no improvement, goal, one-leg stand
     iterations: int = 0  # learner iterations run
+    #: under ``protocol.conditions``: the selected parameters under each condition (``cost`` is
+    #: then their aggregate and ``episode`` the first condition's)
+    conditions: tuple[ConditionOutcome, ...] = ()
 
 
 @dataclass(frozen=True)

@@ -69,6 +69,7 @@ __all__ = [
     "RobustnessEvaluator",
     "RobustnessRecord",
     "draw_conditions",
+    "draw_condition",
     "robustness_run",
 ]
 
@@ -169,29 +170,34 @@ class Condition:
 
 def draw_conditions(options: RobustnessOptions, *, links: Sequence[str], joints: Sequence[str], duration: float) -> list[Condition]:
     """``options.samples`` conditions, sample 0 nominal; each sample's perturbations from its own
-    child of ``SeedSequence(options.seed)``, one stream per kind (mass, friction, joint noise,
-    push, sensor noise), so that the draws of one kind do not depend on which others are on."""
+    child of ``SeedSequence(options.seed)`` (:func:`draw_condition`)."""
     seqs = np.random.SeedSequence(options.seed).spawn(options.samples)
-    out = [Condition(0)]
-    for k in range(1, options.samples):
-        mass_rng, friction_rng, joint_rng, push_rng, sensor_rng = (np.random.default_rng(s) for s in seqs[k].spawn(5))
-        c = Condition(k, delay_steps=options.delay, sensor_noise_rad=options.sensor_noise)
-        if options.mass:
-            factors = 1.0 + options.mass * mass_rng.uniform(-1.0, 1.0, len(links))
-            c = replace(c, mass_scale=tuple(zip(links, factors.tolist())))
-        if options.friction:
-            c = replace(c, friction_scale=float(1.0 + options.friction * friction_rng.uniform(-1.0, 1.0)))
-        if options.joint_noise:
-            c = replace(c, joint_noise=tuple(joint_rng.uniform(-options.joint_noise, options.joint_noise, len(joints)).tolist()))
-        if options.push:
-            angle = push_rng.uniform(0.0, 2.0 * math.pi)
-            start = push_rng.uniform(0.0, max(0.0, duration - PUSH_DURATION_S))
-            force = (options.push * math.cos(angle), options.push * math.sin(angle), 0.0)
-            c = replace(c, push=Push(PUSH_LINK, force, float(start), PUSH_DURATION_S))
-        if options.sensor_noise:
-            c = replace(c, sensor_seed=int(sensor_rng.integers(2**63 - 1)))
-        out.append(c)
-    return out
+    return [Condition(0)] + [draw_condition(options, seqs[k], sample=k, links=links, joints=joints, duration=duration) for k in range(1, options.samples)]
+
+
+def draw_condition(
+    options: RobustnessOptions, seq: np.random.SeedSequence, *, sample: int = 0, links: Sequence[str], joints: Sequence[str], duration: float
+) -> Condition:
+    """One condition drawn from ``seq``: one stream per kind (mass, friction, joint noise, push,
+    sensor noise), so that the draws of one kind do not depend on which others are on.
+    (``options.samples`` and ``options.seed`` are not used: ``seq`` is the sample's seed.)"""
+    mass_rng, friction_rng, joint_rng, push_rng, sensor_rng = (np.random.default_rng(s) for s in seq.spawn(5))
+    c = Condition(sample, delay_steps=options.delay, sensor_noise_rad=options.sensor_noise)
+    if options.mass:
+        factors = 1.0 + options.mass * mass_rng.uniform(-1.0, 1.0, len(links))
+        c = replace(c, mass_scale=tuple(zip(links, factors.tolist())))
+    if options.friction:
+        c = replace(c, friction_scale=float(1.0 + options.friction * friction_rng.uniform(-1.0, 1.0)))
+    if options.joint_noise:
+        c = replace(c, joint_noise=tuple(joint_rng.uniform(-options.joint_noise, options.joint_noise, len(joints)).tolist()))
+    if options.push:
+        angle = push_rng.uniform(0.0, 2.0 * math.pi)
+        start = push_rng.uniform(0.0, max(0.0, duration - PUSH_DURATION_S))
+        force = (options.push * math.cos(angle), options.push * math.sin(angle), 0.0)
+        c = replace(c, push=Push(PUSH_LINK, force, float(start), PUSH_DURATION_S))
+    if options.sensor_noise:
+        c = replace(c, sensor_seed=int(sensor_rng.integers(2**63 - 1)))
+    return c
 
 
 @dataclass(frozen=True)
@@ -284,7 +290,7 @@ class RobustnessEvaluator(Evaluator):
 
     def __call__(self, spec: EpisodeSpec, x: np.ndarray, *, record: bool = False) -> EpisodeResult:
         c = getattr(spec, "condition", None)
-        if c is None or spec.fixed_base:
+        if c is None:
             return super().__call__(spec, x, record=record)
         exp, robot = self.experiment, self.robot
         mass = dict(c.mass_scale)
@@ -293,10 +299,10 @@ class RobustnessEvaluator(Evaluator):
             "friction_scale": c.friction_scale if c.friction_scale != 1.0 else None,
             "push": c.push,
         }
-        start = self._starts[False]
+        start = self._starts[spec.fixed_base]
         if c.joint_noise:
             q = np.clip(start.q + np.asarray(c.joint_noise), self._lower, self._upper)
-            start = InitialState(start.base_position.copy(), start.base_quat_xyzw.copy(), q, fixed_base=False)
+            start = InitialState(start.base_position.copy(), start.base_quat_xyzw.copy(), q, fixed_base=spec.fixed_base)
         controller = exp.build_controller(spec, x)
         if c.delay_steps or c.sensor_noise_rad:
             controller = PerturbedController(controller, delay=c.delay_steps, noise_std=c.sensor_noise_rad, seed=c.sensor_seed)
@@ -306,7 +312,8 @@ class RobustnessEvaluator(Evaluator):
                 robot.perturb(**{k: v for k, v in asked.items() if v is not None})
             self._scale_fall_model(mass)
             return run_episode(
-                robot, exp.task.subset(spec.joints), controller, start, fall_checker=self.fall_checker, record=record
+                robot, exp.task.subset(spec.joints), controller, start,
+                fall_checker=None if spec.fixed_base else self.fall_checker, record=record,
             )
         finally:
             if perturbed:

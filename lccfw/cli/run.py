@@ -232,12 +232,35 @@ def _execution_error(exc: ValidationError) -> str:
 def divergence_warnings(result: ProtocolResult) -> list[str]:
     """``Warning:`` lines for every episode the engine blew up in (empty when none did)."""
     out = []
-    for name, ep in (("baseline episode (W = I)", result.baseline), ("final episode (learned)", result.final)):
+    episodes = [("baseline episode (W = I)", result.baseline), ("final episode (learned)", result.final)]
+    if result.conditions:
+        episodes = [
+            (f"{what} under condition '{c.setting.name}'", ep)
+            for c in result.conditions
+            for what, ep in (("baseline episode (W = I)", c.baseline), ("final episode (learned)", c.final))
+        ]
+    for name, ep in episodes:
         if ep.diverged is not None:
             out.append(f"Warning: the {name} DIVERGED: {ep.diverged}; its numbers are those of a fall, not of physics")
     count = sum(e.diverged for e in result.history)
     if count:
         out.append(f"Warning: {count} of {len(result.history)} learning evaluations diverged in the engine (column 'diverged' of history.csv)")
+    return out
+
+
+def condition_lines(result: ProtocolResult) -> list[str]:
+    """The table of the final (and baseline) result under each of ``protocol.conditions``."""
+    aggregate = result.config.protocol.aggregate
+    head = ("condition", "backend", "draw", "J (W = I)", "J (learned)", "goal", "fell")
+    rows = [head]
+    for c in result.conditions:
+        s = c.setting
+        rows.append((s.name, s.backend, s.draw, f"{c.baseline.cost:.2f}", f"{c.final.cost:.2f}", _yes(c.final.goal_reached), _yes(c.final.fell)))
+    widths = [max(len(r[i]) for r in rows) for i in range(len(head))]
+    out = [f"Each condition's result (the learner was told the {aggregate} of their costs):"]
+    for r in rows:
+        out.append("  " + "  ".join(f"{v:<{w}}" if i < 3 else f"{v:>{w}}" for i, (v, w) in enumerate(zip(r, widths))))
+    out.append("")
     return out
 
 
@@ -302,13 +325,18 @@ def summary(experiment: Experiment, result: ProtocolResult, run_dir: Path) -> st
     for k, joint in enumerate(task.joints):
         rows.append((f"final error {joint} [rad]", f"{b.final_errors[k]:+.3f}", f"{f.final_errors[k]:+.3f}"))
     width = max(len(r[0]) for r in rows)
+    if result.conditions:
+        lines[-1:] = ["", f"Under condition '{result.conditions[0].setting.name}' (the first of protocol.conditions):"]
     lines += [f"  {r[0]:<{width}}  {r[1]:>10}  {r[2]:>10}" for r in rows]
     lines.append("")
+    if result.conditions:
+        lines += condition_lines(result)
     lines += divergence_warnings(result)
     tol = task.goal_tolerance_rad
+    every = " under every condition" if result.conditions else ""
     lines.append(
-        f"Success: the learned coordination reaches the goal configuration on one leg (every task joint within {tol:g} rad of its set point)."
+        f"Success: the learned coordination reaches the goal configuration on one leg{every} (every task joint within {tol:g} rad of its set point)."
         if result.success
-        else f"No success: the learned coordination does not reach the goal configuration on one leg (never falling, every task joint within {tol:g} rad at the end; see the table above)."
+        else f"No success: the learned coordination does not reach the goal configuration on one leg{every} (never falling, every task joint within {tol:g} rad at the end; see the table above)."
     )
     return "\n".join(lines)
