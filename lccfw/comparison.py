@@ -66,6 +66,11 @@ def load_record(path: Path) -> Record:
     else:
         label = path.name
     transfer = {str(doc["backend"]): bool(doc["final"].get("goal_reached", False))}
+    if isinstance(doc.get("conditions"), list):  # learned under conditions: "final" is the first condition's
+        transfer = {}
+        for c in doc["conditions"]:
+            if not any((c.get("perturbations") or {}).values()):  # an unperturbed condition: the engine's own result
+                transfer.setdefault(str(c["backend"]), bool(c["goal_reached"]))
     if doc.get("kind") != "evaluation":
         for ev in sorted((path / "evaluations").glob("*/" + RESULT_FILE)):
             other = _read_json(ev)
@@ -169,7 +174,27 @@ def comparison_rows(records: list[Record]) -> list[tuple[str, list[Any]]]:
         ("CoM drift learned [m]", col(lambda d: d["final"]["com_drift_m"])),
         (f"RMS angle diff vs {records[0].label} [rad]", [rms_difference(records[0], r) for r in records]),
     ]
-    return rows + robustness_rows(records)
+    return rows + condition_rows(records) + robustness_rows(records)
+
+
+def condition_rows(records: list[Record]) -> list[tuple[str, list[Any]]]:
+    """For runs that learned under ``protocol.conditions``: their conditions, and the learned
+    controller's cost and goal under each (by condition name; "-" where a record lacks it).
+    Nothing when no record has conditions."""
+    tables = [r.doc.get("conditions") if isinstance(r.doc.get("conditions"), list) else None for r in records]
+    if not any(tables):
+        return []
+    by_name = [{c["name"]: c for c in t} if t else {} for t in tables]
+    names = list(dict.fromkeys(n for t in by_name for n in t))
+    rows: list[tuple[str, list[Any]]] = [
+        ("conditions", [", ".join(t) if t else "-" for t in by_name]),
+        ("condition aggregate", [r.doc.get("aggregate") or "-" for r in records]),
+        ("learned reaches the goal under every condition", [r.doc["goal_reached"] if t else "-" for r, t in zip(records, tables)]),
+    ]
+    for n in names:
+        rows.append((f"cost learned [{n}]", [t[n]["final"]["cost"] if n in t else "-" for t in by_name]))
+        rows.append((f"learned reaches the goal [{n}]", [t[n]["goal_reached"] if n in t else "-" for t in by_name]))
+    return rows
 
 
 def robustness_rows(records: list[Record]) -> list[tuple[str, list[Any]]]:

@@ -184,6 +184,11 @@ class ProtocolConfig(_Section):
     @model_validator(mode="after")
     def _conditions(self) -> ProtocolConfig:
         if self.conditions is None:
+            if self.aggregate != "mean":
+                raise ValueError(
+                    f"protocol.aggregate is '{self.aggregate}', but there are no protocol.conditions to aggregate over; "
+                    "add [[protocol.conditions]] tables, or leave protocol.aggregate out"
+                )
             return self
         if not self.conditions:
             raise ValueError(
@@ -390,6 +395,8 @@ def config_document(config: Config, resolved: dict[str, dict[str, Any]], *, excl
 
     The same for a config and for that config written out and read back (``config.toml``)."""
     data = config.model_dump(mode="json", exclude_none=True, exclude=exclude)  # TOML has no null: unset stays unset
+    if config.protocol.conditions is None and "protocol" in data:
+        data["protocol"].pop("aggregate", None)  # only with conditions (a run without them is written as before them)
     for section, options in resolved.items():
         if section == "protocol.conditions":  # a list: each condition's resolved engine options
             for table, values in zip(data.get("protocol", {}).get("conditions", []), options):
