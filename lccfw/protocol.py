@@ -13,6 +13,10 @@ The candidates of each learner iteration are evaluated by an executor (:mod:`lcc
 serial, process pool or Ray), which changes the speed and never the numbers. With a checkpoint
 (:mod:`lccfw.checkpoint`) the learning state is saved after every iteration, and a resumed run
 ends with exactly the result of an uninterrupted one.
+
+With ``protocol.conditions`` (:mod:`lccfw.conditions`) every evaluation, in both stages and for
+the baseline and final episodes, is one episode per condition; the learner is told their
+aggregate (``protocol.aggregate``).
 """
 
 from __future__ import annotations

@@ -244,7 +244,8 @@ class PerturbedController(Controller):
 
 class RobustnessEvaluator(Evaluator):
     """An :class:`~lccfw.protocol.Evaluator` that runs a :class:`PerturbedSpec` under its condition
-    (plain specs run as usual). Each episode sets its own condition and the robot and the fall
+    (plain specs run as usual; a fixed-base spec, as stage 1's suspended joints under
+    ``protocol.conditions``, runs under it without a fall check). Each episode sets its own condition and the robot and the fall
     model are nominal again after it, so jobs may run in any order on any worker."""
 
     def __init__(self, experiment: Experiment) -> None:

@@ -165,8 +165,12 @@ def run(
             raise
     verb = "resuming" if resume is not None else "lccfw run"
     layers_text = f"{cfg.controller.layer1} + {cfg.controller.layer2}"
+    where = f"backend {cfg.backend.name}"
+    if experiment.conditions:
+        names = ", ".join(f"{c.name} ({c.backend})" for c in experiment.conditions)
+        where = f"{len(experiment.conditions)} conditions ({cfg.protocol.aggregate} cost): {names}"
     progress(
-        f"{verb}: backend {cfg.backend.name}, learner {cfg.learner.name}, controller {layers_text}, seed {cfg.seed}, {stages}, "
+        f"{verb}: {where}, learner {cfg.learner.name}, controller {layers_text}, seed {cfg.seed}, {stages}, "
         f"executor {pool.describe()} -> {run_dir}"
     )
     runner = ProtocolRunner(
