@@ -43,8 +43,10 @@ def test_run_writes_the_complete_run_record(short_run):
     assert len(rows) == result["evaluations"] == 12
     assert list(rows[0]) == [
         "evaluation", "stage", "joint", "iteration", "role", "cost", "fell", "time_on_ground_s", "one_leg", "goal", "one_leg_time_s", "params",
-        "diverged",
+        "diverged", "condition",
     ]
+    assert {r["condition"] for r in rows} == {"nominal"}  # the paper's single condition
+    assert result["conditions"] is None and result["aggregate"] is None
     assert result["goal_reached"] is result["success"] is result["final"]["goal_reached"] is False  # 1 iteration of 0.64 s episodes
     assert result["goal_tolerance_rad"] == 0.1 and result["first_goal_evaluation"] is None
     assert [r["stage"] for r in rows].count("stage2") == 3
@@ -87,7 +89,7 @@ def _assert_clean_error(proc, message):
             ["--set", "protocol.iteratons=3"],
             "Error: invalid configuration: unknown config key 'protocol.iteratons' (from --set protocol.iteratons=3) "
             "(valid keys here: iterations, stage1_iterations, stage2_iterations, stage1, stage2, suspended_joints, suspension_height, select, "
-            "max_evaluations, stage1_target_cost, stage2_target_cost, patience, stop_on_one_leg, stop_on_goal). "
+            "max_evaluations, stage1_target_cost, stage2_target_cost, patience, stop_on_one_leg, stop_on_goal, conditions, aggregate). "
             "Did you mean 'iterations'?",
         ),
         (["--set", "task.joints=['back_roll', 'left_hip_pich']", "--set", "task.setpoints=[0.4, 1.5]"], None),
