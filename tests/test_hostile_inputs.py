@@ -434,7 +434,7 @@ def test_a_blown_up_simulation_is_flagged_in_history_summary_and_result(tmp_path
     assert result["baseline"]["diverged"] and result["final"]["diverged"]
     assert result["diverged_evaluations"] == result["evaluations"] == 12
     header, *rows = (out / "history.csv").read_text().splitlines()
-    assert header.split(",")[-1] == "diverged" and all(r.split(",")[-1] == "1" for r in rows)
+    assert header.split(",")[-2:] == ["diverged", "condition"] and all(r.split(",")[-2:] == ["1", "nominal"] for r in rows)
     loud = f"Warning: the baseline episode (W = I) DIVERGED: {result['baseline']['diverged']}; its numbers are those of a fall, not of physics"
     assert loud in proc.stderr.splitlines() and loud in proc.stdout.splitlines()
     assert "Warning: 12 of 12 learning evaluations diverged in the engine (column 'diverged' of history.csv)" in proc.stderr
