@@ -63,6 +63,8 @@ class RobotDescription:
     lateral_friction: float
     joints: tuple[JointInfo, ...] = field(repr=False)
     links: tuple[str, ...] = field(repr=False)
+    #: robot.toml's ``[contact] friction``: link -> its own link/floor Coulomb coefficient (others: lateral_friction)
+    link_friction: dict[str, float] = field(default_factory=dict, repr=False)
     #: robot.toml's ``[contact] exclude``: pairs of links that never collide with each other, in every engine
     contact_exclude: tuple[tuple[str, str], ...] = field(default=(), repr=False)
     #: robot.toml's ``[task]`` table: this robot's defaults of the task keys (see lccfw.config.ROBOT_TASK_KEYS)
@@ -187,6 +189,7 @@ def _read_description(folder: Path) -> RobotDescription:
         standing_base_position=_numbers(toml, "standing.base_position", standing.get("base_position", [0.0, 0.0, 0.0]), 3),
         standing_joints=standing_joints,
         lateral_friction=float(meta.get("contact", {}).get("lateral_friction", 1.0)),
+        link_friction=_link_friction(toml, meta.get("contact", {}).get("friction", {}), links),
         contact_exclude=_contact_exclude(toml, meta.get("contact", {}).get("exclude", []), links),
         joints=tuple(joints),
         links=tuple(links),
@@ -213,6 +216,18 @@ def _soles(toml: Path, table: dict, feet: list[str]) -> dict[str, tuple[np.ndarr
             values.append(_numbers(toml, f"sole.{foot}.{key}" if key in own else f"sole.{key}", value, n, positive=key == "half_extents"))
         soles[foot] = (values[0], values[1])
     return soles
+
+
+def _link_friction(toml: Path, table: object, links: list[str]) -> dict[str, float]:
+    """``[contact] friction = { link = mu, ... }``, checked: links of the robot, finite mu > 0."""
+    if not isinstance(table, dict):
+        raise InvalidConfig(f"{toml}: contact.friction must be a table of link = coefficient, got {table!r}")
+    for link, mu in table.items():
+        if link not in links:
+            raise InvalidConfig(f"{toml}: contact.friction names '{link}', which is not a link of the robot.{did_you_mean(link, links)}")
+        if isinstance(mu, bool) or not isinstance(mu, (int, float)) or not (isfinite(mu) and mu > 0):
+            raise InvalidConfig(f"{toml}: contact.friction.{link} must be a finite number > 0, got {mu!r}")
+    return {str(k): float(v) for k, v in table.items()}
 
 
 def _contact_exclude(toml: Path, pairs: object, links: list[str]) -> tuple[tuple[str, str], ...]:

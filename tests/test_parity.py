@@ -151,3 +151,36 @@ def test_contact_exclude_pairs_apply_in_every_engine_and_in_the_check(tmp_path):
     assert excluded.contact_exclude == (("foot", "base"),)
     assert model_problems(excluded) == []
     assert contacts(excluded) == {"pybullet": 0, "mujoco": 0}
+
+
+def test_per_link_friction_is_the_link_floor_coefficient_in_both_engines(tmp_path):
+    from lccfw.backends.mujoco_ import FLOOR, MuJoCoRobot
+    from lccfw.backends.pybullet_ import PyBulletRobot
+    from lccfw.robot import InitialState, load_description
+
+    d = load_description(tiny_robot(tmp_path / "tiny", contact="lateral_friction = 0.8\nfriction = { foot = 0.5 }"))
+    assert d.link_friction == {"foot": 0.5}
+    state = InitialState(d.standing_base_position.copy(), np.array([0.0, 0.0, 0.0, 1.0]), d.standing_q())
+    with PyBulletRobot(d, physics_dt=0.004, control_dt=0.032) as robot:
+        robot.reset(state, velocity_joints=[])
+        settings = robot.contact_settings()
+        assert (settings["foot"] * settings["floor"], settings["thigh"] * settings["floor"]) == (0.5, 0.8)  # Bullet multiplies the two
+    with MuJoCoRobot(d, physics_dt=0.004, control_dt=0.032) as robot:
+        robot.reset(state, velocity_joints=[])
+        robot.step()
+        m, data = robot.model, robot.data
+        floor = m.geom(FLOOR).id
+        foot_floor = [c.friction[0] for c in data.contact[: data.ncon] if floor in (c.geom1, c.geom2)]
+        assert foot_floor and all(f == 0.5 for f in foot_floor)  # the foot's, not MuJoCo's maximum of foot and floor (0.8)
+
+
+def test_bad_per_link_friction_is_one_error(tmp_path):
+    from lccfw.exceptions import InvalidConfig
+    from lccfw.robot import load_description
+
+    for table, message in [("{ fot = 0.5 }", "contact.friction names 'fot', which is not a link of the robot. Did you mean 'foot'?"),
+                           ("{ foot = -1 }", "contact.friction.foot must be a finite number > 0, got -1")]:
+        folder = tiny_robot(tmp_path / table.replace(" ", "").replace("=", "_").strip("{}"), contact=f"friction = {table}")
+        with pytest.raises(InvalidConfig) as err:
+            load_description(folder)
+        assert str(err.value) == f"{folder / 'robot.toml'}: {message}"

@@ -253,8 +253,11 @@ class MuJoCoRobot(Robot):
             spec.add_exclude(bodyname1=a, bodyname2=b)
         mu = desc.lateral_friction
         for geom in spec.geoms:  # the robot's collision geoms (the floor is added below)
-            geom.friction = [mu, 0.0, 0.0]
+            own = desc.link_friction.get(geom.parent.name)
+            geom.friction = [mu if own is None else own, 0.0, 0.0]
             geom.condim = 3
+            if own is not None:
+                geom.priority = 1  # robot.toml [contact] friction: the link's coefficient, not the larger of link and floor
         spec.worldbody.add_geom(
             name=FLOOR, type=mujoco.mjtGeom.mjGEOM_PLANE, size=[0.0, 0.0, 1.0], friction=[mu, 0.0, 0.0], condim=3
         )

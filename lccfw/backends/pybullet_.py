@@ -219,8 +219,9 @@ class PyBulletRobot(Robot):
         # Separate calls: PyBullet silently ignores a whole changeDynamics call on a link (index
         # >= 0) that also passes linearDamping/angularDamping, which apply to the body as a whole.
         p.changeDynamics(body, -1, linearDamping=0.0, angularDamping=0.0)
+        mu, own = self.description.lateral_friction, self.description.link_friction
         for link in range(-1, p.getNumJoints(body)):
-            p.changeDynamics(body, link, lateralFriction=self.description.lateral_friction)
+            p.changeDynamics(body, link, lateralFriction=own.get(self._link_names[link], mu))
         info = p.getDynamicsInfo(body, -1)
         self._inertial_pos, self._inertial_orn = info[3], info[4]
         self._inertial_identity = np.allclose(info[3], 0) and np.allclose(info[4], [0, 0, 0, 1])
