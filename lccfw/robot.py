@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import hashlib
 import importlib.resources
+import os
 import tomllib
 import xml.etree.ElementTree as ET
 from abc import ABC, abstractmethod
@@ -54,7 +55,7 @@ class RobotDescription:
 
     name: str
     folder: Path
-    urdf: Path
+    urdf: Path  # the URDF every engine and Pinocchio load: the folder's, or its copy with robot.toml's [limits]
     base_link: str
     feet: tuple[str, ...]
     soles: dict[str, tuple[np.ndarray, np.ndarray]]  # foot -> sole centre (in its link frame) and (x, y) half extents [m]
@@ -63,6 +64,8 @@ class RobotDescription:
     lateral_friction: float
     joints: tuple[JointInfo, ...] = field(repr=False)
     links: tuple[str, ...] = field(repr=False)
+    #: the robot folder's own URDF (``urdf`` is a copy of it when robot.toml has ``[limits]``)
+    source_urdf: Path | None = field(default=None, repr=False)
     #: robot.toml's ``[contact] friction``: link -> its own link/floor Coulomb coefficient (others: lateral_friction)
     link_friction: dict[str, float] = field(default_factory=dict, repr=False)
     #: robot.toml's ``[contact] exclude``: pairs of links that never collide with each other, in every engine
@@ -160,13 +163,14 @@ def _read_description(folder: Path) -> RobotDescription:
             raise InvalidConfig(f"{toml}: missing key '{key}'{hint}")
         if not isinstance(meta[key], kind) or (kind is str and not meta[key]):
             raise InvalidConfig(f"{toml}: '{key}' must be a {'non-empty string' if kind is str else kind.__name__}, got {meta[key]!r}")
-    urdf = folder / meta["urdf"]
-    if not urdf.is_file():
-        raise InvalidConfig(f"{toml}: urdf = '{meta['urdf']}', but {urdf} does not exist")
+    source = folder / meta["urdf"]
+    if not source.is_file():
+        raise InvalidConfig(f"{toml}: urdf = '{meta['urdf']}', but {source} does not exist")
     try:
+        urdf = _with_limits(toml, source, meta.get("limits", {}))
         joints, links = _parse_urdf(urdf)
     except ET.ParseError as exc:
-        raise InvalidConfig(f"{urdf} is not well-formed XML: {exc}") from None
+        raise InvalidConfig(f"{source} is not well-formed XML: {exc}") from None
     sole = meta["sole"]
     standing = meta.get("standing", {})
     names = {j.name for j in joints}
@@ -183,6 +187,7 @@ def _read_description(folder: Path) -> RobotDescription:
         name=meta["name"],
         folder=folder,
         urdf=urdf,
+        source_urdf=source,
         base_link=meta["base_link"],
         feet=tuple(meta["feet"]),
         soles=_soles(toml, sole, meta["feet"]),
@@ -195,6 +200,75 @@ def _read_description(folder: Path) -> RobotDescription:
         links=tuple(links),
         task_defaults=_task_defaults(toml, meta.get("task", {}), {j.name for j in joints}, links),
     )
+
+
+#: the keys of robot.toml's ``[limits]`` (all joints) and ``[limits.<joint>]`` (one joint)
+LIMIT_KEYS = {"all": ("effort", "velocity"), "joint": ("lower", "upper", "effort", "velocity")}
+
+
+def _with_limits(toml: Path, source: Path, table: object) -> Path:
+    """The URDF the engines load: ``source`` itself, or, when robot.toml has a ``[limits]`` table
+    (vendor URDFs carry placeholder limits), a copy of it with those ``<limit>`` attributes
+    replaced and its relative mesh paths made absolute. The copy lives in the system's temporary
+    directory (``lccfw-robots-<uid>/``), named by its content, and is written once; every engine and
+    Pinocchio read the same file, so ``lccfw robots check`` still compares them on one model."""
+    if not isinstance(table, dict):
+        raise InvalidConfig(f"{toml}: limits must be a table, got {table!r}")
+    if not table:
+        return source
+    root = ET.parse(source).getroot()
+    joints = {j.get("name", ""): j for j in root.findall("joint") if j.get("type") in ("revolute", "continuous")}
+    every = {}
+    per_joint: dict[str, dict[str, float]] = {}
+    for key, value in table.items():
+        if isinstance(value, dict):
+            if key not in joints:
+                raise InvalidConfig(f"{toml}: [limits.{key}]: '{key}' is not a revolute joint of {source.name}.{did_you_mean(key, list(joints))}")
+            bad = sorted(set(value) - set(LIMIT_KEYS["joint"]))
+            if bad:
+                raise InvalidConfig(f"{toml}: [limits.{key}] has unknown key '{bad[0]}' (valid: {', '.join(LIMIT_KEYS['joint'])})")
+            per_joint[key] = {k: _limit_value(toml, f"limits.{key}.{k}", v, positive=k in ("effort", "velocity")) for k, v in value.items()}
+        elif key in LIMIT_KEYS["all"]:
+            every[key] = _limit_value(toml, f"limits.{key}", value, positive=True)
+        else:
+            raise InvalidConfig(
+                f"{toml}: [limits] has unknown key '{key}' (valid: {', '.join(LIMIT_KEYS['all'])} for every joint, or a [limits.<joint>] table)"
+            )
+    for name, joint in joints.items():
+        values = {**every, **per_joint.get(name, {})}
+        if not values:
+            continue
+        limit = joint.find("limit")
+        if limit is None:
+            limit = ET.SubElement(joint, "limit")
+        for k, v in values.items():
+            limit.set(k, repr(v))
+        if "lower" in values or "upper" in values:
+            lo, hi = float(limit.get("lower", "0")), float(limit.get("upper", "0"))
+            if not lo < hi:
+                raise InvalidConfig(f"{toml}: joint '{name}' would have lower limit {lo:g} >= upper limit {hi:g} rad")
+    for mesh in root.iter("mesh"):
+        filename = mesh.get("filename", "")
+        if filename and "://" not in filename and not Path(filename).is_absolute():
+            mesh.set("filename", str((source.parent / filename).resolve()))
+    text = ET.tostring(root, encoding="unicode")
+    digest = hashlib.sha256(text.encode()).hexdigest()[:16]
+    import tempfile
+
+    folder = Path(tempfile.gettempdir()) / f"lccfw-robots-{os.getuid()}"
+    folder.mkdir(exist_ok=True)
+    path = folder / f"{source.stem}-{digest}.urdf"
+    if not path.is_file():
+        scratch = folder / f".{path.name}.{os.getpid()}"
+        scratch.write_text(text)
+        os.replace(scratch, path)  # atomic: a concurrent process finds the whole file or none
+    return path
+
+
+def _limit_value(toml: Path, key: str, value: object, *, positive: bool) -> float:
+    if isinstance(value, bool) or not isinstance(value, (int, float)) or not isfinite(value) or (positive and value <= 0):
+        raise InvalidConfig(f"{toml}: {key} must be a finite number{' > 0' if positive else ''}, got {value!r}")
+    return float(value)
 
 
 def _soles(toml: Path, table: dict, feet: list[str]) -> dict[str, tuple[np.ndarray, np.ndarray]]:
@@ -331,8 +405,9 @@ def urdf_problems(description: RobotDescription) -> list[str]:
     mass or inertia (PyBullet silently gives such a link 1 kg, MuJoCo merges or rejects it);
     joints without ``<limit>``, or with a zero or placeholder effort or velocity limit (the motor
     would have 0 N m, or no limit at all)."""
-    path = description.urdf
+    path = description.urdf  # the limits the engines get ([limits] applied)
     root = ET.parse(path).getroot()
+    path = description.source_urdf or path  # ... named as the user knows the file
     problems = []
     if description.base_link not in description.links:
         problems.append(f"base_link '{description.base_link}' of robot.toml is not a link of {path.name}")

@@ -184,3 +184,55 @@ def test_bad_per_link_friction_is_one_error(tmp_path):
         with pytest.raises(InvalidConfig) as err:
             load_description(folder)
         assert str(err.value) == f"{folder / 'robot.toml'}: {message}"
+
+
+def test_limits_overrides_reach_every_engine_and_pinocchio(tmp_path):
+    """robot.toml [limits] replaces a vendor URDF's placeholder limits in the one URDF every engine
+    and Pinocchio load: the check compares them on it, the problem is gone, the joint stops there."""
+    from helpers import drive, suspended
+
+    from lccfw.backends.mujoco_ import MuJoCoRobot
+    from lccfw.backends.pybullet_ import PyBulletRobot
+    from lccfw.parity import model_problems
+    from lccfw.robot import load_description
+
+    placeholder = lambda u: u.replace('effort="5"', 'effort="1000"')  # noqa: E731
+    vendor = load_description(tiny_robot(tmp_path / "vendor", placeholder))
+    assert [p.split(",")[0] for p in model_problems(vendor)] == [
+        "joint 'hip' of tiny.urdf has effort limit 1000 N m",
+        "joint 'knee' of tiny.urdf has effort limit 1000 N m",
+    ]
+    folder = tiny_robot(tmp_path / "fixed", placeholder)
+    (folder / "robot.toml").write_text((folder / "robot.toml").read_text() + "[limits]\neffort = 4.0\n[limits.hip]\nlower = -0.5\nupper = 0.7\n")
+    d = load_description(folder)
+    assert d.source_urdf == folder / "tiny.urdf" and d.urdf != d.source_urdf
+    assert [(j.name, j.lower, j.upper, j.effort, j.velocity) for j in d.joints] == [("hip", -0.5, 0.7, 4.0, 6.0), ("knee", -1.0, 1.0, 4.0, 6.0)]
+    assert (folder / "tiny.urdf").read_text().count('effort="1000"') == 2  # the robot's own file is never written
+    assert model_problems(d) == []
+    infos = model_infos(d, ["pybullet", "mujoco"])
+    assert [c.quantity for c in parity_checks(infos) if not c.ok] == []
+    assert all(list(info.joint_effort) == [4.0, 4.0] and list(info.joint_upper) == [0.7, 1.0] for info in infos.values())
+    for cls in (PyBulletRobot, MuJoCoRobot):
+        with cls(d, physics_dt=0.004, control_dt=0.032) as robot:
+            q = drive(robot, suspended(d), ["hip"], [[3.0]] * 30)[-1]
+            assert 0.65 < q[0] <= 0.7 + 1e-3, (cls.backend_name, q)
+
+
+@pytest.mark.parametrize(
+    "limits, message",
+    [
+        ("[limits]\neffort = 0", "limits.effort must be a finite number > 0, got 0"),
+        ("[limits]\nforce = 3", "[limits] has unknown key 'force' (valid: effort, velocity for every joint, or a [limits.<joint>] table)"),
+        ("[limits.hips]\nlower = 0", "[limits.hips]: 'hips' is not a revolute joint of tiny.urdf. Did you mean 'hip'?"),
+        ("[limits.hip]\nlower = 2.0", "joint 'hip' would have lower limit 2 >= upper limit 1 rad"),
+    ],
+)
+def test_bad_limits_are_one_error_naming_robot_toml(tmp_path, limits, message):
+    from lccfw.exceptions import InvalidConfig
+    from lccfw.robot import load_description
+
+    folder = tiny_robot(tmp_path / "tiny")
+    (folder / "robot.toml").write_text((folder / "robot.toml").read_text() + limits + "\n")
+    with pytest.raises(InvalidConfig) as err:
+        load_description(folder)
+    assert str(err.value) == f"{folder / 'robot.toml'}: {message}"

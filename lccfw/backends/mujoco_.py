@@ -226,6 +226,8 @@ class MuJoCoRobot(Robot):
             spec = mujoco.MjSpec.from_file(str(desc.urdf))
         except Exception as exc:  # mujoco raises ValueError with the parser message
             raise SimulationError(f"MuJoCo could not load {desc.urdf}: {exc}") from exc
+        if desc.source_urdf is not None and desc.urdf != desc.source_urdf:
+            spec.meshdir = str(desc.source_urdf.parent)  # the copy with robot.toml's [limits] lives elsewhere
         c = spec.compiler
         c.discardvisual = True  # applied by the URDF parser already; stated for clarity
         c.fusestatic = False  # keep every URDF link a body of its own (the fixed base too)
@@ -489,7 +491,7 @@ class _PosedModel:
             if n != 1:
                 raise ValueError("no <robot> element")
             spec = mujoco.MjSpec.from_string(text)
-            spec.meshdir = str(description.urdf.parent)
+            spec.meshdir = str((description.source_urdf or description.urdf).parent)
         except Exception as exc:
             raise SimulationError(f"MuJoCo could not load {description.urdf} for drawing: {exc}") from exc
         for geom in spec.geoms:

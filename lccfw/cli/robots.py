@@ -19,7 +19,7 @@ def list_robots() -> None:
 
     for name in available_robots():
         d = load_description(name)
-        typer.echo(f"{name:<14} {len(d.joints)} joints  {d.urdf}")
+        typer.echo(f"{name:<14} {len(d.joints)} joints  {d.source_urdf or d.urdf}")
 
 
 @app.command("check")
@@ -59,10 +59,10 @@ def check(
     infos = model_infos(description, names)
     checks = parity_checks(infos)
     failed = [c.quantity for c in checks if not c.ok]
-    doc: dict = {"robot": description.name, "urdf": str(description.urdf), "problems": problems, "checks": [
+    doc: dict = {"robot": description.name, "urdf": str(description.source_urdf or description.urdf), "problems": problems, "checks": [
         {"quantity": c.quantity, "values": c.values, "max_diff": c.max_diff, "tolerance": c.tolerance, "ok": c.ok} for c in checks
     ]}
-    text = [f"robot {description.name} ({description.urdf})"]
+    text = [f"robot {description.name} ({description.source_urdf or description.urdf})"]
     text += [f"problem: {p}" for p in problems]
     text += [format_report(checks, infos, verbose=verbose)]
     if behaviour:
