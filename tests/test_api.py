@@ -1,5 +1,5 @@
 """lccfw's Python API (lccfw.load_run, RunRecord.evaluate, lccfw.learn, lccfw.compare), and the
-README's notebook-style example, executed."""
+the notebook-style example of docs/api.md, executed."""
 
 import json
 import re
@@ -120,13 +120,12 @@ def test_every_public_name_has_a_docstring():
                 assert (member.__doc__ or "").strip(), f"lccfw.{name}.{attr} has no docstring"
 
 
-def test_the_readme_python_api_example_runs(tmp_path, monkeypatch):
-    readme = (ROOT / "README.md").read_text()
-    section = readme.split("## Python API", 1)[1].split("\n## ", 1)[0]
-    code = re.search(r"```python\n(.*?)^```", section, flags=re.M | re.S).group(1)
+def test_the_python_api_example_of_the_docs_runs(tmp_path, monkeypatch):
+    code = (ROOT / "docs" / "api.md").read_text()
+    code = re.search(r"```python\n(.*?)^```", code, flags=re.M | re.S).group(1)
     monkeypatch.chdir(tmp_path)
     namespace: dict = {}
-    exec(compile(code, "README.md (Python API)", "exec"), namespace)
+    exec(compile(code, "docs/api.md (Python API)", "exec"), namespace)
     record = namespace["run"]
     assert isinstance(record, lccfw.RunRecord) and (tmp_path / "runs" / "api-demo" / "result.json").is_file()
     assert not (tmp_path / "runs" / "api-demo" / "evaluations").exists()  # evaluate() wrote nothing
