@@ -1,6 +1,7 @@
 """Helpers shared by the tests (pytest puts this folder on sys.path)."""
 
 import os
+import re
 import shutil
 import subprocess
 import sys
@@ -10,6 +11,60 @@ from pathlib import Path
 import numpy as np
 
 from lccfw.robot import InitialState
+
+ROOT = Path(__file__).resolve().parents[1]
+
+#: a fenced block of the docs that a test executes: ``<!-- test: NAME -->``, a blank line, the block
+DOC_BLOCK = re.compile(r"^<!-- test: ([\w-]+) -->\n\n```[^\n]*\n(.*?)^```", flags=re.M | re.S)
+
+
+def doc_blocks(path):
+    """name -> text of every block marked ``<!-- test: name -->`` in ``path`` (relative to the repository)."""
+    return dict(DOC_BLOCK.findall((ROOT / path).read_text()))
+
+
+def doc_block(path, name):
+    """The text of the block of ``path`` marked ``<!-- test: name -->``; a clear failure if it is gone."""
+    blocks = doc_blocks(path)
+    assert name in blocks, f"{path} has no fenced block marked <!-- test: {name} --> (the test of that block needs it)"
+    return blocks[name]
+
+
+def doc_quote(path, start):
+    """The inline code span of ``path`` that starts with ``start`` (a message the docs quote), without
+    a trailing ``...`` (the docs' mark that the message goes on)."""
+    found = re.findall(rf"`({re.escape(start)}[^`]*)`", (ROOT / path).read_text())
+    assert len(found) == 1, f"{path} should quote one message starting with {start!r}, found {found}"
+    return re.sub(r"\s+", " ", found[0]).removesuffix("...").rstrip()
+
+
+def claimed_output(line, **placeholders):
+    """A regex that matches what a line of output shown in the docs claims, at any size.
+
+    Numbers may differ (a test runs the command at a small size), and so may ``yes``/``no`` and
+    ``True``/``False`` and the width of the space between words (aligned columns). Every other
+    character must be there as shown. ``placeholders`` replace the docs' names (``RUN_DIR``, ``N``)
+    by what they stand for in the test (``N`` alone is any integer)."""
+    names = sorted(placeholders, key=len, reverse=True)
+    token = re.compile(
+        (rf"(?P<ph>\b(?:{'|'.join(map(re.escape, names))})\b)|" if names else "")
+        + r"(?P<num>-?\d+(?:\.\d+)?)|(?P<ws>\s+)|(?P<word>\b(?:yes|no|True|False)\b)|(?P<other>.)"
+    )
+    parts = []
+    for m in token.finditer(line.strip()):
+        kind, text = m.lastgroup, m.group()
+        if kind == "ph":
+            value = placeholders[text]
+            parts.append(r"\d+" if value is None else re.escape(str(value)))
+        elif kind == "num":
+            parts.append(r"-?\d+(?:\.\d+)?")
+        elif kind == "ws":
+            parts.append(r"\s+")
+        elif kind == "word":
+            parts.append(r"(?:yes|no)" if text in ("yes", "no") else r"(?:True|False)")
+        else:
+            parts.append(re.escape(text))
+    return re.compile("".join(parts))
 
 
 def suspended(description, height=0.1):

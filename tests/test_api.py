@@ -1,18 +1,16 @@
 """lccfw's Python API (lccfw.load_run, RunRecord.evaluate, lccfw.learn, lccfw.compare), and the
-the notebook-style example of docs/api.md, executed."""
+notebook-style example of docs/api.md, executed."""
 
 import json
 import re
 import sys
-from pathlib import Path
 
 import numpy as np
 import pytest
 
 import lccfw
 from lccfw.exceptions import InvalidConfig, RunDirectoryError, UnknownPluginError
-
-ROOT = Path(__file__).resolve().parents[1]
+from helpers import doc_block
 
 
 @pytest.fixture(scope="module")
@@ -121,8 +119,7 @@ def test_every_public_name_has_a_docstring():
 
 
 def test_the_python_api_example_of_the_docs_runs(tmp_path, monkeypatch):
-    code = (ROOT / "docs" / "api.md").read_text()
-    code = re.search(r"```python\n(.*?)^```", code, flags=re.M | re.S).group(1)
+    code = doc_block("docs/api.md", "python-api")
     monkeypatch.chdir(tmp_path)
     namespace: dict = {}
     exec(compile(code, "docs/api.md (Python API)", "exec"), namespace)

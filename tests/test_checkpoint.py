@@ -15,6 +15,7 @@ from lccfw.exceptions import CheckpointError, ExecutionError
 from lccfw.executors import make_executor
 from lccfw.protocol import Experiment, run_protocol
 from lccfw.record import history_csv
+from helpers import claimed_output, doc_block, doc_quote
 
 # long enough to be stopped with seconds to spare (964 MuJoCo episodes of 0.64 s, several s on an idle core)
 RUN = ["--backend", "mujoco", "--set", "task.duration=0.64", "--iterations", "120", "--seed", "4"]
@@ -89,6 +90,8 @@ def test_ctrl_c_stops_cleanly_says_how_to_resume_and_resumes_on_two_workers(unin
     assert proc.returncode == 130, stderr
     assert "Traceback" not in stderr
     last = stderr.strip().splitlines()[-1]
+    claimed = doc_block("docs/running.md", "interrupt-message").strip()  # the line the docs show
+    assert claimed_output(claimed, RUN_DIR=out, N=None).fullmatch(last), (claimed, last)
     assert last.startswith("Interrupted after ") and last.endswith(
         f"evaluations; the learning state is saved. To continue, resume with: lccfw run --resume {out}"
     )
@@ -118,8 +121,9 @@ def test_results_finished_before_a_worker_failure_are_kept_and_reused_on_resume(
     reference = run_protocol(experiment)
     monkeypatch.setenv("LCCFW_TEST_DIE", "identity")  # stage 2's first episode (W = I) kills every worker
     with make_executor(experiment, kind="process", workers=2, factory="helpers:DyingEvaluator") as ex:
-        with pytest.raises(ExecutionError, match=r"stage 2, iteration 0, candidate 0 \(current\)' killed its worker twice"):
+        with pytest.raises(ExecutionError, match=r"stage 2, iteration 0, candidate 0 \(current\)' killed its worker twice") as raised:
             run_protocol(experiment, executor=ex, checkpoint=Checkpoint(tmp_path))
+    assert doc_quote("docs/running.md", "episode 'stage 2,") in str(raised.value)  # the message docs/running.md quotes
     state = Checkpoint(tmp_path).read_state()
     assert state.stage_index == 3 and state.iteration == 0
     assert state.history_rows == 15  # the three stage-1 joints: 2 x 2 + 1 selected each

@@ -20,7 +20,7 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from helpers import fake_distribution, with_plugins
+from helpers import claimed_output, doc_quote, fake_distribution, with_plugins
 from lccfw.checkpoint import Checkpoint
 from lccfw.config import dump_config, load_config
 from lccfw.datafile import DataError, decode_document, encode_document
@@ -261,6 +261,8 @@ def test_a_second_writer_gets_one_line_naming_the_holder(run_copy):
             "wait for it to end or stop it, then try again",
             1,
         )
+        quoted = doc_quote("docs/running.md", "Error: run directory 'RUN_DIR' is being written")  # as docs/running.md quotes it
+        assert claimed_output(quoted, RUN_DIR=run_copy, N=None).match(proc.stderr.strip()), (quoted, proc.stderr)
         assert {k: v for k, v in snapshot(run_copy).items() if k.name != ".lccfw.lock"} == before
     assert not (run_copy / ".lccfw.lock").exists()  # the holder removes it when done
 

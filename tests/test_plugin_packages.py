@@ -14,7 +14,7 @@ from pathlib import Path
 
 import pytest
 
-from helpers import lccfw, pip_install_target, with_plugins
+from helpers import doc_block, lccfw, pip_install_target, with_plugins
 
 ROOT = Path(__file__).resolve().parents[1]
 PACKAGES = {"lccfw-pdgrav": "lccfw_pdgrav", "lccfw-cma": "lccfw_cma"}
@@ -28,6 +28,9 @@ def site(tmp_path_factory):
 
 
 def test_installed_plugins_are_listed_with_their_packages(site):
+    shown = doc_block("docs/controllers.md", "example-plugins").splitlines()  # what the docs tell a user to type
+    assert shown[0] == "pip install " + " ".join(f"./plugins/{name}" for name in PACKAGES)  # the packages of `site`
+    assert shown[1].split("#")[0].split() == ["lccfw", "plugins"] and "lists pdgrav and cma with their packages" in shown[1]
     proc = lccfw(site, "plugins")
     assert proc.returncode == 0, proc.stderr
     rows = {tuple(line.split()[:4]) for line in proc.stdout.splitlines()[1:] if line.strip()}
@@ -46,7 +49,8 @@ def test_installed_plugins_are_listed_with_their_packages(site):
 
 def test_a_run_uses_a_plugin_layer_1_the_mlp_layer_2_and_the_cma_learner_end_to_end(site, tmp_path):
     out = tmp_path / "run"
-    args = ["run", "--backend", "mujoco", "--controller", "pdgrav", "--layer2", "mlp", "--learner", "cma"]
+    args = doc_block("docs/controllers.md", "example-plugins").splitlines()[3].split()[1:]  # the docs' command, at a small size:
+    assert args == ["run", "--backend", "mujoco", "--controller", "pdgrav", "--layer2", "mlp", "--learner", "cma"]
     args += ["--set", "learner.popsize=4", "--set", "task.duration=0.5", "--iterations", "1", "--quiet", "--out", str(out)]
     proc = lccfw(site, *args)
     assert proc.returncode == 0, proc.stderr
