@@ -31,11 +31,11 @@ def doc_block(path, name):
 
 
 def doc_quote(path, start):
-    """The inline code span of ``path`` that starts with ``start`` (a message the docs quote), without
-    a trailing ``...`` (the docs' mark that the message goes on)."""
+    """The inline code span of ``path`` that starts with ``start`` (a message the docs quote), up to
+    its ``...`` if it has one (the docs' mark that the message goes on)."""
     found = re.findall(rf"`({re.escape(start)}[^`]*)`", (ROOT / path).read_text())
     assert len(found) == 1, f"{path} should quote one message starting with {start!r}, found {found}"
-    return re.sub(r"\s+", " ", found[0]).removesuffix("...").rstrip()
+    return re.sub(r"\s+", " ", found[0]).split("...")[0].rstrip()
 
 
 def claimed_output(line, **placeholders):

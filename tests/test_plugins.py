@@ -9,7 +9,7 @@ import lccfw
 from lccfw.exceptions import DuplicatePluginError, PluginImportError, SkippedPluginError, UnknownPluginError
 from lccfw.plugins import get_plugin_manager, get_registry, reset
 from lccfw.registry import Registration, Registry
-from helpers import fake_distribution
+from helpers import doc_quote, fake_distribution
 from helpers import lccfw as lccfw_cli
 
 
@@ -272,6 +272,7 @@ def test_a_run_needing_a_skipped_plugin_names_it_its_package_and_why(broken_plug
         f"Error: learner 'dupl' comes from plugin 'dup' (lccfw-dup 0.3.0), which was skipped: it registers learner 'wp', "
         f"which plugin 'lccfw-learners' ({lccfw_package()}) registers already. Uninstall one of them or rename the learner."
     ]
+    assert proc.stderr.startswith(doc_quote("docs/plugins.md", "Error: learner 'dupl'"))  # the line the guide quotes
     # a name no plugin is known to register: the plugins that failed before saying are named
     proc = lccfw_cli(broken_plugins, "run", "--learner", "noimp", "--out", str(out))
     assert proc.returncode != 0 and not out.exists()

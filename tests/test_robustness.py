@@ -16,7 +16,7 @@ from lccfw.exceptions import InvalidConfig
 from lccfw.plugins import get_registry
 from lccfw.robot import Push, Robot
 from lccfw.robustness import PerturbedController, RobustnessOptions, draw_conditions
-from helpers import drive
+from helpers import claimed_output, doc_quote, drive
 
 TASK_JOINTS = ["back_roll", "left_hip_pitch", "left_knee_pitch"]
 BACKENDS = get_registry().names("backend")
@@ -297,6 +297,8 @@ def test_a_backend_without_a_perturbation_is_an_error_naming_the_option(run_dir)
         res = runner.invoke(app, ["robustness", str(run_dir), "--backend", "stiff", "--mass", "0.1", "--samples", "1"])
         assert res.exit_code != 0
         assert res.output.startswith("Error: backend 'stiff' does not support --mass (its perturbations: none;"), res.output
+        quoted = doc_quote("docs/robustness.md", "backend 'X' does not support")  # as docs/robustness.md quotes it
+        assert claimed_output(quoted, X="stiff").match(res.output.removeprefix("Error: ")), (quoted, res.output)
         # perturbations that are not the backend's (noise, delay) work on any backend
         res = runner.invoke(app, ["robustness", str(run_dir), "--backend", "stiff", "--delay", "1", "--samples", "2", "--workers", "1", "--quiet", "--name", "stiff"])
         assert res.exit_code == 0, res.output
