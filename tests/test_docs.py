@@ -112,6 +112,11 @@ def github_anchors(text):
     return anchors
 
 
+def test_the_link_check_gives_headings_the_anchors_github_gives_them():
+    text = "# lccfw — Layered\n## The actuator, the fall rule: what `W` did\n```\n# a comment\n```\n## Same robot\n## Same robot\n"
+    assert github_anchors(text) == {"lccfw--layered", "the-actuator-the-fall-rule-what-w-did", "same-robot", "same-robot-1"}
+
+
 def test_every_relative_link_of_the_markdown_resolves_to_a_file_and_an_anchor():
     broken = []
     for path in MARKDOWN:
