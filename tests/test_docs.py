@@ -14,7 +14,6 @@
 import ast
 import inspect
 import json
-import os
 import re
 import shlex
 import shutil
@@ -243,11 +242,14 @@ def test_the_robustness_command_of_the_docs_prints_the_lines_it_shows(demo_run):
     assert words[:2] == ["lccfw", "robustness"] and "--samples" in words
     args = [str(demo_run) if w == "RUN_DIR" else w for w in words[2:]]
     args[args.index("--samples") + 1] = "2"  # a small size: the nominal sample and one other
-    env = dict(os.environ, LCCFW_DISABLE_PLUGIN_AUTOLOAD="1")
-    proc = subprocess.run([sys.executable, "-m", "lccfw", "robustness", *args], capture_output=True, text=True, env=env, timeout=600)
-    assert proc.returncode == 0, proc.stderr
-    printed = proc.stdout.strip().splitlines()
-    assert len(printed) == len(shown) - 1, proc.stdout
+    from typer.testing import CliRunner
+
+    from lccfw.cli import app
+
+    res = CliRunner().invoke(app, ["robustness", *args])  # in this process: the run's execution is serial
+    assert res.exit_code == 0, res.output
+    printed = res.stdout.strip().splitlines()
+    assert len(printed) == len(shown) - 1, res.output
     for claim, line in zip(shown[1:], printed):
         assert claimed_output(claim, RUN_DIR=demo_run).fullmatch(line.strip()), f"the docs show\n{claim}\nit printed\n{line}"
 
