@@ -1,18 +1,16 @@
 """lccfw's Python API (lccfw.load_run, RunRecord.evaluate, lccfw.learn, lccfw.compare), and the
-README's notebook-style example, executed."""
+notebook-style example of docs/api.md, executed."""
 
 import json
 import re
 import sys
-from pathlib import Path
 
 import numpy as np
 import pytest
 
 import lccfw
 from lccfw.exceptions import InvalidConfig, RunDirectoryError, UnknownPluginError
-
-ROOT = Path(__file__).resolve().parents[1]
+from helpers import doc_block
 
 
 @pytest.fixture(scope="module")
@@ -120,13 +118,11 @@ def test_every_public_name_has_a_docstring():
                 assert (member.__doc__ or "").strip(), f"lccfw.{name}.{attr} has no docstring"
 
 
-def test_the_readme_python_api_example_runs(tmp_path, monkeypatch):
-    readme = (ROOT / "README.md").read_text()
-    section = readme.split("## Python API", 1)[1].split("\n## ", 1)[0]
-    code = re.search(r"```python\n(.*?)^```", section, flags=re.M | re.S).group(1)
+def test_the_python_api_example_of_the_docs_runs(tmp_path, monkeypatch):
+    code = doc_block("docs/api.md", "python-api")
     monkeypatch.chdir(tmp_path)
     namespace: dict = {}
-    exec(compile(code, "README.md (Python API)", "exec"), namespace)
+    exec(compile(code, "docs/api.md (Python API)", "exec"), namespace)
     record = namespace["run"]
     assert isinstance(record, lccfw.RunRecord) and (tmp_path / "runs" / "api-demo" / "result.json").is_file()
     assert not (tmp_path / "runs" / "api-demo" / "evaluations").exists()  # evaluate() wrote nothing
