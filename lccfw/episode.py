@@ -156,6 +156,14 @@ def run_episode(
             break
     if check:
         _judge_support(falls, margin, unsupported, judged)  # type: ignore[arg-type]
+        if end_on_fall and stopped is None and diverged is None:
+            # the samples after the last block: an unsupported run that completes there is a fall
+            # before the end too (as at any other sample but the last, which has nothing left to end)
+            for s in range(judged, n_steps):
+                run = run + 1 if unsupported[s] else 0
+                if on_ground[s] or run >= limit:
+                    stopped = s
+                    break
     if stopped is not None:
         # the samples after the last simulated one keep its state, at zero velocity, on the ground
         rest = slice(stopped + 1, None)

@@ -171,3 +171,39 @@ def test_a_state_aware_layer_observes_every_step_right_before_it_is_called(descr
     np.testing.assert_allclose(layer.seen, np.arange(10) * 0.032, atol=1e-12)  # one observation per command
     theta = res.trajectory.theta[:, 0]
     np.testing.assert_allclose(res.trajectory.command[:-1, 0], (1.0 - theta[:-1]) + 0.5 * theta[:-1], atol=1e-15)
+
+
+class LiftsTheLeftFoot(Integrator):
+    """Both feet down until ``after`` steps, then the right foot alone: the standing CoM (on the
+    midline) is then outside the right sole, unsupported from that sample on."""
+
+    def __init__(self, description, after):
+        super().__init__(description, contacts={"left_foot", "right_foot"})
+        self.after = after
+
+    def observe(self):
+        obs = super().observe()
+        return obs._replace(contacts=frozenset({"right_foot"}) if self.steps >= self.after else obs.contacts)
+
+
+@pytest.mark.parametrize("after", [3, 34, 35])
+def test_a_fall_is_found_wherever_its_unsupported_run_completes(description, after):
+    """The support margins are judged in blocks of 16 samples (0.5 s); a run of 16 unsupported
+    samples that completes after the last block (samples 48 and 49 of 50) ends the episode there
+    as anywhere else, and one that would complete at the last sample (50) has nothing left to end."""
+    from dataclasses import replace
+
+    from lccfw.com import FallChecker
+
+    _, task, ctrl, _ = _setup(description)
+    task = replace(task, duration=1.6, end_on_fall=True)  # 50 control steps
+    standing = InitialState(description.standing_base_position, np.array([0, 0, 0, 1.0]), description.standing_q())
+    result = run_episode(LiftsTheLeftFoot(description, after), task, ctrl, standing, fall_checker=FallChecker(description), record=True)
+    fallen_at = after + 15  # the 16th unsupported sample
+    assert result.fell and result.longest_unsupported_s >= 0.5
+    if fallen_at < 50:
+        assert result.ended_at_fall_s == pytest.approx(fallen_at * 0.032)
+        assert result.time_on_ground_s == pytest.approx((50 - fallen_at) * 0.032)
+        assert result.trajectory.on_ground[fallen_at + 1:].all() and not result.trajectory.on_ground[: fallen_at + 1].any()
+    else:
+        assert result.ended_at_fall_s is None and result.time_on_ground_s == 0.0
