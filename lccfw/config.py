@@ -19,7 +19,7 @@ from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_valida
 
 from lccfw.exceptions import InvalidConfig, did_you_mean
 
-__all__ = ["Config", "load_config", "read_toml", "parse_set", "resolve_plugin_options", "dump_config", "config_document"]
+__all__ = ["Config", "load_config", "validate_config", "read_toml", "parse_set", "resolve_plugin_options", "dump_config", "config_document"]
 
 
 #: the largest integer TOML (and so config.toml) can hold
@@ -278,6 +278,14 @@ def load_config(path: Path | None = None, overrides: list[str] = (), cli: dict[s
             continue
         for name in [n for n in section if n != key and (option_keys is None or n in option_keys)]:
             _drop_file_keys(section, name, f"{table}.{name}", origin)
+    return validate_config(data, origin)
+
+
+def validate_config(data: dict[str, Any], origin: dict[str, str] | None = None) -> Config:
+    """A config document (nested tables, as a config file holds) validated into a :class:`Config`;
+    else :class:`InvalidConfig` naming each bad dotted key, with ``origin[key]`` ("in FILE",
+    "from --set ...") after it."""
+    origin = origin or {}
     check_data(data, origin=origin)
     try:
         return Config.model_validate(data)

@@ -38,7 +38,7 @@ if TYPE_CHECKING:
     from lccfw.config import Config
     from lccfw.episode import EpisodeResult
 
-__all__ = ["RayExecutor", "MAX_BATCH"]
+__all__ = ["RayExecutor", "MAX_BATCH", "init_ray"]
 
 #: the most episodes one remote call evaluates
 MAX_BATCH = 16
@@ -76,6 +76,30 @@ class _RemoteEvaluator:
         return os.getpid()
 
 
+def init_ray(address: str | None, *, num_cpus: int | None = None) -> bool:
+    """Connect to the Ray cluster at ``address`` (or ``RAY_ADDRESS``), else start a local Ray with
+    ``num_cpus`` CPUs (default: this machine's) and this process's ``sys.path``; nothing if Ray is
+    initialised already. Returns whether this call started it (its caller then shuts it down).
+    :class:`~lccfw.exceptions.ExecutionError` when Ray cannot be started or reached."""
+    if ray.is_initialized():
+        return False
+    try:
+        if address is not None or os.environ.get("RAY_ADDRESS"):
+            ray.init(address=address, logging_level="ERROR", log_to_driver=False)
+        else:
+            ray.init(
+                num_cpus=num_cpus or os.cpu_count() or 1,
+                include_dashboard=False,
+                logging_level="ERROR",
+                log_to_driver=False,
+                runtime_env={"env_vars": {"PYTHONPATH": os.pathsep.join(p for p in sys.path if p)}},
+            )
+    except Exception as exc:  # ConnectionError, RuntimeError, ValueError from ray.init
+        where = f"the Ray cluster at '{address or os.environ.get('RAY_ADDRESS')}'" if address or os.environ.get("RAY_ADDRESS") else "a local Ray"
+        raise ExecutionError(f"cannot start or reach {where}: {exc}") from None
+    return True
+
+
 class RayExecutor(Executor):
     kind = "ray"
 
@@ -88,23 +112,7 @@ class RayExecutor(Executor):
         notify: NotifyFn | None = None,
         factory: str = DEFAULT_EVALUATOR_FACTORY,
     ) -> None:
-        self._started_ray = False
-        if not ray.is_initialized():
-            try:
-                if address is not None or os.environ.get("RAY_ADDRESS"):
-                    ray.init(address=address, logging_level="ERROR", log_to_driver=False)
-                else:
-                    ray.init(
-                        num_cpus=workers or os.cpu_count() or 1,
-                        include_dashboard=False,
-                        logging_level="ERROR",
-                        log_to_driver=False,
-                        runtime_env={"env_vars": {"PYTHONPATH": os.pathsep.join(p for p in sys.path if p)}},
-                    )
-            except Exception as exc:  # ConnectionError, RuntimeError, ValueError from ray.init
-                where = f"the Ray cluster at '{address or os.environ.get('RAY_ADDRESS')}'" if address or os.environ.get("RAY_ADDRESS") else "a local Ray"
-                raise ExecutionError(f"cannot start or reach {where}: {exc}") from None
-            self._started_ray = True
+        self._started_ray = init_ray(address, num_cpus=workers)
         if workers is None:
             workers = max(1, int(ray.cluster_resources().get("CPU", 1)))
         super().__init__(workers=workers, notify=notify)
