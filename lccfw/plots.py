@@ -13,10 +13,11 @@ import numpy as np  # noqa: E402
 from lccfw.io import atomic_write_bytes  # noqa: E402
 from lccfw.protocol import Experiment, ProtocolResult  # noqa: E402
 
-__all__ = ["write_all"]
+__all__ = ["write_all", "save_png"]
 
 
-def _save(fig: plt.Figure, path: Path) -> None:
+def save_png(fig: plt.Figure, path: Path) -> None:
+    """Write ``fig`` as a PNG to ``path`` atomically, and close it."""
     import io
 
     buf = io.BytesIO()
@@ -27,9 +28,9 @@ def _save(fig: plt.Figure, path: Path) -> None:
 
 def write_all(out: Path, experiment: Experiment, result: ProtocolResult) -> list[Path]:
     paths = [out / "cost_per_iteration.png", out / "stage1_joints.png", out / "back_before_after.png"]
-    _save(_cost_per_iteration(result), paths[0])
-    _save(_stage1_joints(experiment, result), paths[1])
-    _save(_before_after(experiment, result), paths[2])
+    save_png(_cost_per_iteration(result), paths[0])
+    save_png(_stage1_joints(experiment, result), paths[1])
+    save_png(_before_after(experiment, result), paths[2])
     return paths
 
 

@@ -12,6 +12,7 @@ from lccfw.cli import replay as _replay
 from lccfw.cli import robots as _robots
 from lccfw.cli import robustness as _robustness
 from lccfw.cli import run as _run
+from lccfw.cli import study as _study
 
 __all__ = ["app", "main"]
 
@@ -23,6 +24,7 @@ app = typer.Typer(
     pretty_exceptions_enable=False,
 )
 app.command("run")(_run.run)
+app.command("study")(_study.study)
 app.command("evaluate")(_evaluate.evaluate)
 app.command("compare")(_compare.compare)
 app.command("robustness")(_robustness.robustness)

@@ -1,4 +1,4 @@
-"""The live progress display of ``lccfw run`` (rich, on stderr, only when stderr is a terminal)."""
+"""The live progress displays of ``lccfw run`` and ``lccfw study`` (rich, on stderr, only when stderr is a terminal)."""
 
 from __future__ import annotations
 
@@ -8,8 +8,9 @@ from typing import TYPE_CHECKING
 
 if TYPE_CHECKING:
     from lccfw.protocol import StageProgress
+    from lccfw.study import StudyStatus
 
-__all__ = ["LiveProgress", "wants_live_display", "format_progress"]
+__all__ = ["LiveProgress", "StudyLiveProgress", "wants_live_display", "format_progress", "format_study_status"]
 
 
 def wants_live_display(quiet: bool) -> bool:
@@ -61,6 +62,46 @@ class LiveProgress:
 
     def __call__(self, p: StageProgress) -> None:
         self._live.update(self._text(format_progress(p, stop_on_goal=self._stop_on_goal)))
+
+    def message(self, text: str) -> None:
+        self._console.print(f"[{time.perf_counter() - self._started:7.1f} s] {text}", markup=False, highlight=False)
+
+
+def format_study_status(s: StudyStatus) -> str:
+    """One line: cells finished, failed, running and pending, elapsed and ETA."""
+    eta = "ETA ?" if s.eta_s is None else f"ETA ~{_clock(s.eta_s)}"
+    busy = f", {s.busy} run by another process" if s.busy else ""
+    return (
+        f"study: {s.finished}/{s.total} finished, {s.failed} failed, {len(s.running)} running, {s.pending} pending{busy}  "
+        f"elapsed {_clock(s.elapsed_s)}  {eta}"
+    )
+
+
+class StudyLiveProgress:
+    """The live display of ``lccfw study`` on stderr: the study's line, then one per running
+    cell with its stage and evaluations; messages print above it."""
+
+    def __init__(self) -> None:
+        from rich.console import Console
+        from rich.live import Live
+        from rich.text import Text
+
+        self._text = Text
+        self._console = Console(stderr=True)
+        self._live = Live(Text(""), console=self._console, refresh_per_second=4, transient=True)
+        self._started = time.perf_counter()
+
+    def __enter__(self) -> StudyLiveProgress:
+        self._live.start()
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self._live.stop()
+
+    def __call__(self, s: StudyStatus) -> None:
+        lines = [format_study_status(s)]
+        lines += [f"  {name}: {line or 'starting'}" for name, line in s.running.items()]
+        self._live.update(self._text("\n".join(lines)))
 
     def message(self, text: str) -> None:
         self._console.print(f"[{time.perf_counter() - self._started:7.1f} s] {text}", markup=False, highlight=False)

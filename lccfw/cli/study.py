@@ -1,0 +1,119 @@
+"""``lccfw study``: a grid of runs (and their evaluations) into one study directory, and its summary."""
+
+from __future__ import annotations
+
+import signal
+from pathlib import Path
+from typing import Annotated
+
+import typer
+from pydantic import ValidationError
+
+from lccfw.cli._errors import progress_printer, reports_errors, warn_skipped_plugins
+from lccfw.exceptions import InvalidConfig
+
+
+@reports_errors
+def study(
+    path: Annotated[Path, typer.Argument(help="A STUDY.toml to run into --out, or a study directory (to continue it, or to rebuild its summary with --summary).")],
+    out: Annotated[Path | None, typer.Option(help="The study directory: DIR/study.toml, DIR/runs/<cell>/, DIR/summary.*.")] = None,
+    summary: Annotated[bool, typer.Option("--summary", help="Rebuild DIR's summary files and plots from its run directories alone (runs nothing).")] = False,
+    workers: Annotated[
+        int | None, typer.Option(help="Cells run at the same time, one per process or Ray task; each cell's episodes run serially. (default: this machine's cores, at most 8)")
+    ] = None,
+    executor: Annotated[str | None, typer.Option(help="serial, process or ray. (default: process if --workers > 1, else serial)")] = None,
+    ray_address: Annotated[
+        str | None, typer.Option(help="Run the cells on this Ray cluster ('auto', 'ray://host:10001'); every node must see DIR. (default: start a local Ray)")
+    ] = None,
+    quiet: Annotated[bool, typer.Option("--quiet", "-q", help="No progress display or lines.")] = False,
+) -> None:
+    """Run every cell of a study's grid as a run directory, evaluate each learned controller as [evaluate] asks, and summarise them.
+
+    Re-running the same command (or `lccfw study DIR`) skips finished cells and continues
+    interrupted ones; two study processes on one DIR never run a cell twice. The exit code is
+    1 when a cell failed (or another process still runs one), 130 when interrupted.
+    """
+    from lccfw.config import ExecutionConfig
+    from lccfw.study import STUDY_FILE, load_study, run_study
+    from lccfw.study_summary import write_summary
+
+    if summary:
+        clash = [f"--{k}" for k, v in (("out", out), ("workers", workers), ("executor", executor), ("ray-address", ray_address)) if v is not None]
+        if clash:
+            raise InvalidConfig(f"--summary rebuilds the summary of the study directory given; {', '.join(clash)} cannot be given with it")
+        if not (path.is_dir() and (path / STUDY_FILE).is_file()):
+            raise InvalidConfig(f"--summary needs a study directory (one with {STUDY_FILE}), got '{path}'")
+        s = write_summary(path)
+        typer.echo(_report(s, path))
+        return
+    if path.is_dir():
+        if not (path / STUDY_FILE).is_file():
+            raise InvalidConfig(f"'{path}' is a directory without {STUDY_FILE}: give a STUDY.toml file (with --out DIR), or a study directory")
+        if out is not None and out.resolve() != path.resolve():
+            raise InvalidConfig(f"'{path}' is a study directory, which is its own --out; to copy the study elsewhere give {path / STUDY_FILE} --out {out}")
+        out = path
+    elif out is None:
+        raise InvalidConfig(f"--out DIR is needed: the study directory that '{path}' runs into")
+    the_study = load_study(path)
+    given = {"executor": executor, "workers": workers, "ray_address": ray_address}
+    try:
+        ex = ExecutionConfig(**{k: v for k, v in given.items() if v is not None})
+    except ValidationError as exc:
+        from lccfw.cli.run import _execution_error
+
+        raise InvalidConfig(_execution_error(exc)) from None
+    kind = ex.kind
+    count = ex.workers if kind == "ray" else ex.local_workers
+
+    from lccfw.cli._progress import StudyLiveProgress, wants_live_display
+
+    live = StudyLiveProgress() if wants_live_display(quiet) else None
+    progress = live.message if live is not None else progress_printer(quiet)
+    terminated = []
+
+    def on_sigterm(signum: int, frame: object) -> None:  # a scheduler's stop: as Ctrl-C
+        terminated.append(signum)
+        raise KeyboardInterrupt
+
+    previous = signal.signal(signal.SIGTERM, on_sigterm)
+    try:
+        if live is not None:
+            with live:
+                outcome = run_study(the_study, out, executor=kind, workers=count, ray_address=ex.ray_address, progress=progress, on_status=live)
+        else:
+            outcome = run_study(the_study, out, executor=kind, workers=count, ray_address=ex.ray_address, progress=progress)
+    finally:
+        signal.signal(signal.SIGTERM, previous)
+    warn_skipped_plugins()
+    if outcome.interrupted:
+        why = "Terminated (SIGTERM)" if terminated else "Interrupted"
+        typer.echo(
+            f"\n{why}: {outcome.count('done', 'skipped')} of {len(outcome.outcomes)} cells finished; the others keep their learning state. "
+            f"To continue: lccfw study {out}",
+            err=True,
+        )
+        raise typer.Exit(code=143 if terminated else 130)
+    from lccfw.study_summary import summarize
+
+    typer.echo(_report(summarize(out), out))
+    failed = outcome.count("failed")
+    busy = outcome.count("busy")
+    if failed or busy:
+        parts = [f"{failed} cell{'s' if failed != 1 else ''} failed (see error in {out / 'summary.md'})"] if failed else []
+        if busy:
+            parts.append(f"{busy} cell{'s' if busy != 1 else ''} being run by another process")
+        typer.echo(f"Error: {'; '.join(parts)}; re-run `lccfw study {out}` to try them again", err=True)
+        raise typer.Exit(code=1)
+
+
+def _report(s: object, out: Path) -> str:
+    from lccfw.study_summary import StudySummary, summary_markdown
+
+    assert isinstance(s, StudySummary)
+    counts = {k: sum(c.status == k for c in s.cells) for k in ("finished", "failed", "unfinished")}
+    text = summary_markdown(s)
+    groups = text.split("## Groups", 1)[1].split("## Cells", 1)[0]
+    return (
+        f"Study {out}: {len(s.cells)} cells, {counts['finished']} finished, {counts['failed']} failed, {counts['unfinished']} unfinished "
+        f"-> {out / 'summary.md'}\n\n## Groups" + groups.rstrip()
+    )
