@@ -28,7 +28,7 @@ A study directory::
     transfer_matrix.png  (lccfw.study_summary; rebuilt from the run directories alone)
 
 A cell's name is its grid values, ``key=value`` joined by ``,`` in grid order
-(``seed=0,backend.name=mujoco``), characters other than letters, digits and ``._+=-`` replaced
+(``seed=0,backend.name=mujoco``), characters other than letters, digits and ``._+=,-`` replaced
 by ``_``; a name that two cells would share, or longer than :data:`MAX_NAME` characters, ends in
 ``~`` and 8 hex digits of a hash of the cell's values. A grid without keys has one cell, ``base``.
 
@@ -62,7 +62,7 @@ from typing import Any, NamedTuple
 
 import tomli_w
 
-from lccfw.config import Config, config_document, read_toml, validate_config
+from lccfw.config import Config, ExecutionConfig, config_document, read_toml, validate_config
 from lccfw.exceptions import InvalidConfig, LccfwError, RunDirectoryError, did_you_mean
 from lccfw.io import atomic_write_json, atomic_write_text
 
@@ -97,7 +97,7 @@ _TABLES = ("study", "base", "grid", "evaluate")
 _STUDY_KEYS = ("format", "description")
 _EVALUATE_KEYS = ("backends", "robustness")
 _KEY = re.compile(r"^[A-Za-z_][A-Za-z0-9_-]*(\.[A-Za-z_][A-Za-z0-9_-]*)*$")
-_UNSAFE = re.compile(r"[^A-Za-z0-9._+=-]")
+_UNSAFE = re.compile(r"[^A-Za-z0-9._+=,-]")
 
 
 @dataclass(frozen=True)
@@ -235,13 +235,16 @@ class Study:
         return data
 
     def cell_config(self, cell: Cell) -> Config:
-        """The cell's validated config; errors name the cell and where each bad key came from."""
+        """The cell's validated config, with ``execution.workers = 1``; errors name the cell and
+        where each bad key came from."""
         origin = {k: f"[base] of {self.source}" for k in _flatten(self.base)}
         origin.update({k: f"[grid] of {self.source}" for k in cell.values})
         try:
-            return validate_config(self.cell_document(cell), origin)
+            config = validate_config(self.cell_document(cell), origin)
         except InvalidConfig as exc:
             raise InvalidConfig(f"cell {cell.name}: {exc}") from None
+        # a cell's episodes run serially: its config.toml says so, as lccfw run --workers 1 writes it
+        return config.model_copy(update={"execution": ExecutionConfig(workers=1)})
 
     def check(self, *, engines: bool = True) -> dict[str, Config]:
         """Validate every cell as ``lccfw run`` validates a config (keys, values, plugins and their
@@ -290,10 +293,16 @@ _EXECUTION = (
 
 
 def _toml(value: Any) -> str:
-    try:
-        return tomli_w.dumps({"v": value}).strip()[4:]
-    except (TypeError, ValueError):
-        return repr(value)
+    """``value`` as an inline TOML value, on one line (for messages)."""
+    if isinstance(value, bool):
+        return "true" if value else "false"
+    if isinstance(value, str):
+        return json.dumps(value)
+    if isinstance(value, list):
+        return "[" + ", ".join(_toml(v) for v in value) + "]"
+    if isinstance(value, dict):
+        return "{" + ", ".join(f"{k} = {_toml(v)}" for k, v in value.items()) + "}"
+    return repr(value)
 
 
 def _flatten(data: dict[str, Any], prefix: str = "", *, lists: bool = False) -> dict[str, Any]:

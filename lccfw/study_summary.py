@@ -67,7 +67,7 @@ class CellSummary:
     def finished(self) -> bool:
         return self.status == "finished"
 
-    def metric(self, name: str) -> float | None:
+    def metric(self, name: str) -> float | int | None:
         r = self.result
         if r is None:
             return None
@@ -77,9 +77,9 @@ class CellSummary:
             return float(bool(r.get("goal_reached")))
         if name == "evaluations_to_goal":
             first = r.get("first_goal_evaluation")
-            return None if first is None else float(first + 1)
+            return None if first is None else int(first) + 1
         if name == "evaluations":
-            return float(r["evaluations"])
+            return int(r["evaluations"])
         if name == "wall_time_s":
             return float(r["wall_time_s"])
         raise KeyError(name)
@@ -452,8 +452,7 @@ def _transfer_matrix(s: StudySummary) -> Any:
             counts[i, j] = t["n"]
             if t["goal_rate"] is not None:
                 data[i, j] = t["goal_rate"]
-    cmap = plt.get_cmap("viridis").copy()
-    cmap.set_bad("0.85")
+    cmap = plt.get_cmap("viridis").with_extremes(bad="0.85")
     image = ax.imshow(np.ma.masked_invalid(data), cmap=cmap, vmin=0.0, vmax=1.0, aspect="auto")
     for i in range(rows):
         for j in range(cols):
