@@ -824,7 +824,8 @@ def _process_cells(tasks: list[CellTask], workers: int, tracker: _Tracker) -> It
             for conn, (proc, _, _) in running.items():
                 watched[conn] = conn
                 watched[proc.sentinel] = conn
-            for ready in wait(list(watched), timeout=5.0):
+            tracker.update()  # at least every second: the display's elapsed time and ETA move on
+            for ready in wait(list(watched), timeout=1.0):
                 conn = watched[ready]
                 if conn not in running:
                     continue

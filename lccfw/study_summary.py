@@ -404,6 +404,9 @@ def _learning_curves(s: StudySummary) -> Any:
         ax.legend(fontsize=7, loc="upper right")
     else:
         ax.text(0.5, 0.5, "no stage-2 iterations yet", ha="center", va="center", transform=ax.transAxes)
+    from matplotlib.ticker import MaxNLocator
+
+    ax.xaxis.set_major_locator(MaxNLocator(integer=True))
     ax.set_xlabel("stage-2 iteration")
     ax.set_ylabel(" / ".join(sorted(labels)) or "J(w)")
     ax.set_title("stage 2: median and interquartile range across seeds", fontsize=10)
