@@ -299,3 +299,16 @@ def test_the_live_line_says_cells_finished_failed_running_and_the_eta():
 
     s = StudyStatus(total=10, finished=3, failed=1, busy=0, running={"seed=4": ""}, pending=5, elapsed_s=83.0, eta_s=296.0)
     assert format_study_status(s) == "study: 3/10 finished, 1 failed, 1 running, 5 pending  elapsed 1:23  ETA ~4:56"
+
+
+def test_the_readme_study_is_a_valid_study_of_20_cells():
+    import re
+    from pathlib import Path
+
+    readme = (Path(__file__).resolve().parents[1] / "README.md").read_text()
+    section = readme.split("## Studies\n", 1)[1].split("\n## ", 1)[0]
+    (text,) = re.findall(r"```toml\n(.*?)```", section, flags=re.S)
+    study = Study.from_document(__import__("tomllib").loads(text), source="README.md")
+    configs = study.check(engines=False)
+    assert len(configs) == 20 and "seed=0,backend.name=pybullet,learner.name=wp" in configs
+    assert "DIR/runs/seed=0,backend.name=pybullet,learner.name=wp/" in section
