@@ -4,11 +4,12 @@ Importing lccfw imports no simulator: backends are registered lazily and importe
 
 The Python API (:mod:`lccfw.api`): :func:`load_run` reads a finished run directory,
 :meth:`RunRecord.evaluate` runs its controllers on any backend, :func:`learn` runs the protocol,
-:func:`compare` tabulates runs and evaluations. Plugin authors use :func:`hookimpl`,
+:func:`compare` tabulates runs and evaluations, :func:`run_study` runs a grid of runs
+(``lccfw study``) and :func:`study_summary` summarises one. Plugin authors use :func:`hookimpl`,
 :class:`Layer`, :class:`Learner` and their options models (see docs/plugins.md).
 """
 
-from lccfw.api import LearnedController, RunEvaluation, RunRecord, compare, learn, load_run
+from lccfw.api import LearnedController, RunEvaluation, RunRecord, compare, learn, load_run, run_study, study_summary
 from lccfw.controller import Controller, Layer, LayerContext, LayerOptions
 from lccfw.exceptions import LccfwError
 from lccfw.learner import Candidate, Learner, LearnerOptions
@@ -24,6 +25,8 @@ __all__ = [
     "load_run",
     "learn",
     "compare",
+    "run_study",
+    "study_summary",
     "RunRecord",
     "RunEvaluation",
     "LearnedController",

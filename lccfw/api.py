@@ -25,8 +25,9 @@ import numpy as np
 if TYPE_CHECKING:
     from lccfw.config import Config
     from lccfw.episode import EpisodeResult
+    from lccfw.study_summary import StudySummary
 
-__all__ = ["LearnedController", "RunRecord", "RunEvaluation", "load_run", "learn", "compare"]
+__all__ = ["LearnedController", "RunRecord", "RunEvaluation", "load_run", "learn", "compare", "run_study", "study_summary"]
 
 
 @dataclass(frozen=True)
@@ -219,3 +220,39 @@ def compare(runs: Sequence[str | Path]) -> Any:
     except ImportError:
         return table
     return pd.DataFrame(table).set_index("label")
+
+
+def run_study(
+    study: str | Path | dict[str, Any],
+    out: str | Path,
+    *,
+    workers: int = 1,
+    executor: str | None = None,
+    ray_address: str | None = None,
+    progress: Callable[[str], None] | None = None,
+) -> StudySummary:
+    """Run a study into the study directory ``out`` as ``lccfw study`` does and return its
+    summary (:class:`lccfw.study_summary.StudySummary`: ``cells``, ``groups``, ...).
+
+    ``study`` is a STUDY.toml, a study directory (to continue it), or the study's TOML document
+    as a dict. ``workers`` cells run at a time (``executor``: serial, process or ray; default
+    process if ``workers`` > 1, else serial). Finished cells are skipped, interrupted ones
+    continued; a failed cell is in the summary (``status == "failed"``, ``error``), not raised."""
+    from lccfw.exceptions import InvalidConfig
+    from lccfw.study import Study, load_study, run_study as run
+    from lccfw.study_summary import summarize
+
+    if isinstance(workers, bool) or not isinstance(workers, int) or workers < 1:
+        raise InvalidConfig(f"workers must be an integer >= 1, got {workers!r}")
+    spec = Study.from_document(study) if isinstance(study, dict) else load_study(Path(study))
+    kind = executor or ("process" if workers > 1 else "serial")
+    run(spec, Path(out), executor=kind, workers=workers, ray_address=ray_address, progress=progress or (lambda msg: None))
+    return summarize(Path(out))
+
+
+def study_summary(out: str | Path) -> StudySummary:
+    """Rebuild the summary files of the study directory ``out`` from its run directories (as
+    ``lccfw study DIR --summary``) and return the summary."""
+    from lccfw.study_summary import write_summary
+
+    return write_summary(Path(out))

@@ -170,9 +170,9 @@ def test_a_cell_another_process_holds_is_left_to_it(study_dir, tmp_path):
     assert json.loads((out / "summary.json").read_text())["counts"] == {"finished": 1, "failed": 0, "unfinished": 1}
 
 
-def test_a_failed_cell_is_reported_and_the_other_cells_run(tmp_path):
+def test_a_failed_cell_is_reported_and_the_other_cells_run_and_are_evaluated(tmp_path):
     out = tmp_path / "out"
-    path = write(tmp_path, BASE + "[grid]\nseed = [0, 1]\n")
+    path = write(tmp_path, BASE + "[grid]\nseed = [0, 1]\n[evaluate.robustness]\nsamples = 2\nmass = 0.05\nbackends = [\"mujoco\"]\n")
     (out / "runs" / "seed=0" / "checkpoint").mkdir(parents=True)
     shutil.copy(path, out / "study.toml")  # the same study: resumed
     # seed=0 was interrupted, and its checkpoint is damaged since
@@ -191,6 +191,10 @@ def test_a_failed_cell_is_reported_and_the_other_cells_run(tmp_path):
     assert doc["counts"] == {"finished": 1, "failed": 1, "unfinished": 0}
     rows = list(csv.DictReader(io.StringIO((out / "summary.csv").read_text())))
     assert rows[0]["error"] == failed["error"] and rows[2]["status"] == "failed+finished" and rows[2]["finished"] == "1"
+    # the cell that ran was evaluated under perturbations too, as lccfw robustness does
+    robustness = json.loads((out / "runs" / "seed=1" / "robustness" / "mass0.05-n2-seed0" / "robustness.json").read_text())
+    assert float(rows[1]["robust_goal_rate_on_mujoco"]) == robustness["backends"]["mujoco"]["learned"]["goal_rate"]
+    assert doc["cells"][1]["robustness"] == {"mujoco": robustness["backends"]["mujoco"]["learned"]["goal_rate"]}
 
 
 def test_two_worker_processes_give_the_numbers_of_one(study_dir, tmp_path):
@@ -312,3 +316,14 @@ def test_the_readme_study_is_a_valid_study_of_20_cells():
     configs = study.check(engines=False)
     assert len(configs) == 20 and "seed=0,backend.name=pybullet,learner.name=wp" in configs
     assert "DIR/runs/seed=0,backend.name=pybullet,learner.name=wp/" in section
+
+
+def test_the_python_api_runs_a_study_and_returns_its_summary(study_dir):
+    import lccfw
+
+    out, _ = study_dir
+    summary = lccfw.run_study(out, out)  # finished: every cell is read, none run
+    assert [(c.name, c.status) for c in summary.cells] == [("seed=0", "finished"), ("seed=1", "finished")]
+    assert summary.groups[0].stats("final_cost")["n"] == 2
+    with pytest.raises(InvalidConfig, match="unknown study table"):
+        lccfw.run_study({"grids": {}}, out)
