@@ -45,6 +45,7 @@ is a document shipped with lccfw and run by :func:`run_study`.
 
 from __future__ import annotations
 
+import copy
 import hashlib
 import json
 import multiprocessing as mp
@@ -231,8 +232,7 @@ class Study:
 
     def cell_document(self, cell: Cell) -> dict[str, Any]:
         """The cell's config document: the base with the cell's grid values set."""
-        data = _nest({**_flatten(self.base), **cell.values})
-        return data
+        return _nest(copy.deepcopy({**_flatten(self.base), **cell.values}))
 
     def cell_config(self, cell: Cell) -> Config:
         """The cell's validated config, with ``execution.workers = 1``; errors name the cell and
@@ -273,7 +273,10 @@ class Study:
                         from lccfw.robot import unsupported_perturbation
 
                         options = self.robustness.options
-                        options.check(n_steps=other.task.n_steps)
+                        try:
+                            options.check(n_steps=other.task.n_steps)
+                        except InvalidConfig as exc:
+                            raise InvalidConfig(_robustness_message(exc)) from None
                         for perturbation in ("mass", "friction", "push"):
                             if getattr(options, perturbation) and perturbation not in other.backend_cls.perturbations:
                                 raise InvalidConfig(unsupported_perturbation(other.backend_cls, perturbation, perturbation))
@@ -386,13 +389,21 @@ def _robustness_plan(table: Any, where: str) -> RobustnessPlan:
     backends = _backend_list(table.get("backends", []), "[evaluate.robustness] backends", where)
     options = RobustnessOptions(**values)
     try:
-        options.check()  # lccfw robustness's own checks; its messages name --options: here, keys
+        options.check()  # lccfw robustness's own checks
     except InvalidConfig as exc:
-        message = str(exc)
-        for name in names:
-            message = message.replace(f"--{name.replace('_', '-')}", name)
-        raise InvalidConfig(f"[evaluate.robustness] {message}{where}") from None
+        raise InvalidConfig(f"{_robustness_message(exc)}{where}") from None
     return RobustnessPlan(options, tuple(backends), options.default_name())
+
+
+def _robustness_message(exc: InvalidConfig) -> str:
+    """A message of RobustnessOptions.check, which names options (--joint-noise), naming the
+    keys of [evaluate.robustness] (joint_noise) instead."""
+    from lccfw.robustness import RobustnessOptions
+
+    message = str(exc)
+    for f in fields(RobustnessOptions):
+        message = message.replace(f"--{f.name.replace('_', '-')}", f.name)
+    return f"[evaluate.robustness] {message}"
 
 
 def _evaluation_experiment(resolved: dict[str, Any], backend: str) -> Any:

@@ -233,7 +233,7 @@ def test_two_worker_processes_give_the_numbers_of_one(study_dir, tmp_path):
         (BASE + "[evaluate.robustness]\nmass = 1.5\n", "Error: [evaluate.robustness] mass must be a fraction in [0, 1): every mass stays > 0, got 1.5 (in {path})"),
         (BASE + "[evaluate.robustness]\nsample = 3\n",
          "Error: unknown key 'sample' in [evaluate.robustness] (in {path}) (keys: samples, seed, mass, friction, joint_noise, delay, sensor_noise, push, backends). Did you mean 'samples'?"),
-        (BASE + "[evaluate.robustness]\ndelay = 100\n", "Error: cell base: --delay must be at most the episode's 9 control steps, got 100"),
+        (BASE + "[evaluate.robustness]\ndelay = 100\n", "Error: cell base: [evaluate.robustness] delay must be at most the episode's 9 control steps, got 100"),
         ("[base\n", "Error: study file '{path}' is not valid TOML: "),
     ],
 )
@@ -285,6 +285,13 @@ def test_cell_names_that_would_lose_or_share_characters_get_a_hash_of_their_valu
     assert len(set(names)) == 4 and all("/" not in n and " " not in n for n in names)
     assert names[0].startswith("task.setpoints=_0.4,1.5,1.5_,robot=a_b~") and names[1].startswith("task.setpoints=_0.4,1.5,1.5_,robot=a_b~")
     assert names == [c.name for c in Study.from_document({"grid": {"task.setpoints": [[0.4, 1.5, 1.5], [0.3, 1.5, 1.5]], "robot": ["a/b", "a_b"]}}).cells()]
+
+
+def test_a_cell_config_leaves_the_study_unchanged():
+    study = Study.from_document({"base": {"controller": {"layer2_options": {}}}, "grid": {"controller.layer2_options.hidden": [8, 16]}})
+    configs = [study.cell_document(c) for c in study.cells()]
+    assert [c["controller"]["layer2_options"] for c in configs] == [{"hidden": 8}, {"hidden": 16}]
+    assert study.base == {"controller": {"layer2_options": {}}}
 
 
 def test_the_study_file_written_reads_back_as_the_same_study(tmp_path):
