@@ -77,6 +77,7 @@ __all__ = [
     "Study",
     "CellTask",
     "CellOutcome",
+    "CellProgress",
     "StudyStatus",
     "StudyOutcome",
     "load_study",
@@ -636,6 +637,13 @@ def _robustness(run_dir: Path, plan: RobustnessPlan, progress: Callable[[str], N
 
 
 # -- running a study ----------------------------------------------------------------------------
+class CellProgress(NamedTuple):
+    """A running cell: its learning stage so far (None before its first iteration)."""
+
+    stage: Any  # lccfw.protocol.StageProgress | None
+    stop_on_goal: bool  # its stage 2 stops at the goal (its budget is then an upper bound)
+
+
 class StudyStatus(NamedTuple):
     """The study so far, after every change (for live displays)."""
 
@@ -643,7 +651,7 @@ class StudyStatus(NamedTuple):
     finished: int  # done now or before
     failed: int
     busy: int  # run by another process
-    running: dict[str, str]  # cell name -> its latest progress line ("" before the first)
+    running: dict[str, CellProgress]  # cell name -> how far it is
     pending: int
     elapsed_s: float
     eta_s: float | None  # None until a cell has finished in this process
@@ -733,7 +741,7 @@ class _Tracker:
         self.progress = progress
         self.started = time.perf_counter()
         self.finished = self.failed = self.busy = 0
-        self.running: dict[str, str] = {}
+        self.running: dict[str, CellProgress] = {}
         self.times: list[float] = []
         self.parallel = 1
 
@@ -750,13 +758,13 @@ class _Tracker:
         if self.on_status is not None:
             self.on_status(self.status())
 
-    def start(self, name: str) -> None:
-        self.running[name] = ""
+    def start(self, task: CellTask) -> None:
+        self.running[task.name] = CellProgress(None, task.config.protocol.stop_on_goal)
         self.update()
 
-    def line(self, name: str, text: str) -> None:
+    def stage(self, name: str, stage: Any) -> None:
         if name in self.running:
-            self.running[name] = text
+            self.running[name] = self.running[name]._replace(stage=stage)
             self.update()
 
     def finish(self, result: CellOutcome, *, measured: bool = True) -> None:
@@ -784,16 +792,10 @@ class _Tracker:
         self.update()
 
 
-def _stage_line(p: Any) -> str:
-    from lccfw.cli._progress import format_progress
-
-    return format_progress(p, stop_on_goal=True)
-
-
 def _serial_cells(tasks: list[CellTask], tracker: _Tracker) -> Iterator[CellOutcome]:
     for task in tasks:
-        tracker.start(task.name)
-        yield run_cell(task, on_iteration=lambda p, name=task.name: tracker.line(name, _stage_line(p)))
+        tracker.start(task)
+        yield run_cell(task, on_iteration=lambda p, name=task.name: tracker.stage(name, p))
 
 
 def _cell_process(conn: Any, task: CellTask) -> None:
@@ -805,7 +807,7 @@ def _cell_process(conn: Any, task: CellTask) -> None:
 
     signal.signal(signal.SIGTERM, on_sigterm)
     try:
-        result = run_cell(task, on_iteration=lambda p: conn.send(("line", _stage_line(p))))
+        result = run_cell(task, on_iteration=lambda p: conn.send(("stage", p)))
     except KeyboardInterrupt:
         result = CellOutcome(task.name, "interrupted")
     conn.send(("outcome", result))
@@ -830,7 +832,7 @@ def _process_cells(tasks: list[CellTask], workers: int, tracker: _Tracker) -> It
                 proc.start()
                 child.close()
                 running[parent] = (proc, parent, task)
-                tracker.start(task.name)
+                tracker.start(task)
             watched = {}
             for conn, (proc, _, _) in running.items():
                 watched[conn] = conn
@@ -844,8 +846,8 @@ def _process_cells(tasks: list[CellTask], workers: int, tracker: _Tracker) -> It
                 try:
                     while conn.poll():
                         kind, payload = conn.recv()
-                        if kind == "line":
-                            tracker.line(task.name, payload)
+                        if kind == "stage":
+                            tracker.stage(task.name, payload)
                         else:
                             results[task.name] = payload
                 except (EOFError, OSError):
@@ -908,7 +910,7 @@ class _RayCells:
                 while queue and len(busy) < self.workers:
                     task = queue.popleft()
                     busy[self._remote.remote(task)] = task
-                    tracker.start(task.name)
+                    tracker.start(task)
                 [ref], _ = ray.wait(list(busy), num_returns=1)
                 task = busy.pop(ref)
                 try:

@@ -306,9 +306,9 @@ def test_the_study_file_written_reads_back_as_the_same_study(tmp_path):
 
 def test_the_live_line_says_cells_finished_failed_running_and_the_eta():
     from lccfw.cli._progress import format_study_status
-    from lccfw.study import StudyStatus
+    from lccfw.study import CellProgress, StudyStatus
 
-    s = StudyStatus(total=10, finished=3, failed=1, busy=0, running={"seed=4": ""}, pending=5, elapsed_s=83.0, eta_s=296.0)
+    s = StudyStatus(total=10, finished=3, failed=1, busy=0, running={"seed=4": CellProgress(None, True)}, pending=5, elapsed_s=83.0, eta_s=296.0)
     assert format_study_status(s) == "study: 3/10 finished, 1 failed, 1 running, 5 pending  elapsed 1:23  ETA ~4:56"
 
 

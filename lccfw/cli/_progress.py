@@ -100,7 +100,8 @@ class StudyLiveProgress:
 
     def __call__(self, s: StudyStatus) -> None:
         lines = [format_study_status(s)]
-        lines += [f"  {name}: {line or 'starting'}" for name, line in s.running.items()]
+        for name, cell in s.running.items():
+            lines.append(f"  {name}: {'starting' if cell.stage is None else format_progress(cell.stage, stop_on_goal=cell.stop_on_goal)}")
         self._live.update(self._text("\n".join(lines)))
 
     def message(self, text: str) -> None:

@@ -3,8 +3,10 @@
 from __future__ import annotations
 
 import signal
+import time
+from collections.abc import Callable
 from pathlib import Path
-from typing import Annotated
+from typing import Annotated, Any
 
 import typer
 from pydantic import ValidationError
@@ -65,10 +67,12 @@ def study(
     kind = ex.kind
     count = ex.workers if kind == "ray" else ex.local_workers
 
-    from lccfw.cli._progress import StudyLiveProgress, wants_live_display
+    from lccfw.cli._progress import StudyLiveProgress, format_study_status, wants_live_display
 
     live = StudyLiveProgress() if wants_live_display(quiet) else None
     progress = live.message if live is not None else progress_printer(quiet)
+    # plain lines: the study's state every minute besides each cell's end (a long cell is silent)
+    on_status = live if live is not None else (None if quiet else _every(60.0, lambda s: progress(format_study_status(s))))
     terminated = []
 
     def on_sigterm(signum: int, frame: object) -> None:  # a scheduler's stop: as Ctrl-C
@@ -79,9 +83,9 @@ def study(
     try:
         if live is not None:
             with live:
-                outcome = run_study(the_study, out, executor=kind, workers=count, ray_address=ex.ray_address, progress=progress, on_status=live)
+                outcome = run_study(the_study, out, executor=kind, workers=count, ray_address=ex.ray_address, progress=progress, on_status=on_status)
         else:
-            outcome = run_study(the_study, out, executor=kind, workers=count, ray_address=ex.ray_address, progress=progress)
+            outcome = run_study(the_study, out, executor=kind, workers=count, ray_address=ex.ray_address, progress=progress, on_status=on_status)
     finally:
         signal.signal(signal.SIGTERM, previous)
     warn_skipped_plugins()
@@ -104,6 +108,19 @@ def study(
             parts.append(f"{busy} cell{'s' if busy != 1 else ''} being run by another process")
         typer.echo(f"Error: {'; '.join(parts)}; re-run `lccfw study {out}` to try them again", err=True)
         raise typer.Exit(code=1)
+
+
+def _every(seconds: float, call: Callable[[Any], None]) -> Callable[[Any], None]:
+    """``call``, at most once every ``seconds`` (the first call waits that long too)."""
+    last = [time.monotonic()]
+
+    def throttled(value: Any) -> None:
+        now = time.monotonic()
+        if now - last[0] >= seconds:
+            last[0] = now
+            call(value)
+
+    return throttled
 
 
 def _report(s: object, out: Path) -> str:
