@@ -84,6 +84,8 @@ __all__ = [
     "read_study_dir",
     "prepare_study_dir",
     "run_cell",
+    "cell_complete",
+    "config_mismatch",
     "run_study",
 ]
 
@@ -513,6 +515,35 @@ class CellTask:
     robustness: RobustnessPlan | None
 
 
+def config_mismatch(run_dir: Path, config: Config) -> str | None:
+    """How the run in ``run_dir`` (its config.toml) differs from ``config`` in anything that
+    changes results (plugin options resolved, ``[execution]`` aside), or None when it does not
+    (or has no config.toml). Guards a study against mixing runs of other configs, e.g. of an
+    lccfw whose defaults changed since the cell ran."""
+    from lccfw.config import load_config
+    from lccfw.protocol import Experiment
+
+    path = run_dir / "config.toml"
+    if not path.is_file():
+        return None
+    expected = Experiment(config)
+    want = _flatten(config_document(config, expected.resolved_plugin_options(), exclude={"execution"}))
+    try:
+        held = load_config(path)
+        have = _flatten(config_document(held, Experiment(held).resolved_plugin_options(), exclude={"execution"}))
+    except LccfwError as exc:
+        return f"its {path} is not a config of this lccfw: {exc}"
+    for key in dict.fromkeys([*want, *have]):
+        if want.get(key, "<unset>") != have.get(key, "<unset>"):
+            old = _toml(have[key]) if key in have else "(unset)"
+            new = _toml(want[key]) if key in want else "(unset)"
+            return (
+                f"its run has another config than the study gives this cell ({key} = {old} in {path}, the study: {new}); "
+                f"remove {run_dir} to run the cell again"
+            )
+    return None
+
+
 def cell_complete(run_dir: Path, study: Study) -> bool:
     """The cell has its result and every evaluation the study asks for."""
     from lccfw.record import RESULT_FILE
@@ -552,6 +583,12 @@ def run_cell(
     during = "learning"
     try:
         (run_dir / ERROR_FILE).unlink(missing_ok=True)
+        if (run_dir / RESULT_FILE).is_file() or (run_dir / "checkpoint").is_dir():
+            during = "checking the cell's run"
+            mismatch = config_mismatch(run_dir, task.config)
+            if mismatch is not None:
+                raise InvalidConfig(mismatch)
+            during = "learning"
         worked = False
         if not (run_dir / RESULT_FILE).is_file():
             _learn(task, progress, on_iteration)
@@ -704,7 +741,7 @@ def run_study(
     tasks = []
     for cell in study.cells():
         run_dir = out / RUNS_DIR / cell.name
-        if cell_complete(run_dir, study):
+        if cell_complete(run_dir, study) and config_mismatch(run_dir, configs[cell.name]) is None:
             outcome.outcomes[cell.name] = CellOutcome(cell.name, "skipped")
             tracker.finish(outcome.outcomes[cell.name], measured=False)
             continue

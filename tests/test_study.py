@@ -334,3 +334,18 @@ def test_the_python_api_runs_a_study_and_returns_its_summary(study_dir):
     assert summary.groups[0].stats("final_cost")["n"] == 2
     with pytest.raises(InvalidConfig, match="unknown study table"):
         lccfw.run_study({"grids": {}}, out)
+
+
+def test_a_finished_cell_whose_run_has_another_config_is_reported_not_mixed_in(study_dir, tmp_path):
+    done, _ = study_dir
+    out = tmp_path / "mixed"
+    shutil.copytree(done, out)
+    config = out / "runs" / "seed=1" / "config.toml"
+    config.write_text(config.read_text().replace("fall_penalty_per_s = 100.0", "fall_penalty_per_s = 50.0"))
+    res = runner.invoke(app, ["study", str(out), "--workers", "1", "--quiet"])
+    assert res.exit_code == 1
+    error = json.loads((out / "summary.json").read_text())["cells"][1]["error"]
+    assert error == (
+        f"checking the cell's run: its run has another config than the study gives this cell (task.fall_penalty_per_s = 50.0 in {config}, "
+        f"the study: 100.0); remove {out / 'runs' / 'seed=1'} to run the cell again"
+    )
