@@ -53,10 +53,9 @@ import re
 import shutil
 import signal
 import time
-import tomllib
 from collections import deque
 from collections.abc import Callable, Iterator
-from dataclasses import dataclass, field, fields, replace
+from dataclasses import dataclass, field, fields
 from itertools import product
 from pathlib import Path
 from typing import Any, NamedTuple
@@ -735,7 +734,12 @@ def run_study(
     runner = None
     if executor == "ray":
         runner = _RayCells(ray_address, workers)  # a cluster that cannot be reached: no directory
-    prepare_study_dir(out, study)
+    try:
+        prepare_study_dir(out, study)
+    except BaseException:
+        if runner is not None:
+            runner.close()
+        raise
     outcome = StudyOutcome(out)
     tracker = _Tracker(len(configs), on_status, progress)
     tasks = []
