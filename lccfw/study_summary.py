@@ -345,7 +345,7 @@ def summary_markdown(s: StudySummary) -> str:
     counts = summary_document(s)["counts"]
     lines = [f"# {title}", "", f"{len(s.cells)} cells: {counts['finished']} finished, {counts['failed']} failed, {counts['unfinished']} unfinished.", ""]
     lines.append(f"Grid: {', '.join(f'{k} ({len(v)})' for k, v in s.study.grid.items()) or 'none (one cell)'}; groups by {', '.join(s.group_keys) or 'nothing (one group)'}.")
-    lines.append("Made by `lccfw study DIR --summary` from the run directories alone.")
+    lines.append("Written by `lccfw study`; `lccfw study DIR --summary` rebuilds it from the run directories alone.")
     lines += ["", "## Groups: median [25th, 75th percentile] over seeds", ""]
     header = ["group", "finished", "goal rate", "final cost", "evaluations to the goal (reached)", "wall time [s]"]
     header += [f"goal on {b}" for b in s.engines] + [f"robust goal rate on {b}" for b in s.robust_backends]
