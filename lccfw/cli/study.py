@@ -29,7 +29,7 @@ def study(
     ] = None,
     quiet: Annotated[bool, typer.Option("--quiet", "-q", help="No progress display or lines.")] = False,
 ) -> None:
-    """Run every cell of a study's grid as a run directory, evaluate each learned controller as [evaluate] asks, and summarise them.
+    """Run every cell of a study's grid as a run directory, evaluate each learned controller as the study asks, and summarise them.
 
     Re-running the same command (or `lccfw study DIR`) skips finished cells and continues
     interrupted ones; two study processes on one DIR never run a cell twice. The exit code is
