@@ -18,6 +18,7 @@ The time on the ground is the number of ``on_ground`` steps times the control pe
 
 from __future__ import annotations
 
+import xml.etree.ElementTree as ET
 from collections.abc import Iterable, Sequence
 from math import sqrt
 from typing import NamedTuple
@@ -51,7 +52,10 @@ class CenterOfMassModel:
 
     def __init__(self, description: RobotDescription, joint_names: Sequence[str] | None = None) -> None:
         self.description = description
-        self.model = pin.buildModelFromUrdf(str(description.urdf), pin.JointModelFreeFlyer())
+        try:
+            self.model = pin.buildModelFromUrdf(str(description.urdf), pin.JointModelFreeFlyer())
+        except ValueError as exc:  # urdfdom prints its reason on stderr
+            raise InvalidConfig(f"Pinocchio cannot read {description.urdf}: {exc}".rstrip(".") + " (urdfdom's reason is printed above)") from None
         self.data = self.model.createData()
         names = list(joint_names if joint_names is not None else description.joint_names)
         idx = []
@@ -62,10 +66,12 @@ class CenterOfMassModel:
         self._q_idx = np.array(idx, dtype=int)
         self._q = pin.neutral(self.model)
         self._feet = {f: self.model.getFrameId(f) for f in description.feet}
-        hx, hy = description.sole_half_extents
-        c = description.sole_center
-        self._sole_corners = np.array([c + [sx * hx, sy * hy, 0.0] for sx in (-1, 1) for sy in (-1, 1)])
+        self._sole_corners = {
+            foot: np.array([c + [sx * hx, sy * hy, 0.0] for sx in (-1, 1) for sy in (-1, 1)])
+            for foot, (c, (hx, hy)) in description.soles.items()
+        }
         self.total_mass = float(pin.computeTotalMass(self.model))
+        self._inertials: dict[str, tuple[float, np.ndarray]] | None = None
 
     def configuration(self, base_position: np.ndarray, base_quat_xyzw: np.ndarray, q: np.ndarray) -> np.ndarray:
         cfg = self._q
@@ -83,7 +89,7 @@ class CenterOfMassModel:
     def sole_corners(self, foot: str) -> np.ndarray:
         """World positions (4, 3) of a foot's sole corners, from the last :meth:`com` call."""
         oMf = pin.updateFramePlacement(self.model, self.data, self._feet[foot])
-        return self._sole_corners @ oMf.rotation.T + oMf.translation
+        return self._sole_corners[foot] @ oMf.rotation.T + oMf.translation
 
     def link_positions(self, base_position: np.ndarray, base_quat_xyzw: np.ndarray, q: np.ndarray) -> np.ndarray:
         """World positions (k, 3) [m] of every link frame origin and of every sole corner (for
@@ -106,17 +112,82 @@ class CenterOfMassModel:
     ) -> dict[str, tuple[float, np.ndarray]]:
         """Mass [kg] and world CoM [m] of each body, by URDF link name (for parity checks).
 
-        Each link of this robot hangs on its own joint (no fixed joints), so a joint's inertia is
-        exactly its child link's."""
+        Each link's own ``<inertial>`` from the URDF, placed by Pinocchio's kinematics of its link
+        frame. (Pinocchio merges a link on a fixed joint into its parent joint's inertia, so the
+        joint inertias would count such a link twice; a link without ``<inertial>`` has mass 0.)"""
         cfg = self.configuration(base_position, base_quat_xyzw, q)
-        pin.forwardKinematics(self.model, self.data, cfg)
+        pin.framesForwardKinematics(self.model, self.data, cfg)
+        inertials = self._link_inertials()
         out = {}
-        for frame in self.model.frames:
+        for i, frame in enumerate(self.model.frames):
             if frame.type == pin.FrameType.BODY:
-                inertia = self.model.inertias[frame.parentJoint]
-                com = self.data.oMi[frame.parentJoint].act(inertia.lever)
-                out[frame.name] = (float(inertia.mass), np.array(com))
+                mass, lever = inertials.get(frame.name, (0.0, np.zeros(3)))
+                out[frame.name] = (mass, np.array(self.data.oMf[i].act(lever)))
         return out
+
+    def _link_inertials(self) -> dict[str, tuple[float, np.ndarray]]:
+        """Mass [kg] and CoM in the link frame [m] of every URDF link with an ``<inertial>``."""
+        if self._inertials is None:
+            root = ET.parse(self.description.urdf).getroot()
+            self._inertials = {}
+            for link in root.findall("link"):
+                mass = link.find("inertial/mass")
+                if mass is None:
+                    continue
+                origin = link.find("inertial/origin")
+                xyz = origin.get("xyz", "0 0 0") if origin is not None else "0 0 0"
+                self._inertials[link.get("name", "")] = (float(mass.get("value", "0")), np.array([float(v) for v in xyz.split()]))
+        return self._inertials
+
+
+#: a sole corner further than this from the floor at the standing pose [m] is not on the floor
+SOLE_ON_FLOOR_TOL = 0.002
+#: collision shapes closer than this [m] are in contact (the engines would push them apart)
+CONTACT_DISTANCE = 0.0005
+
+
+def pose_problems(model: CenterOfMassModel, poses: dict[str, np.ndarray]) -> list[str]:
+    """What is wrong in the robot's poses, one line each: the soles of the standing pose not on
+    the floor (robot.toml's ``standing.base_position``), and collision shapes of two links that are
+    not parent and child (the pairs both engines collide) in contact in any of ``poses`` (name ->
+    every joint angle in the description's order, the base at its standing placement): a pair in
+    contact at the standing pose is pressed apart by the engines from the first step, and one along
+    the task motion locks a joint."""
+    d = model.description
+    base, quat = d.standing_base_position, np.array([0.0, 0.0, 0.0, 1.0])
+    problems = []
+    model.com(base, quat, d.standing_q())
+    for foot in d.feet:
+        z = model.sole_corners(foot)[:, 2]
+        if np.max(np.abs(z)) > SOLE_ON_FLOOR_TOL:
+            problems.append(
+                f"the {foot} sole is at z = {z.min():+.4f} .. {z.max():+.4f} m at the standing pose, not on the floor "
+                f"(robot.toml standing.base_position = {list(map(float, base))}; every corner must be within {SOLE_ON_FLOOR_TOL} m of z = 0)"
+            )
+    if not pin.WITH_COLLISION:
+        return problems + ["collisions at the standing pose not checked: this Pinocchio has no collision support"]
+    m = model.model
+    try:
+        geometry = pin.buildGeomFromUrdf(m, str(d.urdf), pin.GeometryType.COLLISION, package_dirs=[str(d.urdf.parent)])
+    except (RuntimeError, ValueError) as exc:
+        return problems + [f"collisions not checked: Pinocchio could not read the collision shapes of {d.urdf.name} ({exc})"]
+    objects = list(geometry.geometryObjects)
+    for a in range(len(objects)):
+        for b in range(a + 1, len(objects)):
+            ja, jb = objects[a].parentJoint, objects[b].parentJoint
+            if ja != jb and m.parents[ja] != jb and m.parents[jb] != ja:
+                geometry.addCollisionPair(pin.CollisionPair(a, b))
+    data, geometry_data = m.createData(), pin.GeometryData(geometry)
+    link = {i: m.frames[o.parentFrame].name for i, o in enumerate(objects)}
+    seen = {pair for a, b in d.contact_exclude for pair in ((a, b), (b, a))}  # robot.toml [contact] exclude
+    for pose, q in poses.items():
+        pin.computeDistances(m, data, geometry, geometry_data, model.configuration(base, quat, q))
+        for result, pair in zip(geometry_data.distanceResults, geometry.collisionPairs):
+            links = (link[pair.first], link[pair.second])
+            if result.min_distance < CONTACT_DISTANCE and links not in seen:
+                seen.add(links)
+                problems.append(f"links {links[0]} and {links[1]} are in contact (distance {result.min_distance * 1000:+.1f} mm) at the {pose}")
+    return problems
 
 
 def _joint_axis(joint: pin.JointModel) -> np.ndarray:

@@ -11,7 +11,7 @@ from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from math import isfinite
 from pathlib import Path
-from typing import TYPE_CHECKING, ClassVar, NamedTuple
+from typing import TYPE_CHECKING, Any, ClassVar, NamedTuple
 
 import numpy as np
 from pydantic import BaseModel, ConfigDict
@@ -57,13 +57,28 @@ class RobotDescription:
     urdf: Path
     base_link: str
     feet: tuple[str, ...]
-    sole_center: np.ndarray  # in each foot link frame [m]
-    sole_half_extents: np.ndarray  # (x, y) [m]
+    soles: dict[str, tuple[np.ndarray, np.ndarray]]  # foot -> sole centre (in its link frame) and (x, y) half extents [m]
     standing_base_position: np.ndarray  # pelvis origin with soles on z = 0 [m]
     standing_joints: dict[str, float]  # standing pose [rad]; joints not listed are 0
     lateral_friction: float
     joints: tuple[JointInfo, ...] = field(repr=False)
     links: tuple[str, ...] = field(repr=False)
+    #: robot.toml's ``[contact] friction``: link -> its own link/floor Coulomb coefficient (others: lateral_friction)
+    link_friction: dict[str, float] = field(default_factory=dict, repr=False)
+    #: robot.toml's ``[contact] exclude``: pairs of links that never collide with each other, in every engine
+    contact_exclude: tuple[tuple[str, str], ...] = field(default=(), repr=False)
+    #: robot.toml's ``[task]`` table: this robot's defaults of the task keys (see lccfw.config.ROBOT_TASK_KEYS)
+    task_defaults: dict[str, Any] = field(default_factory=dict, repr=False)
+
+    @property
+    def sole_center(self) -> np.ndarray:
+        """The first foot's sole centre in its link frame [m] (every foot's: :attr:`soles`)."""
+        return self.soles[self.feet[0]][0]
+
+    @property
+    def sole_half_extents(self) -> np.ndarray:
+        """The first foot's sole half extents (x, y) [m] (every foot's: :attr:`soles`)."""
+        return self.soles[self.feet[0]][1]
 
     @property
     def joint_names(self) -> tuple[str, ...]:
@@ -116,70 +131,235 @@ def load_description(name_or_path: str | Path) -> RobotDescription:
         return _read_description(folder)
     except InvalidConfig:
         raise
-    except (tomllib.TOMLDecodeError, ET.ParseError, KeyError, TypeError, ValueError, AttributeError, OSError) as exc:
+    except (KeyError, TypeError, ValueError, AttributeError, OSError) as exc:  # what the checks below did not foresee
         cause = f"missing key {exc}" if isinstance(exc, KeyError) else f"{type(exc).__name__}: {exc}"
         raise InvalidConfig(f"robot folder '{folder}' cannot be read: {cause}") from None
 
 
+def _numbers(where: Path, key: str, value: object, n: int, *, positive: bool = False) -> np.ndarray:
+    """``value`` as ``n`` finite floats (> 0 with ``positive``), else an InvalidConfig naming the key."""
+    ok = isinstance(value, list) and len(value) == n and all(isinstance(v, (int, float)) and not isinstance(v, bool) and isfinite(v) for v in value)
+    if ok and positive:
+        ok = all(v > 0 for v in value)  # type: ignore[union-attr]
+    if not ok:
+        what = f"a list of {n} finite numbers" + (" > 0" if positive else "")
+        raise InvalidConfig(f"{where}: {key} must be {what}, got {value!r}")
+    return np.asarray(value, dtype=float)
+
+
 def _read_description(folder: Path) -> RobotDescription:
-    meta = tomllib.loads((folder / "robot.toml").read_text())
+    toml = folder / "robot.toml"
+    try:
+        meta = tomllib.loads(toml.read_text())
+    except (tomllib.TOMLDecodeError, UnicodeDecodeError) as exc:
+        raise InvalidConfig(f"{toml} is not valid TOML: {exc}") from None
+    for key, kind in (("name", str), ("urdf", str), ("base_link", str), ("feet", list), ("sole", dict)):
+        if key not in meta:
+            hint = {"sole": " (a [sole] table with center = [x, y, z] and half_extents = [hx, hy] in each foot frame [m])",
+                    "feet": " (the links whose floor contact is allowed, e.g. feet = [\"left_foot\", \"right_foot\"])"}.get(key, "")
+            raise InvalidConfig(f"{toml}: missing key '{key}'{hint}")
+        if not isinstance(meta[key], kind) or (kind is str and not meta[key]):
+            raise InvalidConfig(f"{toml}: '{key}' must be a {'non-empty string' if kind is str else kind.__name__}, got {meta[key]!r}")
     urdf = folder / meta["urdf"]
-    joints, links = _parse_urdf(urdf)
+    if not urdf.is_file():
+        raise InvalidConfig(f"{toml}: urdf = '{meta['urdf']}', but {urdf} does not exist")
+    try:
+        joints, links = _parse_urdf(urdf)
+    except ET.ParseError as exc:
+        raise InvalidConfig(f"{urdf} is not well-formed XML: {exc}") from None
     sole = meta["sole"]
     standing = meta.get("standing", {})
     names = {j.name for j in joints}
     standing_joints = {str(k): float(v) for k, v in standing.get("joints", {}).items()}
     for key in standing_joints:
         if key not in names:
-            raise InvalidConfig(f"{folder / 'robot.toml'}: standing.joints has unknown joint '{key}'")
+            raise InvalidConfig(f"{toml}: standing.joints has unknown joint '{key}'")
+    if not meta["feet"] or not all(isinstance(f, str) for f in meta["feet"]):
+        raise InvalidConfig(f"{toml}: feet must be a non-empty list of link names, got {meta['feet']!r}")
     for foot in meta["feet"]:
         if foot not in links:
-            raise InvalidConfig(f"{folder / 'robot.toml'}: foot link '{foot}' is not a link of {urdf.name}")
+            raise InvalidConfig(f"{toml}: foot link '{foot}' is not a link of {urdf.name}")
     return RobotDescription(
         name=meta["name"],
         folder=folder,
         urdf=urdf,
         base_link=meta["base_link"],
         feet=tuple(meta["feet"]),
-        sole_center=np.asarray(sole["center"], dtype=float),
-        sole_half_extents=np.asarray(sole["half_extents"], dtype=float),
-        standing_base_position=np.asarray(standing.get("base_position", [0.0, 0.0, 0.0]), dtype=float),
+        soles=_soles(toml, sole, meta["feet"]),
+        standing_base_position=_numbers(toml, "standing.base_position", standing.get("base_position", [0.0, 0.0, 0.0]), 3),
         standing_joints=standing_joints,
         lateral_friction=float(meta.get("contact", {}).get("lateral_friction", 1.0)),
+        link_friction=_link_friction(toml, meta.get("contact", {}).get("friction", {}), links),
+        contact_exclude=_contact_exclude(toml, meta.get("contact", {}).get("exclude", []), links),
         joints=tuple(joints),
         links=tuple(links),
+        task_defaults=_task_defaults(toml, meta.get("task", {}), {j.name for j in joints}, links),
     )
+
+
+def _soles(toml: Path, table: dict, feet: list[str]) -> dict[str, tuple[np.ndarray, np.ndarray]]:
+    """Each foot's sole: ``[sole]``'s center and half_extents, overridden per foot by a
+    ``[sole.<foot>]`` table (real soles are mirrored, or differ)."""
+    unknown = sorted(k for k in table if k not in ("center", "half_extents") and k not in feet)
+    if unknown:
+        raise InvalidConfig(f"{toml}: [sole] has unknown key '{unknown[0]}' (valid: center, half_extents, or a table per foot: {', '.join(feet)})")
+    soles = {}
+    for foot in feet:
+        own = table.get(foot, {})
+        if not isinstance(own, dict) or set(own) - {"center", "half_extents"}:
+            raise InvalidConfig(f"{toml}: sole.{foot} must be a table with center and/or half_extents, got {own!r}")
+        values = []
+        for key, n in (("center", 3), ("half_extents", 2)):
+            value = own.get(key, table.get(key))
+            if value is None:
+                raise InvalidConfig(f"{toml}: no sole {key} for foot '{foot}': give [sole] {key} or [sole.{foot}] {key}")
+            values.append(_numbers(toml, f"sole.{foot}.{key}" if key in own else f"sole.{key}", value, n, positive=key == "half_extents"))
+        soles[foot] = (values[0], values[1])
+    return soles
+
+
+def _link_friction(toml: Path, table: object, links: list[str]) -> dict[str, float]:
+    """``[contact] friction = { link = mu, ... }``, checked: links of the robot, finite mu > 0."""
+    if not isinstance(table, dict):
+        raise InvalidConfig(f"{toml}: contact.friction must be a table of link = coefficient, got {table!r}")
+    for link, mu in table.items():
+        if link not in links:
+            raise InvalidConfig(f"{toml}: contact.friction names '{link}', which is not a link of the robot.{did_you_mean(link, links)}")
+        if isinstance(mu, bool) or not isinstance(mu, (int, float)) or not (isfinite(mu) and mu > 0):
+            raise InvalidConfig(f"{toml}: contact.friction.{link} must be a finite number > 0, got {mu!r}")
+    return {str(k): float(v) for k, v in table.items()}
+
+
+def _contact_exclude(toml: Path, pairs: object, links: list[str]) -> tuple[tuple[str, str], ...]:
+    """``[contact] exclude = [["a", "b"], ...]``, checked: pairs of two different links."""
+    if not isinstance(pairs, list):
+        raise InvalidConfig(f"{toml}: contact.exclude must be a list of [link, link] pairs, got {pairs!r}")
+    out = []
+    for pair in pairs:
+        if not (isinstance(pair, list) and len(pair) == 2 and all(isinstance(n, str) for n in pair) and pair[0] != pair[1]):
+            raise InvalidConfig(f"{toml}: contact.exclude has {pair!r}; each entry is a pair of two different link names")
+        for n in pair:
+            if n not in links:
+                raise InvalidConfig(f"{toml}: contact.exclude names '{n}', which is not a link of the robot.{did_you_mean(n, links)}")
+        out.append((pair[0], pair[1]))
+    return tuple(out)
+
+
+def _task_defaults(toml: Path, table: object, joints: set[str], links: list[str]) -> dict[str, Any]:
+    """robot.toml's ``[task]`` table, checked: known keys, names of this robot's joints and links."""
+    from lccfw.config import ROBOT_TASK_KEYS
+
+    if not isinstance(table, dict):
+        raise InvalidConfig(f"{toml}: task must be a table, got {table!r}")
+    unknown = sorted(set(table) - set(ROBOT_TASK_KEYS))
+    if unknown:
+        raise InvalidConfig(f"{toml}: [task] has unknown key '{unknown[0]}' (valid: {', '.join(ROBOT_TASK_KEYS)}).{did_you_mean(unknown[0], list(ROBOT_TASK_KEYS))}")
+    for key in ("joints", "suspended_joints"):
+        names = table.get(key, [])
+        if not isinstance(names, list) or not all(isinstance(n, str) for n in names):
+            raise InvalidConfig(f"{toml}: task.{key} must be a list of joint names, got {names!r}")
+        for n in names:
+            if n not in joints:
+                raise InvalidConfig(f"{toml}: task.{key} has '{n}', which is not a joint of the robot.{did_you_mean(n, sorted(joints))}")
+    if "setpoints" in table:
+        _numbers(toml, "task.setpoints", table["setpoints"], len(table.get("joints", table["setpoints"])))
+    if "lifted_foot" in table and table["lifted_foot"] not in links:
+        raise InvalidConfig(f"{toml}: task.lifted_foot '{table['lifted_foot']}' is not a link of the robot")
+    return dict(table)
 
 
 def _parse_urdf(path: Path) -> tuple[list[JointInfo], list[str]]:
     root = ET.parse(path).getroot()
+    if root.tag != "robot":
+        raise InvalidConfig(f"{path} is not a URDF: its root element is <{root.tag}>, not <robot>")
     links = [link.get("name", "") for link in root.findall("link")]
+
+    def number(element: ET.Element | None, key: str, default: str, what: str) -> float:
+        text = element.get(key, default) if element is not None else default
+        try:
+            return float(text)
+        except ValueError:
+            raise InvalidConfig(f"{path}: {what} has {key}='{text}', not a number") from None
+
     for link in root.findall("link"):
         mass = link.find("inertial/mass")
-        value = float(mass.get("value", "nan")) if mass is not None else None
+        value = number(mass, "value", "nan", f"link '{link.get('name', '')}'") if mass is not None else None
         if value is not None and not (np.isfinite(value) and value > 0):
-            raise ValueError(f"link '{link.get('name', '')}' of {path.name} has mass {value} kg; a mass must be finite and > 0")
+            raise InvalidConfig(f"{path}: link '{link.get('name', '')}' has mass {value} kg; a mass must be finite and > 0")
     joints = []
     for j in root.findall("joint"):
+        name = j.get("name", "")
+        for end in ("parent", "child"):
+            element = j.find(end)
+            if element is None or element.get("link") not in links:
+                given = "no <" + end + ">" if element is None else f"<{end} link='{element.get('link')}'>, which is not a link"
+                raise InvalidConfig(f"{path}: joint '{name}' has {given}")
         if j.get("type") not in ("revolute", "continuous"):
             continue
-        axis = j.find("axis")
-        limit = j.find("limit")
-        dyn = j.find("dynamics")
+        axis, limit, dyn, what = j.find("axis"), j.find("limit"), j.find("dynamics"), f"joint '{name}'"
+        xyz = (axis.get("xyz", "1 0 0") if axis is not None else "1 0 0").split()
+        try:
+            direction = tuple(float(v) for v in xyz)
+        except ValueError:
+            direction = ()
+        if len(direction) != 3 or not all(isfinite(v) for v in direction) or not any(direction):
+            raise InvalidConfig(f"{path}: joint '{name}' has <axis xyz='{' '.join(xyz)}'>, not three numbers of a non-zero vector")
         joints.append(
             JointInfo(
-                name=j.get("name", ""),
+                name=name,
                 parent=j.find("parent").get("link", ""),  # type: ignore[union-attr]
                 child=j.find("child").get("link", ""),  # type: ignore[union-attr]
-                axis=tuple(float(v) for v in (axis.get("xyz", "1 0 0") if axis is not None else "1 0 0").split()),  # type: ignore[arg-type]
-                lower=float(limit.get("lower", "0")) if limit is not None else -np.inf,
-                upper=float(limit.get("upper", "0")) if limit is not None else np.inf,
-                effort=float(limit.get("effort", "0")) if limit is not None else 0.0,
-                velocity=float(limit.get("velocity", "0")) if limit is not None else 0.0,
-                damping=float(dyn.get("damping", "0")) if dyn is not None else 0.0,
+                axis=direction,  # type: ignore[arg-type]
+                lower=number(limit, "lower", "0", what) if limit is not None else -np.inf,
+                upper=number(limit, "upper", "0", what) if limit is not None else np.inf,
+                effort=number(limit, "effort", "0", what) if limit is not None else 0.0,
+                velocity=number(limit, "velocity", "0", what) if limit is not None else 0.0,
+                damping=number(dyn, "damping", "0", what) if dyn is not None else 0.0,
             )
         )
     return joints, links
+
+
+#: effort [N m] or velocity [rad/s] limits at or above this are the placeholders vendor URDFs carry
+#: (1000, 10000, 1e6 ...), not a real actuator's
+PLACEHOLDER_LIMIT = 1000.0
+
+
+def urdf_problems(description: RobotDescription) -> list[str]:
+    """What in the robot's URDF and robot.toml makes the engines' physics wrong or different,
+    one line each (empty when nothing is found): a ``base_link`` that is no link; links without
+    mass or inertia (PyBullet silently gives such a link 1 kg, MuJoCo merges or rejects it);
+    joints without ``<limit>``, or with a zero or placeholder effort or velocity limit (the motor
+    would have 0 N m, or no limit at all)."""
+    path = description.urdf
+    root = ET.parse(path).getroot()
+    problems = []
+    if description.base_link not in description.links:
+        problems.append(f"base_link '{description.base_link}' of robot.toml is not a link of {path.name}")
+    for link in root.findall("link"):
+        name = link.get("name", "")
+        inertial = link.find("inertial")
+        if inertial is None or inertial.find("mass") is None:
+            problems.append(f"link '{name}' of {path.name} has no <inertial> mass (PyBullet would give it 1 kg)")
+            continue
+        inertia = inertial.find("inertia")
+        diagonal = [float(inertia.get(k, "0")) for k in ("ixx", "iyy", "izz")] if inertia is not None else [0.0]
+        if not all(np.isfinite(v) and v > 0 for v in diagonal):
+            problems.append(f"link '{name}' of {path.name} has no positive <inertia> diagonal (ixx, iyy, izz)")
+    for j in root.findall("joint"):
+        if j.get("type") not in ("revolute", "continuous"):
+            continue
+        name, limit = j.get("name", ""), j.find("limit")
+        if limit is None:
+            problems.append(f"joint '{name}' of {path.name} has no <limit>: its motor would have 0 N m and no velocity limit")
+            continue
+        for key, unit in (("effort", "N m"), ("velocity", "rad/s")):
+            value = float(limit.get(key, "0"))
+            if not value > 0:
+                problems.append(f"joint '{name}' of {path.name} has {key} limit {value:g} {unit}: its motor could not move it")
+            elif value >= PLACEHOLDER_LIMIT:
+                problems.append(f"joint '{name}' of {path.name} has {key} limit {value:g} {unit}, a placeholder: give the actuator's real limit")
+    return problems
 
 
 @dataclass(frozen=True)

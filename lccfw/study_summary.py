@@ -151,7 +151,12 @@ def _curve(run_dir: Path) -> tuple[list[float], str]:
         rows = list(csv.DictReader(io.StringIO((run_dir / "history.csv").read_text())))
     except OSError:
         return [], ""
-    rows = [r for r in rows if r.get("stage") == "stage2" and r.get("role") not in ("selected", "initial")]
+    # the cost the learner was told: the one row of an evaluation (condition "nominal", or none in
+    # older runs), or the "aggregate" row of a run learning under several protocol.conditions
+    rows = [
+        r for r in rows
+        if r.get("stage") == "stage2" and r.get("role") not in ("selected", "initial") and r.get("condition", "nominal") in ("nominal", "aggregate")
+    ]
     current = {int(r["iteration"]): float(r["cost"]) for r in rows if r["role"] == "current"}
     if current:
         return [current[k] for k in sorted(current)], "J(w)"

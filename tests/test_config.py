@@ -1,7 +1,12 @@
+import shutil
+
+import numpy as np
 import pytest
 
 from lccfw.config import dump_config, load_config, parse_set
 from lccfw.exceptions import InvalidConfig
+
+from helpers import tiny_robot
 
 
 def test_defaults_are_the_papers_task():
@@ -87,3 +92,55 @@ def test_choosing_another_plugin_drops_the_files_options_for_the_one_it_named(tm
     assert other.controller.layer1_options == {"initial_gains": [0.4, 0.0, 0.0]}
     relayered = load_config(path, ["controller.layer1=other"])
     assert relayered.controller.layer1_options == {}
+
+
+TINY_TASK = 'joints = ["hip"]\nsetpoints = [0.5]\nlifted_foot = "foot"\nsuspended_joints = []'
+
+
+def test_a_robots_task_table_gives_the_task_defaults(tmp_path):
+    robot = tiny_robot(tmp_path / "tiny", task=TINY_TASK)
+    c = load_config(None, [f"robot='{robot}'"])
+    assert (c.task.joints, c.task.setpoints, c.task.lifted_foot, c.protocol.suspended_joints) == (["hip"], [0.5], "foot", [])
+    # what the user gives wins; joints and set points (and with them the suspended joints) go together
+    c = load_config(None, [f"robot='{robot}'", "task.joints=['knee']", "task.setpoints=[0.2]", "task.lifted_foot=base"])
+    assert (c.task.joints, c.task.setpoints, c.task.lifted_foot) == (["knee"], [0.2], "base")
+    assert c.protocol.suspended_joints == ["left_hip_pitch", "left_knee_pitch"]  # the defaults, not the robot's
+    # a robot without the table, and the default robot, keep the config defaults
+    assert load_config(None, [f"robot='{tiny_robot(tmp_path / 'plain')}'"]).task.joints == load_config().task.joints
+
+
+@pytest.mark.parametrize(
+    "task, message",
+    [
+        ('joint = ["hip"]', "[task] has unknown key 'joint' (valid: joints, setpoints, lifted_foot, suspended_joints). Did you mean 'joints'?"),
+        ('joints = ["hips"]\nsetpoints = [0.5]', "task.joints has 'hips', which is not a joint of the robot. Did you mean 'hip'?"),
+        ('joints = ["hip"]\nsetpoints = [0.5, 1.0]', "task.setpoints must be a list of 1 finite numbers, got [0.5, 1.0]"),
+        ('lifted_foot = "hand"', "task.lifted_foot 'hand' is not a link of the robot"),
+    ],
+)
+def test_a_bad_robot_task_table_is_one_error_naming_robot_toml(tmp_path, task, message):
+    robot = tiny_robot(tmp_path / "tiny", task=task)
+    with pytest.raises(InvalidConfig) as err:
+        load_config(None, [f"robot='{robot}'"])
+    assert str(err.value) == f"{robot / 'robot.toml'}: {message}"
+
+
+def test_per_foot_soles_override_the_common_one(tmp_path):
+    from lccfw.com import CenterOfMassModel
+    from lccfw.robot import load_description
+
+    robot = tmp_path / "two"
+    shutil.copytree(load_description("humanoid25").folder, robot, ignore=shutil.ignore_patterns("__pycache__"))
+    toml = robot / "robot.toml"
+    toml.write_text(toml.read_text().replace("[standing]", "[sole.left_foot]\nhalf_extents = [0.05, 0.03]\n\n[standing]", 1))
+    d = load_description(robot)
+    np.testing.assert_array_equal(d.soles["left_foot"][1], [0.05, 0.03])
+    np.testing.assert_array_equal(d.soles["right_foot"][1], [0.06, 0.035])
+    np.testing.assert_array_equal(d.soles["left_foot"][0], d.soles["right_foot"][0])  # the common centre
+    m = CenterOfMassModel(d)
+    m.com(d.standing_base_position, np.array([0.0, 0.0, 0.0, 1.0]), d.standing_q())
+    left, right = m.sole_corners("left_foot"), m.sole_corners("right_foot")
+    assert np.ptp(left[:, 0]) == pytest.approx(0.10) and np.ptp(right[:, 0]) == pytest.approx(0.12)
+    toml.write_text(toml.read_text().replace("[sole.left_foot]", "[sole.left_fot]"))
+    with pytest.raises(InvalidConfig, match=r"\[sole\] has unknown key 'left_fot' \(valid: center, half_extents, or a table per foot: left_foot, right_foot\)"):
+        load_description(robot)

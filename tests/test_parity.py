@@ -1,8 +1,13 @@
+import json
+
 import numpy as np
+import pytest
 from typer.testing import CliRunner
 
 from lccfw.cli import app
 from lccfw.parity import model_infos, parity_checks
+
+from helpers import TINY_URDF, tiny_robot
 
 
 def test_pybullet_and_mujoco_read_the_urdf_like_pinocchio(description):
@@ -29,3 +34,153 @@ def test_robots_check_command_prints_the_table_and_exits_zero():
     header = res.output.splitlines()[1].split()
     assert header[:4] == ["quantity", "pinocchio", "mujoco", "pybullet"]
     assert "total mass [kg]" in res.output and "FAIL" not in res.output
+
+
+def test_rotated_inertial_frames_and_a_fixed_link_are_read_alike(tmp_path):
+    """Two things humanoid25 does not have: link inertial frames rotated and offset from the link
+    frame (PyBullet's joint axis is given in that inertial frame) and a massive link on a fixed joint
+    (Pinocchio merges it into its parent's joint inertia, which must not count it twice)."""
+    from lccfw.robot import load_description
+
+    (tmp_path / "tiny.urdf").write_text(TINY_URDF)
+    (tmp_path / "robot.toml").write_text(
+        'name = "tiny"\nurdf = "tiny.urdf"\nbase_link = "base"\nfeet = ["foot"]\n'
+        "[sole]\ncenter = [0.02, 0.0, -0.02]\nhalf_extents = [0.05, 0.03]\n[standing]\nbase_position = [0.0, 0.0, 0.3]\n"
+    )
+    description = load_description(tmp_path)
+    infos = model_infos(description, ["pybullet", "mujoco"])
+    assert [c.quantity for c in parity_checks(infos) if not c.ok] == []
+    pin_info = infos["pinocchio"]
+    masses = dict(zip(pin_info.link_names, pin_info.link_masses))
+    assert masses == {"base": 2.0, "imu": 0.1, "thigh": 0.5, "foot": 0.3}
+    # the hip axis y turned by the joint's 0.3 rad yaw, in the world frame
+    np.testing.assert_allclose(infos["pybullet"].joint_axes_world[0], [-np.sin(0.3), np.cos(0.3), 0.0], atol=1e-9)
+
+
+BUMPER = (  # a box on the foot reaching up into the base: base and foot (not parent and child) overlap
+    '<collision><origin xyz="0.02 0 -0.01"/>',
+    '<collision><origin xyz="0 0 0.2"/><geometry><box size="0.03 0.03 0.1"/></geometry></collision>\n    <collision><origin xyz="0.02 0 -0.01"/>',
+)
+
+
+def test_model_problems_of_humanoid25_and_of_a_sound_robot(tmp_path):
+    from lccfw.parity import model_problems
+    from lccfw.robot import load_description
+
+    assert model_problems(load_description("humanoid25"), ["back_roll", "left_hip_pitch", "left_knee_pitch"], [0.4, 1.5, 1.5]) == []
+    assert model_problems(load_description(tiny_robot(tmp_path / "tiny")), ["hip"], [0.5]) == []
+
+
+@pytest.mark.parametrize(
+    "edit, toml, expected",
+    [
+        (lambda u: u.replace('<inertial><mass value="0.1"/><inertia ixx="1e-4" iyy="1e-4" izz="1e-4" ixy="0" ixz="0" iyz="0"/></inertial>', ""), {},
+         "link 'imu' of tiny.urdf has no <inertial> mass (PyBullet would give it 1 kg)"),
+        (lambda u: u.replace('ixx="0.002" iyy="0.003"', 'ixx="0" iyy="0.003"'), {}, "link 'thigh' of tiny.urdf has no positive <inertia> diagonal"),
+        (lambda u: u.replace('<limit lower="-1" upper="1" effort="5" velocity="6"/></joint>\n  <link name="foot">', '</joint>\n  <link name="foot">'), {},
+         "joint 'hip' of tiny.urdf has no <limit>: its motor would have 0 N m"),
+        (lambda u: u.replace('effort="5"', 'effort="1000"', 1), {}, "joint 'hip' of tiny.urdf has effort limit 1000 N m, a placeholder"),
+        (lambda u: u.replace('velocity="6"', 'velocity="0"', 1), {}, "joint 'hip' of tiny.urdf has velocity limit 0 rad/s"),
+        (None, {"base_link": '"pelvis"'}, "base_link 'pelvis' of robot.toml is not a link of tiny.urdf"),
+        (None, {"base_position": "[0.0, 0.0, 0.0]"}, "the foot sole is at z = -0.2700 .. -0.2700 m at the standing pose, not on the floor"),
+        (lambda u: u.replace(*BUMPER), {}, "links base and foot are in contact (distance"),
+    ],
+    ids=["massless", "no-inertia", "no-limit", "placeholder-effort", "zero-velocity", "base-link", "buried", "overlap"],
+)
+def test_model_problems_name_the_file_and_what_is_wrong(tmp_path, edit, toml, expected):
+    from lccfw.parity import model_problems
+    from lccfw.robot import load_description
+
+    problems = model_problems(load_description(tiny_robot(tmp_path / "tiny", edit, **toml)), ["hip"], [0.5])
+    assert problems[0].startswith(expected), problems
+    if "no <limit>" in expected:  # not a valid URDF for urdfdom either
+        assert len(problems) == 2 and problems[1].startswith("Pinocchio cannot read ") and problems[1].endswith("tiny.urdf does not contain a valid URDF model (urdfdom's reason is printed above)")
+    else:
+        assert len(problems) == 1, problems
+
+
+def test_robots_check_fails_on_a_problem_with_one_line_each(tmp_path):
+    folder = tiny_robot(tmp_path / "tiny", lambda u: u.replace('effort="5"', 'effort="10000"'))
+    res = CliRunner().invoke(app, ["robots", "check", "--robot", str(folder), "--format", "text"])
+    assert res.exit_code == 1
+    problems = [line for line in res.output.splitlines() if line.startswith("problem: ")]
+    assert len(problems) == 2 and all("a placeholder" in p for p in problems), res.output
+    assert "Error: 2 problem(s) in the robot files (the 'problem:' lines)" in res.output
+    res = CliRunner().invoke(app, ["robots", "check", "--robot", str(folder), "--format", "json"])
+    doc = json.loads(res.stdout)
+    assert res.exit_code == 1 and len(doc["problems"]) == 2 and doc["failed"] == ["robot model"]
+
+
+def test_robots_check_behaviour_takes_the_robots_task_joints(tmp_path):
+    folder = tiny_robot(tmp_path / "tiny", task='joints = ["hip"]\nsetpoints = [0.5]\nlifted_foot = "foot"\nsuspended_joints = []')
+    res = CliRunner().invoke(app, ["robots", "check", "--robot", str(folder), "--behaviour", "--backend", "mujoco", "--format", "json"])
+    doc = json.loads(res.stdout)
+    assert doc["problems"] == [] and set(doc["behaviour"]["hold_drift_rad"]["mujoco"]["standing"]) >= {"hip"}
+    assert "left_hip_pitch" not in res.stdout
+
+
+def test_contact_exclude_pairs_apply_in_every_engine_and_in_the_check(tmp_path):
+    import mujoco
+
+    from lccfw.backends.mujoco_ import MuJoCoRobot
+    from lccfw.backends.pybullet_ import PyBulletRobot
+    from lccfw.parity import model_problems
+    from lccfw.robot import InitialState, load_description
+
+    def contacts(description):
+        """Base-foot contacts of each engine after one control step from the standing pose."""
+        out = {}
+        state = InitialState(description.standing_base_position.copy(), np.array([0.0, 0.0, 0.0, 1.0]), description.standing_q())
+        for cls in (PyBulletRobot, MuJoCoRobot):
+            with cls(description, physics_dt=0.004, control_dt=0.032) as robot:
+                robot.reset(state, velocity_joints=[])
+                robot.step()
+                if cls is PyBulletRobot:
+                    p, body = robot._p, robot._body  # base is link -1, foot link 2; a pair is reported in either order
+                    out["pybullet"] = len(p.getContactPoints(body, body, -1, 2)) + len(p.getContactPoints(body, body, 2, -1))
+                else:
+                    m, d = robot.model, robot.data
+                    base, foot = (mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, n) for n in ("base", "foot"))
+                    out["mujoco"] = sum({m.geom_bodyid[c.geom1], m.geom_bodyid[c.geom2]} == {base, foot} for c in d.contact[: d.ncon])
+        return out
+
+    plain = load_description(tiny_robot(tmp_path / "plain", lambda u: u.replace(*BUMPER)))
+    assert model_problems(plain)[0].startswith("links base and foot are in contact")
+    assert all(n > 0 for n in contacts(plain).values()), contacts(plain)
+    excluded = load_description(tiny_robot(tmp_path / "excluded", lambda u: u.replace(*BUMPER), contact='exclude = [["foot", "base"]]'))
+    assert excluded.contact_exclude == (("foot", "base"),)
+    assert model_problems(excluded) == []
+    assert contacts(excluded) == {"pybullet": 0, "mujoco": 0}
+
+
+def test_per_link_friction_is_the_link_floor_coefficient_in_both_engines(tmp_path):
+    from lccfw.backends.mujoco_ import FLOOR, MuJoCoRobot
+    from lccfw.backends.pybullet_ import PyBulletRobot
+    from lccfw.robot import InitialState, load_description
+
+    d = load_description(tiny_robot(tmp_path / "tiny", contact="lateral_friction = 0.8\nfriction = { foot = 0.5 }"))
+    assert d.link_friction == {"foot": 0.5}
+    state = InitialState(d.standing_base_position.copy(), np.array([0.0, 0.0, 0.0, 1.0]), d.standing_q())
+    with PyBulletRobot(d, physics_dt=0.004, control_dt=0.032) as robot:
+        robot.reset(state, velocity_joints=[])
+        settings = robot.contact_settings()
+        assert (settings["foot"] * settings["floor"], settings["thigh"] * settings["floor"]) == (0.5, 0.8)  # Bullet multiplies the two
+    with MuJoCoRobot(d, physics_dt=0.004, control_dt=0.032) as robot:
+        robot.reset(state, velocity_joints=[])
+        robot.step()
+        m, data = robot.model, robot.data
+        floor = m.geom(FLOOR).id
+        foot_floor = [c.friction[0] for c in data.contact[: data.ncon] if floor in (c.geom1, c.geom2)]
+        assert foot_floor and all(f == 0.5 for f in foot_floor)  # the foot's, not MuJoCo's maximum of foot and floor (0.8)
+
+
+def test_bad_per_link_friction_is_one_error(tmp_path):
+    from lccfw.exceptions import InvalidConfig
+    from lccfw.robot import load_description
+
+    for table, message in [("{ fot = 0.5 }", "contact.friction names 'fot', which is not a link of the robot. Did you mean 'foot'?"),
+                           ("{ foot = -1 }", "contact.friction.foot must be a finite number > 0, got -1")]:
+        folder = tiny_robot(tmp_path / table.replace(" ", "").replace("=", "_").strip("{}"), contact=f"friction = {table}")
+        with pytest.raises(InvalidConfig) as err:
+            load_description(folder)
+        assert str(err.value) == f"{folder / 'robot.toml'}: {message}"

@@ -249,10 +249,15 @@ class MuJoCoRobot(Robot):
                 spec.add_exclude(bodyname1=desc.base_link, bodyname2=child)
         else:
             base.add_freejoint(name="base_free_joint")
+        for a, b in desc.contact_exclude:  # robot.toml [contact] exclude (every link is a body: fusestatic off)
+            spec.add_exclude(bodyname1=a, bodyname2=b)
         mu = desc.lateral_friction
         for geom in spec.geoms:  # the robot's collision geoms (the floor is added below)
-            geom.friction = [mu, 0.0, 0.0]
+            own = desc.link_friction.get(geom.parent.name)
+            geom.friction = [mu if own is None else own, 0.0, 0.0]
             geom.condim = 3
+            if own is not None:
+                geom.priority = 1  # robot.toml [contact] friction: the link's coefficient, not the larger of link and floor
         spec.worldbody.add_geom(
             name=FLOOR, type=mujoco.mjtGeom.mjGEOM_PLANE, size=[0.0, 0.0, 1.0], friction=[mu, 0.0, 0.0], condim=3
         )

@@ -213,11 +213,15 @@ class PyBulletRobot(Robot):
         if missing:
             raise SimulationError(f"PyBullet's model of {self.description.urdf.name} lacks joints {missing}")
         self._idx = np.array([names[n] for n in self.joint_names], dtype=int)
+        link_index = {name: k for k, name in self._link_names.items()}
+        for a, b in self.description.contact_exclude:  # robot.toml [contact] exclude
+            p.setCollisionFilterPair(body, body, link_index[a], link_index[b], enableCollision=0)
         # Separate calls: PyBullet silently ignores a whole changeDynamics call on a link (index
         # >= 0) that also passes linearDamping/angularDamping, which apply to the body as a whole.
         p.changeDynamics(body, -1, linearDamping=0.0, angularDamping=0.0)
+        mu, own = self.description.lateral_friction, self.description.link_friction
         for link in range(-1, p.getNumJoints(body)):
-            p.changeDynamics(body, link, lateralFriction=self.description.lateral_friction)
+            p.changeDynamics(body, link, lateralFriction=own.get(self._link_names[link], mu))
         info = p.getDynamicsInfo(body, -1)
         self._inertial_pos, self._inertial_orn = info[3], info[4]
         self._inertial_identity = np.allclose(info[3], 0) and np.allclose(info[4], [0, 0, 0, 1])
@@ -387,8 +391,9 @@ class PyBulletRobot(Robot):
             lower.append(info[8])
             upper.append(info[9])
             effort.append(info[10])
-            # jointAxis is in the child link frame, which is the URDF joint frame
-            orn = p.getLinkState(body, int(j), computeForwardKinematics=True)[5]
+            # jointAxis is in the child's inertial (CoM) frame, which PyBullet's multibody uses as
+            # the link frame: rotate by that frame (index 1), not by the URDF link frame (index 5)
+            orn = p.getLinkState(body, int(j), computeForwardKinematics=True)[1]
             rot = np.array(p.getMatrixFromQuaternion(orn)).reshape(3, 3)
             axes.append(rot @ np.asarray(info[13]))
         names, masses, coms = self.link_world_coms()
