@@ -349,3 +349,22 @@ def test_a_finished_cell_whose_run_has_another_config_is_reported_not_mixed_in(s
         f"checking the cell's run: its run has another config than the study gives this cell (task.fall_penalty_per_s = 50.0 in {config}, "
         f"the study: 100.0); remove {out / 'runs' / 'seed=1'} to run the cell again"
     )
+
+
+def test_learning_curves_read_the_cost_the_learner_was_told(tmp_path):
+    from lccfw.study_summary import _curve
+
+    rows = [
+        "evaluation,stage,joint,iteration,role,cost,condition",
+        "0,stage1,back_roll,0,current,9.0,aggregate",
+        "1,stage2,,0,current,4.0,nominal_engine",
+        "1,stage2,,0,current,6.0,pushed",
+        "1,stage2,,0,current,5.0,aggregate",
+        "2,stage2,,0,plus,7.0,aggregate",
+        "3,stage2,,1,current,3.0,aggregate",
+        "4,stage2,,1,selected,3.0,aggregate",
+    ]
+    (tmp_path / "history.csv").write_text("\n".join(rows) + "\n")
+    assert _curve(tmp_path) == ([5.0, 3.0], "J(w)")
+    (tmp_path / "history.csv").write_text("evaluation,stage,joint,iteration,role,cost\n0,stage2,,0,plus0,2.0\n1,stage2,,0,minus0,4.0\n")
+    assert _curve(tmp_path) == ([3.0], "mean J of the iteration's evaluations")
