@@ -34,6 +34,7 @@ nav:
   - Writing a plugin: plugins.md
   - Same robot in every engine: engines.md
   - Robustness: robustness.md
+  - Studies: studies.md
   - Seeing the motion: rendering.md
   - Python API: api.md
   - Gymnasium: gymnasium.md
