@@ -299,9 +299,7 @@ def _link_friction(toml: Path, table: object, links: list[str]) -> dict[str, flo
     for link, mu in table.items():
         if link not in links:
             raise InvalidConfig(f"{toml}: contact.friction names '{link}', which is not a link of the robot.{did_you_mean(link, links)}")
-        if isinstance(mu, bool) or not isinstance(mu, (int, float)) or not (isfinite(mu) and mu > 0):
-            raise InvalidConfig(f"{toml}: contact.friction.{link} must be a finite number > 0, got {mu!r}")
-    return {str(k): float(v) for k, v in table.items()}
+    return {str(k): _limit_value(toml, f"contact.friction.{k}", v, positive=True) for k, v in table.items()}
 
 
 def _contact_exclude(toml: Path, pairs: object, links: list[str]) -> tuple[tuple[str, str], ...]:
