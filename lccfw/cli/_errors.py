@@ -2,9 +2,11 @@
 
 from __future__ import annotations
 
+import contextlib
 import functools
 import os
-from collections.abc import Callable
+import signal
+from collections.abc import Callable, Iterator
 from typing import Any, TypeVar
 
 import typer
@@ -53,3 +55,21 @@ def progress_printer(quiet: bool) -> Callable[[str], None]:
             typer.echo(f"[{time.perf_counter() - started:7.1f} s] {message}", err=True)
 
     return progress
+
+
+@contextlib.contextmanager
+def sigterm_as_interrupt() -> Iterator[list[int]]:
+    """While the block runs, SIGTERM (a scheduler's stop: SLURM, kill) is raised as
+    KeyboardInterrupt, as Ctrl-C is; the list it yields holds the signal once one came (for
+    "Terminated" and exit code 143). The previous handler is back when the block ends."""
+    terminated: list[int] = []
+
+    def on_sigterm(signum: int, frame: object) -> None:
+        terminated.append(signum)
+        raise KeyboardInterrupt
+
+    previous = signal.signal(signal.SIGTERM, on_sigterm)
+    try:
+        yield terminated
+    finally:
+        signal.signal(signal.SIGTERM, previous)

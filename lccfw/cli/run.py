@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import shutil
-import signal
 from datetime import datetime
 from pathlib import Path
 from typing import TYPE_CHECKING, Annotated, Any
@@ -12,7 +11,7 @@ import numpy as np
 import typer
 from pydantic import ValidationError
 
-from lccfw.cli._errors import progress_printer, reports_errors, warn_skipped_plugins
+from lccfw.cli._errors import progress_printer, reports_errors, sigterm_as_interrupt, warn_skipped_plugins
 from lccfw.config import dump_config, load_config
 from lccfw.exceptions import InvalidConfig, LccfwError, RunDirectoryError
 
@@ -177,24 +176,18 @@ def run(
         experiment, executor=pool, checkpoint=checkpoint, resume=resume is not None, progress=progress, on_iteration=live
     )
     again = f"resume with: lccfw run --resume {run_dir}"
-    terminated = []
-
-    def on_sigterm(signum: int, frame: object) -> None:  # a scheduler's stop (SLURM, kill): as Ctrl-C
-        terminated.append(signum)
-        raise KeyboardInterrupt
-
-    previous = signal.signal(signal.SIGTERM, on_sigterm)
     try:
-        if live is not None:
-            with live:
+        with sigterm_as_interrupt() as terminated:
+            if live is not None:
+                with live:
+                    result = runner.run()
+            else:
                 result = runner.run()
-        else:
-            result = runner.run()
-        for line in divergence_warnings(result):
-            typer.echo(line, err=True)
-        progress("writing history, trajectories and plots")
-        write_results(run_dir, experiment, result)
-        checkpoint.remove()
+            for line in divergence_warnings(result):
+                typer.echo(line, err=True)
+            progress("writing history, trajectories and plots")
+            write_results(run_dir, experiment, result)
+            checkpoint.remove()
     except KeyboardInterrupt:
         why = "Terminated (SIGTERM)" if terminated else "Interrupted"
         typer.echo(f"\n{why} after {runner.saved_evaluations} evaluations; the learning state is saved. To continue, {again}", err=True)
@@ -212,7 +205,6 @@ def run(
         exc.args = (f"{exc}{hint}",)
         raise
     finally:
-        signal.signal(signal.SIGTERM, previous)
         pool.close()
         lock.release()
     typer.echo(summary(experiment, result, run_dir))

@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import signal
 import time
 from collections.abc import Callable
 from pathlib import Path
@@ -11,7 +10,7 @@ from typing import Annotated, Any
 import typer
 from pydantic import ValidationError
 
-from lccfw.cli._errors import progress_printer, reports_errors, warn_skipped_plugins
+from lccfw.cli._errors import progress_printer, reports_errors, sigterm_as_interrupt, warn_skipped_plugins
 from lccfw.exceptions import InvalidConfig
 
 
@@ -73,21 +72,12 @@ def study(
     progress = live.message if live is not None else progress_printer(quiet)
     # plain lines: the study's state every minute besides each cell's end (a long cell is silent)
     on_status = live if live is not None else (None if quiet else _every(60.0, lambda s: progress(format_study_status(s))))
-    terminated = []
-
-    def on_sigterm(signum: int, frame: object) -> None:  # a scheduler's stop: as Ctrl-C
-        terminated.append(signum)
-        raise KeyboardInterrupt
-
-    previous = signal.signal(signal.SIGTERM, on_sigterm)
-    try:
+    with sigterm_as_interrupt() as terminated:
         if live is not None:
             with live:
                 outcome = run_study(the_study, out, executor=kind, workers=count, ray_address=ex.ray_address, progress=progress, on_status=on_status)
         else:
             outcome = run_study(the_study, out, executor=kind, workers=count, ray_address=ex.ray_address, progress=progress, on_status=on_status)
-    finally:
-        signal.signal(signal.SIGTERM, previous)
     warn_skipped_plugins()
     if outcome.interrupted:
         why = "Terminated (SIGTERM)" if terminated else "Interrupted"
