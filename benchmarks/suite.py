@@ -105,7 +105,7 @@ class RawLoop:
         import pybullet
 
         p, body, ids, forces, gains, ones = robot._p, robot._body, robot._vel_ids, robot._vel_force, robot._gains, robot._ones
-        ref, lo, hi, lead, dt = robot._ref.copy(), robot._ref_lo, robot._ref_hi, robot.options.servo_windup, robot.physics_dt
+        ref, lo, hi, lead, dt = robot._ref.copy(), robot._ref_lo, robot._ref_hi, robot._lead, robot.physics_dt
         motors, states, step, n = p.setJointMotorControlArray, p.getJointStates, p.stepSimulation, robot.substeps
         for v in self.commands:
             q = np.array([s[0] for s in states(body, ids)])

@@ -23,7 +23,7 @@ if TYPE_CHECKING:
     from lccfw.render import Camera, Renderer, Viewer
 
 __all__ = [
-    "BackendOptions", "ModelInfo", "JointInfo", "RobotDescription", "InitialState", "Observation", "Push", "Robot",
+    "BackendOptions", "ModelInfo", "JointInfo", "Servo", "RobotDescription", "InitialState", "Observation", "Push", "Robot",
     "PERTURBATIONS", "available_robots", "load_description",
 ]
 
@@ -49,6 +49,23 @@ class JointInfo:
     damping: float  # [N m s/rad]
 
 
+#: the servo of a joint whose robot.toml has no ``[actuator]`` value, per N m of its URDF effort E:
+#: humanoid25's servo (E = 10 N m: kp 500, kv 2, armature 0.005) scaled by E / 10 N m, so every robot's
+#: servo saturates at the same error (E / kp = 0.02 rad), reaches the same top speed unloaded
+#: (E / kv = 5 rad/s) and has the same rotor time constants (armature / kv, kp / armature)
+SERVO_PER_EFFORT = {"kp": 50.0, "kv": 0.2, "armature": 0.0005}
+
+
+class Servo(NamedTuple):
+    """One joint's servo on an integrated velocity reference: torque = kp (r - q) - kv v, clipped to
+    the URDF effort, on a joint with ``armature`` of rotor inertia (MuJoCo; PyBullet's constraint
+    servo uses effort / kp as its anti-windup lead and has no armature)."""
+
+    kp: float  # [N m/rad]
+    kv: float  # [N m s/rad]
+    armature: float  # [kg m^2]
+
+
 @dataclass(frozen=True)
 class RobotDescription:
     """A robot folder of ``robots/``: the URDF every engine reads plus ``robot.toml`` metadata."""
@@ -72,6 +89,15 @@ class RobotDescription:
     contact_exclude: tuple[tuple[str, str], ...] = field(default=(), repr=False)
     #: robot.toml's ``[task]`` table: this robot's defaults of the task keys (see lccfw.config.ROBOT_TASK_KEYS)
     task_defaults: dict[str, Any] = field(default_factory=dict, repr=False)
+    #: robot.toml's ``[actuator]`` table: joint -> the settings it gives (the rest: :data:`SERVO_PER_EFFORT`)
+    actuator: dict[str, dict[str, float]] = field(default_factory=dict, repr=False)
+
+    def servo(self, joint: str) -> Servo:
+        """A joint's servo: robot.toml's ``[actuator.<joint>]``, else ``[actuator]``, else derived
+        from the joint's URDF effort (after ``[limits]``) by :data:`SERVO_PER_EFFORT`."""
+        effort = self.joint(joint).effort
+        own = self.actuator.get(joint, {})
+        return Servo(**{k: own.get(k, per * effort) for k, per in SERVO_PER_EFFORT.items()})
 
     @property
     def sole_center(self) -> np.ndarray:
@@ -163,6 +189,14 @@ def _read_description(folder: Path) -> RobotDescription:
             raise InvalidConfig(f"{toml}: missing key '{key}'{hint}")
         if not isinstance(meta[key], kind) or (kind is str and not meta[key]):
             raise InvalidConfig(f"{toml}: '{key}' must be a {'non-empty string' if kind is str else kind.__name__}, got {meta[key]!r}")
+    for table, keys in ROBOT_TOML_KEYS.items():  # a misspelt key would otherwise be ignored without a word
+        section = meta if table is None else meta.get(table, {})
+        where = "" if table is None else f"[{table}] has "
+        if isinstance(section, dict) and (unknown := sorted(set(section) - set(keys))):
+            raise InvalidConfig(
+                f"{toml}: {where}unknown key '{unknown[0]}' (valid: {', '.join(keys)}; see robots/README.md)."
+                f"{did_you_mean(unknown[0], keys)}"
+            )
     source = folder / meta["urdf"]
     if not source.is_file():
         raise InvalidConfig(f"{toml}: urdf = '{meta['urdf']}', but {source} does not exist")
@@ -199,10 +233,17 @@ def _read_description(folder: Path) -> RobotDescription:
         joints=tuple(joints),
         links=tuple(links),
         task_defaults=_task_defaults(toml, meta.get("task", {}), {j.name for j in joints}, links),
+        actuator=_actuator(toml, meta.get("actuator", {}), [j.name for j in joints]),
     )
 
 
 #: the keys of robot.toml's ``[limits]`` (all joints) and ``[limits.<joint>]`` (one joint)
+#: the keys of robot.toml (None: its top level) and of its tables whose keys are fixed
+ROBOT_TOML_KEYS = {
+    None: ("name", "urdf", "base_link", "feet", "sole", "standing", "contact", "limits", "task", "actuator"),
+    "standing": ("base_position", "joints"),
+    "contact": ("lateral_friction", "friction", "exclude"),
+}
 LIMIT_KEYS = {"all": ("effort", "velocity"), "joint": ("lower", "upper", "effort", "velocity")}
 
 
@@ -315,6 +356,32 @@ def _contact_exclude(toml: Path, pairs: object, links: list[str]) -> tuple[tuple
                 raise InvalidConfig(f"{toml}: contact.exclude names '{n}', which is not a link of the robot.{did_you_mean(n, links)}")
         out.append((pair[0], pair[1]))
     return tuple(out)
+
+
+def _actuator(toml: Path, table: object, joints: list[str]) -> dict[str, dict[str, float]]:
+    """robot.toml's ``[actuator]`` (kp, kv, armature for every joint) and ``[actuator.<joint>]``
+    tables, checked, as joint -> its settings (a joint's own table over the robot's)."""
+    if not isinstance(table, dict):
+        raise InvalidConfig(f"{toml}: actuator must be a table, got {table!r}")
+    keys = list(SERVO_PER_EFFORT)
+
+    def values(where: str, items: dict) -> dict[str, float]:
+        out = {}
+        for key, value in items.items():
+            if key not in keys:
+                raise InvalidConfig(f"{toml}: [{where}] has unknown key '{key}' (valid: {', '.join(keys)}).{did_you_mean(key, keys)}")
+            out[key] = _limit_value(toml, f"{where}.{key}", value, positive=key == "kp")
+            if out[key] < 0:
+                raise InvalidConfig(f"{toml}: {where}.{key} must be a finite number >= 0, got {value!r}")
+        return out
+
+    every = values("actuator", {k: v for k, v in table.items() if not isinstance(v, dict)})
+    out = {}
+    for name, own in ((k, v) for k, v in table.items() if isinstance(v, dict)):
+        if name not in joints:
+            raise InvalidConfig(f"{toml}: [actuator.{name}]: '{name}' is not a joint of the robot.{did_you_mean(name, joints)}")
+        out[name] = {**every, **values(f"actuator.{name}", own)}
+    return {j: out.get(j, every) for j in joints if out.get(j, every)}
 
 
 def _task_defaults(toml: Path, table: object, joints: set[str], links: list[str]) -> dict[str, Any]:

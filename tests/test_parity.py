@@ -236,3 +236,88 @@ def test_bad_limits_are_one_error_naming_robot_toml(tmp_path, limits, message):
     with pytest.raises(InvalidConfig) as err:
         load_description(folder)
     assert str(err.value) == f"{folder / 'robot.toml'}: {message}"
+
+
+def _scaled(factor):
+    """The tiny robot's URDF with every mass and inertia times ``factor``."""
+    import re
+
+    return lambda u: re.sub(r'(mass value|ixx|iyy|izz)="([0-9.e-]+)"', lambda m: f'{m[1]}="{float(m[2]) * factor!r}"', u)
+
+
+def test_actuator_settings_come_from_the_robot_else_from_each_joints_effort(tmp_path):
+    """Every joint's servo: robot.toml [actuator.<joint>] over [actuator] over humanoid25's servo per
+    N m of the joint's effort (kp 50 /rad, kv 0.2 s/rad, armature 0.0005 kg m^2 per N m); a backend
+    option, where set, for every joint. MuJoCo builds its actuators from it, PyBullet its anti-windup."""
+    from lccfw.backends.mujoco_ import MuJoCoOptions, MuJoCoRobot
+    from lccfw.backends.pybullet_ import PyBulletOptions, PyBulletRobot
+    from lccfw.robot import Servo, load_description
+
+    plain = load_description(tiny_robot(tmp_path / "plain"))  # effort 5 N m on both joints
+    assert [plain.servo(j) for j in ("hip", "knee")] == [Servo(250.0, 1.0, 0.0025)] * 2
+    folder = tiny_robot(tmp_path / "own")
+    (folder / "robot.toml").write_text((folder / "robot.toml").read_text() + "[actuator]\nkp = 300.0\n[actuator.knee]\nkv = 0.5\narmature = 0\n")
+    d = load_description(folder)
+    assert (d.servo("hip"), d.servo("knee")) == (Servo(300.0, 1.0, 0.0025), Servo(300.0, 0.5, 0.0))
+    with MuJoCoRobot(d, physics_dt=0.004, control_dt=0.032) as robot:
+        m = robot.model
+        got = [(m.actuator_gainprm[a, 0], -m.actuator_biasprm[a, 1], -m.actuator_biasprm[a, 2], m.dof_armature[m.jnt_dofadr[m.actuator_trnid[a, 0]]])
+               for a in (m.actuator("hip").id, m.actuator("knee").id)]
+        assert got == [(300.0, 300.0, 1.0, 0.0025), (300.0, 300.0, 0.5, 0.0)]
+    with MuJoCoRobot(d, physics_dt=0.004, control_dt=0.032, options=MuJoCoOptions(servo_kv=2.0)) as robot:
+        assert robot.servo_kv.tolist() == [2.0, 2.0] and robot.servo_kp.tolist() == [300.0, 300.0]
+    with PyBulletRobot(d, physics_dt=0.004, control_dt=0.032) as robot:
+        assert robot.servo_windup.tolist() == [5.0 / 300.0] * 2  # MuJoCo's lead: effort / kp
+    with PyBulletRobot(plain, physics_dt=0.004, control_dt=0.032, options=PyBulletOptions(servo_windup=0.05)) as robot:
+        assert robot.servo_windup.tolist() == [0.05, 0.05]
+
+
+def test_a_lighter_robot_with_weaker_motors_moves_like_the_original_by_default(tmp_path):
+    """Why the servo follows the effort: the tiny robot with every mass and inertia times 0.4 and
+    efforts times 0.4 has the same equations of motion, divided by 0.4, with the derived servo, so
+    its joints move as the original's; with the original's gains (kp 250, kv 1, armature 0.0025) the
+    servo is 2.5 times too stiff and its rotor 2.5 times too heavy for it."""
+    from helpers import drive, suspended
+
+    from lccfw.backends.mujoco_ import MuJoCoOptions, MuJoCoRobot
+    from lccfw.robot import load_description
+
+    original = load_description(tiny_robot(tmp_path / "original"))
+    folder = tiny_robot(tmp_path / "light", _scaled(0.4))
+    (folder / "robot.toml").write_text((folder / "robot.toml").read_text() + "[limits]\neffort = 2.0\n")
+    light = load_description(folder)
+    commands = [[3.0, -2.0]] * 5 + [[0.0, 0.0]] * 10 + [[-6.0, 6.0]] * 5  # saturates the servos, then holds
+
+    def run(description, options=None):
+        with MuJoCoRobot(description, physics_dt=0.004, control_dt=0.032, options=options) as robot:
+            return drive(robot, suspended(description), ["hip", "knee"], commands)[:, :2]
+
+    reference = run(original)
+    np.testing.assert_allclose(run(light), reference, atol=1e-9)
+    fixed = run(light, MuJoCoOptions(servo_kp=250.0, servo_kv=1.0, armature=0.0025))
+    assert np.abs(fixed - reference).max() > 1e-3
+
+
+@pytest.mark.parametrize(
+    "table, message",
+    [
+        ("[actuator]\nkp = 0", "actuator.kp must be a finite number > 0, got 0"),
+        ("[actuator]\nkv = -1.0", "actuator.kv must be a finite number >= 0, got -1.0"),
+        ("[actuator]\ndamping = 1.0", "[actuator] has unknown key 'damping' (valid: kp, kv, armature)."),
+        ("[actuator.hips]\nkp = 100.0", "[actuator.hips]: 'hips' is not a joint of the robot. Did you mean 'hip'?"),
+        ("[actuator.hip]\narmature = 'x'", "actuator.hip.armature must be a finite number, got 'x'"),
+        ("[actuators]\nkp = 100.0", "unknown key 'actuators' (valid: name, urdf, base_link, feet, sole, standing, contact, "
+         "limits, task, actuator; see robots/README.md). Did you mean 'actuator'?"),
+        ("[contact]\nbounce = 0.5", "[contact] has unknown key 'bounce' (valid: lateral_friction, friction, exclude; "
+         "see robots/README.md)."),
+    ],
+)
+def test_bad_actuator_settings_are_one_error_naming_robot_toml(tmp_path, table, message):
+    from lccfw.exceptions import InvalidConfig
+    from lccfw.robot import load_description
+
+    folder = tiny_robot(tmp_path / "tiny")
+    (folder / "robot.toml").write_text((folder / "robot.toml").read_text() + table + "\n")
+    with pytest.raises(InvalidConfig) as err:
+        load_description(folder)
+    assert str(err.value) == f"{folder / 'robot.toml'}: {message}"

@@ -99,18 +99,25 @@ class MuJoCoOptions(BackendOptions):
         description="MuJoCo integrator; implicitfast integrates the servo damping implicitly at about the cost of "
         "euler (euler and rk4 treat it explicitly: unstable for these gains on the light links; rk4 costs ~4x)",
     )
-    servo_kp: float = Field(
-        500.0,
+    servo_kp: float | None = Field(
+        None,
         gt=0,
         description="stiffness of every joint's servo [N m/rad]: torque = kp (r - q) - kv v, clipped to the URDF effort, "
-        "where the reference r integrates the velocity command (held joints: command 0, r = the reset angle)",
+        "where the reference r integrates the velocity command (held joints: command 0, r = the reset angle). "
+        "Unset: the robot's (robot.toml [actuator], else 50 /rad x each joint's effort: 500 at humanoid25's 10 N m)",
     )
-    servo_kv: float = Field(2.0, ge=0, description="damping of every joint's servo [N m s/rad] (integrated implicitly)")
-    armature: float = Field(
-        0.005,
+    servo_kv: float | None = Field(
+        None,
+        ge=0,
+        description="damping of every joint's servo [N m s/rad] (integrated implicitly). Unset: the robot's "
+        "(robot.toml [actuator], else 0.2 s/rad x each joint's effort: 2 at 10 N m)",
+    )
+    armature: float | None = Field(
+        None,
         ge=0,
         description="rotor inertia added to every URDF joint [kg m^2] (the URDF has none); 0 reproduces the URDF "
-        "exactly but then servos saturated at the torque limit chatter (see the robot README)",
+        "exactly but then servos saturated at the torque limit chatter (see the robot README). Unset: the robot's "
+        "(robot.toml [actuator], else 0.0005 kg m^2/(N m) x each joint's effort: 0.005 at 10 N m)",
     )
     solver_iterations: int = Field(100, ge=1, description="constraint solver (Newton) iterations (MuJoCo's default)")
 
@@ -184,6 +191,12 @@ class MuJoCoRobot(Robot):
         options: MuJoCoOptions | None = None,
     ) -> None:
         super().__init__(description, physics_dt=physics_dt, control_dt=control_dt, options=options)
+        o = self.options
+        servos = [description.servo(n) for n in self.joint_names]
+        #: every joint's servo (URDF joint order): the option where it is set, else the robot's
+        self.servo_kp = np.array([s.kp if o.servo_kp is None else o.servo_kp for s in servos])
+        self.servo_kv = np.array([s.kv if o.servo_kv is None else o.servo_kv for s in servos])
+        self.armature = np.array([s.armature if o.armature is None else o.armature for s in servos])
         self._worlds: dict[bool, _World] = {}
         self._use(self._world(fixed_base=False))
         self._fixed = False
@@ -263,14 +276,14 @@ class MuJoCoRobot(Robot):
         spec.worldbody.add_geom(
             name=FLOOR, type=mujoco.mjtGeom.mjGEOM_PLANE, size=[0.0, 0.0, 1.0], friction=[mu, 0.0, 0.0], condim=3
         )
-        for j in desc.joints:
+        for k, j in enumerate(desc.joints):
             joint = spec.joint(j.name)
             if joint is None:
                 raise SimulationError(f"MuJoCo's model of {desc.urdf.name} lacks joint '{j.name}'")
-            joint.armature = self.options.armature
+            joint.armature = float(self.armature[k])
             # MuJoCo's intvelocity actuator: the activation r integrates the velocity command
             # (dr/dt = ctrl, kept inside the joint range), torque kp (r - q) - kv v, clipped to +-effort
-            kp, kv = self.options.servo_kp, self.options.servo_kv
+            kp, kv = float(self.servo_kp[k]), float(self.servo_kv[k])
             gain = np.zeros(10)
             gain[0] = kp
             bias = np.zeros(10)
@@ -375,7 +388,7 @@ class MuJoCoRobot(Robot):
         self._vel_actadr = w_act[vel]
         self._vel_qadr = w.qadr[vel]
         self._vel_limit = self.velocity_limits[vel]
-        self._windup = self.effort_limits[vel] / self.options.servo_kp
+        self._windup = self.effort_limits[vel] / self.servo_kp[vel]
         self._time = 0.0
         mujoco.mj_forward(m, d)  # kinematics and contacts of the initial state
         return self.observe()

@@ -77,11 +77,11 @@ class PyBulletOptions(BackendOptions):
         description="PyBullet's positionGain of the task joints' servo: the fraction of the reference error corrected "
         "per physics step (PyBullet's default 0.1 lets a hip flexing against a planted foot lag 30 % behind 0.5 rad/s)",
     )
-    servo_windup: float = Field(
-        0.02,
+    servo_windup: float | None = Field(
+        None,
         gt=0,
-        description="largest lead of a task joint's integrated reference over its angle [rad] (anti-windup; "
-        "MuJoCo's is effort / servo_kp = 0.02 rad)",
+        description="largest lead of a task joint's integrated reference over its angle [rad] (anti-windup). Unset: "
+        "MuJoCo's, each joint's effort / kp of the robot's servo (robot.toml [actuator]; by default 0.02 rad)",
     )
 
 
@@ -118,6 +118,10 @@ class PyBulletRobot(Robot):
         connection_mode: int = pybullet.DIRECT,
     ) -> None:
         super().__init__(description, physics_dt=physics_dt, control_dt=control_dt, options=options)
+        lead = self.options.servo_windup
+        #: every joint's anti-windup lead [rad] (URDF joint order): the option, else the robot servo's effort / kp
+        self.servo_windup = np.array([j.effort / description.servo(j.name).kp if lead is None else lead for j in description.joints])
+        self._lead = np.zeros(0)
         self._connection_mode = connection_mode
         with _silence_c_output():
             self._p = BulletClient(connection_mode=connection_mode)
@@ -293,6 +297,7 @@ class PyBulletRobot(Robot):
         self._vel_force = self.effort_limits[vel].tolist()
         self._vel_ids = self._vel_idx.tolist()
         self._gains = [self.options.servo_position_gain] * vel.size
+        self._lead = self.servo_windup[vel]
         self._ones = [1.0] * vel.size
         self._ref = q0[vel].copy()  # the servo references start at the reset angles
         self._ref_lo, self._ref_hi = self._lower[vel], self._upper[vel]
@@ -322,7 +327,7 @@ class PyBulletRobot(Robot):
         if n:
             # anti-windup, once per control period: the reference leads the joint by at most servo_windup
             q = np.fromiter((s[0] for s in p.getJointStates(self._body, self._vel_ids)), dtype=float, count=n)
-            lead = self.options.servo_windup
+            lead = self._lead
             ref = clip(self._ref, q - lead, q + lead)
             v, dt = self._v, self.physics_dt
             velocities = v.tolist()
