@@ -321,3 +321,32 @@ def test_bad_actuator_settings_are_one_error_naming_robot_toml(tmp_path, table, 
     with pytest.raises(InvalidConfig) as err:
         load_description(folder)
     assert str(err.value) == f"{folder / 'robot.toml'}: {message}"
+
+
+def test_lccfw_run_warns_of_every_robot_problem_and_goes_on(tmp_path):
+    """A run on a robot that `lccfw robots check` fails warns on stderr, one line per problem, and
+    runs (a sound robot: no warning)."""
+    import os
+    import subprocess
+    import sys
+
+    task = 'joints = ["hip"]\nsetpoints = [0.5]\nlifted_foot = "foot"\nsuspended_joints = []'
+    vendor = tiny_robot(tmp_path / "vendor", lambda u: u.replace('effort="5"', 'effort="1000"'), task=task)
+    sound = tiny_robot(tmp_path / "sound", task=task)
+    env = dict(os.environ, LCCFW_DISABLE_PLUGIN_AUTOLOAD="1")
+    for robot, out in ((vendor, tmp_path / "run_vendor"), (sound, tmp_path / "run_sound")):
+        proc = subprocess.run(
+            [sys.executable, "-m", "lccfw", "run", "--backend", "mujoco", "--set", f"robot='{robot}'", "--iterations", "1",
+             "--set", "task.duration=0.32", "--set", "protocol.stage2=false", "--out", str(out), "--quiet"],
+            capture_output=True, text=True, env=env, timeout=300,
+        )
+        assert proc.returncode == 0 and (out / "result.json").is_file(), proc.stderr
+        warnings = [line for line in proc.stderr.splitlines() if line.startswith("Warning:")]
+        if robot == sound:
+            assert warnings == []
+            continue
+        assert [w.split(",")[0] for w in warnings] == [
+            "Warning: robot 'tiny': joint 'hip' of tiny.urdf has effort limit 1000 N m",
+            "Warning: robot 'tiny': joint 'knee' of tiny.urdf has effort limit 1000 N m",
+            f"Warning: robot 'tiny' has 2 problem(s): `lccfw robots check --robot {vendor}` lists them",
+        ]

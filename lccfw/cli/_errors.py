@@ -6,12 +6,15 @@ import contextlib
 import functools
 import os
 import signal
-from collections.abc import Callable, Iterator
-from typing import Any, TypeVar
+from collections.abc import Callable, Iterator, Sequence
+from typing import TYPE_CHECKING, Any, TypeVar
 
 import typer
 
 from lccfw.exceptions import LccfwError
+
+if TYPE_CHECKING:
+    from lccfw.robot import RobotDescription
 
 F = TypeVar("F", bound=Callable[..., Any])
 
@@ -41,6 +44,24 @@ def warn_skipped_plugins() -> None:
 
     for skip in get_registry().skipped:
         typer.echo(f"Warning: {skip}", err=True)
+
+
+#: at most this many robot problems are printed as warnings (``lccfw robots check`` lists them all)
+ROBOT_PROBLEMS_SHOWN = 5
+
+
+def warn_robot_problems(description: RobotDescription, task_joints: Sequence[str], setpoints: Sequence[float]) -> None:
+    """One ``Warning:`` line on stderr per problem ``lccfw robots check`` fails the robot on (a
+    massless link, a placeholder limit, shapes in contact ...): the command goes on, but a result
+    on such a robot is not one to trust without looking."""
+    from lccfw.parity import model_problems
+
+    problems = model_problems(description, task_joints, setpoints)
+    for problem in problems[:ROBOT_PROBLEMS_SHOWN]:
+        typer.echo(f"Warning: robot '{description.name}': {problem}", err=True)
+    if problems:
+        more = f" ({len(problems) - ROBOT_PROBLEMS_SHOWN} more)" if len(problems) > ROBOT_PROBLEMS_SHOWN else ""
+        typer.echo(f"Warning: robot '{description.name}' has {len(problems)} problem(s){more}: `lccfw robots check --robot {description.folder}` lists them", err=True)
 
 
 def progress_printer(quiet: bool) -> Callable[[str], None]:

@@ -11,7 +11,7 @@ import numpy as np
 import typer
 from pydantic import ValidationError
 
-from lccfw.cli._errors import progress_printer, reports_errors, sigterm_as_interrupt, warn_skipped_plugins
+from lccfw.cli._errors import progress_printer, reports_errors, sigterm_as_interrupt, warn_robot_problems, warn_skipped_plugins
 from lccfw.config import dump_config, load_config
 from lccfw.exceptions import InvalidConfig, LccfwError, RunDirectoryError
 
@@ -113,6 +113,7 @@ def run(
     experiment = Experiment(cfg)
     warn_skipped_plugins()
     experiment.check_engine()  # the engine loads the robot: else an error before anything is written
+    warn_robot_problems(experiment.description, cfg.task.joints, cfg.task.setpoints)
     checkpoint = Checkpoint(run_dir) if resume is not None else None
     if checkpoint is not None and not checkpoint.exists():
         if (checkpoint.dir / "state.pkl").exists():
