@@ -35,8 +35,10 @@ run's final (and baseline) episode. Rates are over all samples, sample 0 include
 
 from __future__ import annotations
 
+import contextlib
 import csv
 import io
+import itertools
 import math
 import re
 import shutil
@@ -404,28 +406,39 @@ def robustness_run(
     conditions = draw_conditions(options, links=desc.links, joints=desc.joint_names, duration=first.task.duration)
 
     root = run_dir / "robustness"
-    if name is not None:
-        out = root / name
-        if out.exists():
-            raise RunDirectoryError(f"'{out}' exists already: choose another --name, or remove it")
-    else:
-        base = options.default_name()
-        out, k = root / base, 2
-        while out.exists():
-            out, k = root / f"{base}-{k}", k + 1
-    created = [p for p in (root, out) if not p.exists()]
+    root_created, out = not root.is_dir(), None
     try:
-        out.mkdir(parents=True)
-    except OSError as exc:
-        raise RunDirectoryError(f"cannot create the robustness directory '{out}': {exc.strerror or exc}") from None
-    try:
+        out = _new_directory(root, name, options.default_name())
         return _evaluate_into(out, run_dir, source, options, chosen, conditions, pid, w, progress)
     except BaseException as exc:  # a failed evaluation leaves nothing behind
-        for path in reversed(created):
-            shutil.rmtree(path, ignore_errors=True)
+        if out is not None:
+            shutil.rmtree(out, ignore_errors=True)
+        if root_created:
+            with contextlib.suppress(OSError):
+                root.rmdir()  # only when empty: another evaluation may be writing beside this one
         if isinstance(exc, OSError) and not isinstance(exc, LccfwError):
             raise RunDirectoryError(f"cannot write the robustness results into '{out}': {exc.strerror or exc}") from None
         raise
+
+
+def _new_directory(root: Path, name: str | None, base: str) -> Path:
+    """``root/name``, or without a name the first free of ``root/base``, ``base-2``, ...: made with
+    mkdir, not checked then made, so two evaluations of one run started at once never share one."""
+    try:
+        root.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise RunDirectoryError(f"cannot create the robustness directory '{root}': {exc.strerror or exc}") from None
+    candidates = [name] if name is not None else (base if k == 1 else f"{base}-{k}" for k in itertools.count(1))
+    for candidate in candidates:
+        out = root / candidate
+        try:
+            out.mkdir()
+            return out
+        except FileExistsError:
+            continue
+        except OSError as exc:
+            raise RunDirectoryError(f"cannot create the robustness directory '{out}': {exc.strerror or exc}") from None
+    raise RunDirectoryError(f"'{root / str(name)}' exists already: choose another --name, or remove it")
 
 
 def _evaluate_into(

@@ -326,3 +326,32 @@ def test_compare_shows_transfer_and_robustness_side_by_side(run_dir, tmp_path):
     assert table["fall rate W = I [cmp on mujoco]"] == doc["identity"]["fall_rate"]
     rows = list(csv.reader(io.StringIO(runner.invoke(app, ["compare", str(run_dir), "--format", "csv", "--plot", str(tmp_path / "o.png")]).stdout)))
     assert ["goal rate learned [cmp on mujoco]", f"{doc['learned']['goal_rate']:.4g}"] in rows
+
+
+def test_an_evaluation_that_fails_leaves_another_ones_results_and_takes_the_next_free_name(run_dir, tmp_path, monkeypatch):
+    """Two evaluations of one run at once: each takes its own directory with mkdir (no
+    check-then-create), and a failing one removes only its own, never the robustness/ folder the
+    other is writing into (simulated: the failing evaluation finds the other's files appear)."""
+    import shutil
+
+    import lccfw.robustness as rob
+
+    run = tmp_path / "run"
+    shutil.copytree(run_dir, run, ignore=shutil.ignore_patterns("robustness"))
+    options = rob.RobustnessOptions(samples=1)
+
+    def other_appears_then_fail(out, *args):
+        assert out == run / "robustness" / options.default_name()
+        (out.parent / f"{options.default_name()}-2").mkdir()  # the other evaluation, started meanwhile
+        (out.parent / f"{options.default_name()}-2" / "robustness.json").write_text("{}")
+        raise RuntimeError("engine failed")
+
+    monkeypatch.setattr(rob, "_evaluate_into", other_appears_then_fail)
+    with pytest.raises(RuntimeError):
+        rob.robustness_run(run, options, backends=["mujoco"], workers=1)
+    assert sorted(p.name for p in (run / "robustness").iterdir()) == [f"{options.default_name()}-2"]
+    monkeypatch.undo()
+    rob.robustness_run(run, options, backends=["mujoco"], workers=1)  # the first free name
+    assert sorted(p.name for p in (run / "robustness").iterdir()) == [options.default_name(), f"{options.default_name()}-2"]
+    rob.robustness_run(run, options, backends=["mujoco"], workers=1)
+    assert (run / "robustness" / f"{options.default_name()}-3" / "robustness.json").is_file()
