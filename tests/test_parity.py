@@ -350,3 +350,15 @@ def test_lccfw_run_warns_of_every_robot_problem_and_goes_on(tmp_path):
             "Warning: robot 'tiny': joint 'knee' of tiny.urdf has effort limit 1000 N m",
             f"Warning: robot 'tiny' has 2 problem(s): `lccfw robots check --robot {vendor}` lists them",
         ]
+
+
+def test_robots_check_prints_each_joints_servo(tmp_path):
+    folder = tiny_robot(tmp_path / "tiny")
+    (folder / "robot.toml").write_text((folder / "robot.toml").read_text() + "[actuator.knee]\nkv = 0.5\n")
+    res = CliRunner().invoke(app, ["robots", "check", "--robot", str(folder), "--backend", "mujoco"])
+    assert res.exit_code == 0, res.output
+    lines = res.output.splitlines()
+    at = lines.index("servos (robot.toml [actuator]; backend options override them): kp [N m/rad], kv [N m s/rad], armature [kg m^2]")
+    assert lines[at + 1 : at + 3] == ["  250 / 1 / 0.0025: hip", "  250 / 0.5 / 0.0025: knee"]
+    res = CliRunner().invoke(app, ["robots", "check", "--robot", str(folder), "--backend", "mujoco", "--format", "json"])
+    assert json.loads(res.stdout)["servos"] == {"hip": {"kp": 250.0, "kv": 1.0, "armature": 0.0025}, "knee": {"kp": 250.0, "kv": 0.5, "armature": 0.0025}}

@@ -2,11 +2,14 @@
 
 from __future__ import annotations
 
-from typing import Annotated
+from typing import TYPE_CHECKING, Annotated
 
 import typer
 
 from lccfw.cli._errors import reports_errors
+
+if TYPE_CHECKING:
+    from lccfw.robot import RobotDescription
 
 app = typer.Typer(help="Robot descriptions: list them, check engine parity.", no_args_is_help=True)
 
@@ -62,9 +65,12 @@ def check(
     doc: dict = {"robot": description.name, "urdf": str(description.source_urdf or description.urdf), "problems": problems, "checks": [
         {"quantity": c.quantity, "values": c.values, "max_diff": c.max_diff, "tolerance": c.tolerance, "ok": c.ok} for c in checks
     ]}
+    servos = {j: description.servo(j)._asdict() for j in description.joint_names}
+    doc["servos"] = servos
     text = [f"robot {description.name} ({description.source_urdf or description.urdf})"]
     text += [f"problem: {p}" for p in problems]
     text += [format_report(checks, infos, verbose=verbose)]
+    text += [_servo_lines(description, servos)]
     if behaviour:
         from lccfw.config import resolve_plugin_options
         from lccfw.parity import behaviour as run_behaviour
@@ -105,3 +111,16 @@ def check(
         raise typer.Exit(code=1)
     if format_ == "text":
         typer.echo(f"all {len(checks)} checks within tolerance for {', '.join(infos)}")
+
+
+def _servo_lines(description: RobotDescription, servos: dict[str, dict[str, float]]) -> str:
+    """The joints' servos, one line per distinct setting (robot.toml [actuator], else derived from the effort)."""
+    groups: dict[tuple, list[str]] = {}
+    for joint, servo in servos.items():
+        groups.setdefault(tuple(servo.values()), []).append(joint)
+    source = "robot.toml [actuator]" if description.actuator else "derived from each joint's effort"
+    lines = [f"servos ({source}; backend options override them): kp [N m/rad], kv [N m s/rad], armature [kg m^2]"]
+    for (kp, kv, armature), joints in groups.items():
+        which = "every joint" if len(joints) == len(servos) else ", ".join(joints)
+        lines.append(f"  {kp:g} / {kv:g} / {armature:g}: {which}")
+    return "\n".join(lines)
