@@ -13,6 +13,7 @@ learned controller as ``[evaluate]`` asks, and writes the summary (:mod:`lccfw.s
     "backend.name" = ["pybullet", "mujoco"]
     [evaluate]
     backends = ["pybullet", "mujoco"]   # each learned controller on these engines (lccfw evaluate)
+    set = ["task.end_on_fall=false"]    # optional: config overrides of those evaluations (lccfw evaluate --set)
     [evaluate.robustness]               # each learned controller under perturbations (lccfw robustness)
     samples = 20
     mass = 0.1
@@ -98,7 +99,7 @@ FORMAT = 1
 
 _TABLES = ("study", "base", "grid", "evaluate")
 _STUDY_KEYS = ("format", "description")
-_EVALUATE_KEYS = ("backends", "robustness")
+_EVALUATE_KEYS = ("backends", "set", "robustness")
 _KEY = re.compile(r"^[A-Za-z_][A-Za-z0-9_-]*(\.[A-Za-z_][A-Za-z0-9_-]*)*$")
 _UNSAFE = re.compile(r"[^A-Za-z0-9._+=,-]")
 
@@ -140,6 +141,7 @@ class Study:
     robustness: RobustnessPlan | None = None
     description: str = ""
     source: str = "the study"  # where it was read from (for messages)
+    evaluate_set: tuple[str, ...] = ()  # [evaluate] set: overrides of every evaluation (lccfw evaluate --set)
 
     # -- reading --------------------------------------------------------------------------------
     @classmethod
@@ -187,10 +189,13 @@ class Study:
                     f"unknown key '{key}' in [evaluate]{where} (keys: {', '.join(_EVALUATE_KEYS)}).{did_you_mean(key, _EVALUATE_KEYS)}"
                 )
         backends = _backend_list(evaluate.get("backends", []), "[evaluate] backends", where)
+        overrides = _evaluate_set(evaluate.get("set", []), where)
+        if overrides and not backends:
+            raise InvalidConfig(f"[evaluate] set overrides the evaluations of [evaluate] backends, which lists none{where}")
         robustness = None
         if "robustness" in evaluate:
             robustness = _robustness_plan(evaluate["robustness"], where)
-        return cls(base, grid, tuple(backends), robustness, description, source)
+        return cls(base, grid, tuple(backends), robustness, description, source, tuple(overrides))
 
     def document(self) -> dict[str, Any]:
         """The study as TOML data (what ``DIR/study.toml`` holds); :meth:`from_document` reads it back."""
@@ -202,6 +207,8 @@ class Study:
         evaluate: dict[str, Any] = {}
         if self.evaluate_backends:
             evaluate["backends"] = list(self.evaluate_backends)
+        if self.evaluate_set:
+            evaluate["set"] = list(self.evaluate_set)
         if self.robustness is not None:
             evaluate["robustness"] = self.robustness.document()
         if evaluate:
@@ -268,20 +275,21 @@ class Study:
                 experiment = Experiment(cfg)
                 resolved = config_document(cfg, experiment.resolved_plugin_options())
                 _engine_key(engines_seen, experiment)
-                for b in dict.fromkeys([*self.evaluate_backends, *(robust if self.robustness else [])]):
+                for b in self.evaluate_backends:
+                    _engine_key(engines_seen, _evaluation_experiment(resolved, b, self.evaluate_set))
+                for b in robust if self.robustness else []:
                     other = _evaluation_experiment(resolved, b)
                     _engine_key(engines_seen, other)
-                    if self.robustness and b in robust:
-                        from lccfw.robot import unsupported_perturbation
+                    from lccfw.robot import unsupported_perturbation
 
-                        options = self.robustness.options
-                        try:
-                            options.check(n_steps=other.task.n_steps)
-                        except InvalidConfig as exc:
-                            raise InvalidConfig(_robustness_message(exc)) from None
-                        for perturbation in ("mass", "friction", "push"):
-                            if getattr(options, perturbation) and perturbation not in other.backend_cls.perturbations:
-                                raise InvalidConfig(unsupported_perturbation(other.backend_cls, perturbation, perturbation))
+                    options = self.robustness.options
+                    try:
+                        options.check(n_steps=other.task.n_steps)
+                    except InvalidConfig as exc:
+                        raise InvalidConfig(_robustness_message(exc)) from None
+                    for perturbation in ("mass", "friction", "push"):
+                        if getattr(options, perturbation) and perturbation not in other.backend_cls.perturbations:
+                            raise InvalidConfig(unsupported_perturbation(other.backend_cls, perturbation, perturbation))
             except LccfwError as exc:
                 raise type(exc)(f"cell {cell.name}: {exc}") from None
             configs[cell.name] = cfg
@@ -368,6 +376,24 @@ def _backend_list(value: Any, what: str, where: str) -> list[str]:
     return value
 
 
+def _evaluate_set(value: Any, where: str) -> list[str]:
+    """``[evaluate] set``: ``key=value`` overrides, as ``lccfw evaluate --set`` takes them."""
+    from lccfw.config import parse_set
+
+    if not isinstance(value, list) or not all(isinstance(v, str) for v in value):
+        raise InvalidConfig(f"[evaluate] set must be a list of \"key=value\" strings (e.g. [\"task.end_on_fall=false\"]), got {_toml(value)}{where}")
+    for item in value:
+        try:
+            keys, _ = parse_set(item)
+        except InvalidConfig:
+            raise InvalidConfig(f"[evaluate] set expects \"key=value\" with a dotted key (e.g. \"task.end_on_fall=false\"), got {_toml(item)}{where}") from None
+        key = ".".join(keys)
+        if key in ("backend", "backend.name") or key.startswith("execution"):
+            what = "the engines are [evaluate] backends" if key.startswith("backend") else "an evaluation's episodes run serially"
+            raise InvalidConfig(f"[evaluate] set cannot set '{key}': {what}{where}")
+    return value
+
+
 def _robustness_plan(table: Any, where: str) -> RobustnessPlan:
     from lccfw.robustness import RobustnessOptions
 
@@ -408,15 +434,19 @@ def _robustness_message(exc: InvalidConfig) -> str:
     return f"[evaluate.robustness] {message}"
 
 
-def _evaluation_experiment(resolved: dict[str, Any], backend: str) -> Any:
-    """The experiment ``lccfw evaluate`` builds to run a cell's controller on ``backend``: the
-    cell's config with that backend, the training engine's options left out (as load_config does
-    for a --backend that changes a config file's backend)."""
+def _evaluation_experiment(resolved: dict[str, Any], backend: str, overrides: tuple[str, ...] = ()) -> Any:
+    """The experiment ``lccfw evaluate`` builds to run a cell's controller on ``backend`` (with
+    ``--set`` ``overrides``): the cell's config with that backend, the training engine's options
+    left out (as load_config does for a --backend that changes a config file's backend)."""
+    from lccfw.config import _assign, parse_set
     from lccfw.protocol import Experiment
 
     data = json.loads(json.dumps(resolved))
     if data.get("backend", {}).get("name") != backend:
         data["backend"] = {"name": backend}
+    for item in overrides:
+        keys, value = parse_set(item)
+        _assign(data, keys, value, item)
     try:
         return Experiment(validate_config(data), learner=False)
     except LccfwError as exc:
@@ -512,6 +542,7 @@ class CellTask:
     config: Config
     evaluate_backends: tuple[str, ...]
     robustness: RobustnessPlan | None
+    evaluate_set: tuple[str, ...] = ()  # overrides of the evaluations (lccfw evaluate --set)
 
 
 def config_mismatch(run_dir: Path, config: Config) -> str | None:
@@ -594,7 +625,7 @@ def run_cell(
             worked = True
         for backend in task.evaluate_backends:
             during = f"evaluating on {backend}"
-            worked |= _evaluate(run_dir, backend, progress)
+            worked |= _evaluate(run_dir, backend, progress, task.evaluate_set)
         if task.robustness is not None:
             during = "the robustness evaluation"
             worked |= _robustness(run_dir, task.robustness, progress)
@@ -647,7 +678,7 @@ def _learn(task: CellTask, progress: Callable[[str], None], on_iteration: Callab
     checkpoint.remove()
 
 
-def _evaluate(run_dir: Path, backend: str, progress: Callable[[str], None]) -> bool:
+def _evaluate(run_dir: Path, backend: str, progress: Callable[[str], None], overrides: tuple[str, ...] = ()) -> bool:
     from lccfw.evaluate import evaluate_run
     from lccfw.record import RESULT_FILE
 
@@ -656,7 +687,7 @@ def _evaluate(run_dir: Path, backend: str, progress: Callable[[str], None]) -> b
         return False
     if out.exists():  # an evaluation cut short (killed): made again
         shutil.rmtree(out)
-    evaluate_run(run_dir, backend=backend, progress=progress)
+    evaluate_run(run_dir, backend=backend, overrides=list(overrides), progress=progress)
     return True
 
 
@@ -749,7 +780,7 @@ def run_study(
             outcome.outcomes[cell.name] = CellOutcome(cell.name, "skipped")
             tracker.finish(outcome.outcomes[cell.name], measured=False)
             continue
-        tasks.append(CellTask(cell.name, run_dir, configs[cell.name], study.evaluate_backends, study.robustness))
+        tasks.append(CellTask(cell.name, run_dir, configs[cell.name], study.evaluate_backends, study.robustness, study.evaluate_set))
     if tasks:
         progress(f"lccfw study: {len(configs)} cells, {len(configs) - len(tasks)} finished before, {len(tasks)} to run -> {out}")
     tracker.parallel = 1 if executor == "serial" else max(1, min(workers or len(tasks), len(tasks) or 1))

@@ -34,8 +34,7 @@ def study(
     interrupted ones; two study processes on one DIR never run a cell twice. The exit code is
     1 when a cell failed (or another process still runs one), 130 when interrupted.
     """
-    from lccfw.config import ExecutionConfig
-    from lccfw.study import STUDY_FILE, load_study, run_study
+    from lccfw.study import STUDY_FILE, load_study
     from lccfw.study_summary import write_summary
 
     if summary:
@@ -56,6 +55,30 @@ def study(
     elif out is None:
         raise InvalidConfig(f"--out DIR is needed: the study directory that '{path}' runs into")
     the_study = load_study(path)
+    outcome, terminated = run_with_display(the_study, out, workers=workers, executor=executor, ray_address=ray_address, quiet=quiet)
+    if outcome.interrupted:
+        why = "Terminated (SIGTERM)" if terminated else "Interrupted"
+        typer.echo(
+            f"\n{why}: {outcome.count('done', 'skipped')} of {len(outcome.outcomes)} cells finished; the others keep their learning state. "
+            f"To continue: lccfw study {out}",
+            err=True,
+        )
+        raise typer.Exit(code=143 if terminated else 130)
+    from lccfw.study_summary import summarize
+
+    typer.echo(_report(summarize(out), out))
+    exit_on_failed_cells(outcome, out / "summary.md", f"lccfw study {out}")
+
+
+def run_with_display(
+    the_study: Any, out: Path, *, workers: int | None, executor: str | None, ray_address: str | None, quiet: bool
+) -> tuple[Any, list[int]]:
+    """Run ``the_study`` into ``out`` on the executor the options give, with the live display (a
+    terminal) or plain progress lines; return the outcome and the SIGTERM list of
+    :func:`sigterm_as_interrupt` (shared by ``lccfw study`` and ``lccfw reproduce``)."""
+    from lccfw.config import ExecutionConfig
+    from lccfw.study import run_study
+
     given = {"executor": executor, "workers": workers, "ray_address": ray_address}
     try:
         ex = ExecutionConfig(**{k: v for k, v in given.items() if v is not None})
@@ -79,24 +102,18 @@ def study(
         else:
             outcome = run_study(the_study, out, executor=kind, workers=count, ray_address=ex.ray_address, progress=progress, on_status=on_status)
     warn_skipped_plugins()
-    if outcome.interrupted:
-        why = "Terminated (SIGTERM)" if terminated else "Interrupted"
-        typer.echo(
-            f"\n{why}: {outcome.count('done', 'skipped')} of {len(outcome.outcomes)} cells finished; the others keep their learning state. "
-            f"To continue: lccfw study {out}",
-            err=True,
-        )
-        raise typer.Exit(code=143 if terminated else 130)
-    from lccfw.study_summary import summarize
+    return outcome, terminated
 
-    typer.echo(_report(summarize(out), out))
+
+def exit_on_failed_cells(outcome: Any, where: Path, again: str) -> None:
+    """One ``Error:`` line and exit code 1 when cells failed or another process runs some."""
     failed = outcome.count("failed")
     busy = outcome.count("busy")
     if failed or busy:
-        parts = [f"{failed} cell{'s' if failed != 1 else ''} failed (see error in {out / 'summary.md'})"] if failed else []
+        parts = [f"{failed} cell{'s' if failed != 1 else ''} failed (see error in {where})"] if failed else []
         if busy:
             parts.append(f"{busy} cell{'s' if busy != 1 else ''} being run by another process")
-        typer.echo(f"Error: {'; '.join(parts)}; re-run `lccfw study {out}` to try them again", err=True)
+        typer.echo(f"Error: {'; '.join(parts)}; re-run `{again}` to try them again", err=True)
         raise typer.Exit(code=1)
 
 
