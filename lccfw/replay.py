@@ -25,7 +25,7 @@ from lccfw.render import Camera, Overlay, Pose, Renderer, draw_overlay, fit_came
 from lccfw.robot import RobotDescription, load_description
 
 __all__ = ["RecordedEpisode", "Recording", "RenderedEpisode", "load_recording", "select_frames", "render_episode",
-           "render_recording", "replay_in_viewer", "timeline"]
+           "render_filmstrip", "render_recording", "replay_in_viewer", "timeline"]
 
 TRAJECTORY_FILE = "trajectory.npz"
 #: the largest frame side [pixels] drawn (an offscreen buffer beyond it fails in the GL driver)
@@ -250,6 +250,26 @@ def render_episode(rec: Recording, name: str, renderer: Renderer, *, out_dir: Pa
                     frame_duration_s=stride * dt, label=EPISODE_LABELS.get(name, name))
     return RenderedEpisode(name, engine, png, gif, tuple(float(ep.time[i]) for i in strip), len(gif_idx), stride * dt,
                            time.perf_counter() - started)
+
+
+def render_filmstrip(rec: Recording, name: str, renderer: Renderer, path: Path, *, frames: int = 8, overlay: bool = True,
+                     title: str | None = None) -> tuple[float, ...]:
+    """Write the filmstrip of episode ``name`` alone (``frames`` frames chosen as
+    :func:`render_episode` chooses them, no GIF) to ``path``; return the times of its frames."""
+    _check_counts(frames, 1.0)
+    ep = rec.episode(name)
+    links = _link_positions(rec.description, ep)
+    camera = _fit(links, renderer.width, renderer.height)
+    motion = np.linalg.norm(np.diff(links, axis=0), axis=2).sum(axis=1)
+    strip = select_frames(ep.time, motion, frames).tolist()
+    overlays = _overlays(rec.description, ep, strip) if overlay else {}
+    images = []
+    for i in strip:
+        img = renderer.render(ep.pose(i), camera)
+        images.append(draw_overlay(img, overlays[i], camera) if i in overlays else img)
+    times = tuple(float(ep.time[i]) for i in strip)
+    write_filmstrip(Path(path), images, times, title=_title(rec, ep, renderer.engine) if title is None else title)
+    return times
 
 
 def _check_counts(frames: int, fps: float) -> None:

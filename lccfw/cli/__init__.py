@@ -8,6 +8,7 @@ from lccfw.cli import compare as _compare
 from lccfw.cli import evaluate as _evaluate
 from lccfw.cli import plugins as _plugins
 from lccfw.cli import render as _render
+from lccfw.cli import reproduce as _reproduce
 from lccfw.cli import replay as _replay
 from lccfw.cli import robots as _robots
 from lccfw.cli import robustness as _robustness
@@ -25,6 +26,7 @@ app = typer.Typer(
 )
 app.command("run")(_run.run)
 app.command("study")(_study.study)
+app.command("reproduce")(_reproduce.reproduce)
 app.command("evaluate")(_evaluate.evaluate)
 app.command("compare")(_compare.compare)
 app.command("robustness")(_robustness.robustness)
