@@ -828,10 +828,10 @@ def _inline_html(text: str) -> str:
     out = []
     for k, part in enumerate(text.split("`")):
         if k % 2:
-            out.append(f"<code>{html.escape(part)}</code>")
+            out.append(f"<code>{html.escape(part, quote=False)}</code>")
         else:
             bold = part.split("**")
-            out.append("".join(f"<strong>{html.escape(x)}</strong>" if i % 2 else html.escape(x) for i, x in enumerate(bold)))
+            out.append("".join(f"<strong>{html.escape(x, quote=False)}</strong>" if i % 2 else html.escape(x, quote=False) for i, x in enumerate(bold)))
     return "".join(out)
 
 
