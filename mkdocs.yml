@@ -35,6 +35,7 @@ nav:
   - Same robot in every engine: engines.md
   - Robustness: robustness.md
   - Studies: studies.md
+  - Reproducing the paper: reproduce.md
   - Seeing the motion: rendering.md
   - Python API: api.md
   - Gymnasium: gymnasium.md

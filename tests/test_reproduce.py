@@ -314,3 +314,11 @@ def test_the_best_run_is_the_cheapest_that_reached_the_goal_else_the_cheapest():
     assert rp.best_run([run(0, 10.0, False), run(1, 50.0, True), run(2, 40.0, True)]).seed == 2
     assert rp.best_run([run(0, 10.0, False), run(1, 5.0, False)]).seed == 1
     assert rp.best_run([]) is None
+
+
+def test_the_docs_quote_every_criterion_as_the_code_states_it():
+    from pathlib import Path
+
+    page = " ".join((Path(__file__).resolve().parents[1] / "docs" / "reproduce.md").read_text().split())
+    for c in CLAIMS:
+        assert c.criterion in page, c.id
