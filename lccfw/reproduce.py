@@ -49,6 +49,8 @@ __all__ = [
     "reproduce_study",
     "read_evidence",
     "verdict",
+    "best_run",
+    "Report",
     "build_report",
     "write_report",
 ]
@@ -172,7 +174,8 @@ def _c2(run: RunEvidence) -> Outcome:
     }
     err = " / ".join(f"{e:+.3f}" for e in errors)
     if goal:
-        text = f"goal at evaluation {int(first) + 1}; {f['one_leg_time_s']:.2f} s on one leg, final errors {err} rad"
+        at = f"goal at evaluation {int(first) + 1}" if first is not None else "goal"
+        text = f"{at}; {f['one_leg_time_s']:.2f} s on one leg, final errors {err} rad"
     else:
         text = f"no goal in {r['evaluations']} evaluations ({'fell' if f['fell'] else 'did not fall'}, {f['one_leg_time_s']:.2f} s on one leg, final errors {err} rad)"
     return Outcome(goal, text, values)

@@ -322,3 +322,22 @@ def test_the_docs_quote_every_criterion_as_the_code_states_it():
     page = " ".join((Path(__file__).resolve().parents[1] / "docs" / "reproduce.md").read_text().split())
     for c in CLAIMS:
         assert c.criterion in page, c.id
+
+
+def test_a_failed_run_is_in_the_report_and_the_exit_code_is_1(repro, tmp_path):
+    out = tmp_path / "failed"
+    shutil.copytree(repro[0], out)
+    run = out / "runs" / CELLS[1]
+    (run / "result.json").unlink()
+    shutil.rmtree(run / "evaluations")
+    (run / "checkpoint").mkdir()
+    (run / "checkpoint" / "state.json").write_text("{}")  # interrupted, and its checkpoint damaged since
+    res = runner.invoke(app, ["reproduce", "--out", str(out), *TINY])
+    assert res.exit_code == 1, res.output
+    again = f"lccfw reproduce --out {out} --seeds 2 --backends mujoco --set task.duration=0.3 --set protocol.iterations=1"
+    assert res.output.splitlines()[-1] == f"Error: 1 cell failed (see error in {out / 'REPORT.md'}); re-run `{again}` to try them again"
+    doc = json.loads((out / "report.json").read_text())
+    c1 = claim(doc, "C1")
+    assert c1["runs"][1]["status"] == "failed" and c1["runs"][1]["holds"] is None
+    assert c1["engines"]["mujoco"]["measured"] == 1 and c1["engines"]["mujoco"]["text"].endswith("of 1 seed (1 not measured)")
+    assert f"| mujoco | 1 | run failed: learning: " in (out / "REPORT.md").read_text()
