@@ -702,9 +702,12 @@ def _blocks(report: Report) -> list[tuple]:
         b.append(("p", "**This is not the paper's protocol.** Every run's config was changed with: "
                        + ", ".join(f"`{o}`" for o in report.overrides) + ". The verdicts below are those of these runs only."))
     else:
-        b.append(("p", "Protocol: the default `lccfw run` config, the paper's (stage 1 learns each joint's PID alone, 40 iterations "
-                       "each; stage 2 learns W from W0 = I until the first evaluation that reaches the goal, at most 1000 iterations; "
-                       "weight perturbation with sigma = 0.032, eta = 0.05; 12 s episodes, 32 ms control step)."))
+        its = next((r.result.get("iterations_per_stage") for r in report.runs.values() if r.result.get("iterations_per_stage")), None)
+        budget = f"{its['stage1']} iterations each" if its else "its default iterations"
+        until = f"at most {its['stage2']} iterations" if its else "its default budget"
+        b.append(("p", f"Protocol: the default `lccfw run` config, the paper's (stage 1 learns each joint's PID alone, {budget}; "
+                       f"stage 2 learns W from W0 = I until the first evaluation that reaches the goal, {until}; the learner "
+                       "and the episodes as `lccfw run` has them: see each run's config.toml)."))
     b.append(("h", 2, "Verdicts"))
     header = ["claim", *report.engines]
     rows = [[f"{c.id}: {c.title}", *(f"{report.verdicts[c.id][e]['verdict']} ({report.verdicts[c.id][e]['text']})" for e in report.engines)]
