@@ -102,6 +102,9 @@ class RunEvidence:
     #: engine -> the evaluation there: {"baseline_fell", "goal_reached", "one_leg_time_s", "time_on_ground_s"}
     transfer: dict[str, dict[str, Any]] = field(default_factory=dict)
     curve: list[float] = field(default_factory=list)  # stage-2 J(w) per iteration
+    #: per stage-2 iteration: the lowest cost of its evaluations (w and w + z), and whether one reached the goal
+    curve_best: list[float] = field(default_factory=list)
+    curve_goal: list[bool] = field(default_factory=list)
 
 
 class Outcome(NamedTuple):
@@ -458,8 +461,26 @@ def read_evidence(run_dir: Path, cell: str, result: dict[str, Any]) -> RunEviden
             before = _trace(ev, "baseline", BACK, max_unsupported)
             after = _trace(ev, "final", BACK, max_unsupported)
     curve, _ = _curve(run_dir)
+    best, goal = _iterations(run_dir)
     return RunEvidence(cell, engine, int(result["seed"]), result, joints, tuple(float(s) for s in result["setpoints_rad"]), stage1,
-                       before, after, transfer, curve)
+                       before, after, transfer, curve, best, goal)
+
+
+def _iterations(run_dir: Path) -> tuple[list[float], list[bool]]:
+    """Per stage-2 iteration of history.csv: the lowest cost of its evaluations, and whether one reached the goal."""
+    import csv
+    import io
+
+    try:
+        rows = list(csv.DictReader(io.StringIO((run_dir / "history.csv").read_text())))
+    except OSError:
+        return [], []
+    per: dict[int, list[dict[str, str]]] = {}
+    for r in rows:
+        if r.get("stage") == "stage2" and r.get("role") not in ("selected", "initial") and r.get("condition", "nominal") in ("nominal", "aggregate"):
+            per.setdefault(int(r["iteration"]), []).append(r)
+    its = sorted(per)
+    return [min(float(r["cost"]) for r in per[i]) for i in its], [any(r.get("goal") == "1" for r in per[i]) for i in its]
 
 
 # -- the report ---------------------------------------------------------------------------------------
@@ -573,7 +594,14 @@ def _fig6a(report: Report, last: int = 20) -> Any:
         run = report.runs[report.best[e]]
         curve = run.curve[-last:]
         first = len(run.curve) - len(curve)
-        ax.plot(range(first, first + len(curve)), curve, "o-", color="tab:blue", ms=3, lw=1.2)
+        x = np.arange(first, first + len(curve))
+        ax.plot(x, curve, "o-", color="tab:blue", ms=3, lw=1.2, label="J(w), the iterate")
+        if len(run.curve_best) == len(run.curve):
+            best, goal = np.array(run.curve_best[first:]), np.array(run.curve_goal[first:], dtype=bool)
+            ax.plot(x, best, "s--", color="tab:orange", ms=3, lw=0.8, label="lowest J of the iteration (w, w + z)")
+            if goal.any():
+                ax.plot(x[goal], best[goal], "*", color="tab:green", ms=12, label="an evaluation reached the goal")
+        ax.legend(fontsize=7)
         ax.set_title(f"{e}, seed {run.seed}: J(w), last {len(curve)} of {len(run.curve)} stage-2 iterations", fontsize=8)
         ax.set_xlabel("stage-2 iteration")
         ax.set_ylabel("J(w)")
