@@ -353,11 +353,15 @@ def _parse_urdf(path: Path) -> tuple[list[JointInfo], list[str]]:
         except ValueError:
             raise InvalidConfig(f"{path}: {what} has {key}='{text}', not a number") from None
 
+    fixed = _fixed_links(root)
     for link in root.findall("link"):
         mass = link.find("inertial/mass")
         value = number(mass, "value", "nan", f"link '{link.get('name', '')}'") if mass is not None else None
-        if value is not None and not (np.isfinite(value) and value > 0):
-            raise InvalidConfig(f"{path}: link '{link.get('name', '')}' has mass {value} kg; a mass must be finite and > 0")
+        if value is not None and not (np.isfinite(value) and (value > 0 or (value == 0 and link.get("name", "") in fixed))):
+            raise InvalidConfig(
+                f"{path}: link '{link.get('name', '')}' has mass {value} kg; a mass must be finite and > 0 "
+                "(or 0 on a link fixed to its parent, such as a sensor frame)"
+            )
     joints = []
     for j in root.findall("joint"):
         name = j.get("name", "")
@@ -392,6 +396,12 @@ def _parse_urdf(path: Path) -> tuple[list[JointInfo], list[str]]:
     return joints, links
 
 
+def _fixed_links(root: ET.Element) -> set[str]:
+    """The links that hang on a fixed joint: an explicit mass 0 is allowed there (a sensor frame;
+    PyBullet gives a link without ``<inertial>`` 1 kg, fixed or not, but keeps an explicit 0)."""
+    return {j.find("child").get("link", "") for j in root.findall("joint") if j.get("type") == "fixed" and j.find("child") is not None}  # type: ignore[union-attr]
+
+
 #: effort [N m] or velocity [rad/s] limits at or above this are the placeholders vendor URDFs carry
 #: (1000, 10000, 1e6 ...), not a real actuator's
 PLACEHOLDER_LIMIT = 1000.0
@@ -407,6 +417,7 @@ def urdf_problems(description: RobotDescription) -> list[str]:
     root = ET.parse(path).getroot()
     path = description.source_urdf or path  # ... named as the user knows the file
     problems = []
+    fixed = _fixed_links(root)
     if description.base_link not in description.links:
         problems.append(f"base_link '{description.base_link}' of robot.toml is not a link of {path.name}")
     for link in root.findall("link"):
@@ -415,6 +426,8 @@ def urdf_problems(description: RobotDescription) -> list[str]:
         if inertial is None or inertial.find("mass") is None:
             problems.append(f"link '{name}' of {path.name} has no <inertial> mass (PyBullet would give it 1 kg)")
             continue
+        if name in fixed and float(inertial.find("mass").get("value", "nan")) == 0:  # type: ignore[union-attr]
+            continue  # a massless frame on a fixed joint (a sensor's): every engine and Pinocchio add nothing
         inertia = inertial.find("inertia")
         diagonal = [float(inertia.get(k, "0")) for k in ("ixx", "iyy", "izz")] if inertia is not None else [0.0]
         if not all(np.isfinite(v) and v > 0 for v in diagonal):

@@ -8,7 +8,7 @@ import typer
 
 from lccfw.cli._errors import reports_errors
 
-app = typer.Typer(help="Robot descriptions: list them, check engine parity.", no_args_is_help=True)
+app = typer.Typer(help="Robot descriptions: list them, import one from a URDF or xacro, check engine parity.", no_args_is_help=True)
 
 
 @app.command("list")
@@ -20,6 +20,32 @@ def list_robots() -> None:
     for name in available_robots():
         d = load_description(name)
         typer.echo(f"{name:<14} {len(d.joints)} joints  {d.source_urdf or d.urdf}")
+
+
+@app.command("import")
+@reports_errors
+def import_(
+    path: Annotated[str, typer.Argument(help="The robot's .urdf or .xacro (e.g. a vendor's description package).")],
+    out: Annotated[str, typer.Option("--out", help="The robot folder to write (must not exist, or be empty).")],
+    name: Annotated[str | None, typer.Option("--name", help="The robot's name (default: the URDF's robot name).")] = None,
+    package: Annotated[
+        list[str] | None,
+        typer.Option("--package", help="NAME=DIR: the folder of a ROS package, for $(find NAME) and package://NAME/ (repeatable)."),
+    ] = None,
+) -> None:
+    """Draft a robot folder from a published URDF or xacro: the URDF with its meshes copied
+    (DAE converted to STL), and a robot.toml (base link, feet, soles, standing height, task)
+    guessed from the geometry. Prints what it guessed and what you must check."""
+    from lccfw.robot_import import import_robot, parse_packages
+
+    report = import_robot(path, out, name=name, packages=parse_packages(package or []))
+    lines = [f"wrote {report.folder}/: {report.urdf.name}, robot.toml" + (f", {len(report.meshes)} mesh(es) in meshes/" if report.meshes else "")]
+    lines += [f"  mesh: {m}" for m in report.meshes]
+    lines += ["guessed (check each in robot.toml):"] + [f"  - {g}" for g in report.guesses]
+    if report.warnings:
+        lines += ["check and fix:"] + [f"  - {w}" for w in report.warnings]
+    lines += [f"next: lccfw robots check --robot {report.folder}   (then: lccfw run --set robot={report.folder})"]
+    typer.echo("\n".join(lines))
 
 
 @app.command("check")

@@ -1,0 +1,614 @@
+"""``lccfw robots import``: a robot folder drafted from a published URDF or xacro description.
+
+A vendor's robot description is a ROS package: a xacro (or URDF) whose meshes are named
+``package://pkg/...`` or relative to the file, in formats some engines cannot read (MuJoCo reads
+STL and OBJ, not DAE). :func:`import_robot` expands the xacro (``$(find pkg)`` from ``packages``),
+copies every mesh into ``OUT/meshes/`` (DAE and other formats converted to STL with trimesh),
+rewrites the URDF's mesh filenames to those relative paths, and drafts ``robot.toml`` from the
+geometry at the zero pose: the base link, the feet (the lowest links, one per leg), each foot's
+sole rectangle (its collision geometry's bottom), the standing height that puts the lowest sole on
+the floor and a ``[task]`` table for the one-leg task. What it guessed and what the user must
+check comes back in an :class:`ImportReport`; ``lccfw robots check --robot OUT`` then proves the
+folder.
+
+The robot folder is written whole or not at all: it is built in a scratch folder beside ``out``
+and renamed into place at the end.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import os
+import re
+import shutil
+import tempfile
+import xml.etree.ElementTree as ET
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from lccfw.exceptions import InvalidConfig
+
+__all__ = ["ImportReport", "import_robot", "parse_packages", "MESH_FORMATS", "FOOT_TOLERANCE", "TASK_SETPOINTS"]
+
+#: mesh formats every engine and Pinocchio read as they are (MuJoCo's URDF compiler reads STL and
+#: OBJ, not DAE; PyBullet reads STL, OBJ and DAE); any other format is converted to STL
+MESH_FORMATS = (".stl", ".obj")
+#: a link whose lowest point is within this of the robot's lowest point at the zero pose is a foot [m]
+FOOT_TOLERANCE = 0.005
+#: the sole is the foot's collision geometry within this of its lowest point, seen from above [m]
+SOLE_DEPTH = 0.003
+#: the one-leg task's set points [rad] (those of humanoid25: back roll toward the stance foot, hip
+#: flexed forward, knee folded back), signed by each drafted joint's axis
+TASK_SETPOINTS = {"back": 0.4, "hip": 1.5, "knee": 1.5}
+_MOVABLE = ("revolute", "continuous", "prismatic", "floating", "planar")
+
+
+@dataclass(frozen=True)
+class ImportReport:
+    """What :func:`import_robot` wrote and drafted."""
+
+    folder: Path  #: the robot folder written
+    name: str  #: the robot's name (robot.toml ``name``)
+    urdf: Path  #: the URDF in the folder
+    base_link: str
+    feet: tuple[str, ...]
+    meshes: tuple[str, ...]  #: one line per mesh: where it came from, where it went, converted or copied
+    guesses: tuple[str, ...]  #: what was guessed from the geometry and names: check each
+    warnings: tuple[str, ...]  #: what the draft cannot know: fix or decide each (robot.toml says how)
+
+
+def parse_packages(items: Sequence[str]) -> dict[str, Path]:
+    """``NAME=DIR`` strings (``--package``) as package name -> existing folder."""
+    out: dict[str, Path] = {}
+    for item in items:
+        name, sep, folder = item.partition("=")
+        if not sep or not name or not folder:
+            raise InvalidConfig(f"--package '{item}' must be NAME=DIR (a ROS package name and its folder, e.g. my_robot_description=./src/my_robot_description)")
+        path = Path(folder).expanduser()
+        if not path.is_dir():
+            raise InvalidConfig(f"--package {name}={folder}: {folder} is not a folder")
+        out[name] = path.resolve()
+    return out
+
+
+def import_robot(
+    source: str | Path, out: str | Path, *, name: str | None = None, packages: Mapping[str, str | Path] | None = None
+) -> ImportReport:
+    """Draft the robot folder ``out`` from the URDF or xacro ``source`` (see the module doc).
+
+    ``packages`` maps ROS package names to their folders, for ``$(find pkg)`` and
+    ``package://pkg/...``. ``out`` must not exist or be empty. Raises :class:`InvalidConfig`
+    naming the file and the problem, and then leaves no ``out`` behind."""
+    source = Path(source)
+    out = Path(out)
+    pkgs = {k: Path(v).resolve() for k, v in (packages or {}).items()}
+    if not source.is_file():
+        raise InvalidConfig(f"{source}: no such file (give the robot's .urdf or .xacro)")
+    kind = _kind(source)
+    if out.exists() and (not out.is_dir() or any(out.iterdir())):
+        raise InvalidConfig(f"--out {out} exists and is not empty: give a new folder (the import never writes into an existing robot)")
+    text = _expand_xacro(source, pkgs) if kind == "xacro" else source.read_text(errors="replace")
+    try:
+        root = ET.fromstring(text)
+    except ET.ParseError as exc:
+        raise InvalidConfig(f"{source} is not well-formed XML: {exc}") from None
+    if root.tag != "robot":
+        raise InvalidConfig(f"{source} is not a URDF: its root element is <{root.tag}>, not <robot>")
+    robot_name = _robot_name(source, root, name)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    scratch = Path(tempfile.mkdtemp(prefix=f".{out.name}.import-", dir=out.parent))
+    umask = os.umask(0)
+    os.umask(umask)
+    scratch.chmod(0o777 & ~umask)  # mkdtemp's folder is private; the robot folder is an ordinary one
+    try:
+        report = _draft(source, root, robot_name, scratch, pkgs)
+        if out.exists():
+            out.rmdir()  # empty (checked above)
+        os.replace(scratch, out)
+    except BaseException:
+        shutil.rmtree(scratch, ignore_errors=True)
+        raise
+    return dataclasses.replace(report, folder=out, urdf=out / report.urdf.name)
+
+
+# -- reading the source -------------------------------------------------------------------------
+
+
+def _kind(source: Path) -> str:
+    suffix = source.suffix.lower()
+    if suffix == ".xacro":
+        return "xacro"
+    if suffix == ".urdf":
+        return "urdf"
+    raise InvalidConfig(f"{source}: not a URDF or xacro file (expected a name ending in .urdf, .xacro or .urdf.xacro)")
+
+
+def _robot_name(source: Path, root: ET.Element, name: str | None) -> str:
+    given = name or root.get("name") or source.name.split(".")[0]
+    if not re.fullmatch(r"[A-Za-z0-9][A-Za-z0-9_.-]*", given):
+        if name:
+            raise InvalidConfig(f"--name '{name}' must be letters, digits, '_', '-' or '.' (it names the robot and its URDF file)")
+        given = re.sub(r"[^A-Za-z0-9_.-]+", "_", given).strip("_.-") or "robot"
+    return given
+
+
+class _UnknownPackage(Exception):
+    def __init__(self, package: str) -> None:
+        super().__init__(package)
+        self.package = package
+
+
+def _expand_xacro(source: Path, packages: Mapping[str, Path]) -> str:
+    """The URDF text of a xacro, with ``$(find pkg)`` resolved from ``packages`` (the pip ``xacro``
+    resolves it from a ROS installation, which lccfw does not need)."""
+    try:
+        import xacro
+        from xacro import substitution_args
+    except ImportError:
+        raise InvalidConfig(f"{source}: expanding a xacro needs the 'xacro' package (pip install xacro)") from None
+    import xml.parsers.expat
+
+    def find(package: str) -> str:
+        if package not in packages:
+            raise _UnknownPackage(package)
+        return str(packages[package])
+
+    saved = substitution_args._eval_find, substitution_args._eval_dict.get("find")
+    substitution_args._eval_find = find
+    substitution_args._eval_dict["find"] = find
+    try:
+        doc = xacro.process_file(str(source.resolve()))
+        return doc.toprettyxml(indent="  ")
+    except xml.parsers.expat.ExpatError as exc:
+        raise InvalidConfig(f"{source} is not well-formed XML: {exc}") from None
+    except Exception as exc:  # xacro wraps everything in XacroException, the cause in .exc
+        cause: BaseException | None = exc
+        while cause is not None and not isinstance(cause, _UnknownPackage):
+            cause = getattr(cause, "exc", None) or cause.__cause__ or cause.__context__
+        if isinstance(cause, _UnknownPackage):
+            raise InvalidConfig(_unknown_package(source, cause.package, "$(find ...)")) from None
+        where = xacro.filestack[-1] if getattr(xacro, "filestack", None) else None
+        raise InvalidConfig(f"{where or source}: xacro cannot expand it: {exc}".replace("\n", " ")) from None
+    finally:
+        substitution_args._eval_find = saved[0]
+        if saved[1] is not None:
+            substitution_args._eval_dict["find"] = saved[1]
+
+
+def _unknown_package(source: Path, package: str, how: str) -> str:
+    return f"{source}: ROS package '{package}' ({how}) is not known: pass --package {package}=DIR (the folder of that package)"
+
+
+# -- kinematics at the zero pose ---------------------------------------------------------------
+
+
+def _floats(text: str | None, n: int, default: str) -> np.ndarray:
+    values = (text if text is not None else default).split()
+    try:
+        out = np.array([float(v) for v in values], dtype=float)
+    except ValueError:
+        out = np.zeros(0)
+    return out if out.shape == (n,) and np.all(np.isfinite(out)) else np.full(n, np.nan)
+
+
+def _transform(origin: ET.Element | None) -> np.ndarray:
+    """The 4x4 transform of a URDF ``<origin xyz rpy>`` (rpy: fixed-axis roll, pitch, yaw)."""
+    xyz = _floats(origin.get("xyz") if origin is not None else None, 3, "0 0 0")
+    r, p, y = _floats(origin.get("rpy") if origin is not None else None, 3, "0 0 0")
+    cr, sr, cp, sp, cy, sy = np.cos(r), np.sin(r), np.cos(p), np.sin(p), np.cos(y), np.sin(y)
+    t = np.eye(4)
+    t[:3, :3] = [[cy * cp, cy * sp * sr - sy * cr, cy * sp * cr + sy * sr], [sy * cp, sy * sp * sr + cy * cr, sy * sp * cr - cy * sr], [-sp, cp * sr, cp * cr]]
+    t[:3, 3] = xyz
+    return t
+
+
+class _Tree:
+    """The links and joints of a URDF, as a tree."""
+
+    def __init__(self, source: Path, root: ET.Element) -> None:
+        self.links = {link.get("name", ""): link for link in root.findall("link")}
+        self.joints = root.findall("joint")
+        self.parent_joint: dict[str, ET.Element] = {}
+        self.children: dict[str, list[ET.Element]] = {n: [] for n in self.links}
+        for j in self.joints:
+            name = j.get("name", "")
+            ends = {}
+            for end in ("parent", "child"):
+                element = j.find(end)
+                link = element.get("link") if element is not None else None
+                if link not in self.links:
+                    given = f"no <{end}>" if element is None else f"<{end} link='{link}'>, which is not a link"
+                    raise InvalidConfig(f"{source}: joint '{name}' has {given}")
+                ends[end] = link
+            if ends["child"] in self.parent_joint:
+                raise InvalidConfig(f"{source}: link '{ends['child']}' is the child of two joints ('{self.parent_joint[ends['child']].get('name')}' and '{name}')")
+            self.parent_joint[ends["child"]] = j
+            self.children[ends["parent"]].append(j)
+        roots = [n for n in self.links if n not in self.parent_joint]
+        if len(roots) != 1:
+            raise InvalidConfig(f"{source}: a URDF is one tree of links, but it has {len(roots)} root links ({', '.join(roots) or 'a cycle'})")
+        self.root = roots[0]
+
+    def parent(self, link: str) -> str | None:
+        j = self.parent_joint.get(link)
+        return j.find("parent").get("link") if j is not None else None  # type: ignore[union-attr]
+
+    def ancestors(self, link: str) -> list[str]:
+        out = []
+        while (link := self.parent(link)) is not None:  # type: ignore[assignment]
+            out.append(link)
+        return out
+
+    def chain(self, link: str) -> list[ET.Element]:
+        """The joints from the root down to ``link``."""
+        out = []
+        while link in self.parent_joint:
+            out.append(self.parent_joint[link])
+            link = self.parent(link)  # type: ignore[assignment]
+        return out[::-1]
+
+    def world(self) -> dict[str, np.ndarray]:
+        """Every link frame in the root frame at the zero pose."""
+        frames = {self.root: np.eye(4)}
+        todo = [self.root]
+        while todo:
+            link = todo.pop()
+            for j in self.children[link]:
+                child = j.find("child").get("link")  # type: ignore[union-attr]
+                frames[child] = frames[link] @ _transform(j.find("origin"))
+                todo.append(child)
+        return frames
+
+    def subtree(self, link: str) -> list[str]:
+        out, todo = [], [link]
+        while todo:
+            n = todo.pop()
+            out.append(n)
+            todo += [j.find("child").get("link") for j in self.children[n]]  # type: ignore[union-attr,misc]
+        return out
+
+
+def _mass(link: ET.Element) -> float:
+    mass = link.find("inertial/mass")
+    try:
+        return float(mass.get("value", "0")) if mass is not None else 0.0
+    except ValueError:
+        return 0.0
+
+
+# -- the draft ----------------------------------------------------------------------------------
+
+
+def _draft(source: Path, root: ET.Element, name: str, folder: Path, packages: Mapping[str, Path]) -> ImportReport:
+    guesses: list[str] = []
+    warnings: list[str] = []
+    tree = _Tree(source, root)
+    # a massless root on one fixed joint (base_footprint, world) carries nothing: the base is its child
+    while _mass(tree.links[tree.root]) == 0 and len(tree.children[tree.root]) == 1 and tree.children[tree.root][0].get("type") == "fixed":
+        dummy, joint = tree.root, tree.children[tree.root][0]
+        child = joint.find("child").get("link")  # type: ignore[union-attr]
+        if tree.links[dummy].find("collision") is not None:
+            break
+        root.remove(tree.links[dummy])
+        root.remove(joint)
+        guesses.append(
+            f"base_link = '{child}': the URDF's root '{dummy}' has no mass and hangs on one fixed joint '{joint.get('name')}', "
+            f"so it was left out and '{child}' is the root (every engine's floating base is the root link)"
+        )
+        tree = _Tree(source, root)
+    base = tree.root
+    if not guesses:
+        guesses.append(f"base_link = '{base}': the URDF's root link")
+    for link_name, link in tree.links.items():
+        if _mass(link) > 0 or link_name == base:
+            continue
+        joint = tree.parent_joint[link_name]
+        if joint.get("type") == "fixed" and link.find("inertial") is None:
+            inertial = ET.SubElement(link, "inertial")
+            ET.SubElement(inertial, "origin", xyz="0 0 0", rpy="0 0 0")
+            ET.SubElement(inertial, "mass", value="0")
+            ET.SubElement(inertial, "inertia", ixx="0", ixy="0", ixz="0", iyy="0", iyz="0", izz="0")
+            guesses.append(
+                f"link '{link_name}' (fixed joint '{joint.get('name')}', a frame such as a sensor's) has no <inertial>: "
+                "it was given an explicit zero one, because PyBullet gives a link without <inertial> 1 kg, fixed or not"
+            )
+        elif joint.get("type") != "fixed":
+            warnings.append(
+                f"link '{link_name}' on the movable joint '{joint.get('name')}' has no mass: give it the <inertial> of its part "
+                "(PyBullet would give it 1 kg; robots check fails until then)"
+            )
+    if _mass(tree.links[base]) == 0:
+        warnings.append(f"the base link '{base}' has no mass: give it its <inertial> (robots check fails until then)")
+    meshes = _copy_meshes(source, root, folder, packages)
+    urdf = folder / f"{name}.urdf"
+    ET.indent(root, space="  ")
+    urdf.write_text('<?xml version="1.0"?>\n<!-- drafted by lccfw robots import from ' + source.name + " -->\n" + ET.tostring(root, encoding="unicode") + "\n")
+    frames = tree.world()
+    points = {n: _collision_points(tree.links[n], folder) for n in tree.links}
+    feet = _feet(tree, frames, points, guesses, warnings)
+    soles = {f: _sole(f, frames[f], points[f], warnings) for f in feet}
+    lowest = min(float((frames[f] @ np.append(c, 1.0))[2]) for f, (c, _) in soles.items())
+    for f, (c, _) in soles.items():
+        z = float((frames[f] @ np.append(c, 1.0))[2]) - lowest
+        if z > 0.002:
+            warnings.append(f"the {f} sole is {z * 1000:.1f} mm above the lowest sole at the zero pose: give standing.joints that level the feet")
+    height = -lowest
+    guesses.append(f"standing.base_position = [0, 0, {height:.4f}]: puts the lowest sole on the floor with every joint at 0")
+    limits = _limit_warnings(tree, warnings)
+    task = _task(tree, frames, feet, guesses, warnings)
+    (folder / "robot.toml").write_text(_robot_toml(name, urdf.name, base, feet, soles, height, limits, task, source))
+    return ImportReport(folder, name, urdf, base, tuple(feet), tuple(meshes), tuple(guesses), tuple(warnings))
+
+
+def _resolve(source: Path, filename: str, packages: Mapping[str, Path]) -> Path:
+    if filename.startswith("package://"):
+        package, _, rest = filename[len("package://"):].partition("/")
+        if package not in packages:
+            raise InvalidConfig(_unknown_package(source, package, f"in the mesh '{filename}'"))
+        return packages[package] / rest
+    if filename.startswith("file://"):
+        return Path(filename[len("file://"):])
+    if "://" in filename:
+        raise InvalidConfig(f"{source}: mesh '{filename}' has a scheme lccfw cannot resolve (package://, file:// or a path)")
+    path = Path(filename)
+    return path if path.is_absolute() else source.resolve().parent / path
+
+
+def _copy_meshes(source: Path, root: ET.Element, folder: Path, packages: Mapping[str, Path]) -> list[str]:
+    """Every ``<mesh>`` copied (or converted to STL) into ``folder/meshes/``, its filename rewritten."""
+    done: dict[Path, str] = {}
+    lines = []
+    for mesh in root.iter("mesh"):
+        filename = mesh.get("filename", "")
+        path = _resolve(source, filename, packages).resolve()
+        if path not in done:
+            if not path.is_file():
+                raise InvalidConfig(f"{source}: mesh '{filename}' not found (looked for {path})")
+            suffix = path.suffix.lower()
+            target_suffix = suffix if suffix in MESH_FORMATS else ".stl"
+            stem, k = re.sub(r"[^A-Za-z0-9_.-]+", "_", path.stem), 1
+            relative = f"meshes/{stem}{target_suffix}"
+            while relative in done.values():
+                k += 1
+                relative = f"meshes/{stem}_{k}{target_suffix}"
+            target = folder / relative
+            target.parent.mkdir(exist_ok=True)
+            if suffix in MESH_FORMATS:
+                shutil.copyfile(path, target)
+                lines.append(f"{filename} -> {relative} (copied)")
+            else:
+                scale = _convert_mesh(source, filename, path, target)
+                lines.append(f"{filename} -> {relative} (converted from {suffix[1:].upper()}" + (f", unit {scale:g} m" if scale != 1 else "") + ")")
+            done[path] = relative
+        mesh.set("filename", done[path])
+    return lines
+
+
+def _convert_mesh(source: Path, filename: str, path: Path, target: Path) -> float:
+    """``path`` written as the STL ``target`` (every node of a scene, with its transform); the
+    factor its COLLADA ``<unit meter>`` applies, as PyBullet applies it (the ``<up_axis>`` is ignored:
+    PyBullet ignores it too, measured)."""
+    import logging
+
+    try:
+        import trimesh
+    except ImportError:
+        raise InvalidConfig(f"{source}: mesh '{filename}' is {path.suffix[1:].upper()}, which MuJoCo cannot read; converting it needs 'trimesh' (pip install trimesh pycollada)") from None
+    logging.getLogger("trimesh").setLevel(logging.ERROR)
+    scale = 1.0
+    if path.suffix.lower() == ".dae":
+        try:
+            unit = next((e for e in ET.parse(path).getroot().iter() if e.tag.endswith("}unit") or e.tag == "unit"), None)
+        except ET.ParseError as exc:
+            raise InvalidConfig(f"{path} (mesh '{filename}' of {source.name}) is not well-formed COLLADA XML: {exc}") from None
+        if unit is not None and unit.get("meter"):
+            scale = float(unit.get("meter"))  # type: ignore[arg-type]
+    try:
+        mesh = trimesh.load(str(path), force="mesh")
+    except Exception as exc:  # trimesh raises many kinds (ValueError, KeyError, its loaders' own)
+        raise InvalidConfig(f"{path} (mesh '{filename}' of {source.name}) cannot be read as a mesh: {type(exc).__name__}: {exc}") from None
+    if not hasattr(mesh, "vertices") or len(mesh.vertices) == 0:
+        raise InvalidConfig(f"{path} (mesh '{filename}' of {source.name}) has no triangles")
+    if scale != 1.0:
+        mesh.apply_scale(scale)
+    mesh.export(str(target))
+    return scale
+
+
+def _collision_points(link: ET.Element, folder: Path) -> np.ndarray:
+    """Points (k, 3) in the link frame that bound the link's collision geometry."""
+    pts = []
+    for col in link.findall("collision"):
+        t = _transform(col.find("origin"))
+        geom = col.find("geometry")
+        if geom is None or len(geom) == 0:
+            continue
+        shape = geom[0]
+        if shape.tag == "box":
+            half = _floats(shape.get("size"), 3, "0 0 0") / 2
+            local = np.array([[sx, sy, sz] for sx in (-1, 1) for sy in (-1, 1) for sz in (-1, 1)]) * half
+        elif shape.tag == "cylinder":
+            r, half_length = float(shape.get("radius", "0")), float(shape.get("length", "0")) / 2
+            a = np.linspace(0, 2 * np.pi, 32, endpoint=False)
+            ring = np.column_stack([r * np.cos(a), r * np.sin(a)])
+            local = np.vstack([np.column_stack([ring, np.full(32, z)]) for z in (-half_length, half_length)])
+        elif shape.tag == "sphere":
+            r = float(shape.get("radius", "0"))
+            local = np.vstack([np.eye(3) * r, -np.eye(3) * r])
+        elif shape.tag == "mesh":
+            import trimesh
+
+            local = np.asarray(trimesh.load(str(folder / shape.get("filename", "")), force="mesh").vertices, dtype=float)
+            local = local * _floats(shape.get("scale"), 3, "1 1 1")
+        else:
+            continue
+        pts.append(local @ t[:3, :3].T + t[:3, 3])
+    return np.vstack(pts) if pts else np.zeros((0, 3))
+
+
+def _feet(tree: _Tree, frames: dict[str, np.ndarray], points: dict[str, np.ndarray], guesses: list[str], warnings: list[str]) -> list[str]:
+    """The lowest links at the zero pose, one per leg (the link nearest the root of each chain of
+    low links: a toe below its foot belongs to the foot's leg)."""
+    low = {n: float((p @ frames[n][:3, :3].T + frames[n][:3, 3])[:, 2].min()) for n, p in points.items() if len(p)}
+    if not low:
+        raise InvalidConfig("the URDF has no <collision> geometry: lccfw needs the feet's collision shapes to find the feet and their soles")
+    floor = min(low.values())
+    candidates = [n for n, z in low.items() if z <= floor + FOOT_TOLERANCE]
+    feet = [n for n in candidates if not any(a in candidates for a in tree.ancestors(n))]
+    others = sorted(set(candidates) - set(feet))
+    feet.sort(key=lambda n: -frames[n][1, 3])  # left (+y) first
+    guesses.append(
+        f"feet = {json.dumps(feet)}: the links whose collision geometry reaches within {FOOT_TOLERANCE * 1000:g} mm of the lowest point "
+        "at the zero pose, one per leg (floor contact of any other link is a fall)"
+    )
+    if others:
+        warnings.append(f"links {', '.join(others)} also reach the floor below their foot: a foot link's children touching the floor count as a fall; check feet")
+    if len(feet) != 2:
+        warnings.append(f"found {len(feet)} feet ({', '.join(feet)}), a biped has two: check feet and the zero pose (legs straight, soles level?)")
+    return feet
+
+
+def _sole(foot: str, frame: np.ndarray, pts: np.ndarray, warnings: list[str]) -> tuple[np.ndarray, np.ndarray]:
+    """The sole rectangle of a foot in its link frame: the bounds, seen from above, of its
+    collision geometry within :data:`SOLE_DEPTH` of its lowest point."""
+    if frame[2, 2] < 0.9999:
+        warnings.append(f"the {foot} frame is tilted at the zero pose (its z axis is {np.round(frame[:3, 2], 3).tolist()}): its sole rectangle, drafted in that frame, cannot be level; give [sole.{foot}] by hand")
+    bottom = pts[pts[:, 2] <= pts[:, 2].min() + SOLE_DEPTH]
+    lo, hi = bottom.min(axis=0), bottom.max(axis=0)
+    center = np.array([(lo[0] + hi[0]) / 2, (lo[1] + hi[1]) / 2, pts[:, 2].min()])
+    half = np.maximum((hi[:2] - lo[:2]) / 2, 1e-4)
+    return center, half
+
+
+def _limit_warnings(tree: _Tree, warnings: list[str]) -> dict[str, list[str]]:
+    """Joints whose ``<limit>`` is missing, zero or a placeholder: joint -> the keys to give."""
+    from lccfw.robot import PLACEHOLDER_LIMIT
+
+    todo: dict[str, list[str]] = {}
+    for j in tree.joints:
+        if j.get("type") not in ("revolute", "continuous"):
+            continue
+        name, limit = j.get("name", ""), j.find("limit")
+        if limit is None:
+            todo[name] = ["lower", "upper", "effort", "velocity"] if j.get("type") == "revolute" else ["effort", "velocity"]
+            warnings.append(f"joint '{name}' has no <limit>: its motor would have 0 N m; give [limits.{name}] {', '.join(todo[name])}")
+            continue
+        for key in ("effort", "velocity"):
+            try:
+                value = float(limit.get(key, "0"))
+            except ValueError:
+                value = 0.0
+            if not 0 < value < PLACEHOLDER_LIMIT:
+                todo.setdefault(name, []).append(key)
+        if name in todo:
+            keys = ", ".join(f"{k} {limit.get(k, 'missing')}" for k in todo[name])
+            warnings.append(f"joint '{name}' has {keys}: a placeholder or zero limit; give the actuator's real one in [limits]")
+    return todo
+
+
+def _axis_world(frames: dict[str, np.ndarray], joint: ET.Element) -> np.ndarray:
+    child = joint.find("child").get("link")  # type: ignore[union-attr]
+    axis = _floats(joint.find("axis").get("xyz") if joint.find("axis") is not None else None, 3, "1 0 0")
+    a = frames[child][:3, :3] @ axis
+    return a / (np.linalg.norm(a) or 1.0)
+
+
+def _task(tree: _Tree, frames: dict[str, np.ndarray], feet: list[str], guesses: list[str], warnings: list[str]) -> dict | None:
+    """The one-leg task's joints and set points, found from the axes: lift the left foot (the
+    first); the hip and knee are the first two pitch (y-axis) joints on its chain; the back is the
+    roll (x-axis) joint above no foot that carries the most mass."""
+    if len(feet) != 2:
+        warnings.append("no [task] table drafted (it needs two feet): give task joints, set points and lifted_foot by hand")
+        return None
+    lifted = feet[0]
+    chain = [j for j in tree.chain(lifted) if j.get("type") == "revolute"]
+    pitch = [j for j in chain if abs(_axis_world(frames, j)[1]) > 0.9]
+    leg_links = {a for f in feet for a in [f, *tree.ancestors(f)]}
+    total = sum(_mass(link) for link in tree.links.values())
+    rolls = []
+    for j in tree.joints:
+        child = j.find("child").get("link")  # type: ignore[union-attr]
+        if j.get("type") == "revolute" and child not in leg_links and abs(_axis_world(frames, j)[0]) > 0.9:
+            rolls.append((sum(_mass(tree.links[n]) for n in tree.subtree(child)), j))
+    rolls.sort(key=lambda r: -r[0])
+    if len(pitch) < 2 or not rolls or rolls[0][0] < 0.2 * total:
+        missing = "a back roll joint carrying the upper body" if len(pitch) >= 2 else f"two pitch joints on the chain of {lifted}"
+        warnings.append(f"no [task] table drafted: found no {missing}; give task joints, set points and lifted_foot by hand")
+        return None
+    back, hip, knee = rolls[0][1], pitch[0], pitch[1]
+    stance_side = -1.0 if frames[lifted][1, 3] > frames[feet[1]][1, 3] else 1.0  # the stance foot's side: -y when lifting the left
+    # positive rotation about world axis a moves a point above (0, 0, 1) by a x z = (a_y, -a_x, 0)
+    # and a point below by (-a_y, a_x, 0): the back tilts toward the stance side, the thigh swings
+    # forward (+x), the shank folds back (-x)
+    signs = {
+        "back": np.sign(-_axis_world(frames, back)[0] * stance_side),
+        "hip": np.sign(-_axis_world(frames, hip)[1]),
+        "knee": np.sign(_axis_world(frames, knee)[1]),
+    }
+    joints, setpoints = [], []
+    for role, j in (("back", back), ("hip", hip), ("knee", knee)):
+        value = float(signs[role] * TASK_SETPOINTS[role])
+        limit = j.find("limit")
+        if limit is not None and j.get("type") == "revolute":
+            lo, hi = float(limit.get("lower", "0")), float(limit.get("upper", "0"))
+            if not lo <= value <= hi:
+                clipped = round(0.9 * (hi if value > 0 else lo), 3)
+                warnings.append(f"task set point of '{j.get('name')}' {value:+g} rad is outside its range [{lo:g}, {hi:g}]: drafted {clipped:+g}")
+                value = clipped
+        joints.append(j.get("name", ""))
+        setpoints.append(value)
+    guesses.append(
+        f"[task]: lift {lifted}; back '{joints[0]}' {setpoints[0]:+g} rad (the roll joint carrying the most mass, tilting toward the stance foot), "
+        f"hip '{joints[1]}' {setpoints[1]:+g} (forward), knee '{joints[2]}' {setpoints[2]:+g} (folding back), from the joint axes"
+    )
+    return {"joints": joints, "setpoints": setpoints, "lifted_foot": lifted, "suspended_joints": joints[1:]}
+
+
+def _toml_list(values: Sequence) -> str:
+    return "[" + ", ".join(json.dumps(v) if isinstance(v, str) else f"{float(v):.6g}" for v in values) + "]"
+
+
+def _robot_toml(
+    name: str, urdf: str, base: str, feet: list[str], soles: dict, height: float, limits: dict[str, list[str]], task: dict | None, source: Path
+) -> str:
+    lines = [
+        f"# Drafted by `lccfw robots import` from {source.name}. Check every value, then run",
+        f"#   lccfw robots check --robot <this folder>",
+        "# The keys are documented in lccfw's robots/README.md.",
+        f"name = {json.dumps(name)}",
+        f"urdf = {json.dumps(urdf)}",
+        f"base_link = {json.dumps(base)}",
+        f"feet = {_toml_list(feet)}                 # the lowest links at the zero pose",
+        "",
+        "[sole]                                    # each foot's collision geometry, its bottom seen from above [m]",
+    ]
+    first_c, first_h = soles[feet[0]]
+    lines += [f"center = {_toml_list(first_c)}", f"half_extents = {_toml_list(first_h)}"]
+    for foot in feet[1:]:
+        c, h = soles[foot]
+        if not (np.allclose(c, first_c, atol=1e-6) and np.allclose(h, first_h, atol=1e-6)):
+            lines += ["", f"[sole.{foot}]", f"center = {_toml_list(c)}", f"half_extents = {_toml_list(h)}"]
+    lines += [
+        "",
+        "[standing]",
+        f"base_position = {_toml_list([0.0, 0.0, round(height, 6)])}    # the lowest sole on the floor at the zero pose",
+        "joints = {}                               # every joint at 0",
+    ]
+    if limits:
+        lines += ["", "# Limits missing, zero or placeholders in the URDF: give the actuators' real ones, e.g.", "# [limits]", "# effort = 4.0       # [N m], every revolute joint", "# velocity = 6.0     # [rad/s]"]
+        for joint, keys in limits.items():
+            lines += [f"# [limits.{joint}]"] + [f"# {k} = ..." for k in keys]
+    if task is not None:
+        lines += [
+            "",
+            "[task]                                    # the one-leg task on this robot (guessed from the joint axes: check)",
+            f"joints = {_toml_list(task['joints'])}",
+            f"setpoints = {_toml_list(task['setpoints'])}",
+            f"lifted_foot = {json.dumps(task['lifted_foot'])}",
+            f"suspended_joints = {_toml_list(task['suspended_joints'])}",
+        ]
+    return "\n".join(lines) + "\n"
