@@ -25,6 +25,7 @@ import numpy as np
 if TYPE_CHECKING:
     from lccfw.config import Config
     from lccfw.episode import EpisodeResult
+    from lccfw.robot_import import ImportReport
     from lccfw.study_summary import StudySummary
 
 __all__ = ["LearnedController", "RunRecord", "RunEvaluation", "load_run", "learn", "compare", "run_study", "study_summary"]
@@ -256,3 +257,16 @@ def study_summary(out: str | Path) -> StudySummary:
     from lccfw.study_summary import write_summary
 
     return write_summary(Path(out))
+
+
+def import_robot(
+    source: str | Path, out: str | Path, *, name: str | None = None, packages: dict[str, str | Path] | None = None
+) -> ImportReport:
+    """Draft the robot folder ``out`` from a URDF or xacro, as ``lccfw robots import`` does: the
+    URDF with its meshes copied into ``out/meshes/`` (DAE converted to STL) and a ``robot.toml``
+    guessed from the geometry. ``packages`` maps ROS package names to folders (``--package``).
+    Returns a :class:`lccfw.robot_import.ImportReport` (``guesses`` and ``warnings`` to check);
+    then ``lccfw robots check --robot OUT``."""
+    from lccfw.robot_import import import_robot as _import
+
+    return _import(source, out, name=name, packages=packages)
