@@ -485,13 +485,14 @@ def _sole(foot: str, frame: np.ndarray, pts: np.ndarray, warnings: list[str]) ->
 
 
 def _limit_warnings(tree: _Tree, warnings: list[str]) -> dict[str, list[str]]:
-    """Joints whose ``<limit>`` is missing, zero or a placeholder: joint -> the keys to give."""
+    """Joints whose ``<limit>`` is missing, zero or a placeholder: joint -> the keys to give
+    (``"*"`` -> the keys every revolute joint lacks, for one ``[limits]`` line each)."""
     from lccfw.robot import PLACEHOLDER_LIMIT
 
     todo: dict[str, list[str]] = {}
-    for j in tree.joints:
-        if j.get("type") not in ("revolute", "continuous"):
-            continue
+    bad: dict[tuple[str, str], list[str]] = {}  # (key, value) -> joints
+    joints = [j for j in tree.joints if j.get("type") in ("revolute", "continuous")]
+    for j in joints:
         name, limit = j.get("name", ""), j.find("limit")
         if limit is None:
             todo[name] = ["lower", "upper", "effort", "velocity"] if j.get("type") == "revolute" else ["effort", "velocity"]
@@ -504,9 +505,15 @@ def _limit_warnings(tree: _Tree, warnings: list[str]) -> dict[str, list[str]]:
                 value = 0.0
             if not 0 < value < PLACEHOLDER_LIMIT:
                 todo.setdefault(name, []).append(key)
-        if name in todo:
-            keys = ", ".join(f"{k} {limit.get(k, 'missing')}" for k in todo[name])
-            warnings.append(f"joint '{name}' has {keys}: a placeholder or zero limit; give the actuator's real one in [limits]")
+                bad.setdefault((key, limit.get(key, "missing")), []).append(name)
+    for (key, value), names in bad.items():
+        unit = "N m" if key == "effort" else "rad/s"
+        which = f"every joint ({len(names)})" if len(names) == len(joints) else ", ".join(f"'{n}'" for n in names)
+        warnings.append(f"{which} has {key} limit {value} {unit}, a placeholder or zero: give the actuators' real {key} in [limits]")
+    every = [k for k in ("effort", "velocity") if all(k in todo.get(j.get("name", ""), []) for j in joints)]
+    if every:
+        todo = {n: [k for k in keys if k not in every] for n, keys in todo.items()}
+        todo = {"*": every, **{n: keys for n, keys in todo.items() if keys}}
     return todo
 
 
@@ -535,20 +542,30 @@ def _task(tree: _Tree, frames: dict[str, np.ndarray], feet: list[str], guesses: 
         if j.get("type") == "revolute" and child not in leg_links and abs(_axis_world(frames, j)[0]) > 0.9:
             rolls.append((sum(_mass(tree.links[n]) for n in tree.subtree(child)), j))
     rolls.sort(key=lambda r: -r[0])
-    if len(pitch) < 2 or not rolls or rolls[0][0] < 0.2 * total:
-        missing = "a back roll joint carrying the upper body" if len(pitch) >= 2 else f"two pitch joints on the chain of {lifted}"
-        warnings.append(f"no [task] table drafted: found no {missing}; give task joints, set points and lifted_foot by hand")
+    if len(pitch) < 2:
+        warnings.append(f"no [task] table drafted: found no two pitch joints on the chain of {lifted}; give task joints, set points and lifted_foot by hand")
         return None
-    back, hip, knee = rolls[0][1], pitch[0], pitch[1]
     stance_side = -1.0 if frames[lifted][1, 3] > frames[feet[1]][1, 3] else 1.0  # the stance foot's side: -y when lifting the left
     # positive rotation about world axis a moves a point above (0, 0, 1) by a x z = (a_y, -a_x, 0)
     # and a point below by (-a_y, a_x, 0): the back tilts toward the stance side, the thigh swings
     # forward (+x), the shank folds back (-x)
-    signs = {
-        "back": np.sign(-_axis_world(frames, back)[0] * stance_side),
-        "hip": np.sign(-_axis_world(frames, hip)[1]),
-        "knee": np.sign(_axis_world(frames, knee)[1]),
-    }
+    if rolls and rolls[0][0] >= 0.2 * total:
+        back = rolls[0][1]
+        back_sign, back_why = np.sign(-_axis_world(frames, back)[0] * stance_side), "the roll joint carrying the most mass, tilting toward the stance foot"
+    else:
+        stance_rolls = [j for j in tree.chain(feet[1]) if j.get("type") == "revolute" and abs(_axis_world(frames, j)[0]) > 0.9]
+        if not stance_rolls:
+            warnings.append("no [task] table drafted: found no back roll joint and no hip roll joint; give task joints, set points and lifted_foot by hand")
+            return None
+        back = stance_rolls[0]
+        # the stance leg stays put: the body above its hip turns by minus the joint's angle
+        back_sign, back_why = np.sign(_axis_world(frames, back)[0] * stance_side), "the stance hip's roll, tilting the body toward the stance foot"
+        warnings.append(
+            f"the robot has no back roll joint carrying the upper body: the [task] shifts the body with the stance hip roll '{back.get('name')}' instead; "
+            "check the task joints and set points"
+        )
+    hip, knee = pitch[0], pitch[1]
+    signs = {"back": back_sign, "hip": np.sign(-_axis_world(frames, hip)[1]), "knee": np.sign(_axis_world(frames, knee)[1])}
     joints, setpoints = [], []
     for role, j in (("back", back), ("hip", hip), ("knee", knee)):
         value = float(signs[role] * TASK_SETPOINTS[role])
@@ -562,7 +579,7 @@ def _task(tree: _Tree, frames: dict[str, np.ndarray], feet: list[str], guesses: 
         joints.append(j.get("name", ""))
         setpoints.append(value)
     guesses.append(
-        f"[task]: lift {lifted}; back '{joints[0]}' {setpoints[0]:+g} rad (the roll joint carrying the most mass, tilting toward the stance foot), "
+        f"[task]: lift {lifted}; '{joints[0]}' {setpoints[0]:+g} rad ({back_why}), "
         f"hip '{joints[1]}' {setpoints[1]:+g} (forward), knee '{joints[2]}' {setpoints[2]:+g} (folding back), from the joint axes"
     )
     return {"joints": joints, "setpoints": setpoints, "lifted_foot": lifted, "suspended_joints": joints[1:]}
@@ -599,9 +616,12 @@ def _robot_toml(
         "joints = {}                               # every joint at 0",
     ]
     if limits:
-        lines += ["", "# Limits missing, zero or placeholders in the URDF: give the actuators' real ones, e.g.", "# [limits]", "# effort = 4.0       # [N m], every revolute joint", "# velocity = 6.0     # [rad/s]"]
+        units = {"effort": "[N m]", "velocity": "[rad/s]", "lower": "[rad]", "upper": "[rad]"}
+        lines += ["", "# Limits missing, zero or placeholders in the URDF: give the actuators' real ones (then remove the #)", "# [limits]"]
+        lines += [f"# {k} = ...      # {units[k]}, every revolute joint" for k in limits.get("*", [])]
         for joint, keys in limits.items():
-            lines += [f"# [limits.{joint}]"] + [f"# {k} = ..." for k in keys]
+            if joint != "*":
+                lines += [f"# [limits.{joint}]"] + [f"# {k} = ...      # {units[k]}" for k in keys]
     if task is not None:
         lines += [
             "",

@@ -1,6 +1,7 @@
 """lccfw robots import: a robot folder drafted from a URDF or a xacro with its meshes."""
 
 import json
+import shutil
 import subprocess
 import sys
 import tomllib
@@ -61,11 +62,11 @@ def test_import_leaves_out_a_massless_root_and_gives_a_massless_fixed_link_an_ex
         "  - link 'imu' (fixed joint 'imu_fixed', a frame such as a sensor's) has no <inertial>: it was given an explicit zero one, "
         "because PyBullet gives a link without <inertial> 1 kg, fixed or not"
     ) in res.output.splitlines()
-    assert "  - joint 'hip' has effort 1000: a placeholder or zero limit; give the actuator's real one in [limits]" in res.output.splitlines()
+    assert "  - 'hip' has effort limit 1000 N m, a placeholder or zero: give the actuators' real effort in [limits]" in res.output.splitlines()
     text = (out / "mine.urdf").read_text()
     assert "base_footprint" not in text
     toml = (out / "robot.toml").read_text()
-    assert "# [limits]\n# effort = 4.0       # [N m], every revolute joint\n" in toml and "# [limits.hip]\n# effort = ...\n" in toml
+    assert "# [limits]\n# [limits.hip]\n# effort = ...      # [N m]\n" in toml
     d = load_description(out)
     assert d.name == "mine" and d.links[0] == "base" and "imu" in d.links
     from lccfw.parity import model_infos, model_problems
@@ -226,3 +227,22 @@ def test_mini13_runs_the_protocol_with_its_task_table_alone(mini13, backend):
 def test_mini13_meshes_are_those_its_generator_writes():
     proc = subprocess.run([sys.executable, str(SOURCE / "generate_meshes.py"), "--check"], capture_output=True, text=True, timeout=120)
     assert proc.returncode == 0, proc.stdout + proc.stderr
+
+
+def test_a_robot_without_a_back_joint_gets_the_stance_hip_roll_and_one_line_for_limits_every_joint_lacks(tmp_path):
+    folder = tmp_path / "vendor"
+    shutil.copytree(ROOT / "robots" / "mini13" / "meshes", folder / "meshes")
+    urdf = (ROOT / "robots" / "mini13" / "mini13.urdf").read_text().replace('<joint name="back_roll" type="revolute">', '<joint name="back_roll" type="fixed">')
+    (folder / "stiff.urdf").write_text(urdf.replace('effort="4.0"', 'effort="1000"'))
+    res = run(folder / "stiff.urdf", "--out", tmp_path / "robot")
+    assert res.exit_code == 0, res.output
+    lines = res.output.splitlines()
+    assert "  - every joint (12) has effort limit 1000 N m, a placeholder or zero: give the actuators' real effort in [limits]" in lines
+    assert (
+        "  - the robot has no back roll joint carrying the upper body: the [task] shifts the body with the stance hip roll 'right_hip_roll' instead; "
+        "check the task joints and set points"
+    ) in lines
+    meta = tomllib.loads((tmp_path / "robot" / "robot.toml").read_text())
+    # the right leg's roll axis is -x: +0.4 turns the planted leg inward, the body above it to the right
+    assert meta["task"]["joints"] == ["right_hip_roll", "left_hip_pitch", "left_knee_pitch"] and meta["task"]["setpoints"] == [0.4, 1.5, 1.5]
+    assert "# [limits]\n# effort = ...      # [N m], every revolute joint\n" in (tmp_path / "robot" / "robot.toml").read_text()
