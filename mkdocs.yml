@@ -33,6 +33,7 @@ nav:
   - Controllers and plugins: controllers.md
   - Writing a plugin: plugins.md
   - Same robot in every engine: engines.md
+  - Importing a robot: importing.md
   - Robustness: robustness.md
   - Studies: studies.md
   - Seeing the motion: rendering.md
@@ -44,6 +45,7 @@ nav:
   - Layout: layout.md
   - Robot folders (robot.toml): robots/README.md
   - The robot humanoid25: robots/humanoid25/README.md
+  - The robot mini13: robots/mini13/README.md
   - Example plugins:
       - lccfw-pdgrav: plugins/lccfw-pdgrav/README.md
       - lccfw-cma: plugins/lccfw-cma/README.md

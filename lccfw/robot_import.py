@@ -170,7 +170,7 @@ def _expand_xacro(source: Path, packages: Mapping[str, Path]) -> str:
         while cause is not None and not isinstance(cause, _UnknownPackage):
             cause = getattr(cause, "exc", None) or cause.__cause__ or cause.__context__
         if isinstance(cause, _UnknownPackage):
-            raise InvalidConfig(_unknown_package(source, cause.package, "$(find ...)")) from None
+            raise InvalidConfig(_unknown_package(source, cause.package, f"in $(find {cause.package})")) from None
         where = xacro.filestack[-1] if getattr(xacro, "filestack", None) else None
         raise InvalidConfig(f"{where or source}: xacro cannot expand it: {exc}".replace("\n", " ")) from None
     finally:

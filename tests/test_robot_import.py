@@ -9,7 +9,7 @@ import tomllib
 import numpy as np
 import pytest
 import trimesh
-from helpers import ROOT, TINY_URDF
+from helpers import ROOT, TINY_URDF, doc_quote
 from typer.testing import CliRunner
 
 from lccfw.cli import app
@@ -138,7 +138,7 @@ def cases(tmp_path):
         "missing-mesh": (t / "nomesh.urdf", [], f"Error: {t / 'nomesh.urdf'}: mesh 'meshes/gone.stl' not found (looked for {t / 'meshes' / 'gone.stl'})"),
         "unknown-package": (t / "pkg.urdf", [], f"Error: {t / 'pkg.urdf'}: ROS package 'tiny_meshes' (in the mesh 'package://tiny_meshes/foot.stl') is not known: "
                             "pass --package tiny_meshes=DIR (the folder of that package)"),
-        "unknown-find": (t / "find.xacro", [], f"Error: {t / 'find.xacro'}: ROS package 'parts' ($(find ...)) is not known: pass --package parts=DIR (the folder of that package)"),
+        "unknown-find": (t / "find.xacro", [], f"Error: {t / 'find.xacro'}: ROS package 'parts' (in $(find parts)) is not known: pass --package parts=DIR (the folder of that package)"),
         "bad-dae": (t / "badmesh.urdf", [], f"Error: {t / 'foot.dae'} (mesh 'foot.dae' of badmesh.urdf) is not well-formed COLLADA XML: no element found: line 1, column 16"),
         "package-form": (t / "tiny.urdf", ["--package", "tiny"], "Error: --package 'tiny' must be NAME=DIR (a ROS package name and its folder, e.g. my_robot_description=./src/my_robot_description)"),
         "package-dir": (t / "tiny.urdf", ["--package", f"tiny={t / 'nowhere'}"], f"Error: --package tiny={t / 'nowhere'}: {t / 'nowhere'} is not a folder"),
@@ -199,7 +199,7 @@ def test_mini13_is_imported_from_its_xacro_as_the_committed_folder(mini13):
     meta = tomllib.loads((out / "robot.toml").read_text())
     assert meta["task"] == {"joints": ["back_roll", "left_hip_pitch", "left_knee_pitch"], "setpoints": [0.4, 1.5, 1.5], "lifted_foot": "left_foot",
                             "suspended_joints": ["left_hip_pitch", "left_knee_pitch"]}
-    assert meta["sole"]["center"] == [0.01, 0.005, -0.0325] and meta["sole"]["right_foot"]["center"] == [0.01, -0.005, -0.0325]  # mirrored soles
+    assert meta["sole"]["center"] == [0.01, -0.005, -0.0325] and meta["sole"]["right_foot"]["center"] == [0.01, 0.005, -0.0325]  # mirrored soles
 
 
 def test_mini13_passes_robots_check_on_both_engines(mini13):
@@ -246,3 +246,11 @@ def test_a_robot_without_a_back_joint_gets_the_stance_hip_roll_and_one_line_for_
     # the right leg's roll axis is -x: +0.4 turns the planted leg inward, the body above it to the right
     assert meta["task"]["joints"] == ["right_hip_roll", "left_hip_pitch", "left_knee_pitch"] and meta["task"]["setpoints"] == [0.4, 1.5, 1.5]
     assert "# [limits]\n# effort = ...      # [N m], every revolute joint\n" in (tmp_path / "robot" / "robot.toml").read_text()
+
+
+def test_the_error_the_import_page_quotes_is_the_one_the_import_prints(tmp_path, monkeypatch):
+    (tmp_path / "op3_description" / "urdf").mkdir(parents=True)
+    (tmp_path / "op3_description" / "urdf" / "robotis_op3.urdf.xacro").write_text(XACRO.replace("$(find parts)", "$(find op3_description)"))
+    monkeypatch.chdir(tmp_path)
+    res = run("op3_description/urdf/robotis_op3.urdf.xacro", "--out", "robots/op3")
+    assert res.exit_code == 2 and res.output.splitlines() == [doc_quote("docs/importing.md", "Error: op3_description")]

@@ -235,18 +235,18 @@
   </joint>
   <link name="left_foot">
     <inertial>
-      <origin rpy="0 0 0" xyz="0.01 0.005 -0.025" />
+      <origin rpy="0 0 0" xyz="0.01 -0.005 -0.025" />
       <mass value="0.12" />
       <inertia ixx="2.725e-05" ixy="0" ixz="0" iyy="0.00010225000000000002" iyz="0" izz="0.00012500000000000003" />
     </inertial>
     <visual>
-      <origin xyz="0.01 0.005 -0.025" />
+      <origin xyz="0.01 -0.005 -0.025" />
       <geometry>
         <mesh filename="meshes/foot.stl" />
       </geometry>
     </visual>
     <collision>
-      <origin xyz="0.01 0.005 -0.025" />
+      <origin xyz="0.01 -0.005 -0.025" />
       <geometry>
         <mesh filename="meshes/foot.stl" />
       </geometry>
@@ -352,18 +352,18 @@
   </joint>
   <link name="right_foot">
     <inertial>
-      <origin rpy="0 0 0" xyz="0.01 -0.005 -0.025" />
+      <origin rpy="0 0 0" xyz="0.01 0.005 -0.025" />
       <mass value="0.12" />
       <inertia ixx="2.725e-05" ixy="0" ixz="0" iyy="0.00010225000000000002" iyz="0" izz="0.00012500000000000003" />
     </inertial>
     <visual>
-      <origin xyz="0.01 -0.005 -0.025" />
+      <origin xyz="0.01 0.005 -0.025" />
       <geometry>
         <mesh filename="meshes/foot.stl" />
       </geometry>
     </visual>
     <collision>
-      <origin xyz="0.01 -0.005 -0.025" />
+      <origin xyz="0.01 0.005 -0.025" />
       <geometry>
         <mesh filename="meshes/foot.stl" />
       </geometry>

@@ -1,7 +1,7 @@
 <?xml version="1.0"?>
 <!-- One leg of mini13: hip roll, hip pitch, knee pitch, ankle pitch, ankle roll.
-     reflect = 1 for the left leg, -1 for the right: it mirrors the hip offset, the sole's outward
-     offset and the roll axes (positive roll swings either leg outward). -->
+     reflect = 1 for the left leg, -1 for the right: it mirrors the hip offset, the sole's
+     offset (inward) and the roll axes (positive roll swings either leg outward). -->
 <robot xmlns:xacro="http://www.ros.org/wiki/xacro">
   <xacro:macro name="box_inertia" params="m x y z">
     <inertia ixx="${m * (y * y + z * z) / 12}" ixy="0" ixz="0" iyy="${m * (x * x + z * z) / 12}" iyz="0" izz="${m * (x * x + y * y) / 12}"/>
@@ -88,14 +88,14 @@
       <dynamics damping="${damping}" friction="0"/>
     </joint>
     <link name="${side}_foot">
-      <!-- the sole sits 5 mm outward of the ankle: the two soles are mirror images -->
+      <!-- the sole sits 5 mm inward of the ankle: the two soles are mirror images -->
       <inertial>
-        <origin xyz="${foot_x} ${reflect * foot_y} ${-foot_z}" rpy="0 0 0"/>
+        <origin xyz="${foot_x} ${-reflect * foot_y} ${-foot_z}" rpy="0 0 0"/>
         <mass value="0.12"/>
         <xacro:box_inertia m="0.12" x="0.10" y="0.05" z="0.015"/>
       </inertial>
-      <visual><origin xyz="${foot_x} ${reflect * foot_y} ${-foot_z}"/><geometry><mesh filename="package://mini13_description/meshes/foot.stl"/></geometry></visual>
-      <collision><origin xyz="${foot_x} ${reflect * foot_y} ${-foot_z}"/><geometry><mesh filename="package://mini13_description/meshes/foot.stl"/></geometry></collision>
+      <visual><origin xyz="${foot_x} ${-reflect * foot_y} ${-foot_z}"/><geometry><mesh filename="package://mini13_description/meshes/foot.stl"/></geometry></visual>
+      <collision><origin xyz="${foot_x} ${-reflect * foot_y} ${-foot_z}"/><geometry><mesh filename="package://mini13_description/meshes/foot.stl"/></geometry></collision>
     </link>
   </xacro:macro>
 </robot>
