@@ -210,6 +210,7 @@ class _Tree:
     """The links and joints of a URDF, as a tree."""
 
     def __init__(self, source: Path, root: ET.Element) -> None:
+        self.source = source
         self.links = {link.get("name", ""): link for link in root.findall("link")}
         self.joints = root.findall("joint")
         self.parent_joint: dict[str, ET.Element] = {}
@@ -260,6 +261,10 @@ class _Tree:
             for j in self.children[link]:
                 child = j.find("child").get("link")  # type: ignore[union-attr]
                 frames[child] = frames[link] @ _transform(j.find("origin"))
+                if not np.all(np.isfinite(frames[child])):
+                    origin = j.find("origin")
+                    given = " ".join(f"{k}='{v}'" for k, v in (origin.attrib.items() if origin is not None else ()))
+                    raise InvalidConfig(f"{self.source}: joint '{j.get('name')}' has <origin {given}>, not three numbers each")
                 todo.append(child)
         return frames
 
@@ -328,7 +333,7 @@ def _draft(source: Path, root: ET.Element, name: str, folder: Path, packages: Ma
     ET.indent(root, space="  ")
     urdf.write_text('<?xml version="1.0"?>\n<!-- drafted by lccfw robots import from ' + source.name + " -->\n" + ET.tostring(root, encoding="unicode") + "\n")
     frames = tree.world()
-    points = {n: _collision_points(tree.links[n], folder) for n in tree.links}
+    points = {n: _collision_points(source, tree.links[n], folder) for n in tree.links}
     feet = _feet(tree, frames, points, guesses, warnings)
     soles = {f: _sole(f, frames[f], points[f], warnings) for f in feet}
     lowest = min(float((frames[f] @ np.append(c, 1.0))[2]) for f, (c, _) in soles.items())
@@ -419,9 +424,10 @@ def _convert_mesh(source: Path, filename: str, path: Path, target: Path) -> floa
     return scale
 
 
-def _collision_points(link: ET.Element, folder: Path) -> np.ndarray:
+def _collision_points(source: Path, link: ET.Element, folder: Path) -> np.ndarray:
     """Points (k, 3) in the link frame that bound the link's collision geometry."""
     pts = []
+    name = link.get("name", "")
     for col in link.findall("collision"):
         t = _transform(col.find("origin"))
         geom = col.find("geometry")
@@ -432,21 +438,31 @@ def _collision_points(link: ET.Element, folder: Path) -> np.ndarray:
             half = _floats(shape.get("size"), 3, "0 0 0") / 2
             local = np.array([[sx, sy, sz] for sx in (-1, 1) for sy in (-1, 1) for sz in (-1, 1)]) * half
         elif shape.tag == "cylinder":
-            r, half_length = float(shape.get("radius", "0")), float(shape.get("length", "0")) / 2
+            r, half_length = _floats(shape.get("radius"), 1, "nan")[0], _floats(shape.get("length"), 1, "nan")[0] / 2
             a = np.linspace(0, 2 * np.pi, 32, endpoint=False)
             ring = np.column_stack([r * np.cos(a), r * np.sin(a)])
             local = np.vstack([np.column_stack([ring, np.full(32, z)]) for z in (-half_length, half_length)])
         elif shape.tag == "sphere":
-            r = float(shape.get("radius", "0"))
+            r = _floats(shape.get("radius"), 1, "nan")[0]
             local = np.vstack([np.eye(3) * r, -np.eye(3) * r])
         elif shape.tag == "mesh":
             import trimesh
 
-            local = np.asarray(trimesh.load(str(folder / shape.get("filename", "")), force="mesh").vertices, dtype=float)
+            path = folder / shape.get("filename", "")
+            try:
+                local = np.asarray(trimesh.load(str(path), force="mesh").vertices, dtype=float).reshape(-1, 3)
+            except Exception as exc:  # trimesh raises many kinds for a file it cannot parse
+                raise InvalidConfig(f"{source}: the mesh of link '{name}' ({path.name}) cannot be read: {type(exc).__name__}: {exc}") from None
+            if not len(local):
+                raise InvalidConfig(f"{source}: the mesh of link '{name}' ({path.name}) has no vertices")
             local = local * _floats(shape.get("scale"), 3, "1 1 1")
         else:
             continue
-        pts.append(local @ t[:3, :3].T + t[:3, 3])
+        placed = local @ t[:3, :3].T + t[:3, 3]
+        if not np.all(np.isfinite(placed)):
+            attrs = " ".join(f"{k}='{v}'" for k, v in shape.attrib.items())
+            raise InvalidConfig(f"{source}: link '{name}' has a collision <{shape.tag} {attrs}> or <origin> that is not numbers")
+        pts.append(placed)
     return np.vstack(pts) if pts else np.zeros((0, 3))
 
 

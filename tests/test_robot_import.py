@@ -127,6 +127,11 @@ def cases(tmp_path):
     (tmp_path / "badmesh.urdf").write_text(FLAT.replace('<box size="0.1 0.06 0.02"/>', '<mesh filename="foot.dae"/>'))
     (tmp_path / "foot.dae").write_text("<COLLADA><asset>")
     (tmp_path / "tiny.urdf").write_text(FLAT)
+    (tmp_path / "size.urdf").write_text(FLAT.replace('<box size="0.1 0.06 0.02"/>', '<box size="0.1 0.06"/>'))
+    (tmp_path / "origin.urdf").write_text(FLAT.replace('<origin xyz="0 0 -0.2" rpy="0 0 0"/>', '<origin xyz="0 0 -0.2" rpy="0 zero 0"/>'))
+    (tmp_path / "stl.urdf").write_text(FLAT.replace('<box size="0.1 0.06 0.02"/>', '<mesh filename="foot.stl"/>'))
+    (tmp_path / "foot.stl").write_text("solid foot\nfacet normal 0 0 1\n")
+    (tmp_path / "orphan.urdf").write_text(FLAT.replace('<parent link="thigh"/>', ""))
     (tmp_path / "full").mkdir()
     (tmp_path / "full" / "robot.toml").write_text("")
     t = tmp_path
@@ -140,6 +145,10 @@ def cases(tmp_path):
                             "pass --package tiny_meshes=DIR (the folder of that package)"),
         "unknown-find": (t / "find.xacro", [], f"Error: {t / 'find.xacro'}: ROS package 'parts' (in $(find parts)) is not known: pass --package parts=DIR (the folder of that package)"),
         "bad-dae": (t / "badmesh.urdf", [], f"Error: {t / 'foot.dae'} (mesh 'foot.dae' of badmesh.urdf) is not well-formed COLLADA XML: no element found: line 1, column 16"),
+        "no-parent": (t / "orphan.urdf", [], f"Error: {t / 'orphan.urdf'}: joint 'knee' has no <parent>"),
+        "box-size": (t / "size.urdf", [], f"Error: {t / 'size.urdf'}: link 'foot' has a collision <box size='0.1 0.06'> or <origin> that is not numbers"),
+        "joint-origin": (t / "origin.urdf", [], f"Error: {t / 'origin.urdf'}: joint 'knee' has <origin xyz='0 0 -0.2' rpy='0 zero 0'>, not three numbers each"),
+        "bad-stl": (t / "stl.urdf", [], f"Error: {t / 'stl.urdf'}: the mesh of link 'foot' (foot.stl) has no vertices"),
         "package-form": (t / "tiny.urdf", ["--package", "tiny"], "Error: --package 'tiny' must be NAME=DIR (a ROS package name and its folder, e.g. my_robot_description=./src/my_robot_description)"),
         "package-dir": (t / "tiny.urdf", ["--package", f"tiny={t / 'nowhere'}"], f"Error: --package tiny={t / 'nowhere'}: {t / 'nowhere'} is not a folder"),
         "out-not-empty": (t / "tiny.urdf", ["--out", t / "full"], f"Error: --out {t / 'full'} exists and is not empty: give a new folder (the import never writes into an existing robot)"),
@@ -148,7 +157,7 @@ def cases(tmp_path):
 
 
 @pytest.mark.parametrize("case", ["missing", "not-urdf", "broken-xml", "not-robot", "missing-mesh", "unknown-package", "unknown-find", "bad-dae",
-                                  "package-form", "package-dir", "out-not-empty", "bad-name"])
+                                  "no-parent", "box-size", "joint-origin", "bad-stl", "package-form", "package-dir", "out-not-empty", "bad-name"])
 def test_a_bad_input_is_one_error_line_naming_the_file_and_leaves_no_folder(tmp_path, case):
     source, extra, expected = cases(tmp_path)[case]
     if "--out" not in extra:
