@@ -328,6 +328,10 @@ def _draft(source: Path, root: ET.Element, name: str, folder: Path, packages: Ma
             )
     if _mass(tree.links[base]) == 0:
         warnings.append(f"the base link '{base}' has no mass: give it its <inertial> (robots check fails until then)")
+    for element in root.findall("mujoco"):  # MuJoCo reads its own compiler options from a URDF; lccfw sets them
+        root.remove(element)
+        options = " ".join(f"{c.tag} {k}='{v}'" for c in element for k, v in c.attrib.items())
+        guesses.append(f"the URDF's <mujoco> element ({options or 'empty'}) was left out: lccfw sets MuJoCo's compiler options itself, and its meshdir would misplace meshes/")
     meshes = _copy_meshes(source, root, folder, packages)
     urdf = folder / f"{name}.urdf"
     ET.indent(root, space="  ")

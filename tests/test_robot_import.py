@@ -49,7 +49,7 @@ def test_import_leaves_out_a_massless_root_and_gives_a_massless_fixed_link_an_ex
     urdf = FLAT.replace('<robot name="tiny">', '<robot name="tiny">\n  <link name="base_footprint"/>\n'
                         '  <joint name="footprint" type="fixed"><parent link="base_footprint"/><child link="base"/><origin xyz="0 0 0.27"/></joint>')
     urdf = urdf.replace('<inertial><mass value="0.1"/><inertia ixx="1e-4" iyy="1e-4" izz="1e-4" ixy="0" ixz="0" iyz="0"/></inertial>', "")
-    urdf = urdf.replace('effort="5"', 'effort="1000"', 1)
+    urdf = urdf.replace('effort="5"', 'effort="1000"', 1).replace("</robot>", '  <mujoco><compiler meshdir="meshes" discardvisual="false"/></mujoco>\n</robot>')
     (tmp_path / "vendor.urdf").write_text(urdf)
     res = run(tmp_path / "vendor.urdf", "--out", tmp_path / "robot", "--name", "mine")
     assert res.exit_code == 0, res.output
@@ -63,8 +63,12 @@ def test_import_leaves_out_a_massless_root_and_gives_a_massless_fixed_link_an_ex
         "because PyBullet gives a link without <inertial> 1 kg, fixed or not"
     ) in res.output.splitlines()
     assert "  - 'hip' has effort limit 1000 N m, a placeholder or zero: give the actuators' real effort in [limits]" in res.output.splitlines()
+    assert (
+        "  - the URDF's <mujoco> element (compiler meshdir='meshes' compiler discardvisual='false') was left out: "
+        "lccfw sets MuJoCo's compiler options itself, and its meshdir would misplace meshes/"
+    ) in res.output.splitlines()
     text = (out / "mine.urdf").read_text()
-    assert "base_footprint" not in text
+    assert "base_footprint" not in text and "<mujoco" not in text
     toml = (out / "robot.toml").read_text()
     assert "# [limits]\n# [limits.hip]\n# effort = ...      # [N m]\n" in toml
     d = load_description(out)
