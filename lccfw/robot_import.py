@@ -407,7 +407,6 @@ def _convert_mesh(source: Path, filename: str, path: Path, target: Path) -> floa
         import trimesh
     except ImportError:
         raise InvalidConfig(f"{source}: mesh '{filename}' is {path.suffix[1:].upper()}, which MuJoCo cannot read; converting it needs 'trimesh' (pip install trimesh pycollada)") from None
-    logging.getLogger("trimesh").setLevel(logging.ERROR)
     scale = 1.0
     if path.suffix.lower() == ".dae":
         try:
@@ -416,10 +415,15 @@ def _convert_mesh(source: Path, filename: str, path: Path, target: Path) -> floa
             raise InvalidConfig(f"{path} (mesh '{filename}' of {source.name}) is not well-formed COLLADA XML: {exc}") from None
         if unit is not None and unit.get("meter"):
             scale = float(unit.get("meter"))  # type: ignore[arg-type]
+    log = logging.getLogger("trimesh")
+    level = log.level
+    log.setLevel(logging.ERROR)  # its warnings (e.g. a vertex-normal fallback without scipy) are not the user's concern
     try:
         mesh = trimesh.load(str(path), force="mesh")
     except Exception as exc:  # trimesh raises many kinds (ValueError, KeyError, its loaders' own)
         raise InvalidConfig(f"{path} (mesh '{filename}' of {source.name}) cannot be read as a mesh: {type(exc).__name__}: {exc}") from None
+    finally:
+        log.setLevel(level)
     if not hasattr(mesh, "vertices") or len(mesh.vertices) == 0:
         raise InvalidConfig(f"{path} (mesh '{filename}' of {source.name}) has no triangles")
     if scale != 1.0:

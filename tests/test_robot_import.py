@@ -267,3 +267,22 @@ def test_the_error_the_import_page_quotes_is_the_one_the_import_prints(tmp_path,
     monkeypatch.chdir(tmp_path)
     res = run("op3_description/urdf/robotis_op3.urdf.xacro", "--out", "robots/op3")
     assert res.exit_code == 2 and res.output.splitlines() == [doc_quote("docs/importing.md", "Error: op3_description")]
+
+
+def test_a_mass_of_zero_is_accepted_on_a_fixed_link_only(tmp_path):
+    from helpers import tiny_robot
+
+    from lccfw.exceptions import InvalidConfig
+    from lccfw.parity import model_problems
+
+    imu = '<inertial><mass value="0.1"/><inertia ixx="1e-4" iyy="1e-4" izz="1e-4" ixy="0" ixz="0" iyz="0"/></inertial>'
+    zero = '<inertial><mass value="0"/><inertia ixx="0" iyy="0" izz="0" ixy="0" ixz="0" iyz="0"/></inertial>'
+    sensor = tiny_robot(tmp_path / "sensor", lambda u: u.replace(imu, zero))
+    assert model_problems(load_description(sensor), ["hip"], [0.5]) == []
+    foot = '<mass value="0.3"/><inertia ixx="0.001" iyy="0.002" izz="0.0015" ixy="0" ixz="0" iyz="0"/>'
+    moving = tiny_robot(tmp_path / "moving", lambda u: u.replace(foot, '<mass value="0"/><inertia ixx="0" iyy="0" izz="0" ixy="0" ixz="0" iyz="0"/>'))
+    with pytest.raises(InvalidConfig) as err:
+        load_description(moving)
+    assert str(err.value) == (
+        f"{moving / 'tiny.urdf'}: link 'foot' has mass 0.0 kg; a mass must be finite and > 0 (or 0 on a link fixed to its parent, such as a sensor frame)"
+    )
