@@ -623,9 +623,9 @@ def _robot_toml(
         f"name = {json.dumps(name)}",
         f"urdf = {json.dumps(urdf)}",
         f"base_link = {json.dumps(base)}",
-        f"feet = {_toml_list(feet)}                 # the lowest links at the zero pose",
+        f"feet = {_toml_list(feet)}  # the lowest links at the zero pose, one per leg",
         "",
-        "[sole]                                    # each foot's collision geometry, its bottom seen from above [m]",
+        "[sole]  # each foot's collision geometry, its bottom seen from above, in the foot's frame [m]",
     ]
     first_c, first_h = soles[feet[0]]
     lines += [f"center = {_toml_list(first_c)}", f"half_extents = {_toml_list(first_h)}"]
@@ -636,8 +636,8 @@ def _robot_toml(
     lines += [
         "",
         "[standing]",
-        f"base_position = {_toml_list([0.0, 0.0, round(height, 6)])}    # the lowest sole on the floor at the zero pose",
-        "joints = {}                               # every joint at 0",
+        f"base_position = {_toml_list([0.0, 0.0, round(height, 6)])}  # the lowest sole on the floor at the zero pose",
+        "joints = {}  # every joint at 0",
     ]
     if limits:
         units = {"effort": "[N m]", "velocity": "[rad/s]", "lower": "[rad]", "upper": "[rad]"}
@@ -649,7 +649,7 @@ def _robot_toml(
     if task is not None:
         lines += [
             "",
-            "[task]                                    # the one-leg task on this robot (guessed from the joint axes: check)",
+            "[task]  # the one-leg task on this robot (guessed from the joint axes: check)",
             f"joints = {_toml_list(task['joints'])}",
             f"setpoints = {_toml_list(task['setpoints'])}",
             f"lifted_foot = {json.dumps(task['lifted_foot'])}",
