@@ -96,6 +96,20 @@ def write_mesh_package(tmp_path):
     return pkg
 
 
+def pybullet_bounds(mesh, folder):
+    import pybullet
+
+    urdf = folder / "one_mesh.urdf"
+    urdf.write_text(f'<robot name="m"><link name="a"><inertial><mass value="1"/><inertia ixx="1" iyy="1" izz="1" ixy="0" ixz="0" iyz="0"/></inertial>'
+                    f'<collision><geometry><mesh filename="{mesh}"/></geometry></collision></link></robot>')
+    client = pybullet.connect(pybullet.DIRECT)
+    try:
+        body = pybullet.loadURDF(str(urdf), physicsClientId=client)
+        return np.array(pybullet.getAABB(body, -1, physicsClientId=client)).ravel()
+    finally:
+        pybullet.disconnect(client)
+
+
 def test_import_copies_and_converts_the_meshes_and_both_engines_read_them(tmp_path):
     pkg = write_mesh_package(tmp_path)
     out = tmp_path / "robot"
@@ -106,6 +120,8 @@ def test_import_copies_and_converts_the_meshes_and_both_engines_read_them(tmp_pa
     assert sorted(p.name for p in (out / "meshes").iterdir()) == ["foot.stl", "thigh.stl"]
     assert 'filename="meshes/foot.stl"' in (out / "tiny.urdf").read_text()
     np.testing.assert_allclose(trimesh.load(str(out / "meshes" / "foot.stl")).bounds, [[-0.05, -0.03, -0.01], [0.05, 0.03, 0.01]])
+    # PyBullet, which reads DAE itself, sees the millimetre DAE and the converted STL alike
+    np.testing.assert_allclose(pybullet_bounds(pkg / "meshes" / "foot.dae", tmp_path), pybullet_bounds(out / "meshes" / "foot.stl", tmp_path), atol=1e-5)
     meta = tomllib.loads((out / "robot.toml").read_text())
     assert meta["sole"] == {"center": [0.02, 0, -0.02], "half_extents": [0.05, 0.03]}  # from the mesh's bounds, in metres
     res = CliRunner().invoke(app, ["robots", "check", "--robot", str(out)])
