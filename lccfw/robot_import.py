@@ -172,7 +172,7 @@ def _expand_xacro(source: Path, packages: Mapping[str, Path]) -> str:
         if isinstance(cause, _UnknownPackage):
             raise InvalidConfig(_unknown_package(source, cause.package, f"in $(find {cause.package})")) from None
         where = xacro.filestack[-1] if getattr(xacro, "filestack", None) else None
-        raise InvalidConfig(f"{where or source}: xacro cannot expand it: {exc}".replace("\n", " ")) from None
+        raise InvalidConfig(f"{where or source}: xacro cannot expand it: {' '.join(str(exc).split())}") from None
     finally:
         substitution_args._eval_find = saved[0]
         if saved[1] is not None:

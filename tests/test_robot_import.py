@@ -144,6 +144,7 @@ def cases(tmp_path):
     (tmp_path / "nomesh.urdf").write_text(FLAT.replace('<box size="0.1 0.06 0.02"/>', '<mesh filename="meshes/gone.stl"/>'))
     (tmp_path / "pkg.urdf").write_text(FLAT.replace('<box size="0.1 0.06 0.02"/>', '<mesh filename="package://tiny_meshes/foot.stl"/>'))
     (tmp_path / "find.xacro").write_text(XACRO)
+    (tmp_path / "undefined.xacro").write_text(XACRO.replace('<xacro:include filename="$(find parts)/part.xacro"/>', '<link name="${nope}"/>'))
     (tmp_path / "badmesh.urdf").write_text(FLAT.replace('<box size="0.1 0.06 0.02"/>', '<mesh filename="foot.dae"/>'))
     (tmp_path / "foot.dae").write_text("<COLLADA><asset>")
     (tmp_path / "tiny.urdf").write_text(FLAT)
@@ -164,6 +165,7 @@ def cases(tmp_path):
         "unknown-package": (t / "pkg.urdf", [], f"Error: {t / 'pkg.urdf'}: ROS package 'tiny_meshes' (in the mesh 'package://tiny_meshes/foot.stl') is not known: "
                             "pass --package tiny_meshes=DIR (the folder of that package)"),
         "unknown-find": (t / "find.xacro", [], f"Error: {t / 'find.xacro'}: ROS package 'parts' (in $(find parts)) is not known: pass --package parts=DIR (the folder of that package)"),
+        "xacro-undefined": (t / "undefined.xacro", [], f"Error: {t / 'undefined.xacro'}: xacro cannot expand it: name 'nope' is not defined when evaluating expression 'nope'"),
         "bad-dae": (t / "badmesh.urdf", [], f"Error: {t / 'foot.dae'} (mesh 'foot.dae' of badmesh.urdf) is not well-formed COLLADA XML: no element found: line 1, column 16"),
         "no-parent": (t / "orphan.urdf", [], f"Error: {t / 'orphan.urdf'}: joint 'knee' has no <parent>"),
         "box-size": (t / "size.urdf", [], f"Error: {t / 'size.urdf'}: link 'foot' has a collision <box size='0.1 0.06'> or <origin> that is not numbers"),
@@ -176,7 +178,7 @@ def cases(tmp_path):
     }
 
 
-@pytest.mark.parametrize("case", ["missing", "not-urdf", "broken-xml", "not-robot", "missing-mesh", "unknown-package", "unknown-find", "bad-dae",
+@pytest.mark.parametrize("case", ["missing", "not-urdf", "broken-xml", "not-robot", "missing-mesh", "unknown-package", "unknown-find", "xacro-undefined", "bad-dae",
                                   "no-parent", "box-size", "joint-origin", "bad-stl", "package-form", "package-dir", "out-not-empty", "bad-name"])
 def test_a_bad_input_is_one_error_line_naming_the_file_and_leaves_no_folder(tmp_path, case):
     source, extra, expected = cases(tmp_path)[case]
