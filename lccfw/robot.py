@@ -410,7 +410,8 @@ PLACEHOLDER_LIMIT = 1000.0
 def urdf_problems(description: RobotDescription) -> list[str]:
     """What in the robot's URDF and robot.toml makes the engines' physics wrong or different,
     one line each (empty when nothing is found): a ``base_link`` that is no link; links without
-    mass or inertia (PyBullet silently gives such a link 1 kg, MuJoCo merges or rejects it);
+    mass or inertia (PyBullet silently gives such a link 1 kg, MuJoCo merges or rejects it; an
+    explicit mass 0 on a fixed joint, a sensor frame, is none);
     joints without ``<limit>``, or with a zero or placeholder effort or velocity limit (the motor
     would have 0 N m, or no limit at all)."""
     path = description.urdf  # the limits the engines get ([limits] applied)

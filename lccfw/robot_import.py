@@ -44,7 +44,6 @@ SOLE_DEPTH = 0.003
 #: the one-leg task's set points [rad] (those of humanoid25: back roll toward the stance foot, hip
 #: flexed forward, knee folded back), signed by each drafted joint's axis
 TASK_SETPOINTS = {"back": 0.4, "hip": 1.5, "knee": 1.5}
-_MOVABLE = ("revolute", "continuous", "prismatic", "floating", "planar")
 
 
 @dataclass(frozen=True)
