@@ -425,7 +425,10 @@ def urdf_problems(description: RobotDescription) -> list[str]:
         name = link.get("name", "")
         inertial = link.find("inertial")
         if inertial is None or inertial.find("mass") is None:
-            problems.append(f"link '{name}' of {path.name} has no <inertial> mass (PyBullet would give it 1 kg)")
+            hint = " (PyBullet would give it 1 kg)"
+            if name in fixed:  # a sensor frame: say how to keep it massless in every engine
+                hint = " (PyBullet would give it 1 kg, fixed joint or not; a massless frame takes <mass value=\"0\"/> and a zero <inertia>)"
+            problems.append(f"link '{name}' of {path.name} has no <inertial> mass{hint}")
             continue
         if name in fixed and float(inertial.find("mass").get("value", "nan")) == 0:  # type: ignore[union-attr]
             continue  # a massless frame on a fixed joint (a sensor's): every engine and Pinocchio add nothing

@@ -75,7 +75,8 @@ def test_model_problems_of_humanoid25_and_of_a_sound_robot(tmp_path):
     "edit, toml, expected",
     [
         (lambda u: u.replace('<inertial><mass value="0.1"/><inertia ixx="1e-4" iyy="1e-4" izz="1e-4" ixy="0" ixz="0" iyz="0"/></inertial>', ""), {},
-         "link 'imu' of tiny.urdf has no <inertial> mass (PyBullet would give it 1 kg)"),
+         "link 'imu' of tiny.urdf has no <inertial> mass (PyBullet would give it 1 kg, fixed joint or not; "
+         'a massless frame takes <mass value="0"/> and a zero <inertia>)'),
         (lambda u: u.replace('ixx="0.002" iyy="0.003"', 'ixx="0" iyy="0.003"'), {}, "link 'thigh' of tiny.urdf has no positive <inertia> diagonal"),
         (lambda u: u.replace('<limit lower="-1" upper="1" effort="5" velocity="6"/></joint>\n  <link name="foot">', '</joint>\n  <link name="foot">'), {},
          "joint 'hip' of tiny.urdf has no <limit>: its motor would have 0 N m"),
