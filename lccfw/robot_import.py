@@ -98,8 +98,14 @@ def import_robot(
     if root.tag != "robot":
         raise InvalidConfig(f"{source} is not a URDF: its root element is <{root.tag}>, not <robot>")
     robot_name = _robot_name(source, root, name)
-    out.parent.mkdir(parents=True, exist_ok=True)
-    scratch = Path(tempfile.mkdtemp(prefix=f".{out.name}.import-", dir=out.parent))
+    blocked = next((p for p in [out.parent, *out.parent.parents] if p.exists() and not p.is_dir()), None)
+    if blocked is not None:
+        raise InvalidConfig(f"--out {out} cannot be created: {blocked} is a file, not a folder")
+    try:
+        out.parent.mkdir(parents=True, exist_ok=True)
+        scratch = Path(tempfile.mkdtemp(prefix=f".{out.name}.import-", dir=out.parent))
+    except OSError as exc:
+        raise InvalidConfig(f"--out {out} cannot be created: {exc.strerror or exc}") from None
     umask = os.umask(0)
     os.umask(umask)
     scratch.chmod(0o777 & ~umask)  # mkdtemp's folder is private; the robot folder is an ordinary one

@@ -174,12 +174,13 @@ def cases(tmp_path):
         "package-form": (t / "tiny.urdf", ["--package", "tiny"], "Error: --package 'tiny' must be NAME=DIR (a ROS package name and its folder, e.g. my_robot_description=./src/my_robot_description)"),
         "package-dir": (t / "tiny.urdf", ["--package", f"tiny={t / 'nowhere'}"], f"Error: --package tiny={t / 'nowhere'}: {t / 'nowhere'} is not a folder"),
         "out-not-empty": (t / "tiny.urdf", ["--out", t / "full"], f"Error: --out {t / 'full'} exists and is not empty: give a new folder (the import never writes into an existing robot)"),
+        "out-in-a-file": (t / "tiny.urdf", ["--out", t / "tiny.urdf" / "robot"], f"Error: --out {t / 'tiny.urdf' / 'robot'} cannot be created: {t / 'tiny.urdf'} is a file, not a folder"),
         "bad-name": (t / "tiny.urdf", ["--name", "my robot"], "Error: --name 'my robot' must be letters, digits, '_', '-' or '.' (it names the robot and its URDF file)"),
     }
 
 
 @pytest.mark.parametrize("case", ["missing", "not-urdf", "broken-xml", "not-robot", "missing-mesh", "unknown-package", "unknown-find", "xacro-undefined", "bad-dae",
-                                  "no-parent", "box-size", "joint-origin", "bad-stl", "package-form", "package-dir", "out-not-empty", "bad-name"])
+                                  "no-parent", "box-size", "joint-origin", "bad-stl", "package-form", "package-dir", "out-not-empty", "out-in-a-file", "bad-name"])
 def test_a_bad_input_is_one_error_line_naming_the_file_and_leaves_no_folder(tmp_path, case):
     source, extra, expected = cases(tmp_path)[case]
     if "--out" not in extra:
