@@ -354,8 +354,38 @@ def _draft(source: Path, root: ET.Element, name: str, folder: Path, packages: Ma
     guesses.append(f"standing.base_position = [0, 0, {height:.4f}]: puts the lowest sole on the floor with every joint at 0")
     limits = _limit_warnings(tree, warnings)
     task = _task(tree, frames, feet, guesses, warnings)
-    (folder / "robot.toml").write_text(_robot_toml(name, urdf.name, base, feet, soles, height, limits, task, source))
+    toml = folder / "robot.toml"
+    toml.write_text(_robot_toml(name, urdf.name, base, feet, soles, height, limits, task, source))
+    overlaps = _check_draft(folder, warnings)
+    if overlaps:
+        pairs = ", ".join(f"[{json.dumps(a)}, {json.dumps(b)}]" for a, b in overlaps)
+        toml.write_text(
+            toml.read_text()
+            + "\n# Collision shapes in contact at the standing pose (robots check fails on them). If they overlap by design\n"
+            + "# (vendor meshes often do), exclude the pairs:\n# [contact]\n"
+            + f"# exclude = [{pairs}]\n"
+        )
     return ImportReport(folder, name, urdf, base, tuple(feet), tuple(meshes), tuple(guesses), tuple(warnings))
+
+
+def _check_draft(folder: Path, warnings: list[str]) -> list[tuple[str, str]]:
+    """What ``lccfw robots check`` would report on the draft at the standing pose beyond the
+    warnings already given (soles, shapes in contact), added to ``warnings``; the pairs of links in
+    contact. The task motion is left to ``robots check``: its ten poses cost seconds each with
+    vendor meshes."""
+    from lccfw.parity import model_problems
+    from lccfw.robot import load_description
+
+    problems = model_problems(load_description(folder))
+    overlaps = []
+    for problem in problems:
+        if "limit" in problem:  # said above, with the [limits] table to give
+            continue
+        warnings.append(f"robots check will report: {problem}")
+        found = re.match(r"links (\S+) and (\S+) are in contact \(distance .*\) at the standing pose$", problem)
+        if found:
+            overlaps.append((found.group(1), found.group(2)))
+    return overlaps
 
 
 def _resolve(source: Path, filename: str, packages: Mapping[str, Path]) -> Path:

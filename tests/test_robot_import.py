@@ -305,3 +305,18 @@ def test_a_mass_of_zero_is_accepted_on_a_fixed_link_only(tmp_path):
     assert str(err.value) == (
         f"{moving / 'tiny.urdf'}: link 'foot' has mass 0.0 kg; a mass must be finite and > 0 (or 0 on a link fixed to its parent, such as a sensor frame)"
     )
+
+
+def test_shapes_in_contact_at_the_standing_pose_are_reported_with_the_exclude_that_would_accept_them(tmp_path):
+    from lccfw.parity import model_problems
+
+    bumper = '<collision><origin xyz="0 0 0.2"/><geometry><box size="0.03 0.03 0.1"/></geometry></collision>'  # on the foot, up into the base
+    (tmp_path / "bumper.urdf").write_text(FLAT.replace('<collision><origin xyz="0.02 0 -0.01"/>', bumper + '<collision><origin xyz="0.02 0 -0.01"/>'))
+    res = run(tmp_path / "bumper.urdf", "--out", tmp_path / "robot")
+    assert res.exit_code == 0, res.output
+    reported = [line for line in res.output.splitlines() if line.startswith("  - robots check will report: ")]
+    assert len(reported) == 1 and reported[0].startswith("  - robots check will report: links base and foot are in contact (distance -"), res.output
+    toml = tmp_path / "robot" / "robot.toml"
+    assert toml.read_text().endswith('# [contact]\n# exclude = [["base", "foot"]]\n')
+    toml.write_text(toml.read_text().replace("# [contact]\n# exclude", "[contact]\nexclude"))
+    assert model_problems(load_description(tmp_path / "robot"), ["hip"], [0.5]) == []
