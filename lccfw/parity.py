@@ -323,7 +323,7 @@ def hold_and_track(
     held = np.setdiff1d(np.arange(len(robot.joint_names)), idx)
     dt = robot.control_dt
     drift: dict[str, dict[str, float]] = {}
-    track: dict[str, dict[str, float]] = {}
+    tracking: dict[str, dict[str, float]] = {}
     for case, state in cases.items():
         start = robot.reset(state, velocity_joints=joints)
         tilt = 0.0
@@ -339,7 +339,7 @@ def hold_and_track(
             drift[case][BASE_TILT] = tilt
         if not track or case not in TRACKED_CASES:
             continue
-        track[case] = {}
+        tracking[case] = {}
         for k, name in enumerate(joints):
             info = description.joint(name)
             start = robot.reset(state, velocity_joints=joints).q[idx[k]]
@@ -352,8 +352,8 @@ def hold_and_track(
                 angles.append(robot.observe().q[idx[k]])
             half = TRACK_STEPS // 2
             reached = (angles[-1] - angles[half - 1]) / ((TRACK_STEPS - half) * dt)
-            track[case][name] = float(abs(reached - v[k]) / TRACK_SPEED)
-    return drift, track
+            tracking[case][name] = float(abs(reached - v[k]) / TRACK_SPEED)
+    return drift, tracking
 
 
 def open_loop_commands(n_joints: int, control_dt: float, duration: float = OPEN_LOOP_S) -> np.ndarray:

@@ -68,6 +68,9 @@ def test_the_one_leg_case_stands_on_the_stance_sole_with_the_task_joints_at_thei
 
 @pytest.mark.parametrize("engine", ENGINES)
 def test_a_velocity_command_is_tracked_within_5_percent_under_load(report, engine):
+    from lccfw.parity import TRACKED_CASES
+
+    assert set(report.step_tracking[engine]) == set(TRACKED_CASES) == {"standing", "suspended_setpoints"}  # measured, not skipped
     for case, errors in report.step_tracking[engine].items():
         assert set(errors) == set(TASK)
         assert max(errors.values()) <= BEHAVIOUR_LIMITS["step_tracking_error"] == 0.05, (case, errors)
