@@ -23,7 +23,7 @@ if TYPE_CHECKING:
     from lccfw.render import Camera, Renderer, Viewer
 
 __all__ = [
-    "BackendOptions", "ModelInfo", "JointInfo", "Servo", "RobotDescription", "InitialState", "Observation", "Push", "Robot",
+    "BackendOptions", "ModelInfo", "JointInfo", "Servo", "SERVO_DEFAULTS", "RobotDescription", "InitialState", "Observation", "Push", "Robot",
     "PERTURBATIONS", "available_robots", "load_description",
 ]
 
@@ -49,11 +49,9 @@ class JointInfo:
     damping: float  # [N m s/rad]
 
 
-#: the servo of a joint whose robot.toml has no ``[actuator]`` value, per N m of its URDF effort E:
-#: humanoid25's servo (E = 10 N m: kp 500, kv 2, armature 0.005) scaled by E / 10 N m, so every robot's
-#: servo saturates at the same error (E / kp = 0.02 rad), reaches the same top speed unloaded
-#: (E / kv = 5 rad/s) and has the same rotor time constants (armature / kv, kp / armature)
-SERVO_PER_EFFORT = {"kp": 50.0, "kv": 0.2, "armature": 0.0005}
+#: humanoid25's servo and the effort it was chosen for [N m]: the servo of every joint that
+#: robot.toml gives none, scaled by E / 10 N m for a joint of effort E above 10 N m (see SERVO_DEFAULTS)
+SERVO_REFERENCE_EFFORT = 10.0
 
 
 class Servo(NamedTuple):
@@ -64,6 +62,15 @@ class Servo(NamedTuple):
     kp: float  # [N m/rad]
     kv: float  # [N m s/rad]
     armature: float  # [kg m^2]
+
+
+#: humanoid25's servo (kp, kv, armature at 10 N m). A joint stronger than 10 N m gets it scaled by
+#: E / 10 N m: the same error saturates it (0.02 rad), and the same rotor time constants
+#: (armature / kv, kp / armature) keep it as stable at the physics step. A weaker joint keeps it
+#: unscaled: softening it with the effort would let the held joints of a weaker robot give more
+#: under the same share of their torque (mini13, 4 N m: 0.016 rad of base tilt standing on one leg
+#: at kp 200, 0.006 at 500; robots/README.md)
+SERVO_DEFAULTS = Servo(kp=500.0, kv=2.0, armature=0.005)
 
 
 @dataclass(frozen=True)
@@ -89,15 +96,16 @@ class RobotDescription:
     contact_exclude: tuple[tuple[str, str], ...] = field(default=(), repr=False)
     #: robot.toml's ``[task]`` table: this robot's defaults of the task keys (see lccfw.config.ROBOT_TASK_KEYS)
     task_defaults: dict[str, Any] = field(default_factory=dict, repr=False)
-    #: robot.toml's ``[actuator]`` table: joint -> the settings it gives (the rest: :data:`SERVO_PER_EFFORT`)
+    #: robot.toml's ``[actuator]`` table: joint -> the settings it gives (the rest: :data:`SERVO_DEFAULTS`)
     actuator: dict[str, dict[str, float]] = field(default_factory=dict, repr=False)
 
     def servo(self, joint: str) -> Servo:
-        """A joint's servo: robot.toml's ``[actuator.<joint>]``, else ``[actuator]``, else derived
-        from the joint's URDF effort (after ``[limits]``) by :data:`SERVO_PER_EFFORT`."""
-        effort = self.joint(joint).effort
+        """A joint's servo: robot.toml's ``[actuator.<joint>]``, else ``[actuator]``, else
+        :data:`SERVO_DEFAULTS` scaled by ``max(1, E / 10 N m)`` for the joint's URDF effort E
+        (after ``[limits]``)."""
+        scale = max(1.0, self.joint(joint).effort / SERVO_REFERENCE_EFFORT)
         own = self.actuator.get(joint, {})
-        return Servo(**{k: own.get(k, per * effort) for k, per in SERVO_PER_EFFORT.items()})
+        return Servo(**{k: own.get(k, default * scale) for k, default in SERVO_DEFAULTS._asdict().items()})
 
     @property
     def sole_center(self) -> np.ndarray:
@@ -363,7 +371,7 @@ def _actuator(toml: Path, table: object, joints: list[str]) -> dict[str, dict[st
     tables, checked, as joint -> its settings (a joint's own table over the robot's)."""
     if not isinstance(table, dict):
         raise InvalidConfig(f"{toml}: actuator must be a table, got {table!r}")
-    keys = list(SERVO_PER_EFFORT)
+    keys = list(Servo._fields)
 
     def values(where: str, items: dict) -> dict[str, float]:
         out = {}

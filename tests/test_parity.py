@@ -246,47 +246,51 @@ def _scaled(factor):
     return lambda u: re.sub(r'(mass value|ixx|iyy|izz)="([0-9.e-]+)"', lambda m: f'{m[1]}="{float(m[2]) * factor!r}"', u)
 
 
-def test_actuator_settings_come_from_the_robot_else_from_each_joints_effort(tmp_path):
-    """Every joint's servo: robot.toml [actuator.<joint>] over [actuator] over humanoid25's servo per
-    N m of the joint's effort (kp 50 /rad, kv 0.2 s/rad, armature 0.0005 kg m^2 per N m); a backend
+def test_actuator_settings_come_from_the_robot_else_from_humanoid25s_servo(tmp_path):
+    """Every joint's servo: robot.toml [actuator.<joint>] over [actuator] over humanoid25's servo
+    (kp 500, kv 2, armature 0.005), scaled by E / 10 N m for a joint stronger than 10 N m; a backend
     option, where set, for every joint. MuJoCo builds its actuators from it, PyBullet its anti-windup."""
     from lccfw.backends.mujoco_ import MuJoCoOptions, MuJoCoRobot
     from lccfw.backends.pybullet_ import PyBulletOptions, PyBulletRobot
     from lccfw.robot import Servo, load_description
 
     plain = load_description(tiny_robot(tmp_path / "plain"))  # effort 5 N m on both joints
-    assert [plain.servo(j) for j in ("hip", "knee")] == [Servo(250.0, 1.0, 0.0025)] * 2
+    assert [plain.servo(j) for j in ("hip", "knee")] == [Servo(500.0, 2.0, 0.005)] * 2
+    strong = tiny_robot(tmp_path / "strong")
+    (strong / "robot.toml").write_text((strong / "robot.toml").read_text() + "[limits.knee]\neffort = 25.0\n")
+    assert load_description(strong).servo("knee") == Servo(1250.0, 5.0, 0.0125)
     folder = tiny_robot(tmp_path / "own")
     (folder / "robot.toml").write_text((folder / "robot.toml").read_text() + "[actuator]\nkp = 300.0\n[actuator.knee]\nkv = 0.5\narmature = 0\n")
     d = load_description(folder)
-    assert (d.servo("hip"), d.servo("knee")) == (Servo(300.0, 1.0, 0.0025), Servo(300.0, 0.5, 0.0))
+    assert (d.servo("hip"), d.servo("knee")) == (Servo(300.0, 2.0, 0.005), Servo(300.0, 0.5, 0.0))
     with MuJoCoRobot(d, physics_dt=0.004, control_dt=0.032) as robot:
         m = robot.model
         got = [(m.actuator_gainprm[a, 0], -m.actuator_biasprm[a, 1], -m.actuator_biasprm[a, 2], m.dof_armature[m.jnt_dofadr[m.actuator_trnid[a, 0]]])
                for a in (m.actuator("hip").id, m.actuator("knee").id)]
-        assert got == [(300.0, 300.0, 1.0, 0.0025), (300.0, 300.0, 0.5, 0.0)]
-    with MuJoCoRobot(d, physics_dt=0.004, control_dt=0.032, options=MuJoCoOptions(servo_kv=2.0)) as robot:
-        assert robot.servo_kv.tolist() == [2.0, 2.0] and robot.servo_kp.tolist() == [300.0, 300.0]
+        assert got == [(300.0, 300.0, 2.0, 0.005), (300.0, 300.0, 0.5, 0.0)]
+    with MuJoCoRobot(d, physics_dt=0.004, control_dt=0.032, options=MuJoCoOptions(servo_kv=1.0)) as robot:
+        assert robot.servo_kv.tolist() == [1.0, 1.0] and robot.servo_kp.tolist() == [300.0, 300.0]
     with PyBulletRobot(d, physics_dt=0.004, control_dt=0.032) as robot:
         assert robot.servo_windup.tolist() == [5.0 / 300.0] * 2  # MuJoCo's lead: effort / kp
     with PyBulletRobot(plain, physics_dt=0.004, control_dt=0.032, options=PyBulletOptions(servo_windup=0.05)) as robot:
         assert robot.servo_windup.tolist() == [0.05, 0.05]
 
 
-def test_a_lighter_robot_with_weaker_motors_moves_like_the_original_by_default(tmp_path):
-    """Why the servo follows the effort: the tiny robot with every mass and inertia times 0.4 and
-    efforts times 0.4 has the same equations of motion, divided by 0.4, with the derived servo, so
-    its joints move as the original's; with the original's gains (kp 250, kv 1, armature 0.0025) the
-    servo is 2.5 times too stiff and its rotor 2.5 times too heavy for it."""
+def test_a_heavier_robot_with_stronger_motors_moves_like_the_original_by_default(tmp_path):
+    """Why the servo grows with the effort above 10 N m: the tiny robot at 10 N m, and the same with
+    every mass and inertia times 2.5 and 25 N m motors, have the same equations of motion (times 2.5)
+    with the scaled servo, so their joints move alike; humanoid25's servo unscaled would be 2.5 times
+    too soft and its rotor 2.5 times too light for the heavier robot."""
     from helpers import drive, suspended
 
     from lccfw.backends.mujoco_ import MuJoCoOptions, MuJoCoRobot
     from lccfw.robot import load_description
 
-    original = load_description(tiny_robot(tmp_path / "original"))
-    folder = tiny_robot(tmp_path / "light", _scaled(0.4))
-    (folder / "robot.toml").write_text((folder / "robot.toml").read_text() + "[limits]\neffort = 2.0\n")
-    light = load_description(folder)
+    original = tiny_robot(tmp_path / "original")
+    (original / "robot.toml").write_text((original / "robot.toml").read_text() + "[limits]\neffort = 10.0\n")
+    heavy = tiny_robot(tmp_path / "heavy", _scaled(2.5))
+    (heavy / "robot.toml").write_text((heavy / "robot.toml").read_text() + "[limits]\neffort = 25.0\n")
+    original, heavy = load_description(original), load_description(heavy)
     commands = [[3.0, -2.0]] * 5 + [[0.0, 0.0]] * 10 + [[-6.0, 6.0]] * 5  # saturates the servos, then holds
 
     def run(description, options=None):
@@ -294,9 +298,9 @@ def test_a_lighter_robot_with_weaker_motors_moves_like_the_original_by_default(t
             return drive(robot, suspended(description), ["hip", "knee"], commands)[:, :2]
 
     reference = run(original)
-    np.testing.assert_allclose(run(light), reference, atol=1e-9)
-    fixed = run(light, MuJoCoOptions(servo_kp=250.0, servo_kv=1.0, armature=0.0025))
-    assert np.abs(fixed - reference).max() > 1e-3
+    np.testing.assert_allclose(run(heavy), reference, atol=1e-9)
+    unscaled = run(heavy, MuJoCoOptions(servo_kp=500.0, servo_kv=2.0, armature=0.005))
+    assert np.abs(unscaled - reference).max() > 1e-3
 
 
 @pytest.mark.parametrize(
@@ -360,6 +364,6 @@ def test_robots_check_prints_each_joints_servo(tmp_path):
     assert res.exit_code == 0, res.output
     lines = res.output.splitlines()
     at = lines.index("servos (robot.toml [actuator]; backend options override them): kp [N m/rad], kv [N m s/rad], armature [kg m^2]")
-    assert lines[at + 1 : at + 3] == ["  250 / 1 / 0.0025: hip", "  250 / 0.5 / 0.0025: knee"]
+    assert lines[at + 1 : at + 3] == ["  500 / 2 / 0.005: hip", "  500 / 0.5 / 0.005: knee"]
     res = CliRunner().invoke(app, ["robots", "check", "--robot", str(folder), "--backend", "mujoco", "--format", "json"])
-    assert json.loads(res.stdout)["servos"] == {"hip": {"kp": 250.0, "kv": 1.0, "armature": 0.0025}, "knee": {"kp": 250.0, "kv": 0.5, "armature": 0.0025}}
+    assert json.loads(res.stdout)["servos"] == {"hip": {"kp": 500.0, "kv": 2.0, "armature": 0.005}, "knee": {"kp": 500.0, "kv": 0.5, "armature": 0.005}}

@@ -104,20 +104,20 @@ class MuJoCoOptions(BackendOptions):
         gt=0,
         description="stiffness of every joint's servo [N m/rad]: torque = kp (r - q) - kv v, clipped to the URDF effort, "
         "where the reference r integrates the velocity command (held joints: command 0, r = the reset angle). "
-        "Unset: the robot's (robot.toml [actuator], else 50 /rad x each joint's effort: 500 at humanoid25's 10 N m)",
+        "Unset: the robot's (robot.toml [actuator], else 500, times E / 10 N m for a joint of effort E above 10 N m)",
     )
     servo_kv: float | None = Field(
         None,
         ge=0,
         description="damping of every joint's servo [N m s/rad] (integrated implicitly). Unset: the robot's "
-        "(robot.toml [actuator], else 0.2 s/rad x each joint's effort: 2 at 10 N m)",
+        "(robot.toml [actuator], else 2, times E / 10 N m above 10 N m)",
     )
     armature: float | None = Field(
         None,
         ge=0,
         description="rotor inertia added to every URDF joint [kg m^2] (the URDF has none); 0 reproduces the URDF "
         "exactly but then servos saturated at the torque limit chatter (see the robot README). Unset: the robot's "
-        "(robot.toml [actuator], else 0.0005 kg m^2/(N m) x each joint's effort: 0.005 at 10 N m)",
+        "(robot.toml [actuator], else 0.005, times E / 10 N m above 10 N m)",
     )
     solver_iterations: int = Field(100, ge=1, description="constraint solver (Newton) iterations (MuJoCo's default)")
 

@@ -81,7 +81,7 @@ class PyBulletOptions(BackendOptions):
         None,
         gt=0,
         description="largest lead of a task joint's integrated reference over its angle [rad] (anti-windup). Unset: "
-        "MuJoCo's, each joint's effort / kp of the robot's servo (robot.toml [actuator]; by default 0.02 rad)",
+        "MuJoCo's, each joint's effort / kp of the robot's servo (robot.toml [actuator]; 0.02 rad on humanoid25)",
     )
 
 
