@@ -220,20 +220,29 @@ def test_limits_overrides_reach_every_engine_and_pinocchio(tmp_path):
 
 
 @pytest.mark.parametrize(
-    "limits, message",
+    "table, message",
     [
         ("[limits]\neffort = 0", "limits.effort must be a finite number > 0, got 0"),
         ("[limits]\nforce = 3", "[limits] has unknown key 'force' (valid: effort, velocity for every joint, or a [limits.<joint>] table)"),
         ("[limits.hips]\nlower = 0", "[limits.hips]: 'hips' is not a revolute joint of tiny.urdf. Did you mean 'hip'?"),
         ("[limits.hip]\nlower = 2.0", "joint 'hip' would have lower limit 2 >= upper limit 1 rad"),
+        ("[actuator]\nkp = 0", "actuator.kp must be a finite number > 0, got 0"),
+        ("[actuator]\nkv = -1.0", "actuator.kv must be a finite number >= 0, got -1.0"),
+        ("[actuator]\ndamping = 1.0", "[actuator] has unknown key 'damping' (valid: kp, kv, armature)."),
+        ("[actuator.hips]\nkp = 100.0", "[actuator.hips]: 'hips' is not a joint of the robot. Did you mean 'hip'?"),
+        ("[actuator.hip]\narmature = 'x'", "actuator.hip.armature must be a finite number, got 'x'"),
+        ("[actuators]\nkp = 100.0", "unknown key 'actuators' (valid: name, urdf, base_link, feet, sole, standing, contact, "
+         "limits, task, actuator; see robots/README.md). Did you mean 'actuator'?"),
+        ("[contact]\nbounce = 0.5", "[contact] has unknown key 'bounce' (valid: lateral_friction, friction, exclude; "
+         "see robots/README.md)."),
     ],
 )
-def test_bad_limits_are_one_error_naming_robot_toml(tmp_path, limits, message):
+def test_bad_robot_toml_tables_are_one_error_naming_robot_toml(tmp_path, table, message):
     from lccfw.exceptions import InvalidConfig
     from lccfw.robot import load_description
 
     folder = tiny_robot(tmp_path / "tiny")
-    (folder / "robot.toml").write_text((folder / "robot.toml").read_text() + limits + "\n")
+    (folder / "robot.toml").write_text((folder / "robot.toml").read_text() + table + "\n")
     with pytest.raises(InvalidConfig) as err:
         load_description(folder)
     assert str(err.value) == f"{folder / 'robot.toml'}: {message}"
@@ -301,31 +310,6 @@ def test_a_heavier_robot_with_stronger_motors_moves_like_the_original_by_default
     np.testing.assert_allclose(run(heavy), reference, atol=1e-9)
     unscaled = run(heavy, MuJoCoOptions(servo_kp=500.0, servo_kv=2.0, armature=0.005))
     assert np.abs(unscaled - reference).max() > 1e-3
-
-
-@pytest.mark.parametrize(
-    "table, message",
-    [
-        ("[actuator]\nkp = 0", "actuator.kp must be a finite number > 0, got 0"),
-        ("[actuator]\nkv = -1.0", "actuator.kv must be a finite number >= 0, got -1.0"),
-        ("[actuator]\ndamping = 1.0", "[actuator] has unknown key 'damping' (valid: kp, kv, armature)."),
-        ("[actuator.hips]\nkp = 100.0", "[actuator.hips]: 'hips' is not a joint of the robot. Did you mean 'hip'?"),
-        ("[actuator.hip]\narmature = 'x'", "actuator.hip.armature must be a finite number, got 'x'"),
-        ("[actuators]\nkp = 100.0", "unknown key 'actuators' (valid: name, urdf, base_link, feet, sole, standing, contact, "
-         "limits, task, actuator; see robots/README.md). Did you mean 'actuator'?"),
-        ("[contact]\nbounce = 0.5", "[contact] has unknown key 'bounce' (valid: lateral_friction, friction, exclude; "
-         "see robots/README.md)."),
-    ],
-)
-def test_bad_actuator_settings_are_one_error_naming_robot_toml(tmp_path, table, message):
-    from lccfw.exceptions import InvalidConfig
-    from lccfw.robot import load_description
-
-    folder = tiny_robot(tmp_path / "tiny")
-    (folder / "robot.toml").write_text((folder / "robot.toml").read_text() + table + "\n")
-    with pytest.raises(InvalidConfig) as err:
-        load_description(folder)
-    assert str(err.value) == f"{folder / 'robot.toml'}: {message}"
 
 
 def test_lccfw_run_warns_of_every_robot_problem_and_goes_on(tmp_path):
