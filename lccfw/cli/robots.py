@@ -140,11 +140,11 @@ def check(
 
 
 def _servo_lines(description: RobotDescription, servos: dict[str, dict[str, float]]) -> str:
-    """The joints' servos, one line per distinct setting (robot.toml [actuator], else derived from the effort)."""
+    """The joints' servos, one line per distinct setting (robot.toml [actuator], else the defaults)."""
     groups: dict[tuple, list[str]] = {}
     for joint, servo in servos.items():
         groups.setdefault(tuple(servo.values()), []).append(joint)
-    source = "robot.toml [actuator]" if description.actuator else "derived from each joint's effort"
+    source = "robot.toml [actuator]" if description.actuator else "the defaults: humanoid25's, times E / 10 N m above 10 N m"
     lines = [f"servos ({source}; backend options override them): kp [N m/rad], kv [N m s/rad], armature [kg m^2]"]
     for (kp, kv, armature), joints in groups.items():
         which = "every joint" if len(joints) == len(servos) else ", ".join(joints)
