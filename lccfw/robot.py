@@ -296,6 +296,8 @@ def _with_limits(toml: Path, source: Path, table: object) -> Path:
             lo, hi = float(limit.get("lower", "0")), float(limit.get("upper", "0"))
             if not lo < hi:
                 raise InvalidConfig(f"{toml}: joint '{name}' would have lower limit {lo:g} >= upper limit {hi:g} rad")
+            if joint.get("type") == "continuous":  # a range makes it revolute: the joint every engine and lccfw handle alike
+                joint.set("type", "revolute")
     for mesh in root.iter("mesh"):
         filename = mesh.get("filename", "")
         if filename and "://" not in filename and not Path(filename).is_absolute():
@@ -488,7 +490,8 @@ def urdf_problems(description: RobotDescription) -> list[str]:
     mass or inertia (PyBullet silently gives such a link 1 kg, MuJoCo merges or rejects it; an
     explicit mass 0 on a fixed joint, a sensor frame, is none);
     joints without ``<limit>``, or with a zero or placeholder effort or velocity limit (the motor
-    would have 0 N m, or no limit at all)."""
+    would have 0 N m, or no limit at all); continuous joints (a ``[limits.<joint>]`` range makes
+    one revolute)."""
     path = description.urdf  # the limits the engines get ([limits] applied)
     root = ET.parse(path).getroot()
     path = description.source_urdf or path  # ... named as the user knows the file
@@ -515,6 +518,11 @@ def urdf_problems(description: RobotDescription) -> list[str]:
         if j.get("type") not in ("revolute", "continuous"):
             continue
         name, limit = j.get("name", ""), j.find("limit")
+        if j.get("type") == "continuous":
+            problems.append(
+                f"joint '{name}' of {path.name} is continuous: lccfw drives revolute joints (it would read its range as [0, 0], "
+                f"and Pinocchio's CoM from its angle would be wrong); give it a range in robot.toml [limits.{name}] lower, upper"
+            )
         if limit is None:
             problems.append(f"joint '{name}' of {path.name} has no <limit>: its motor would have 0 N m and no velocity limit")
             continue

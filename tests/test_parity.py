@@ -351,3 +351,29 @@ def test_robots_check_prints_each_joints_servo(tmp_path):
     assert lines[at + 1 : at + 3] == ["  500 / 2 / 0.005: hip", "  500 / 0.5 / 0.005: knee"]
     res = CliRunner().invoke(app, ["robots", "check", "--robot", str(folder), "--backend", "mujoco", "--format", "json"])
     assert json.loads(res.stdout)["servos"] == {"hip": {"kp": 500.0, "kv": 2.0, "armature": 0.005}, "knee": {"kp": 500.0, "kv": 0.5, "armature": 0.005}}
+
+
+def test_a_continuous_joint_is_a_problem_until_limits_give_it_a_range(tmp_path):
+    """lccfw reads a continuous joint's range as [0, 0] and Pinocchio gives it two configuration
+    entries: the check names it, and a [limits.<joint>] range makes it revolute in the URDF every
+    engine and Pinocchio load."""
+    from lccfw.parity import model_problems
+    from lccfw.robot import load_description
+
+    continuous = lambda u: u.replace('<joint name="knee" type="revolute">', '<joint name="knee" type="continuous">')  # noqa: E731
+    assert '<joint name="knee" type="revolute">' in TINY_URDF
+    plain = load_description(tiny_robot(tmp_path / "plain", continuous))
+    problems = model_problems(plain)
+    assert problems[0] == (
+        "joint 'knee' of tiny.urdf is continuous: lccfw drives revolute joints (it would read its range as [0, 0], and "
+        "Pinocchio's CoM from its angle would be wrong); give it a range in robot.toml [limits.knee] lower, upper"
+    )
+    # ... and the wrong kinematics shows: Pinocchio's (cos, sin) entries filled with the angle lift the sole
+    assert problems[1].startswith("the foot sole is at z = +0.0200 .. +0.0200 m at the standing pose, not on the floor")
+    folder = tiny_robot(tmp_path / "ranged", continuous)
+    (folder / "robot.toml").write_text((folder / "robot.toml").read_text() + "[limits.knee]\nlower = -2.0\nupper = 2.0\n")
+    d = load_description(folder)
+    assert model_problems(d) == [] and (d.joint("knee").lower, d.joint("knee").upper) == (-2.0, 2.0)
+    infos = model_infos(d, ["pybullet", "mujoco"])
+    assert [c.quantity for c in parity_checks(infos) if not c.ok] == []
+    assert all(list(info.joint_upper) == [1.0, 2.0] for info in infos.values())
