@@ -102,8 +102,11 @@ class RobotDescription:
     def servo(self, joint: str) -> Servo:
         """A joint's servo: robot.toml's ``[actuator.<joint>]``, else ``[actuator]``, else
         :data:`SERVO_DEFAULTS` scaled by ``max(1, E / 10 N m)`` for the joint's URDF effort E
-        (after ``[limits]``)."""
-        scale = max(1.0, self.joint(joint).effort / SERVO_REFERENCE_EFFORT)
+        (after ``[limits]``; unscaled for a placeholder effort, :data:`PLACEHOLDER_LIMIT` or more)."""
+        effort = self.joint(joint).effort
+        # a placeholder effort (1000 N m and more) is no actuator's: scaled by it, the servo would
+        # be a rigid 0.5 kg m^2 rotor per joint (the check names the placeholder; [limits] fixes it)
+        scale = max(1.0, effort / SERVO_REFERENCE_EFFORT) if effort < PLACEHOLDER_LIMIT else 1.0
         own = self.actuator.get(joint, {})
         return Servo(**{k: own.get(k, default * scale) for k, default in SERVO_DEFAULTS._asdict().items()})
 
@@ -245,13 +248,13 @@ def _read_description(folder: Path) -> RobotDescription:
     )
 
 
-#: the keys of robot.toml's ``[limits]`` (all joints) and ``[limits.<joint>]`` (one joint)
 #: the keys of robot.toml (None: its top level) and of its tables whose keys are fixed
 ROBOT_TOML_KEYS = {
     None: ("name", "urdf", "base_link", "feet", "sole", "standing", "contact", "limits", "task", "actuator"),
     "standing": ("base_position", "joints"),
     "contact": ("lateral_friction", "friction", "exclude"),
 }
+#: the keys of robot.toml's ``[limits]`` (all joints) and ``[limits.<joint>]`` (one joint)
 LIMIT_KEYS = {"all": ("effort", "velocity"), "joint": ("lower", "upper", "effort", "velocity")}
 
 

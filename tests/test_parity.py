@@ -268,6 +268,8 @@ def test_actuator_settings_come_from_the_robot_else_from_humanoid25s_servo(tmp_p
     strong = tiny_robot(tmp_path / "strong")
     (strong / "robot.toml").write_text((strong / "robot.toml").read_text() + "[limits.knee]\neffort = 25.0\n")
     assert load_description(strong).servo("knee") == Servo(1250.0, 5.0, 0.0125)
+    placeholder = load_description(tiny_robot(tmp_path / "placeholder", lambda u: u.replace('effort="5"', 'effort="1000"')))
+    assert placeholder.servo("knee") == Servo(500.0, 2.0, 0.005)  # not a 0.5 kg m^2 rotor: 1000 N m is no actuator's
     folder = tiny_robot(tmp_path / "own")
     (folder / "robot.toml").write_text((folder / "robot.toml").read_text() + "[actuator]\nkp = 300.0\n[actuator.knee]\nkv = 0.5\narmature = 0\n")
     d = load_description(folder)
@@ -351,6 +353,10 @@ def test_robots_check_prints_each_joints_servo(tmp_path):
     assert lines[at + 1 : at + 3] == ["  500 / 2 / 0.005: hip", "  500 / 0.5 / 0.005: knee"]
     res = CliRunner().invoke(app, ["robots", "check", "--robot", str(folder), "--backend", "mujoco", "--format", "json"])
     assert json.loads(res.stdout)["servos"] == {"hip": {"kp": 500.0, "kv": 2.0, "armature": 0.005}, "knee": {"kp": 500.0, "kv": 0.5, "armature": 0.005}}
+    res = CliRunner().invoke(app, ["robots", "check", "--robot", str(folder), "--backend", "mujoco", "--set", "backend.servo_kp=800"])
+    lines = res.output.splitlines()
+    at = lines.index("servos (robot.toml [actuator]; backend.servo_kp = 800 for every joint): kp [N m/rad], kv [N m s/rad], armature [kg m^2]")
+    assert lines[at + 1 : at + 3] == ["  800 / 2 / 0.005: hip", "  800 / 0.5 / 0.005: knee"]
 
 
 def test_a_continuous_joint_is_a_problem_until_limits_give_it_a_range(tmp_path):

@@ -91,12 +91,14 @@ def check(
     doc: dict = {"robot": description.name, "urdf": str(description.source_urdf or description.urdf), "problems": problems, "checks": [
         {"quantity": c.quantity, "values": c.values, "max_diff": c.max_diff, "tolerance": c.tolerance, "ok": c.ok} for c in checks
     ]}
-    servos = {j: description.servo(j)._asdict() for j in description.joint_names}
+    # the servos the engines build: the robot's, with --set backend.servo_kp / servo_kv / armature over every joint
+    given = {k: v for k, v in (config.backend.model_extra or {}).items() if k in _SERVO_OPTIONS}
+    servos = {j: {**description.servo(j)._asdict(), **{_SERVO_OPTIONS[k]: float(v) for k, v in given.items()}} for j in description.joint_names}
     doc["servos"] = servos
     text = [f"robot {description.name} ({description.source_urdf or description.urdf})"]
     text += [f"problem: {p}" for p in problems]
     text += [format_report(checks, infos, verbose=verbose)]
-    text += [_servo_lines(description, servos)]
+    text += [_servo_lines(description, servos, given)]
     if behaviour:
         from lccfw.config import resolve_plugin_options
         from lccfw.parity import behaviour as run_behaviour
@@ -139,13 +141,18 @@ def check(
         typer.echo(f"all {len(checks)} checks within tolerance for {', '.join(infos)}")
 
 
-def _servo_lines(description: RobotDescription, servos: dict[str, dict[str, float]]) -> str:
+#: backend options that set one servo value of every joint (MuJoCo's) -> the robot.toml [actuator] key
+_SERVO_OPTIONS = {"servo_kp": "kp", "servo_kv": "kv", "armature": "armature"}
+
+
+def _servo_lines(description: RobotDescription, servos: dict[str, dict[str, float]], given: dict[str, object]) -> str:
     """The joints' servos, one line per distinct setting (robot.toml [actuator], else the defaults)."""
     groups: dict[tuple, list[str]] = {}
     for joint, servo in servos.items():
         groups.setdefault(tuple(servo.values()), []).append(joint)
     source = "robot.toml [actuator]" if description.actuator else "the defaults: humanoid25's, times E / 10 N m above 10 N m"
-    lines = [f"servos ({source}; backend options override them): kp [N m/rad], kv [N m s/rad], armature [kg m^2]"]
+    source += "; " + (", ".join(f"backend.{k} = {v}" for k, v in given.items()) + " for every joint" if given else "backend options override them")
+    lines = [f"servos ({source}): kp [N m/rad], kv [N m s/rad], armature [kg m^2]"]
     for (kp, kv, armature), joints in groups.items():
         which = "every joint" if len(joints) == len(servos) else ", ".join(joints)
         lines.append(f"  {kp:g} / {kv:g} / {armature:g}: {which}")
