@@ -17,6 +17,7 @@ and renamed into place at the end.
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 import json
 import os
@@ -101,6 +102,7 @@ def import_robot(
     blocked = next((p for p in [out.parent, *out.parent.parents] if p.exists() and not p.is_dir()), None)
     if blocked is not None:
         raise InvalidConfig(f"--out {out} cannot be created: {blocked} is a file, not a folder")
+    made = [p for p in [out.parent, *out.parent.parents] if not p.exists()]  # removed again if the import fails
     try:
         out.parent.mkdir(parents=True, exist_ok=True)
         scratch = Path(tempfile.mkdtemp(prefix=f".{out.name}.import-", dir=out.parent))
@@ -114,8 +116,11 @@ def import_robot(
         if out.exists():
             out.rmdir()  # empty (checked above)
         os.replace(scratch, out)
-    except BaseException:
+    except BaseException as exc:
         shutil.rmtree(scratch, ignore_errors=True)
+        for folder in made:  # innermost first; only while empty
+            with contextlib.suppress(OSError):
+                folder.rmdir()
         raise
     return dataclasses.replace(report, folder=out, urdf=out / report.urdf.name)
 
@@ -376,7 +381,11 @@ def _check_draft(folder: Path, warnings: list[str]) -> list[tuple[str, str]]:
     from lccfw.parity import model_problems
     from lccfw.robot import load_description
 
-    problems = model_problems(load_description(folder))
+    try:
+        problems = model_problems(load_description(folder))
+    except InvalidConfig as exc:  # e.g. a movable link of mass 0: the draft is written, the user fixes it
+        warnings.append(f"robots check will refuse the draft until this is fixed: {str(exc).replace(f'{folder}/', '')}")
+        return []
     overlaps = []
     for problem in problems:
         if "limit" in problem:  # said above, with the [limits] table to give
@@ -449,7 +458,9 @@ def _convert_mesh(source: Path, filename: str, path: Path, target: Path) -> floa
         except ET.ParseError as exc:
             raise InvalidConfig(f"{path} (mesh '{filename}' of {source.name}) is not well-formed COLLADA XML: {exc}") from None
         if unit is not None and unit.get("meter"):
-            scale = float(unit.get("meter"))  # type: ignore[arg-type]
+            scale = float(_floats(unit.get("meter"), 1, "nan")[0])
+            if not scale > 0:
+                raise InvalidConfig(f"{path} (mesh '{filename}' of {source.name}) has <unit meter='{unit.get('meter')}'>, not a number > 0")
     log = logging.getLogger("trimesh")
     level = log.level
     log.setLevel(logging.ERROR)  # its warnings (e.g. a vertex-normal fallback without scipy) are not the user's concern
@@ -630,7 +641,9 @@ def _task(tree: _Tree, frames: dict[str, np.ndarray], feet: list[str], guesses: 
         value = float(signs[role] * TASK_SETPOINTS[role])
         limit = j.find("limit")
         if limit is not None and j.get("type") == "revolute":
-            lo, hi = float(limit.get("lower", "0")), float(limit.get("upper", "0"))
+            lo, hi = _floats(f"{limit.get('lower', '0')} {limit.get('upper', '0')}", 2, "0 0")
+            if not (np.isfinite(lo) and np.isfinite(hi)):
+                raise InvalidConfig(f"{tree.source}: joint '{j.get('name')}' has <limit lower='{limit.get('lower')}' upper='{limit.get('upper')}'>, not numbers")
             if not lo <= value <= hi:
                 clipped = round(0.9 * (hi if value > 0 else lo), 3)
                 warnings.append(f"task set point of '{j.get('name')}' {value:+g} rad is outside its range [{lo:g}, {hi:g}]: drafted {clipped:+g}")

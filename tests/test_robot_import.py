@@ -184,12 +184,35 @@ def cases(tmp_path):
 def test_a_bad_input_is_one_error_line_naming_the_file_and_leaves_no_folder(tmp_path, case):
     source, extra, expected = cases(tmp_path)[case]
     if "--out" not in extra:
-        extra = [*extra, "--out", tmp_path / "out"]
+        extra = [*extra, "--out", tmp_path / "new" / "out"]  # folders the import makes and removes again
     res = run(source, *extra)
     assert res.exit_code == 2 and res.output.splitlines() == [expected], res.output
-    assert not (tmp_path / "out").exists() and not list(tmp_path.glob(".*import-*"))
+    assert not (tmp_path / "new").exists() and not list(tmp_path.glob(".*import-*"))
     if case == "out-not-empty":
         assert [p.name for p in (tmp_path / "full").iterdir()] == ["robot.toml"]
+
+
+def test_a_movable_link_of_mass_0_is_drafted_with_a_warning(tmp_path):
+    (tmp_path / "tiny.urdf").write_text(FLAT.replace('<mass value="0.3"/>', '<mass value="0"/>'))
+    assert '<mass value="0.3"/>' in FLAT
+    res = run(tmp_path / "tiny.urdf", "--out", tmp_path / "robot")
+    assert res.exit_code == 0, res.output
+    lines = res.output.splitlines()
+    assert "  - link 'foot' on the movable joint 'knee' has no mass: give it the <inertial> of its part (PyBullet would give it 1 kg; robots check fails until then)" in lines
+    assert ("  - robots check will refuse the draft until this is fixed: tiny.urdf: link 'foot' has mass 0.0 kg; a mass must be finite and > 0 "
+            "(or 0 on a link fixed to its parent, such as a sensor frame)") in lines
+
+
+def test_a_task_joint_limit_that_is_not_numbers_is_one_error_line(tmp_path):
+    shutil.copytree(ROOT / "robots" / "mini13", tmp_path / "src", ignore=shutil.ignore_patterns("__pycache__"))
+    urdf = tmp_path / "src" / "mini13.urdf"
+    text = urdf.read_text()
+    knee = '<limit effort="4.0" lower="-0.05" upper="2.2" velocity="6.0" />'
+    at = text.index(knee, text.index('<joint name="left_knee_pitch"'))
+    urdf.write_text(text[:at] + knee.replace('"-0.05"', '"oops"') + text[at + len(knee):])
+    res = run(urdf, "--out", tmp_path / "robot")
+    assert res.exit_code == 2 and res.output.splitlines()[0].startswith(f"Error: {urdf}: joint 'left_knee_pitch' has <limit lower='oops' upper="), res.output
+    assert len(res.output.splitlines()) == 1 and not (tmp_path / "robot").exists()
 
 
 def test_import_into_an_empty_folder_is_allowed(tmp_path):
