@@ -156,6 +156,12 @@ def step_size(trace: Trace, setpoint: float) -> float:
     return abs(setpoint - float(trace.theta[0]))
 
 
+def band_edge(trace: Trace, setpoint: float, band: float) -> float:
+    """The angle [rad] ``band`` past the set point in the direction of the step (what
+    :func:`time_beyond` counts beyond)."""
+    return setpoint + (band if setpoint - float(trace.theta[0]) >= 0 else -band)
+
+
 # -- the claims ----------------------------------------------------------------------------------------
 def _c1(run: RunEvidence) -> Outcome:
     b = run.result["baseline"]
@@ -227,7 +233,7 @@ def _c4(run: RunEvidence) -> Outcome:
     t_before, t_after = time_beyond(before, setpoint, band), time_beyond(after, setpoint, band)
     o_before, o_after = overshoot(before, setpoint), overshoot(after, setpoint)
     text = (f"{t_before:.2f} s with W = I{' (fell)' if before.fell else ''} against {t_after:.2f} s learned"
-            f"{' (fell)' if after.fell else ''} beyond {setpoint + band:.3f} rad; peak overshoot {o_before:.0%} and {o_after:.0%}")
+            f"{' (fell)' if after.fell else ''} beyond {band_edge(before, setpoint, band):.3f} rad; peak overshoot {o_before:.0%} and {o_after:.0%}")
     values = {"band_rad": band, "time_beyond_before_s": t_before, "time_beyond_after_s": t_after, "overshoot_before": o_before,
               "overshoot_after": o_after, "fell_before": before.fell, "fell_after": after.fell}
     return Outcome(t_after < t_before, text, values)
@@ -244,6 +250,8 @@ STEADY_WINDOW_S = 1.0
 
 def _c5(run: RunEvidence) -> Outcome:
     joints = run.joints
+    if len(joints) <= HIP:
+        return Outcome(None, f"needs the back and the hip as the first two task joints (the task has {', '.join(joints)})", {})
     missing = [joints[k] for k in (BACK, HIP) if joints[k] not in run.stage1]
     if missing:
         return Outcome(None, f"no stage-1 episode of {', '.join(missing)} (stage 1 not run)", {})
@@ -624,7 +632,7 @@ def _fig6b(report: Report) -> Any:
             ax.plot(b.time, b.theta, ":", color="tab:red", lw=1.4, label=f"before: W = I{' (fell)' if b.fell else ''}")
             ax.plot(a.time, a.theta, "-", color="tab:blue", lw=1.2, label=f"after: learned W{' (fell)' if a.fell else ''}")
             band = C4_BAND * step_size(b, sp)
-            ax.axhline(sp + band, color="0.5", ls="-.", lw=0.7, label=f"set point + {C4_BAND:.0%} of the step")
+            ax.axhline(band_edge(b, sp, band), color="0.5", ls="-.", lw=0.7, label=f"{C4_BAND:.0%} of the step past the set point")
         else:
             ax.text(0.5, 0.5, "no evaluation simulated to the end", ha="center", va="center", transform=ax.transAxes)
         ax.axhline(sp, color="k", ls="--", lw=0.8, label="set point")
@@ -693,16 +701,20 @@ def _filmstrips(report: Report, *, frames: int = 8, width: int = 240, height: in
 
 
 def write_figures(report: Report) -> None:
-    for key in ("fig3", "fig4", "fig5", "fig6a", "fig6b"):
-        for path in (report.out / FIGURES).glob(f"{key}*.png") if (report.out / FIGURES).is_dir() else []:
-            path.unlink()  # a figure of an earlier report that this one cannot draw is not left behind
     if not report.best:
         report.notes.append("No run has finished yet: no figures.")
-        return
-    _filmstrips(report)
-    _save(report, "fig4", _fig4(report))
-    _save(report, "fig6a", _fig6a(report))
-    _save(report, "fig6b", _fig6b(report))
+    else:
+        _filmstrips(report)
+        _save(report, "fig4", _fig4(report))
+        _save(report, "fig6a", _fig6a(report))
+        _save(report, "fig6b", _fig6b(report))
+    # then, not before (a failed drawing leaves the earlier report's figures): a figure of an
+    # earlier report that this one did not draw is not left behind
+    drawn = {report.out / name for name in report.figures.values() if name}
+    for key in ("fig3", "fig4", "fig5", "fig6a", "fig6b"):
+        for path in (report.out / FIGURES).glob(f"{key}*.png") if (report.out / FIGURES).is_dir() else []:
+            if path not in drawn:
+                path.unlink()
 
 
 # -- the documents ------------------------------------------------------------------------------------
@@ -770,7 +782,8 @@ def _blocks(report: Report) -> list[tuple]:
              "Fig. 3 and Fig. 6b use the evaluation on the training engine with task.end_on_fall = false (the whole episode, the fall "
              "included); Fig. 5 the run's own final episode; Fig. 4 the stage-1 episodes in the run's trajectory.npz; Fig. 6a "
              "its history.csv (J(w) of the stage-2 iterate).",
-             "The paper's Fig. 4a shows the back with a set point of 0.3 rad; here the back learns with the task's 0.4 rad."]
+             "The paper's Fig. 4a shows the back with a set point of 0.3 rad; here the back learns with the task's "
+             + (", ".join(sorted({f"{r.setpoints[BACK]:g} rad" for r in report.runs.values()})) or "set point") + "."]
     b.append(("list", items))
     if report.notes:
         b.append(("h", 2, "Notes"))

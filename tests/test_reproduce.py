@@ -281,6 +281,12 @@ def test_c4_holds_when_the_back_spends_less_time_past_its_set_point_after_learni
     assert outcome("C4", evidence(before=short, after=short)).holds is False  # not shorter
     missing = outcome("C4", evidence(before=None, after=short))
     assert missing.holds is None and missing.text == "no evaluation on mujoco with the episodes simulated to their end"
+    # a step down (a negative set point): the band's edge is below the set point, in the text too
+    down = RunEvidence("cell", "mujoco", 0, evidence().result, ("back", "hip", "knee"), (-0.4, 1.5, 1.5), {},
+                       trace([0.0, -0.5, -0.5, -0.4, -0.4]), trace([0.0, -0.4, -0.4, -0.4, -0.4]))
+    o = outcome("C4", down)
+    assert o.holds is True and "beyond -0.420 rad" in o.text
+    assert rp.band_edge(trace([0.0, -0.4]), -0.4, 0.02) == pytest.approx(-0.42) and rp.band_edge(trace([0.0, 0.4]), 0.4, 0.02) == pytest.approx(0.42)
 
 
 def test_c5_asks_a_large_back_overshoot_without_steady_error_or_fall_and_a_hip_that_tracks():
@@ -294,6 +300,9 @@ def test_c5_asks_a_large_back_overshoot_without_steady_error_or_fall_and_a_hip_t
     assert outcome("C5", evidence(back=back, hip=trace([0.0, 1.0, 1.7, *[1.5] * 12]))).holds is False  # hip 13 %
     o = outcome("C5", evidence(back=None, hip=hip))
     assert o.holds is None and o.text == "no stage-1 episode of back (stage 1 not run)"
+    one = RunEvidence("cell", "mujoco", 0, evidence().result, ("back",), (0.4,), {"back": back}, None, None)
+    o = outcome("C5", one)
+    assert o.holds is None and o.text == "needs the back and the hip as the first two task joints (the task has back)"
 
 
 def test_a_verdict_counts_the_seeds_where_a_claim_holds():
