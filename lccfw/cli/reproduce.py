@@ -50,7 +50,7 @@ def reproduce(
     finished runs and continues interrupted ones. The exit code is 1 when a run failed, 130 when
     interrupted.
     """
-    from lccfw.cli.study import exit_on_failed_cells, run_with_display
+    from lccfw.cli.study import exit_if_interrupted, exit_on_failed_cells, run_with_display
     from lccfw.reproduce import is_reproduce_study, reproduce_study, write_report
     from lccfw.study import STUDY_FILE, read_study_dir
     from lccfw.study_summary import write_summary
@@ -73,14 +73,7 @@ def reproduce(
     _check_same(the_study, directory)
     outcome, terminated = run_with_display(the_study, directory, workers=workers, executor=executor, ray_address=ray_address, quiet=quiet)
     again = _command(directory, seeds, backends, evaluate_on, set_)
-    if outcome.interrupted:
-        why = "Terminated (SIGTERM)" if terminated else "Interrupted"
-        typer.echo(
-            f"\n{why}: {outcome.count('done', 'skipped')} of {len(outcome.outcomes)} runs finished; the others keep their learning state. "
-            f"To continue: {again}",
-            err=True,
-        )
-        raise typer.Exit(code=143 if terminated else 130)
+    exit_if_interrupted(outcome, terminated, "runs", again)
     _print(write_report(directory), directory)
     exit_on_failed_cells(outcome, directory / "REPORT.md", again)
 

@@ -56,14 +56,7 @@ def study(
         raise InvalidConfig(f"--out DIR is needed: the study directory that '{path}' runs into")
     the_study = load_study(path)
     outcome, terminated = run_with_display(the_study, out, workers=workers, executor=executor, ray_address=ray_address, quiet=quiet)
-    if outcome.interrupted:
-        why = "Terminated (SIGTERM)" if terminated else "Interrupted"
-        typer.echo(
-            f"\n{why}: {outcome.count('done', 'skipped')} of {len(outcome.outcomes)} cells finished; the others keep their learning state. "
-            f"To continue: lccfw study {out}",
-            err=True,
-        )
-        raise typer.Exit(code=143 if terminated else 130)
+    exit_if_interrupted(outcome, terminated, "cells", f"lccfw study {out}")
     from lccfw.study_summary import summarize
 
     typer.echo(_report(summarize(out), out))
@@ -103,6 +96,20 @@ def run_with_display(
             outcome = run_study(the_study, out, executor=kind, workers=count, ray_address=ex.ray_address, progress=progress, on_status=on_status)
     warn_skipped_plugins()
     return outcome, terminated
+
+
+def exit_if_interrupted(outcome: Any, terminated: list[int], what: str, again: str) -> None:
+    """After Ctrl-C or SIGTERM: how many ``what`` (cells, runs) finished, the command that
+    continues, and exit code 130 (143 for SIGTERM)."""
+    if not outcome.interrupted:
+        return
+    why = "Terminated (SIGTERM)" if terminated else "Interrupted"
+    typer.echo(
+        f"\n{why}: {outcome.count('done', 'skipped')} of {len(outcome.outcomes)} {what} finished; the others keep their learning state. "
+        f"To continue: {again}",
+        err=True,
+    )
+    raise typer.Exit(code=143 if terminated else 130)
 
 
 def exit_on_failed_cells(outcome: Any, where: Path, again: str) -> None:
