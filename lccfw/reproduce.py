@@ -476,17 +476,11 @@ def read_evidence(run_dir: Path, cell: str, result: dict[str, Any]) -> RunEviden
 
 def _iterations(run_dir: Path) -> tuple[list[float], list[bool]]:
     """Per stage-2 iteration of history.csv: the lowest cost of its evaluations, and whether one reached the goal."""
-    import csv
-    import io
+    from lccfw.study_summary import stage2_rows
 
-    try:
-        rows = list(csv.DictReader(io.StringIO((run_dir / "history.csv").read_text())))
-    except OSError:
-        return [], []
     per: dict[int, list[dict[str, str]]] = {}
-    for r in rows:
-        if r.get("stage") == "stage2" and r.get("role") not in ("selected", "initial") and r.get("condition", "nominal") in ("nominal", "aggregate"):
-            per.setdefault(int(r["iteration"]), []).append(r)
+    for r in stage2_rows(run_dir) or []:
+        per.setdefault(int(r["iteration"]), []).append(r)
     its = sorted(per)
     return [min(float(r["cost"]) for r in per[i]) for i in its], [any(r.get("goal") == "1" for r in per[i]) for i in its]
 

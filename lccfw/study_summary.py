@@ -144,19 +144,26 @@ def _read_json(path: Path) -> Any:
         return None
 
 
-def _curve(run_dir: Path) -> tuple[list[float], str]:
-    """J(w) of the stage-2 iterate (role ``current``) per iteration, as cost_per_iteration.png
-    draws it; for a learner that never evaluates its iterate, the mean J of each iteration."""
+def stage2_rows(run_dir: Path) -> list[dict[str, str]] | None:
+    """The rows of history.csv the stage-2 learner was told (None without a readable history):
+    one per evaluation (condition "nominal", or none in older runs), or the "aggregate" row of a
+    run learning under several protocol.conditions; the selected and initial re-evaluations left out."""
     try:
         rows = list(csv.DictReader(io.StringIO((run_dir / "history.csv").read_text())))
     except OSError:
-        return [], ""
-    # the cost the learner was told: the one row of an evaluation (condition "nominal", or none in
-    # older runs), or the "aggregate" row of a run learning under several protocol.conditions
-    rows = [
+        return None
+    return [
         r for r in rows
         if r.get("stage") == "stage2" and r.get("role") not in ("selected", "initial") and r.get("condition", "nominal") in ("nominal", "aggregate")
     ]
+
+
+def _curve(run_dir: Path) -> tuple[list[float], str]:
+    """J(w) of the stage-2 iterate (role ``current``) per iteration, as cost_per_iteration.png
+    draws it; for a learner that never evaluates its iterate, the mean J of each iteration."""
+    rows = stage2_rows(run_dir)
+    if rows is None:
+        return [], ""
     current = {int(r["iteration"]): float(r["cost"]) for r in rows if r["role"] == "current"}
     if current:
         return [current[k] for k in sorted(current)], "J(w)"
