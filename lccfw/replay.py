@@ -225,23 +225,12 @@ def render_episode(rec: Recording, name: str, renderer: Renderer, *, out_dir: Pa
     _check_counts(frames, fps)
     started = time.perf_counter()
     ep = rec.episode(name)
-    links = _link_positions(rec.description, ep)
-    camera = _fit(links, renderer.width, renderer.height)
-    motion = np.linalg.norm(np.diff(links, axis=0), axis=2).sum(axis=1)
-    strip = select_frames(ep.time, motion, frames)
     dt = float(ep.time[1] - ep.time[0]) if len(ep) > 1 else 1.0
     stride = max(1, int(round(1.0 / (fps * dt))))
     gif_idx = np.arange(0, len(ep), stride)
     if gif_idx[-1] != len(ep) - 1:
         gif_idx = np.r_[gif_idx, len(ep) - 1]
-    needed = sorted(set(strip.tolist()) | set(gif_idx.tolist()))
-    overlays = _overlays(rec.description, ep, needed) if overlay else {}
-    images = {}
-    for i in needed:
-        img = renderer.render(ep.pose(i), camera)
-        if i in overlays:
-            img = draw_overlay(img, overlays[i], camera)
-        images[i] = img
+    strip, images = _draw(rec, ep, renderer, frames, overlay, extra=gif_idx.tolist())
     out_dir.mkdir(parents=True, exist_ok=True)
     engine = renderer.engine
     png = write_filmstrip(out_dir / f"{name}_{engine}.png", [images[i] for i in strip], [float(ep.time[i]) for i in strip],
@@ -258,18 +247,27 @@ def render_filmstrip(rec: Recording, name: str, renderer: Renderer, path: Path, 
     :func:`render_episode` chooses them, no GIF) to ``path``; return the times of its frames."""
     _check_counts(frames, 1.0)
     ep = rec.episode(name)
+    strip, images = _draw(rec, ep, renderer, frames, overlay)
+    times = tuple(float(ep.time[i]) for i in strip)
+    write_filmstrip(Path(path), [images[i] for i in strip], times, title=_title(rec, ep, renderer.engine) if title is None else title)
+    return times
+
+
+def _draw(rec: Recording, ep: RecordedEpisode, renderer: Renderer, frames: int, overlay: bool,
+          extra: Sequence[int] = ()) -> tuple[np.ndarray, dict[int, np.ndarray]]:
+    """The ``frames`` filmstrip samples of ``ep`` (:func:`select_frames` on the links' motion) and
+    the image of each of them and of the ``extra`` samples, by one camera framing the whole episode."""
     links = _link_positions(rec.description, ep)
     camera = _fit(links, renderer.width, renderer.height)
     motion = np.linalg.norm(np.diff(links, axis=0), axis=2).sum(axis=1)
-    strip = select_frames(ep.time, motion, frames).tolist()
-    overlays = _overlays(rec.description, ep, strip) if overlay else {}
-    images = []
-    for i in strip:
+    strip = select_frames(ep.time, motion, frames)
+    needed = sorted(set(strip.tolist()) | set(extra))
+    overlays = _overlays(rec.description, ep, needed) if overlay else {}
+    images = {}
+    for i in needed:
         img = renderer.render(ep.pose(i), camera)
-        images.append(draw_overlay(img, overlays[i], camera) if i in overlays else img)
-    times = tuple(float(ep.time[i]) for i in strip)
-    write_filmstrip(Path(path), images, times, title=_title(rec, ep, renderer.engine) if title is None else title)
-    return times
+        images[i] = draw_overlay(img, overlays[i], camera) if i in overlays else img
+    return strip, images
 
 
 def _check_counts(frames: int, fps: float) -> None:
