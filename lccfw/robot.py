@@ -99,15 +99,16 @@ class RobotDescription:
     #: robot.toml's ``[actuator]`` table: joint -> the settings it gives (the rest: :data:`SERVO_DEFAULTS`)
     actuator: dict[str, dict[str, float]] = field(default_factory=dict, repr=False)
 
-    def servo(self, joint: str) -> Servo:
-        """A joint's servo: robot.toml's ``[actuator.<joint>]``, else ``[actuator]``, else
+    def servo(self, joint: str, **given: float | None) -> Servo:
+        """A joint's servo: ``given`` values (kp, kv, armature; a backend option set for every
+        joint, None: not set), else robot.toml's ``[actuator.<joint>]``, else ``[actuator]``, else
         :data:`SERVO_DEFAULTS` scaled by ``max(1, E / 10 N m)`` for the joint's URDF effort E
         (after ``[limits]``; unscaled for a placeholder effort, :data:`PLACEHOLDER_LIMIT` or more)."""
         effort = self.joint(joint).effort
         # a placeholder effort (1000 N m and more) is no actuator's: scaled by it, the servo would
         # be a rigid 0.5 kg m^2 rotor per joint (the check names the placeholder; [limits] fixes it)
         scale = max(1.0, effort / SERVO_REFERENCE_EFFORT) if effort < PLACEHOLDER_LIMIT else 1.0
-        own = self.actuator.get(joint, {})
+        own = {**self.actuator.get(joint, {}), **{k: float(v) for k, v in given.items() if v is not None}}
         return Servo(**{k: own.get(k, default * scale) for k, default in SERVO_DEFAULTS._asdict().items()})
 
     @property

@@ -192,11 +192,11 @@ class MuJoCoRobot(Robot):
     ) -> None:
         super().__init__(description, physics_dt=physics_dt, control_dt=control_dt, options=options)
         o = self.options
-        servos = [description.servo(n) for n in self.joint_names]
+        servos = [description.servo(n, kp=o.servo_kp, kv=o.servo_kv, armature=o.armature) for n in self.joint_names]
         #: every joint's servo (URDF joint order): the option where it is set, else the robot's
-        self.servo_kp = np.array([s.kp if o.servo_kp is None else o.servo_kp for s in servos])
-        self.servo_kv = np.array([s.kv if o.servo_kv is None else o.servo_kv for s in servos])
-        self.armature = np.array([s.armature if o.armature is None else o.armature for s in servos])
+        self.servo_kp = np.array([s.kp for s in servos])
+        self.servo_kv = np.array([s.kv for s in servos])
+        self.armature = np.array([s.armature for s in servos])
         self._worlds: dict[bool, _World] = {}
         self._use(self._world(fixed_base=False))
         self._fixed = False

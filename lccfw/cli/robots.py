@@ -73,7 +73,7 @@ def check(
     """
     import json
 
-    from lccfw.config import load_config
+    from lccfw.config import load_config, resolve_plugin_options
     from lccfw.exceptions import InvalidConfig
     from lccfw.parity import format_report, model_infos, model_problems, parity_checks
     from lccfw.plugins import get_registry
@@ -91,27 +91,27 @@ def check(
     doc: dict = {"robot": description.name, "urdf": str(description.source_urdf or description.urdf), "problems": problems, "checks": [
         {"quantity": c.quantity, "values": c.values, "max_diff": c.max_diff, "tolerance": c.tolerance, "ok": c.ok} for c in checks
     ]}
-    # the servos the engines build: the robot's, with --set backend.servo_kp / servo_kv / armature over every joint
-    given = {k: v for k, v in (config.backend.model_extra or {}).items() if k in _SERVO_OPTIONS}
-    servos = {j: {**description.servo(j)._asdict(), **{_SERVO_OPTIONS[k]: float(v) for k, v in given.items()}} for j in description.joint_names}
+    extra = dict(config.backend.model_extra or {})
+    registry = get_registry()
+    # backend.* options apply to every checked engine that has them (backend.name is ignored here)
+    options = {}
+    for name in names:
+        cls = registry.load("backend", name)
+        own = {k: v for k, v in extra.items() if k in cls.Options.model_fields}
+        options[name] = resolve_plugin_options("backend", cls.Options, own)
+    # the servos the engines build: the robot's, with a checked engine's servo_kp / servo_kv / armature over every joint
+    given = {k: v for o in options.values() for k, v in o.model_dump().items() if k in _SERVO_OPTIONS and v is not None}
+    overrides = {_SERVO_OPTIONS[k]: v for k, v in given.items()}
+    servos = {j: description.servo(j, **overrides)._asdict() for j in description.joint_names}
     doc["servos"] = servos
     text = [f"robot {description.name} ({description.source_urdf or description.urdf})"]
     text += [f"problem: {p}" for p in problems]
     text += [format_report(checks, infos, verbose=verbose)]
     text += [_servo_lines(description, servos, given)]
     if behaviour:
-        from lccfw.config import resolve_plugin_options
         from lccfw.parity import behaviour as run_behaviour
         from lccfw.parity import format_behaviour
 
-        extra = dict(config.backend.model_extra or {})
-        registry = get_registry()
-        # backend.* options apply to every checked engine that has them (backend.name is ignored here)
-        options = {}
-        for name in names:
-            cls = registry.load("backend", name)
-            own = {k: v for k, v in extra.items() if k in cls.Options.model_fields}
-            options[name] = resolve_plugin_options("backend", cls.Options, own)
         unknown = sorted(k for k in extra if not any(k in registry.load("backend", n).Options.model_fields for n in names))
         if unknown:
             raise InvalidConfig(f"backend option(s) {', '.join(unknown)} belong to none of the checked engines ({', '.join(names)})")
@@ -145,13 +145,13 @@ def check(
 _SERVO_OPTIONS = {"servo_kp": "kp", "servo_kv": "kv", "armature": "armature"}
 
 
-def _servo_lines(description: RobotDescription, servos: dict[str, dict[str, float]], given: dict[str, object]) -> str:
+def _servo_lines(description: RobotDescription, servos: dict[str, dict[str, float]], given: dict[str, float]) -> str:
     """The joints' servos, one line per distinct setting (robot.toml [actuator], else the defaults)."""
     groups: dict[tuple, list[str]] = {}
     for joint, servo in servos.items():
         groups.setdefault(tuple(servo.values()), []).append(joint)
     source = "robot.toml [actuator]" if description.actuator else "the defaults: humanoid25's, times E / 10 N m above 10 N m"
-    source += "; " + (", ".join(f"backend.{k} = {v}" for k, v in given.items()) + " for every joint" if given else "backend options override them")
+    source += "; " + (", ".join(f"backend.{k} = {v:g}" for k, v in given.items()) + " for every joint" if given else "backend options override them")
     lines = [f"servos ({source}): kp [N m/rad], kv [N m s/rad], armature [kg m^2]"]
     for (kp, kv, armature), joints in groups.items():
         which = "every joint" if len(joints) == len(servos) else ", ".join(joints)
