@@ -12,10 +12,10 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from lccfw.com import CenterOfMassModel, pinocchio_model_info, pose_problems
+from lccfw.com import CenterOfMassModel, FallChecker, pinocchio_model_info, pose_problems
 from lccfw.exceptions import InvalidConfig
 from lccfw.plugins import get_registry
-from lccfw.robot import InitialState, ModelInfo, RobotDescription, urdf_problems
+from lccfw.robot import InitialState, ModelInfo, Robot, RobotDescription, urdf_problems
 
 __all__ = ["TOLERANCES", "ParityCheck", "model_infos", "model_problems", "parity_checks", "format_report"]
 
@@ -363,6 +363,26 @@ def open_loop_commands(n_joints: int, control_dt: float, duration: float = OPEN_
     return 0.3 * np.sin(2 * np.pi * t[:, None] / 4.0 + phase)
 
 
+def open_loop(
+    robot: Robot, checker: FallChecker, start: InitialState, joints: Sequence[str], commands: np.ndarray
+) -> tuple[np.ndarray, np.ndarray, bool]:
+    """``commands`` (k, len(joints)) [rad/s] applied open loop from ``start``: the task joint angles
+    (k + 1, len(joints)) [rad] and the Pinocchio CoM (k + 1, 3) [m] of every sample, and whether
+    the robot came to the ground."""
+    obs = robot.reset(start, velocity_joints=joints)
+    idx = robot.joint_indices(joints)
+    theta, com, fell = [obs.q[idx]], [checker(obs).com], False
+    for v in commands:
+        robot.apply(v)
+        robot.step()
+        obs = robot.observe()
+        status = checker(obs)
+        fell = fell or status.on_ground
+        theta.append(obs.q[idx])
+        com.append(status.com)
+    return np.array(theta), np.array(com), bool(fell)
+
+
 def behaviour(
     description: RobotDescription,
     backends: Sequence[str],
@@ -378,8 +398,6 @@ def behaviour(
     """Run the same commands in every engine: joint responses, standing, the actuators' hold and
     tracking under load (on one leg too, given the task's ``lifted_foot``), an open-loop sequence.
     ``options`` are backend options by engine name."""
-    from lccfw.com import FallChecker
-
     registry = get_registry()
     cases = load_cases(description, joints, setpoints if setpoints is not None else [0.0] * len(joints), suspended, lifted_foot=lifted_foot)
     drift: dict[str, dict[str, dict[str, float]]] = {}
@@ -411,18 +429,7 @@ def behaviour(
                 status = checker(robot.observe())
                 ok = ok and not status.on_ground and not status.unsupported
             standing[name] = bool(ok)
-            obs = robot.reset(standing_state, velocity_joints=joints)
-            idx = robot.joint_indices(joints)
-            theta, com, fell = [obs.q[idx]], [checker(obs).com], False
-            for v in commands:
-                robot.apply(v)
-                robot.step()
-                obs = robot.observe()
-                status = checker(obs)
-                fell = fell or status.on_ground
-                theta.append(obs.q[idx])
-                com.append(status.com)
-            traces[name] = (np.array(theta), np.array(com), bool(fell))
+            traces[name] = open_loop(robot, checker, standing_state, joints, commands)
     ref_theta, ref_com, _ = traces[backends[0]]
     return BehaviourReport(
         engines=tuple(backends),

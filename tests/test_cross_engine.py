@@ -7,8 +7,12 @@ import numpy as np
 import pytest
 from typer.testing import CliRunner
 
+from lccfw.backends.mujoco_ import MuJoCoRobot
+from lccfw.backends.pybullet_ import PyBulletRobot
 from lccfw.cli import app
-from lccfw.parity import BEHAVIOUR_LIMITS, RESPONSE_SPEED, behaviour
+from lccfw.com import FallChecker
+from lccfw.parity import BEHAVIOUR_LIMITS, RESPONSE_SPEED, behaviour, open_loop, open_loop_commands
+from lccfw.robot import InitialState
 
 TASK = ["back_roll", "left_hip_pitch", "left_knee_pitch"]
 SETPOINTS = [0.4, 1.5, 1.5]
@@ -80,9 +84,33 @@ def test_open_loop_joint_angles_agree_between_engines(report):
     assert report.open_loop_rms_angle["pybullet"] == 0.0  # the reference engine
     rms = report.open_loop_rms_angle["mujoco"]
     assert 0 < rms <= BEHAVIOUR_LIMITS["open_loop_rms_rad"] == 0.03
-    # the robot itself does not follow: PyBullet's rigid contacts lift the right foot at 1.5 s and tip
-    # the robot back, MuJoCo's soft contacts keep both feet down (the robot README; not met)
+    # the robot itself does not follow: PyBullet tips back onto its heels and falls, MuJoCo's default
+    # pyramidal friction cone keeps it up (the robot README; not met)
     assert report.open_loop_fell == {"pybullet": True, "mujoco": False}
+
+
+def test_with_coulombs_friction_cone_mujoco_falls_back_as_pybullet_does(description):
+    # The open-loop sequence drags the planted left heel and turns the robot 20 to 25 degrees about
+    # its stance foot. Where the two engines part is the friction cone: MuJoCo's elliptic (Coulomb's
+    # circular cone, which PyBullet uses by default) follows PyBullet's CoM until the fall and falls
+    # back too; its default pyramidal cone drifts away and stays up (the robot README's figures).
+    checker = FallChecker(description, description.joint_names)
+    start = InitialState(description.standing_base_position.copy(), np.array([0.0, 0.0, 0.0, 1.0]), description.standing_q())
+    commands = open_loop_commands(len(TASK), 0.032)
+    traces = {}
+    for label, cls, options in (
+        ("pybullet", PyBulletRobot, {}),
+        ("pyramidal", MuJoCoRobot, {}),
+        ("elliptic", MuJoCoRobot, {"cone": "elliptic"}),
+        ("bullet pyramid", PyBulletRobot, {"cone_friction": False}),
+    ):
+        with cls(description, physics_dt=0.004, control_dt=0.032, options=cls.Options(**options)) as robot:
+            traces[label] = open_loop(robot, checker, start, TASK, commands)
+    before_fall = slice(0, int(2.3 / 0.032) + 1)  # PyBullet's CoM leaves the soles after 2.3 s
+    gap = {k: np.linalg.norm(traces[k][1][before_fall] - traces["pybullet"][1][before_fall], axis=1).max() for k in ("pyramidal", "elliptic")}
+    assert gap["elliptic"] < 0.015 < 0.04 < gap["pyramidal"], gap
+    assert {k: tr[2] for k, tr in traces.items()} == {"pybullet": True, "pyramidal": False, "elliptic": True, "bullet pyramid": True}
+    assert not np.array_equal(traces["bullet pyramid"][1], traces["pybullet"][1])  # the option reaches PyBullet
 
 
 def test_open_loop_com_difference_is_measured_and_reported_as_a_failure_above_its_limit(report):

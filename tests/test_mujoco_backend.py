@@ -226,6 +226,12 @@ def test_options_and_versions(description):
         MuJoCoRobot(description, physics_dt=0.005, control_dt=0.032)
     r = MuJoCoRobot(description, physics_dt=0.004, control_dt=0.032, options=MuJoCoOptions(integrator="rk4", armature=0.0))
     assert r.model.opt.integrator == mujoco.mjtIntegrator.mjINT_RK4 and not r.model.dof_armature.any()
+    assert r.model.opt.cone == mujoco.mjtCone.mjCONE_PYRAMIDAL and r.model.opt.impratio == 1.0  # MuJoCo's defaults
+    r = MuJoCoRobot(description, physics_dt=0.004, control_dt=0.032, options=MuJoCoOptions(cone="elliptic", impratio=10))
+    assert r.model.opt.cone == mujoco.mjtCone.mjCONE_ELLIPTIC and r.model.opt.impratio == 10.0
+    for bad in ({"cone": "circular"}, {"impratio": 0}):
+        with pytest.raises(ValueError):
+            MuJoCoOptions(**bad)
 
 
 def test_a_saturating_velocity_step_settles_without_a_limit_cycle(description):

@@ -78,6 +78,7 @@ _INTEGRATORS = {
     "implicitfast": mujoco.mjtIntegrator.mjINT_IMPLICITFAST,
     "rk4": mujoco.mjtIntegrator.mjINT_RK4,
 }
+_CONES = {"pyramidal": mujoco.mjtCone.mjCONE_PYRAMIDAL, "elliptic": mujoco.mjtCone.mjCONE_ELLIPTIC}
 # MuJoCo resets the simulation by itself when one of these happens (then counts it here)
 _DIVERGENCE_WARNINGS = (
     mujoco.mjtWarning.mjWARN_BADQACC,
@@ -120,6 +121,19 @@ class MuJoCoOptions(BackendOptions):
         "(robot.toml [actuator], else 0.005, times E / 10 N m above 10 N m)",
     )
     solver_iterations: int = Field(100, ge=1, description="constraint solver (Newton) iterations (MuJoCo's default)")
+    cone: Literal["pyramidal", "elliptic"] = Field(
+        "pyramidal",
+        description="friction cone (MuJoCo's default pyramidal, or elliptic: Coulomb's circular cone, as PyBullet's "
+        "default cone friction). On the open-loop sequence of robots check --behaviour, elliptic follows PyBullet's "
+        "CoM within 11 mm for 2.3 s and falls backwards as PyBullet does (on the ground at 2.88 s, PyBullet 3.01 s); "
+        "pyramidal drifts 54 mm away and stays up (robot README). About 20 % more CPU on that sequence",
+    )
+    impratio: float = Field(
+        1.0,
+        gt=0,
+        description="ratio of frictional to normal constraint impedance (MuJoCo's impratio; only acts with the elliptic "
+        "cone: above 1 friction slips less)",
+    )
 
 
 class _World:
@@ -254,6 +268,8 @@ class MuJoCoRobot(Robot):
         opt.gravity = [0.0, 0.0, GRAVITY]
         opt.integrator = _INTEGRATORS[self.options.integrator]
         opt.iterations = self.options.solver_iterations
+        opt.cone = _CONES[self.options.cone]
+        opt.impratio = self.options.impratio
         base = spec.body(desc.base_link)
         if base is None:
             raise SimulationError(f"MuJoCo's model of {desc.urdf.name} has no base link '{desc.base_link}'")

@@ -77,6 +77,11 @@ class PyBulletOptions(BackendOptions):
         description="PyBullet's positionGain of the task joints' servo: the fraction of the reference error corrected "
         "per physics step (PyBullet's default 0.1 lets a hip flexing against a planted foot lag 30 % behind 0.5 rad/s)",
     )
+    cone_friction: bool = Field(
+        True,
+        description="Coulomb's circular friction cone (PyBullet's default, enableConeFriction); false: Bullet's pyramid "
+        "approximation",
+    )
     servo_windup: float | None = Field(
         None,
         gt=0,
@@ -190,6 +195,7 @@ class PyBulletRobot(Robot):
             numSubSteps=0,
             numSolverIterations=self.options.solver_iterations,
             deterministicOverlappingPairs=1,
+            enableConeFriction=int(self.options.cone_friction),
         )
         floor_shape = p.createCollisionShape(pybullet.GEOM_PLANE)
         self._floor_shape = floor_shape
