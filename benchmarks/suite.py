@@ -16,7 +16,7 @@ Benchmarks:
   env_step         a Gymnasium env step (lccfw.gym) against the raw engine step of its command
   executor         evaluations per second of each executor and worker count (raw_s: serial's time
                    per episode; efficiency against serial, and vs_process for Ray against the pool)
-  to_goal          evaluations and wall time of the protocol run to the one-leg stand (serial)
+  to_goal          evaluations and wall time of the protocol run to the goal configuration (serial)
 
     python benchmarks/suite.py [--backends mujoco pybullet] [--repeats 7] [--json] [--quick]
         [--only episode fall_check ...] [--executors serial process ray] [--workers 1 2] [--episodes 24]
@@ -216,18 +216,24 @@ def bench_executors(backend: str, args: argparse.Namespace) -> Iterator[dict]:
 
 
 def bench_to_goal(backend: str, args: argparse.Namespace) -> Iterator[dict]:
-    """The protocol run to the one-leg stand (stage 1, then stage 2 until an evaluation stands on one
-    leg or ``--max-evaluations``): evaluations used, success, wall time (serial)."""
+    """The protocol run to the goal (stage 1, then stage 2 until an evaluation reaches the goal
+    configuration on one leg, as ``lccfw run`` does, or ``--max-evaluations``): evaluations used,
+    the first goal-reaching one, success, wall time (serial, every episode to its end or its fall
+    as in the default protocol)."""
     from lccfw.protocol import run_protocol
 
-    exp = experiment(backend, args.duration, [
-        f"protocol.stage1_iterations={args.iterations}", "protocol.stage2_iterations=1000000",
-        f"protocol.max_evaluations={args.max_evaluations}", "protocol.stop_on_one_leg=true",
-    ])
+    exp = Experiment(load_config(None, [
+        f"task.duration={args.duration}", f"protocol.stage1_iterations={args.iterations}", "protocol.stage2_iterations=1000000",
+        f"protocol.max_evaluations={args.max_evaluations}", "protocol.stop_on_goal=true",
+    ], cli={"backend.name": backend}))
     t = time.perf_counter()
     result = run_protocol(exp)
     wall = time.perf_counter() - t
-    yield dict(name="to_goal", backend=backend, raw_s=None, lccfw_s=wall, ratio=None, evaluations=result.evaluations, success=bool(result.success), stage1_iterations=args.iterations, s_per_evaluation=wall / max(1, result.evaluations))
+    yield dict(
+        name="to_goal", backend=backend, raw_s=None, lccfw_s=wall, ratio=None, evaluations=result.evaluations,
+        first_goal_evaluation=result.first_goal_evaluation, success=bool(result.success), stage1_iterations=args.iterations,
+        s_per_evaluation=wall / max(1, result.evaluations),
+    )
 
 
 def _observations(tr: Any) -> Iterator[Any]:
