@@ -55,6 +55,9 @@ class EpisodeResult:
     diverged: str | None = None  # the engine's error when the simulation diverged (episode failed)
     goal_reached: bool = False  # the task's goal at T: see :func:`goal_reached`
     ended_at_fall_s: float | None = None  # with Task.end_on_fall: when the simulation was stopped [s]
+    #: how far the CoM projection is inside the support polygon at T [m]: < 0 outside, -inf with no
+    #: foot down, NaN with the base fixed. Under mass perturbations it decides the goal (docs/robustness.md)
+    final_support_margin_m: float = float("nan")
 
 
 def run_episode(
@@ -232,6 +235,7 @@ def run_episode(
         diverged=diverged,
         goal_reached=goal,
         ended_at_fall_s=None if ended is None else ended * dt,
+        final_support_margin_m=float(margin[-1]),
     )
 
 

@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import csv
 import io
+import math
 import platform
 from importlib.metadata import PackageNotFoundError, version
 from pathlib import Path
@@ -87,7 +88,13 @@ def episode_summary(ep: EpisodeResult, joints: tuple[str, ...]) -> dict[str, Any
         "com_drift_m": ep.com_drift,
         "diverged": ep.diverged,
         "ended_at_fall_s": ep.ended_at_fall_s,
+        "final_support_margin_m": finite_or_none(ep.final_support_margin_m),
     }
+
+
+def finite_or_none(value: float) -> float | None:
+    """``value`` for JSON: None when it is not finite (a support margin with no foot down is -inf)."""
+    return float(value) if math.isfinite(value) else None
 
 
 def write_results(out: Path, experiment: Experiment, result: ProtocolResult) -> dict[str, Any]:

@@ -57,7 +57,7 @@ from lccfw.evaluate import check_task_joints, learned_params, load_run, require_
 from lccfw.exceptions import InvalidConfig, LccfwError, RunDirectoryError
 from lccfw.io import atomic_write_bytes, atomic_write_json, atomic_write_text
 from lccfw.protocol import Evaluator, Experiment
-from lccfw.record import RESULT_FILE, library_versions
+from lccfw.record import RESULT_FILE, finite_or_none, library_versions
 from lccfw.records import EpisodeSpec, Job
 from lccfw.robot import InitialState, Push, unsupported_perturbation
 
@@ -492,6 +492,7 @@ def _episode(r: EpisodeResult) -> dict[str, Any]:
         "time_on_ground_s": float(r.time_on_ground_s),
         "one_leg_time_s": float(r.one_leg_time_s),
         "ended_at_fall_s": r.ended_at_fall_s,
+        "final_support_margin_m": finite_or_none(r.final_support_margin_m),
         "diverged": r.diverged,
     }
 
@@ -506,6 +507,8 @@ def _summary(results: list[EpisodeResult]) -> dict[str, Any]:
         "median_cost": float(np.median(costs)),
         "worst_cost": float(costs.max()),
         "worst_sample": int(np.argmax(costs)),
+        # the CoM's distance inside the support polygon at T: what decides the goal under --mass
+        "median_final_margin_m": finite_or_none(float(np.median([r.final_support_margin_m for r in results]))),
         "diverged": sum(r.diverged is not None for r in results),
         "nominal": _episode(results[0]),
     }
@@ -556,7 +559,7 @@ def _csv(chosen: list[_Backend], conditions: list[Condition]) -> str:
     writer = csv.writer(buf, lineterminator="\n")
     writer.writerow([
         "backend", "controller", "sample", "goal_reached", "fell", "diverged", "cost", "time_on_ground_s", "one_leg_time_s",
-        "friction_scale", "delay_steps", "sensor_noise_rad", "push_start_s", "push_fx_n", "push_fy_n",
+        "final_support_margin_m", "friction_scale", "delay_steps", "sensor_noise_rad", "push_start_s", "push_fx_n", "push_fy_n",
         *[f"mass_scale_{link}" for link in links], *[f"joint_noise_{j}_rad" for j in joints],
     ])
     for b in chosen:
@@ -567,7 +570,8 @@ def _csv(chosen: list[_Backend], conditions: list[Condition]) -> str:
                 push = c.push
                 writer.writerow([
                     b.name, name, c.sample, int(r.goal_reached), int(r.fell), int(r.diverged is not None), repr(float(r.cost)),
-                    repr(float(r.time_on_ground_s)), repr(float(r.one_leg_time_s)), repr(c.friction_scale), c.delay_steps,
+                    repr(float(r.time_on_ground_s)), repr(float(r.one_leg_time_s)), repr(float(r.final_support_margin_m)),
+                    repr(c.friction_scale), c.delay_steps,
                     repr(c.sensor_noise_rad), "" if push is None else repr(push.start_s), "" if push is None else repr(push.force[0]),
                     "" if push is None else repr(push.force[1]),
                     *[repr(mass.get(link, 1.0)) for link in links], *[repr(noise.get(j, 0.0)) for j in joints],

@@ -207,3 +207,21 @@ def test_a_fall_is_found_wherever_its_unsupported_run_completes(description, aft
         assert result.trajectory.on_ground[fallen_at + 1:].all() and not result.trajectory.on_ground[: fallen_at + 1].any()
     else:
         assert result.ended_at_fall_s is None and result.time_on_ground_s == 0.0
+
+
+def test_the_final_support_margin_is_the_last_samples_and_reads_as_json(description):
+    from lccfw.com import FallChecker
+    from lccfw.record import episode_summary
+
+    _, task, ctrl, fixed = _setup(description)
+    standing = InitialState(description.standing_base_position, np.array([0, 0, 0, 1.0]), description.standing_q())
+    checker = FallChecker(description)
+    both = run_episode(Integrator(description, contacts={"right_foot", "left_foot"}), task, ctrl, standing, fall_checker=checker, record=True)
+    margin = both.trajectory.support_margin[-1]
+    assert both.final_support_margin_m == margin > 0.0  # standing on both soles: the CoM well inside
+    assert episode_summary(both, task.joints)["final_support_margin_m"] == margin
+    # no foot down: -inf, written as null; a fixed base is not judged: NaN, null too
+    air = run_episode(Integrator(description), task, ctrl, standing, fall_checker=checker)
+    held = run_episode(Integrator(description), task, ctrl, fixed)
+    assert air.final_support_margin_m == -np.inf and np.isnan(held.final_support_margin_m)
+    assert episode_summary(air, task.joints)["final_support_margin_m"] is None is episode_summary(held, task.joints)["final_support_margin_m"]

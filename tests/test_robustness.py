@@ -210,11 +210,17 @@ def test_robustness_writes_its_files_and_sample_0_is_the_runs_own_episode(run_di
         assert s["fall_rate"] == sum(r["fell"] for r in results) / 3
         assert s["worst_cost"] == max(r["cost"] for r in results)
         assert s["median_cost"] == float(np.median([r["cost"] for r in results]))
-    assert section["learned"]["median_cost"] != section["results"][0]["learned"]["cost"] or True
+        # the CoM's margin at T: inside the stance sole wherever the goal was reached (null: no foot down)
+        margins = [-np.inf if r["final_support_margin_m"] is None else r["final_support_margin_m"] for r in results]
+        assert all(m > 0 for m, r in zip(margins, results) if r["goal_reached"])
+        median = float(np.median(margins))
+        assert s["median_final_margin_m"] == (median if np.isfinite(median) else None)
+    assert first["learned"]["final_support_margin_m"] == src["final"]["final_support_margin_m"]
     rows = list(csv.DictReader(io.StringIO((out / "samples.csv").read_text())))
     assert len(rows) == 6 and {r["controller"] for r in rows} == {"learned", "identity"}
     assert float(rows[0]["cost"]) == src["final"]["cost"] and rows[0]["mass_scale_torso"] == "1.0"
-    assert "mujoco" in res.output and "goal" in res.output
+    assert float(rows[0]["final_support_margin_m"]) == src["final"]["final_support_margin_m"]
+    assert "mujoco" in res.output and "goal" in res.output and "median margin at T" in res.output
 
 
 def test_the_same_command_gives_the_same_files_serially_and_on_two_workers(run_dir):

@@ -38,8 +38,10 @@ def robustness(
     for b, section in doc["backends"].items():
         for key, label in (("learned", "learned"), ("identity", "W = I  ")):
             s = section[key]
+            margin = s["median_final_margin_m"]
             typer.echo(
                 f"  {b:<9} {label}: goal {s['goal_rate']:6.1%}  fell {s['fall_rate']:6.1%}  "
                 f"median cost {s['median_cost']:9.2f}  worst {s['worst_cost']:9.2f}  "
+                f"median margin at T {'    -' if margin is None else format(margin * 1000, '6.2f')} mm  "
                 f"nominal: goal {'yes' if s['nominal']['goal_reached'] else 'no '}  ({s['samples']} samples)"
             )
