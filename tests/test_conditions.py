@@ -124,6 +124,24 @@ def test_a_bad_condition_leaves_no_run_directory(tmp_path):
     assert not out.exists()
 
 
+def test_the_docs_randomised_learning_config_runs_under_its_four_conditions(tmp_path):
+    from pathlib import Path
+
+    config = Path(__file__).parent.parent / "docs" / "examples" / "robust-mujoco.toml"
+    out = tmp_path / "run"
+    res = runner.invoke(app, ["run", "--config", str(config), "--iterations", "1", "--set", "task.duration=0.32", "--workers", "1", "--out", str(out), "--quiet"])
+    assert res.exit_code == 0, res.output
+    doc = json.loads((out / "result.json").read_text())
+    assert doc["backend"] == "mujoco" and doc["aggregate"] == "mean"
+    table = {c["name"]: c for c in doc["conditions"]}
+    assert list(table) == ["nominal", "random-a", "random-b", "random-c"]
+    assert table["nominal"]["draw"] == "per_evaluation" and not table["nominal"]["perturbations"]["mass"]
+    for name in ("random-a", "random-b", "random-c"):
+        assert table[name]["draw"] == "per_iteration" and table[name]["perturbations"]["mass"] == table[name]["perturbations"]["friction"] == 0.1
+    rows = list(csv.DictReader((out / "history.csv").open()))
+    assert {r["condition"] for r in rows} == {*table, "aggregate"}
+
+
 # -- draws ------------------------------------------------------------------------------------------
 def test_draws_are_keyed_by_condition_name_and_evaluation_or_iteration():
     cfg = load_config(None, TINY + [
