@@ -7,8 +7,9 @@ This script computes, from the final state of each run's ``trajectory.npz``, the
 T with Pinocchio and the fraction of ``--draws`` mass draws (every link's mass scaled by an
 independent factor in [1 - FRAC, 1 + FRAC], as ``lccfw robustness`` draws them) that leave the
 CoM inside the sole of the feet in contact. ``--sweep JOINT=a,b,...`` also sets one joint of the
-final posture to each value, with the stance foot kept where it is (the base moved with it), and
-reports the same two figures: which posture would survive the perturbation.
+final posture to each value, with the stance foot (the foot down that is not the task's lifted
+foot) kept where it is and the base moved with it, and reports the same two figures: which posture
+would survive the perturbation. The robot and task are the run's own (its ``config.toml``).
 
     python benchmarks/margin_under_mass.py RUN_DIR [RUN_DIR ...] [--mass 0.1] [--draws 2000]
         [--sweep back_roll=0.40,0.45,0.50] [--seed 1]
@@ -23,8 +24,11 @@ from pathlib import Path
 import numpy as np
 import pinocchio as pin
 
-from lccfw.com import CenterOfMassModel, support_margin
-from lccfw.robot import load_description
+from lccfw.com import CenterOfMassModel, support_margins
+from lccfw.config import load_config
+from lccfw.evaluate import load_run
+from lccfw.exceptions import LccfwError
+from lccfw.protocol import Experiment
 
 
 def margins(model: CenterOfMassModel, base: np.ndarray, quat: np.ndarray, q: np.ndarray, feet: list[str], frac: float, draws: int, seed: int) -> tuple[float, float]:
@@ -37,8 +41,8 @@ def margins(model: CenterOfMassModel, base: np.ndarray, quat: np.ndarray, q: np.
     rng = np.random.default_rng(seed)
     factors = rng.uniform(1.0 - frac, 1.0 + frac, (draws, len(masses))) * masses
     drawn = factors @ coms / factors.sum(axis=1, keepdims=True)
-    inside = np.mean([support_margin(c[:2], corners) > 0 for c in drawn])
-    return support_margin(com[:2], corners), float(inside)
+    inside = np.mean(support_margins(np.broadcast_to(corners, (draws, *corners.shape)), drawn[:, :2]) > 0)
+    return float(support_margins(corners[None], com[None, :2])[0]), float(inside)
 
 
 def main() -> None:
@@ -49,9 +53,26 @@ def main() -> None:
     parser.add_argument("--seed", type=int, default=1)
     parser.add_argument("--sweep", default=None, help="JOINT=a,b,...: set one joint of the final posture to each value")
     args = parser.parse_args()
+    if not 0 <= args.mass < 1:
+        parser.error(f"--mass must be in [0, 1), got {args.mass}")
+    if args.draws < 1:
+        parser.error(f"--draws must be at least 1, got {args.draws}")
+    sweep: tuple[str, list[float]] | None = None
+    if args.sweep is not None:
+        joint, _, values = args.sweep.partition("=")
+        try:
+            sweep = (joint, [float(v) for v in values.split(",")])
+        except ValueError:
+            parser.error(f"--sweep must be JOINT=a,b,... with numbers [rad], got '{args.sweep}'")
     for run in args.runs:
-        result = json.loads((run / "result.json").read_text())
-        desc = load_description(result["robot"])  # a robot name or folder
+        try:
+            load_run(run)
+            exp = Experiment(load_config(run / "config.toml"))
+        except LccfwError as exc:
+            parser.error(str(exc))
+        desc, lifted = exp.description, exp.task.lifted_foot
+        if sweep is not None and sweep[0] not in desc.joint_names:
+            parser.error(f"--sweep: '{sweep[0]}' is not a joint of {desc.name} (its joints: {', '.join(desc.joint_names)})")
         model = CenterOfMassModel(desc)
         with np.load(run / "trajectory.npz") as tr:
             base, quat, q = tr["final/base_position"][-1], tr["final/base_quat_xyzw"][-1], tr["final/q"][-1]
@@ -62,22 +83,25 @@ def main() -> None:
             continue
         m, inside = margins(model, base, quat, q, feet, args.mass, args.draws, args.seed)
         print(f"{run}: CoM {m * 1000:+.2f} mm inside {'+'.join(feet)} at T; inside under +-{args.mass:.0%} link masses in {inside:.0%} of {args.draws} draws")
-        if args.sweep:
-            joint, values = args.sweep.split("=")
-            k = list(desc.joint_names).index(joint)
-            cfg = model.configuration(base, quat, q).copy()
-            pin.framesForwardKinematics(model.model, model.data, cfg)
-            foot = model.model.getFrameId(feet[0])
-            kept, b0 = model.data.oMf[foot].copy(), pin.XYZQUATToSE3(np.r_[base, quat])
-            for value in (float(v) for v in values.split(",")):
-                qn = q.copy()
-                qn[k] = value
-                cfg = model.configuration(base, quat, qn).copy()
-                pin.framesForwardKinematics(model.model, model.data, cfg)
-                moved = kept * (model.data.oMf[foot].inverse() * b0)  # the base that keeps the stance foot in place
-                xyzq = pin.SE3ToXYZQUAT(moved)
-                m, inside = margins(model, xyzq[:3], xyzq[3:], qn, feet, args.mass, args.draws, args.seed)
-                print(f"  {joint} = {value:+.3f} rad (final {q[k]:+.3f}): CoM {m * 1000:+.2f} mm inside; inside under the draws in {inside:.0%}")
+        if sweep is None:
+            continue
+        stance = [f for f in feet if f != lifted]
+        if feet != stance or not stance:
+            print(f"  --sweep skipped: at T the feet down are {'+'.join(feet)}, not the stance foot alone")
+            continue
+        joint, values = sweep
+        k = list(desc.joint_names).index(joint)
+        foot = model.model.getFrameId(stance[0])
+        pin.framesForwardKinematics(model.model, model.data, model.configuration(base, quat, q).copy())
+        kept, b0 = model.data.oMf[foot].copy(), pin.XYZQUATToSE3(np.r_[base, quat])
+        for value in values:
+            qn = q.copy()
+            qn[k] = value
+            pin.framesForwardKinematics(model.model, model.data, model.configuration(base, quat, qn).copy())
+            moved = kept * (model.data.oMf[foot].inverse() * b0)  # the base that keeps the stance foot in place
+            xyzq = pin.SE3ToXYZQUAT(moved)
+            m, inside = margins(model, xyzq[:3], xyzq[3:], qn, stance, args.mass, args.draws, args.seed)
+            print(f"  {joint} = {value:+.3f} rad (final {q[k]:+.3f}): CoM {m * 1000:+.2f} mm inside; inside under the draws in {inside:.0%}")
 
 
 if __name__ == "__main__":

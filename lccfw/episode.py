@@ -56,7 +56,8 @@ class EpisodeResult:
     goal_reached: bool = False  # the task's goal at T: see :func:`goal_reached`
     ended_at_fall_s: float | None = None  # with Task.end_on_fall: when the simulation was stopped [s]
     #: how far the CoM projection is inside the support polygon at T [m]: < 0 outside, -inf with no
-    #: foot down, NaN with the base fixed. Under mass perturbations it decides the goal (docs/robustness.md)
+    #: foot down, NaN with the base fixed; for an episode ended at its fall or diverged, that of its
+    #: last simulated sample (held to T). Under mass perturbations it decides the goal (docs/robustness.md)
     final_support_margin_m: float = float("nan")
 
 

@@ -17,7 +17,7 @@ from lccfw.exceptions import InvalidConfig
 from lccfw.plugins import get_registry
 from lccfw.robot import InitialState, ModelInfo, Robot, RobotDescription, urdf_problems
 
-__all__ = ["TOLERANCES", "ParityCheck", "model_infos", "model_problems", "parity_checks", "format_report"]
+__all__ = ["TOLERANCES", "ParityCheck", "model_infos", "model_problems", "parity_checks", "format_report", "behaviour", "open_loop", "open_loop_commands"]
 
 #: quantity -> tolerance (absolute, in the quantity's unit)
 TOLERANCES = {

@@ -52,3 +52,24 @@ def test_the_pybullet_solver_benchmark_prints_the_hold_and_the_transfer_per_iter
         assert {"one_leg_tilt_rad", "one_leg_held_rad", "standing_tilt_rad", "cpu_s", "ratio", "runs", "goal"} <= set(row)
     # on one leg the unconverged solver lets the base rock: the reason the default is 150
     assert rows[0]["one_leg_tilt_rad"] > 0.01 > rows[1]["one_leg_tilt_rad"]
+
+
+def test_margin_under_mass_reads_a_runs_final_posture_and_refuses_bad_options(tmp_path):
+    from typer.testing import CliRunner
+
+    from lccfw.cli import app
+
+    run = tmp_path / "run"
+    res = CliRunner().invoke(app, ["run", "--backend", "mujoco", "--iterations", "1", "--set", "task.duration=0.32", "--workers", "1", "--out", str(run), "--quiet"])
+    assert res.exit_code == 0, res.output
+    script = SUITE.parent / "margin_under_mass.py"
+    proc = subprocess.run([sys.executable, str(script), str(run), "--draws", "200", "--sweep", "back_roll=0.4"], capture_output=True, text=True, timeout=120)
+    assert proc.returncode == 0, proc.stderr
+    first, second = proc.stdout.splitlines()
+    # 0.32 s from standing: both soles down, the CoM tens of millimetres inside, every draw too
+    margin = float(first.split("CoM ")[1].split(" mm")[0])
+    assert "inside left_foot+right_foot at T" in first and margin > 10 and "in 100% of 200 draws" in first
+    assert second == "  --sweep skipped: at T the feet down are left_foot+right_foot, not the stance foot alone"
+    for bad, message in ((["--sweep", "elbow=1"], "'elbow' is not a joint of humanoid25"), (["--mass", "1.5"], "--mass must be in [0, 1), got 1.5")):
+        proc = subprocess.run([sys.executable, str(script), str(run), *bad], capture_output=True, text=True, timeout=120)
+        assert proc.returncode == 2 and message in proc.stderr, proc.stderr

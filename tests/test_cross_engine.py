@@ -111,6 +111,8 @@ def test_with_coulombs_friction_cone_mujoco_falls_back_as_pybullet_does(descript
     assert gap["elliptic"] < 0.015 < 0.04 < gap["pyramidal"], gap
     assert {k: tr[2] for k, tr in traces.items()} == {"pybullet": True, "pyramidal": False, "elliptic": True, "bullet pyramid": True}
     assert not np.array_equal(traces["bullet pyramid"][1], traces["pybullet"][1])  # the option reaches PyBullet
+    # both fall backwards: the CoM ends far behind the feet (x < -0.2 m; the standing one is near 0)
+    assert traces["pybullet"][1][-1, 0] < -0.2 and traces["elliptic"][1][-1, 0] < -0.2 < traces["pyramidal"][1][-1, 0]
 
 
 def test_open_loop_com_difference_is_measured_and_reported_as_a_failure_above_its_limit(report):

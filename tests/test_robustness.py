@@ -361,3 +361,23 @@ def test_an_evaluation_that_fails_leaves_another_ones_results_and_takes_the_next
     assert sorted(p.name for p in (run / "robustness").iterdir()) == [options.default_name(), f"{options.default_name()}-2"]
     rob.robustness_run(run, options, backends=["mujoco"], workers=1)
     assert (run / "robustness" / f"{options.default_name()}-3" / "robustness.json").is_file()
+
+
+def test_the_summary_median_margin_counts_no_foot_down_as_minus_infinity_and_writes_null():
+    from lccfw.episode import EpisodeResult
+    from lccfw.robustness import _episode, _summary
+
+    def result(margin, goal):
+        return EpisodeResult(
+            cost=1.0, joint_costs=np.zeros(3), fell=not goal, time_on_ground_s=0.0, longest_unsupported_s=0.0,
+            final_errors=np.zeros(3), one_leg_stand=goal, one_leg_time_s=0.0, com_drift=0.0, goal_reached=goal,
+            final_support_margin_m=margin,
+        )
+
+    finite = [result(0.002, True), result(-0.001, False), result(0.0005, True)]
+    assert _summary(finite)["median_final_margin_m"] == 0.0005
+    assert [_episode(r)["final_support_margin_m"] for r in finite] == [0.002, -0.001, 0.0005]
+    mostly_down = [result(-np.inf, False), result(-np.inf, False), result(0.002, True)]
+    assert _summary(mostly_down)["median_final_margin_m"] is None  # the median sample has no foot down
+    assert _episode(mostly_down[0])["final_support_margin_m"] is None
+    assert json.loads(json.dumps(_summary(mostly_down), allow_nan=False))["median_final_margin_m"] is None

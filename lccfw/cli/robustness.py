@@ -42,6 +42,6 @@ def robustness(
             typer.echo(
                 f"  {b:<9} {label}: goal {s['goal_rate']:6.1%}  fell {s['fall_rate']:6.1%}  "
                 f"median cost {s['median_cost']:9.2f}  worst {s['worst_cost']:9.2f}  "
-                f"median margin at T {'    -' if margin is None else format(margin * 1000, '6.2f')} mm  "
+                f"median margin at T {'     -' if margin is None else format(margin * 1000, '6.2f')} mm  "
                 f"nominal: goal {'yes' if s['nominal']['goal_reached'] else 'no '}  ({s['samples']} samples)"
             )
