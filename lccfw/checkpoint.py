@@ -234,7 +234,9 @@ class Checkpoint:
             raise CheckpointError(
                 f"'{self.run_dir / 'config.toml'}' is not the config the run started with "
                 f"(config hash {config_hash[:12]}, checkpoint {state.config_hash[:12]}); "
-                "restore it, or start a new run with --config"
+                "restore it, or start a new run with --config. The hash covers every resolved default too: "
+                "an lccfw with options the run's did not have (a newer version) counts as a change, so resume "
+                "with the lccfw that started the run"
             )
         if robot_hash is not None and state.robot_hash and state.robot_hash != robot_hash:
             raise CheckpointError(

@@ -163,6 +163,10 @@ def test_resuming_with_another_config_is_refused(tmp_path):
     other = Experiment(load_config(None, ["backend.name=mujoco", "task.duration=0.32", "protocol.iterations=2"]))
     with pytest.raises(CheckpointError, match=r"is not the config the run started with \(config hash [0-9a-f]{12}, checkpoint [0-9a-f]{12}\)"):
         Checkpoint(tmp_path).load(other.config_hash())
+    # the message also says that the resolved defaults count (a newer lccfw's added options do too)
+    newer = Experiment(load_config(None, ["backend.name=mujoco", "task.duration=0.32", "protocol.iterations=1", "backend.cone=elliptic"]))
+    with pytest.raises(CheckpointError, match=r"resume with the lccfw that started the run$"):
+        Checkpoint(tmp_path).load(newer.config_hash())
     # how episodes are executed is not part of the hash: another worker count resumes
     parallel = Experiment(config.model_copy(update={"execution": config.execution.model_copy(update={"workers": 2})}))
     assert parallel.config_hash() == experiment.config_hash()
