@@ -57,7 +57,7 @@ from lccfw.evaluate import check_task_joints, learned_params, load_run, require_
 from lccfw.exceptions import InvalidConfig, LccfwError, RunDirectoryError
 from lccfw.io import atomic_write_bytes, atomic_write_json, atomic_write_text
 from lccfw.protocol import Evaluator, Experiment
-from lccfw.record import RESULT_FILE, finite_or_none, library_versions
+from lccfw.record import RESULT_FILE, episode_summary, finite_or_none, library_versions
 from lccfw.records import EpisodeSpec, Job
 from lccfw.robot import InitialState, Push, unsupported_perturbation
 
@@ -484,17 +484,13 @@ def _evaluate_into(
     return RobustnessRecord(out, doc, wall)
 
 
+#: what robustness.json keeps of each episode: these keys of result.json's episode summary
+_EPISODE_KEYS = ("goal_reached", "fell", "cost", "time_on_ground_s", "one_leg_time_s", "ended_at_fall_s", "final_support_margin_m", "diverged")
+
+
 def _episode(r: EpisodeResult) -> dict[str, Any]:
-    return {
-        "goal_reached": bool(r.goal_reached),
-        "fell": bool(r.fell),
-        "cost": float(r.cost),
-        "time_on_ground_s": float(r.time_on_ground_s),
-        "one_leg_time_s": float(r.one_leg_time_s),
-        "ended_at_fall_s": r.ended_at_fall_s,
-        "final_support_margin_m": finite_or_none(r.final_support_margin_m),
-        "diverged": r.diverged,
-    }
+    summary = episode_summary(r, ())
+    return {k: summary[k] for k in _EPISODE_KEYS}
 
 
 def _summary(results: list[EpisodeResult]) -> dict[str, Any]:
