@@ -46,9 +46,10 @@ from lccfw.protocol import EpisodeSpec, Evaluator, Experiment
 BENCHMARKS = ("episode", "fall_check", "reset", "env_step", "executor", "to_goal")
 
 
-def experiment(backend: str, duration: float, extra: list[str] | None = None) -> Experiment:
-    # every episode simulated to its end (no end at the fall): the raw loop replays the same steps
-    overrides = [f"task.duration={duration}", "task.end_on_fall=false", *(extra or [])]
+def experiment(backend: str, duration: float, extra: list[str] | None = None, *, to_the_end: bool = True) -> Experiment:
+    # to_the_end: every episode simulated to its end (no end at the fall), so that the raw loop
+    # replays the same steps; False keeps the default protocol's end at the fall
+    overrides = [f"task.duration={duration}", *(["task.end_on_fall=false"] if to_the_end else []), *(extra or [])]
     return Experiment(load_config(None, overrides, cli={"backend.name": backend}))
 
 
@@ -222,10 +223,10 @@ def bench_to_goal(backend: str, args: argparse.Namespace) -> Iterator[dict]:
     as in the default protocol)."""
     from lccfw.protocol import run_protocol
 
-    exp = Experiment(load_config(None, [
-        f"task.duration={args.duration}", f"protocol.stage1_iterations={args.iterations}", "protocol.stage2_iterations=1000000",
+    exp = experiment(backend, args.duration, [
+        f"protocol.stage1_iterations={args.iterations}", "protocol.stage2_iterations=1000000",
         f"protocol.max_evaluations={args.max_evaluations}", "protocol.stop_on_goal=true",
-    ], cli={"backend.name": backend}))
+    ], to_the_end=False)
     t = time.perf_counter()
     result = run_protocol(exp)
     wall = time.perf_counter() - t
