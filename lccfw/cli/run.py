@@ -43,7 +43,7 @@ def run(
         list[str] | None, typer.Option("--set", help="Override a config value, e.g. --set task.duration=2 (repeatable).")
     ] = None,
     workers: Annotated[
-        int | None, typer.Option(help="Episodes evaluated in parallel (worker processes, or Ray actors). (default: the run's [execution] workers, else this machine's cores, at most 8; ray: every CPU of the cluster)")
+        int | None, typer.Option(help="Episodes evaluated in parallel (worker processes, or Ray actors). (default: the run's execution.workers, else this machine's cores, at most 8; ray: every CPU of the cluster)")
     ] = None,
     executor: Annotated[
         str | None, typer.Option(help="serial, process or ray. (default: process if --workers > 1, else serial)")
