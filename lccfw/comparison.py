@@ -172,6 +172,7 @@ def comparison_rows(records: list[Record]) -> list[tuple[str, list[Any]]]:
     rows += [(f"final error {j} [rad]", col(lambda d, j=j: d["final"]["final_errors_rad"][j])) for j in joints]
     rows += [
         ("CoM drift learned [m]", col(lambda d: d["final"]["com_drift_m"])),
+        ("support margin at T learned [mm]", col(lambda d: _mm(d["final"].get("final_support_margin_m")))),
         (f"RMS angle diff vs {records[0].label} [rad]", [rms_difference(records[0], r) for r in records]),
     ]
     return rows + condition_rows(records) + robustness_rows(records)
@@ -214,7 +215,14 @@ def robustness_rows(records: list[Record]) -> list[tuple[str, list[Any]]]:
         for key, label in (("learned", "learned"), ("identity", "W = I")):
             rows.append((f"goal rate {label} {where}", [s[key]["goal_rate"] if s else "-" for s in sections]))
             rows.append((f"fall rate {label} {where}", [s[key]["fall_rate"] if s else "-" for s in sections]))
+        rows.append((f"median margin at T learned [mm] {where}", [_mm(s["learned"].get("median_final_margin_m")) if s else "-" for s in sections]))
     return rows
+
+
+def _mm(margin_m: Any) -> Any:
+    """A support margin [m] of a record in millimetres; "-" where the record has none (null: no foot
+    down or the base fixed; absent: written before lccfw recorded margins)."""
+    return "-" if margin_m is None else round(1000.0 * float(margin_m), 3)
 
 
 def format_table(records: list[Record], fmt: str = "markdown") -> str:

@@ -330,6 +330,11 @@ def test_compare_shows_transfer_and_robustness_side_by_side(run_dir, tmp_path):
     assert table["robustness samples [cmp on mujoco]"] == 2
     assert table["goal rate learned [cmp on mujoco]"] == doc["learned"]["goal_rate"]
     assert table["fall rate W = I [cmp on mujoco]"] == doc["identity"]["fall_rate"]
+    # the support margins at T (how near the learned stand is to tipping over), in millimetres
+    margin = doc["learned"]["median_final_margin_m"]
+    assert table["median margin at T learned [mm] [cmp on mujoco]"] == ("-" if margin is None else round(1000 * margin, 3))
+    final = src["final"]["final_support_margin_m"]
+    assert table["support margin at T learned [mm]"] == ("-" if final is None else round(1000 * final, 3))
     rows = list(csv.reader(io.StringIO(runner.invoke(app, ["compare", str(run_dir), "--format", "csv", "--plot", str(tmp_path / "o.png")]).stdout)))
     assert ["goal rate learned [cmp on mujoco]", f"{doc['learned']['goal_rate']:.4g}"] in rows
 
