@@ -26,6 +26,7 @@ import os
 import sys
 from collections.abc import Iterator, Mapping, Sequence
 from dataclasses import dataclass
+from typing import Literal
 
 import numpy as np
 
@@ -54,7 +55,7 @@ with _silence_c_output():
     from pybullet_utils.bullet_client import BulletClient
 
 from lccfw.exceptions import RenderError, SimulationError
-from pydantic import Field
+from pydantic import Field, model_validator
 
 from lccfw.render import Camera, Pose, Renderer, Viewer
 from lccfw.robot import BackendOptions, InitialState, ModelInfo, Observation, Push, Robot, RobotDescription, clip
@@ -62,13 +63,30 @@ from lccfw.robot import BackendOptions, InitialState, ModelInfo, Observation, Pu
 __all__ = ["PyBulletRobot", "PyBulletRenderer", "PyBulletViewer"]
 
 GRAVITY = -9.81  # [m/s^2]
+#: the dantzig solver's default globalCFM (PyBulletOptions.global_cfm)
+DANTZIG_CFM = 1e-6
 
 
 class PyBulletOptions(BackendOptions):
+    solver: Literal["dantzig", "si"] = Field(
+        "dantzig",
+        description="Bullet's constraint solver (constraintSolverType). 'dantzig': the mixed LCP of every joint motor, "
+        "limit and contact row solved exactly by Dantzig's pivoting method (btMultiBodyMLCPConstraintSolver): held "
+        "and commanded joints hold to 1e-8 rad under load, at a third of si's CPU (robot README). 'si': PyBullet's "
+        "default, the iterative sequential-impulse solver, solver_iterations sweeps per physics step",
+    )
     solver_iterations: int = Field(
-        150, ge=1, description="constraint solver iterations per physics step (PyBullet's default is 50). Fewer leave "
-        "the solver unconverged and the held joints give: on one leg, 30 let the base tilt 51 mrad over 12 s, 150 "
-        "3 mrad, and MuJoCo's one-leg stands fall on PyBullet at 30 and stand at 150 (robot README)"
+        150, ge=1, description="sequential-impulse iterations per physics step (PyBullet's default is 50): the si "
+        "solver's sweeps, and the dantzig solver's fallback where its pivoting fails. With si, fewer leave the "
+        "solver unconverged and the held joints give: on one leg, 30 let the base tilt 51 mrad over 12 s, 150 3 mrad"
+    )
+    global_cfm: float | None = Field(
+        None,
+        ge=0,
+        le=1,
+        description="constraint force mixing added to every constraint row (globalCFM). Unset: 1e-6 with the dantzig "
+        "solver (the regularisation that keeps its LCP well-posed with four coplanar sole corners per foot), 0 "
+        "(PyBullet's default) with si",
     )
     servo_position_gain: float = Field(
         0.5,
@@ -77,10 +95,11 @@ class PyBulletOptions(BackendOptions):
         description="PyBullet's positionGain of the task joints' servo: the fraction of the reference error corrected "
         "per physics step (PyBullet's default 0.1 lets a hip flexing against a planted foot lag 30 % behind 0.5 rad/s)",
     )
-    cone_friction: bool = Field(
-        True,
-        description="Coulomb's circular friction cone (PyBullet's default, enableConeFriction); false: Bullet's pyramid "
-        "approximation",
+    cone_friction: bool | None = Field(
+        None,
+        description="with the si solver: Coulomb's circular friction cone (true, PyBullet's default, enableConeFriction) "
+        "or Bullet's pyramid approximation (false). The dantzig solver bounds each of the two friction directions "
+        "separately (a pyramid) and ignores this setting, so it cannot be set with it",
     )
     servo_windup: float | None = Field(
         None,
@@ -88,6 +107,28 @@ class PyBulletOptions(BackendOptions):
         description="largest lead of a task joint's integrated reference over its angle [rad] (anti-windup). Unset: "
         "MuJoCo's, each joint's effort / kp of the robot's servo (robot.toml [actuator]; 0.02 rad on humanoid25)",
     )
+
+    @model_validator(mode="after")
+    def _solver_settings(self) -> PyBulletOptions:
+        if self.solver == "dantzig" and self.cone_friction is not None:
+            raise ValueError(
+                f"cone_friction = {str(self.cone_friction).lower()} applies only to solver = 'si': the dantzig solver "
+                "bounds each friction direction separately (a pyramid) whatever it says; set solver = 'si' or leave "
+                "cone_friction out"
+            )
+        return self
+
+    @property
+    def cfm(self) -> float:
+        """The globalCFM applied: ``global_cfm``, else the solver's default."""
+        if self.global_cfm is not None:
+            return self.global_cfm
+        return DANTZIG_CFM if self.solver == "dantzig" else 0.0
+
+    @property
+    def cone(self) -> bool:
+        """enableConeFriction: what the si solver is told (the dantzig solver ignores it)."""
+        return True if self.cone_friction is None else self.cone_friction
 
 
 class PyBulletRobot(Robot):
@@ -99,6 +140,10 @@ class PyBulletRobot(Robot):
     - Self-collision on for every pair but parent/child, the pairs MuJoCo collides by default.
     - Floor friction 1.0 and link friction from ``robot.toml``: Bullet multiplies the two, so the
       foot/floor Coulomb coefficient is the robot's ``lateral_friction``.
+    - Constraints solved exactly by default: Bullet's MLCP solver with Dantzig's pivoting method
+      (``solver = "dantzig"``, globalCFM 1e-6) instead of the iterative sequential-impulse solver,
+      whose unconverged iterations let loaded joints creep; it bounds each friction direction
+      separately (a pyramid, as MuJoCo's default cone).
     - Velocity-commanded joints: a servo on an integrated velocity reference. The reference r
       integrates the command every physics step (``r += v* dt``, kept inside the joint range and
       at most ``servo_windup`` ahead of the joint); PyBullet's ``POSITION_CONTROL`` constraint
@@ -195,8 +240,12 @@ class PyBulletRobot(Robot):
             numSubSteps=0,
             numSolverIterations=self.options.solver_iterations,
             deterministicOverlappingPairs=1,
-            enableConeFriction=int(self.options.cone_friction),
+            enableConeFriction=int(self.options.cone),
+            globalCFM=self.options.cfm,
         )
+        if self.options.solver == "dantzig":
+            with _silence_c_output():  # PyBullet prints "switched solver" on stdout
+                p.setPhysicsEngineParameter(constraintSolverType=pybullet.CONSTRAINT_SOLVER_LCP_DANTZIG)
         floor_shape = p.createCollisionShape(pybullet.GEOM_PLANE)
         self._floor_shape = floor_shape
         self._floor = p.createMultiBody(baseMass=0, baseCollisionShapeIndex=floor_shape)
