@@ -50,8 +50,18 @@ def test_the_pybullet_solver_benchmark_prints_the_hold_and_the_transfer_per_iter
     assert [row["iterations"] for row in rows] == [30, 150]
     for row in rows:
         assert {"one_leg_tilt_rad", "one_leg_held_rad", "standing_tilt_rad", "cpu_s", "ratio", "runs", "goal"} <= set(row)
-    # on one leg the unconverged solver lets the base rock: the reason the default is 150
+    # on one leg the unconverged solver lets the base rock: the reason si needs 150 iterations
     assert rows[0]["one_leg_tilt_rad"] > 0.01 > rows[1]["one_leg_tilt_rad"]
+    assert {row["solver"] for row in rows} == {"si"}
+    # the default dantzig solver, exact where si converges slowly: a tenth of si's tilt at 150
+    proc = subprocess.run(
+        [sys.executable, str(script), "--solver", "dantzig", "--iterations", "150", "--hold-s", "1", "--json"],
+        capture_output=True, text=True, timeout=600,
+    )
+    assert proc.returncode == 0, proc.stderr
+    (exact,) = [json.loads(line) for line in proc.stdout.splitlines()]
+    assert exact["solver"] == "dantzig" and exact["one_leg_held_rad"] < 1e-6
+    assert exact["one_leg_tilt_rad"] < 0.1 * rows[1]["one_leg_tilt_rad"], (exact, rows[1])
 
 
 def test_margin_under_mass_reads_a_runs_final_posture_and_refuses_bad_options(tmp_path):
