@@ -49,3 +49,28 @@ def test_kept_worlds_give_the_episodes_of_a_freshly_built_world_in_any_order():
             ev.close()
     assert [f == s for f, s in zip(fresh, in_sequence)] == [True] * len(episodes)
 
+
+
+def test_the_solver_is_dantzig_unless_si_is_named_or_implied_by_an_older_runs_iterations(tmp_path):
+    """PyBullet's default solver is dantzig. A config that gives solver_iterations without a solver
+    (what every PyBullet run wrote before backend.solver existed) means the iterative solver, so an
+    older run's config.toml repeats that run; the two solvers give different episodes."""
+    from lccfw.backends.pybullet_ import PyBulletOptions
+    from lccfw.config import load_config
+    from lccfw.protocol import EpisodeSpec, Evaluator, Experiment
+
+    assert PyBulletOptions().solver == "dantzig" and PyBulletOptions().cfm == 1e-6
+    assert PyBulletOptions(solver="si").cfm == 0.0
+    old = tmp_path / "config.toml"  # a PyBullet run's config.toml of 16 Dec 2026
+    old.write_text('[backend]\nname = "pybullet"\nsolver_iterations = 150\nservo_position_gain = 0.5\ncone_friction = true\n')
+    costs = {}
+    for label, path, overrides in (("old run", old, []), ("si", None, ["backend.solver=si"]), ("default", None, [])):
+        exp = Experiment(load_config(path, ["task.duration=1.0", *overrides], cli={} if path else {"backend.name": "pybullet"}))
+        ev = Evaluator(exp)
+        try:
+            assert ev.robot.options.solver == ("dantzig" if label == "default" else "si")
+            n = len(exp.task.joints)
+            costs[label] = ev(EpisodeSpec("stage2", exp.task.joints, fixed_base=False, pid_gains=(1.0, 0.0, 0.0) * n, coordination=True), np.eye(n).ravel()).cost
+        finally:
+            ev.close()
+    assert costs["old run"] == costs["si"] != costs["default"], costs

@@ -26,7 +26,7 @@ import os
 import sys
 from collections.abc import Iterator, Mapping, Sequence
 from dataclasses import dataclass
-from typing import Literal
+from typing import Any, Literal
 
 import numpy as np
 
@@ -77,8 +77,9 @@ class PyBulletOptions(BackendOptions):
     )
     solver_iterations: int = Field(
         150, ge=1, description="sequential-impulse iterations per physics step (PyBullet's default is 50): the si "
-        "solver's sweeps, and the dantzig solver's fallback where its pivoting fails. With si, fewer leave the "
-        "solver unconverged and the held joints give: on one leg, 30 let the base tilt 51 mrad over 12 s, 150 3 mrad"
+        "solver's sweeps, and the dantzig solver's fallback where its pivoting fails. Given without solver, it selects "
+        "si. With si, fewer leave the solver unconverged and the held joints give: on one leg, 30 let the base tilt "
+        "51 mrad over 12 s, 150 3 mrad"
     )
     global_cfm: float | None = Field(
         None,
@@ -95,11 +96,11 @@ class PyBulletOptions(BackendOptions):
         description="PyBullet's positionGain of the task joints' servo: the fraction of the reference error corrected "
         "per physics step (PyBullet's default 0.1 lets a hip flexing against a planted foot lag 30 % behind 0.5 rad/s)",
     )
-    cone_friction: bool | None = Field(
-        None,
-        description="with the si solver: Coulomb's circular friction cone (true, PyBullet's default, enableConeFriction) "
-        "or Bullet's pyramid approximation (false). The dantzig solver bounds each of the two friction directions "
-        "separately (a pyramid) and ignores this setting, so it cannot be set with it",
+    cone_friction: bool = Field(
+        True,
+        description="Coulomb's circular friction cone (PyBullet's default, enableConeFriction) in the sequential-impulse "
+        "iterations: all of the si solver's, and the dantzig solver's fallback steps where its pivoting fails (its own "
+        "solution bounds each friction direction separately, a pyramid); false: Bullet's pyramid approximation",
     )
     servo_windup: float | None = Field(
         None,
@@ -108,15 +109,15 @@ class PyBulletOptions(BackendOptions):
         "MuJoCo's, each joint's effort / kp of the robot's servo (robot.toml [actuator]; 0.02 rad on humanoid25)",
     )
 
-    @model_validator(mode="after")
-    def _solver_settings(self) -> PyBulletOptions:
-        if self.solver == "dantzig" and self.cone_friction is not None:
-            raise ValueError(
-                f"cone_friction = {str(self.cone_friction).lower()} applies only to solver = 'si': the dantzig solver "
-                "bounds each friction direction separately (a pyramid) whatever it says; set solver = 'si' or leave "
-                "cone_friction out"
-            )
-        return self
+    @model_validator(mode="before")
+    @classmethod
+    def _iterations_select_si(cls, data: Any) -> Any:
+        # solver_iterations counts the si solver's sweeps: given without a solver it means si. Every
+        # PyBullet run recorded before backend.solver existed (17 Dec 2026) wrote its solver_iterations
+        # and ran si, so its config.toml keeps repeating it exactly
+        if isinstance(data, dict) and "solver_iterations" in data and "solver" not in data:
+            return {**data, "solver": "si"}
+        return data
 
     @property
     def cfm(self) -> float:
@@ -124,11 +125,6 @@ class PyBulletOptions(BackendOptions):
         if self.global_cfm is not None:
             return self.global_cfm
         return DANTZIG_CFM if self.solver == "dantzig" else 0.0
-
-    @property
-    def cone(self) -> bool:
-        """enableConeFriction: what the si solver is told (the dantzig solver ignores it)."""
-        return True if self.cone_friction is None else self.cone_friction
 
 
 class PyBulletRobot(Robot):
@@ -240,7 +236,7 @@ class PyBulletRobot(Robot):
             numSubSteps=0,
             numSolverIterations=self.options.solver_iterations,
             deterministicOverlappingPairs=1,
-            enableConeFriction=int(self.options.cone),
+            enableConeFriction=int(self.options.cone_friction),
             globalCFM=self.options.cfm,
         )
         if self.options.solver == "dantzig":
