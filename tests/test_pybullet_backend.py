@@ -50,7 +50,6 @@ def test_kept_worlds_give_the_episodes_of_a_freshly_built_world_in_any_order():
     assert [f == s for f, s in zip(fresh, in_sequence)] == [True] * len(episodes)
 
 
-
 def test_the_solver_is_dantzig_unless_si_is_named_or_implied_by_an_older_runs_iterations(tmp_path):
     """PyBullet's default solver is dantzig. A config that gives solver_iterations without a solver
     (what every PyBullet run wrote before backend.solver existed) means the iterative solver, so an
