@@ -10,6 +10,9 @@ engine (MuJoCo: ``d.ctrl`` then ``mj_step(nstep)``; PyBullet: ``setJointMotorCon
 Benchmarks:
   episode          one task episode through ``run_episode`` (stage 2, W = I: the robot falls)
                    against the raw loop of its commands
+  stand            the episode learning runs most: stage 1 of the first task joint, standing to
+                   the end, with the protocol's default end at the fall (never reached), against
+                   the raw loop of its commands
   fall_check       the same episode with the fall check against without it (share = 1 - raw/lccfw),
                    and the fall check alone on the episode's observations (direct_share of the episode)
   reset            one ``robot.reset`` of the standing start (lccfw_s; no raw reference)
@@ -19,7 +22,7 @@ Benchmarks:
   to_goal          evaluations and wall time of the protocol run to the goal configuration (serial)
 
     python benchmarks/suite.py [--backends mujoco pybullet] [--repeats 7] [--json] [--quick]
-        [--only episode fall_check ...] [--executors serial process ray] [--workers 1 2] [--episodes 24]
+        [--only episode fall_check stand ...] [--executors serial process ray] [--workers 1 2] [--episodes 24]
         [--iterations 40] [--max-evaluations 2000]
 
 ``--quick`` runs every benchmark at a tiny size (short episodes, few repeats): for checking that
@@ -43,7 +46,7 @@ from lccfw.config import load_config
 from lccfw.episode import run_episode
 from lccfw.protocol import EpisodeSpec, Evaluator, Experiment
 
-BENCHMARKS = ("episode", "fall_check", "reset", "env_step", "executor", "to_goal")
+BENCHMARKS = ("episode", "fall_check", "reset", "stand", "env_step", "executor", "to_goal")
 
 
 def experiment(backend: str, duration: float, extra: list[str] | None = None, *, to_the_end: bool = True) -> Experiment:
@@ -160,6 +163,18 @@ def bench_episode(backend: str, args: argparse.Namespace) -> Iterator[dict]:
     ev.close()
 
 
+def bench_stand(backend: str, args: argparse.Namespace) -> Iterator[dict]:
+    exp = experiment(backend, args.duration, to_the_end=False)
+    ev = Evaluator(exp)
+    spec, x = EpisodeSpec("stage1", exp.task.joints[:1], fixed_base=False), np.array([1.0, 0.0, 0.0])
+    recorded = ev(spec, x, record=True)
+    raw = RawLoop(ev.robot, ev._starts[False], spec.joints, recorded.trajectory.command[:-1])  # type: ignore[union-attr]
+    same = bool(np.array_equal(raw(), recorded.trajectory.q[-1]))  # type: ignore[union-attr]
+    r, o, ratio = side_by_side(raw, lambda: ev(spec, x), args.repeats)
+    ev.close()
+    yield dict(name="stand", backend=backend, raw_s=r, lccfw_s=o, ratio=ratio, fell=recorded.fell, same_physics=same)
+
+
 def bench_env_step(backend: str, args: argparse.Namespace) -> Iterator[dict]:
     from lccfw.gym import OneLegEquilibriumEnv
 
@@ -267,6 +282,8 @@ def main(argv: list[str] | None = None) -> None:
         parts = []
         if {"episode", "fall_check", "reset"} & set(args.only):
             parts.append(bench_episode)
+        if "stand" in args.only:
+            parts.append(bench_stand)
         if "env_step" in args.only:
             parts.append(bench_env_step)
         if "executor" in args.only:

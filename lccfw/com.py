@@ -264,30 +264,69 @@ class FallChecker:
 
 class EpisodeFallCheck:
     """The fall check of one episode, cheap per sample: :meth:`add` computes what needs the state
-    of that sample (Pinocchio CoM, sole corners of the feet in contact, ``on_ground``);
-    :meth:`margins` judges every support polygon at once (:func:`support_margins`). Both give
-    bit for bit what :class:`FallChecker` gives sample by sample (tested)."""
+    of that sample (Pinocchio CoM, the placements of the feet in contact, ``on_ground``, and
+    whether the CoM projection is surely inside a sole); :meth:`margins_at` judges the support
+    polygons of any samples at once (:func:`support_margins`). Both give bit for bit what
+    :class:`FallChecker` gives sample by sample (tested).
+
+    ``surely_supported[t]`` is True when sample ``t``'s CoM projection lies inside the sole
+    parallelogram of a foot in contact by more than :data:`SURELY_INSIDE` of its half extents (in
+    the foot's own coordinates): such a sample's support margin is positive whatever the rounding,
+    so the episode need not compute it to know that the sample is supported. It is False wherever
+    that is not certain (near an edge, a foot tilted more than 60 degrees, no foot down, non-finite
+    numbers); the margin itself is then computed, as it is for every sample of a recorded episode."""
 
     def __init__(self, checker: FallChecker, n_samples: int) -> None:
         self.checker = checker
+        model = checker.com_model
         self._feet = sorted(checker.feet)
         self._feet_set = checker.feet
-        self._corners = np.zeros((n_samples, len(self._feet), 4, 2))
+        soles = model.description.soles
+        # per foot: its index, name, Pinocchio frame, and the sole's centre and half extents (floats)
+        self._frames = [
+            (j, foot, model._feet[foot], *map(float, soles[foot][0]), *map(float, soles[foot][1]))
+            for j, foot in enumerate(self._feet)
+        ]
+        self._soles = [model._sole_corners[foot] for foot in self._feet]
+        # per sample and foot in contact, the foot frame's placement; the sole corners are computed
+        # from them in margins_at() (one stacked matmul: the same products as sole_corners)
+        self._rotation = np.zeros((n_samples, len(self._feet), 3, 3))
+        self._translation = np.zeros((n_samples, len(self._feet), 3))
         self._touching = np.zeros((n_samples, len(self._feet)), dtype=bool)
         self._com_xy = np.zeros((n_samples, 2))
+        self.surely_supported = np.zeros(n_samples, dtype=bool)
         self.count = 0
 
     def add(self, obs: Observation) -> tuple[np.ndarray, bool]:
         """Record one sample; return its CoM [m] and whether the robot is ``on_ground``."""
-        checker, t, model = self.checker, self.count, self.checker.com_model
-        com = model.com(obs.base_position, obs.base_quat_xyzw, obs.q)
+        t, model = self.count, self.checker.com_model
+        # CenterOfMassModel.com inlined (the same operations: it runs at every control step)
+        cfg = model._q
+        cfg[:3] = obs.base_position
+        quat = np.asarray(obs.base_quat_xyzw, dtype=float)
+        cfg[3:7] = quat / sqrt(quat.dot(quat))
+        cfg[model._q_idx] = obs.q
+        pmodel, pdata = model.model, model.data
+        com = _center_of_mass(pmodel, pdata, cfg).copy()
         contacts = obs.contacts
-        on_ground = not contacts <= self._feet_set or com[2] < checker.min_com_height
+        on_ground = not contacts <= self._feet_set or com[2] < self.checker.min_com_height
         if contacts:
-            for j, foot in enumerate(self._feet):
+            soles = []  # the ground projections of the soles in contact: centre, half-edge vectors
+            for j, foot, frame, cx, cy, cz, hx, hy in self._frames:
                 if foot in contacts:
-                    self._corners[t, j] = model.sole_corners(foot)[:, :2]
+                    placement = _frame_placement(pmodel, pdata, frame)
+                    rotation, translation = placement.rotation, placement.translation
+                    self._rotation[t, j] = rotation
+                    self._translation[t, j] = translation
                     self._touching[t, j] = True
+                    (r00, r01, r02), (r10, r11, r12), _ = rotation.tolist()
+                    tx, ty, _ = translation.tolist()
+                    ax, ay, bx, by = hx * r00, hx * r10, hy * r01, hy * r11
+                    det = ax * by - ay * bx
+                    if det * det > _SURE_TILT * (hx * hy) ** 2:
+                        soles.append((r00 * cx + r01 * cy + r02 * cz + tx, r10 * cx + r11 * cy + r12 * cz + ty, ax, ay, bx, by, det))
+            if soles:
+                self.surely_supported[t] = _surely_inside(com.tolist(), soles)
         self._com_xy[t] = com[:2]
         self.count = t + 1
         return com, bool(on_ground)
@@ -295,16 +334,64 @@ class EpisodeFallCheck:
     def margins(self, start: int = 0) -> np.ndarray:
         """Support margins [m] of the samples added so far from ``start`` on (> 0 inside, ``-inf``
         without a foot down)."""
-        n = self.count
-        out = np.full(n - start, -np.inf)
-        touching = self._touching[start:n]
+        return self.margins_at(np.arange(start, self.count))
+
+    def margins_at(self, samples: np.ndarray) -> np.ndarray:
+        """Support margins [m] of the given samples (indices below :attr:`count`)."""
+        samples = np.asarray(samples, dtype=int)
+        out = np.full(samples.size, -np.inf)
+        touching = self._touching[samples]
         for pattern in np.unique(touching, axis=0):
             if not pattern.any():
                 continue
-            rows = np.flatnonzero(np.all(touching == pattern, axis=1))
-            points = self._corners[start + rows][:, pattern].reshape(len(rows), -1, 2)
-            out[rows] = support_margins(points, self._com_xy[start + rows])
+            at = np.flatnonzero(np.all(touching == pattern, axis=1))
+            rows = samples[at]
+            # each foot's sole corners as CenterOfMassModel.sole_corners computes them, for all rows
+            points = np.concatenate(
+                [(self._soles[j] @ self._rotation[rows, j].transpose(0, 2, 1) + self._translation[rows, j][:, None, :])[..., :2]
+                 for j in np.flatnonzero(pattern)],
+                axis=1,
+            )
+            out[at] = support_margins(points, self._com_xy[rows])
         return out
+
+
+def _surely_inside(com: list[float], soles: list[tuple[float, ...]]) -> bool:
+    """Whether the CoM projection is surely inside the convex hull of the soles' projections (each
+    a parallelogram: centre (cx, cy) + a s + b u for s, u in [-1, 1]). Inside one sole, or, with two,
+    at P = lambda (c1 + d) + (1 - lambda) (c2 + d) with both c1 + d and c2 + d inside their soles:
+    a convex combination of two points of the hull (lambda from P's projection on c1 c2)."""
+    px, py = com[0], com[1]
+
+    def within(dx: float, dy: float, sole: tuple[float, ...]) -> bool:
+        _, _, ax, ay, bx, by, det = sole
+        return abs((dx * by - dy * bx) / det) < SURELY_INSIDE and abs((ax * dy - ay * dx) / det) < SURELY_INSIDE
+
+    for sole in soles:
+        if within(px - sole[0], py - sole[1], sole):
+            return True
+    if len(soles) == 2:
+        (x1, y1, *_), (x2, y2, *_) = soles
+        ex, ey = x2 - x1, y2 - y1
+        length = ex * ex + ey * ey
+        if length > 0.0:
+            lam = min(max(((px - x1) * ex + (py - y1) * ey) / length, 0.0), 1.0)  # the weight of c2
+            dx, dy = px - (x1 + lam * ex), py - (y1 + lam * ey)
+            return within(dx, dy, soles[0]) and within(dx, dy, soles[1])
+    return False
+
+
+#: a CoM projection within this fraction of a sole's half extents (in the sole's own coordinates s,
+#: u) is surely inside it: at least half a millionth of the sole's half length or width from each
+#: edge (25 nm on humanoid25's 94 x 62 mm soles), ten thousand times what the hull's rounding to
+#: 1e-12 m and the float arithmetic can move an edge
+SURELY_INSIDE = 1.0 - 1e-6
+#: soles whose projection has less than half their area (tilted more than 60 degrees) are left to the
+#: exact check: a thin projection would make the bound above too small
+_SURE_TILT = 0.25
+
+
+_center_of_mass, _frame_placement = pin.centerOfMass, pin.updateFramePlacement
 
 
 def support_margin(point: np.ndarray, points: np.ndarray) -> float:

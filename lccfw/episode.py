@@ -133,8 +133,7 @@ def run_episode(
             # in blocks, at least every `limit` samples and at once when the robot is on the ground:
             # a block can only complete an unsupported run that makes a fall at its own samples, so
             # the first fallen sample is found exactly (samples simulated past it are discarded).
-            margin[judged:t + 1] = falls.margins(judged)  # type: ignore[union-attr]
-            unsupported[judged:t + 1] = margin[judged:t + 1] < 0.0
+            _judge_support(falls, margin, unsupported, judged)  # type: ignore[arg-type]
             for s in range(judged, t + 1):
                 run = run + 1 if unsupported[s] else 0
                 if on_ground[s] or run >= limit:
@@ -168,6 +167,12 @@ def run_episode(
                 if on_ground[s] or run >= limit:
                     stopped = s
                     break
+    if check:
+        # the margins of samples surely supported are computed only where they are reported: the
+        # whole trajectory when it is recorded, else the sample the episode's final margin is of
+        last = stopped if stopped is not None else falls.count - 1  # type: ignore[union-attr]
+        _fill_margins(falls, margin, np.arange(falls.count) if record else np.array([last]))  # type: ignore[arg-type]
+        margin[falls.count:] = margin[falls.count - 1]  # type: ignore[union-attr]
     if stopped is not None:
         # the samples after the last simulated one keep its state, at zero velocity, on the ground
         rest = slice(stopped + 1, None)
@@ -255,14 +260,23 @@ def goal_reached(task: Task, *, fell: bool, contacts: frozenset[str], feet: froz
 
 
 def _judge_support(falls: EpisodeFallCheck, margin: np.ndarray, unsupported: np.ndarray, start: int = 0) -> None:
-    """Support margins and ``unsupported`` of the samples checked from ``start`` on (those before
-    are judged already), in one vectorised pass; the samples never simulated keep the last one's
-    margin (and are unsupported)."""
+    """``unsupported`` of the samples checked from ``start`` on (those before are judged already):
+    a sample surely supported (:attr:`EpisodeFallCheck.surely_supported`) is supported, the others
+    get their support margins in one vectorised pass. The margins of the surely supported samples
+    are left NaN for :func:`_fill_margins`."""
     k = falls.count
     if k > start:
-        margin[start:k] = falls.margins(start)
-        unsupported[start:k] = margin[start:k] < 0.0
-    margin[k:] = margin[k - 1]
+        rows = np.arange(start, k)[~falls.surely_supported[start:k]]
+        if rows.size:
+            margin[rows] = falls.margins_at(rows)
+            unsupported[rows] = margin[rows] < 0.0
+
+
+def _fill_margins(falls: EpisodeFallCheck, margin: np.ndarray, samples: np.ndarray) -> None:
+    """The support margins of ``samples`` that are not computed yet (surely supported ones)."""
+    samples = samples[(samples >= 0) & np.isnan(margin[samples])]
+    if samples.size:
+        margin[samples] = falls.margins_at(samples)
 
 
 def _longest_run(flags: np.ndarray) -> int:

@@ -23,6 +23,7 @@ class PerStepFallCheck:
     def __init__(self, checker, n_samples):
         self.checker = checker
         self.statuses = []
+        self.surely_supported = np.zeros(n_samples, dtype=bool)  # never claims a sample is supported
 
     @property
     def count(self):
@@ -38,6 +39,9 @@ class PerStepFallCheck:
 
     def margins(self, start=0):
         return np.array(self.statuses[start:])
+
+    def margins_at(self, samples):
+        return np.array(self.statuses)[samples]
 
 
 def every_geom_contacts(robot):
@@ -128,6 +132,60 @@ def test_an_episode_ended_at_its_fall_stops_at_the_first_fallen_sample_of_the_wh
     finally:
         a.close()
         b.close()
+
+
+def test_a_sample_called_surely_supported_is_inside_the_exact_support_polygon():
+    from lccfw.com import _surely_inside
+
+    rng = np.random.default_rng(5)
+    local = np.array([[sx, sy] for sx in (-1, 1) for sy in (-1, 1)])
+    sure = exact_inside = 0
+    for _ in range(3000):
+        feet = []
+        corners = []
+        for k in range(rng.integers(1, 3)):
+            yaw, tilt = rng.uniform(-np.pi, np.pi), rng.uniform(0.0, 1.4)  # up to 80 degrees
+            hx, hy = rng.uniform(0.02, 0.06, size=2)
+            c = np.array([0.0, 0.09 * k]) + rng.normal(0.0, 0.01, 2)
+            a = hx * np.array([np.cos(yaw), np.sin(yaw)])
+            b = hy * np.cos(tilt) * np.array([-np.sin(yaw), np.cos(yaw)])  # a tilt about the sole's x axis
+            det = a[0] * b[1] - a[1] * b[0]
+            if det * det > 0.25 * (hx * hy) ** 2:
+                feet.append((*c, *a, *b, det))
+            corners.append(c + local[:, :1] * a + local[:, 1:] * b)
+        points = np.concatenate(corners)
+        # CoM projections near the soles, and some within a nanometre of an edge or a corner
+        com = rng.normal(points.mean(axis=0), 0.04, size=(40, 2))
+        edge = rng.integers(0, len(points), 10)
+        com[:10] = points[edge] + rng.normal(0.0, 1e-9, (10, 2))
+        margins = support_margins(np.repeat(points[None], len(com), axis=0), com)
+        for c, m in zip(com, margins):
+            if feet and _surely_inside(c.tolist(), feet):
+                sure += 1
+                assert m > 1e-9, (c, points, m)
+            exact_inside += m >= 0
+    assert sure > 0.5 * exact_inside  # the quick test decides most supported samples
+
+
+@pytest.mark.parametrize("backend,duration", [("mujoco", 4.0), ("pybullet", 1.5)])
+def test_real_episodes_call_most_supported_samples_surely_supported_and_never_an_unsupported_one(backend, duration):
+    exp = Experiment(load_config(None, [f"task.duration={duration}", "task.end_on_fall=false"], cli={"backend.name": backend}))
+    ev = Evaluator(exp)
+    checks = []
+    episode = ev.fall_checker.episode
+    ev.fall_checker.episode = lambda n: checks.append(episode(n)) or checks[-1]
+    try:
+        results = [ev(spec, x, record=True) for spec, x in episodes(exp) if not spec.fixed_base]
+    finally:
+        ev.close()
+    supported = sure = 0
+    for r, falls in zip(results, checks):
+        tr = r.trajectory
+        flags = falls.surely_supported[:len(tr.time)]
+        assert np.all(tr.support_margin[flags] > 0.0)
+        supported += int((tr.support_margin >= 0.0).sum())
+        sure += int(flags.sum())
+    assert sure > 0.8 * supported
 
 
 def test_support_margins_and_support_margin_equal_the_hull_and_distance_functions_bit_for_bit():
