@@ -359,7 +359,7 @@ class EpisodeFallCheck:
 def _surely_inside(com: list[float], soles: list[tuple[float, ...]]) -> bool:
     """Whether the CoM projection is surely inside the convex hull of the soles' projections (each
     a parallelogram: centre (cx, cy) + a s + b u for s, u in [-1, 1]). Inside one sole, or, with two,
-    at P = lambda (c1 + d) + (1 - lambda) (c2 + d) with both c1 + d and c2 + d inside their soles:
+    at P = (1 - lambda) (c1 + d) + lambda (c2 + d) with both c1 + d and c2 + d inside their soles:
     a convex combination of two points of the hull (lambda from P's projection on c1 c2)."""
     px, py = com[0], com[1]
 
@@ -382,8 +382,8 @@ def _surely_inside(com: list[float], soles: list[tuple[float, ...]]) -> bool:
 
 
 #: a CoM projection within this fraction of a sole's half extents (in the sole's own coordinates s,
-#: u) is surely inside it: at least half a millionth of the sole's half length or width from each
-#: edge (25 nm on humanoid25's 94 x 62 mm soles), ten thousand times what the hull's rounding to
+#: u) is surely inside it: at least half a millionth of the sole's smaller half extent from each
+#: edge (17.5 nm on humanoid25's 120 x 70 mm soles), ten thousand times what the hull's rounding to
 #: 1e-12 m and the float arithmetic can move an edge
 SURELY_INSIDE = 1.0 - 1e-6
 #: soles whose projection has less than half their area (tilted more than 60 degrees) are left to the

@@ -172,7 +172,6 @@ def run_episode(
         # whole trajectory when it is recorded, else the sample the episode's final margin is of
         last = stopped if stopped is not None else falls.count - 1  # type: ignore[union-attr]
         _fill_margins(falls, margin, np.arange(falls.count) if record else np.array([last]))  # type: ignore[arg-type]
-        margin[falls.count:] = margin[falls.count - 1]  # type: ignore[union-attr]
     if stopped is not None:
         # the samples after the last simulated one keep its state, at zero velocity, on the ground
         rest = slice(stopped + 1, None)

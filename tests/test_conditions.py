@@ -124,19 +124,21 @@ def test_a_bad_condition_leaves_no_run_directory(tmp_path):
     assert not out.exists()
 
 
-def test_the_docs_randomised_learning_config_runs_under_its_four_conditions(tmp_path):
+@pytest.mark.parametrize("example,randomised", [("robust-mujoco.toml", "abc"), ("robust8-mujoco.toml", "abcdefg")])
+def test_the_docs_randomised_learning_configs_run_under_their_conditions(tmp_path, example, randomised):
     from pathlib import Path
 
-    config = Path(__file__).parent.parent / "docs" / "examples" / "robust-mujoco.toml"
+    config = Path(__file__).parent.parent / "docs" / "examples" / example
     out = tmp_path / "run"
     res = runner.invoke(app, ["run", "--config", str(config), "--iterations", "1", "--set", "task.duration=0.32", "--workers", "1", "--out", str(out), "--quiet"])
     assert res.exit_code == 0, res.output
     doc = json.loads((out / "result.json").read_text())
     assert doc["backend"] == "mujoco" and doc["aggregate"] == "mean"
     table = {c["name"]: c for c in doc["conditions"]}
-    assert list(table) == ["nominal", "random-a", "random-b", "random-c"]
+    random = [f"random-{c}" for c in randomised]
+    assert list(table) == ["nominal", *random]
     assert table["nominal"]["draw"] == "per_evaluation" and not table["nominal"]["perturbations"]["mass"]
-    for name in ("random-a", "random-b", "random-c"):
+    for name in random:
         assert table[name]["draw"] == "per_iteration" and table[name]["perturbations"]["mass"] == table[name]["perturbations"]["friction"] == 0.1
     rows = list(csv.DictReader((out / "history.csv").open()))
     assert {r["condition"] for r in rows} == {*table, "aggregate"}

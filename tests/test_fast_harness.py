@@ -188,6 +188,70 @@ def test_real_episodes_call_most_supported_samples_surely_supported_and_never_an
     assert sure > 0.8 * supported
 
 
+@pytest.mark.parametrize("robot", ["humanoid25", "mini13"])
+def test_random_states_called_surely_supported_by_the_fall_check_have_positive_exact_margins(robot):
+    # through EpisodeFallCheck.add itself: its sole projections from Pinocchio's placements,
+    # tilted and turned feet, CoMs near and far from the soles
+    from lccfw.com import FallChecker
+    from lccfw.robot import load_description
+
+    rng = np.random.default_rng(7)
+    description = load_description(robot)
+    checker = FallChecker(description)
+    n = 20000
+    falls = checker.episode(n)
+    q0, feet = description.standing_q(), sorted(checker.feet)
+    for _ in range(n):
+        q = q0 + rng.normal(0.0, rng.choice([0.05, 0.5, 1.5]), q0.size)
+        quat = rng.normal(0.0, 1.0, 4) if rng.random() < 0.3 else np.r_[rng.normal(0.0, 0.15, 3), 1.0]
+        contacts = frozenset([[], feet[:1], feet[1:], feet][rng.integers(0, 4)])
+        falls.add(Observation(0.0, q, np.zeros_like(q), rng.normal(0.0, 3.0, 3), quat, contacts))
+    margins, sure = falls.margins(), falls.surely_supported[:n]
+    assert np.all(margins[sure] > 0.0)
+    assert sure.sum() > 0.3 * (margins >= 0.0).sum()
+
+
+@pytest.mark.parametrize("record", [False, True])
+@pytest.mark.parametrize("end_on_fall", [False, True])
+def test_an_episode_whose_com_goes_below_the_floor_keeps_the_per_step_fall_checks_numbers(description, end_on_fall, record):
+    # simulated to the end, the episode stops at the sample before the one below the floor: its
+    # final margin is that sample's, computed although the sample was surely supported
+    from test_episode import Integrator
+
+    from lccfw.com import FallChecker
+    from lccfw.controller import Controller
+    from lccfw.controllers.linear import LinearLayer
+    from lccfw.controllers.pid import PIDLayer
+    from lccfw.episode import run_episode
+    from lccfw.robot import InitialState
+    from lccfw.task import Task
+
+    class Sinking(Integrator):
+        def step(self):
+            super().step()
+            if self.steps >= 4:
+                self.base[2] -= 0.2  # the base sinks through the floor, both feet reported down
+
+    results = []
+    for reference in (False, True):
+        task = Task(("left_hip_pitch",), (1.0,), duration=0.64, control_dt=0.032, fall_penalty_per_s=100.0, end_on_fall=end_on_fall)
+        pid = PIDLayer(1)
+        pid.set_params([1.0, 0.0, 0.0])
+        start = InitialState(description.standing_base_position, np.array([0, 0, 0, 1.0]), description.standing_q())
+        checker = FallChecker(description)
+        if reference:
+            checker.episode = lambda n, c=checker: PerStepFallCheck(c, n)
+        robot = Sinking(description, contacts={"left_foot", "right_foot"})
+        results.append(run_episode(robot, task, Controller([pid, LinearLayer(1)]), start, fall_checker=checker, record=record))
+    fast, plain = results
+    if end_on_fall:  # the CoM drops below its fall height first: the episode ends at that fall
+        assert fast.diverged is None and fast.ended_at_fall_s is not None
+    else:
+        assert "below the floor" in fast.diverged
+    assert np.isfinite(fast.final_support_margin_m)
+    assert episode_digest(fast) == episode_digest(plain)
+
+
 def test_support_margins_and_support_margin_equal_the_hull_and_distance_functions_bit_for_bit():
     rng = np.random.default_rng(3)
     cases = []
