@@ -269,9 +269,10 @@ class EpisodeFallCheck:
     polygons of any samples at once (:func:`support_margins`). Both give bit for bit what
     :class:`FallChecker` gives sample by sample (tested).
 
-    ``surely_supported[t]`` is True when sample ``t``'s CoM projection lies inside the sole
-    parallelogram of a foot in contact by more than :data:`SURELY_INSIDE` of its half extents (in
-    the foot's own coordinates): such a sample's support margin is positive whatever the rounding,
+    ``surely_supported[t]`` is True when sample ``t``'s CoM projection lies within
+    :data:`SURELY_INSIDE` of the half extents of a sole in contact (in the sole's own coordinates),
+    or between two such soles (:func:`_surely_inside`): such a sample's support margin is positive
+    whatever the rounding,
     so the episode need not compute it to know that the sample is supported. It is False wherever
     that is not certain (near an edge, a foot tilted more than 60 degrees, no foot down, non-finite
     numbers); the margin itself is then computed, as it is for every sample of a recorded episode."""
