@@ -123,16 +123,22 @@ class RawLoop:
         return np.array([s[0] for s in states(body, robot._idx.tolist())])
 
 
+def against_raw(ev: Evaluator, spec: EpisodeSpec, x: np.ndarray, repeats: int) -> tuple[Any, bool, tuple[float, float, float]]:
+    """The episode recorded once, whether the raw loop of its commands ends in its state
+    (``same_physics``), and :func:`side_by_side` of that raw loop against the episode."""
+    recorded = ev(spec, x, record=True)
+    raw = RawLoop(ev.robot, ev._starts[spec.fixed_base], spec.joints, recorded.trajectory.command[:-1])
+    same = bool(np.array_equal(raw(), recorded.trajectory.q[-1]))
+    return recorded, same, side_by_side(raw, lambda: ev(spec, x), repeats)
+
+
 def bench_episode(backend: str, args: argparse.Namespace) -> Iterator[dict]:
     exp = experiment(backend, args.duration)
     ev = Evaluator(exp)
     spec, x = coordination(exp)
     task = exp.task.subset(spec.joints)
     start = ev._starts[False]
-    recorded = ev(spec, x, record=True)
-    raw = RawLoop(ev.robot, start, spec.joints, recorded.trajectory.command[:-1])  # type: ignore[union-attr]
-    same = bool(np.array_equal(raw(), recorded.trajectory.q[-1]))  # type: ignore[union-attr]
-    r, o, ratio = side_by_side(raw, lambda: ev(spec, x), args.repeats)
+    recorded, same, (r, o, ratio) = against_raw(ev, spec, x, args.repeats)
     yield dict(name="episode", backend=backend, raw_s=r, lccfw_s=o, ratio=ratio, steps=task.n_steps, fell=recorded.fell, same_physics=same)
     if "fall_check" in args.only:
         nofall = lambda: run_episode(ev.robot, task, exp.build_controller(spec, x), start)  # noqa: E731
@@ -167,10 +173,7 @@ def bench_stand(backend: str, args: argparse.Namespace) -> Iterator[dict]:
     exp = experiment(backend, args.duration, to_the_end=False)
     ev = Evaluator(exp)
     spec, x = EpisodeSpec("stage1", exp.task.joints[:1], fixed_base=False), np.array([1.0, 0.0, 0.0])
-    recorded = ev(spec, x, record=True)
-    raw = RawLoop(ev.robot, ev._starts[False], spec.joints, recorded.trajectory.command[:-1])  # type: ignore[union-attr]
-    same = bool(np.array_equal(raw(), recorded.trajectory.q[-1]))  # type: ignore[union-attr]
-    r, o, ratio = side_by_side(raw, lambda: ev(spec, x), args.repeats)
+    recorded, same, (r, o, ratio) = against_raw(ev, spec, x, args.repeats)
     ev.close()
     yield dict(name="stand", backend=backend, raw_s=r, lccfw_s=o, ratio=ratio, fell=recorded.fell, same_physics=same)
 
