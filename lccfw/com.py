@@ -301,14 +301,8 @@ class EpisodeFallCheck:
     def add(self, obs: Observation) -> tuple[np.ndarray, bool]:
         """Record one sample; return its CoM [m] and whether the robot is ``on_ground``."""
         t, model = self.count, self.checker.com_model
-        # CenterOfMassModel.com inlined (the same operations: it runs at every control step)
-        cfg = model._q
-        cfg[:3] = obs.base_position
-        quat = np.asarray(obs.base_quat_xyzw, dtype=float)
-        cfg[3:7] = quat / sqrt(quat.dot(quat))
-        cfg[model._q_idx] = obs.q
+        com = model.com(obs.base_position, obs.base_quat_xyzw, obs.q)
         pmodel, pdata = model.model, model.data
-        com = _center_of_mass(pmodel, pdata, cfg).copy()
         contacts = obs.contacts
         on_ground = not contacts <= self._feet_set or com[2] < self.checker.min_com_height
         if contacts:
@@ -363,13 +357,8 @@ def _surely_inside(com: list[float], soles: list[tuple[float, ...]]) -> bool:
     at P = (1 - lambda) (c1 + d) + lambda (c2 + d) with both c1 + d and c2 + d inside their soles:
     a convex combination of two points of the hull (lambda from P's projection on c1 c2)."""
     px, py = com[0], com[1]
-
-    def within(dx: float, dy: float, sole: tuple[float, ...]) -> bool:
-        _, _, ax, ay, bx, by, det = sole
-        return abs((dx * by - dy * bx) / det) < SURELY_INSIDE and abs((ax * dy - ay * dx) / det) < SURELY_INSIDE
-
     for sole in soles:
-        if within(px - sole[0], py - sole[1], sole):
+        if _within(px - sole[0], py - sole[1], sole):
             return True
     if len(soles) == 2:
         (x1, y1, *_), (x2, y2, *_) = soles
@@ -378,8 +367,14 @@ def _surely_inside(com: list[float], soles: list[tuple[float, ...]]) -> bool:
         if length > 0.0:
             lam = min(max(((px - x1) * ex + (py - y1) * ey) / length, 0.0), 1.0)  # the weight of c2
             dx, dy = px - (x1 + lam * ex), py - (y1 + lam * ey)
-            return within(dx, dy, soles[0]) and within(dx, dy, soles[1])
+            return _within(dx, dy, soles[0]) and _within(dx, dy, soles[1])
     return False
+
+
+def _within(dx: float, dy: float, sole: tuple[float, ...]) -> bool:
+    """Whether the offset (dx, dy) from a sole's centre is surely inside that sole."""
+    _, _, ax, ay, bx, by, det = sole
+    return abs((dx * by - dy * bx) / det) < SURELY_INSIDE and abs((ax * dy - ay * dx) / det) < SURELY_INSIDE
 
 
 #: a CoM projection within this fraction of a sole's half extents (in the sole's own coordinates s,
@@ -392,7 +387,7 @@ SURELY_INSIDE = 1.0 - 1e-6
 _SURE_TILT = 0.25
 
 
-_center_of_mass, _frame_placement = pin.centerOfMass, pin.updateFramePlacement
+_frame_placement = pin.updateFramePlacement
 
 
 def support_margin(point: np.ndarray, points: np.ndarray) -> float:

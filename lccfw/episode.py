@@ -273,7 +273,7 @@ def _judge_support(falls: EpisodeFallCheck, margin: np.ndarray, unsupported: np.
 
 def _fill_margins(falls: EpisodeFallCheck, margin: np.ndarray, samples: np.ndarray) -> None:
     """The support margins of ``samples`` that are not computed yet (surely supported ones)."""
-    samples = samples[(samples >= 0) & np.isnan(margin[samples])]
+    samples = samples[np.isnan(margin[samples])]
     if samples.size:
         margin[samples] = falls.margins_at(samples)
 
