@@ -20,7 +20,7 @@ from __future__ import annotations
 
 import xml.etree.ElementTree as ET
 from collections.abc import Iterable, Sequence
-from math import sqrt
+from math import isfinite, sqrt
 from typing import NamedTuple
 
 import numpy as np
@@ -392,9 +392,9 @@ _frame_placement = pin.updateFramePlacement
 
 def support_margin(point: np.ndarray, points: np.ndarray) -> float:
     """``signed_distance_to_polygon(point, convex_hull(points))`` bit for bit, for one sample at
-    a fraction of the cost: the hull's decisions and the inside distances in Python floats (the
-    same IEEE operations numpy applies element by element, the same ``np.hypot``); a point outside
-    and degenerate hulls go to those functions."""
+    a fraction of the cost: the hull's decisions and the distances inside and outside in Python
+    floats (the same IEEE operations numpy applies element by element, the same ``np.hypot``);
+    degenerate hulls and non-finite distances go to those functions."""
     pts = sorted(set(map(tuple, np.round(np.asarray(points, dtype=float), 12).tolist())))
     if len(pts) < 3:
         return signed_distance_to_polygon(point, convex_hull(points))
@@ -425,7 +425,18 @@ def support_margin(point: np.ndarray, points: np.ndarray) -> float:
     inside = [c / h for c, h in zip(cross, np.hypot(ex, ey).tolist())]
     if min(inside) >= 0:
         return float(min(inside))
-    return signed_distance_to_polygon(point, np.array(hull, dtype=float))
+    # outside: signed_distance_to_polygon's nearest-edge distance, its element-wise operations in
+    # floats (einsum's two-term dot products are a0 * b0 + a1 * b1; np.clip and np.maximum are
+    # max and min for numbers that are not NaN; np.sqrt and math.sqrt are both correctly rounded)
+    squares = []
+    for (ax, ay), dx, dy in zip(hull, ex, ey):
+        apx, apy = px - ax, py - ay
+        t = min(max((apx * dx + apy * dy) / max(dx * dx + dy * dy, 1e-300), 0.0), 1.0)
+        gx, gy = apx - t * dx, apy - t * dy
+        squares.append(gx * gx + gy * gy)
+    if not isfinite(sum(squares)):  # NaN or overflow: np.min's rules, not min()'s
+        return signed_distance_to_polygon(point, np.array(hull, dtype=float))
+    return -sqrt(min(squares))
 
 
 def support_margins(points: np.ndarray, com_xy: np.ndarray) -> np.ndarray:

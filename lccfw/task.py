@@ -73,5 +73,18 @@ class Task:
         err = self.targets - theta
         return self.error_weight * np.sum(err * err, axis=0) + self.velocity_weight * np.sum(dtheta * dtheta, axis=0)
 
+    def sample_cost(self, theta: np.ndarray, dtheta: np.ndarray) -> float:
+        """The eq. 10 cost of one sample (angles and velocities of the task joints), summed over
+        the joints: ``float(joint_costs(theta[None], dtheta[None]).sum())`` bit for bit. On fewer
+        than 8 joints (numpy sums those one after the other from 0.0) it is computed in floats, the
+        same operations in the same order; a subclass's own ``joint_costs`` is called as it is."""
+        if len(self.setpoints) >= 8 or type(self).joint_costs is not Task.joint_costs:
+            return float(self.joint_costs(theta[None, :], dtheta[None, :]).sum())
+        ew, vw, total = self.error_weight, self.velocity_weight, 0.0
+        for target, x, v in zip(self.setpoints, theta.tolist(), dtheta.tolist()):
+            e = float(target) - x
+            total += ew * (e * e) + vw * (v * v)
+        return total
+
     def fall_penalty(self, time_on_ground_s: float) -> float:
         return self.fall_penalty_per_s * time_on_ground_s

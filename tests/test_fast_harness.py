@@ -262,11 +262,17 @@ def test_support_margins_and_support_margin_equal_the_hull_and_distance_function
         points[80:90] = points[80:90, :1]  # one point repeated
         if k == 8:
             points[90:150, 4:] = points[90:150, :4] + [0.0, 0.16]  # two soles side by side
-        cases.append((points, rng.normal(0.0, 0.05, size=(300, 2))))
+        com = rng.normal(0.0, 0.05, size=(300, 2))
+        com[150:160] = points[150:160, 0]  # on a vertex
+        com[160:170] = 0.5 * (points[160:170, 0] + points[160:170, -1])  # on an edge or a diagonal
+        com[170:180] *= 1e4  # far outside
+        com[180, 0], com[181, 1], com[182] = np.nan, np.inf, -np.inf  # non-finite
+        cases.append((points, com))
     for points, com in cases:
-        fast = support_margins(points, com)
-        one = np.array([support_margin(c, p) for p, c in zip(points, com)])
-        plain = np.array([signed_distance_to_polygon(c, convex_hull(p)) for p, c in zip(points, com)])
+        with np.errstate(invalid="ignore"):  # the non-finite centres' inf - inf
+            fast = support_margins(points, com)
+            one = np.array([support_margin(c, p) for p, c in zip(points, com)])
+            plain = np.array([signed_distance_to_polygon(c, convex_hull(p)) for p, c in zip(points, com)])
         assert fast.tobytes() == plain.tobytes()
         assert one.tobytes() == plain.tobytes()
     assert (fast > 0).any() and (fast < 0).any()
@@ -445,6 +451,27 @@ def test_the_pid_layer_in_floats_gives_the_array_formula_bit_for_bit():
                 u, ref = fast(e), reference_pid_call(plain, e)
                 assert u.dtype == ref.dtype and u.shape == ref.shape and u.tobytes() == ref.tobytes()
     assert PIDLayer(2)([0.1, -0.2]).tolist() == [0.05, -0.1]  # lists are inputs too
+
+
+def test_a_samples_cost_in_floats_is_the_array_formulas_sum_bit_for_bit():
+    from dataclasses import dataclass
+
+    from lccfw.task import Task
+
+    @dataclass(frozen=True)
+    class Doubled(Task):  # a task with costs of its own: sample_cost must use them
+        def joint_costs(self, theta, dtheta):
+            return 2.0 * super().joint_costs(theta, dtheta)
+
+    rng = np.random.default_rng(8)
+    for n in (1, 3, 7, 8, 11):
+        for cls, ew, vw in ((Task, 1.0, 1.0), (Task, 0.37, 2.5), (Task, 1, 0), (Doubled, 1.0, 0.5)):
+            task = cls(tuple(f"j{i}" for i in range(n)), tuple(rng.normal(size=n).tolist()), 1.0, 0.032, error_weight=ew, velocity_weight=vw)
+            for _ in range(200):
+                theta, dtheta = (rng.normal(size=n) * 10.0 ** rng.integers(-8, 4) for _ in range(2))
+                theta[rng.random(n) < 0.1] = -0.0
+                fast, plain = task.sample_cost(theta, dtheta), float(task.joint_costs(theta[None, :], dtheta[None, :]).sum())
+                assert np.float64(fast).tobytes() == np.float64(plain).tobytes()
 
 
 def outcome(fn, *args):

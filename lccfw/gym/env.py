@@ -317,8 +317,7 @@ class OneLegEquilibriumEnv(gymnasium.Env[np.ndarray, np.ndarray]):
     def _sample_cost(self, theta: np.ndarray, dtheta: np.ndarray, on_ground: bool) -> float:
         """One sample's share of the task cost (eq. 10 and the fall penalty), by the task's own formulas."""
         task = self.task
-        cost = float(task.joint_costs(theta[None, :], dtheta[None, :]).sum())
-        return cost + task.fall_penalty(self.robot.control_dt if on_ground else 0.0)
+        return task.sample_cost(theta, dtheta) + task.fall_penalty(self.robot.control_dt if on_ground else 0.0)
 
     def _end_at_fall(self) -> float:
         """The episode fell: it ends here, and (as ``run_episode`` with ``task.end_on_fall``) every
