@@ -149,7 +149,8 @@ def test_the_readmes_mujoco_table_is_the_one_of_the_measured_results():
         return [line for line in text.splitlines() if line.startswith("| mujoco |")]
 
     readme = rows((ROOT / "README.md").read_text())
-    assert len(readme) == 5 and readme == rows((ROOT / "docs" / "results.md").read_text())
+    # the page's first table is the README's (seeds 0 to 4); the other seeds and robots follow it
+    assert len(readme) == 5 and readme == rows((ROOT / "docs" / "results.md").read_text())[:5]
 
 
 # -- the blocks the docs mark, and the commands they show -------------------------------------------
