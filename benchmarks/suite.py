@@ -108,19 +108,20 @@ class RawLoop:
             return d.qpos[robot._w.qadr].copy()
         import pybullet
 
-        p, body, ids, forces, gains, ones = robot._p, robot._body, robot._vel_ids, robot._vel_force, robot._gains, robot._ones
+        # the engine's functions with the client id, not through BulletClient's attribute lookup
+        cid, body, ids, forces, gains, ones = robot._p._client, robot._body, robot._vel_ids, robot._vel_force, robot._gains, robot._ones
         ref, lo, hi, lead, dt = robot._ref.copy(), robot._ref_lo, robot._ref_hi, robot._lead, robot.physics_dt
-        motors, states, step, n = p.setJointMotorControlArray, p.getJointStates, p.stepSimulation, robot.substeps
+        motors, states, step, n = pybullet.setJointMotorControlArray, pybullet.getJointStates, pybullet.stepSimulation, robot.substeps
         for v in self.commands:
-            q = np.array([s[0] for s in states(body, ids)])
+            q = np.array([s[0] for s in states(body, ids, physicsClientId=cid)])
             ref = np.clip(ref, q - lead, q + lead)
             velocities = v.tolist()
             for _ in range(n):
                 motors(body, ids, pybullet.POSITION_CONTROL, targetPositions=ref.tolist(), targetVelocities=velocities,
-                       forces=forces, positionGains=gains, velocityGains=ones)
+                       forces=forces, positionGains=gains, velocityGains=ones, physicsClientId=cid)
                 ref = np.clip(ref + v * dt, lo, hi)
-                step()
-        return np.array([s[0] for s in states(body, robot._idx.tolist())])
+                step(physicsClientId=cid)
+        return np.array([s[0] for s in states(body, robot._idx.tolist(), physicsClientId=cid)])
 
 
 def against_raw(ev: Evaluator, spec: EpisodeSpec, x: np.ndarray, repeats: int) -> tuple[Any, bool, tuple[float, float, float]]:

@@ -73,3 +73,25 @@ def test_the_solver_is_dantzig_unless_si_is_named_or_implied_by_an_older_runs_it
         finally:
             ev.close()
     assert costs["old run"] == costs["si"] != costs["default"], costs
+
+
+def test_a_non_finite_state_from_the_engine_is_a_simulation_error_and_a_huge_finite_one_is_not(pybullet_robot, standing):
+    """observe() tests the state with one finite sum and leaves a sum that overflows to the full
+    per-entry test: NaN and inf in a joint or the base raise, finite values that overflow the sum do not."""
+    from lccfw.exceptions import SimulationError
+
+    robot = pybullet_robot
+    p = robot._p
+    for corrupt in (
+        lambda: p.resetJointState(robot._body, int(robot._idx[3]), float("nan"), 0.0),
+        lambda: p.resetJointState(robot._body, int(robot._idx[3]), float("inf"), 0.0),
+        lambda: p.resetBasePositionAndOrientation(robot._body, [float("nan"), 0.0, 0.8], [0, 0, 0, 1]),
+    ):
+        robot.reset(standing, velocity_joints=TASK_JOINTS)
+        corrupt()
+        with pytest.raises(SimulationError, match="PyBullet state became non-finite at t=0.000 s"):
+            robot.observe()
+    robot.reset(standing, velocity_joints=TASK_JOINTS)
+    p.resetBasePositionAndOrientation(robot._body, [1e308, 1e308, 0.8], [0, 0, 0, 1])  # the sum overflows; every entry is finite
+    assert robot.observe().base_position[0] == 1e308
+    robot.reset(standing, velocity_joints=TASK_JOINTS)  # the fixture's robot back in its standing state

@@ -24,6 +24,7 @@ from __future__ import annotations
 import contextlib
 import os
 import sys
+from math import isfinite
 from collections.abc import Iterator, Mapping, Sequence
 from dataclasses import dataclass
 from typing import Any, Literal
@@ -268,6 +269,7 @@ class PyBulletRobot(Robot):
         if missing:
             raise SimulationError(f"PyBullet's model of {self.description.urdf.name} lacks joints {missing}")
         self._idx = np.array([names[n] for n in self.joint_names], dtype=int)
+        self._idx_list = self._idx.tolist()
         link_index = {name: k for k, name in self._link_names.items()}
         for a, b in self.description.contact_exclude:  # robot.toml [contact] exclude
             p.setCollisionFilterPair(body, body, link_index[a], link_index[b], enableCollision=0)
@@ -372,12 +374,15 @@ class PyBulletRobot(Robot):
         self._v = self.checked_command(v, self._vel_limit)
 
     def step(self) -> None:
-        p = self._p
-        step = p.stepSimulation
+        # The engine's functions are called with the client id directly: BulletClient's attribute
+        # lookup (inspect.isbuiltin and a functools.partial per call) costs about as much as a
+        # short engine call, and this loop makes 17 of them per control step.
+        cid = self._p._client
+        body = self._body
         n = self._vel_idx.size
         if n:
             # anti-windup, once per control period: the reference leads the joint by at most servo_windup
-            q = np.fromiter((s[0] for s in p.getJointStates(self._body, self._vel_ids)), dtype=float, count=n)
+            q = np.fromiter((s[0] for s in pybullet.getJointStates(body, self._vel_ids, physicsClientId=cid)), dtype=float, count=n)
             lead = self._lead
             ref = clip(self._ref, q - lead, q + lead)
             v, dt = self._v, self.physics_dt
@@ -388,33 +393,36 @@ class PyBulletRobot(Robot):
             if n:
                 # target the reference at the start of the physics step, with v* as feed-forward:
                 # the constraint's velocity is v* + gain (r - q) / dt, so a tracking joint moves at v*
-                p.setJointMotorControlArray(
-                    self._body, self._vel_ids, pybullet.POSITION_CONTROL, targetPositions=ref.tolist(),
+                pybullet.setJointMotorControlArray(
+                    body, self._vel_ids, pybullet.POSITION_CONTROL, targetPositions=ref.tolist(),
                     targetVelocities=velocities, forces=self._vel_force, positionGains=self._gains, velocityGains=self._ones,
+                    physicsClientId=cid,
                 )
                 ref = clip(ref + v * dt, self._ref_lo, self._ref_hi)
             if self._push is not None:
                 self._apply_push()
             if scheduled is not None and k in scheduled[2]:
                 self._apply_push(scheduled[:2])
-            step()
+            pybullet.stepSimulation(physicsClientId=cid)
         self._push = None
         if n:
             self._ref = ref
         self._time += self.control_dt
 
     def observe(self) -> Observation:
-        p, body = self._p, self._body
-        states = p.getJointStates(body, self._idx.tolist())
+        cid, body = self._p._client, self._body  # the engine called directly, as in step()
+        states = pybullet.getJointStates(body, self._idx_list, physicsClientId=cid)
         q = np.fromiter((s[0] for s in states), dtype=float, count=len(states))
         dq = np.fromiter((s[1] for s in states), dtype=float, count=len(states))
-        pos, orn = p.getBasePositionAndOrientation(body)
+        pos, orn = pybullet.getBasePositionAndOrientation(body, physicsClientId=cid)
         if not self._inertial_identity:
             pos, orn = self._inertial_to_link(pos, orn)
-        if not (np.all(np.isfinite(q)) and np.all(np.isfinite(pos))):
+        # a finite sum means every entry is finite; anything else gets the full test
+        if not isfinite(float(q.sum()) + pos[0] + pos[1] + pos[2]) and not (np.all(np.isfinite(q)) and np.all(np.isfinite(pos))):
             raise SimulationError(f"PyBullet state became non-finite at t={self._time:.3f} s")
+        links = self._link_names
         contacts = frozenset(
-            self._link_names[c[3]] for c in p.getContactPoints(bodyA=body, bodyB=self._floor)
+            links[c[3]] for c in pybullet.getContactPoints(bodyA=body, bodyB=self._floor, physicsClientId=cid)
         )
         return Observation(self._time, q, dq, np.asarray(pos), np.asarray(orn), contacts)
 
@@ -508,6 +516,7 @@ class _KeptWorld:
 
     def restore(self, r: PyBulletRobot) -> None:
         r._p, r._body, r._floor, r._floor_shape, r._idx, r._link_names = self.client, self.body, self.floor, self.floor_shape, self.idx, self.link_names
+        r._idx_list = self.idx.tolist()
         r._inertial_pos, r._inertial_orn, r._inertial_identity = self.inertial
 
 
