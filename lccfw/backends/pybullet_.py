@@ -269,7 +269,6 @@ class PyBulletRobot(Robot):
         if missing:
             raise SimulationError(f"PyBullet's model of {self.description.urdf.name} lacks joints {missing}")
         self._idx = np.array([names[n] for n in self.joint_names], dtype=int)
-        self._idx_list = self._idx.tolist()
         link_index = {name: k for k, name in self._link_names.items()}
         for a, b in self.description.contact_exclude:  # robot.toml [contact] exclude
             p.setCollisionFilterPair(body, body, link_index[a], link_index[b], enableCollision=0)
@@ -411,7 +410,7 @@ class PyBulletRobot(Robot):
 
     def observe(self) -> Observation:
         cid, body = self._p._client, self._body  # the engine called directly, as in step()
-        states = pybullet.getJointStates(body, self._idx_list, physicsClientId=cid)
+        states = pybullet.getJointStates(body, self._idx.tolist(), physicsClientId=cid)
         q = np.fromiter((s[0] for s in states), dtype=float, count=len(states))
         dq = np.fromiter((s[1] for s in states), dtype=float, count=len(states))
         pos, orn = pybullet.getBasePositionAndOrientation(body, physicsClientId=cid)
@@ -420,9 +419,8 @@ class PyBulletRobot(Robot):
         # a finite sum means every entry is finite; anything else gets the full test
         if not isfinite(float(q.sum()) + pos[0] + pos[1] + pos[2]) and not (np.all(np.isfinite(q)) and np.all(np.isfinite(pos))):
             raise SimulationError(f"PyBullet state became non-finite at t={self._time:.3f} s")
-        links = self._link_names
         contacts = frozenset(
-            links[c[3]] for c in pybullet.getContactPoints(bodyA=body, bodyB=self._floor, physicsClientId=cid)
+            self._link_names[c[3]] for c in pybullet.getContactPoints(bodyA=body, bodyB=self._floor, physicsClientId=cid)
         )
         return Observation(self._time, q, dq, np.asarray(pos), np.asarray(orn), contacts)
 
@@ -516,7 +514,6 @@ class _KeptWorld:
 
     def restore(self, r: PyBulletRobot) -> None:
         r._p, r._body, r._floor, r._floor_shape, r._idx, r._link_names = self.client, self.body, self.floor, self.floor_shape, self.idx, self.link_names
-        r._idx_list = self.idx.tolist()
         r._inertial_pos, r._inertial_orn, r._inertial_identity = self.inertial
 
 
