@@ -10,6 +10,13 @@ engine (MuJoCo: ``d.ctrl`` then ``mj_step(nstep)``; PyBullet: ``setJointMotorCon
 Benchmarks:
   episode          one task episode through ``run_episode`` (stage 2, W = I: the robot falls)
                    against the raw loop of its commands
+  floor            the least a Python loop of the task can cost: the raw loop plus, per control step,
+                   only what the fall check must read from the engine (``queries``: MuJoCo's
+                   kinematics and contact query, PyBullet's joint states, base pose and contact
+                   points) and Pinocchio's CoM and foot placements of that state (ratio), with no
+                   controller, checks or bookkeeping, against the raw loop of the episode's commands
+                   (its lccfw_s is the time of the loop with these reads: no lccfw code but the
+                   CoM model's configuration vector)
   stand            the episode learning runs most: stage 1 of the first task joint, standing to
                    the end, with the protocol's default end at the fall (never reached), against
                    the raw loop of its commands
@@ -46,7 +53,7 @@ from lccfw.config import load_config
 from lccfw.episode import run_episode
 from lccfw.protocol import EpisodeSpec, Evaluator, Experiment
 
-BENCHMARKS = ("episode", "fall_check", "reset", "stand", "env_step", "executor", "to_goal")
+BENCHMARKS = ("episode", "fall_check", "reset", "floor", "stand", "env_step", "executor", "to_goal")
 
 
 def experiment(backend: str, duration: float, extra: list[str] | None = None, *, to_the_end: bool = True) -> Experiment:
@@ -82,8 +89,10 @@ def side_by_side(raw: Callable[[], Any], lccfw: Callable[[], Any], repeats: int)
 class RawLoop:
     """The engine stepping the robot's own model with a recorded command sequence, nothing else."""
 
-    def __init__(self, robot: Any, start: Any, joints: tuple[str, ...], commands: np.ndarray) -> None:
-        self.robot, self.start, self.joints = robot, start, joints
+    def __init__(self, robot: Any, start: Any, joints: tuple[str, ...], commands: np.ndarray,
+                 after_step: Callable[[], Any] | None = None) -> None:
+        # after_step: called after every control step (the floor benchmark's per-sample reads)
+        self.robot, self.start, self.joints, self.after_step = robot, start, joints, after_step
         idx = robot.joint_indices(joints)
         self.commands = np.clip(commands, -robot.velocity_limits[idx], robot.velocity_limits[idx])
         self.engine = robot.backend_name
@@ -100,11 +109,15 @@ class RawLoop:
 
             m, d, act, n = robot.model, robot.data, robot._vel_act, robot.substeps
             actadr, qadr, lead = robot._vel_actadr, robot._vel_qadr, robot._windup
-            step = mujoco.mj_step
+            step, after = mujoco.mj_step, self.after_step
+            if after is not None:
+                after()  # the start's sample, as run_episode reads it after the reset
             for v in self.commands:
                 d.act[actadr] = np.clip(d.act[actadr], d.qpos[qadr] - lead, d.qpos[qadr] + lead)
                 d.ctrl[act] = v
                 step(m, d, nstep=n)
+                if after is not None:
+                    after()
             return d.qpos[robot._w.qadr].copy()
         import pybullet
 
@@ -112,6 +125,9 @@ class RawLoop:
         cid, body, ids, forces, gains, ones = robot._p._client, robot._body, robot._vel_ids, robot._vel_force, robot._gains, robot._ones
         ref, lo, hi, lead, dt = robot._ref.copy(), robot._ref_lo, robot._ref_hi, robot._lead, robot.physics_dt
         motors, states, step, n = pybullet.setJointMotorControlArray, pybullet.getJointStates, pybullet.stepSimulation, robot.substeps
+        after = self.after_step
+        if after is not None:
+            after()
         for v in self.commands:
             q = np.array([s[0] for s in states(body, ids, physicsClientId=cid)])
             ref = np.clip(ref, q - lead, q + lead)
@@ -121,6 +137,8 @@ class RawLoop:
                        forces=forces, positionGains=gains, velocityGains=ones, physicsClientId=cid)
                 ref = np.clip(ref + v * dt, lo, hi)
                 step(physicsClientId=cid)
+            if after is not None:
+                after()
         return np.array([s[0] for s in states(body, robot._idx.tolist(), physicsClientId=cid)])
 
 
@@ -168,6 +186,68 @@ def bench_episode(backend: str, args: argparse.Namespace) -> Iterator[dict]:
             times.append(time.perf_counter() - t)
         yield dict(name="reset", backend=backend, raw_s=None, lccfw_s=statistics.median(times), ratio=None, resets_per_s=1.0 / statistics.median(times))
     ev.close()
+
+
+def sample_reads(robot: Any, com_model: Any, *, pinocchio: bool) -> Callable[[], None]:
+    """The floor benchmark's work per control step: what the fall check must read from the engine
+    for one sample (the state, the floor contacts) and, with ``pinocchio``, Pinocchio's CoM of
+    that state and the placements of the feet in contact; nothing else."""
+    import pinocchio as pin
+
+    frames = {foot: com_model._feet[foot] for foot in com_model.description.feet}
+    pmodel, pdata = com_model.model, com_model.data
+    if robot.backend_name == "mujoco":
+        import mujoco
+
+        m, d, world = robot.model, robot.data, robot._w
+        kinematics, contacts, qpos = mujoco.mj_kinematics, robot._contacts, world.qpos
+        xyzw = [4, 5, 6, 3]
+
+        def reads() -> None:
+            kinematics(m, d)  # mj_step leaves the kinematics of the state before its last step
+            down = contacts()
+            if pinocchio:
+                com_model.com(qpos[0:3], qpos[xyzw], qpos[world.q_at])
+                for foot in down & frames.keys():
+                    pin.updateFramePlacement(pmodel, pdata, frames[foot])
+
+        return reads
+    import pybullet
+
+    cid, body, floor, joints, names = robot._p._client, robot._body, robot._floor, robot._idx.tolist(), robot._link_names
+
+    def reads() -> None:
+        q = [s[0] for s in pybullet.getJointStates(body, joints, physicsClientId=cid)]
+        pos, orn = pybullet.getBasePositionAndOrientation(body, physicsClientId=cid)
+        if not robot._inertial_identity:
+            pos, orn = robot._inertial_to_link(pos, orn)
+        down = {names[c[3]] for c in pybullet.getContactPoints(bodyA=body, bodyB=floor, physicsClientId=cid)}
+        if pinocchio:
+            com_model.com(np.asarray(pos), np.asarray(orn), np.asarray(q))
+            for foot in down & frames.keys():
+                pin.updateFramePlacement(pmodel, pdata, frames[foot])
+
+    return reads
+
+
+def bench_floor(backend: str, args: argparse.Namespace) -> Iterator[dict]:
+    """The raw loop with only the fall check's reads per sample (``queries_ratio``) and with
+    Pinocchio's CoM and foot placements too (``ratio``), each against the plain raw loop: the
+    least an episode with lccfw's fall check can cost from Python, whatever the harness does."""
+    exp = experiment(backend, args.duration)
+    ev = Evaluator(exp)
+    spec, x = coordination(exp)
+    recorded = ev(spec, x, record=True)
+    robot, start, commands = ev.robot, ev._starts[spec.fixed_base], recorded.trajectory.command[:-1]
+    raw = RawLoop(robot, start, spec.joints, commands)
+    com_model = ev.fall_checker.com_model
+    queries = RawLoop(robot, start, spec.joints, commands, sample_reads(robot, com_model, pinocchio=False))
+    floor = RawLoop(robot, start, spec.joints, commands, sample_reads(robot, com_model, pinocchio=True))
+    same = bool(np.array_equal(floor(), recorded.trajectory.q[-1]))  # the reads change nothing
+    _, _, queries_ratio = side_by_side(raw, queries, args.repeats)
+    r, o, ratio = side_by_side(raw, floor, args.repeats)
+    ev.close()
+    yield dict(name="floor", backend=backend, raw_s=r, lccfw_s=o, ratio=ratio, queries_ratio=queries_ratio, steps=len(commands), same_physics=same)
 
 
 def bench_stand(backend: str, args: argparse.Namespace) -> Iterator[dict]:
@@ -286,6 +366,8 @@ def main(argv: list[str] | None = None) -> None:
         parts = []
         if {"episode", "fall_check", "reset"} & set(args.only):
             parts.append(bench_episode)
+        if "floor" in args.only:
+            parts.append(bench_floor)
         if "stand" in args.only:
             parts.append(bench_stand)
         if "env_step" in args.only:

@@ -19,10 +19,11 @@ def test_the_benchmark_suite_runs_quick_and_prints_one_json_object_per_benchmark
         assert {"name", "backend", "raw_s", "lccfw_s", "ratio"} <= set(row)
         assert row["lccfw_s"] > 0
     names = {(row["name"], row["backend"]) for row in rows}
-    expected = {"episode", "fall_check", "reset", "stand", "env_step", "executor", "to_goal"}
+    expected = {"episode", "fall_check", "reset", "floor", "stand", "env_step", "executor", "to_goal"}
     assert names == {(name, backend) for name in expected for backend in ("mujoco", "pybullet")}
     # the raw reference replays lccfw's own commands on the same model: it ends in the same state
-    assert all(row["same_physics"] for row in rows if row["name"] in ("episode", "stand"))
+    assert all(row["same_physics"] for row in rows if row["name"] in ("episode", "stand", "floor"))
+    assert all(row["queries_ratio"] > 0 for row in rows if row["name"] == "floor")
     assert not any(row["fell"] for row in rows if row["name"] == "stand")
     assert {(row["executor"], row["workers"]) for row in rows if row["name"] == "executor"} == {("serial", 1), ("process", 1)}
     assert all(row["same_costs"] for row in rows if row["name"] == "executor")
