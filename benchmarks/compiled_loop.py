@@ -1,5 +1,7 @@
-"""What the MuJoCo control loop would cost compiled: a measurement for the design of issue 12's
-remaining targets (docs/speed.md, "The floor"), not a part of lccfw.
+"""What the engine's part of MuJoCo's control loop costs compiled, and whether W u can stay bit for bit.
+
+A measurement for the design of issue 12's remaining targets (docs/speed.md, "The floor"), not a
+part of lccfw.
 
 It needs numba (``pip install numba``; not a dependency of lccfw). Two measurements:
 
@@ -10,12 +12,15 @@ It needs numba (``pip install numba``; not a dependency of lccfw). Two measureme
                 floor-contact query of every geom near the floor, per control step. Against the
                 suite's raw Python loop of the same commands (``benchmarks/suite.py``, which does
                 no kinematics and no contact query); ``same_physics``: the final state is the
-                raw loop's bit for bit, ``same_contacts``: every step's geoms in contact are those
-                the backend's own query finds on the same states.
+                raw loop's bit for bit, ``same_contacts``: every step's links in contact are those
+                the backend's own query finds on the same states; ``first_call_s``: the first
+                episode with numba's compilation.
   gemv          ``W u`` from compiled code through numpy's own OpenBLAS (``cblas_dgemv``)
                 against numpy's ``W @ u`` on random matrices: how many of them are equal bit for
-                bit (no simple ordering of the products reproduces numpy's, so a compiled loop
-                must call the same BLAS to keep the learning results).
+                bit (``same_bits``), and how many a plain left-to-right sum of the products
+                (``naive_same``) and a left-to-right chain of fused multiply-adds
+                (``fma_chain_same``, exact rational arithmetic rounded once per step) reproduce:
+                a compiled loop must call the same BLAS to keep the learning results.
 
     python benchmarks/compiled_loop.py [--repeats 9] [--duration 12] [--cases 3000] [--json]
 """
@@ -27,9 +32,9 @@ import ctypes
 import glob
 import json
 import os
-import statistics
 import sys
 import time
+from fractions import Fraction
 
 import numpy as np
 
@@ -98,6 +103,8 @@ def engine_loop(numba, args, RawLoop, coordination, experiment, side_by_side, Ev
     spec, x = coordination(exp)
     recorded = ev(spec, x, record=True)
     robot, start = ev.robot, ev._starts[spec.fixed_base]
+    if robot.model.ngeom > 63:
+        raise SystemExit(f"the contact bit mask holds 63 geoms; {robot.model.ngeom} here")
     raw = RawLoop(robot, start, spec.joints, recorded.trajectory.command[:-1])
     commands = raw.commands
     touching = np.zeros(len(commands), dtype=np.int64)
@@ -113,7 +120,7 @@ def engine_loop(numba, args, RawLoop, coordination, experiment, side_by_side, Ev
 
     t = time.perf_counter()
     final = compiled()
-    compile_s = time.perf_counter() - t
+    first_call_s = time.perf_counter() - t
     bits = touching.copy()
     same = bool(np.array_equal(final, raw()) and np.array_equal(final, recorded.trajectory.q[-1]))
     # the backend's own contact query on the same states, step by step
@@ -133,7 +140,7 @@ def engine_loop(numba, args, RawLoop, coordination, experiment, side_by_side, Ev
     r, o, ratio = side_by_side(raw, compiled, args.repeats)
     ev.close()
     return dict(name="engine_loop", backend="mujoco", raw_s=r, lccfw_s=o, ratio=ratio, steps=len(commands),
-                same_physics=same, same_contacts=bool(same_contacts), compile_s=compile_s, numba=numba.__version__)
+                same_physics=same, same_contacts=bool(same_contacts), first_call_s=first_call_s, numba=numba.__version__)
 
 
 def gemv(numba, cases: int) -> dict:
@@ -150,15 +157,32 @@ def gemv(numba, cases: int) -> dict:
     def product(w, u, y):
         f(row_major, no_trans, w.shape[0], w.shape[1], 1.0, w.ctypes.data, w.shape[1], u.ctypes.data, 1, 0.0, y.ctypes.data, 1)
 
+    def naive(row: list[float], x: list[float]) -> float:
+        total = row[0] * x[0]
+        for a, b in zip(row[1:], x[1:]):
+            total = total + a * b
+        return total
+
+    def fma_chain(row: list[float], x: list[float]) -> float:
+        total = row[0] * x[0]
+        for a, b in zip(row[1:], x[1:]):
+            total = float(Fraction(a) * Fraction(b) + Fraction(total))  # fma(a, b, total), rounded once
+        return total
+
     rng = np.random.default_rng(0)
-    same = 0
+    same = plain = fused = 0
     for k in range(cases):
         n = 3 if k % 2 else int(rng.integers(2, 9))
         w, u = rng.normal(size=(n, n)), rng.normal(size=n) * 10.0 ** rng.uniform(-3, 1, n)
         y = np.empty(n)
         product(w, u, y)
-        same += bool(np.array_equal(y, w @ u))
-    return dict(name="gemv", backend=None, raw_s=None, lccfw_s=None, ratio=None, cases=cases, same_bits=same, blas=os.path.basename(libs[0]))
+        expected = w @ u
+        same += bool(np.array_equal(y, expected))
+        rows, x = w.tolist(), u.tolist()
+        plain += all(naive(r, x) == e for r, e in zip(rows, expected.tolist()))
+        fused += all(fma_chain(r, x) == e for r, e in zip(rows, expected.tolist()))
+    return dict(name="gemv", backend=None, raw_s=None, lccfw_s=None, ratio=None, cases=cases, same_bits=same,
+                naive_same=plain, fma_chain_same=fused, blas=os.path.basename(libs[0]))
 
 
 if __name__ == "__main__":

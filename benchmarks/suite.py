@@ -10,13 +10,13 @@ engine (MuJoCo: ``d.ctrl`` then ``mj_step(nstep)``; PyBullet: ``setJointMotorCon
 Benchmarks:
   episode          one task episode through ``run_episode`` (stage 2, W = I: the robot falls)
                    against the raw loop of its commands
-  floor            the least a Python loop of the task can cost: the raw loop plus, per control step,
-                   only what the fall check must read from the engine (``queries``: MuJoCo's
-                   kinematics and contact query, PyBullet's joint states, base pose and contact
-                   points) and Pinocchio's CoM and foot placements of that state (ratio), with no
-                   controller, checks or bookkeeping, against the raw loop of the episode's commands
-                   (its lccfw_s is the time of the loop with these reads: no lccfw code but the
-                   CoM model's configuration vector)
+  floor            the least a Python loop of the task costs with Pinocchio called between the
+                   engine's steps: the raw loop plus, per control step, only what the fall check
+                   must read from the engine (``queries_ratio``: MuJoCo's kinematics and the
+                   backend's contact query, PyBullet's joint states, base pose and contact points)
+                   and ``CenterOfMassModel.com`` and the foot placements of that state (ratio), with
+                   no controller, checks or bookkeeping, against the raw loop of the episode's
+                   commands (its lccfw_s is the time of the loop with these reads)
   stand            the episode learning runs most: stage 1 of the first task joint, standing to
                    the end, with the protocol's default end at the fall (never reached), against
                    the raw loop of its commands
@@ -188,10 +188,12 @@ def bench_episode(backend: str, args: argparse.Namespace) -> Iterator[dict]:
     ev.close()
 
 
-def sample_reads(robot: Any, com_model: Any, *, pinocchio: bool) -> Callable[[], None]:
+def sample_reads(robot: Any, com_model: Any, *, pinocchio: bool, log: list | None = None) -> Callable[[], None]:
     """The floor benchmark's work per control step: what the fall check must read from the engine
-    for one sample (the state, the floor contacts) and, with ``pinocchio``, Pinocchio's CoM of
-    that state and the placements of the feet in contact; nothing else."""
+    for one sample (the state, the floor contacts: the backend's own contact query on MuJoCo) and,
+    with ``pinocchio``, ``CenterOfMassModel.com`` of that state and the placements of the feet in
+    contact; nothing else. With ``log``, each sample's (CoM, links in contact) is appended to it
+    (to check the reads against the episode's own)."""
     import pinocchio as pin
 
     frames = {foot: com_model._feet[foot] for foot in com_model.description.feet}
@@ -201,53 +203,82 @@ def sample_reads(robot: Any, com_model: Any, *, pinocchio: bool) -> Callable[[],
 
         m, d, world = robot.model, robot.data, robot._w
         kinematics, contacts, qpos = mujoco.mj_kinematics, robot._contacts, world.qpos
-        xyzw = [4, 5, 6, 3]
+        xyzw = [4, 5, 6, 3]  # qpos holds w, x, y, z
 
         def reads() -> None:
             kinematics(m, d)  # mj_step leaves the kinematics of the state before its last step
             down = contacts()
             if pinocchio:
-                com_model.com(qpos[0:3], qpos[xyzw], qpos[world.q_at])
+                com = com_model.com(qpos[0:3], qpos[xyzw], qpos[world.q_at])
                 for foot in down & frames.keys():
                     pin.updateFramePlacement(pmodel, pdata, frames[foot])
+                if log is not None:
+                    log.append((com, down))
 
         return reads
     import pybullet
 
-    cid, body, floor, joints, names = robot._p._client, robot._body, robot._floor, robot._idx.tolist(), robot._link_names
+    cid, body, joints, names = robot._p._client, robot._body, robot._idx.tolist(), robot._link_names
 
     def reads() -> None:
         q = [s[0] for s in pybullet.getJointStates(body, joints, physicsClientId=cid)]
         pos, orn = pybullet.getBasePositionAndOrientation(body, physicsClientId=cid)
         if not robot._inertial_identity:
             pos, orn = robot._inertial_to_link(pos, orn)
-        down = {names[c[3]] for c in pybullet.getContactPoints(bodyA=body, bodyB=floor, physicsClientId=cid)}
+        # the floor body of the last reset (each reset makes a new one)
+        down = frozenset(names[c[3]] for c in pybullet.getContactPoints(bodyA=body, bodyB=robot._floor, physicsClientId=cid))
         if pinocchio:
-            com_model.com(np.asarray(pos), np.asarray(orn), np.asarray(q))
+            com = com_model.com(np.asarray(pos), np.asarray(orn), np.asarray(q))
             for foot in down & frames.keys():
                 pin.updateFramePlacement(pmodel, pdata, frames[foot])
+            if log is not None:
+                log.append((com, down))
 
     return reads
 
 
 def bench_floor(backend: str, args: argparse.Namespace) -> Iterator[dict]:
     """The raw loop with only the fall check's reads per sample (``queries_ratio``) and with
-    Pinocchio's CoM and foot placements too (``ratio``), each against the plain raw loop: the
-    least an episode with lccfw's fall check can cost from Python, whatever the harness does."""
+    Pinocchio's CoM and foot placements too (``ratio``), against the plain raw loop, the three
+    timed in turn (``pinocchio_ratio``: the median of each turn's (floor - reads) / raw): the
+    least an episode with lccfw's fall check costs from Python when Pinocchio is called between
+    the engine's steps, as ``run_episode`` calls it. ``same_reads``: the CoM and contacts read
+    are the episode's own, sample by sample."""
     exp = experiment(backend, args.duration)
     ev = Evaluator(exp)
     spec, x = coordination(exp)
     recorded = ev(spec, x, record=True)
-    robot, start, commands = ev.robot, ev._starts[spec.fixed_base], recorded.trajectory.command[:-1]
-    raw = RawLoop(robot, start, spec.joints, commands)
+    tr = recorded.trajectory
+    robot, start, commands = ev.robot, ev._starts[spec.fixed_base], tr.command[:-1]
     com_model = ev.fall_checker.com_model
-    queries = RawLoop(robot, start, spec.joints, commands, sample_reads(robot, com_model, pinocchio=False))
-    floor = RawLoop(robot, start, spec.joints, commands, sample_reads(robot, com_model, pinocchio=True))
-    same = bool(np.array_equal(floor(), recorded.trajectory.q[-1]))  # the reads change nothing
-    _, _, queries_ratio = side_by_side(raw, queries, args.repeats)
-    r, o, ratio = side_by_side(raw, floor, args.repeats)
+    log: list = []
+    checked = RawLoop(robot, start, spec.joints, commands, sample_reads(robot, com_model, pinocchio=True, log=log))
+    same = bool(np.array_equal(checked(), tr.q[-1]))  # the reads change nothing
+    episode_reads = [(tr.com[t], frozenset(n for n, c in zip(tr.contact_links, tr.contacts[t]) if c)) for t in range(len(tr.time))]
+    same_reads = len(log) == len(episode_reads) and all(
+        np.array_equal(c, ec) and down == edown for (c, down), (ec, edown) in zip(log, episode_reads)
+    )
+    loops = {
+        "raw": RawLoop(robot, start, spec.joints, commands),
+        "queries": RawLoop(robot, start, spec.joints, commands, sample_reads(robot, com_model, pinocchio=False)),
+        "floor": RawLoop(robot, start, spec.joints, commands, sample_reads(robot, com_model, pinocchio=True)),
+    }
+    for loop in loops.values():
+        loop()  # warm up
+    times: dict[str, list[float]] = {name: [] for name in loops}
+    names = list(loops)
+    for k in range(args.repeats):
+        for name in names[k % 3:] + names[:k % 3]:  # each loop first in turn
+            t = time.perf_counter()
+            loops[name]()
+            times[name].append(time.perf_counter() - t)
+    raw, queries, floor = (np.array(times[name]) for name in names)
     ev.close()
-    yield dict(name="floor", backend=backend, raw_s=r, lccfw_s=o, ratio=ratio, queries_ratio=queries_ratio, steps=len(commands), same_physics=same)
+    yield dict(
+        name="floor", backend=backend, raw_s=float(np.median(raw)), lccfw_s=float(np.median(floor)),
+        ratio=float(np.median(floor / raw)), queries_ratio=float(np.median(queries / raw)),
+        pinocchio_ratio=float(np.median((floor - queries) / raw)), steps=len(commands), same_physics=same, same_reads=bool(same_reads),
+    )
 
 
 def bench_stand(backend: str, args: argparse.Namespace) -> Iterator[dict]:

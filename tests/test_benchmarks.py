@@ -23,7 +23,8 @@ def test_the_benchmark_suite_runs_quick_and_prints_one_json_object_per_benchmark
     assert names == {(name, backend) for name in expected for backend in ("mujoco", "pybullet")}
     # the raw reference replays lccfw's own commands on the same model: it ends in the same state
     assert all(row["same_physics"] for row in rows if row["name"] in ("episode", "stand", "floor"))
-    assert all(row["queries_ratio"] > 0 for row in rows if row["name"] == "floor")
+    # the floor reads what the episode read: the same CoM and contacts at every sample
+    assert all(row["same_reads"] and row["queries_ratio"] > 0 for row in rows if row["name"] == "floor")
     assert not any(row["fell"] for row in rows if row["name"] == "stand")
     assert {(row["executor"], row["workers"]) for row in rows if row["name"] == "executor"} == {("serial", 1), ("process", 1)}
     assert all(row["same_costs"] for row in rows if row["name"] == "executor")
