@@ -1,9 +1,9 @@
-"""What the engine's part of MuJoCo's control loop costs compiled, and whether W u can stay bit for bit.
+"""What MuJoCo's control loop costs compiled, and whether its results can stay bit for bit.
 
 A measurement for the design of issue 12's remaining targets (docs/speed.md, "The floor"), not a
 part of lccfw.
 
-It needs numba (``pip install numba``; not a dependency of lccfw). Two measurements:
+It needs numba (``pip install numba``; not a dependency of lccfw). Three measurements:
 
   engine_loop   the engine's part of a control step compiled with numba, calling MuJoCo's C
                 functions (``mj_step``, ``mj_kinematics``, ``mj_geomDistance``) through ctypes
@@ -15,6 +15,17 @@ It needs numba (``pip install numba``; not a dependency of lccfw). Two measureme
                 raw loop's bit for bit, ``same_contacts``: every step's links in contact are those
                 the backend's own query finds on the same states; ``first_call_s``: the first
                 episode with numba's compilation.
+  episode       a prototype of the whole stage-2 episode (PID + linear W, simulated to its end as
+                the suite's ``episode`` benchmark does): one compiled call runs the control loop
+                (the PID in floats in lccfw's order, ``W u`` through numpy's OpenBLAS, the
+                command's clip, the engine's part as above, the divergence counters and
+                ``check_state``'s tests) and records every sample's state; Python then runs lccfw's
+                own fall check (``EpisodeFallCheck``: Pinocchio's CoM, the feet, the support
+                margins) on the recorded samples. Against the raw loop; ``same_trajectory``: the
+                angles, commands, CoM and support margins of ``run_episode``'s recorded episode bit
+                for bit, for the suite's W = I and for random PID gains and W; ``first_call_s``:
+                the first episode with numba's compilation. A prototype: it stops at a diverged
+                step instead of wording the error, and knows neither blocks nor pushes.
   gemv          ``W u`` from compiled code through numpy's own OpenBLAS (``cblas_dgemv``)
                 against numpy's ``W @ u`` on random matrices: how many of them are equal bit for
                 bit (``same_bits``), and how many a plain left-to-right sum of the products
@@ -41,7 +52,7 @@ import numpy as np
 
 def main(argv: list[str] | None = None) -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--repeats", type=int, default=9, help="side-by-side pairs of the engine loop")
+    parser.add_argument("--repeats", type=int, default=9, help="side-by-side pairs of each compiled loop and the raw loop")
     parser.add_argument("--duration", type=float, default=12.0, help="episode length [s]")
     parser.add_argument("--cases", type=int, default=3000, help="random W, u pairs of the gemv check")
     parser.add_argument("--json", action="store_true", help="one JSON object per line per measurement")
@@ -57,6 +68,7 @@ def main(argv: list[str] | None = None) -> None:
 
     emit = (lambda row: print(json.dumps(row), flush=True)) if args.json else (lambda row: print(", ".join(f"{k}={v:.4g}" if isinstance(v, float) else f"{k}={v}" for k, v in row.items()), flush=True))
     emit(engine_loop(numba, args, RawLoop, coordination, experiment, side_by_side, Evaluator))
+    emit(episode(numba, args, RawLoop, coordination, experiment, side_by_side, Evaluator))
     emit(gemv(numba, args.cases))
 
 
@@ -143,14 +155,157 @@ def engine_loop(numba, args, RawLoop, coordination, experiment, side_by_side, Ev
                 same_physics=same, same_contacts=bool(same_contacts), first_call_s=first_call_s, numba=numba.__version__)
 
 
-def gemv(numba, cases: int) -> dict:
+def _numpy_dgemv():
+    """numpy's own OpenBLAS ``cblas_dgemv`` (64-bit integers), or None."""
     libs = glob.glob(os.path.join(os.path.dirname(np.__file__), os.pardir, "numpy.libs", "libscipy_openblas64_*.so"))
     if not libs:
-        return dict(name="gemv", backend=None, raw_s=None, lccfw_s=None, ratio=None, skipped="numpy has no bundled scipy-openblas here")
+        return None, None
     f = ctypes.CDLL(libs[0]).scipy_cblas_dgemv64_
     i64 = ctypes.c_int64
     f.argtypes = [ctypes.c_int, ctypes.c_int, i64, i64, ctypes.c_double, ctypes.c_size_t, i64, ctypes.c_size_t, i64, ctypes.c_double, ctypes.c_size_t, i64]
     f.restype = None
+    return f, os.path.basename(libs[0])
+
+
+def episode(numba, args, RawLoop, coordination, experiment, side_by_side, Evaluator) -> dict:
+    from lccfw.backends.mujoco_ import _DIVERGENCE_SLICE, CONTACT_DISTANCE
+    from lccfw.episode import _fill_margins, _judge_support
+    from lccfw.protocol import EpisodeSpec
+    from lccfw.robot import DIVERGENCE_BOX_XY, DIVERGENCE_BOX_Z, Observation, divergence_speeds
+
+    dgemv, _ = _numpy_dgemv()
+    if dgemv is None:
+        return dict(name="episode", backend="mujoco", raw_s=None, lccfw_s=None, ratio=None, skipped="numpy has no bundled scipy-openblas here")
+    mj_step, mj_kinematics, mj_geom_distance = _mujoco_library()
+    lo_z, hi_z = DIVERGENCE_BOX_Z
+
+    @numba.njit(cache=False)
+    def loop(m, d, qpos, qvel, act, ctrl, warnings, geom_z, near_z, floor, targets, gains, w, limits, task_q, joint_v, act_at,
+             actadr, lead, max_speed, nstep, distmax, fromto, prev, total, u, v, out_q, out_v, out_bits, out_cmd):
+        n = targets.size
+        steps = out_cmd.shape[0]
+        for t in range(steps + 1):
+            out_q[t] = qpos
+            out_v[t] = qvel
+            bits = 0
+            if t > 0:  # the contacts of the reset's state are the backend's own (read by reset())
+                for g in range(geom_z.size):
+                    if g != floor and geom_z[g] < near_z[g] and mj_geom_distance(m, d, g, floor, distmax, fromto) < distmax:
+                        bits |= 1 << g
+            out_bits[t] = bits
+            if t == steps:
+                return -1
+            # the PID layer: u = kp e + kd (e - prev) + ki sum, in this order per joint (PIDLayer)
+            for i in range(n):
+                x = targets[i] - qpos[task_q[i]]
+                if t == 0:
+                    prev[i] = x
+                s = total[i] + x
+                total[i] = s
+                u[i] = gains[3 * i] * x + gains[3 * i + 1] * (x - prev[i]) + gains[3 * i + 2] * s
+                prev[i] = x
+            dgemv(101, 111, n, n, 1.0, w.ctypes.data, n, u.ctypes.data, 1, 0.0, v.ctypes.data, 1)  # W @ u
+            for i in range(n):
+                out_cmd[t, i] = v[i]
+                c = min(max(v[i], -limits[i]), limits[i])  # checked_command's clip
+                q = qpos[task_q[i]]
+                act[actadr[i]] = min(max(act[actadr[i]], q - lead[i]), q + lead[i])
+                ctrl[act_at[i]] = c
+            before = 0
+            for k in range(warnings.size):
+                before += warnings[k]
+            for _ in range(nstep):
+                mj_step(m, d)
+            after = 0
+            for k in range(warnings.size):
+                after += warnings[k]
+            finite = 0.0
+            for k in range(qpos.size):
+                finite += qpos[k]
+            for k in range(qvel.size):
+                finite += qvel[k]
+            if after != before or not np.isfinite(finite):
+                return t  # diverged in the step after sample t: Python words the error
+            mj_kinematics(m, d)
+            for i in range(joint_v.size):  # check_state: every joint's speed, the base's box
+                if abs(qvel[joint_v[i]]) > max_speed[i]:
+                    return t
+            if not (abs(qpos[0]) <= DIVERGENCE_BOX_XY and abs(qpos[1]) <= DIVERGENCE_BOX_XY and lo_z <= qpos[2] <= hi_z):
+                return t
+        return -1
+
+    exp = experiment("mujoco", args.duration)
+    ev = Evaluator(exp)
+    robot, start = ev.robot, ev._starts[False]
+    if robot.model.ngeom > 63:
+        raise SystemExit(f"the contact bit mask holds 63 geoms; {robot.model.ngeom} here")
+    n_joints = len(exp.task.joints)
+    rng = np.random.default_rng(1)
+    cases = [coordination(exp)]  # the suite's W = I with a P controller, then random PIDs and W
+    for _ in range(3):
+        gains = tuple(float(g) for g in np.abs(rng.normal([1.0, 0.1, 0.01], [0.3, 0.1, 0.01], size=(n_joints, 3))).ravel())
+        cases.append((EpisodeSpec("stage2", exp.task.joints, fixed_base=False, pid_gains=gains, coordination=True),
+                      np.eye(n_joints).ravel() + rng.normal(0.0, 0.3, n_joints * n_joints)))
+    task = exp.task
+    steps = task.n_steps
+    max_speed = divergence_speeds(robot.description)
+
+    def compiled(spec, x):
+        """The episode's samples as run_episode records them: angles, commands, CoM, margins."""
+        first = robot.reset(start, velocity_joints=spec.joints)
+        m, d, world = robot.model, robot.data, robot._w
+        idx = robot.joint_indices(spec.joints)
+        nq, nv = d.qpos.size, d.qvel.size
+        out_q, out_v = np.empty((steps + 1, nq)), np.empty((steps + 1, nv))
+        out_bits, out_cmd = np.zeros(steps + 1, dtype=np.int64), np.zeros((steps, idx.size))
+        k = idx.size
+        status = loop(m._address, d._address, d.qpos, d.qvel, d.act, d.ctrl, world.warnings[_DIVERGENCE_SLICE], world.geom_z, world.near_z,
+                      world.floor, np.asarray(task.subset(spec.joints).targets, dtype=float), np.asarray(spec.pid_gains, dtype=float),
+                      np.ascontiguousarray(np.asarray(x, dtype=float).reshape(k, k)), robot.velocity_limits[idx], world.qadr[idx].astype(np.int64),
+                      world.vadr.astype(np.int64), robot._vel_act.astype(np.int64), robot._vel_actadr.astype(np.int64), robot._windup,
+                      max_speed, robot.substeps, CONTACT_DISTANCE, fromto.ctypes.data, np.zeros(k), np.zeros(k), np.zeros(k), np.zeros(k),
+                      out_q, out_v, out_bits, out_cmd)
+        if status >= 0:
+            raise SystemExit(f"the prototype stops at a diverged or failed step ({status}); lccfw's own loop words it")
+        # lccfw's own fall check on the recorded samples, in a tight loop
+        falls = ev.fall_checker.episode(steps + 1)
+        link = world.geom_link
+        com = np.empty((steps + 1, 3))
+        q_at, dq_at = world.q_at, world.dq_at
+        for t in range(steps + 1):
+            qp = out_q[t]
+            contacts = first.contacts if t == 0 else frozenset(link[g] for g in range(len(link)) if out_bits[t] >> g & 1)
+            obs = Observation(t * robot.control_dt, qp[q_at], out_v[t][dq_at], qp[0:3], qp[[4, 5, 6, 3]], contacts)
+            com[t] = falls.add(obs)[0]
+        margin = np.full(steps + 1, np.nan)
+        unsupported = np.zeros(steps + 1, dtype=bool)
+        _judge_support(falls, margin, unsupported)
+        _fill_margins(falls, margin, np.arange(steps + 1))
+        return out_q[:, world.qadr[idx]], out_cmd, com, margin
+
+    fromto = np.zeros(6)
+    same = True
+    t0 = time.perf_counter()
+    compiled(*cases[0])
+    first_call_s = time.perf_counter() - t0
+    for spec, x in cases:
+        recorded = ev(spec, x, record=True).trajectory
+        theta, cmd, com, margin = compiled(spec, x)
+        same &= (np.array_equal(theta, recorded.theta) and np.array_equal(cmd, recorded.command[:-1])
+                 and np.array_equal(com, recorded.com) and np.array_equal(margin, recorded.support_margin, equal_nan=True))
+    spec, x = cases[0]
+    recorded = ev(spec, x, record=True)
+    raw = RawLoop(robot, start, spec.joints, recorded.trajectory.command[:-1])
+    r, o, ratio = side_by_side(raw, lambda: compiled(spec, x), args.repeats)
+    ev.close()
+    return dict(name="episode", backend="mujoco", raw_s=r, lccfw_s=o, ratio=ratio, steps=steps, fell=recorded.fell,
+                same_trajectory=bool(same), controllers=len(cases), first_call_s=first_call_s)
+
+
+def gemv(numba, cases: int) -> dict:
+    f, blas = _numpy_dgemv()
+    if f is None:
+        return dict(name="gemv", backend=None, raw_s=None, lccfw_s=None, ratio=None, skipped="numpy has no bundled scipy-openblas here")
     row_major, no_trans = 101, 111
 
     @numba.njit(cache=False)
@@ -182,7 +337,7 @@ def gemv(numba, cases: int) -> dict:
         plain += all(naive(r, x) == e for r, e in zip(rows, expected.tolist()))
         fused += all(fma_chain(r, x) == e for r, e in zip(rows, expected.tolist()))
     return dict(name="gemv", backend=None, raw_s=None, lccfw_s=None, ratio=None, cases=cases, same_bits=same,
-                naive_same=plain, fma_chain_same=fused, blas=os.path.basename(libs[0]))
+                naive_same=plain, fma_chain_same=fused, blas=blas)
 
 
 if __name__ == "__main__":
