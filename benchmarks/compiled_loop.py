@@ -33,7 +33,7 @@ It needs numba (``pip install numba``; not a dependency of lccfw). Three measure
                 (``fma_chain_same``, exact rational arithmetic rounded once per step) reproduce:
                 a compiled loop must call the same BLAS to keep the learning results.
 
-    python benchmarks/compiled_loop.py [--repeats 9] [--duration 12] [--cases 3000] [--json]
+    python benchmarks/compiled_loop.py [--repeats 9] [--duration 12] [--cases 3000] [--controllers 3] [--run DIR ...] [--json]
 """
 
 from __future__ import annotations
@@ -55,6 +55,8 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("--repeats", type=int, default=9, help="side-by-side pairs of each compiled loop and the raw loop")
     parser.add_argument("--duration", type=float, default=12.0, help="episode length [s]")
     parser.add_argument("--cases", type=int, default=3000, help="random W, u pairs of the gemv check")
+    parser.add_argument("--controllers", type=int, default=3, help="random PID gains and W the episode prototype is checked on, besides W = I")
+    parser.add_argument("--run", nargs="*", default=[], metavar="DIR", help="run directories whose learned PID gains and W it is checked on too")
     parser.add_argument("--json", action="store_true", help="one JSON object per line per measurement")
     args = parser.parse_args(argv)
     try:
@@ -242,10 +244,18 @@ def episode(numba, args, RawLoop, coordination, experiment, side_by_side, Evalua
     n_joints = len(exp.task.joints)
     rng = np.random.default_rng(1)
     cases = [coordination(exp)]  # the suite's W = I with a P controller, then random PIDs and W
-    for _ in range(3):
+    for _ in range(args.controllers):
         gains = tuple(float(g) for g in np.abs(rng.normal([1.0, 0.1, 0.01], [0.3, 0.1, 0.01], size=(n_joints, 3))).ravel())
         cases.append((EpisodeSpec("stage2", exp.task.joints, fixed_base=False, pid_gains=gains, coordination=True),
                       np.eye(n_joints).ravel() + rng.normal(0.0, 0.3, n_joints * n_joints)))
+    from lccfw.api import load_run
+
+    for run_dir in args.run:  # learned controllers, most of which stand on one leg to the end
+        learned = load_run(run_dir).controller
+        if learned.joints != tuple(exp.task.joints) or (learned.layer1, learned.layer2) != ("pid", "linear"):
+            raise SystemExit(f"{run_dir}: not a pid + linear controller of the task joints {exp.task.joints}")
+        gains = tuple(float(g) for j in learned.joints for g in learned.layer1_params[j])
+        cases.append((EpisodeSpec("stage2", exp.task.joints, fixed_base=False, pid_gains=gains, coordination=True), learned.layer2_params))
     task = exp.task
     steps = task.n_steps
     max_speed = divergence_speeds(robot.description)
@@ -288,8 +298,10 @@ def episode(numba, args, RawLoop, coordination, experiment, side_by_side, Evalua
     t0 = time.perf_counter()
     compiled(*cases[0])
     first_call_s = time.perf_counter() - t0
+    fell = 0
     for spec, x in cases:
-        recorded = ev(spec, x, record=True).trajectory
+        result = ev(spec, x, record=True)
+        recorded, fell = result.trajectory, fell + result.fell
         theta, cmd, com, margin = compiled(spec, x)
         same &= (np.array_equal(theta, recorded.theta) and np.array_equal(cmd, recorded.command[:-1])
                  and np.array_equal(com, recorded.com) and np.array_equal(margin, recorded.support_margin, equal_nan=True))
@@ -299,7 +311,7 @@ def episode(numba, args, RawLoop, coordination, experiment, side_by_side, Evalua
     r, o, ratio = side_by_side(raw, lambda: compiled(spec, x), args.repeats)
     ev.close()
     return dict(name="episode", backend="mujoco", raw_s=r, lccfw_s=o, ratio=ratio, steps=steps, fell=recorded.fell,
-                same_trajectory=bool(same), controllers=len(cases), first_call_s=first_call_s)
+                same_trajectory=bool(same), controllers=len(cases), controllers_fell=int(fell), first_call_s=first_call_s)
 
 
 def gemv(numba, cases: int) -> dict:
