@@ -13,7 +13,8 @@ Benchmarks:
   floor            the least a Python loop of the task costs with Pinocchio called between the
                    engine's steps: the raw loop plus, per control step, only what the fall check
                    must read from the engine (``queries_ratio``: MuJoCo's kinematics and the
-                   backend's contact query, PyBullet's joint states, base pose and contact points)
+                   backend's contact query, PyBullet's observation: joint states, base pose and
+                   contact points)
                    and ``CenterOfMassModel.com`` and the foot placements of that state (ratio), with
                    no controller, checks or bookkeeping, against the raw loop of the episode's
                    commands (its lccfw_s is the time of the loop with these reads)
@@ -190,49 +191,44 @@ def bench_episode(backend: str, args: argparse.Namespace) -> Iterator[dict]:
 
 def sample_reads(robot: Any, com_model: Any, *, pinocchio: bool, log: list | None = None) -> Callable[[], None]:
     """The floor benchmark's work per control step: what the fall check must read from the engine
-    for one sample (the state, the floor contacts: the backend's own contact query on MuJoCo) and,
-    with ``pinocchio``, ``CenterOfMassModel.com`` of that state and the placements of the feet in
-    contact; nothing else. With ``log``, each sample's (CoM, links in contact) is appended to it
-    (to check the reads against the episode's own)."""
+    for one sample (MuJoCo: the kinematics of the state reached, the joints, the base and the
+    backend's own contact query; PyBullet: the backend's own observation) and, with ``pinocchio``,
+    ``CenterOfMassModel.com`` of that state and the placements of the feet in contact; nothing
+    else. With ``log``, each sample's (CoM, links in contact) is appended to it (to check the reads
+    against the episode's own)."""
     import pinocchio as pin
 
     frames = {foot: com_model._feet[foot] for foot in com_model.description.feet}
     pmodel, pdata = com_model.model, com_model.data
+
+    def fall_check_calls(position: np.ndarray, xyzw: np.ndarray, q: np.ndarray, down: frozenset[str]) -> None:
+        com = com_model.com(position, xyzw, q)
+        for foot in down & frames.keys():
+            pin.updateFramePlacement(pmodel, pdata, frames[foot])
+        if log is not None:
+            log.append((com, down))
+
     if robot.backend_name == "mujoco":
         import mujoco
 
+        from lccfw.backends.mujoco_ import _QPOS_XYZW
+
         m, d, world = robot.model, robot.data, robot._w
         kinematics, contacts, qpos = mujoco.mj_kinematics, robot._contacts, world.qpos
-        xyzw = [4, 5, 6, 3]  # qpos holds w, x, y, z
 
         def reads() -> None:
             kinematics(m, d)  # mj_step leaves the kinematics of the state before its last step
             down = contacts()
             if pinocchio:
-                com = com_model.com(qpos[0:3], qpos[xyzw], qpos[world.q_at])
-                for foot in down & frames.keys():
-                    pin.updateFramePlacement(pmodel, pdata, frames[foot])
-                if log is not None:
-                    log.append((com, down))
+                fall_check_calls(qpos[0:3], qpos[_QPOS_XYZW], qpos[world.q_at], down)
 
         return reads
-    import pybullet
-
-    cid, body, joints, names = robot._p._client, robot._body, robot._idx.tolist(), robot._link_names
+    observe = robot.observe  # joint states, base pose and contact points, as run_episode reads them
 
     def reads() -> None:
-        q = [s[0] for s in pybullet.getJointStates(body, joints, physicsClientId=cid)]
-        pos, orn = pybullet.getBasePositionAndOrientation(body, physicsClientId=cid)
-        if not robot._inertial_identity:
-            pos, orn = robot._inertial_to_link(pos, orn)
-        # the floor body of the last reset (each reset makes a new one)
-        down = frozenset(names[c[3]] for c in pybullet.getContactPoints(bodyA=body, bodyB=robot._floor, physicsClientId=cid))
+        obs = observe()
         if pinocchio:
-            com = com_model.com(np.asarray(pos), np.asarray(orn), np.asarray(q))
-            for foot in down & frames.keys():
-                pin.updateFramePlacement(pmodel, pdata, frames[foot])
-            if log is not None:
-                log.append((com, down))
+            fall_check_calls(obs.base_position, obs.base_quat_xyzw, obs.q, obs.contacts)
 
     return reads
 
@@ -254,7 +250,7 @@ def bench_floor(backend: str, args: argparse.Namespace) -> Iterator[dict]:
     log: list = []
     checked = RawLoop(robot, start, spec.joints, commands, sample_reads(robot, com_model, pinocchio=True, log=log))
     same = bool(np.array_equal(checked(), tr.q[-1]))  # the reads change nothing
-    episode_reads = [(tr.com[t], frozenset(n for n, c in zip(tr.contact_links, tr.contacts[t]) if c)) for t in range(len(tr.time))]
+    episode_reads = [(tr.com[t], obs.contacts) for t, obs in enumerate(_observations(tr))]
     same_reads = len(log) == len(episode_reads) and all(
         np.array_equal(c, ec) and down == edown for (c, down), (ec, edown) in zip(log, episode_reads)
     )
