@@ -49,6 +49,11 @@ from fractions import Fraction
 
 import numpy as np
 
+sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+from suite import RawLoop, coordination, experiment, side_by_side  # noqa: E402
+
+from lccfw.protocol import Evaluator  # noqa: E402
+
 
 def main(argv: list[str] | None = None) -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
@@ -63,14 +68,10 @@ def main(argv: list[str] | None = None) -> None:
         import numba
     except ImportError:
         parser.exit(2, "compiled_loop.py needs numba, which lccfw does not depend on: pip install numba\n")
-    sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
-    from suite import RawLoop, coordination, experiment, side_by_side
-
-    from lccfw.protocol import Evaluator
-
     emit = (lambda row: print(json.dumps(row), flush=True)) if args.json else (lambda row: print(", ".join(f"{k}={v:.4g}" if isinstance(v, float) else f"{k}={v}" for k, v in row.items()), flush=True))
-    emit(engine_loop(numba, args, RawLoop, coordination, experiment, side_by_side, Evaluator))
-    emit(episode(numba, args, RawLoop, coordination, experiment, side_by_side, Evaluator))
+    kernels = _kernels(numba)
+    emit(engine_loop(numba, kernels, args))
+    emit(episode(numba, kernels, args))
     emit(gemv(numba, args.cases))
 
 
@@ -91,26 +92,47 @@ def _mujoco_library():
     return lib.mj_step, lib.mj_kinematics, distance
 
 
-def engine_loop(numba, args, RawLoop, coordination, experiment, side_by_side, Evaluator) -> dict:
+def _kernels(numba):
+    """The compiled pieces both loops share: MuJoCo's C functions, the servo references'
+    anti-windup with the command, and the floor-contact query as a bit mask of geoms."""
+    mj_step, mj_kinematics, mj_geom_distance = _mujoco_library()
+
+    @numba.njit(cache=False)
+    def servo(qpos, act, ctrl, command, act_at, actadr, qadr, lead):
+        for i in range(actadr.size):  # np.clip(act, q - lead, q + lead) of finite numbers
+            q = qpos[qadr[i]]
+            act[actadr[i]] = min(max(act[actadr[i]], q - lead[i]), q + lead[i])
+            ctrl[act_at[i]] = command[i]
+
+    @numba.njit(cache=False)
+    def contact_bits(m, d, geom_z, near_z, floor, distmax, fromto):  # the backend's _contacts()
+        bits = 0
+        for g in range(geom_z.size):
+            if g != floor and geom_z[g] < near_z[g] and mj_geom_distance(m, d, g, floor, distmax, fromto) < distmax:
+                bits |= 1 << g
+        return bits
+
+    return mj_step, mj_kinematics, servo, contact_bits
+
+
+def _links(bits: int, geom_link: list[str]) -> frozenset[str]:
+    """The links of the geoms in a contact bit mask."""
+    return frozenset(link for g, link in enumerate(geom_link) if bits >> g & 1)
+
+
+def engine_loop(numba, kernels, args) -> dict:
     from lccfw.backends.mujoco_ import CONTACT_DISTANCE
 
-    mj_step, mj_kinematics, mj_geom_distance = _mujoco_library()
+    mj_step, mj_kinematics, servo, contact_bits = kernels
 
     @numba.njit(cache=False)
     def loop(m, d, qpos, act, ctrl, geom_z, near_z, floor, commands, act_at, actadr, qadr, lead, nstep, distmax, fromto, touching):
         for t in range(commands.shape[0]):
-            for i in range(actadr.size):  # np.clip(act, q - lead, q + lead) of finite numbers
-                q = qpos[qadr[i]]
-                act[actadr[i]] = min(max(act[actadr[i]], q - lead[i]), q + lead[i])
-                ctrl[act_at[i]] = commands[t, i]
+            servo(qpos, act, ctrl, commands[t], act_at, actadr, qadr, lead)
             for _ in range(nstep):
                 mj_step(m, d)
             mj_kinematics(m, d)
-            bits = 0
-            for g in range(geom_z.size):
-                if g != floor and geom_z[g] < near_z[g] and mj_geom_distance(m, d, g, floor, distmax, fromto) < distmax:
-                    bits |= 1 << g
-            touching[t] = bits
+            touching[t] = contact_bits(m, d, geom_z, near_z, floor, distmax, fromto)
 
     exp = experiment("mujoco", args.duration)
     ev = Evaluator(exp)
@@ -137,20 +159,13 @@ def engine_loop(numba, args, RawLoop, coordination, experiment, side_by_side, Ev
     first_call_s = time.perf_counter() - t
     bits = touching.copy()
     same = bool(np.array_equal(final, raw()) and np.array_equal(final, recorded.trajectory.q[-1]))
-    # the backend's own contact query on the same states, step by step
+    # the backend's own contact query on the same states, step by step (after the reset's sample)
     import mujoco
 
-    robot.reset(start, velocity_joints=spec.joints)
-    m, d, w = robot.model, robot.data, robot._w
-    names = {g: w.geom_link[g] for g in range(m.ngeom) if g != w.floor}
-    same_contacts = True
-    for t, v in enumerate(commands):
-        d.act[robot._vel_actadr] = np.clip(d.act[robot._vel_actadr], d.qpos[robot._vel_qadr] - robot._windup, d.qpos[robot._vel_qadr] + robot._windup)
-        d.ctrl[robot._vel_act] = v
-        mujoco.mj_step(m, d, nstep=robot.substeps)
-        mujoco.mj_kinematics(m, d)
-        ours = frozenset(names[g] for g in names if bits[t] >> g & 1)
-        same_contacts &= ours == robot._contacts()
+    theirs: list[frozenset[str]] = []
+    RawLoop(robot, start, spec.joints, recorded.trajectory.command[:-1],
+            lambda: (mujoco.mj_kinematics(robot.model, robot.data), theirs.append(robot._contacts())))()
+    same_contacts = [_links(int(b), robot._w.geom_link) for b in bits] == theirs[1:]
     r, o, ratio = side_by_side(raw, compiled, args.repeats)
     ev.close()
     return dict(name="engine_loop", backend="mujoco", raw_s=r, lccfw_s=o, ratio=ratio, steps=len(commands),
@@ -169,8 +184,8 @@ def _numpy_dgemv():
     return f, os.path.basename(libs[0])
 
 
-def episode(numba, args, RawLoop, coordination, experiment, side_by_side, Evaluator) -> dict:
-    from lccfw.backends.mujoco_ import _DIVERGENCE_SLICE, CONTACT_DISTANCE
+def episode(numba, kernels, args) -> dict:
+    from lccfw.backends.mujoco_ import _DIVERGENCE_SLICE, _QPOS_XYZW, CONTACT_DISTANCE
     from lccfw.episode import _fill_margins, _judge_support
     from lccfw.protocol import EpisodeSpec
     from lccfw.robot import DIVERGENCE_BOX_XY, DIVERGENCE_BOX_Z, Observation, divergence_speeds
@@ -178,23 +193,19 @@ def episode(numba, args, RawLoop, coordination, experiment, side_by_side, Evalua
     dgemv, _ = _numpy_dgemv()
     if dgemv is None:
         return dict(name="episode", backend="mujoco", raw_s=None, lccfw_s=None, ratio=None, skipped="numpy has no bundled scipy-openblas here")
-    mj_step, mj_kinematics, mj_geom_distance = _mujoco_library()
+    mj_step, mj_kinematics, servo, contact_bits = kernels
     lo_z, hi_z = DIVERGENCE_BOX_Z
 
     @numba.njit(cache=False)
     def loop(m, d, qpos, qvel, act, ctrl, warnings, geom_z, near_z, floor, targets, gains, w, limits, task_q, joint_v, act_at,
-             actadr, lead, max_speed, nstep, distmax, fromto, prev, total, u, v, out_q, out_v, out_bits, out_cmd):
+             actadr, lead, max_speed, nstep, distmax, fromto, prev, total, u, v, c, out_q, out_v, out_bits, out_cmd):
         n = targets.size
         steps = out_cmd.shape[0]
         for t in range(steps + 1):
             out_q[t] = qpos
             out_v[t] = qvel
-            bits = 0
             if t > 0:  # the contacts of the reset's state are the backend's own (read by reset())
-                for g in range(geom_z.size):
-                    if g != floor and geom_z[g] < near_z[g] and mj_geom_distance(m, d, g, floor, distmax, fromto) < distmax:
-                        bits |= 1 << g
-            out_bits[t] = bits
+                out_bits[t] = contact_bits(m, d, geom_z, near_z, floor, distmax, fromto)
             if t == steps:
                 return -1
             # the PID layer: u = kp e + kd (e - prev) + ki sum, in this order per joint (PIDLayer)
@@ -209,10 +220,8 @@ def episode(numba, args, RawLoop, coordination, experiment, side_by_side, Evalua
             dgemv(101, 111, n, n, 1.0, w.ctypes.data, n, u.ctypes.data, 1, 0.0, v.ctypes.data, 1)  # W @ u
             for i in range(n):
                 out_cmd[t, i] = v[i]
-                c = min(max(v[i], -limits[i]), limits[i])  # checked_command's clip
-                q = qpos[task_q[i]]
-                act[actadr[i]] = min(max(act[actadr[i]], q - lead[i]), q + lead[i])
-                ctrl[act_at[i]] = c
+                c[i] = min(max(v[i], -limits[i]), limits[i])  # checked_command's clip
+            servo(qpos, act, ctrl, c, act_at, actadr, task_q, lead)
             before = 0
             for k in range(warnings.size):
                 before += warnings[k]
@@ -273,19 +282,18 @@ def episode(numba, args, RawLoop, coordination, experiment, side_by_side, Evalua
                       world.floor, np.asarray(task.subset(spec.joints).targets, dtype=float), np.asarray(spec.pid_gains, dtype=float),
                       np.ascontiguousarray(np.asarray(x, dtype=float).reshape(k, k)), robot.velocity_limits[idx], world.qadr[idx].astype(np.int64),
                       world.vadr.astype(np.int64), robot._vel_act.astype(np.int64), robot._vel_actadr.astype(np.int64), robot._windup,
-                      max_speed, robot.substeps, CONTACT_DISTANCE, fromto.ctypes.data, np.zeros(k), np.zeros(k), np.zeros(k), np.zeros(k),
+                      max_speed, robot.substeps, CONTACT_DISTANCE, fromto.ctypes.data, np.zeros(k), np.zeros(k), np.zeros(k), np.zeros(k), np.zeros(k),
                       out_q, out_v, out_bits, out_cmd)
         if status >= 0:
             raise SystemExit(f"the prototype stops at a diverged or failed step ({status}); lccfw's own loop words it")
         # lccfw's own fall check on the recorded samples, in a tight loop
         falls = ev.fall_checker.episode(steps + 1)
-        link = world.geom_link
         com = np.empty((steps + 1, 3))
         q_at, dq_at = world.q_at, world.dq_at
         for t in range(steps + 1):
             qp = out_q[t]
-            contacts = first.contacts if t == 0 else frozenset(link[g] for g in range(len(link)) if out_bits[t] >> g & 1)
-            obs = Observation(t * robot.control_dt, qp[q_at], out_v[t][dq_at], qp[0:3], qp[[4, 5, 6, 3]], contacts)
+            contacts = first.contacts if t == 0 else _links(int(out_bits[t]), world.geom_link)
+            obs = Observation(t * robot.control_dt, qp[q_at], out_v[t][dq_at], qp[0:3], qp[_QPOS_XYZW], contacts)
             com[t] = falls.add(obs)[0]
         margin = np.full(steps + 1, np.nan)
         unsupported = np.zeros(steps + 1, dtype=bool)
