@@ -24,9 +24,9 @@ from __future__ import annotations
 import contextlib
 import os
 import sys
-from math import isfinite
 from collections.abc import Iterator, Mapping, Sequence
 from dataclasses import dataclass
+from math import isfinite
 from typing import Any, Literal
 
 import numpy as np
