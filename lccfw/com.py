@@ -65,6 +65,7 @@ class CenterOfMassModel:
             idx.append(self.model.joints[self.model.getJointId(n)].idx_q)
         self._q_idx = np.array(idx, dtype=int)
         self._q = pin.neutral(self.model)
+        self._neutral = self._q.copy()
         self._feet = {f: self.model.getFrameId(f) for f in description.feet}
         self._sole_corners = {
             foot: np.array([c + [sx * hx, sy * hy, 0.0] for sx in (-1, 1) for sy in (-1, 1)])
@@ -79,6 +80,22 @@ class CenterOfMassModel:
         quat = np.asarray(base_quat_xyzw, dtype=float)
         cfg[3:7] = quat / sqrt(quat.dot(quat))  # np.linalg.norm(quat) without its overhead (same arithmetic)
         cfg[self._q_idx] = q
+        return cfg
+
+    def configurations(self, base_positions: np.ndarray, base_quats_xyzw: np.ndarray, qs: np.ndarray, norms: np.ndarray | None = None) -> np.ndarray:
+        """:meth:`configuration` of k states at once, as the rows of a (k, nq) array (each row
+        bit for bit what :meth:`configuration` gives for that state). ``norms``: the quaternions'
+        norms exactly as :meth:`configuration` computes them, where the caller has them."""
+        cfg = np.tile(self._neutral, (len(qs), 1))
+        cfg[:, :3] = base_positions
+        if norms is None:
+            # each quaternion's norm as configuration() computes it: a dot product per row, of a
+            # contiguous row (a strided one, as numpy's a[:, index] can give, takes another BLAS
+            # path whose sum can differ in the last bit)
+            quats = np.ascontiguousarray(base_quats_xyzw, dtype=float)
+            norms = np.array([sqrt(quat.dot(quat)) for quat in quats])
+        cfg[:, 3:7] = base_quats_xyzw / np.asarray(norms, dtype=float).reshape(-1, 1)
+        cfg[:, self._q_idx] = qs
         return cfg
 
     def com(self, base_position: np.ndarray, base_quat_xyzw: np.ndarray, q: np.ndarray) -> np.ndarray:
@@ -265,9 +282,11 @@ class FallChecker:
 class EpisodeFallCheck:
     """The fall check of one episode, cheap per sample: :meth:`add` computes what needs the state
     of that sample (Pinocchio CoM, the placements of the feet in contact, ``on_ground``, and
-    whether the CoM projection is surely inside a sole); :meth:`margins_at` judges the support
-    polygons of any samples at once (:func:`support_margins`). Both give bit for bit what
-    :class:`FallChecker` gives sample by sample (tested).
+    whether the CoM projection is surely inside or surely outside the support polygon);
+    :meth:`add_block` does the same for a block of samples at once (a compiled loop's);
+    :meth:`margins_at` judges the support polygons of any samples at once
+    (:func:`support_margins`). All give bit for bit what :class:`FallChecker` gives sample by
+    sample (tested).
 
     ``surely_supported[t]`` is True when sample ``t``'s CoM projection lies within
     :data:`SURELY_INSIDE` of the half extents of a sole in contact (in the sole's own coordinates),
@@ -275,7 +294,9 @@ class EpisodeFallCheck:
     whatever the rounding,
     so the episode need not compute it to know that the sample is supported. It is False wherever
     that is not certain (near an edge, a foot tilted more than 60 degrees, no foot down, non-finite
-    numbers); the margin itself is then computed, as it is for every sample of a recorded episode."""
+    numbers); the margin itself is then computed, as it is for every sample of a recorded episode.
+    ``surely_outside[t]`` is True when the CoM projection is surely outside the polygon
+    (:func:`_surely_outside`): its margin is negative whatever the rounding."""
 
     def __init__(self, checker: FallChecker, n_samples: int) -> None:
         self.checker = checker
@@ -291,11 +312,17 @@ class EpisodeFallCheck:
         self._soles = [model._sole_corners[foot] for foot in self._feet]
         # per sample and foot in contact, the foot frame's placement; the sole corners are computed
         # from them in margins_at() (one stacked matmul: the same products as sole_corners)
-        self._rotation = np.zeros((n_samples, len(self._feet), 3, 3))
-        self._translation = np.zeros((n_samples, len(self._feet), 3))
+        # (as homogeneous matrices: one conversion from Pinocchio per placement instead of two)
+        self._placement = np.zeros((n_samples, len(self._feet), 4, 4))
+        self._rotation = self._placement[..., :3, :3]
+        self._translation = self._placement[..., :3, 3]
         self._touching = np.zeros((n_samples, len(self._feet)), dtype=bool)
         self._com_xy = np.zeros((n_samples, 2))
         self.surely_supported = np.zeros(n_samples, dtype=bool)
+        self.surely_outside = np.zeros(n_samples, dtype=bool)
+        # per foot, the radius of the sole's circumscribed circle (every corner's projection lies
+        # within it of the projected centre) plus the slack of SURELY_OUTSIDE_M
+        self._reach = [float(np.hypot(hx, hy)) + SURELY_OUTSIDE_M for *_, hx, hy in self._frames]
         self.count = 0
 
     def add(self, obs: Observation) -> tuple[np.ndarray, bool]:
@@ -307,24 +334,123 @@ class EpisodeFallCheck:
         on_ground = not contacts <= self._feet_set or com[2] < self.checker.min_com_height
         if contacts:
             soles = []  # the ground projections of the soles in contact: centre, half-edge vectors
+            centres = []  # the projected centres of every sole in contact, with their reach
             for j, foot, frame, cx, cy, cz, hx, hy in self._frames:
                 if foot in contacts:
-                    placement = _frame_placement(pmodel, pdata, frame)
-                    rotation, translation = placement.rotation, placement.translation
-                    self._rotation[t, j] = rotation
-                    self._translation[t, j] = translation
+                    placement = _frame_placement(pmodel, pdata, frame).homogeneous
+                    self._placement[t, j] = placement
                     self._touching[t, j] = True
-                    (r00, r01, r02), (r10, r11, r12), _ = rotation.tolist()
-                    tx, ty, _ = translation.tolist()
+                    (r00, r01, r02, tx), (r10, r11, r12, ty), _, _ = placement.tolist()
                     ax, ay, bx, by = hx * r00, hx * r10, hy * r01, hy * r11
                     det = ax * by - ay * bx
+                    x, y = r00 * cx + r01 * cy + r02 * cz + tx, r10 * cx + r11 * cy + r12 * cz + ty
+                    centres.append((x, y, self._reach[j]))
                     if det * det > _SURE_TILT * (hx * hy) ** 2:
-                        soles.append((r00 * cx + r01 * cy + r02 * cz + tx, r10 * cx + r11 * cy + r12 * cz + ty, ax, ay, bx, by, det))
+                        soles.append((x, y, ax, ay, bx, by, det))
+            point = com.tolist()
             if soles:
-                self.surely_supported[t] = _surely_inside(com.tolist(), soles)
+                self.surely_supported[t] = _surely_inside(point, soles)
+            if not self.surely_supported[t]:
+                self.surely_outside[t] = _surely_outside(point, centres)
         self._com_xy[t] = com[:2]
         self.count = t + 1
         return com, bool(on_ground)
+
+    def add_block(
+        self, base_positions: np.ndarray, base_quats_xyzw: np.ndarray, qs: np.ndarray, contacts: Sequence[frozenset[str]],
+        quat_norms: np.ndarray | None = None,
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """:meth:`add` of k samples at once (rows of the arrays, the samples' contact sets): their
+        CoMs (k, 3) [m] and ``on_ground`` flags (k,), bit for bit what :meth:`add` gives sample by
+        sample. Only Pinocchio's calls run per sample; the soles' projections and the surely
+        supported test are computed for the whole block in numpy, with the same IEEE operations in
+        the same order as :meth:`add`'s Python floats. ``quat_norms``: see
+        :meth:`CenterOfMassModel.configurations`."""
+        t0, k, model = self.count, len(contacts), self.checker.com_model
+        cfgs = model.configurations(base_positions, base_quats_xyzw, qs, quat_norms)
+        pmodel, pdata = model.model, model.data
+        com_of, placement_of = pin.centerOfMass, _frame_placement
+        placements = self._placement
+        feet_down: dict[frozenset[str], list[tuple[int, int]]] = {}  # per contact set: its feet's (index, frame)
+        coms = np.empty((k, 3))
+        for i in range(k):
+            coms[i] = com_of(pmodel, pdata, cfgs[i])
+            down = contacts[i]
+            frames = feet_down.get(down)
+            if frames is None:
+                frames = feet_down[down] = [(j, frame) for j, foot, frame, *_ in self._frames if foot in down]
+            for j, frame in frames:
+                placements[t0 + i, j] = placement_of(pmodel, pdata, frame).homogeneous
+        rows = slice(t0, t0 + k)
+        touching = self._touching
+        touching[rows] = np.array([[foot in c for foot in self._feet] for c in contacts], dtype=bool).reshape(k, len(self._feet))
+        feet = self._feet_set
+        on_ground = np.array([not c <= feet for c in contacts], dtype=bool) | (coms[:, 2] < self.checker.min_com_height)
+        self.surely_supported[rows], self.surely_outside[rows] = self._surely_judged(coms, touching[rows], self._rotation[rows], self._translation[rows])
+        self._com_xy[rows] = coms[:, :2]
+        self.count = t0 + k
+        return coms, on_ground
+
+    def _surely_judged(self, coms: np.ndarray, touching: np.ndarray, rotation: np.ndarray, translation: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """:func:`_surely_inside` and then :func:`_surely_outside` of each row (CoM, the feet
+        touching and their placements), the soles built as :meth:`add` builds them, in numpy arrays
+        instead of Python floats."""
+        k, n_feet = touching.shape
+        px, py = coms[:, 0], coms[:, 1]
+        with np.errstate(all="ignore"):  # rows without a foot down compute on zeros, then are masked
+            soles, usable = [], np.zeros((k, n_feet), dtype=bool)
+            for j, foot, frame, cx, cy, cz, hx, hy in self._frames:
+                r, tr = rotation[:, j], translation[:, j]
+                r00, r01, r02, r10, r11, r12 = r[:, 0, 0], r[:, 0, 1], r[:, 0, 2], r[:, 1, 0], r[:, 1, 1], r[:, 1, 2]
+                ax, ay, bx, by = hx * r00, hx * r10, hy * r01, hy * r11
+                det = ax * by - ay * bx
+                usable[:, j] = touching[:, j] & (det * det > _SURE_TILT * (hx * hy) ** 2)
+                soles.append((r00 * cx + r01 * cy + r02 * cz + tr[:, 0], r10 * cx + r11 * cy + r12 * cz + tr[:, 1], ax, ay, bx, by, det))
+            sure = np.zeros(k, dtype=bool)
+            for j, sole in enumerate(soles):
+                sure |= usable[:, j] & _within_arrays(px - sole[0], py - sole[1], sole)
+            # exactly two usable soles: between them (the first and the second in foot order)
+            pair = ~sure & (usable.sum(axis=1) == 2)
+            if pair.any():
+                rows = np.flatnonzero(pair)
+                a, b = self._two(soles, usable, rows)
+                x1, y1, x2, y2 = a[0], a[1], b[0], b[1]
+                ex, ey = x2 - x1, y2 - y1
+                length = ex * ex + ey * ey
+                lam = np.minimum(np.maximum(((px[rows] - x1) * ex + (py[rows] - y1) * ey) / length, 0.0), 1.0)
+                dx, dy = px[rows] - (x1 + lam * ex), py[rows] - (y1 + lam * ey)
+                sure[rows] = (length > 0.0) & _within_arrays(dx, dy, a) & _within_arrays(dx, dy, b)
+            # surely outside: beyond the reach of the one sole down, or of the segment between two
+            # (never with a non-finite number among the CoM and the centres of the soles down)
+            outside = np.zeros(k, dtype=bool)
+            total = np.zeros(k)
+            for j, sole in enumerate(soles):  # the centres' sum in _surely_outside's order
+                total = total + np.where(touching[:, j], sole[0] + sole[1], 0.0)
+            finite = np.isfinite(px + py + total)
+            down = touching.sum(axis=1)
+            for j, sole in enumerate(soles):
+                one = ~sure & (down == 1) & touching[:, j]
+                if one.any():
+                    ex, ey = px[one] - sole[0][one], py[one] - sole[1][one]
+                    outside[one] = ex * ex + ey * ey > self._reach[j] * self._reach[j]
+            two = ~sure & (down == 2)
+            if two.any():
+                rows = np.flatnonzero(two)
+                centres = [(sole[0], sole[1], np.full(k, reach)) for sole, reach in zip(soles, self._reach)]
+                (x1, y1, r1), (x2, y2, r2) = self._two(centres, touching, rows)
+                outside[rows] = _beyond_segment(px[rows], py[rows], x1, y1, x2, y2, np.maximum(r1, r2))
+        return sure, outside & finite
+
+    @staticmethod
+    def _two(soles: list, flags: np.ndarray, rows: np.ndarray) -> tuple[list[np.ndarray], list[np.ndarray]]:
+        """At ``rows`` (each with two flags set), the components of the first and the second sole
+        flagged, in foot order."""
+        if flags.shape[1] == 2:  # both feet of a biped: the first and the second
+            return [part[rows] for part in soles[0]], [part[rows] for part in soles[1]]
+        first = flags[rows].argmax(axis=1)
+        second = flags.shape[1] - 1 - flags[rows, ::-1].argmax(axis=1)
+        stacked = [np.stack(part) for part in zip(*soles)]  # per component, (n_feet, k)
+        return [part[first, rows] for part in stacked], [part[second, rows] for part in stacked]
 
     def margins(self, start: int = 0) -> np.ndarray:
         """Support margins [m] of the samples added so far from ``start`` on (> 0 inside, ``-inf``
@@ -371,11 +497,56 @@ def _surely_inside(com: list[float], soles: list[tuple[float, ...]]) -> bool:
     return False
 
 
+def _surely_outside(com: list[float], centres: list[tuple[float, float, float]]) -> bool:
+    """Whether the CoM projection is surely outside the convex hull of the soles in contact, each
+    given by its projected centre and reach (the radius of its circumscribed circle plus
+    :data:`SURELY_OUTSIDE_M`): farther than its reach from the one sole's centre, or than the
+    larger reach from the segment between two soles' centres (that capsule holds both soles and
+    the hull between them). Never with three soles or more, or non-finite numbers."""
+    px, py = com[0], com[1]
+    if not isfinite(px + py + sum(x + y for x, y, _ in centres)):
+        return False
+    if len(centres) == 1:
+        x, y, reach = centres[0]
+        return (px - x) * (px - x) + (py - y) * (py - y) > reach * reach
+    if len(centres) == 2:
+        (x1, y1, r1), (x2, y2, r2) = centres
+        ex, ey = x2 - x1, y2 - y1
+        length = ex * ex + ey * ey
+        lam = min(max(((px - x1) * ex + (py - y1) * ey) / length, 0.0), 1.0) if length > 0.0 else 0.0
+        dx, dy = px - (x1 + lam * ex), py - (y1 + lam * ey)
+        reach = max(r1, r2)
+        return dx * dx + dy * dy > reach * reach
+    return False
+
+
+def _beyond_segment(px: np.ndarray, py: np.ndarray, x1: np.ndarray, y1: np.ndarray, x2: np.ndarray, y2: np.ndarray, reach: np.ndarray) -> np.ndarray:
+    """Whether the points (px, py) are farther than ``reach`` from the segments (x1, y1)-(x2, y2)
+    (False for non-finite numbers): :func:`_surely_outside`'s test for two soles, on arrays."""
+    with np.errstate(all="ignore"):
+        ex, ey = x2 - x1, y2 - y1
+        length = ex * ex + ey * ey
+        lam = np.where(length > 0.0, np.clip(((px - x1) * ex + (py - y1) * ey) / np.where(length > 0.0, length, 1.0), 0.0, 1.0), 0.0)
+        dx, dy = px - (x1 + lam * ex), py - (y1 + lam * ey)
+        return dx * dx + dy * dy > reach * reach
+
+
+def _within_arrays(dx: np.ndarray, dy: np.ndarray, sole: Sequence[np.ndarray]) -> np.ndarray:
+    """:func:`_within` of arrays (a sole's components as arrays of the same length)."""
+    _, _, ax, ay, bx, by, det = sole
+    return (np.abs((dx * by - dy * bx) / det) < SURELY_INSIDE) & (np.abs((ax * dy - ay * dx) / det) < SURELY_INSIDE)
+
+
 def _within(dx: float, dy: float, sole: tuple[float, ...]) -> bool:
     """Whether the offset (dx, dy) from a sole's centre is surely inside that sole."""
     _, _, ax, ay, bx, by, det = sole
     return abs((dx * by - dy * bx) / det) < SURELY_INSIDE and abs((ax * dy - ay * dx) / det) < SURELY_INSIDE
 
+
+#: a CoM projection this far [m] beyond the circle around a sole's projected centre that holds its
+#: corners (or beyond the capsule around two soles' centres) is surely outside the support polygon:
+#: a million times what the hull's rounding to 1e-12 m and the float arithmetic can move it
+SURELY_OUTSIDE_M = 1e-6
 
 #: a CoM projection within this fraction of a sole's half extents (in the sole's own coordinates s,
 #: u) is surely inside it: at least half a millionth of the sole's smaller half extent from each
@@ -443,12 +614,17 @@ def support_margins(points: np.ndarray, com_xy: np.ndarray) -> np.ndarray:
     """``signed_distance_to_polygon(com_xy[i], convex_hull(points[i]))`` for every row ``i`` of
     ``points`` (N, k, 2), bit for bit, in one vectorised pass: the same rounding, the same
     monotone chain decisions and the same per-element arithmetic as the functions it stands for.
-    Rows whose rounded points repeat or whose hull has fewer than 3 vertices use those functions."""
+    Rows whose rounded points repeat or whose hull has fewer than 3 vertices use those functions;
+    fewer than ``_FEW_ROWS`` rows are judged one by one by :func:`support_margin` (the same bits)."""
     points = np.asarray(points, dtype=float)
     com_xy = np.asarray(com_xy, dtype=float)
     n, k = points.shape[:2]
     out = np.empty(n)
     if n == 0:
+        return out
+    if n < _FEW_ROWS:  # the vectorised pass costs about a millisecond whatever the rows; a row in floats, 50 us
+        for i in range(n):
+            out[i] = support_margin(com_xy[i], points[i])
         return out
     pts = np.round(points, 12)
     order = np.lexsort((pts[..., 1], pts[..., 0]), axis=-1)
@@ -483,6 +659,10 @@ def support_margins(points: np.ndarray, com_xy: np.ndarray) -> np.ndarray:
     outside = -np.sqrt(np.minimum.reduceat(np.einsum("ij,ij->i", gap, gap), starts))
     out[fast] = np.where(is_inside, np.minimum.reduceat(inside, starts), outside)
     return out
+
+
+#: below this many rows :func:`support_margins` judges them one by one with :func:`support_margin`
+_FEW_ROWS = 16
 
 
 def _monotone_chain(pts: np.ndarray, sequence: Iterable[int]) -> tuple[np.ndarray, np.ndarray]:

@@ -260,19 +260,22 @@ def goal_reached(task: Task, *, fell: bool, contacts: frozenset[str], feet: froz
 
 def _judge_support(falls: EpisodeFallCheck, margin: np.ndarray, unsupported: np.ndarray, start: int = 0) -> None:
     """``unsupported`` of the samples checked from ``start`` on (those before are judged already):
-    a sample surely supported (:attr:`EpisodeFallCheck.surely_supported`) is supported, the others
-    get their support margins in one vectorised pass. The margins of the surely supported samples
-    are left NaN for :func:`_fill_margins`."""
+    a sample surely supported (:attr:`EpisodeFallCheck.surely_supported`) is supported, one surely
+    outside (:attr:`EpisodeFallCheck.surely_outside`) unsupported, the others get their support
+    margins in one pass. The margins of the surely decided samples are left NaN for
+    :func:`_fill_margins`."""
     k = falls.count
     if k > start:
-        rows = np.arange(start, k)[~falls.surely_supported[start:k]]
+        outside = falls.surely_outside[start:k]
+        unsupported[start:k][outside] = True
+        rows = np.arange(start, k)[~(falls.surely_supported[start:k] | outside)]
         if rows.size:
             margin[rows] = falls.margins_at(rows)
             unsupported[rows] = margin[rows] < 0.0
 
 
 def _fill_margins(falls: EpisodeFallCheck, margin: np.ndarray, samples: np.ndarray) -> None:
-    """The support margins of ``samples`` that are not computed yet (surely supported ones)."""
+    """The support margins of ``samples`` that are not computed yet (surely decided ones)."""
     samples = samples[np.isnan(margin[samples])]
     if samples.size:
         margin[samples] = falls.margins_at(samples)

@@ -24,6 +24,7 @@ class PerStepFallCheck:
         self.checker = checker
         self.statuses = []
         self.surely_supported = np.zeros(n_samples, dtype=bool)  # never claims a sample is supported
+        self.surely_outside = np.zeros(n_samples, dtype=bool)  # nor unsupported: every margin is computed
 
     @property
     def count(self):
@@ -36,6 +37,11 @@ class PerStepFallCheck:
         polygon = checker.com_model.support_polygon(sorted(checker.feet & obs.contacts))
         self.statuses.append(signed_distance_to_polygon(com[:2], polygon))
         return com, on_ground
+
+    def add_block(self, positions, quats, qs, contacts, quat_norms=None):
+        """add() sample by sample (the block of a compiled loop's samples; the norms computed again)."""
+        out = [self.add(Observation(0.0, q, None, p, np.ascontiguousarray(x), c)) for p, x, q, c in zip(positions, quats, qs, contacts)]
+        return np.array([com for com, _ in out]).reshape(-1, 3), np.array([down for _, down in out], dtype=bool)
 
     def margins(self, start=0):
         return np.array(self.statuses[start:])
@@ -178,14 +184,32 @@ def test_real_episodes_call_most_supported_samples_surely_supported_and_never_an
         results = [ev(spec, x, record=True) for spec, x in episodes(exp) if not spec.fixed_base]
     finally:
         ev.close()
-    supported = sure = 0
+    supported = sure = unsupported = outside = 0
     for r, falls in zip(results, checks):
         tr = r.trajectory
         flags = falls.surely_supported[:len(tr.time)]
-        assert np.all(tr.support_margin[flags] > 0.0)
+        out = falls.surely_outside[:len(tr.time)]
+        assert np.all(tr.support_margin[flags] > 0.0) and np.all(tr.support_margin[out] < 0.0) and not (flags & out).any()
         supported += int((tr.support_margin >= 0.0).sum())
         sure += int(flags.sum())
+        unsupported += int(((tr.support_margin < 0.0) & tr.contacts.any(axis=1)).sum())  # a foot or more down
+        outside += int(out.sum())
     assert sure > 0.8 * supported
+    assert outside > 0.5 * unsupported  # the quick test decides most unsupported samples too
+
+
+def random_states(description, checker, rng, n, *, spread):
+    """n random (base position, quaternion, q, contacts): joints near and far from standing, the
+    base tilted a little or turned anywhere, no foot, one or both down, the base within about
+    ``spread`` m of the origin (the CoM near the soles or far from them)."""
+    q0, feet = description.standing_q(), sorted(checker.feet)
+    states = []
+    for _ in range(n):
+        q = q0 + rng.normal(0.0, rng.choice([0.05, 0.5, 1.5]), q0.size)
+        quat = rng.normal(0.0, 1.0, 4) if rng.random() < 0.3 else np.r_[rng.normal(0.0, 0.15, 3), 1.0]
+        contacts = frozenset([[], feet[:1], feet[1:], feet][rng.integers(0, 4)])
+        states.append((rng.normal(0.0, spread, 3), quat, q, contacts))
+    return states
 
 
 @pytest.mark.parametrize("robot", ["humanoid25", "mini13"])
@@ -195,20 +219,64 @@ def test_random_states_called_surely_supported_by_the_fall_check_have_positive_e
     from lccfw.com import FallChecker
     from lccfw.robot import load_description
 
-    rng = np.random.default_rng(7)
     description = load_description(robot)
     checker = FallChecker(description)
     n = 20000
     falls = checker.episode(n)
-    q0, feet = description.standing_q(), sorted(checker.feet)
-    for _ in range(n):
-        q = q0 + rng.normal(0.0, rng.choice([0.05, 0.5, 1.5]), q0.size)
-        quat = rng.normal(0.0, 1.0, 4) if rng.random() < 0.3 else np.r_[rng.normal(0.0, 0.15, 3), 1.0]
-        contacts = frozenset([[], feet[:1], feet[1:], feet][rng.integers(0, 4)])
-        falls.add(Observation(0.0, q, np.zeros_like(q), rng.normal(0.0, 3.0, 3), quat, contacts))
-    margins, sure = falls.margins(), falls.surely_supported[:n]
-    assert np.all(margins[sure] > 0.0)
+    for position, quat, q, contacts in random_states(description, checker, np.random.default_rng(7), n, spread=3.0):
+        falls.add(Observation(0.0, q, np.zeros_like(q), position, quat, contacts))
+    margins, sure, outside = falls.margins(), falls.surely_supported[:n], falls.surely_outside[:n]
+    assert np.all(margins[sure] > 0.0) and np.all(margins[outside] < 0.0)
     assert sure.sum() > 0.3 * (margins >= 0.0).sum()
+    assert outside.sum() > 0.3 * ((margins < 0.0) & np.isfinite(margins)).sum()
+
+
+def test_the_two_soles_of_a_row_are_its_first_and_second_flagged_in_foot_order_with_any_number_of_feet():
+    from lccfw.com import EpisodeFallCheck
+
+    rng = np.random.default_rng(2)
+    for n_feet in (2, 3, 4):
+        flags = np.zeros((50, n_feet), dtype=bool)
+        for row in flags:
+            row[rng.choice(n_feet, 2, replace=False)] = True
+        soles = [(np.arange(50) * 10.0 + j, np.full(50, -j)) for j in range(n_feet)]  # per foot: (row id + foot, -foot)
+        rows = np.arange(0, 50, 3)
+        a, b = EpisodeFallCheck._two(soles, flags, rows)
+        feet = [np.flatnonzero(flags[r]) for r in rows]
+        assert (a[1] == [-f[0] for f in feet]).all() and (b[1] == [-f[1] for f in feet]).all()
+        assert (a[0] == rows * 10.0 + [f[0] for f in feet]).all()
+
+
+@pytest.mark.parametrize("robot", ["humanoid25", "mini13"])
+def test_a_block_of_samples_is_added_as_sample_by_sample_bit_for_bit(robot):
+    # EpisodeFallCheck.add_block (the compiled loop's samples) against add, on random states:
+    # tilted and turned feet, one, two or no feet down, CoMs near and far from the soles
+    from lccfw.com import FallChecker
+    from lccfw.robot import load_description
+
+    rng = np.random.default_rng(8)
+    description = load_description(robot)
+    checker = FallChecker(description)
+    n = 3000
+    states = random_states(description, checker, rng, n, spread=0.3)
+    for k, bad in enumerate([np.inf, -np.inf, np.nan] * 4):  # states no check would let through: never surely outside
+        states[k * 97][0][k % 3] = bad
+    one, block = checker.episode(n), checker.episode(n)
+    added = [one.add(Observation(0.0, q, np.zeros_like(q), p, x, c)) for p, x, q, c in states]
+    start = 0
+    while start < n:
+        end = min(n, start + int(rng.integers(1, 200)))
+        part = states[start:end]
+        positions, quats, qs = (np.array([s[i] for s in part]) for i in range(3))
+        quats = np.asfortranarray(quats)  # strided rows, as numpy's a[:, index] can give them
+        coms, down = block.add_block(positions, quats, qs, [s[3] for s in part])
+        assert coms.tobytes() == np.array([c for c, _ in added[start:end]]).tobytes()
+        assert down.tolist() == [d for _, d in added[start:end]]
+        start = end
+    for name in ("surely_supported", "surely_outside", "_touching", "_rotation", "_translation", "_com_xy"):
+        assert getattr(block, name).tobytes() == getattr(one, name).tobytes(), name
+    assert block.count == one.count == n and one.surely_supported.any() and one.surely_outside.any()
+    assert not one.surely_outside[::97][:12].any()
 
 
 @pytest.mark.parametrize("record", [False, True])
