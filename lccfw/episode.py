@@ -13,7 +13,7 @@ import numpy as np
 from lccfw.com import EpisodeFallCheck, FallChecker
 from lccfw.controller import Controller
 from lccfw.exceptions import SimulationError
-from lccfw.robot import DIVERGENCE_COM_BELOW_FLOOR, InitialState, Robot, check_state, divergence_speeds
+from lccfw.robot import DIVERGENCE_COM_BELOW_FLOOR, BlockLoop, InitialState, Robot, check_state, divergence_speeds
 from lccfw.task import Task
 
 __all__ = ["Trajectory", "EpisodeResult", "run_episode"]
@@ -69,10 +69,19 @@ def run_episode(
     *,
     fall_checker: FallChecker | None = None,
     record: bool = False,
+    compiled: bool = True,
 ) -> EpisodeResult:
     """Run ``task`` from ``start`` with ``controller`` mapping position errors to velocity commands.
 
     Without a ``fall_checker`` (fixed-base episodes) nothing can fall and the CoM is not computed.
+
+    Where the backend has a compiled loop for the controller (:meth:`Robot.block_loop`: MuJoCo
+    with numba installed, for the PID layer alone or with the linear layer) the engine's side of
+    each control step runs there, a block of steps per call, and the samples are judged here as
+    the plain loop judges them: the result is the plain loop's bit for bit. ``compiled=False``
+    runs the plain loop. (With the compiled loop, an episode stopped early may leave the engine a
+    few control steps past the last sample the plain loop would have simulated; the next reset
+    puts it back.)
     """
     obs = robot.reset(start, velocity_joints=task.joints)
     controller.reset()
@@ -84,6 +93,7 @@ def run_episode(
     theta = np.empty((n_steps + 1, len(idx)))
     dtheta = np.empty_like(theta)
     command = np.zeros_like(theta)
+    loop = robot.block_loop(controller, targets, n_steps, command) if compiled and not observes else None
     check = fall_checker is not None
     feet = fall_checker.feet if check else frozenset()  # type: ignore[union-attr]
     falls = fall_checker.episode(n_steps + 1) if check else None  # type: ignore[union-attr]
@@ -108,65 +118,69 @@ def run_episode(
     add = falls.add if check else None  # type: ignore[union-attr]
     observe_layers, apply, step, observe = controller.observe, robot.apply, robot.step, robot.observe
     lifted, below_floor = task.lifted_foot, -DIVERGENCE_COM_BELOW_FLOOR
-    for t in range(n_steps + 1):
-        angles = obs.q[idx]
-        theta[t] = angles
-        dtheta[t] = obs.dq[idx]
-        if check:
-            c, down = add(obs)  # type: ignore[misc]
-            com[t] = c
-            if t > 0 and c[2] < below_floor:  # a blow-up the engine does not report
-                diverged = f"the centre of mass went {-com[t, 2]:.3g} m below the floor at t={obs.time:.3f} s"
-                stopped = t - 1
-                break
-            on_ground[t] = down
-            on_one_leg[t] = not down and lifted not in obs.contacts and not obs.contacts.isdisjoint(feet)
-        if record:
-            base[t] = obs.base_position
-            quat[t] = obs.base_quat_xyzw
-            q_all[t] = obs.q
-            contacts.append(obs.contacts)
-        if t == n_steps:
-            break
-        if end_on_fall and (down or t + 1 - judged >= limit):
-            # fallen? (Task.end_on_fall: the rest is not simulated). The support margins are judged
-            # in blocks, at least every `limit` samples and at once when the robot is on the ground:
-            # a block can only complete an unsupported run that makes a fall at its own samples, so
-            # the first fallen sample is found exactly (samples simulated past it are discarded).
-            _judge_support(falls, margin, unsupported, judged)  # type: ignore[arg-type]
-            for s in range(judged, t + 1):
-                run = run + 1 if unsupported[s] else 0
-                if on_ground[s] or run >= limit:
-                    stopped = s
+    if loop is not None:
+        outcome = _compiled_samples(
+            loop, idx, n_steps, limit, end_on_fall, record, falls, lifted, feet, below_floor,
+            theta, dtheta, command, com, on_ground, on_one_leg, unsupported, margin, base, quat, q_all, contacts,
+        )
+        if outcome is None:
+            # a step the plain loop fails at (the engine diverged, a check failed): the episode
+            # again in that loop, which gives the same samples up to it and words the error
+            return run_episode(robot, task, controller, start, fall_checker=fall_checker, record=record, compiled=False)
+        stopped, diverged, judged, run, last_contacts = outcome
+    else:
+        for t in range(n_steps + 1):
+            angles = obs.q[idx]
+            theta[t] = angles
+            dtheta[t] = obs.dq[idx]
+            if check:
+                c, down = add(obs)  # type: ignore[misc]
+                com[t] = c
+                if t > 0 and c[2] < below_floor:  # a blow-up the engine does not report
+                    diverged = f"the centre of mass went {-com[t, 2]:.3g} m below the floor at t={obs.time:.3f} s"
+                    stopped = t - 1
                     break
-            judged = t + 1
-            if stopped is not None:
+                on_ground[t] = down
+                on_one_leg[t] = not down and lifted not in obs.contacts and not obs.contacts.isdisjoint(feet)
+            if record:
+                base[t] = obs.base_position
+                quat[t] = obs.base_quat_xyzw
+                q_all[t] = obs.q
+                contacts.append(obs.contacts)
+            if t == n_steps:
                 break
-        if observes:
-            observe_layers(obs)
-        v = controller(targets - angles)
-        command[t] = v
-        try:
-            apply(v)
-            step()
-            obs = observe()
-            check_state(obs, max_speed)  # blow-ups that the engine itself does not report
-        except SimulationError as exc:
-            # The engine diverged: the episode failed. Its remaining samples keep the last good
-            # state and count as time on the ground, so the cost stays finite and comparable.
-            diverged = f"{exc}"
-            stopped = t
-            break
+            if end_on_fall and (down or t + 1 - judged >= limit):
+                # fallen? (Task.end_on_fall: the rest is not simulated). The support margins are judged
+                # in blocks, at least every `limit` samples and at once when the robot is on the ground:
+                # a block can only complete an unsupported run that makes a fall at its own samples, so
+                # the first fallen sample is found exactly (samples simulated past it are discarded).
+                _judge_support(falls, margin, unsupported, judged)  # type: ignore[arg-type]
+                stopped, run = _first_fall(on_ground, unsupported, judged, t + 1, run, limit)
+                judged = t + 1
+                if stopped is not None:
+                    break
+            if observes:
+                observe_layers(obs)
+            v = controller(targets - angles)
+            command[t] = v
+            try:
+                apply(v)
+                step()
+                obs = observe()
+                check_state(obs, max_speed)  # blow-ups that the engine itself does not report
+            except SimulationError as exc:
+                # The engine diverged: the episode failed. Its remaining samples keep the last good
+                # state and count as time on the ground, so the cost stays finite and comparable.
+                diverged = f"{exc}"
+                stopped = t
+                break
+        last_contacts = obs.contacts
     if check:
         _judge_support(falls, margin, unsupported, judged)  # type: ignore[arg-type]
         if end_on_fall and stopped is None and diverged is None:
             # the samples after the last block: an unsupported run that completes there is a fall
             # before the end too (as at any other sample but the last, which has nothing left to end)
-            for s in range(judged, n_steps):
-                run = run + 1 if unsupported[s] else 0
-                if on_ground[s] or run >= limit:
-                    stopped = s
-                    break
+            stopped, run = _first_fall(on_ground, unsupported, judged, n_steps, run, limit)
     if check:
         # the margins of samples surely supported are computed only where they are reported: the
         # whole trajectory when it is recorded, else the sample the episode's final margin is of
@@ -199,12 +213,12 @@ def run_episode(
         check
         and diverged is None
         and not fell
-        and task.lifted_foot not in obs.contacts
-        and bool(obs.contacts & fall_checker.feet)  # type: ignore[union-attr]
+        and task.lifted_foot not in last_contacts
+        and bool(last_contacts & fall_checker.feet)  # type: ignore[union-attr]
         and not unsupported[-1]
     )
     final_errors = targets - theta[-1]
-    goal = check and goal_reached(task, fell=fell, contacts=obs.contacts, feet=fall_checker.feet, unsupported=bool(unsupported[-1]), final_errors=final_errors)  # type: ignore[union-attr]
+    goal = check and goal_reached(task, fell=fell, contacts=last_contacts, feet=fall_checker.feet, unsupported=bool(unsupported[-1]), final_errors=final_errors)  # type: ignore[union-attr]
     drift = float(np.linalg.norm(com[-1, :2] - com[0, :2])) if check else 0.0
     trajectory = None
     if record:
@@ -256,6 +270,81 @@ def goal_reached(task: Task, *, fell: bool, contacts: frozenset[str], feet: froz
         and not unsupported
         and np.all(np.abs(final_errors) <= task.goal_tolerance_rad)
     )
+
+
+def _compiled_samples(
+    loop: BlockLoop, idx: np.ndarray, n_steps: int, limit: int, end_on_fall: bool, record: bool,
+    falls: EpisodeFallCheck | None, lifted: str | None, feet: frozenset[str], below_floor: float,
+    theta: np.ndarray, dtheta: np.ndarray, command: np.ndarray, com: np.ndarray, on_ground: np.ndarray, on_one_leg: np.ndarray,
+    unsupported: np.ndarray, margin: np.ndarray, base: np.ndarray, quat: np.ndarray, q_all: np.ndarray, contacts: list[frozenset[str]],
+) -> tuple[int | None, str | None, int, int, frozenset[str]] | None:
+    """The plain loop's samples and decisions from a backend's compiled loop: the same arrays
+    filled, and ``(stopped, diverged, judged, run, last contacts)`` as the plain loop leaves them;
+    None where the compiled loop reports a step the plain loop would fail at.
+
+    The loop simulates chunks of control steps (the whole episode, or with ``end_on_fall`` chunks
+    that double from ``limit`` steps, so that little is simulated past a fall); each chunk's
+    samples are added to the fall check at once (:meth:`EpisodeFallCheck.add_block`) and judged
+    in one pass, and the plain loop's per-sample decisions are then replayed on them in order:
+    the CoM below the floor, and with ``end_on_fall`` its judgements at every sample on the
+    ground and at least every ``limit`` samples. The sample the plain loop would have stopped
+    at ends the episode; what was simulated past it is discarded (its commands too)."""
+    check = falls is not None
+    judged = run = 0
+    stopped: int | None = None
+    diverged: str | None = None
+    first, simulated, chunk = 0, 0, max(limit, 1)
+    while True:
+        last = min(n_steps, simulated + chunk) if end_on_fall else n_steps
+        if last > simulated and loop.run(simulated, last) >= 0:
+            return None
+        simulated, chunk = last, 2 * chunk
+        got = loop.samples(first, last + 1)
+        rows = slice(first, last + 1)
+        theta[rows] = got.q[:, idx]
+        dtheta[rows] = got.dq[:, idx]
+        if record:
+            base[rows], quat[rows], q_all[rows] = got.base_position, got.base_quat_xyzw, got.q
+            contacts.extend(got.contacts)
+        end = last  # the sample the plain loop would break at, if in this chunk
+        if check:
+            coms, down = falls.add_block(got.base_position, got.base_quat_xyzw, got.q, got.contacts, got.quat_norms)  # type: ignore[union-attr]
+            com[rows] = coms
+            on_ground[rows] = down
+            on_one_leg[rows] = [not d and lifted not in c and not c.isdisjoint(feet) for d, c in zip(down.tolist(), got.contacts)]
+            below = np.flatnonzero(coms[:, 2] < below_floor) + first
+            below = below[below > 0]
+            blown = int(below[0]) if below.size else None  # a blow-up the engine does not report
+            if end_on_fall:
+                _judge_support(falls, margin, unsupported, first)  # type: ignore[arg-type]
+                for t in range(first, last + 1):
+                    if t == blown or t == n_steps:
+                        break
+                    if on_ground[t] or t + 1 - judged >= limit:  # the plain loop's judgement at sample t
+                        stopped, run = _first_fall(on_ground, unsupported, judged, t + 1, run, limit)
+                        judged = t + 1
+                        if stopped is not None:
+                            break
+                end = t
+            elif blown is not None:
+                end = blown
+            if stopped is None and end == blown:
+                diverged = f"the centre of mass went {-com[end, 2]:.3g} m below the floor at t={got.time[end - first]:.3f} s"
+                stopped = end - 1
+        if stopped is not None or last == n_steps:
+            command[end:] = 0.0  # the plain loop computed no command from the sample it ended at on
+            return stopped, diverged, judged, run, got.contacts[end - first]
+        first = last + 1
+
+
+def _first_fall(on_ground: np.ndarray, unsupported: np.ndarray, start: int, end: int, run: int, limit: int) -> tuple[int | None, int]:
+    """The first sample of ``start .. end-1`` on the ground or completing ``limit`` unsupported
+    samples in a row (``run`` of them up to ``start``), or None; and the run up to where it stopped."""
+    for s in range(start, end):
+        run = run + 1 if unsupported[s] else 0
+        if on_ground[s] or run >= limit:
+            return s, run
+    return None, run
 
 
 def _judge_support(falls: EpisodeFallCheck, margin: np.ndarray, unsupported: np.ndarray, start: int = 0) -> None:

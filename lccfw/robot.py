@@ -12,7 +12,7 @@ from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from math import isfinite
 from pathlib import Path
-from typing import TYPE_CHECKING, Any, ClassVar, NamedTuple
+from typing import TYPE_CHECKING, Any, ClassVar, NamedTuple, Protocol
 
 import numpy as np
 from pydantic import BaseModel, ConfigDict
@@ -23,7 +23,7 @@ if TYPE_CHECKING:
     from lccfw.render import Camera, Renderer, Viewer
 
 __all__ = [
-    "BackendOptions", "ModelInfo", "JointInfo", "Servo", "SERVO_DEFAULTS", "RobotDescription", "InitialState", "Observation", "Push", "Robot",
+    "BackendOptions", "BlockLoop", "Samples", "ModelInfo", "JointInfo", "Servo", "SERVO_DEFAULTS", "RobotDescription", "InitialState", "Observation", "Push", "Robot",
     "PERTURBATIONS", "available_robots", "load_description",
 ]
 
@@ -673,6 +673,35 @@ class Push:
 PERTURBATIONS = ("mass", "friction", "push")
 
 
+class BlockLoop(Protocol):
+    """A backend's control loop for one episode (:meth:`Robot.block_loop`), after its reset."""
+
+    def run(self, t0: int, t1: int) -> int:
+        """Simulate control steps ``t0 .. t1-1`` (their commands, then samples ``t0+1 .. t1``).
+        Returns -1, or the step at which the plain loop would raise an error (a diverged engine, a
+        state or command that fails a check): the episode then runs again in the plain loop,
+        which words the error."""
+
+    def samples(self, a: int, b: int) -> Samples:
+        """Samples ``a .. b-1`` (sample 0 is the reset's; at most the last one simulated), row by
+        row what ``observe()`` reports for each."""
+
+
+class Samples(NamedTuple):
+    """Consecutive samples of an episode (:meth:`BlockLoop.samples`): row i of each array, with
+    ``time[i]`` and ``contacts[i]``, is what :meth:`Robot.observe` reports for that sample."""
+
+    time: list[float]  # [s] since reset
+    q: np.ndarray  # (k, n_joints) [rad]
+    dq: np.ndarray  # (k, n_joints) [rad/s]
+    base_position: np.ndarray  # (k, 3) [m]
+    base_quat_xyzw: np.ndarray  # (k, 4)
+    contacts: list[frozenset[str]]
+    #: the base quaternions' norms as :meth:`lccfw.com.CenterOfMassModel.configuration` computes
+    #: them (``sqrt(quat.dot(quat))``), where the loop has them; None: the fall check computes them
+    quat_norms: np.ndarray | None = None
+
+
 class BackendOptions(BaseModel):
     """Engine settings of a backend, from the ``[backend]`` table of the config (``name`` excluded)."""
 
@@ -772,6 +801,16 @@ class Robot(ABC):
     @abstractmethod
     def close(self) -> None:
         """Release the simulator."""
+
+    def block_loop(self, controller: Any, targets: np.ndarray, n_steps: int, command: np.ndarray) -> BlockLoop | None:
+        """Optional capability: a loop that runs the episode just reset with ``controller`` (on the
+        position errors to ``targets``) a block of control steps at a time, outside Python, with
+        the same results bit for bit as ``apply -> step -> observe`` with the controller's commands
+        in between; or None (the default) where the backend has none for this controller or
+        episode. It writes the command of each simulated step into the rows of ``command`` (the
+        episode's ``(n_steps + 1, n)`` array). :func:`lccfw.episode.run_episode` uses it when
+        given one; see :class:`BlockLoop`."""
+        return None
 
     def perturb(
         self,

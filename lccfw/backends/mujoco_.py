@@ -464,6 +464,32 @@ class MuJoCoRobot(Robot):
             xyzw = qpos[_QPOS_XYZW]
         return Observation(self._time, q, dq, pos, xyzw, self._contacts())
 
+    def block_loop(self, controller, targets: np.ndarray, n_steps: int, command: np.ndarray):
+        """The compiled control loop (:mod:`lccfw.backends._mujoco_compiled`, needs numba) for a
+        plain :class:`~lccfw.controller.Controller` of the PID layer, alone or followed by the
+        linear layer, driving the velocity joints of the last reset with no push acting; None for
+        anything else, or where numba is missing (``LCCFW_COMPILED=0`` turns it off)."""
+        from lccfw.controller import Controller
+        from lccfw.controllers.linear import LinearLayer
+        from lccfw.controllers.pid import PIDLayer
+        from lccfw.robot import DIVERGENCE_BOX_XY, DIVERGENCE_BOX_Z
+
+        if type(controller) is not Controller or self._push is not None or self._closed:
+            return None
+        layers = controller.layers
+        kinds = tuple(type(layer) for layer in layers)
+        if kinds not in ((PIDLayer,), (PIDLayer, LinearLayer)) or controller.n != self._vel_act.size or np.shape(targets) != (controller.n,):
+            return None
+        if self._fixed:  # the plain loop checks the fixed base's place at every step; it never moves
+            x, y, z = self.model.body_pos[self._w.base_body].tolist()
+            if not (abs(x) <= DIVERGENCE_BOX_XY and abs(y) <= DIVERGENCE_BOX_XY and DIVERGENCE_BOX_Z[0] <= z <= DIVERGENCE_BOX_Z[1]):
+                return None
+        from lccfw.backends import _mujoco_compiled
+
+        if _mujoco_compiled.unavailable() is not None:
+            return None
+        return _mujoco_compiled.CompiledLoop(self, layers, targets, n_steps, command)
+
     def _contacts(self) -> frozenset[str]:
         m, d, w = self.model, self.data, self._w
         dist = mujoco.mj_geomDistance

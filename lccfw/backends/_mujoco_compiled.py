@@ -1,0 +1,282 @@
+"""MuJoCo's control loop compiled with numba (the ``fast`` extra: ``pip install 'lccfw[fast]'``).
+
+:meth:`MuJoCoRobot.block_loop` returns a :class:`CompiledLoop` for the controllers it can run
+exactly: the PID layer alone or followed by the linear coordination layer, on a robot with no push
+acting. One compiled call simulates a block of control steps: per step the PID in floats in
+:class:`~lccfw.controllers.pid.PIDLayer`'s order, ``W u`` through numpy's own OpenBLAS
+(``cblas_dgemv``, which is what ``W @ u`` calls: a plain sum of the products would differ in the
+last bit), the command's check and clip, the servo references' anti-windup, the physics steps,
+``mj_kinematics`` and the floor-contact query (MuJoCo's own C functions through ctypes on the model
+and data the backend built), the divergence counters and :func:`~lccfw.robot.check_state`'s tests.
+It records each sample's ``qpos``, ``qvel``, the geoms touching the floor and the norm of the
+base's quaternion (through numpy's ``cblas_ddot``, as the fall check's ``configuration()`` computes
+it); the episode then judges the samples in Python as it judges those of its own loop (the fall
+check needs Pinocchio).
+
+Every result is the plain loop's bit for bit (``tests/test_compiled_loop.py`` runs both). Anything
+the compiled loop does not word itself (a diverged step, a state or command that fails a check)
+makes it report the step, and :func:`lccfw.episode.run_episode` runs the episode again in Python,
+which words the error as always.
+
+numba compiles the loop once per process, on the first episode (3 to 5 s here); the functions
+reference MuJoCo's and OpenBLAS's C functions by address, so numba cannot cache them on disk (and
+lccfw writes no cache files unasked). ``LCCFW_COMPILED=0`` turns the compiled loop off.
+
+Known limit: MuJoCo's fatal errors (``mju_error``, such as running out of its arena memory), which
+the Python bindings raise as ``mujoco.FatalError`` in the plain loop, end the process with MuJoCo's
+default handler when they happen inside the compiled loop (its calls do not go through the
+bindings). No run or test here reached one; a pool replaces a dead worker and reruns its episode
+once, then stops with an error naming the episode.
+"""
+
+from __future__ import annotations
+
+import ctypes
+import glob
+import os
+import threading
+import warnings
+from math import sqrt
+
+import mujoco
+import numpy as np
+
+__all__ = ["CompiledLoop", "unavailable"]
+
+#: set to 0 (or off, false, no) to run every episode through the plain Python loop
+ENV = "LCCFW_COMPILED"
+
+_lock = threading.Lock()
+_kernel = None  # the compiled block function, once built
+_reason: str | None = None  # why there is none, once known
+
+
+def unavailable() -> str | None:
+    """Why the compiled loop cannot run here (None: it can). The first call prepares it; numba
+    compiles it in the first :meth:`CompiledLoop.run` (a failure there gives up, see ``run``)."""
+    global _kernel, _reason
+    if os.environ.get(ENV, "").strip().lower() in ("0", "off", "false", "no"):
+        return f"{ENV}={os.environ[ENV]}"
+    with _lock:
+        if _kernel is None and _reason is None:
+            try:
+                _kernel = _build()
+            except _Unavailable as exc:
+                _reason = str(exc)
+    return _reason
+
+
+class _Unavailable(Exception):
+    pass
+
+
+def _give_up(reason: str) -> None:
+    """No compiled loop in this process from now on, with one warning saying why."""
+    global _reason
+    with _lock:
+        _reason = reason
+    warnings.warn(f"lccfw runs MuJoCo's episodes in the plain loop: {reason}", RuntimeWarning, stacklevel=3)
+
+
+def _mujoco_functions():
+    paths = sorted(glob.glob(os.path.join(os.path.dirname(mujoco.__file__), "libmujoco.so*")))
+    if not paths:
+        raise _Unavailable(f"no libmujoco shared library next to {mujoco.__file__}")
+    lib = ctypes.CDLL(paths[0])
+    address = ctypes.c_size_t  # MjModel._address, MjData._address
+    for name in ("mj_step", "mj_kinematics"):
+        f = getattr(lib, name)
+        f.argtypes, f.restype = [address, address], None
+    distance = lib.mj_geomDistance
+    distance.argtypes = [address, address, ctypes.c_int, ctypes.c_int, ctypes.c_double, ctypes.c_size_t]
+    distance.restype = ctypes.c_double
+    return lib.mj_step, lib.mj_kinematics, distance
+
+
+def _numpy_openblas() -> ctypes.CDLL:
+    """numpy's own OpenBLAS (the 64-bit-integer build numpy's wheels bundle): what ``W @ u`` and
+    ``a.dot(a)`` call, so the compiled loop calls it too to keep numpy's bits."""
+    libs = sorted(glob.glob(os.path.join(os.path.dirname(np.__file__), os.pardir, "numpy.libs", "libscipy_openblas64_*.so")))
+    if not libs:
+        raise _Unavailable("numpy has no bundled scipy-openblas library here (the compiled loop must call numpy's own BLAS to stay bit for bit)")
+    return ctypes.CDLL(libs[0])
+
+
+def _numpy_dgemv():
+    """numpy's ``cblas_dgemv``."""
+    f = _numpy_openblas().scipy_cblas_dgemv64_
+    i64 = ctypes.c_int64
+    f.argtypes = [ctypes.c_int, ctypes.c_int, i64, i64, ctypes.c_double, ctypes.c_size_t, i64, ctypes.c_size_t, i64, ctypes.c_double, ctypes.c_size_t, i64]
+    f.restype = None
+    return f
+
+
+def _numpy_ddot():
+    """numpy's ``cblas_ddot``: what ``a.dot(a)`` calls for a contiguous float vector."""
+    f = _numpy_openblas().scipy_cblas_ddot64_
+    i64 = ctypes.c_int64
+    f.argtypes = [i64, ctypes.c_size_t, i64, ctypes.c_size_t, i64]
+    f.restype = ctypes.c_double
+    return f
+
+
+def _build():
+    try:
+        import numba
+    except ImportError:
+        raise _Unavailable("numba is not installed (pip install 'lccfw[fast]')") from None
+    if not hasattr(mujoco.MjModel, "_address") or not hasattr(mujoco.MjData, "_address"):
+        raise _Unavailable(f"mujoco {mujoco.__version__} does not expose MjModel._address / MjData._address")
+    mj_step, mj_kinematics, mj_geom_distance = _mujoco_functions()
+    dgemv, ddot = _numpy_dgemv(), _numpy_ddot()
+    from lccfw.robot import DIVERGENCE_BOX_XY, DIVERGENCE_BOX_Z
+
+    lo_z, hi_z = DIVERGENCE_BOX_Z
+    box_xy = DIVERGENCE_BOX_XY
+
+    @numba.njit(cache=False)
+    def block(m, d, qpos, qvel, act, ctrl, warnings, geom_z, near_z, floor, distmax, fromto, targets, gains, w, mix, limits,
+              task_q, joint_v, act_at, actadr, lead, max_speed, free, nstep, pid, u, v, c, xyzw_at, quat, t0, t1, out_q, out_v, touching,
+              norms, command):
+        """Control steps t0 .. t1-1: the commands of samples t0 .. t1-1 and the samples t0+1 .. t1
+        (with the norm of the base's quaternion as the fall check's configuration() computes it:
+        numpy's dot of the (x, y, z, w) vector). Returns -1, or the step at which the plain loop
+        raises (or might raise) an error."""
+        n = targets.size
+        prev, total = pid[0], pid[1]
+        for t in range(t0, t1):
+            # the PID layer: u = kp e + kd (e - prev) + ki sum, in this order per joint (PIDLayer)
+            for i in range(n):
+                x = targets[i] - qpos[task_q[i]]
+                if t == 0:
+                    prev[i] = x  # no derivative kick at the first step
+                s = total[i] + x
+                total[i] = s
+                u[i] = gains[3 * i] * x + gains[3 * i + 1] * (x - prev[i]) + gains[3 * i + 2] * s
+                prev[i] = x
+            if mix:
+                dgemv(101, 111, n, n, 1.0, w.ctypes.data, n, u.ctypes.data, 1, 0.0, v.ctypes.data, 1)  # W @ u
+            else:
+                v[:] = u
+            finite = 0.0
+            for i in range(n):
+                command[t, i] = v[i]
+                finite += v[i]
+                c[i] = min(max(v[i], -limits[i]), limits[i])  # checked_command's clip
+            if not np.isfinite(finite):
+                return t  # the plain loop words the non-finite command
+            for i in range(n):  # the anti-windup of the servo references, then the command
+                q = qpos[task_q[i]]
+                act[actadr[i]] = min(max(act[actadr[i]], q - lead[i]), q + lead[i])
+                ctrl[act_at[i]] = c[i]
+            before = 0
+            for k in range(warnings.size):
+                before += warnings[k]
+            for _ in range(nstep):
+                mj_step(m, d)
+            after = 0
+            for k in range(warnings.size):
+                after += warnings[k]
+            finite = 0.0
+            for k in range(qpos.size):
+                finite += qpos[k]
+            for k in range(qvel.size):
+                finite += qvel[k]
+            if after != before or not np.isfinite(finite):
+                return t  # diverged: the plain loop words MuJoCo's warnings
+            mj_kinematics(m, d)
+            out_q[t + 1] = qpos
+            out_v[t + 1] = qvel
+            for g in range(geom_z.size):  # the backend's _contacts(): geoms near the floor, then their distance
+                touching[t + 1, g] = geom_z[g] < near_z[g] and mj_geom_distance(m, d, g, floor, distmax, fromto) < distmax  # near_z[floor] = -inf
+            for i in range(joint_v.size):  # check_state: every joint's speed, the floating base's box
+                if not abs(qvel[joint_v[i]]) <= max_speed[i]:
+                    return t
+            if free:
+                if not (abs(qpos[0]) <= box_xy and abs(qpos[1]) <= box_xy and lo_z <= qpos[2] <= hi_z):
+                    return t
+                for k in range(4):
+                    quat[k] = qpos[xyzw_at[k]]
+                norms[t + 1] = np.sqrt(ddot(4, quat.ctypes.data, 1, quat.ctypes.data, 1))
+        return -1
+
+    return block
+
+
+class CompiledLoop:
+    """One episode's compiled control loop on the robot's current world, made right after its
+    reset (:class:`lccfw.robot.BlockLoop`).
+
+    :meth:`run` simulates blocks of control steps and writes their commands into ``command`` (the
+    episode's array); :meth:`samples` gives the simulated samples as the backend's ``observe()``
+    gives them, bit for bit.
+    """
+
+    def __init__(self, robot, layers, targets: np.ndarray, n_steps: int, command: np.ndarray) -> None:
+        from lccfw.backends.mujoco_ import _DIVERGENCE_SLICE, _QPOS_XYZW, _XYZW, CONTACT_DISTANCE
+        from lccfw.robot import divergence_speeds
+
+        w = robot._w
+        m, d = w.model, w.data
+        self._robot, self._world, self._fixed = robot, w, robot._fixed
+        n = targets.size
+        pid, mix = layers[0], len(layers) == 2
+        self._head = (
+            m._address, d._address, d.qpos, d.qvel, d.act, d.ctrl, w.warnings[_DIVERGENCE_SLICE], w.geom_z, w.near_z, w.floor,
+            CONTACT_DISTANCE, w.fromto.ctypes.data, np.asarray(targets, dtype=float), np.ascontiguousarray(pid.params, dtype=float),
+            np.ascontiguousarray(layers[1].params.reshape(n, n) if mix else np.eye(n), dtype=float), mix,
+            robot._vel_limit, robot._vel_qadr.astype(np.int64), w.vadr.astype(np.int64), robot._vel_act.astype(np.int64),
+            robot._vel_actadr.astype(np.int64), robot._windup, divergence_speeds(robot.description), not robot._fixed, robot.substeps,
+            np.zeros((2, n)), np.zeros(n), np.zeros(n), np.zeros(n), _QPOS_XYZW.astype(np.int64), np.zeros(4),
+        )
+        self._q = np.empty((n_steps + 1, d.qpos.size))
+        self._v = np.empty((n_steps + 1, d.qvel.size))
+        self._q[0], self._v[0] = d.qpos, d.qvel  # sample 0: the reset's state
+        self._norms = np.full(n_steps + 1, np.nan)
+        if not robot._fixed:
+            xyzw = d.qpos[_QPOS_XYZW]
+            self._norms[0] = sqrt(xyzw.dot(xyzw))
+        self._touching = np.zeros((n_steps + 1, m.ngeom), dtype=bool)
+        self._contacts: list[frozenset[str] | None] = [robot._contacts()] + [None] * n_steps
+        self._command = command
+        self._times = [0.0]
+        t = 0.0
+        for _ in range(n_steps):  # the backend's clock: one control period added per step
+            t += robot.control_dt
+            self._times.append(t)
+        self._links: dict[bytes, frozenset[str]] = {}
+        self._xyzw = _QPOS_XYZW
+        if self._fixed:
+            self._base = m.body_pos[w.base_body].copy()
+            self._base_xyzw = m.body_quat[w.base_body][_XYZW]
+
+    def run(self, t0: int, t1: int) -> int:
+        """Simulate control steps ``t0 .. t1-1`` (sample ``t0`` simulated already). Returns -1, or
+        the step where the plain loop would raise an error (the block stops there)."""
+        try:
+            status = int(_kernel(*self._head, t0, t1, self._q, self._v, self._touching, self._norms, self._command))
+        except Exception as exc:  # numba failed to compile it (it raises nothing once compiled)
+            _give_up(f"numba could not compile it ({type(exc).__name__}: {str(exc).splitlines()[0] if str(exc) else ''})")
+            return t0  # nothing simulated: the episode runs in the plain loop
+        self._robot._time = self._times[t1 if status < 0 else status + 1]
+        return status
+
+    def samples(self, a: int, b: int):
+        """Samples ``a .. b-1`` as the backend's ``observe()`` reports them."""
+        from lccfw.robot import Samples
+
+        w, links, sets = self._world, self._links, self._contacts
+        for t in range(a, b):
+            if sets[t] is None:
+                row = self._touching[t]
+                key = row.tobytes()
+                found = links.get(key)
+                if found is None:
+                    found = links[key] = frozenset(w.geom_link[g] for g in row.nonzero()[0].tolist())
+                sets[t] = found
+        qpos = self._q[a:b]
+        if self._fixed:
+            pos, xyzw = np.tile(self._base, (b - a, 1)), np.tile(self._base_xyzw, (b - a, 1))
+        else:
+            pos, xyzw = qpos[:, 0:3], qpos[:, self._xyzw]
+        return Samples(self._times[a:b], qpos[:, w.q_at], self._v[a:b][:, w.dq_at], pos, xyzw, sets[a:b], None if self._fixed else self._norms[a:b])

@@ -1,0 +1,300 @@
+"""MuJoCo's compiled control loop (numba, the ``fast`` extra) gives the plain loop's episodes bit for bit.
+
+Each episode runs twice on the same real MuJoCo robot, through the compiled loop and through the
+plain ``apply -> step -> observe`` loop (``run_episode(..., compiled=False)``), and the two results
+are compared through a digest of everything they hold, trajectories included.
+"""
+
+import numpy as np
+import pytest
+
+from lccfw.config import load_config
+from lccfw.controller import Controller
+from lccfw.controllers.linear import LinearLayer
+from lccfw.controllers.mlp import MLPLayer
+from lccfw.controllers.pid import PIDLayer
+from lccfw.episode import run_episode
+from lccfw.protocol import EpisodeSpec, Evaluator, Experiment
+from lccfw.robot import Push
+from helpers import episode_digest
+from test_fast_harness import episodes
+
+
+def evaluator(*overrides):
+    return Evaluator(Experiment(load_config(None, list(overrides), cli={"backend.name": "mujoco"})))
+
+
+def both(ev, spec, x, *, record=True):
+    """The episode through the compiled loop and through the plain one."""
+    exp = ev.experiment
+    task = exp.task.subset(spec.joints)
+    checker = None if spec.fixed_base else ev.fall_checker
+    start = ev._starts[spec.fixed_base]
+    compiled = run_episode(ev.robot, task, exp.build_controller(spec, x), start, fall_checker=checker, record=record)
+    plain = run_episode(ev.robot, task, exp.build_controller(spec, x), start, fall_checker=checker, record=record, compiled=False)
+    return compiled, plain
+
+
+def loop_for(ev, spec, x):
+    """The compiled loop the backend offers for this episode right after its reset (or None)."""
+    exp = ev.experiment
+    task = exp.task.subset(spec.joints)
+    ev.robot.reset(ev._starts[spec.fixed_base], velocity_joints=task.joints)
+    command = np.zeros((task.n_steps + 1, len(task.joints)))
+    return ev.robot.block_loop(exp.build_controller(spec, x), task.targets, task.n_steps, command), command
+
+
+@pytest.mark.parametrize("end_on_fall", [False, True])
+def test_compiled_episodes_are_the_plain_loops_bit_for_bit(end_on_fall):
+    ev = evaluator("task.duration=4", f"task.end_on_fall={str(end_on_fall).lower()}")
+    try:
+        ended = 0
+        for spec, x in episodes(ev.experiment):  # falls in several directions, a stand, stage 1 floating and fixed
+            assert loop_for(ev, spec, x)[0] is not None  # the compiled loop runs every one of them
+            for record in (True, False):
+                compiled, plain = both(ev, spec, x, record=record)
+                assert episode_digest(compiled) == episode_digest(plain)
+                ended += compiled.ended_at_fall_s is not None
+        assert ended == (4 if end_on_fall else 0)  # two falls (recorded and not) stop the simulation early
+    finally:
+        ev.close()
+
+
+def test_learned_looking_controllers_and_perturbed_models_stay_bit_for_bit():
+    ev = evaluator("task.duration=3")
+    exp = ev.experiment
+    joints = exp.task.joints
+    n = len(joints)
+    rng = np.random.default_rng(3)
+    try:
+        for k in range(4):  # random PID gains (derivative and integral terms too) and dense W
+            gains = tuple(float(g) for g in np.abs(rng.normal([1.0, 0.1, 0.01], [0.3, 0.1, 0.01], size=(n, 3))).ravel())
+            spec = EpisodeSpec("stage2", joints, fixed_base=False, pid_gains=gains, coordination=True)
+            compiled, plain = both(ev, spec, np.eye(n).ravel() + rng.normal(0.0, 0.3, n * n))
+            assert episode_digest(compiled) == episode_digest(plain)
+        # a heavier torso and less friction: a perturbed copy of the model, the same loop
+        ev.robot.perturb(mass_scale={"torso": 1.3}, friction_scale=0.6)
+        spec = EpisodeSpec("stage2", joints, fixed_base=False, pid_gains=(1.0, 0.05, 0.0) * n, coordination=True)
+        compiled, plain = both(ev, spec, np.eye(n).ravel())
+        assert episode_digest(compiled) == episode_digest(plain)
+    finally:
+        ev.close()
+
+
+def test_the_loops_samples_are_what_observe_reports_after_each_step():
+    from math import sqrt
+
+    ev = evaluator("task.duration=1")
+    joints = ev.experiment.task.joints
+    n = len(joints)
+    spec = EpisodeSpec("stage2", joints, fixed_base=False, pid_gains=(1.0, 0.1, 0.01) * n, coordination=True)
+    x = np.eye(n).ravel() + np.random.default_rng(4).normal(0.0, 0.3, n * n)
+    try:
+        loop, command = loop_for(ev, spec, x)
+        steps = ev.experiment.task.n_steps
+        assert loop.run(0, 10) == -1 and loop.run(10, steps) == -1
+        got = loop.samples(0, steps + 1)
+        # the plain loop's observations of the same episode, step by step, with its commands
+        robot = ev.robot
+        observed = [robot.reset(ev._starts[False], velocity_joints=joints)]
+        for t in range(steps):
+            robot.apply(command[t])
+            robot.step()
+            observed.append(robot.observe())
+        for name in ("q", "dq", "base_position", "base_quat_xyzw"):
+            assert np.array([getattr(o, name) for o in observed]).tobytes() == np.ascontiguousarray(getattr(got, name)).tobytes(), name
+        assert [o.contacts for o in observed] == got.contacts and [o.time for o in observed] == got.time
+        # the norms as the fall check's configuration() computes them, from numpy's dot
+        assert got.quat_norms.tolist() == [sqrt(o.base_quat_xyzw.dot(o.base_quat_xyzw)) for o in observed]
+    finally:
+        ev.close()
+
+
+def test_a_step_the_plain_loop_would_fail_reruns_the_episode_there_with_the_same_error():
+    import mujoco
+
+    mujoco.set_mju_user_warning(lambda message: None)  # MuJoCo's warnings print and write MUJOCO_LOG.TXT
+    try:
+        # one physics step per 32 ms control step and stiff gains: a joint blows up after 0.38 s
+        ev = evaluator("task.duration=2", "task.physics_dt=0.032", "task.control_dt=0.032")
+        joints = ev.experiment.task.joints
+        n = len(joints)
+        spec = EpisodeSpec("stage2", joints, fixed_base=False, pid_gains=(50.0, 5.0, 1.0) * n, coordination=True)
+        x = 3.0 * np.eye(n).ravel()
+        loop, _ = loop_for(ev, spec, x)
+        status = loop.run(0, ev.experiment.task.n_steps)
+        assert 0 <= status < ev.experiment.task.n_steps  # the compiled loop stops at the step and reports it
+        compiled, plain = both(ev, spec, x)
+        assert compiled.diverged and compiled.diverged.startswith("a joint moved at") and compiled.diverged == plain.diverged
+        assert episode_digest(compiled) == episode_digest(plain)
+        ev.close()
+    finally:
+        mujoco.set_mju_user_warning(None)
+
+
+def test_the_compiled_loop_is_offered_only_where_it_is_exact(monkeypatch):
+    ev = evaluator("task.duration=0.32")
+    exp = ev.experiment
+    joints = exp.task.joints
+    n = len(joints)
+    robot = ev.robot
+    spec = EpisodeSpec("stage2", joints, fixed_base=False, pid_gains=(1.0, 0.0, 0.0) * n, coordination=True)
+    x = np.eye(n).ravel()
+    task = exp.task
+    command = np.zeros((task.n_steps + 1, n))
+    try:
+        robot.reset(ev._starts[False], velocity_joints=joints)
+        offered = lambda controller: robot.block_loop(controller, task.targets, task.n_steps, command)  # noqa: E731
+        assert offered(exp.build_controller(spec, x)) is not None
+        assert offered(Controller([PIDLayer(n), LinearLayer(n)])) is not None
+        assert offered(Controller([PIDLayer(n), MLPLayer(n)])) is None  # no compiled MLP
+        assert offered(Controller([LinearLayer(n)])) is None
+
+        class Tuned(PIDLayer):  # a subclass may compute otherwise
+            pass
+
+        assert offered(Controller([Tuned(n), LinearLayer(n)])) is None
+        assert offered(Controller([PIDLayer(2), LinearLayer(2)])) is None  # not the reset's velocity joints
+        robot.perturb(push=Push("torso", (30.0, 0.0, 0.0), 0.1, 0.1))  # pushes are applied in the plain loop
+        robot.reset(ev._starts[False], velocity_joints=joints)
+        assert offered(exp.build_controller(spec, x)) is None
+        robot.perturb()
+        robot.reset(ev._starts[False], velocity_joints=joints)
+        monkeypatch.setenv("LCCFW_COMPILED", "0")
+        assert offered(exp.build_controller(spec, x)) is None
+    finally:
+        ev.close()
+
+
+def test_a_pushed_episode_runs_the_plain_loop_and_is_unchanged():
+    ev = evaluator("task.duration=1")
+    joints = ev.experiment.task.joints
+    n = len(joints)
+    spec = EpisodeSpec("stage2", joints, fixed_base=False, pid_gains=(1.0, 0.0, 0.0) * n, coordination=True)
+    try:
+        ev.robot.perturb(push=Push("torso", (40.0, 0.0, 0.0), 0.2, 0.1))
+        compiled, plain = both(ev, spec, np.eye(n).ravel())
+        assert episode_digest(compiled) == episode_digest(plain)
+    finally:
+        ev.close()
+
+
+class StepByStepLoop:
+    """A :class:`lccfw.robot.BlockLoop` that runs the plain loop's own steps on a fake engine: for
+    the logic of ``run_episode`` around a compiled loop (chunks, the plain loop's decisions
+    replayed on them, an error inside a chunk), not a substitute for the real one above."""
+
+    def __init__(self, robot, controller, targets, command):
+        self.robot, self.controller, self.targets, self.command = robot, controller, targets, command
+        self.idx = robot.idx
+        self.observations = [robot.observe()]  # the reset's sample
+        self.chunks = []
+
+    def run(self, t0, t1):
+        from lccfw.exceptions import SimulationError
+        from lccfw.robot import check_state, divergence_speeds
+
+        self.chunks.append((t0, t1))
+        assert len(self.observations) == t0 + 1  # consecutive chunks, from the last sample simulated
+        for t in range(t0, t1):
+            v = self.controller(self.targets - self.observations[t].q[self.idx])
+            self.command[t] = v
+            try:
+                self.robot.apply(v)
+                self.robot.step()
+                obs = self.robot.observe()
+                check_state(obs, divergence_speeds(self.robot.description))
+            except SimulationError:
+                return t
+            self.observations.append(obs)
+        return -1
+
+    def samples(self, a, b):
+        from lccfw.robot import Samples
+
+        got = self.observations[a:b]
+        return Samples([o.time for o in got], np.array([o.q for o in got]), np.array([o.dq for o in got]),
+                       np.array([o.base_position for o in got]), np.array([o.base_quat_xyzw for o in got]), [o.contacts for o in got])
+
+
+@pytest.mark.parametrize("record", [False, True])
+@pytest.mark.parametrize("end_on_fall", [False, True])
+@pytest.mark.parametrize("case", ["sinks below the floor", "drops through the floor", "unsupported on one foot", "hand down", "diverges", "stands"])
+def test_the_episode_around_a_block_loop_decides_as_the_plain_loop(description, case, end_on_fall, record):
+    from test_episode import Integrator
+
+    from lccfw.com import FallChecker
+    from lccfw.robot import InitialState
+    from lccfw.task import Task
+
+    class Blocky(Integrator):
+        loops = []
+
+        def step(self):
+            super().step()
+            if case == "sinks below the floor" and self.steps >= 20:
+                self.base[2] -= 0.2  # through the floor, both feet reported down
+            if case == "drops through the floor" and self.steps == 20:
+                self.base[2] -= 0.7  # in one step: below the floor before any sample on the ground
+
+        def block_loop(self, controller, targets, n_steps, command):
+            self.loops.append(StepByStepLoop(self, controller, targets, command))
+            return self.loops[-1]
+
+    contacts = {"unsupported on one foot": {"right_foot"}, "hand down": {"right_foot", "left_hand"}}.get(case, {"left_foot", "right_foot"})
+    task = Task(("left_hip_pitch",), (1.0,), duration=1.6, control_dt=0.032, fall_penalty_per_s=100.0, end_on_fall=end_on_fall)
+    start = InitialState(description.standing_base_position, np.array([0, 0, 0, 1.0]), description.standing_q())
+    checker = FallChecker(description)
+    results = []
+    for compiled in (True, False):
+        pid = PIDLayer(1)
+        pid.set_params([1.0, 0.1, 0.01])
+        robot = Blocky(description, fail_after=30 if case == "diverges" else None, contacts=contacts)
+        results.append(run_episode(robot, task, Controller([pid, LinearLayer(1)]), start, fall_checker=checker, record=record, compiled=compiled))
+    blocks, plain = results
+    assert episode_digest(blocks) == episode_digest(plain)
+    chunks = Blocky.loops[0].chunks
+    assert chunks[0][0] == 0 and all(a1 == b0 for (_, a1), (b0, _) in zip(chunks, chunks[1:]))
+    if end_on_fall:  # chunks of limit (16 samples) steps, doubling
+        assert [b - a for a, b in chunks[:2]] == [16, 32][:len(chunks[:2])]
+    expected = {
+        "sinks below the floor": ("fell at its fall height" if end_on_fall else "below the floor"),
+        "drops through the floor": "below the floor",
+        "unsupported on one foot": "ended" if end_on_fall else "fell",
+        "hand down": "ended" if end_on_fall else "fell",
+        "diverges": "diverged",
+        "stands": "stood",
+    }[case]
+    if expected == "below the floor":
+        assert "below the floor" in blocks.diverged
+    elif expected == "diverged":
+        assert blocks.diverged == "diverged at t=0.960 s" and len(Blocky.loops) == 1  # the plain loop ran it again
+    elif expected == "stood":
+        assert not blocks.fell and blocks.ended_at_fall_s is None
+    elif expected in ("ended", "fell at its fall height"):
+        assert blocks.fell and blocks.diverged is None and blocks.ended_at_fall_s is not None
+    else:
+        assert blocks.fell and blocks.ended_at_fall_s is None
+
+
+def test_a_loop_numba_cannot_compile_leaves_the_plain_loop_with_one_warning(monkeypatch):
+    from lccfw.backends import _mujoco_compiled
+
+    def broken(*args):
+        raise TypeError("No implementation of function <built-in function mj_step> found for signature")
+
+    ev = evaluator("task.duration=1")
+    joints = ev.experiment.task.joints
+    n = len(joints)
+    spec = EpisodeSpec("stage2", joints, fixed_base=False, pid_gains=(1.0, 0.0, 0.0) * n, coordination=True)
+    try:
+        expected = both(ev, spec, np.eye(n).ravel())[1]
+        monkeypatch.setattr(_mujoco_compiled, "_kernel", broken)
+        monkeypatch.setattr(_mujoco_compiled, "_reason", None)
+        with pytest.warns(RuntimeWarning, match="plain loop: numba could not compile it .TypeError: No implementation"):
+            result = ev(spec, np.eye(n).ravel())
+        assert episode_digest(result) == episode_digest(run_episode(ev.robot, ev.experiment.task, ev.experiment.build_controller(spec, np.eye(n).ravel()),
+                                                                    ev._starts[False], fall_checker=ev.fall_checker, compiled=False))
+        assert result.cost == expected.cost and loop_for(ev, spec, np.eye(n).ravel())[0] is None  # and no more tries
+    finally:
+        ev.close()
