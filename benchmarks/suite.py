@@ -9,7 +9,9 @@ engine (MuJoCo: ``d.ctrl`` then ``mj_step(nstep)``; PyBullet: ``setJointMotorCon
 
 Benchmarks:
   episode          one task episode through ``run_episode`` (stage 2, W = I: the robot falls)
-                   against the raw loop of its commands
+                   against the raw loop of its commands; ``loop`` says whether the backend's
+                   compiled loop ran it (MuJoCo with numba installed) and then a second row
+                   measures the plain Python loop (``loop=plain``) on the same episode
   floor            the least a Python loop of the task costs with Pinocchio called between the
                    engine's steps: the raw loop plus, per control step, only what the fall check
                    must read from the engine (``queries_ratio``: MuJoCo's kinematics and the
@@ -22,24 +24,27 @@ Benchmarks:
                    the end, with the protocol's default end at the fall (never reached), against
                    the raw loop of its commands
   fall_check       the same episode with the fall check against without it (share = 1 - raw/lccfw),
-                   and the fall check alone on the episode's observations (direct_share of the episode)
+                   and the fall check alone on the episode's observations, added and judged as the
+                   episode does it (direct_share of the episode)
   reset            one ``robot.reset`` of the standing start (lccfw_s; no raw reference)
   env_step         a Gymnasium env step (lccfw.gym) against the raw engine step of its command
   executor         evaluations per second of each executor and worker count (raw_s: serial's time
                    per episode; efficiency against serial, and vs_process for Ray against the pool)
   to_goal          evaluations and wall time of the protocol run to the goal configuration (serial)
 
-    python benchmarks/suite.py [--backends mujoco pybullet] [--repeats 7] [--json] [--quick]
+    python benchmarks/suite.py [--backends mujoco pybullet] [--repeats 7] [--json] [--quick] [--plain]
         [--only episode fall_check stand ...] [--executors serial process ray] [--workers 1 2] [--episodes 24]
         [--iterations 40] [--max-evaluations 2000]
 
 ``--quick`` runs every benchmark at a tiny size (short episodes, few repeats): for checking that
-the suite runs, not for numbers. Timing is noisy on a shared machine: compare ratios, not times.
+the suite runs, not for numbers. ``--plain`` runs every episode through the plain Python loop
+(``LCCFW_COMPILED=0``), as without numba. Timing is noisy on a shared machine: compare ratios, not times.
 """
 
 from __future__ import annotations
 
 import argparse
+import contextlib
 import json
 import os
 import statistics
@@ -152,19 +157,52 @@ def against_raw(ev: Evaluator, spec: EpisodeSpec, x: np.ndarray, repeats: int) -
     return recorded, same, side_by_side(raw, lambda: ev(spec, x), repeats)
 
 
+def loop_in_use(ev: Evaluator, spec: EpisodeSpec, x: np.ndarray) -> str:
+    """"compiled" where the backend runs this episode through its compiled loop, else "plain"."""
+    exp = ev.experiment
+    task = exp.task.subset(spec.joints)
+    ev.robot.reset(ev._starts[spec.fixed_base], velocity_joints=task.joints)
+    command = np.zeros((task.n_steps + 1, len(task.joints)))
+    return "plain" if ev.robot.block_loop(exp.build_controller(spec, x), task.targets, task.n_steps, command) is None else "compiled"
+
+
+@contextlib.contextmanager
+def plain_loop() -> Iterator[None]:
+    """Every episode through the plain Python loop inside the block (LCCFW_COMPILED=0)."""
+    before = os.environ.get("LCCFW_COMPILED")
+    os.environ["LCCFW_COMPILED"] = "0"
+    try:
+        yield
+    finally:
+        if before is None:
+            del os.environ["LCCFW_COMPILED"]
+        else:
+            os.environ["LCCFW_COMPILED"] = before
+
+
 def bench_episode(backend: str, args: argparse.Namespace) -> Iterator[dict]:
     exp = experiment(backend, args.duration)
     ev = Evaluator(exp)
     spec, x = coordination(exp)
     task = exp.task.subset(spec.joints)
     start = ev._starts[False]
+    loop = loop_in_use(ev, spec, x)
     recorded, same, (r, o, ratio) = against_raw(ev, spec, x, args.repeats)
-    yield dict(name="episode", backend=backend, raw_s=r, lccfw_s=o, ratio=ratio, steps=task.n_steps, fell=recorded.fell, same_physics=same)
+    yield dict(name="episode", backend=backend, raw_s=r, lccfw_s=o, ratio=ratio, steps=task.n_steps, fell=recorded.fell, same_physics=same, loop=loop)
+    if loop == "compiled":  # the same episode through the plain loop, for the comparison
+        with plain_loop():
+            plain, same, (r, o, ratio) = against_raw(ev, spec, x, args.repeats)
+        yield dict(name="episode", backend=backend, raw_s=r, lccfw_s=o, ratio=ratio, steps=task.n_steps, fell=plain.fell, same_physics=same, loop="plain")
     if "fall_check" in args.only:
         nofall = lambda: run_episode(ev.robot, task, exp.build_controller(spec, x), start)  # noqa: E731
         r, o, ratio = side_by_side(nofall, lambda: ev(spec, x), args.repeats)
-        # and the fall check alone: the episode's own observations through a fresh EpisodeFallCheck
+        # and the fall check alone: the episode's own observations through a fresh EpisodeFallCheck,
+        # added as the episode adds them (all at once from the compiled loop, else one by one) and
+        # judged as it judges them (the margins of the samples not surely decided, and the last's)
         observations = list(_observations(recorded.trajectory))
+        block = [np.array([getattr(o, name) for o in observations]) for name in ("base_position", "base_quat_xyzw", "q")]
+        contacts = [o.contacts for o in observations]
+        norms = np.array([np.sqrt(o.base_quat_xyzw.dot(o.base_quat_xyzw)) for o in observations])  # the compiled loop's
 
         def fall_check() -> None:
             checker = ev.fall_checker
@@ -173,12 +211,22 @@ def bench_episode(backend: str, args: argparse.Namespace) -> Iterator[dict]:
                     checker(obs)
                 return
             falls = checker.episode(len(observations))
-            for obs in observations:
-                falls.add(obs)
-            falls.margins()
+            if loop == "compiled":
+                falls.add_block(*block, contacts, norms)
+            else:
+                for obs in observations:
+                    falls.add(obs)
+            try:
+                from lccfw.episode import _fill_margins, _judge_support
+            except ImportError:  # lccfw before the judgement of margins that are needed only
+                falls.margins()
+                return
+            margin, unsupported = np.full(falls.count, np.nan), np.zeros(falls.count, dtype=bool)
+            _judge_support(falls, margin, unsupported)
+            _fill_margins(falls, margin, np.array([falls.count - 1]))
 
         _, alone, _ = side_by_side(fall_check, fall_check, args.repeats)
-        yield dict(name="fall_check", backend=backend, raw_s=r, lccfw_s=o, ratio=ratio, share=1.0 - 1.0 / ratio, fall_check_s=alone, direct_share=alone / o)
+        yield dict(name="fall_check", backend=backend, raw_s=r, lccfw_s=o, ratio=ratio, share=1.0 - 1.0 / ratio, fall_check_s=alone, direct_share=alone / o, loop=loop)
     if "reset" in args.only:
         times = []
         for _ in range(max(3, args.repeats)):
@@ -281,9 +329,10 @@ def bench_stand(backend: str, args: argparse.Namespace) -> Iterator[dict]:
     exp = experiment(backend, args.duration, to_the_end=False)
     ev = Evaluator(exp)
     spec, x = EpisodeSpec("stage1", exp.task.joints[:1], fixed_base=False), np.array([1.0, 0.0, 0.0])
+    loop = loop_in_use(ev, spec, x)
     recorded, same, (r, o, ratio) = against_raw(ev, spec, x, args.repeats)
     ev.close()
-    yield dict(name="stand", backend=backend, raw_s=r, lccfw_s=o, ratio=ratio, fell=recorded.fell, same_physics=same)
+    yield dict(name="stand", backend=backend, raw_s=r, lccfw_s=o, ratio=ratio, fell=recorded.fell, same_physics=same, loop=loop)
 
 
 def bench_env_step(backend: str, args: argparse.Namespace) -> Iterator[dict]:
@@ -384,7 +433,10 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("--max-evaluations", type=int, default=2000, help="evaluation budget of the to_goal run")
     parser.add_argument("--json", action="store_true", help="one JSON object per line per benchmark")
     parser.add_argument("--quick", action="store_true", help="every benchmark at a tiny size (checks the suite runs)")
+    parser.add_argument("--plain", action="store_true", help="every episode through the plain Python loop (LCCFW_COMPILED=0)")
     args = parser.parse_args(argv)
+    if args.plain:
+        os.environ["LCCFW_COMPILED"] = "0"
     if args.quick:
         args.repeats, args.duration, args.episodes, args.iterations, args.workers, args.max_evaluations = 1, 0.32, 2, 1, [1], 20
     if not args.json:

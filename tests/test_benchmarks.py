@@ -29,6 +29,10 @@ def test_the_benchmark_suite_runs_quick_and_prints_one_json_object_per_benchmark
     assert {(row["executor"], row["workers"]) for row in rows if row["name"] == "executor"} == {("serial", 1), ("process", 1)}
     assert all(row["same_costs"] for row in rows if row["name"] == "executor")
     assert all(row["evaluations"] > 0 for row in rows if row["name"] == "to_goal")
+    # MuJoCo's episode through its compiled loop (numba is a test dependency), then through the
+    # plain one; PyBullet has only the plain loop
+    loops = [(row["backend"], row["loop"]) for row in rows if row["name"] == "episode"]
+    assert loops == [("mujoco", "compiled"), ("mujoco", "plain"), ("pybullet", "plain")]
 
 
 def test_the_benchmark_suite_table_has_a_line_per_benchmark():
@@ -38,8 +42,14 @@ def test_the_benchmark_suite_table_has_a_line_per_benchmark():
     )
     assert proc.returncode == 0, proc.stderr
     lines = proc.stdout.splitlines()
-    assert [line.split()[0] for line in lines] == ["episode", "reset"]
-    assert "ratio" in lines[0] and "same_physics=True" in lines[0]
+    assert [line.split()[0] for line in lines] == ["episode", "episode", "reset"]  # compiled, then plain
+    assert "ratio" in lines[0] and "same_physics=True" in lines[0] and "loop=compiled" in lines[0] and "loop=plain" in lines[1]
+    plain = subprocess.run(
+        [sys.executable, str(SUITE), "--quick", "--plain", "--backends", "mujoco", "--only", "episode"],
+        capture_output=True, text=True, timeout=300,
+    )
+    assert plain.returncode == 0, plain.stderr
+    assert [line.split()[0] for line in plain.stdout.splitlines()] == ["episode"] and "loop=plain" in plain.stdout
 
 
 def test_the_pybullet_solver_benchmark_prints_the_hold_and_the_transfer_per_iteration_count(tmp_path):
