@@ -298,3 +298,19 @@ def test_a_loop_numba_cannot_compile_leaves_the_plain_loop_with_one_warning(monk
         assert result.cost == expected.cost and loop_for(ev, spec, np.eye(n).ravel())[0] is None  # and no more tries
     finally:
         ev.close()
+
+
+def test_no_compiled_loop_without_numba_or_with_its_jit_disabled(tmp_path):
+    import os
+    import subprocess
+    import sys
+
+    probe = "from lccfw.backends import _mujoco_compiled as c; print(c.unavailable())"
+    env = {**os.environ, "NUMBA_DISABLE_JIT": "1"}
+    out = subprocess.run([sys.executable, "-c", probe], env=env, capture_output=True, text=True, timeout=120)
+    assert out.returncode == 0 and out.stdout.startswith("NUMBA_DISABLE_JIT is set"), out.stderr
+    # numba not importable (a module of that name that fails to import shadows it)
+    (tmp_path / "numba.py").write_text("raise ImportError('no numba here')\n")
+    env = {**os.environ, "PYTHONPATH": str(tmp_path)}
+    out = subprocess.run([sys.executable, "-c", probe], env=env, capture_output=True, text=True, timeout=120)
+    assert out.returncode == 0 and out.stdout.startswith("numba is not installed (pip install 'lccfw[fast]')"), out.stderr

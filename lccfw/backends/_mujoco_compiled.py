@@ -125,6 +125,8 @@ def _build():
         import numba
     except ImportError:
         raise _Unavailable("numba is not installed (pip install 'lccfw[fast]')") from None
+    if numba.config.DISABLE_JIT:
+        raise _Unavailable("NUMBA_DISABLE_JIT is set (the loop would run as Python, slower than the plain loop)")
     if not hasattr(mujoco.MjModel, "_address") or not hasattr(mujoco.MjData, "_address"):
         raise _Unavailable(f"mujoco {mujoco.__version__} does not expose MjModel._address / MjData._address")
     mj_step, mj_kinematics, mj_geom_distance = _mujoco_functions()
