@@ -20,6 +20,11 @@ from helpers import episode_digest
 from test_fast_harness import episodes
 
 
+@pytest.fixture(autouse=True)
+def compiled_from_the_first_episode(monkeypatch):
+    monkeypatch.setenv("LCCFW_COMPILED", "1")
+
+
 def evaluator(*overrides):
     return Evaluator(Experiment(load_config(None, list(overrides), cli={"backend.name": "mujoco"})))
 
@@ -314,3 +319,49 @@ def test_no_compiled_loop_without_numba_or_with_its_jit_disabled(tmp_path):
     env = {**os.environ, "PYTHONPATH": str(tmp_path)}
     out = subprocess.run([sys.executable, "-c", probe], env=env, capture_output=True, text=True, timeout=120)
     assert out.returncode == 0 and out.stdout.startswith("numba is not installed (pip install 'lccfw[fast]')"), out.stderr
+
+
+def test_by_default_a_process_runs_compiled_from_its_fiftieth_episode_on(monkeypatch):
+    from lccfw.backends import _mujoco_compiled
+    from lccfw.exceptions import InvalidConfig
+
+    monkeypatch.delenv("LCCFW_COMPILED")  # unset: auto
+    monkeypatch.setattr(_mujoco_compiled, "_asked", 0)
+    assert [_mujoco_compiled.offered() for _ in range(50)] == [False] * 49 + [True]
+    monkeypatch.setenv("LCCFW_COMPILED", "auto")
+    assert _mujoco_compiled.offered()
+    monkeypatch.setenv("LCCFW_COMPILED", "0")
+    assert not _mujoco_compiled.offered()
+    monkeypatch.setenv("LCCFW_COMPILED", "sometimes")
+    with pytest.raises(InvalidConfig, match=r"LCCFW_COMPILED='sometimes': expected 1 \(compiled from the first episode\), 0 \(never\) or auto \(from the 50th episode\)"):
+        _mujoco_compiled.offered()
+    # an episode of a controller it cannot run does not count
+    monkeypatch.delenv("LCCFW_COMPILED")
+    monkeypatch.setattr(_mujoco_compiled, "_asked", 0)
+    ev = evaluator("task.duration=0.32")
+    try:
+        n = len(ev.experiment.task.joints)
+        ev.robot.reset(ev._starts[False], velocity_joints=ev.experiment.task.joints)
+        command = np.zeros((ev.experiment.task.n_steps + 1, n))
+        assert ev.robot.block_loop(Controller([PIDLayer(n), MLPLayer(n)]), ev.experiment.task.targets, ev.experiment.task.n_steps, command) is None
+        assert _mujoco_compiled._asked == 0
+    finally:
+        ev.close()
+
+
+def test_a_process_pool_of_compiled_workers_gives_the_serial_plain_histories(monkeypatch):
+    from lccfw.executors import Job, make_executor
+
+    exp = Experiment(load_config(None, ["task.duration=2"], cli={"backend.name": "mujoco"}))
+    joints = exp.task.joints
+    n = len(joints)
+    rng = np.random.default_rng(6)
+    spec = EpisodeSpec("stage2", joints, fixed_base=False, pid_gains=(1.0, 0.05, 0.0) * n, coordination=True)
+    jobs = [Job(spec, np.eye(n).ravel() + rng.normal(0.0, 0.2, n * n)) for _ in range(6)]
+    monkeypatch.setenv("LCCFW_COMPILED", "0")
+    with make_executor(exp, kind="serial", workers=None) as ex:
+        plain = [episode_digest(r) for r in ex.run(jobs)]
+    monkeypatch.setenv("LCCFW_COMPILED", "1")  # the spawned workers inherit it
+    with make_executor(exp, kind="process", workers=2) as ex:
+        compiled = [episode_digest(r) for r in ex.run(jobs)]
+    assert compiled == plain

@@ -18,9 +18,12 @@ the compiled loop does not word itself (a diverged step, a state or command that
 makes it report the step, and :func:`lccfw.episode.run_episode` runs the episode again in Python,
 which words the error as always.
 
-numba compiles the loop once per process, on the first episode (3 to 5 s here); the functions
-reference MuJoCo's and OpenBLAS's C functions by address, so numba cannot cache them on disk (and
-lccfw writes no cache files unasked). ``LCCFW_COMPILED=0`` turns the compiled loop off.
+numba compiles the loop once per process (3 to 5 s here); the functions reference MuJoCo's and
+OpenBLAS's C functions by address, so numba cannot cache them on disk (and lccfw writes no cache
+files unasked). So by default (``LCCFW_COMPILED=auto``) a process's episodes run compiled from its
+:data:`AUTO_AFTER_EPISODES`-th on: a learning run's workers switch early, a command of a few
+episodes never pays the compilation. ``LCCFW_COMPILED=1`` compiles on the first episode, ``0``
+never (:func:`offered`).
 
 Known limit: MuJoCo's fatal errors (``mju_error``, such as running out of its arena memory), which
 the Python bindings raise as ``mujoco.FatalError`` in the plain loop, end the process with MuJoCo's
@@ -41,22 +44,46 @@ from math import sqrt
 import mujoco
 import numpy as np
 
-__all__ = ["CompiledLoop", "unavailable"]
+__all__ = ["AUTO_AFTER_EPISODES", "CompiledLoop", "offered", "unavailable"]
 
-#: set to 0 (or off, false, no) to run every episode through the plain Python loop
+#: ``auto`` (the default), ``1`` or ``0``: see :func:`offered`
 ENV = "LCCFW_COMPILED"
+_MODES = {"": "auto", "auto": "auto", "1": "on", "on": "on", "true": "on", "yes": "on", "0": "off", "off": "off", "false": "off", "no": "off"}
+#: with ``LCCFW_COMPILED=auto``: the MuJoCo episodes a process runs in the plain loop before its
+#: episodes run compiled (so that commands of a few episodes never pay numba's 3 to 5 s compilation,
+#: while a learning run's workers switch within their first second or two)
+AUTO_AFTER_EPISODES = 50
 
 _lock = threading.Lock()
 _kernel = None  # the compiled block function, once built
 _reason: str | None = None  # why there is none, once known
+_asked = 0  # the episodes that asked so far (auto)
+
+
+def offered() -> bool:
+    """Whether this episode runs compiled: ``LCCFW_COMPILED=1`` from the first episode on, ``0``
+    never, ``auto`` (or unset) from the process's :data:`AUTO_AFTER_EPISODES`-th episode that could
+    run compiled on; and in any case only where :func:`unavailable` finds nothing missing."""
+    global _asked
+    value = os.environ.get(ENV, "")
+    mode = _MODES.get(value.strip().lower())
+    if mode is None:
+        from lccfw.exceptions import InvalidConfig
+
+        raise InvalidConfig(f"{ENV}={value!r}: expected 1 (compiled from the first episode), 0 (never) or auto (from the {AUTO_AFTER_EPISODES}th episode)")
+    if mode == "off":
+        return False
+    if mode == "auto":
+        _asked += 1
+        if _asked < AUTO_AFTER_EPISODES:
+            return False
+    return unavailable() is None
 
 
 def unavailable() -> str | None:
     """Why the compiled loop cannot run here (None: it can). The first call prepares it; numba
     compiles it in the first :meth:`CompiledLoop.run` (a failure there gives up, see ``run``)."""
     global _kernel, _reason
-    if os.environ.get(ENV, "").strip().lower() in ("0", "off", "false", "no"):
-        return f"{ENV}={os.environ[ENV]}"
     with _lock:
         if _kernel is None and _reason is None:
             try:

@@ -468,7 +468,9 @@ class MuJoCoRobot(Robot):
         """The compiled control loop (:mod:`lccfw.backends._mujoco_compiled`, needs numba) for a
         plain :class:`~lccfw.controller.Controller` of the PID layer, alone or followed by the
         linear layer, driving the velocity joints of the last reset with no push acting; None for
-        anything else, or where numba is missing (``LCCFW_COMPILED=0`` turns it off)."""
+        anything else, where numba is missing, and as ``LCCFW_COMPILED`` says
+        (:func:`lccfw.backends._mujoco_compiled.offered`: by default from a process's 50th such
+        episode on)."""
         from lccfw.controller import Controller
         from lccfw.controllers.linear import LinearLayer
         from lccfw.controllers.pid import PIDLayer
@@ -486,7 +488,7 @@ class MuJoCoRobot(Robot):
                 return None
         from lccfw.backends import _mujoco_compiled
 
-        if _mujoco_compiled.unavailable() is not None:
+        if not _mujoco_compiled.offered():
             return None
         return _mujoco_compiled.CompiledLoop(self, layers, targets, n_steps, command)
 

@@ -13,6 +13,7 @@ master) and ignore SIGINT: Ctrl-C reaches the master, which stops them.
 from __future__ import annotations
 
 import multiprocessing as mp
+import os
 import signal
 from collections import Counter, deque
 from collections.abc import Iterator, Sequence
@@ -31,6 +32,9 @@ __all__ = ["ProcessPoolExecutor"]
 
 def _worker_main(conn: Connection, config: Config, factory: str) -> None:
     signal.signal(signal.SIGINT, signal.SIG_IGN)
+    # a worker exists to run episodes: MuJoCo's compiled loop (where numba is installed) from its
+    # first one, unless the user's environment says otherwise (lccfw.backends._mujoco_compiled)
+    os.environ.setdefault("LCCFW_COMPILED", "1")
     try:
         evaluator = load_factory(factory)(config)
     except BaseException as exc:  # reported to the master, which raises it

@@ -48,6 +48,9 @@ class _RemoteEvaluator:
     """Runs in a Ray worker process: one simulator, many episodes."""
 
     def __init__(self, config: Config, factory: str) -> None:
+        # an actor exists to run episodes: MuJoCo's compiled loop (where numba is installed) from
+        # its first one, unless the environment says otherwise (lccfw.backends._mujoco_compiled)
+        os.environ.setdefault("LCCFW_COMPILED", "1")
         self._evaluator = None
         self._startup_error = None
         try:
