@@ -435,8 +435,8 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("--quick", action="store_true", help="every benchmark at a tiny size (checks the suite runs)")
     parser.add_argument("--plain", action="store_true", help="every episode through the plain Python loop (LCCFW_COMPILED=0)")
     args = parser.parse_args(argv)
-    if args.plain:
-        os.environ["LCCFW_COMPILED"] = "0"
+    # MuJoCo's compiled loop (where numba is installed) from the first episode, or never
+    os.environ["LCCFW_COMPILED"] = "0" if args.plain else "1"
     if args.quick:
         args.repeats, args.duration, args.episodes, args.iterations, args.workers, args.max_evaluations = 1, 0.32, 2, 1, [1], 20
     if not args.json:
