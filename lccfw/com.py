@@ -414,11 +414,7 @@ class EpisodeFallCheck:
             if pair.any():
                 rows = np.flatnonzero(pair)
                 a, b = self._two(soles, usable, rows)
-                x1, y1, x2, y2 = a[0], a[1], b[0], b[1]
-                ex, ey = x2 - x1, y2 - y1
-                length = ex * ex + ey * ey
-                lam = np.minimum(np.maximum(((px[rows] - x1) * ex + (py[rows] - y1) * ey) / length, 0.0), 1.0)
-                dx, dy = px[rows] - (x1 + lam * ex), py[rows] - (y1 + lam * ey)
+                dx, dy, length = _segment_offsets(px[rows], py[rows], a[0], a[1], b[0], b[1])
                 sure[rows] = (length > 0.0) & _within_arrays(dx, dy, a) & _within_arrays(dx, dy, b)
             # surely outside: beyond the reach of the one sole down, or of the segment between two
             # (never with a non-finite number among the CoM and the centres of the soles down)
@@ -438,7 +434,9 @@ class EpisodeFallCheck:
                 rows = np.flatnonzero(two)
                 centres = [(sole[0], sole[1], np.full(k, reach)) for sole, reach in zip(soles, self._reach)]
                 (x1, y1, r1), (x2, y2, r2) = self._two(centres, touching, rows)
-                outside[rows] = _beyond_segment(px[rows], py[rows], x1, y1, x2, y2, np.maximum(r1, r2))
+                dx, dy, _ = _segment_offsets(px[rows], py[rows], x1, y1, x2, y2)
+                reach = np.maximum(r1, r2)
+                outside[rows] = dx * dx + dy * dy > reach * reach
         return sure, outside & finite
 
     @staticmethod
@@ -488,13 +486,28 @@ def _surely_inside(com: list[float], soles: list[tuple[float, ...]]) -> bool:
             return True
     if len(soles) == 2:
         (x1, y1, *_), (x2, y2, *_) = soles
+        dx, dy, length = _segment_offset(px, py, x1, y1, x2, y2)
+        return length > 0.0 and _within(dx, dy, soles[0]) and _within(dx, dy, soles[1])
+    return False
+
+
+def _segment_offset(px: float, py: float, x1: float, y1: float, x2: float, y2: float) -> tuple[float, float, float]:
+    """The offset (dx, dy) of the point (px, py) from the nearest point of the segment c1 c2 =
+    (x1, y1)-(x2, y2), at c1 + lambda (c2 - c1) with lambda the weight of c2 (0 where the squared
+    length, the third value, is not > 0)."""
+    ex, ey = x2 - x1, y2 - y1
+    length = ex * ex + ey * ey
+    lam = min(max(((px - x1) * ex + (py - y1) * ey) / length, 0.0), 1.0) if length > 0.0 else 0.0
+    return px - (x1 + lam * ex), py - (y1 + lam * ey), length
+
+
+def _segment_offsets(px: np.ndarray, py: np.ndarray, x1: np.ndarray, y1: np.ndarray, x2: np.ndarray, y2: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """:func:`_segment_offset` of arrays (the same operations element by element)."""
+    with np.errstate(all="ignore"):
         ex, ey = x2 - x1, y2 - y1
         length = ex * ex + ey * ey
-        if length > 0.0:
-            lam = min(max(((px - x1) * ex + (py - y1) * ey) / length, 0.0), 1.0)  # the weight of c2
-            dx, dy = px - (x1 + lam * ex), py - (y1 + lam * ey)
-            return _within(dx, dy, soles[0]) and _within(dx, dy, soles[1])
-    return False
+        lam = np.where(length > 0.0, np.clip(((px - x1) * ex + (py - y1) * ey) / np.where(length > 0.0, length, 1.0), 0.0, 1.0), 0.0)
+        return px - (x1 + lam * ex), py - (y1 + lam * ey), length
 
 
 def _surely_outside(com: list[float], centres: list[tuple[float, float, float]]) -> bool:
@@ -511,24 +524,10 @@ def _surely_outside(com: list[float], centres: list[tuple[float, float, float]])
         return (px - x) * (px - x) + (py - y) * (py - y) > reach * reach
     if len(centres) == 2:
         (x1, y1, r1), (x2, y2, r2) = centres
-        ex, ey = x2 - x1, y2 - y1
-        length = ex * ex + ey * ey
-        lam = min(max(((px - x1) * ex + (py - y1) * ey) / length, 0.0), 1.0) if length > 0.0 else 0.0
-        dx, dy = px - (x1 + lam * ex), py - (y1 + lam * ey)
+        dx, dy, _ = _segment_offset(px, py, x1, y1, x2, y2)
         reach = max(r1, r2)
         return dx * dx + dy * dy > reach * reach
     return False
-
-
-def _beyond_segment(px: np.ndarray, py: np.ndarray, x1: np.ndarray, y1: np.ndarray, x2: np.ndarray, y2: np.ndarray, reach: np.ndarray) -> np.ndarray:
-    """Whether the points (px, py) are farther than ``reach`` from the segments (x1, y1)-(x2, y2)
-    (False for non-finite numbers): :func:`_surely_outside`'s test for two soles, on arrays."""
-    with np.errstate(all="ignore"):
-        ex, ey = x2 - x1, y2 - y1
-        length = ex * ex + ey * ey
-        lam = np.where(length > 0.0, np.clip(((px - x1) * ex + (py - y1) * ey) / np.where(length > 0.0, length, 1.0), 0.0, 1.0), 0.0)
-        dx, dy = px - (x1 + lam * ex), py - (y1 + lam * ey)
-        return dx * dx + dy * dy > reach * reach
 
 
 def _within_arrays(dx: np.ndarray, dy: np.ndarray, sole: Sequence[np.ndarray]) -> np.ndarray:
