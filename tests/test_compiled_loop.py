@@ -29,6 +29,12 @@ def evaluator(*overrides):
     return Evaluator(Experiment(load_config(None, list(overrides), cli={"backend.name": "mujoco"})))
 
 
+def stage2(exp, gains):
+    """A stage-2 episode of every task joint with the same PID ``gains`` on each, and its n."""
+    n = len(exp.task.joints)
+    return EpisodeSpec("stage2", exp.task.joints, fixed_base=False, pid_gains=tuple(gains) * n, coordination=True), n
+
+
 def both(ev, spec, x, *, record=True):
     """The episode through the compiled loop and through the plain one."""
     exp = ev.experiment
@@ -79,7 +85,7 @@ def test_learned_looking_controllers_and_perturbed_models_stay_bit_for_bit():
             assert episode_digest(compiled) == episode_digest(plain)
         # a heavier torso and less friction: a perturbed copy of the model, the same loop
         ev.robot.perturb(mass_scale={"torso": 1.3}, friction_scale=0.6)
-        spec = EpisodeSpec("stage2", joints, fixed_base=False, pid_gains=(1.0, 0.05, 0.0) * n, coordination=True)
+        spec, _ = stage2(exp, (1.0, 0.05, 0.0))
         compiled, plain = both(ev, spec, np.eye(n).ravel())
         assert episode_digest(compiled) == episode_digest(plain)
     finally:
@@ -90,9 +96,7 @@ def test_the_loops_samples_are_what_observe_reports_after_each_step():
     from math import sqrt
 
     ev = evaluator("task.duration=1")
-    joints = ev.experiment.task.joints
-    n = len(joints)
-    spec = EpisodeSpec("stage2", joints, fixed_base=False, pid_gains=(1.0, 0.1, 0.01) * n, coordination=True)
+    spec, n = stage2(ev.experiment, (1.0, 0.1, 0.01))
     x = np.eye(n).ravel() + np.random.default_rng(4).normal(0.0, 0.3, n * n)
     try:
         loop, command = loop_for(ev, spec, x)
@@ -101,7 +105,7 @@ def test_the_loops_samples_are_what_observe_reports_after_each_step():
         got = loop.samples(0, steps + 1)
         # the plain loop's observations of the same episode, step by step, with its commands
         robot = ev.robot
-        observed = [robot.reset(ev._starts[False], velocity_joints=joints)]
+        observed = [robot.reset(ev._starts[False], velocity_joints=spec.joints)]
         for t in range(steps):
             robot.apply(command[t])
             robot.step()
@@ -122,9 +126,7 @@ def test_a_step_the_plain_loop_would_fail_reruns_the_episode_there_with_the_same
     try:
         # one physics step per 32 ms control step and stiff gains: a joint blows up after 0.38 s
         ev = evaluator("task.duration=2", "task.physics_dt=0.032", "task.control_dt=0.032")
-        joints = ev.experiment.task.joints
-        n = len(joints)
-        spec = EpisodeSpec("stage2", joints, fixed_base=False, pid_gains=(50.0, 5.0, 1.0) * n, coordination=True)
+        spec, n = stage2(ev.experiment, (50.0, 5.0, 1.0))
         x = 3.0 * np.eye(n).ravel()
         loop, _ = loop_for(ev, spec, x)
         status = loop.run(0, ev.experiment.task.n_steps)
@@ -140,15 +142,13 @@ def test_a_step_the_plain_loop_would_fail_reruns_the_episode_there_with_the_same
 def test_the_compiled_loop_is_offered_only_where_it_is_exact(monkeypatch):
     ev = evaluator("task.duration=0.32")
     exp = ev.experiment
-    joints = exp.task.joints
-    n = len(joints)
     robot = ev.robot
-    spec = EpisodeSpec("stage2", joints, fixed_base=False, pid_gains=(1.0, 0.0, 0.0) * n, coordination=True)
+    spec, n = stage2(exp, (1.0, 0.0, 0.0))
     x = np.eye(n).ravel()
     task = exp.task
     command = np.zeros((task.n_steps + 1, n))
     try:
-        robot.reset(ev._starts[False], velocity_joints=joints)
+        robot.reset(ev._starts[False], velocity_joints=spec.joints)
         offered = lambda controller: robot.block_loop(controller, task.targets, task.n_steps, command)  # noqa: E731
         assert offered(exp.build_controller(spec, x)) is not None
         assert offered(Controller([PIDLayer(n), LinearLayer(n)])) is not None
@@ -161,10 +161,10 @@ def test_the_compiled_loop_is_offered_only_where_it_is_exact(monkeypatch):
         assert offered(Controller([Tuned(n), LinearLayer(n)])) is None
         assert offered(Controller([PIDLayer(2), LinearLayer(2)])) is None  # not the reset's velocity joints
         robot.perturb(push=Push("torso", (30.0, 0.0, 0.0), 0.1, 0.1))  # pushes are applied in the plain loop
-        robot.reset(ev._starts[False], velocity_joints=joints)
+        robot.reset(ev._starts[False], velocity_joints=spec.joints)
         assert offered(exp.build_controller(spec, x)) is None
         robot.perturb()
-        robot.reset(ev._starts[False], velocity_joints=joints)
+        robot.reset(ev._starts[False], velocity_joints=spec.joints)
         monkeypatch.setenv("LCCFW_COMPILED", "0")
         assert offered(exp.build_controller(spec, x)) is None
     finally:
@@ -173,9 +173,7 @@ def test_the_compiled_loop_is_offered_only_where_it_is_exact(monkeypatch):
 
 def test_a_pushed_episode_runs_the_plain_loop_and_is_unchanged():
     ev = evaluator("task.duration=1")
-    joints = ev.experiment.task.joints
-    n = len(joints)
-    spec = EpisodeSpec("stage2", joints, fixed_base=False, pid_gains=(1.0, 0.0, 0.0) * n, coordination=True)
+    spec, n = stage2(ev.experiment, (1.0, 0.0, 0.0))
     try:
         ev.robot.perturb(push=Push("torso", (40.0, 0.0, 0.0), 0.2, 0.1))
         compiled, plain = both(ev, spec, np.eye(n).ravel())
@@ -289,9 +287,7 @@ def test_a_loop_numba_cannot_compile_leaves_the_plain_loop_with_one_warning(monk
         raise TypeError("No implementation of function <built-in function mj_step> found for signature")
 
     ev = evaluator("task.duration=1")
-    joints = ev.experiment.task.joints
-    n = len(joints)
-    spec = EpisodeSpec("stage2", joints, fixed_base=False, pid_gains=(1.0, 0.0, 0.0) * n, coordination=True)
+    spec, n = stage2(ev.experiment, (1.0, 0.0, 0.0))
     try:
         expected = both(ev, spec, np.eye(n).ravel())[1]
         monkeypatch.setattr(_mujoco_compiled, "_kernel", broken)
@@ -353,10 +349,8 @@ def test_a_process_pool_of_compiled_workers_gives_the_serial_plain_histories(mon
     from lccfw.executors import Job, make_executor
 
     exp = Experiment(load_config(None, ["task.duration=2"], cli={"backend.name": "mujoco"}))
-    joints = exp.task.joints
-    n = len(joints)
     rng = np.random.default_rng(6)
-    spec = EpisodeSpec("stage2", joints, fixed_base=False, pid_gains=(1.0, 0.05, 0.0) * n, coordination=True)
+    spec, n = stage2(exp, (1.0, 0.05, 0.0))
     jobs = [Job(spec, np.eye(n).ravel() + rng.normal(0.0, 0.2, n * n)) for _ in range(6)]
     monkeypatch.setenv("LCCFW_COMPILED", "0")
     with make_executor(exp, kind="serial", workers=None) as ex:
