@@ -137,7 +137,7 @@ def run_episode(
                 c, down = add(obs)  # type: ignore[misc]
                 com[t] = c
                 if t > 0 and c[2] < below_floor:  # a blow-up the engine does not report
-                    diverged = f"the centre of mass went {-com[t, 2]:.3g} m below the floor at t={obs.time:.3f} s"
+                    diverged = _below_floor(com[t, 2], obs.time)
                     stopped = t - 1
                     break
                 on_ground[t] = down
@@ -329,12 +329,17 @@ def _compiled_samples(
             elif blown is not None:
                 end = blown
             if stopped is None and end == blown:
-                diverged = f"the centre of mass went {-com[end, 2]:.3g} m below the floor at t={got.time[end - first]:.3f} s"
+                diverged = _below_floor(com[end, 2], got.time[end - first])
                 stopped = end - 1
         if stopped is not None or last == n_steps:
             command[end:] = 0.0  # the plain loop computed no command from the sample it ended at on
             return stopped, diverged, judged, run, got.contacts[end - first]
         first = last + 1
+
+
+def _below_floor(com_z: float, time: float) -> str:
+    """The error of an episode whose CoM went below the floor (a blow-up the engine did not report)."""
+    return f"the centre of mass went {-com_z:.3g} m below the floor at t={time:.3f} s"
 
 
 def _first_fall(on_ground: np.ndarray, unsupported: np.ndarray, start: int, end: int, run: int, limit: int) -> tuple[int | None, int]:
