@@ -74,11 +74,14 @@ class CenterOfMassModel:
         self.total_mass = float(pin.computeTotalMass(self.model))
         self._inertials: dict[str, tuple[float, np.ndarray]] | None = None
 
-    def configuration(self, base_position: np.ndarray, base_quat_xyzw: np.ndarray, q: np.ndarray) -> np.ndarray:
+    def configuration(self, base_position: np.ndarray, base_quat_xyzw: np.ndarray, q: np.ndarray, norm: float | None = None) -> np.ndarray:
+        """Pinocchio's configuration of a state (a buffer reused by the next call). ``norm``: the
+        quaternion's norm exactly as computed here, where the caller has it (a compiled loop's)."""
         cfg = self._q
         cfg[:3] = base_position
         quat = np.asarray(base_quat_xyzw, dtype=float)
-        cfg[3:7] = quat / sqrt(quat.dot(quat))  # np.linalg.norm(quat) without its overhead (same arithmetic)
+        # np.linalg.norm(quat) without its overhead (same arithmetic)
+        cfg[3:7] = quat / (sqrt(quat.dot(quat)) if norm is None else norm)
         cfg[self._q_idx] = q
         return cfg
 
@@ -98,9 +101,15 @@ class CenterOfMassModel:
         cfg[:, self._q_idx] = qs
         return cfg
 
-    def com(self, base_position: np.ndarray, base_quat_xyzw: np.ndarray, q: np.ndarray) -> np.ndarray:
-        """World CoM [m]; also updates the kinematics used by :meth:`support_polygon`."""
-        cfg = self.configuration(base_position, base_quat_xyzw, q)
+    def com(self, base_position: np.ndarray, base_quat_xyzw: np.ndarray, q: np.ndarray, norm: float | None = None) -> np.ndarray:
+        """World CoM [m]; also updates the kinematics used by :meth:`support_polygon`. ``norm``:
+        see :meth:`configuration`."""
+        cfg = self.configuration(base_position, base_quat_xyzw, q, norm)
+        return pin.centerOfMass(self.model, self.data, cfg).copy()
+
+    def com_at(self, cfg: np.ndarray) -> np.ndarray:
+        """World CoM [m] of a Pinocchio configuration built as :meth:`configuration` builds it
+        (:meth:`com` of that state)."""
         return pin.centerOfMass(self.model, self.data, cfg).copy()
 
     def sole_corners(self, foot: str) -> np.ndarray:
@@ -261,17 +270,72 @@ class FallChecker:
         self.com_height_ratio = float(com_height_ratio)
         self.min_com_height = self.com_height_ratio * self.standing_com_height
         self.max_unsupported_s = float(max_unsupported_s)
+        self._feet_of: dict[frozenset[str], tuple[list[str], list[tuple[int, int]], np.ndarray, bool]] = {}
+        self._kernel = None  # the compiled margin, once it runs
+        self._soles: np.ndarray | None = None  # its arrays
 
-    def __call__(self, obs: Observation) -> FallStatus:
-        com = self.com_model.com(obs.base_position, obs.base_quat_xyzw, obs.q)
-        feet = sorted(self.feet & obs.contacts)
-        on_ground = bool(obs.contacts - self.feet) or com[2] < self.min_com_height
-        if feet:
-            corners = np.concatenate([self.com_model.sole_corners(f)[:, :2] for f in feet])  # np.vstack's result
-            margin = support_margin(com[:2], corners)
-        else:
+    def __call__(self, obs: Observation, *, quat_norm: float | None = None, compiled: bool = False) -> FallStatus:
+        """The fall status of one state. ``quat_norm``: see :meth:`CenterOfMassModel.configuration`;
+        ``compiled``: the support margin computed by numba-compiled code where it can run
+        (:mod:`lccfw._fall_compiled`, the same bits; a few microseconds instead of about fifty)."""
+        return self.judge(self.com_model.com(obs.base_position, obs.base_quat_xyzw, obs.q, quat_norm), obs.contacts, compiled=compiled)
+
+    def judge(self, com: np.ndarray, contacts: frozenset[str], *, compiled: bool = False) -> FallStatus:
+        """:meth:`__call__` of the state whose CoM ``com`` Pinocchio computed last (its
+        kinematics place the soles), with its contact set."""
+        feet = self._feet_of.get(contacts)
+        if feet is None:
+            feet = self._feet_of[contacts] = self._feet_in(contacts)
+        names, frames, indices, others = feet
+        on_ground = others or com[2] < self.min_com_height
+        if not names:
             margin = -np.inf
+        elif compiled and (kernel := self._kernel or self._compiled()) is not None:
+            model = self.com_model
+            placements = self._placements
+            for j, frame in frames:
+                placements[j] = _frame_placement(model.model, model.data, frame).homogeneous
+            try:
+                margin = kernel(com[0], com[1], self._soles, placements, indices, *self._scratch)
+            except Exception as exc:  # numba failed to compile it (it raises nothing once compiled)
+                from lccfw import _fall_compiled
+
+                _fall_compiled.give_up(exc)
+                self._kernel = None
+                margin = np.nan
+            if margin != margin:  # a case support_margin hands to signed_distance_to_polygon
+                margin = self._margin(com, names)
+        else:
+            margin = self._margin(com, names)
         return FallStatus(com, on_ground, margin < 0.0, margin)
+
+    def _margin(self, com: np.ndarray, feet: Sequence[str]) -> float:
+        """The support margin of the last :meth:`CenterOfMassModel.com` state, in Python."""
+        corners = np.concatenate([self.com_model.sole_corners(f)[:, :2] for f in feet])  # np.vstack's result
+        return support_margin(com[:2], corners)
+
+    def _feet_in(self, contacts: frozenset[str]) -> tuple[list[str], list[tuple[int, int]], np.ndarray, bool]:
+        """For a contact set: its feet (sorted), their (index, Pinocchio frame), the indices, and
+        whether another link touches the floor."""
+        names = sorted(self.feet & contacts)
+        order = sorted(self.feet)
+        indices = [order.index(f) for f in names]
+        frames = [(j, self.com_model._feet[order[j]]) for j in indices]
+        return names, frames, np.array(indices, dtype=np.int64), bool(contacts - self.feet)
+
+    def _compiled(self):
+        """The compiled margin (lccfw._fall_compiled) with its buffers, or None."""
+        from lccfw import _fall_compiled
+
+        kernel = _fall_compiled.margin()
+        if kernel is not None and self._soles is None:
+            order = sorted(self.feet)
+            self._soles = np.ascontiguousarray([self.com_model._sole_corners[f] for f in order], dtype=float).reshape(len(order), 4, 3)
+            self._placements = np.zeros((len(order), 4, 4))
+            k = 4 * len(order)
+            self._scratch = (np.zeros((k, 3)), np.zeros((k, 2)), np.zeros((2, k + 1), dtype=np.int64))
+        self._kernel = kernel
+        return kernel
 
     def episode(self, n_samples: int) -> EpisodeFallCheck:
         """A fall check of up to ``n_samples`` observations whose support margins are judged in one

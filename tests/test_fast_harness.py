@@ -602,3 +602,44 @@ def test_check_state_gives_the_plain_checks_verdict_and_message_for_every_state(
         assert verdict == outcome(_check_state, obs, max_speed), (q, dq, pos)
         passed += verdict is None
     assert 0 < passed < len(states)
+
+
+@pytest.mark.parametrize("robot", ["humanoid25", "mini13"])
+def test_the_compiled_support_margin_is_the_python_ones_bit_for_bit(robot):
+    # FallChecker.judge with compiled=True (lccfw._fall_compiled: the sole corners through numpy's
+    # dgemm, the hull and the distances in numba) against the same call in Python, on random
+    # states (feet tilted, turned, vertical) and CoMs inside, on a corner, on an edge, far away
+    # and non-finite
+    import pinocchio as pin
+
+    from lccfw import _fall_compiled
+    from lccfw.com import FallChecker
+    from lccfw.robot import load_description
+
+    assert _fall_compiled.unavailable() is None  # the test extra installs numba
+    description = load_description(robot)
+    checker = FallChecker(description)
+    rng = np.random.default_rng(11)
+    states = random_states(description, checker, rng, 3000, spread=0.3)
+    side = np.array([np.sin(np.pi / 4), 0.0, 0.0, np.cos(np.pi / 4)])  # turned 90 degrees about x: soles seen edge-on
+    q0, feet = description.standing_q(), sorted(checker.feet)
+    states += [(np.zeros(3), side, q0, frozenset(down)) for down in (feet[:1], feet[1:], feet)]
+    compared = handed_over = 0
+    for position, quat, q, contacts in states:
+        com = checker.com_model.com(position, quat, q)
+        corners = [checker.com_model.sole_corners(f)[:, :2] for f in sorted(checker.feet & contacts)] or [np.zeros((2, 2))]
+        corner = np.round(corners[0][0], 12)
+        for point in (com[:2], corner, 0.5 * (corner + np.round(corners[0][1], 12)), com[:2] * 1e4, [np.nan, 0.0], [0.0, np.inf]):
+            c = np.r_[point, com[2]]
+            plain, compiled = checker.judge(c, contacts), checker.judge(c, contacts, compiled=True)
+            assert np.float64(plain.support_margin).tobytes() == np.float64(compiled.support_margin).tobytes()
+            assert (plain.on_ground, plain.unsupported) == (compiled.on_ground, compiled.unsupported)
+            compared += 1
+    kernel, model = _fall_compiled.margin(), checker.com_model
+    for position, quat, q, contacts in states[-3:-1]:  # one sole edge-on: a segment, handed to Python
+        model.com(position, quat, q)
+        _, frames, indices, _ = checker._feet_in(contacts)
+        for j, frame in frames:
+            checker._placements[j] = pin.updateFramePlacement(model.model, model.data, frame).homogeneous
+        handed_over += bool(np.isnan(kernel(0.0, 0.0, checker._soles, checker._placements, indices, *checker._scratch)))
+    assert compared == 6 * len(states) and handed_over == 2
