@@ -686,6 +686,13 @@ class BlockLoop(Protocol):
         """Samples ``a .. b-1`` (sample 0 is the reset's; at most the last one simulated), row by
         row what ``observe()`` reports for each."""
 
+    def contacts(self, t: int) -> frozenset[str]:
+        """Sample ``t``'s contact set (``Observation.contacts``)."""
+
+    def sample(self, t: int) -> tuple[Observation, float | None]:
+        """Sample ``t`` as ``observe()`` reports it, with its entry of :attr:`Samples.quat_norms`
+        (None where the loop has none): :meth:`samples` of one sample, at a step's cost."""
+
 
 class Samples(NamedTuple):
     """Consecutive samples of an episode (:meth:`BlockLoop.samples`): row i of each array, with
@@ -810,6 +817,23 @@ class Robot(ABC):
         episode. It writes the command of each simulated step into the rows of ``command`` (the
         episode's ``(n_steps + 1, n)`` array). :func:`lccfw.episode.run_episode` uses it when
         given one; see :class:`BlockLoop`."""
+        return None
+
+    def command_loop(
+        self, n_steps: int, command: np.ndarray, *, configuration: tuple[np.ndarray, np.ndarray] | None = None, rows: np.ndarray | None = None,
+    ) -> BlockLoop | None:
+        """Optional capability: a loop for the episode just reset whose commands come from the
+        caller: ``run(t, t + 1)`` applies row ``t`` of ``command`` (``(n_steps + 1, n)``, written
+        before the call; finite, of the velocity joints of the reset) and steps, with the same
+        results bit for bit as ``apply(command[t]) -> step -> observe`` and
+        :func:`check_state`; or None (the default). The Gymnasium environment (:mod:`lccfw.gym`)
+        steps through it where a backend offers it; see :class:`BlockLoop`.
+
+        Where the caller asks, the loop also writes, for a floating base: ``configuration =
+        (cfg, index)``, the last sample's Pinocchio configuration into ``cfg`` exactly as
+        :meth:`lccfw.com.CenterOfMassModel.configuration` builds it (``index``: the slot of each
+        joint, in :attr:`joint_names` order); ``rows``, each sample's ``[q, dq, base_position,
+        base_quat_xyzw]`` into the first ``2 n + 7`` columns of its row."""
         return None
 
     def perturb(

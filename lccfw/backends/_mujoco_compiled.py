@@ -44,6 +44,8 @@ from math import sqrt
 import mujoco
 import numpy as np
 
+from lccfw.robot import Observation
+
 __all__ = ["AUTO_AFTER_EPISODES", "CompiledLoop", "offered", "unavailable"]
 
 #: ``auto`` (the default), ``1`` or ``0``: see :func:`offered`
@@ -121,12 +123,14 @@ def _mujoco_functions():
 
 
 def _numpy_openblas() -> ctypes.CDLL:
-    """numpy's own OpenBLAS (the 64-bit-integer build numpy's wheels bundle): what ``W @ u`` and
+    """numpy's own OpenBLAS (:func:`lccfw._fall_compiled.numpy_openblas`): what ``W @ u`` and
     ``a.dot(a)`` call, so the compiled loop calls it too to keep numpy's bits."""
-    libs = sorted(glob.glob(os.path.join(os.path.dirname(np.__file__), os.pardir, "numpy.libs", "libscipy_openblas64_*.so")))
-    if not libs:
+    from lccfw._fall_compiled import numpy_openblas
+
+    lib = numpy_openblas()
+    if lib is None:
         raise _Unavailable("numpy has no bundled scipy-openblas library here (the compiled loop must call numpy's own BLAS to stay bit for bit)")
-    return ctypes.CDLL(libs[0])
+    return lib
 
 
 def _numpy_dgemv():
@@ -165,28 +169,36 @@ def _build():
 
     @numba.njit(cache=False)
     def block(m, d, qpos, qvel, act, ctrl, warnings, geom_z, near_z, floor, distmax, fromto, targets, gains, w, mix, limits,
-              task_q, joint_v, act_at, actadr, lead, max_speed, free, nstep, pid, u, v, c, xyzw_at, quat, t0, t1, out_q, out_v, touching,
-              norms, command):
-        """Control steps t0 .. t1-1: the commands of samples t0 .. t1-1 and the samples t0+1 .. t1
-        (with the norm of the base's quaternion as the fall check's configuration() computes it:
-        numpy's dot of the (x, y, z, w) vector). Returns -1, or the step at which the plain loop
-        raises (or might raise) an error."""
-        n = targets.size
+              task_q, joint_v, act_at, actadr, lead, max_speed, free, nstep, pid, u, v, c, xyzw_at, quat, given, cfg, cfg_at, rows, rows_at,
+              t0, t1, out_q, out_v, touching, norms, command):
+        """Control steps t0 .. t1-1: the commands of samples t0 .. t1-1 (computed by the PID
+        layer and W, or with ``given`` read from ``command``) and the samples t0+1 .. t1 (with the
+        norm of the base's quaternion as the fall check's configuration() computes it: numpy's dot
+        of the (x, y, z, w) vector). Where ``cfg`` is not empty, the last sample's Pinocchio
+        configuration goes into it (``cfg_at``: the qpos address of each joint slot, -1 to keep
+        it); where ``rows`` has columns, each sample's observation vector goes into its row
+        (``rows_at``: addresses into qpos followed by qvel). Returns -1, or the step at which the
+        plain loop raises (or might raise) an error."""
+        n = v.size
         prev, total = pid[0], pid[1]
         for t in range(t0, t1):
-            # the PID layer: u = kp e + kd (e - prev) + ki sum, in this order per joint (PIDLayer)
-            for i in range(n):
-                x = targets[i] - qpos[task_q[i]]
-                if t == 0:
-                    prev[i] = x  # no derivative kick at the first step
-                s = total[i] + x
-                total[i] = s
-                u[i] = gains[3 * i] * x + gains[3 * i + 1] * (x - prev[i]) + gains[3 * i + 2] * s
-                prev[i] = x
-            if mix:
-                dgemv(101, 111, n, n, 1.0, w.ctypes.data, n, u.ctypes.data, 1, 0.0, v.ctypes.data, 1)  # W @ u
+            if given:
+                for i in range(n):
+                    v[i] = command[t, i]
             else:
-                v[:] = u
+                # the PID layer: u = kp e + kd (e - prev) + ki sum, in this order per joint (PIDLayer)
+                for i in range(n):
+                    x = targets[i] - qpos[task_q[i]]
+                    if t == 0:
+                        prev[i] = x  # no derivative kick at the first step
+                    s = total[i] + x
+                    total[i] = s
+                    u[i] = gains[3 * i] * x + gains[3 * i + 1] * (x - prev[i]) + gains[3 * i + 2] * s
+                    prev[i] = x
+                if mix:
+                    dgemv(101, 111, n, n, 1.0, w.ctypes.data, n, u.ctypes.data, 1, 0.0, v.ctypes.data, 1)  # W @ u
+                else:
+                    v[:] = u
             finite = 0.0
             for i in range(n):
                 command[t, i] = v[i]
@@ -227,6 +239,18 @@ def _build():
                 for k in range(4):
                     quat[k] = qpos[xyzw_at[k]]
                 norms[t + 1] = np.sqrt(ddot(4, quat.ctypes.data, 1, quat.ctypes.data, 1))
+            if rows.shape[1]:
+                for k in range(rows_at.size):
+                    at = rows_at[k]
+                    rows[t + 1, k] = qpos[at] if at < qpos.size else qvel[at - qpos.size]
+        if cfg.size and t1 > t0:  # CenterOfMassModel.configuration(): the position, quat / norm, joints
+            for k in range(3):
+                cfg[k] = qpos[k]
+            for k in range(4):
+                cfg[3 + k] = qpos[xyzw_at[k]] / norms[t1]
+            for k in range(cfg_at.size):
+                if cfg_at[k] >= 0:
+                    cfg[7 + k] = qpos[cfg_at[k]]
         return -1
 
     return block
@@ -237,26 +261,30 @@ class CompiledLoop:
     reset (:class:`lccfw.robot.BlockLoop`).
 
     :meth:`run` simulates blocks of control steps and writes their commands into ``command`` (the
-    episode's array); :meth:`samples` gives the simulated samples as the backend's ``observe()``
-    gives them, bit for bit.
+    episode's array), or with ``layers=None`` applies the commands the caller wrote there
+    (:meth:`MuJoCoRobot.command_loop`); :meth:`samples` gives the simulated samples as the
+    backend's ``observe()`` gives them, bit for bit.
     """
 
-    def __init__(self, robot, layers, targets: np.ndarray, n_steps: int, command: np.ndarray) -> None:
+    def __init__(self, robot, layers, targets: np.ndarray | None, n_steps: int, command: np.ndarray, configuration=None, rows=None) -> None:
         from lccfw.backends.mujoco_ import _DIVERGENCE_SLICE, _QPOS_XYZW, _XYZW, CONTACT_DISTANCE
         from lccfw.robot import divergence_speeds
 
         w = robot._w
         m, d = w.model, w.data
         self._robot, self._world, self._fixed = robot, w, robot._fixed
-        n = targets.size
-        pid, mix = layers[0], len(layers) == 2
+        n = robot._vel_act.size
+        given = layers is None
+        mix = not given and len(layers) == 2
         self._head = (
             m._address, d._address, d.qpos, d.qvel, d.act, d.ctrl, w.warnings[_DIVERGENCE_SLICE], w.geom_z, w.near_z, w.floor,
-            CONTACT_DISTANCE, w.fromto.ctypes.data, np.asarray(targets, dtype=float), np.ascontiguousarray(pid.params, dtype=float),
+            CONTACT_DISTANCE, w.fromto.ctypes.data, np.zeros(n) if given else np.asarray(targets, dtype=float),
+            np.zeros(3 * n) if given else np.ascontiguousarray(layers[0].params, dtype=float),
             np.ascontiguousarray(layers[1].params.reshape(n, n) if mix else np.eye(n), dtype=float), mix,
             robot._vel_limit, robot._vel_qadr.astype(np.int64), w.vadr.astype(np.int64), robot._vel_act.astype(np.int64),
             robot._vel_actadr.astype(np.int64), robot._windup, divergence_speeds(robot.description), not robot._fixed, robot.substeps,
-            np.zeros((2, n)), np.zeros(n), np.zeros(n), np.zeros(n), _QPOS_XYZW.astype(np.int64), np.zeros(4),
+            np.zeros((2, n)), np.zeros(n), np.zeros(n), np.zeros(n), _QPOS_XYZW.astype(np.int64), np.zeros(4), given,
+            *self._writes(robot, configuration, rows),
         )
         self._q = np.empty((n_steps + 1, d.qpos.size))
         self._v = np.empty((n_steps + 1, d.qvel.size))
@@ -279,6 +307,31 @@ class CompiledLoop:
             self._base = m.body_pos[w.base_body].copy()
             self._base_xyzw = m.body_quat[w.base_body][_XYZW]
 
+    @staticmethod
+    def _writes(robot, configuration, rows) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """The kernel's ``cfg, cfg_at, rows, rows_at`` (see :meth:`MuJoCoRobot.command_loop`)."""
+        from lccfw.backends.mujoco_ import _QPOS_XYZW
+
+        w = robot._w
+        cfg, cfg_at = np.zeros(0), np.zeros(0, dtype=np.int64)
+        if configuration is not None:
+            cfg, index = configuration
+            cfg_at = np.full(cfg.size - 7, -1, dtype=np.int64)
+            cfg_at[np.asarray(index, dtype=np.int64) - 7] = w.qadr
+        out, out_at = np.zeros((0, 0)), np.zeros(0, dtype=np.int64)
+        if rows is not None:
+            nq = robot.data.qpos.size
+            out_at = np.concatenate([w.qadr, nq + w.vadr, [0, 1, 2], _QPOS_XYZW]).astype(np.int64)
+            out = rows
+        return cfg, cfg_at, out, out_at
+
+    def contacts(self, t: int) -> frozenset[str]:
+        """Sample ``t``'s contact set, as ``observe()`` reports it."""
+        contacts = self._contacts[t]
+        if contacts is None:
+            contacts = self._contacts[t] = self._links_of(self._touching[t])
+        return contacts
+
     def run(self, t0: int, t1: int) -> int:
         """Simulate control steps ``t0 .. t1-1`` (sample ``t0`` simulated already). Returns -1, or
         the step where the plain loop would raise an error (the block stops there)."""
@@ -290,22 +343,34 @@ class CompiledLoop:
         self._robot._time = self._times[t1 if status < 0 else status + 1]
         return status
 
+    def sample(self, t: int):
+        """Sample ``t`` as the backend's ``observe()`` reports it, and its quaternion's norm (None
+        with a fixed base): :meth:`samples` of one sample, without its arrays of rows."""
+        contacts = self.contacts(t)
+        w, qpos = self._world, self._q[t]
+        if self._fixed:
+            return Observation(self._times[t], qpos[w.q_at], self._v[t][w.dq_at], self._base.copy(), self._base_xyzw.copy(), contacts), None
+        return Observation(self._times[t], qpos[w.q_at], self._v[t][w.dq_at], qpos[0:3], qpos[self._xyzw], contacts), self._norms[t]
+
     def samples(self, a: int, b: int):
         """Samples ``a .. b-1`` as the backend's ``observe()`` reports them."""
         from lccfw.robot import Samples
 
-        w, links, sets = self._world, self._links, self._contacts
+        w, sets = self._world, self._contacts
         for t in range(a, b):
             if sets[t] is None:
-                row = self._touching[t]
-                key = row.tobytes()
-                found = links.get(key)
-                if found is None:
-                    found = links[key] = frozenset(w.geom_link[g] for g in row.nonzero()[0].tolist())
-                sets[t] = found
+                sets[t] = self._links_of(self._touching[t])
         qpos = self._q[a:b]
         if self._fixed:
             pos, xyzw = np.tile(self._base, (b - a, 1)), np.tile(self._base_xyzw, (b - a, 1))
         else:
             pos, xyzw = qpos[:, 0:3], qpos[:, self._xyzw]
         return Samples(self._times[a:b], qpos[:, w.q_at], self._v[a:b][:, w.dq_at], pos, xyzw, sets[a:b], None if self._fixed else self._norms[a:b])
+
+    def _links_of(self, touching: np.ndarray) -> frozenset[str]:
+        """The links of the geoms flagged in a sample's row of floor contacts (one set per pattern)."""
+        key = touching.tobytes()
+        found = self._links.get(key)
+        if found is None:
+            found = self._links[key] = frozenset(self._world.geom_link[g] for g in touching.nonzero()[0].tolist())
+        return found

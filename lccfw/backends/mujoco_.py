@@ -474,7 +474,6 @@ class MuJoCoRobot(Robot):
         from lccfw.controller import Controller
         from lccfw.controllers.linear import LinearLayer
         from lccfw.controllers.pid import PIDLayer
-        from lccfw.robot import DIVERGENCE_BOX_XY, DIVERGENCE_BOX_Z
 
         if type(controller) is not Controller or self._push is not None or self._closed:
             return None
@@ -482,15 +481,39 @@ class MuJoCoRobot(Robot):
         kinds = tuple(type(layer) for layer in layers)
         if kinds not in ((PIDLayer,), (PIDLayer, LinearLayer)) or controller.n != self._vel_act.size or np.shape(targets) != (controller.n,):
             return None
-        if self._fixed:  # the plain loop checks the fixed base's place at every step; it never moves
-            x, y, z = self.model.body_pos[self._w.base_body].tolist()
-            if not (abs(x) <= DIVERGENCE_BOX_XY and abs(y) <= DIVERGENCE_BOX_XY and DIVERGENCE_BOX_Z[0] <= z <= DIVERGENCE_BOX_Z[1]):
-                return None
+        if not self._fixed_base_in_box():
+            return None
         from lccfw.backends import _mujoco_compiled
 
         if not _mujoco_compiled.offered():
             return None
         return _mujoco_compiled.CompiledLoop(self, layers, targets, n_steps, command)
+
+    def command_loop(self, n_steps: int, command: np.ndarray, *, configuration=None, rows=None):
+        """The compiled loop (:meth:`block_loop`) applying the caller's commands, for the velocity
+        joints of the last reset with no push acting; None where numba is missing and as
+        ``LCCFW_COMPILED`` says (each call counts as an episode, see
+        :func:`lccfw.backends._mujoco_compiled.offered`). See :meth:`Robot.command_loop` for
+        ``configuration`` and ``rows`` (a floating base only)."""
+        if self._push is not None or self._closed or np.shape(command)[1:] != self._vel_act.shape or not self._fixed_base_in_box():
+            return None
+        if self._fixed and (configuration is not None or rows is not None):
+            return None
+        from lccfw.backends import _mujoco_compiled
+
+        if not _mujoco_compiled.offered():
+            return None
+        return _mujoco_compiled.CompiledLoop(self, None, None, n_steps, command, configuration, rows)
+
+    def _fixed_base_in_box(self) -> bool:
+        """Whether a fixed base is inside check_state's box (the plain loop checks its place at
+        every step, the compiled one only once: it never moves); True for a floating base."""
+        from lccfw.robot import DIVERGENCE_BOX_XY, DIVERGENCE_BOX_Z
+
+        if not self._fixed:
+            return True
+        x, y, z = self.model.body_pos[self._w.base_body].tolist()
+        return abs(x) <= DIVERGENCE_BOX_XY and abs(y) <= DIVERGENCE_BOX_XY and DIVERGENCE_BOX_Z[0] <= z <= DIVERGENCE_BOX_Z[1]
 
     def _contacts(self) -> frozenset[str]:
         m, d, w = self.model, self.data, self._w
