@@ -359,3 +359,70 @@ def test_a_process_pool_of_compiled_workers_gives_the_serial_plain_histories(mon
     with make_executor(exp, kind="process", workers=2) as ex:
         compiled = [episode_digest(r) for r in ex.run(jobs)]
     assert compiled == plain
+
+
+def gym_episode(env, seed, actions):
+    """reset and the steps of ``actions`` until the episode ends: everything the env returned."""
+    out = [env.reset(seed=seed)]
+    for a in actions:
+        out.append(env.step(a))
+        if out[-1][2] or out[-1][3]:
+            break
+    return out
+
+
+def same_outputs(a, b):
+    import pickle
+
+    return pickle.dumps(a) == pickle.dumps(b)
+
+
+@pytest.mark.parametrize("options", [
+    {},
+    {"terminate_on_fall": False, "overrides": ["task.duration=3", "task.end_on_fall=false"]},
+    {"initial_noise": 0.05, "dtype": np.float64, "overrides": ["task.duration=3"]},
+])
+def test_the_gym_environment_steps_through_the_compiled_loop_bit_for_bit(monkeypatch, options):
+    from lccfw.gym import OneLegEquilibriumEnv
+
+    env = OneLegEquilibriumEnv(backend="mujoco", **options)
+    n, limit = env.task.n_steps, env.action_space.high
+    try:
+        for seed, scale in enumerate((0.05, 0.3, 1.0)):  # stands, staggers, falls
+            actions = np.random.default_rng(seed).uniform(-scale, scale, size=(n, limit.size)) * limit
+            monkeypatch.setenv("LCCFW_COMPILED", "0")
+            plain = gym_episode(env, seed, actions)
+            assert env._loop is None
+            monkeypatch.setenv("LCCFW_COMPILED", "1")
+            compiled = gym_episode(env, seed, actions)
+            assert env._loop is not None  # it ran compiled to the end
+            assert same_outputs(compiled, plain)  # observations, rewards, flags and infos
+            assert compiled[-1][4]["episode_cost"] == pytest.approx(-sum(step[1] for step in compiled[1:]) * env.reward_scale)
+            assert env.render() is None  # the last sample's observation is there (no render mode)
+    finally:
+        env.close()
+
+
+def test_a_diverging_gym_episode_is_the_plain_ones_and_is_judged_as_run_episode_judges_it(monkeypatch):
+    import mujoco
+
+    from lccfw.gym import OneLegEquilibriumEnv
+
+    mujoco.set_mju_user_warning(lambda message: None)
+    env = OneLegEquilibriumEnv(backend="mujoco", overrides=["task.duration=2", "task.physics_dt=0.032", "task.control_dt=0.032"])
+    try:
+        n, limit = env.task.n_steps, env.action_space.high
+        actions = np.tile(limit, (n, 1)) * np.array([1.0, -1.0, 1.0])[: limit.size]  # flat out: a joint blows up
+        monkeypatch.setenv("LCCFW_COMPILED", "0")
+        plain = gym_episode(env, 0, actions)
+        monkeypatch.setenv("LCCFW_COMPILED", "1")
+        compiled = gym_episode(env, 0, actions)
+        assert env._loop is None  # the compiled loop stopped at the step, the plain one took it
+        assert same_outputs(compiled, plain)
+        info = compiled[-1][4]
+        # check_state's blow-up, as run_episode words it, ends the episode and charges the rest
+        assert compiled[-1][2] and info["diverged"] and info["diverged"].startswith("a joint moved at")
+        assert len(compiled) - 1 < n and info["episode_cost"] == pytest.approx(-sum(step[1] for step in compiled[1:]))
+    finally:
+        env.close()
+        mujoco.set_mju_user_warning(None)

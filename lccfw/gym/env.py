@@ -14,7 +14,8 @@ from gymnasium import spaces
 from lccfw.config import load_config
 from lccfw.exceptions import InvalidConfig, LccfwError, ShapeError, SimulationError
 from lccfw.protocol import Experiment
-from lccfw.robot import InitialState, Observation
+from lccfw.episode import _below_floor
+from lccfw.robot import DIVERGENCE_COM_BELOW_FLOOR, InitialState, Observation, check_state, divergence_speeds
 
 __all__ = ["OneLegEquilibriumEnv"]
 
@@ -53,7 +54,9 @@ class OneLegEquilibriumEnv(gymnasium.Env[np.ndarray, np.ndarray]):
       ``lccfw.episode.run_episode`` computes it.
     - **Termination**: on a fall as the Pinocchio check judges it (a non-foot link on the floor, the
       CoM below its threshold, or the CoM outside the support polygon for ``fall.max_unsupported_s``),
-      or when the engine diverges. A fall that ends the episode charges every remaining sample as
+      or when the engine diverges (as ``run_episode`` judges it: an error of the engine, a state
+      :func:`~lccfw.robot.check_state` calls a blow-up, or the CoM below the floor; ``info["diverged"]``
+      words it). A fall that ends the episode charges every remaining sample as
       time on the ground in the last reward, so falling early never pays. With
       ``terminate_on_fall=False`` and ``task.end_on_fall=false`` the episode runs its full duration
       whatever happens (time on the ground then costs ``task.fall_penalty_per_s`` per second); with
@@ -65,6 +68,10 @@ class OneLegEquilibriumEnv(gymnasium.Env[np.ndarray, np.ndarray]):
     - **Rendering**: ``"rgb_array"`` (the backend's headless renderer, CoM and support polygon
       drawn) or ``"human"`` (the engine's window, refreshed every step; without a display the
       constructor raises :class:`~lccfw.exceptions.RenderError`).
+    - **Speed**: on a backend that offers :meth:`~lccfw.robot.Robot.command_loop` (MuJoCo with
+      the ``fast`` extra, as ``LCCFW_COMPILED`` allows: by default from a process's 50th episode)
+      a step runs compiled, the support margin too: the same numbers bit for bit, about 1.2 times
+      the engine's own step instead of 1.7 (docs/speed.md).
     - **Copies**: ``copy``, ``deepcopy`` and ``pickle`` are refused (:class:`LccfwError`): the
       engine's state cannot be shared or copied; make another env instead. After :meth:`close`,
       ``reset``, ``step`` and ``render`` raise :class:`LccfwError`.
@@ -157,6 +164,19 @@ class OneLegEquilibriumEnv(gymnasium.Env[np.ndarray, np.ndarray]):
         modes = [m for m in self.metadata["render_modes"] if m != "human" or _has_display()]
         self.metadata = {**self.metadata, "render_modes": modes, "render_fps": 1.0 / self.task.control_dt}
         self._start = exp.start_state(fixed_base=False)
+        # what a step reads, looked up once
+        self._max_speed = divergence_speeds(desc)
+        self._below_floor = -DIVERGENCE_COM_BELOW_FLOOR
+        self._loop = None
+        self._sampled: int | None = None
+        self._action_shape = self.action_space.shape
+        self._n_steps, self._dt = self.task.n_steps, self.robot.control_dt
+        self._max_unsupported = self.fall_checker.max_unsupported_s - 1e-12
+        com_model = self.fall_checker.com_model
+        self._com_at = com_model.com_at
+        self._cfg = com_model._neutral.copy()
+        self._theta_at = self.observation_index["q"].start + self._task_idx
+        self._dtheta_at = self.observation_index["dq"].start + self._task_idx
         self._obs: Observation | None = None
         self._done = True
         if render_mode == "human":
@@ -194,6 +214,15 @@ class OneLegEquilibriumEnv(gymnasium.Env[np.ndarray, np.ndarray]):
             q0 = np.clip(q0 + self.np_random.uniform(-self.initial_noise, self.initial_noise, q0.shape), lower, upper)
         state = InitialState(self._start.base_position.copy(), self._start.base_quat_xyzw.copy(), q0)
         obs = self.robot.reset(state, velocity_joints=self.action_joints)
+        self._state = state
+        self._commands = np.zeros((self._n_steps + 1, len(self.action_joints)))
+        # the backend's compiled loop where it offers one (MuJoCo with the fast extra): the same
+        # numbers as apply -> step -> observe, bit for bit; it writes each sample's observation
+        # row and Pinocchio configuration too
+        self._rows = np.zeros((self._n_steps + 1, self.observation_space.shape[0]))
+        self._loop = self.robot.command_loop(
+            self._n_steps, self._commands, configuration=(self._cfg, self.fall_checker.com_model._q_idx), rows=self._rows
+        )
         self._t = 0
         self._theta = [obs.q[self._task_idx]]
         self._dtheta = [obs.dq[self._task_idx]]
@@ -203,65 +232,87 @@ class OneLegEquilibriumEnv(gymnasium.Env[np.ndarray, np.ndarray]):
         self._diverged: str | None = None
         self._simulated: int | None = None  # samples simulated, when the episode ended at its fall
         self._done = False
-        status = self._record(obs)
+        status = self.fall_checker(obs)
+        self._record(obs, status, 0)
         self._pending = self._sample_cost(self._theta[-1], self._dtheta[-1], status.on_ground)
         if self._viewer is not None:
             self._show()
-        return self._observation(obs, status.com), self._info(obs, status)
+        return self._observation(obs, status.com), self._info(obs.contacts, status)
 
     def step(self, action: np.ndarray) -> tuple[np.ndarray, float, bool, bool, dict[str, Any]]:
-        self._check_open("step()")
-        if self._done:
+        if self._closed or self._done:
+            self._check_open("step()")
             raise LccfwError("the episode is over (terminated or truncated, or never reset): call reset() first")
         task = self.task
         a = np.asarray(action, dtype=np.float64)
-        if a.shape != self.action_space.shape:
-            raise ShapeError(f"the action must have shape {self.action_space.shape} (velocities of {', '.join(self.action_joints)}), got {a.shape}")
-        if not isfinite(sum(a.tolist())) and not np.all(np.isfinite(a)):  # (a finite sum: every entry is finite)
-            raise InvalidConfig(f"the action must be finite, got {a.tolist()}")
+        if a.shape != self._action_shape or not isfinite(sum(a.tolist())):  # (a finite sum: every entry is finite)
+            self._check_action(a)
         try:
-            self.robot.apply(a)
-            self.robot.step()
-            obs = self.robot.observe()
+            obs = self._advance(a)
         except SimulationError as exc:
             return self._diverge(str(exc))
-        self._t += 1
-        self._theta.append(obs.q[self._task_idx])
-        self._dtheta.append(obs.dq[self._task_idx])
-        status = self._record(obs)
-        cost = self._pending + self._sample_cost(self._theta[-1], self._dtheta[-1], status.on_ground)
+        t = self._t + 1
+        if obs is None:  # the compiled loop's sample: its Pinocchio configuration and observation row are written
+            row = self._rows[t]
+            com = self._com_at(self._cfg)
+            contacts = self._loop.contacts(t)  # type: ignore[union-attr]
+            status = self.fall_checker.judge(com, contacts, compiled=True)
+            theta, dtheta = row[self._theta_at], row[self._dtheta_at]
+        else:
+            status = self.fall_checker(obs)
+            com, contacts = status.com, obs.contacts
+            theta, dtheta = obs.q[self._task_idx], obs.dq[self._task_idx]
+        if com[2] < self._below_floor:  # a blow-up the engine does not report (as run_episode)
+            return self._diverge(_below_floor(com[2], obs.time if obs is not None else self._loop.sample(t)[0].time))  # type: ignore[union-attr]
+        self._t = t
+        self._theta.append(theta)
+        self._dtheta.append(dtheta)
+        self._record(obs, status, t)
+        cost = self._pending + self._sample_cost(theta, dtheta, status.on_ground)
         self._pending = 0.0
-        if self._fell and (self.terminate_on_fall or task.end_on_fall) and self._t < task.n_steps:
+        ends = self.terminate_on_fall or task.end_on_fall
+        if self._fell and ends and t < self._n_steps:
             cost += self._end_at_fall()
-        terminated = (self.terminate_on_fall or task.end_on_fall) and self._fell
-        truncated = self._t >= task.n_steps and not terminated
+        terminated = ends and self._fell
+        truncated = self._t >= self._n_steps and not terminated
         self._done = terminated or truncated
-        info = self._info(obs, status)
+        info = self._info(contacts, status)
         info["cost"] = float(cost)
         if self._done:
             info.update(self._episode_info())
         if self._viewer is not None:
             self._show()
-        return self._observation(obs, status.com), float(-cost / self.reward_scale), bool(terminated), bool(truncated), info
+        if obs is None:
+            row[-3:] = com
+            observation = row.astype(self.dtype)
+        else:
+            observation = self._observation(obs, com)
+        return observation, float(-cost / self.reward_scale), bool(terminated), bool(truncated), info
+
+    def _check_action(self, a: np.ndarray) -> None:
+        if a.shape != self._action_shape:
+            raise ShapeError(f"the action must have shape {self.action_space.shape} (velocities of {', '.join(self.action_joints)}), got {a.shape}")
+        if not np.all(np.isfinite(a)):
+            raise InvalidConfig(f"the action must be finite, got {a.tolist()}")
 
     def render(self) -> np.ndarray | None:
         """``rgb_array``: the current state drawn by the backend's renderer, with the CoM and the
         support polygon; ``human``: the engine's window shows it (it is refreshed at every step
         anyway) and None is returned; no render mode: None."""
         self._check_open("render()")
+        obs = self._observed()
         if self.render_mode == "human":
-            if self._obs is not None:
+            if obs is not None:
                 self._show()
             return None
         if self.render_mode != "rgb_array":
             return None
-        if self._obs is None:
+        if obs is None:
             raise LccfwError("render() needs a state: call reset() first")
         from lccfw.render import Overlay, Pose, draw_overlay
 
         if self._renderer is None:
             self._renderer = self.experiment.backend_cls.renderer(self.experiment.description, width=self.width, height=self.height)
-        obs = self._obs
         camera = self._camera(obs.base_position)
         image = self._renderer.render(Pose(obs.base_position, obs.base_quat_xyzw, obs.q), camera)
         model = self.fall_checker.com_model
@@ -299,25 +350,53 @@ class OneLegEquilibriumEnv(gymnasium.Env[np.ndarray, np.ndarray]):
     def _show(self) -> None:
         from lccfw.render import Pose
 
-        obs = self._obs
+        obs = self._observed()
         assert obs is not None and self._viewer is not None
         self._viewer.show(Pose(obs.base_position, obs.base_quat_xyzw, obs.q), obs.time)
 
     # -- helpers ----------------------------------------------------------------------------------
-    def _record(self, obs: Observation):
-        status = self.fall_checker(obs)
-        self._obs = obs
+    def _advance(self, a: np.ndarray) -> Observation | None:
+        """One control step with command ``a``: the new observation (checked as ``run_episode``
+        checks it: :func:`~lccfw.robot.check_state`), or None where the compiled loop took the
+        step (its sample is in ``self._rows``, ``self._cfg`` and the loop). Raises
+        :class:`SimulationError` where the engine diverged."""
+        loop, t = self._loop, self._t
+        robot = self.robot
+        if loop is not None:
+            self._commands[t] = a
+            if loop.run(t, t + 1) < 0:
+                return None
+            # a step the plain loop fails at (or no compiled loop after all): the episode so far
+            # again in the plain loop, which then takes this step and words its error
+            self._obs = self._observed()
+            self._loop = None
+            robot.reset(self._state, velocity_joints=self.action_joints)
+            for command in self._commands[:t]:
+                robot.apply(command)
+                robot.step()
+        robot.apply(a)
+        robot.step()
+        obs = robot.observe()
+        check_state(obs, self._max_speed)
+        return obs
+
+    def _observed(self) -> Observation | None:
+        """The last sample's observation (the compiled loop's is made when asked for)."""
+        if self._obs is None and self._loop is not None and self._sampled is not None:
+            self._obs = self._loop.sample(self._sampled)[0]
+        return self._obs
+
+    def _record(self, obs: Observation | None, status, t: int) -> None:
+        self._obs, self._sampled = obs, t
         self._last_margin = status.support_margin
         self._on_ground.append(bool(status.on_ground))
         self._unsupported_run = self._unsupported_run + 1 if status.unsupported else 0
-        longest = self._unsupported_run * self.robot.control_dt
-        self._fell = self._fell or status.on_ground or longest >= self.fall_checker.max_unsupported_s - 1e-12
-        return status
-
+        longest = self._unsupported_run * self._dt
+        self._fell = self._fell or status.on_ground or longest >= self._max_unsupported
     def _sample_cost(self, theta: np.ndarray, dtheta: np.ndarray, on_ground: bool) -> float:
         """One sample's share of the task cost (eq. 10 and the fall penalty), by the task's own formulas."""
         task = self.task
-        return task.sample_cost(theta, dtheta) + task.fall_penalty(self.robot.control_dt if on_ground else 0.0)
+        return task.sample_cost(theta, dtheta) + task.fall_penalty(self._dt if on_ground else 0.0)
 
     def _end_at_fall(self) -> float:
         """The episode fell: it ends here, and (as ``run_episode`` with ``task.end_on_fall``) every
@@ -347,10 +426,10 @@ class OneLegEquilibriumEnv(gymnasium.Env[np.ndarray, np.ndarray]):
         self._fell, self._diverged, self._done = True, message, True
         cost += self._pending
         self._pending = 0.0
-        obs = self._obs
+        obs = self._observed()
         assert obs is not None
         status = self.fall_checker(obs)
-        info = self._info(obs, status)
+        info = self._info(obs.contacts, status)
         info["cost"] = float(cost)
         info.update(self._episode_info())
         return self._observation(obs, status.com), float(-cost / self.reward_scale), True, False, info
@@ -358,13 +437,13 @@ class OneLegEquilibriumEnv(gymnasium.Env[np.ndarray, np.ndarray]):
     def _observation(self, obs: Observation, com: np.ndarray) -> np.ndarray:
         return np.concatenate([obs.q, obs.dq, obs.base_position, obs.base_quat_xyzw, com]).astype(self.dtype)
 
-    def _info(self, obs: Observation, status) -> dict[str, Any]:
+    def _info(self, contacts: frozenset[str], status) -> dict[str, Any]:
         return {
-            "time": float(self._t * self.robot.control_dt),
+            "time": float(self._t * self._dt),
             "on_ground": bool(status.on_ground),
             "unsupported": bool(status.unsupported),
             "support_margin": float(status.support_margin),
-            "contacts": sorted(obs.contacts),
+            "contacts": sorted(contacts),
             "fell": bool(self._fell),
         }
 
