@@ -27,7 +27,8 @@ Benchmarks:
                    and the fall check alone on the episode's observations, added and judged as the
                    episode does it (direct_share of the episode)
   reset            one ``robot.reset`` of the standing start (lccfw_s; no raw reference)
-  env_step         a Gymnasium env step (lccfw.gym) against the raw engine step of its command
+  env_step         a Gymnasium env step (lccfw.gym) against the raw engine step of its command;
+                   ``loop``: whether the backend's compiled command loop ran it (MuJoCo with numba)
   executor         evaluations per second of each executor and worker count (raw_s: serial's time
                    per episode; efficiency against serial, and vs_process for Ray against the pool)
   to_goal          evaluations and wall time of the protocol run to the goal configuration (serial)
@@ -351,7 +352,8 @@ def bench_env_step(backend: str, args: argparse.Namespace) -> Iterator[dict]:
 
     raw = RawLoop(env.robot, env._start, env.action_joints, actions)
     r, o, ratio = side_by_side(raw, ours, args.repeats)
-    yield dict(name="env_step", backend=backend, raw_s=r / n, lccfw_s=o / n, ratio=ratio, steps=n)
+    loop = "compiled" if env._loop is not None else "plain"  # the backend's command loop ran the last episode
+    yield dict(name="env_step", backend=backend, raw_s=r / n, lccfw_s=o / n, ratio=ratio, steps=n, loop=loop)
     env.close()
 
 
