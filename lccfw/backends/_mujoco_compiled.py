@@ -58,6 +58,7 @@ AUTO_AFTER_EPISODES = 50
 
 _lock = threading.Lock()
 _kernel = None  # the compiled block function, once built
+_packed = None  # the same with its arrays by address (the command loop's, called once per step)
 _reason: str | None = None  # why there is none, once known
 _asked = 0  # the episodes that asked so far (auto)
 
@@ -85,11 +86,11 @@ def offered() -> bool:
 def unavailable() -> str | None:
     """Why the compiled loop cannot run here (None: it can). The first call prepares it; numba
     compiles it in the first :meth:`CompiledLoop.run` (a failure there gives up, see ``run``)."""
-    global _kernel, _reason
+    global _kernel, _packed, _reason
     with _lock:
         if _kernel is None and _reason is None:
             try:
-                _kernel = _build()
+                _kernel, _packed = _build()
             except _Unavailable as exc:
                 _reason = str(exc)
     return _reason
@@ -166,6 +167,29 @@ def _build():
 
     lo_z, hi_z = DIVERGENCE_BOX_Z
     box_xy = DIVERGENCE_BOX_XY
+
+    from numba.core import cgutils, types
+
+    @numba.extending.intrinsic
+    def pointer(typingctx, address):
+        """An int64 address as a void pointer (for numba.carray)."""
+        def codegen(context, builder, signature, args):
+            return builder.inttoptr(args[0], cgutils.voidptr_t)
+
+        return types.voidptr(types.int64), codegen
+
+    # (one element of an address array each, not its index: numba would compile a copy per literal index)
+    @numba.njit(cache=False, inline="always")
+    def floats(address, size):
+        return numba.carray(pointer(address), size, np.float64)
+
+    @numba.njit(cache=False, inline="always")
+    def indices(address, size):
+        return numba.carray(pointer(address), size, np.int64)
+
+    @numba.njit(cache=False, inline="always")
+    def table(address, rows, columns):
+        return numba.carray(pointer(address), (rows, columns), np.float64)
 
     @numba.njit(cache=False)
     def block(m, d, qpos, qvel, act, ctrl, warnings, geom_z, near_z, floor, distmax, fromto, targets, gains, w, mix, limits,
@@ -253,7 +277,31 @@ def _build():
                     cfg[7 + k] = qpos[cfg_at[k]]
         return -1
 
-    return block
+
+    @numba.njit(cache=False)
+    def packed(address, size, step, ints, distmax, t0, t1):
+        """``block`` with its arrays given by ``address`` (with each one's length or rows in
+        ``size``, and its columns, or the step between the elements of a strided vector, in
+        ``step``) in CompiledLoop.__init__'s order, its integers in ``ints``: numba unboxes four
+        arrays per call instead of thirty-two, a few microseconds less per call (a step of the
+        Gymnasium env; an episode's blocks call ``block`` itself, whose compilation is a second
+        shorter)."""
+        m, d, floor, fromto, mix, free, nstep, given = ints[0], ints[1], ints[2], ints[3], ints[4] != 0, ints[5] != 0, ints[6], ints[7] != 0
+        qpos, qvel, act, ctrl = floats(address[0], size[0]), floats(address[1], size[1]), floats(address[2], size[2]), floats(address[3], size[3])
+        warnings = numba.carray(pointer(address[4]), (size[4] - 1) * step[4] + 1 if size[4] else 0, np.int32)[::step[4]]
+        geom_z = numba.carray(pointer(address[5]), (size[5] - 1) * step[5] + 1 if size[5] else 0, np.float64)[::step[5]]
+        near_z, targets, gains, w = floats(address[6], size[6]), floats(address[7], size[7]), floats(address[8], size[8]), table(address[9], size[9], step[9])
+        limits, task_q, joint_v, act_at = floats(address[10], size[10]), indices(address[11], size[11]), indices(address[12], size[12]), indices(address[13], size[13])
+        actadr, lead, max_speed, pid = indices(address[14], size[14]), floats(address[15], size[15]), floats(address[16], size[16]), table(address[17], size[17], step[17])
+        u, v, c, xyzw_at, quat = floats(address[18], size[18]), floats(address[19], size[19]), floats(address[20], size[20]), indices(address[21], size[21]), floats(address[22], size[22])
+        cfg, cfg_at, rows, rows_at = floats(address[23], size[23]), indices(address[24], size[24]), table(address[25], size[25], step[25]), indices(address[26], size[26])
+        out_q, out_v, norms, command = table(address[27], size[27], step[27]), table(address[28], size[28], step[28]), floats(address[30], size[30]), table(address[31], size[31], step[31])
+        touching = numba.carray(pointer(address[29]), (size[29], step[29]), np.bool_)
+        return block(m, d, qpos, qvel, act, ctrl, warnings, geom_z, near_z, floor, distmax, fromto, targets, gains, w, mix, limits,
+                     task_q, joint_v, act_at, actadr, lead, max_speed, free, nstep, pid, u, v, c, xyzw_at, quat, given, cfg, cfg_at, rows, rows_at,
+                     t0, t1, out_q, out_v, touching, norms, command)
+
+    return block, packed
 
 
 class CompiledLoop:
@@ -276,16 +324,6 @@ class CompiledLoop:
         n = robot._vel_act.size
         given = layers is None
         mix = not given and len(layers) == 2
-        self._head = (
-            m._address, d._address, d.qpos, d.qvel, d.act, d.ctrl, w.warnings[_DIVERGENCE_SLICE], w.geom_z, w.near_z, w.floor,
-            CONTACT_DISTANCE, w.fromto.ctypes.data, np.zeros(n) if given else np.asarray(targets, dtype=float),
-            np.zeros(3 * n) if given else np.ascontiguousarray(layers[0].params, dtype=float),
-            np.ascontiguousarray(layers[1].params.reshape(n, n) if mix else np.eye(n), dtype=float), mix,
-            robot._vel_limit, robot._vel_qadr.astype(np.int64), w.vadr.astype(np.int64), robot._vel_act.astype(np.int64),
-            robot._vel_actadr.astype(np.int64), robot._windup, divergence_speeds(robot.description), not robot._fixed, robot.substeps,
-            np.zeros((2, n)), np.zeros(n), np.zeros(n), np.zeros(n), _QPOS_XYZW.astype(np.int64), np.zeros(4), given,
-            *self._writes(robot, configuration, rows),
-        )
         self._q = np.empty((n_steps + 1, d.qpos.size))
         self._v = np.empty((n_steps + 1, d.qvel.size))
         self._q[0], self._v[0] = d.qpos, d.qvel  # sample 0: the reset's state
@@ -306,10 +344,39 @@ class CompiledLoop:
         if self._fixed:
             self._base = m.body_pos[w.base_body].copy()
             self._base_xyzw = m.body_quat[w.base_body][_XYZW]
+        f8, i8 = np.float64, np.int64
+        arrays = (  # the kernel's arrays in block's order, with their dtypes
+            (d.qpos, f8), (d.qvel, f8), (d.act, f8), (d.ctrl, f8), (w.warnings[_DIVERGENCE_SLICE], np.int32), (w.geom_z, f8),
+            (w.near_z, f8), (np.zeros(n) if given else np.array(targets, dtype=f8), f8),
+            (np.zeros(3 * n) if given else np.array(layers[0].params, dtype=f8), f8),
+            (np.array(layers[1].params.reshape(n, n) if mix else np.eye(n), dtype=f8), f8), (robot._vel_limit, f8),
+            (robot._vel_qadr.astype(i8), i8), (w.vadr.astype(i8), i8), (robot._vel_act.astype(i8), i8), (robot._vel_actadr.astype(i8), i8),
+            (robot._windup, f8), (divergence_speeds(robot.description), f8), (np.zeros((2, n)), f8), (np.zeros(n), f8), (np.zeros(n), f8),
+            (np.zeros(n), f8), (_QPOS_XYZW.astype(i8), i8), (np.zeros(4), f8), *self._writes(robot, configuration, rows),
+            (self._q, f8), (self._v, f8), (self._touching, np.bool_), (self._norms, f8), (command, f8),
+        )
+        ints = (m._address, d._address, w.floor, w.fromto.ctypes.data, mix, not robot._fixed, robot.substeps, given)
+        self._given = given
+        if not given:  # block's arguments, in its order
+            a = [array for array, _ in arrays]
+            self._head = (*ints[:2], *a[:7], ints[2], CONTACT_DISTANCE, ints[3], *a[7:10], mix, *a[10:17], not robot._fixed, robot.substeps,
+                          *a[17:23], given, *a[23:27])
+            return
+        # the command loop runs one step per call: its arrays by address (_packed)
+        self._keep = [array for array, _ in arrays]  # the addresses below are theirs: they must outlive the loop
+        self._address = np.array([array.ctypes.data for array, _ in arrays], dtype=np.int64)
+        self._size = np.array([array.shape[0] for array, _ in arrays], dtype=np.int64)
+        self._step = np.array([array.shape[1] if array.ndim == 2 else array.strides[0] // array.itemsize for array, _ in arrays], dtype=np.int64)
+        for k, (array, dtype) in enumerate(arrays):
+            strided = k in (4, 5)  # the warning counters and the geoms' heights: views with a step
+            if array.dtype != dtype or not (strided or array.flags.c_contiguous) or array.ndim not in (1, 2) or array.strides[-1] % array.itemsize:
+                raise ValueError(f"compiled loop: array {k} is {array.dtype} {array.shape} {array.strides}, not a contiguous {np.dtype(dtype)} array")
+        self._ints = np.array(ints, dtype=np.int64)
+        self._distance = CONTACT_DISTANCE
 
     @staticmethod
-    def _writes(robot, configuration, rows) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-        """The kernel's ``cfg, cfg_at, rows, rows_at`` (see :meth:`MuJoCoRobot.command_loop`)."""
+    def _writes(robot, configuration, rows) -> tuple[tuple[np.ndarray, type], ...]:
+        """The kernel's ``cfg, cfg_at, rows, rows_at`` with their dtypes (see :meth:`MuJoCoRobot.command_loop`)."""
         from lccfw.backends.mujoco_ import _QPOS_XYZW
 
         w = robot._w
@@ -323,7 +390,7 @@ class CompiledLoop:
             nq = robot.data.qpos.size
             out_at = np.concatenate([w.qadr, nq + w.vadr, [0, 1, 2], _QPOS_XYZW]).astype(np.int64)
             out = rows
-        return cfg, cfg_at, out, out_at
+        return (cfg, np.float64), (cfg_at, np.int64), (out, np.float64), (out_at, np.int64)
 
     def contacts(self, t: int) -> frozenset[str]:
         """Sample ``t``'s contact set, as ``observe()`` reports it."""
@@ -336,7 +403,10 @@ class CompiledLoop:
         """Simulate control steps ``t0 .. t1-1`` (sample ``t0`` simulated already). Returns -1, or
         the step where the plain loop would raise an error (the block stops there)."""
         try:
-            status = int(_kernel(*self._head, t0, t1, self._q, self._v, self._touching, self._norms, self._command))
+            if self._given:
+                status = int(_packed(self._address, self._size, self._step, self._ints, self._distance, t0, t1))
+            else:
+                status = int(_kernel(*self._head, t0, t1, self._q, self._v, self._touching, self._norms, self._command))
         except Exception as exc:  # numba failed to compile it (it raises nothing once compiled)
             _give_up(f"numba could not compile it ({type(exc).__name__}: {str(exc).splitlines()[0] if str(exc) else ''})")
             return t0  # nothing simulated: the episode runs in the plain loop
