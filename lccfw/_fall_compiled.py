@@ -27,7 +27,7 @@ import warnings
 
 import numpy as np
 
-__all__ = ["margin", "numpy_openblas"]
+__all__ = ["buffers", "margin", "numpy_openblas"]
 
 _lock = threading.Lock()
 _function = None
@@ -42,10 +42,20 @@ def numpy_openblas() -> ctypes.CDLL | None:
 
 
 def margin():
-    """The compiled support margin ``f(px, py, soles, placements, feet, corners, points, stack)``
-    (its arguments: see ``support`` in :func:`_build`; :meth:`lccfw.com.FallChecker.judge` calls
-    it), or None where it cannot run (:func:`unavailable`)."""
+    """The compiled support margin ``f(com, feet, buffer, stack)`` (its arguments: see ``support``
+    in :func:`_build` and :func:`buffers`; :meth:`lccfw.com.FallChecker.judge` calls it), or None
+    where it cannot run (:func:`unavailable`)."""
     return _function if unavailable() is None else None
+
+
+def buffers(soles: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The compiled margin's ``buffer`` and ``stack`` for a robot whose F feet have the sole
+    corners ``soles`` (F, 4, 3) in their frames, and the view of ``buffer`` that takes the
+    placements of the feet's frames (F, 4, 4)."""
+    n_feet = len(soles)
+    buffer = np.zeros(48 * n_feet)
+    buffer[:12 * n_feet] = np.asarray(soles, dtype=float).ravel()
+    return buffer, np.zeros((2, 4 * n_feet + 1), dtype=np.int64), buffer[12 * n_feet:28 * n_feet].reshape(n_feet, 4, 4)
 
 
 def unavailable() -> str | None:
@@ -104,11 +114,19 @@ def _build():
         return height
 
     @numba.njit(cache=False)
-    def support(px, py, soles, placements, feet, corners, points, stack):
-        """``support_margin((px, py), corners of the feet)`` (``feet``: their indices into ``soles``
-        (F, 4, 3) and ``placements`` (F, 4, 4), in the fall check's order), or NaN where it hands
-        the case to signed_distance_to_polygon. ``corners`` (4F, 3), ``points`` (4F, 2) and
-        ``stack`` (2, 4F + 1) are scratch."""
+    def support(com, feet, buffer, stack):
+        """``support_margin(com[:2], corners of the feet)`` (``feet``: their indices, in the fall
+        check's order), or NaN where it hands the case to signed_distance_to_polygon. ``buffer``
+        holds, for the F feet of the robot, the soles' corners in their frames (F, 4, 3), the
+        placements of the feet's frames (F, 4, 4), and scratch (the corners in the world (4F, 3),
+        the points (4F, 2)); ``stack`` (2, 4F + 1) is scratch too. (Two arrays instead of six: a
+        call costs a few tenths of a microsecond less.)"""
+        n_feet = buffer.size // 48
+        soles = buffer[:12 * n_feet].reshape(n_feet, 4, 3)
+        placements = buffer[12 * n_feet:28 * n_feet].reshape(n_feet, 4, 4)
+        corners = buffer[28 * n_feet:40 * n_feet].reshape(4 * n_feet, 3)
+        points = buffer[40 * n_feet:48 * n_feet].reshape(4 * n_feet, 2)
+        px, py = com[0], com[1]
         k = 4 * feet.size
         for a in range(feet.size):
             j = feet[a]

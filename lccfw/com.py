@@ -272,7 +272,7 @@ class FallChecker:
         self.max_unsupported_s = float(max_unsupported_s)
         self._feet_of: dict[frozenset[str], tuple[list[str], list[tuple[int, int]], np.ndarray, bool]] = {}
         self._kernel = None  # the compiled margin, once it runs
-        self._soles: np.ndarray | None = None  # its arrays
+        self._buffer: np.ndarray | None = None  # its arrays
 
     def __call__(self, obs: Observation, *, quat_norm: float | None = None, compiled: bool = False) -> FallStatus:
         """The fall status of one state. ``quat_norm``: see :meth:`CenterOfMassModel.configuration`;
@@ -291,12 +291,12 @@ class FallChecker:
         if not names:
             margin = -np.inf
         elif compiled and (kernel := self._kernel or self._compiled()) is not None:
-            model = self.com_model
+            pmodel, pdata = self._pinocchio
             placements = self._placements
             for j, frame in frames:
-                placements[j] = _frame_placement(model.model, model.data, frame).homogeneous
+                placements[j] = _frame_placement(pmodel, pdata, frame).homogeneous
             try:
-                margin = kernel(com[0], com[1], self._soles, placements, indices, *self._scratch)
+                margin = kernel(com, indices, self._buffer, self._stack)
             except Exception as exc:  # numba failed to compile it (it raises nothing once compiled)
                 from lccfw import _fall_compiled
 
@@ -328,12 +328,10 @@ class FallChecker:
         from lccfw import _fall_compiled
 
         kernel = _fall_compiled.margin()
-        if kernel is not None and self._soles is None:
-            order = sorted(self.feet)
-            self._soles = np.ascontiguousarray([self.com_model._sole_corners[f] for f in order], dtype=float).reshape(len(order), 4, 3)
-            self._placements = np.zeros((len(order), 4, 4))
-            k = 4 * len(order)
-            self._scratch = (np.zeros((k, 3)), np.zeros((k, 2)), np.zeros((2, k + 1), dtype=np.int64))
+        if kernel is not None and self._buffer is None:
+            soles = np.array([self.com_model._sole_corners[f] for f in sorted(self.feet)], dtype=float).reshape(-1, 4, 3)
+            self._buffer, self._stack, self._placements = _fall_compiled.buffers(soles)
+            self._pinocchio = (self.com_model.model, self.com_model.data)
         self._kernel = kernel
         return kernel
 

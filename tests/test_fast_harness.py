@@ -641,5 +641,5 @@ def test_the_compiled_support_margin_is_the_python_ones_bit_for_bit(robot):
         _, frames, indices, _ = checker._feet_in(contacts)
         for j, frame in frames:
             checker._placements[j] = pin.updateFramePlacement(model.model, model.data, frame).homogeneous
-        handed_over += bool(np.isnan(kernel(0.0, 0.0, checker._soles, checker._placements, indices, *checker._scratch)))
+        handed_over += bool(np.isnan(kernel(np.zeros(3), indices, checker._buffer, checker._stack)))
     assert compared == 6 * len(states) and handed_over == 2
