@@ -426,3 +426,52 @@ def test_a_diverging_gym_episode_is_the_plain_ones_and_is_judged_as_run_episode_
     finally:
         env.close()
         mujoco.set_mju_user_warning(None)
+
+
+def test_a_command_loop_numba_cannot_compile_leaves_the_gym_env_on_the_plain_step_with_one_warning(monkeypatch):
+    from lccfw.backends import _mujoco_compiled
+    from lccfw.gym import OneLegEquilibriumEnv
+
+    def broken(*args):
+        raise TypeError("No implementation of function <built-in function mj_step> found for signature")
+
+    env = OneLegEquilibriumEnv(backend="mujoco", overrides=["task.duration=1"])
+    try:
+        n, limit = env.task.n_steps, env.action_space.high
+        actions = np.random.default_rng(5).uniform(-0.3, 0.3, size=(n, limit.size)) * limit
+        monkeypatch.setenv("LCCFW_COMPILED", "0")
+        plain = gym_episode(env, 0, actions)
+        monkeypatch.setenv("LCCFW_COMPILED", "1")
+        env.reset(seed=0)
+        assert env._loop is not None
+        monkeypatch.setattr(_mujoco_compiled, "_packed", broken)
+        monkeypatch.setattr(_mujoco_compiled, "_reason", None)
+        with pytest.warns(RuntimeWarning, match="plain loop: numba could not compile it .TypeError: No implementation"):
+            compiled = gym_episode(env, 0, actions)
+        assert same_outputs(compiled, plain) and env._loop is None
+        env.reset(seed=0)
+        assert env._loop is None  # and no more tries
+    finally:
+        env.close()
+
+
+def test_a_support_margin_numba_cannot_compile_is_computed_in_python_with_one_warning(monkeypatch):
+    from lccfw import _fall_compiled
+    from lccfw.com import FallChecker
+    from lccfw.robot import load_description
+
+    def broken(*args):
+        raise TypeError("No implementation of function <built-in function hypot> found for signature")
+
+    description = load_description("humanoid25")
+    checker = FallChecker(description)
+    com = checker.com_model.com(description.standing_base_position, np.array([0.0, 0.0, 0.0, 1.0]), description.standing_q())
+    feet = frozenset(checker.feet)
+    expected = checker.judge(com, feet)
+    monkeypatch.setattr(_fall_compiled, "_function", broken)
+    monkeypatch.setattr(_fall_compiled, "_reason", None)
+    with pytest.warns(RuntimeWarning, match="support margins in Python: numba could not compile it .TypeError"):
+        got = checker.judge(com, feet, compiled=True)
+    assert got.support_margin == expected.support_margin > 0
+    assert checker.judge(com, feet, compiled=True).support_margin == expected.support_margin  # in Python from now on
+    assert _fall_compiled.margin() is None
