@@ -13,6 +13,11 @@ base's quaternion (through numpy's ``cblas_ddot``, as the fall check's ``configu
 it); the episode then judges the samples in Python as it judges those of its own loop (the fall
 check needs Pinocchio).
 
+:meth:`MuJoCoRobot.command_loop` returns one that applies the caller's commands instead (the
+Gymnasium env's agent's, one step per call): it also writes each sample's observation row and its
+Pinocchio configuration, and takes its arrays by address (``packed``: numba unboxes four arrays
+per call instead of thirty-two).
+
 Every result is the plain loop's bit for bit (``tests/test_compiled_loop.py`` runs both). Anything
 the compiled loop does not word itself (a diverged step, a state or command that fails a check)
 makes it report the step, and :func:`lccfw.episode.run_episode` runs the episode again in Python,
@@ -179,15 +184,15 @@ def _build():
         return types.voidptr(types.int64), codegen
 
     # (one element of an address array each, not its index: numba would compile a copy per literal index)
-    @numba.njit(cache=False, inline="always")
+    @numba.njit(cache=False)
     def floats(address, size):
         return numba.carray(pointer(address), size, np.float64)
 
-    @numba.njit(cache=False, inline="always")
+    @numba.njit(cache=False)
     def indices(address, size):
         return numba.carray(pointer(address), size, np.int64)
 
-    @numba.njit(cache=False, inline="always")
+    @numba.njit(cache=False)
     def table(address, rows, columns):
         return numba.carray(pointer(address), (rows, columns), np.float64)
 
@@ -277,7 +282,6 @@ def _build():
                     cfg[7 + k] = qpos[cfg_at[k]]
         return -1
 
-
     @numba.njit(cache=False)
     def packed(address, size, step, ints, distmax, t0, t1):
         """``block`` with its arrays given by ``address`` (with each one's length or rows in
@@ -286,17 +290,18 @@ def _build():
         arrays per call instead of thirty-two, a few microseconds less per call (a step of the
         Gymnasium env; an episode's blocks call ``block`` itself, whose compilation is a second
         shorter)."""
+        a, n, k = address, size, step
         m, d, floor, fromto, mix, free, nstep, given = ints[0], ints[1], ints[2], ints[3], ints[4] != 0, ints[5] != 0, ints[6], ints[7] != 0
-        qpos, qvel, act, ctrl = floats(address[0], size[0]), floats(address[1], size[1]), floats(address[2], size[2]), floats(address[3], size[3])
-        warnings = numba.carray(pointer(address[4]), (size[4] - 1) * step[4] + 1 if size[4] else 0, np.int32)[::step[4]]
-        geom_z = numba.carray(pointer(address[5]), (size[5] - 1) * step[5] + 1 if size[5] else 0, np.float64)[::step[5]]
-        near_z, targets, gains, w = floats(address[6], size[6]), floats(address[7], size[7]), floats(address[8], size[8]), table(address[9], size[9], step[9])
-        limits, task_q, joint_v, act_at = floats(address[10], size[10]), indices(address[11], size[11]), indices(address[12], size[12]), indices(address[13], size[13])
-        actadr, lead, max_speed, pid = indices(address[14], size[14]), floats(address[15], size[15]), floats(address[16], size[16]), table(address[17], size[17], step[17])
-        u, v, c, xyzw_at, quat = floats(address[18], size[18]), floats(address[19], size[19]), floats(address[20], size[20]), indices(address[21], size[21]), floats(address[22], size[22])
-        cfg, cfg_at, rows, rows_at = floats(address[23], size[23]), indices(address[24], size[24]), table(address[25], size[25], step[25]), indices(address[26], size[26])
-        out_q, out_v, norms, command = table(address[27], size[27], step[27]), table(address[28], size[28], step[28]), floats(address[30], size[30]), table(address[31], size[31], step[31])
-        touching = numba.carray(pointer(address[29]), (size[29], step[29]), np.bool_)
+        qpos, qvel, act, ctrl = floats(a[0], n[0]), floats(a[1], n[1]), floats(a[2], n[2]), floats(a[3], n[3])
+        warnings = numba.carray(pointer(a[4]), (n[4] - 1) * k[4] + 1 if n[4] else 0, np.int32)[::k[4]]
+        geom_z = numba.carray(pointer(a[5]), (n[5] - 1) * k[5] + 1 if n[5] else 0, np.float64)[::k[5]]
+        near_z, targets, gains, w = floats(a[6], n[6]), floats(a[7], n[7]), floats(a[8], n[8]), table(a[9], n[9], k[9])
+        limits, task_q, joint_v, act_at = floats(a[10], n[10]), indices(a[11], n[11]), indices(a[12], n[12]), indices(a[13], n[13])
+        actadr, lead, max_speed, pid = indices(a[14], n[14]), floats(a[15], n[15]), floats(a[16], n[16]), table(a[17], n[17], k[17])
+        u, v, c, xyzw_at, quat = floats(a[18], n[18]), floats(a[19], n[19]), floats(a[20], n[20]), indices(a[21], n[21]), floats(a[22], n[22])
+        cfg, cfg_at, rows, rows_at = floats(a[23], n[23]), indices(a[24], n[24]), table(a[25], n[25], k[25]), indices(a[26], n[26])
+        out_q, out_v, norms, command = table(a[27], n[27], k[27]), table(a[28], n[28], k[28]), floats(a[30], n[30]), table(a[31], n[31], k[31])
+        touching = numba.carray(pointer(a[29]), (n[29], k[29]), np.bool_)
         return block(m, d, qpos, qvel, act, ctrl, warnings, geom_z, near_z, floor, distmax, fromto, targets, gains, w, mix, limits,
                      task_q, joint_v, act_at, actadr, lead, max_speed, free, nstep, pid, u, v, c, xyzw_at, quat, given, cfg, cfg_at, rows, rows_at,
                      t0, t1, out_q, out_v, touching, norms, command)
@@ -426,16 +431,14 @@ class CompiledLoop:
         """Samples ``a .. b-1`` as the backend's ``observe()`` reports them."""
         from lccfw.robot import Samples
 
-        w, sets = self._world, self._contacts
         for t in range(a, b):
-            if sets[t] is None:
-                sets[t] = self._links_of(self._touching[t])
-        qpos = self._q[a:b]
+            self.contacts(t)
+        w, qpos = self._world, self._q[a:b]
         if self._fixed:
             pos, xyzw = np.tile(self._base, (b - a, 1)), np.tile(self._base_xyzw, (b - a, 1))
         else:
             pos, xyzw = qpos[:, 0:3], qpos[:, self._xyzw]
-        return Samples(self._times[a:b], qpos[:, w.q_at], self._v[a:b][:, w.dq_at], pos, xyzw, sets[a:b], None if self._fixed else self._norms[a:b])
+        return Samples(self._times[a:b], qpos[:, w.q_at], self._v[a:b][:, w.dq_at], pos, xyzw, self._contacts[a:b], None if self._fixed else self._norms[a:b])
 
     def _links_of(self, touching: np.ndarray) -> frozenset[str]:
         """The links of the geoms flagged in a sample's row of floor contacts (one set per pattern)."""

@@ -393,6 +393,7 @@ class OneLegEquilibriumEnv(gymnasium.Env[np.ndarray, np.ndarray]):
         self._unsupported_run = self._unsupported_run + 1 if status.unsupported else 0
         longest = self._unsupported_run * self._dt
         self._fell = self._fell or status.on_ground or longest >= self._max_unsupported
+
     def _sample_cost(self, theta: np.ndarray, dtheta: np.ndarray, on_ground: bool) -> float:
         """One sample's share of the task cost (eq. 10 and the fall penalty), by the task's own formulas."""
         task = self.task
