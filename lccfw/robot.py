@@ -686,6 +686,8 @@ class BlockLoop(Protocol):
         """Samples ``a .. b-1`` (sample 0 is the reset's; at most the last one simulated), row by
         row what ``observe()`` reports for each."""
 
+    # a command loop (Robot.command_loop), which its caller reads one sample at a time, also has:
+
     def contacts(self, t: int) -> frozenset[str]:
         """Sample ``t``'s contact set (``Observation.contacts``)."""
 
