@@ -107,10 +107,14 @@ class CenterOfMassModel:
         cfg = self.configuration(base_position, base_quat_xyzw, q, norm)
         return pin.centerOfMass(self.model, self.data, cfg).copy()
 
-    def com_at(self, cfg: np.ndarray) -> np.ndarray:
+    def com_at(self, cfg: np.ndarray, out: np.ndarray | None = None) -> np.ndarray:
         """World CoM [m] of a Pinocchio configuration built as :meth:`configuration` builds it
-        (:meth:`com` of that state)."""
-        return pin.centerOfMass(self.model, self.data, cfg).copy()
+        (:meth:`com` of that state), in ``out`` (3,) where given."""
+        com = pin.centerOfMass(self.model, self.data, cfg)
+        if out is None:
+            return com.copy()
+        out[:] = com
+        return out
 
     def sole_corners(self, foot: str) -> np.ndarray:
         """World positions (4, 3) of a foot's sole corners, from the last :meth:`com` call."""

@@ -171,6 +171,7 @@ class OneLegEquilibriumEnv(gymnasium.Env[np.ndarray, np.ndarray]):
         self._sampled: int | None = None
         self._action_shape = self.action_space.shape
         self._n_steps, self._dt = self.task.n_steps, self.robot.control_dt
+        self._penalty, self._no_penalty = self.task.fall_penalty(self._dt), self.task.fall_penalty(0.0)  # a sample's, on the ground or not
         self._max_unsupported = self.fall_checker.max_unsupported_s - 1e-12
         com_model = self.fall_checker.com_model
         self._com_at = com_model.com_at
@@ -254,7 +255,7 @@ class OneLegEquilibriumEnv(gymnasium.Env[np.ndarray, np.ndarray]):
         t = self._t + 1
         if obs is None:  # the compiled loop's sample: its Pinocchio configuration and observation row are written
             row = self._rows[t]
-            com = self._com_at(self._cfg)
+            com = self._com_at(self._cfg, row[-3:])  # the CoM straight into the observation row
             contacts = self._loop.contacts(t)  # type: ignore[union-attr]
             status = self.fall_checker.judge(com, contacts, compiled=True)
             theta, dtheta = row[self._theta_at], row[self._dtheta_at]
@@ -283,7 +284,6 @@ class OneLegEquilibriumEnv(gymnasium.Env[np.ndarray, np.ndarray]):
         if self._viewer is not None:
             self._show()
         if obs is None:
-            row[-3:] = com
             observation = row.astype(self.dtype)
         else:
             observation = self._observation(obs, com)
@@ -396,8 +396,7 @@ class OneLegEquilibriumEnv(gymnasium.Env[np.ndarray, np.ndarray]):
 
     def _sample_cost(self, theta: np.ndarray, dtheta: np.ndarray, on_ground: bool) -> float:
         """One sample's share of the task cost (eq. 10 and the fall penalty), by the task's own formulas."""
-        task = self.task
-        return task.sample_cost(theta, dtheta) + task.fall_penalty(self._dt if on_ground else 0.0)
+        return self.task.sample_cost(theta, dtheta) + (self._penalty if on_ground else self._no_penalty)
 
     def _end_at_fall(self) -> float:
         """The episode fell: it ends here, and (as ``run_episode`` with ``task.end_on_fall``) every
