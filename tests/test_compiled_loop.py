@@ -475,3 +475,22 @@ def test_a_support_margin_numba_cannot_compile_is_computed_in_python_with_one_wa
     assert got.support_margin == expected.support_margin > 0
     assert checker.judge(com, feet, compiled=True).support_margin == expected.support_margin  # in Python from now on
     assert _fall_compiled.margin() is None
+
+
+def test_a_loop_refuses_steps_outside_its_episode_and_rows_too_narrow_for_an_observation():
+    # the kernel writes without bounds checks: the loop checks the steps and the arrays it is given
+    ev = evaluator("task.duration=0.32")
+    try:
+        n_steps, robot = ev.experiment.task.n_steps, ev.robot
+        robot.reset(ev._starts[False], velocity_joints=ev.experiment.task.joints)
+        command = np.zeros((n_steps + 1, len(ev.experiment.task.joints)))
+        loop = robot.command_loop(n_steps, command)
+        with pytest.raises(ValueError, match=r"steps 10 \.\. 10 are outside the episode's 0 \.\. 9"):
+            loop.run(10, 11)
+        assert loop.run(0, n_steps) == -1
+        with pytest.raises(ValueError, match=r"cannot take the 57 columns of an observation"):  # 2 x 25 joints + 7
+            robot.command_loop(n_steps, command, rows=np.zeros((n_steps + 1, 10)))
+        with pytest.raises(ValueError, match=r"need 11 rows"):
+            robot.command_loop(n_steps, command[:5])
+    finally:
+        ev.close()

@@ -326,6 +326,7 @@ class CompiledLoop:
         w = robot._w
         m, d = w.model, w.data
         self._robot, self._world, self._fixed = robot, w, robot._fixed
+        self._n_steps = n_steps
         n = robot._vel_act.size
         given = layers is None
         mix = not given and len(layers) == 2
@@ -368,6 +369,8 @@ class CompiledLoop:
                           *a[17:23], given, *a[23:27])
             return
         # the command loop runs one step per call: its arrays by address (_packed)
+        if command.shape[0] < n_steps + 1 or rows is not None and rows.shape[0] < n_steps + 1:
+            raise ValueError(f"compiled loop: command {command.shape} and rows need {n_steps + 1} rows")
         self._keep = [array for array, _ in arrays]  # the addresses below are theirs: they must outlive the loop
         self._address = np.array([array.ctypes.data for array, _ in arrays], dtype=np.int64)
         self._size = np.array([array.shape[0] for array, _ in arrays], dtype=np.int64)
@@ -395,6 +398,8 @@ class CompiledLoop:
             nq = robot.data.qpos.size
             out_at = np.concatenate([w.qadr, nq + w.vadr, [0, 1, 2], _QPOS_XYZW]).astype(np.int64)
             out = rows
+            if rows.ndim != 2 or rows.shape[1] < out_at.size:
+                raise ValueError(f"compiled loop: rows of shape {rows.shape} cannot take the {out_at.size} columns of an observation")
         return (cfg, np.float64), (cfg_at, np.int64), (out, np.float64), (out_at, np.int64)
 
     def contacts(self, t: int) -> frozenset[str]:
@@ -407,6 +412,8 @@ class CompiledLoop:
     def run(self, t0: int, t1: int) -> int:
         """Simulate control steps ``t0 .. t1-1`` (sample ``t0`` simulated already). Returns -1, or
         the step where the plain loop would raise an error (the block stops there)."""
+        if not 0 <= t0 <= t1 <= self._n_steps:  # the kernel writes rows t0 + 1 .. t1 without bounds checks
+            raise ValueError(f"compiled loop: steps {t0} .. {t1 - 1} are outside the episode's 0 .. {self._n_steps - 1}")
         try:
             if self._given:
                 status = int(_packed(self._address, self._size, self._step, self._ints, self._distance, t0, t1))
