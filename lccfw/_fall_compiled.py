@@ -27,7 +27,7 @@ import warnings
 
 import numpy as np
 
-__all__ = ["buffers", "margin", "numpy_openblas"]
+__all__ = ["buffers", "margin", "numba_missing", "numpy_openblas"]
 
 _lock = threading.Lock()
 _function = None
@@ -80,13 +80,24 @@ def give_up(exc: Exception) -> None:
     warnings.warn(f"lccfw computes support margins in Python: {reason}", RuntimeWarning, stacklevel=3)
 
 
-def _build():
+def numba_missing() -> str | None:
+    """Why no numba-compiled code can run here (numba not installed, or its JIT disabled), or
+    None: lccfw's compiled parts (this module, the compiled MuJoCo loop) check this first."""
     try:
         import numba
     except ImportError:
-        raise RuntimeError("numba is not installed (pip install 'lccfw[fast]')") from None
+        return "numba is not installed (pip install 'lccfw[fast]')"
     if numba.config.DISABLE_JIT:
-        raise RuntimeError("NUMBA_DISABLE_JIT is set")
+        return "NUMBA_DISABLE_JIT is set (compiled code would run as Python, slower than the plain code)"
+    return None
+
+
+def _build():
+    missing = numba_missing()
+    if missing is not None:
+        raise RuntimeError(missing)
+    import numba
+
     blas = numpy_openblas()
     if blas is None:
         raise RuntimeError("numpy has no bundled scipy-openblas library here")

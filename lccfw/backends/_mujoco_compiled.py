@@ -158,12 +158,13 @@ def _numpy_ddot():
 
 
 def _build():
-    try:
-        import numba
-    except ImportError:
-        raise _Unavailable("numba is not installed (pip install 'lccfw[fast]')") from None
-    if numba.config.DISABLE_JIT:
-        raise _Unavailable("NUMBA_DISABLE_JIT is set (the loop would run as Python, slower than the plain loop)")
+    from lccfw._fall_compiled import numba_missing
+
+    missing = numba_missing()
+    if missing is not None:
+        raise _Unavailable(missing)
+    import numba
+
     if not hasattr(mujoco.MjModel, "_address") or not hasattr(mujoco.MjData, "_address"):
         raise _Unavailable(f"mujoco {mujoco.__version__} does not expose MjModel._address / MjData._address")
     mj_step, mj_kinematics, mj_geom_distance = _mujoco_functions()
