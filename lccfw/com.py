@@ -287,10 +287,7 @@ class FallChecker:
     def judge(self, com: np.ndarray, contacts: frozenset[str], *, compiled: bool = False) -> FallStatus:
         """:meth:`__call__` of the state whose CoM ``com`` Pinocchio computed last (its
         kinematics place the soles), with its contact set."""
-        feet = self._feet_of.get(contacts)
-        if feet is None:
-            feet = self._feet_of[contacts] = self._feet_in(contacts)
-        names, frames, indices, others = feet
+        names, frames, indices, others = self._feet_of.get(contacts) or self._feet(contacts)
         on_ground = others or com[2] < self.min_com_height
         if not names:
             margin = -np.inf
@@ -318,14 +315,18 @@ class FallChecker:
         corners = np.concatenate([self.com_model.sole_corners(f)[:, :2] for f in feet])  # np.vstack's result
         return support_margin(com[:2], corners)
 
-    def _feet_in(self, contacts: frozenset[str]) -> tuple[list[str], list[tuple[int, int]], np.ndarray, bool]:
-        """For a contact set: its feet (sorted), their (index, Pinocchio frame), the indices, and
-        whether another link touches the floor."""
-        names = sorted(self.feet & contacts)
-        order = sorted(self.feet)
-        indices = [order.index(f) for f in names]
-        frames = [(j, self.com_model._feet[order[j]]) for j in indices]
-        return names, frames, np.array(indices, dtype=np.int64), bool(contacts - self.feet)
+    def _feet(self, contacts: frozenset[str]) -> tuple[list[str], list[tuple[int, int]], np.ndarray, bool]:
+        """For a contact set (computed once, then kept in ``_feet_of``): its feet (sorted), their
+        (index among the sorted feet, Pinocchio frame), the indices, and whether another link
+        touches the floor."""
+        found = self._feet_of.get(contacts)
+        if found is None:
+            names = sorted(self.feet & contacts)
+            order = sorted(self.feet)
+            indices = [order.index(f) for f in names]
+            frames = [(j, self.com_model._feet[order[j]]) for j in indices]
+            found = self._feet_of[contacts] = (names, frames, np.array(indices, dtype=np.int64), bool(contacts - self.feet))
+        return found
 
     def _compiled(self):
         """The compiled margin (lccfw._fall_compiled) with its buffers, or None."""
@@ -437,15 +438,12 @@ class EpisodeFallCheck:
         pmodel, pdata = model.model, model.data
         com_of, placement_of = pin.centerOfMass, _frame_placement
         placements = self._placement
-        feet_down: dict[frozenset[str], list[tuple[int, int]]] = {}  # per contact set: its feet's (index, frame)
+        known, feet_of = self.checker._feet_of, self.checker._feet  # per contact set: its feet's (index, frame)
         coms = np.empty((k, 3))
         for i in range(k):
             coms[i] = com_of(pmodel, pdata, cfgs[i])
             down = contacts[i]
-            frames = feet_down.get(down)
-            if frames is None:
-                frames = feet_down[down] = [(j, frame) for j, foot, frame, *_ in self._frames if foot in down]
-            for j, frame in frames:
+            for j, frame in (known.get(down) or feet_of(down))[1]:
                 placements[t0 + i, j] = placement_of(pmodel, pdata, frame).homogeneous
         rows = slice(t0, t0 + k)
         touching = self._touching

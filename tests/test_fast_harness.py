@@ -638,7 +638,7 @@ def test_the_compiled_support_margin_is_the_python_ones_bit_for_bit(robot):
     kernel, model = _fall_compiled.margin(), checker.com_model
     for position, quat, q, contacts in states[-3:-1]:  # one sole edge-on: a segment, handed to Python
         model.com(position, quat, q)
-        _, frames, indices, _ = checker._feet_in(contacts)
+        _, frames, indices, _ = checker._feet(contacts)
         for j, frame in frames:
             checker._placements[j] = pin.updateFramePlacement(model.model, model.data, frame).homogeneous
         handed_over += bool(np.isnan(kernel(np.zeros(3), indices, checker._buffer, checker._stack)))
