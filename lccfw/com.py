@@ -104,8 +104,7 @@ class CenterOfMassModel:
     def com(self, base_position: np.ndarray, base_quat_xyzw: np.ndarray, q: np.ndarray, norm: float | None = None) -> np.ndarray:
         """World CoM [m]; also updates the kinematics used by :meth:`support_polygon`. ``norm``:
         see :meth:`configuration`."""
-        cfg = self.configuration(base_position, base_quat_xyzw, q, norm)
-        return pin.centerOfMass(self.model, self.data, cfg).copy()
+        return self.com_at(self.configuration(base_position, base_quat_xyzw, q, norm))
 
     def com_at(self, cfg: np.ndarray, out: np.ndarray | None = None) -> np.ndarray:
         """World CoM [m] of a Pinocchio configuration built as :meth:`configuration` builds it
