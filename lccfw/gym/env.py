@@ -404,7 +404,7 @@ class OneLegEquilibriumEnv(gymnasium.Env[np.ndarray, np.ndarray]):
         that charge."""
         self._simulated = self._t + 1
         remaining = self._hold_to_end()
-        return remaining * self.task.fall_penalty(self.robot.control_dt)
+        return remaining * self._penalty
 
     def _hold_to_end(self) -> int:
         """Fill the samples the simulation will not reach with the last angles at zero velocity,
