@@ -54,6 +54,27 @@ class TaskConfig(_Section):
     end_on_fall: bool = Field(
         True, description="stop simulating an episode once it has fallen and charge its remaining samples as time on the ground at the pose of the fall"
     )
+    hold_s: float = Field(
+        10.0,
+        ge=0,
+        le=MAX_DURATION_S,
+        description="the held goal: a goal at T counts only if the same controller, simulated this long past T, keeps it "
+        "(on the stance foot alone, task joints within the tolerance, CoM at least goal_margin_m inside the stance sole) [s]; "
+        "0: judged at T alone. Not part of the cost",
+    )
+    goal_margin_m: float = Field(
+        0.001,
+        ge=0,
+        le=1.0,
+        description="the held goal: the CoM projection at least this far inside the stance sole from T to the end of the hold [m] "
+        "(a third of the goal posture's own static margin on humanoid25, 2.95 mm)",
+    )
+    rest_joint_speed_rad_s: float = Field(
+        0.05, gt=0, le=1e3, description="the held goal: at rest at T, every task joint slower than this [rad/s]"
+    )
+    rest_com_speed_m_s: float = Field(
+        0.005, gt=0, le=1e3, description="the held goal: at rest at T, the CoM's horizontal speed under this [m/s]"
+    )
 
     @model_validator(mode="after")
     def _consistent(self) -> TaskConfig:
@@ -70,6 +91,11 @@ class TaskConfig(_Section):
             raise ValueError(
                 f"task.duration ({self.duration} s) is more than {MAX_CONTROL_STEPS} control periods of {self.control_dt} s; "
                 "shorten it or lengthen task.control_dt"
+            )
+        if (self.duration + self.hold_s) / self.control_dt > MAX_CONTROL_STEPS:
+            raise ValueError(
+                f"task.duration + task.hold_s ({self.duration} + {self.hold_s} s) is more than {MAX_CONTROL_STEPS} control "
+                f"periods of {self.control_dt} s; shorten them or lengthen task.control_dt"
             )
         return self
 

@@ -50,10 +50,10 @@ class DataError(ValueError):
 
 
 def _records() -> dict[str, type]:
-    from lccfw.episode import EpisodeResult, Trajectory
+    from lccfw.episode import EpisodeResult, Hold, Trajectory
     from lccfw.records import ConditionOutcome, EpisodeSpec, Evaluation, StageResult
 
-    return {cls.__name__: cls for cls in (EpisodeResult, Trajectory, EpisodeSpec, Evaluation, StageResult, ConditionOutcome)}
+    return {cls.__name__: cls for cls in (EpisodeResult, Hold, Trajectory, EpisodeSpec, Evaluation, StageResult, ConditionOutcome)}
 
 
 #: the only classes a document can build (by name), each a frozen dataclass of data fields

@@ -6,7 +6,7 @@ The controller sees the position errors of the task joints; layers that read the
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 
@@ -16,7 +16,7 @@ from lccfw.exceptions import SimulationError
 from lccfw.robot import DIVERGENCE_COM_BELOW_FLOOR, BlockLoop, InitialState, Robot, check_state, divergence_speeds
 from lccfw.task import Task
 
-__all__ = ["Trajectory", "EpisodeResult", "run_episode"]
+__all__ = ["Trajectory", "Hold", "EpisodeResult", "run_episode", "goal_reached"]
 
 
 @dataclass(frozen=True)
@@ -41,6 +41,22 @@ class Trajectory:
 
 
 @dataclass(frozen=True)
+class Hold:
+    """The hold check of an episode that reached the goal at T and was at rest there: the same
+    controller simulated :attr:`Task.hold_s` past T (:func:`run_episode`). Samples T .. T + hold
+    are judged; the first that fails ends the stand."""
+
+    held_s: float  # how long past T the stand held [s]: the task's hold_s, or when the first failing sample came
+    held: bool  # held for the whole hold_s
+    min_margin_m: float  # the smallest support margin over the samples that held (from T on) [m]
+    max_error_rad: float  # the largest task-joint error over the samples that held (from T on) [rad]
+    #: what ended the stand, None when it held: "fell", "foot down" (a link but the stance foot
+    #: touched the floor), "joint out of tolerance", "margin" (the CoM nearer the sole's edge than
+    #: task.goal_margin_m), "diverged"
+    ended_by: str | None = None
+
+
+@dataclass(frozen=True)
 class EpisodeResult:
     cost: float
     joint_costs: np.ndarray  # (n,) eq. 10 per task joint
@@ -59,6 +75,11 @@ class EpisodeResult:
     #: foot down, NaN with the base fixed; for an episode ended at its fall or diverged, that of its
     #: last simulated sample (held to T). Under mass perturbations it decides the goal (docs/robustness.md)
     final_support_margin_m: float = float("nan")
+    goal_at_end: bool = False  # the goal configuration at T alone (the criterion before the hold check)
+    at_rest: bool = False  # at T every task joint under task.rest_joint_speed_rad_s, the CoM under rest_com_speed_m_s
+    final_joint_speed_rad_s: float = float("nan")  # the fastest task joint at T [rad/s]
+    final_com_speed_m_s: float = float("nan")  # the CoM's horizontal speed over the last control step [m/s]
+    hold: Hold | None = None  # None: not simulated (no goal at rest at T, or task.hold_s = 0)
 
 
 def run_episode(
@@ -218,7 +239,14 @@ def run_episode(
         and not unsupported[-1]
     )
     final_errors = targets - theta[-1]
-    goal = check and goal_reached(task, fell=fell, contacts=last_contacts, feet=fall_checker.feet, unsupported=bool(unsupported[-1]), final_errors=final_errors)  # type: ignore[union-attr]
+    goal_at_end = check and goal_reached(task, fell=fell, contacts=last_contacts, feet=fall_checker.feet, unsupported=bool(unsupported[-1]), final_errors=final_errors)  # type: ignore[union-attr]
+    joint_speed = float(np.abs(dtheta[-1]).max()) if len(idx) else 0.0
+    com_speed = float(np.linalg.norm(com[-1, :2] - com[-2, :2]) / dt) if check and n_steps > 0 else float("nan")
+    at_rest = bool(goal_at_end and joint_speed <= task.rest_joint_speed_rad_s and com_speed <= task.rest_com_speed_m_s)
+    hold = None
+    if at_rest and task.hold_steps > 0:
+        hold = _hold(robot, task, controller, start, fall_checker)  # type: ignore[arg-type]
+    goal = at_rest and (hold is None or hold.held)
     drift = float(np.linalg.norm(com[-1, :2] - com[0, :2])) if check else 0.0
     trajectory = None
     if record:
@@ -255,7 +283,45 @@ def run_episode(
         goal_reached=goal,
         ended_at_fall_s=None if ended is None else ended * dt,
         final_support_margin_m=float(margin[-1]),
+        goal_at_end=goal_at_end,
+        at_rest=at_rest,
+        final_joint_speed_rad_s=joint_speed,
+        final_com_speed_m_s=com_speed,
+        hold=hold,
     )
+
+
+def _hold(robot: Robot, task: Task, controller: Controller, start: InitialState, fall_checker: FallChecker) -> Hold:
+    """The hold check: the episode simulated again from ``start`` to T + ``task.hold_s`` with the
+    same controller (its first T are the episode's own samples, bit for bit), and samples T ..
+    T + hold judged in order: on the stance foot alone and not fallen, every task joint within
+    the goal tolerance, the CoM at least ``task.goal_margin_m`` inside the stance sole."""
+    longer = replace(task, duration=task.duration + task.hold_s, hold_s=0.0, end_on_fall=True)
+    r = run_episode(robot, longer, controller, start, fall_checker=fall_checker, record=True)
+    tr = r.trajectory
+    assert tr is not None
+    k = task.n_steps
+    dt = task.control_dt
+    stance = fall_checker.feet - {task.lifted_foot}
+    names = tr.contact_links
+    on_stance_only = [frozenset(n for n, c in zip(names, row) if c) <= stance for row in tr.contacts[k:]]
+    errors = np.abs(task.targets - tr.theta[k:]).max(axis=1)
+    margins = tr.support_margin[k:]
+    failed = {
+        "fell": tr.on_ground[k:] | tr.unsupported[k:],
+        "foot down": ~np.array(on_stance_only) | ~tr.on_one_leg[k:],
+        "joint out of tolerance": errors > task.goal_tolerance_rad,
+        "margin": ~(margins >= task.goal_margin_m),
+    }
+    first = {why: int(np.argmax(bad)) for why, bad in failed.items() if bad.any()}
+    if not first:
+        return Hold(task.hold_steps * dt, True, float(margins.min()), float(errors.max()))
+    why = min(first, key=lambda w: (first[w], list(failed).index(w)))
+    end = first[why]
+    if why == "fell" and r.diverged is not None:
+        why = "diverged"  # the samples after a blow-up count as on the ground
+    kept = slice(0, max(end, 1))
+    return Hold(end * dt, False, float(margins[kept].min()), float(errors[kept].max()), why)
 
 
 def goal_reached(task: Task, *, fell: bool, contacts: frozenset[str], feet: frozenset[str], unsupported: bool, final_errors: np.ndarray) -> bool:

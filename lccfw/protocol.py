@@ -190,6 +190,10 @@ class Experiment:
             lifted_foot=t.lifted_foot,
             goal_tolerance_rad=t.goal_tolerance_rad,
             end_on_fall=t.end_on_fall,
+            hold_s=t.hold_s,
+            goal_margin_m=t.goal_margin_m,
+            rest_joint_speed_rad_s=t.rest_joint_speed_rad_s,
+            rest_com_speed_m_s=t.rest_com_speed_m_s,
         )
         from lccfw.conditions import resolve_conditions
 

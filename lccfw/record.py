@@ -17,7 +17,7 @@ from typing import Any
 import numpy as np
 
 from lccfw.config import AGGREGATE_ROW, NOMINAL_CONDITION
-from lccfw.episode import EpisodeResult, Trajectory
+from lccfw.episode import EpisodeResult, Hold, Trajectory
 from lccfw.exceptions import RunDirectoryError
 from lccfw.io import atomic_save_npz, atomic_write_json, atomic_write_text
 from lccfw.protocol import Evaluation, Experiment, ProtocolResult
@@ -89,6 +89,24 @@ def episode_summary(ep: EpisodeResult, joints: tuple[str, ...]) -> dict[str, Any
         "diverged": ep.diverged,
         "ended_at_fall_s": ep.ended_at_fall_s,
         "final_support_margin_m": finite_or_none(ep.final_support_margin_m),
+        "goal_at_end": ep.goal_at_end,
+        "at_rest": ep.at_rest,
+        "final_joint_speed_rad_s": finite_or_none(ep.final_joint_speed_rad_s),
+        "final_com_speed_m_s": finite_or_none(ep.final_com_speed_m_s),
+        "hold": hold_summary(ep.hold),
+    }
+
+
+def hold_summary(hold: Hold | None) -> dict[str, Any] | None:
+    """result.json's ``hold`` of an episode: None where it was not simulated (no goal at rest at T)."""
+    if hold is None:
+        return None
+    return {
+        "held": hold.held,
+        "held_s": hold.held_s,
+        "ended_by": hold.ended_by,
+        "min_margin_m": finite_or_none(hold.min_margin_m),
+        "max_error_rad": hold.max_error_rad,
     }
 
 

@@ -182,11 +182,16 @@ def _c2(run: RunEvidence) -> Outcome:
         "first_goal_evaluation": None if first is None else int(first) + 1, "evaluations": r["evaluations"],
     }
     err = " / ".join(f"{e:+.3f}" for e in errors)
+    hold = f.get("hold")
+    if hold is not None:
+        values["held_s"] = hold["held_s"]
     if goal:
-        at = f"goal at evaluation {int(first) + 1}" if first is not None else "goal"
-        text = f"{at}; {f['one_leg_time_s']:.2f} s on one leg, final errors {err} rad"
+        at = f"held goal at evaluation {int(first) + 1}" if first is not None else "held goal"
+        held = f", held {hold['held_s']:.2f} s past T" if hold is not None else ""
+        text = f"{at}; {f['one_leg_time_s']:.2f} s on one leg, final errors {err} rad{held}"
     else:
-        text = f"no goal in {r['evaluations']} evaluations ({'fell' if f['fell'] else 'did not fall'}, {f['one_leg_time_s']:.2f} s on one leg, final errors {err} rad)"
+        why = "" if hold is None else f", the goal at T held {hold['held_s']:.2f} s past it ({hold['ended_by']})"
+        text = f"no held goal in {r['evaluations']} evaluations ({'fell' if f['fell'] else 'did not fall'}, {f['one_leg_time_s']:.2f} s on one leg, final errors {err} rad{why})"
     return Outcome(goal, text, values)
 
 
@@ -288,8 +293,10 @@ CLAIMS: tuple[Claim, ...] = (
     Claim(
         "C2", "The learned W reaches the goal configuration on one leg without falling",
         "Fig. 5: after learning the coordination layer, the robot lifts its left leg to the goal configuration and keeps its balance.",
-        "The run's final episode (learned PIDs and W) reached the goal: it never fell, it ends on the stance foot alone with the CoM "
-        "over it, every task joint within the goal tolerance (0.1 rad) of its set point (result.json goal_reached).",
+        "The run's final episode (learned PIDs and W) reached the held goal: it never fell, it ends on the stance foot alone with the CoM "
+        "over it, every task joint within the goal tolerance (0.1 rad) of its set point, at rest, and the same controller simulated "
+        "task.hold_s (10 s) past the episode keeps all of that with the CoM at least task.goal_margin_m (1 mm) inside the stance "
+        "sole (result.json goal_reached, final.hold).",
         _c2,
     ),
     Claim(

@@ -46,6 +46,15 @@ class Task:
     lifted_foot: str = "left_foot"
     goal_tolerance_rad: float = 0.1  # the goal: every task joint this close to its set point at T [rad]
     end_on_fall: bool = False  # end the simulation at the fall; the rest is charged as time on the ground
+    #: the held goal (docs/modelling.md, "The goal is a stand that holds"): at T the robot is at rest
+    #: (every task joint slower than ``rest_joint_speed_rad_s``, the CoM's horizontal speed under
+    #: ``rest_com_speed_m_s``), and the same controller simulated ``hold_s`` past T keeps the stand
+    #: (on the stance foot alone, every task joint within the goal tolerance, the CoM at least
+    #: ``goal_margin_m`` inside the stance sole). 0 s: judged at T alone. Never part of the cost.
+    hold_s: float = 0.0  # [s]
+    goal_margin_m: float = 0.0  # [m]
+    rest_joint_speed_rad_s: float = np.inf  # [rad/s]
+    rest_com_speed_m_s: float = np.inf  # [m/s]
 
     def __post_init__(self) -> None:
         if len(self.joints) != len(self.setpoints):
@@ -58,6 +67,11 @@ class Task:
     @property
     def n_steps(self) -> int:
         return int(round(self.duration / self.control_dt))
+
+    @property
+    def hold_steps(self) -> int:
+        """Control steps simulated past T for the hold check (at least ``hold_s``)."""
+        return int(np.ceil(self.hold_s / self.control_dt - 1e-9))
 
     @property
     def targets(self) -> np.ndarray:

@@ -225,3 +225,83 @@ def test_the_final_support_margin_is_the_last_samples_and_reads_as_json(descript
     held = run_episode(Integrator(description), task, ctrl, fixed)
     assert air.final_support_margin_m == -np.inf and np.isnan(held.final_support_margin_m)
     assert episode_summary(air, task.joints)["final_support_margin_m"] is None is episode_summary(held, task.joints)["final_support_margin_m"]
+
+
+class OneLeg(Integrator):
+    """The Integrator standing on its right foot; ``down_at``: the lifted foot touches the floor
+    from that step on; ``drift``: the task joints also move this fast [rad/s] from ``drift_at`` on."""
+
+    def __init__(self, description, *, down_at=None, drift=None, drift_at=0):
+        super().__init__(description, contacts={"right_foot"})
+        self.down_at, self.drift, self.drift_at = down_at, drift, drift_at
+
+    def step(self):
+        super().step()
+        if self.drift is not None and self.steps > self.drift_at:
+            self.q[self.idx] += np.asarray(self.drift) * self.control_dt
+        if self.down_at is not None and self.steps >= self.down_at:
+            self.contacts = frozenset({"right_foot", "left_foot"})
+
+
+def _goal_task(**hold):
+    options = dict(hold_s=1.28, goal_margin_m=0.001, rest_joint_speed_rad_s=0.05, rest_com_speed_m_s=0.005)
+    return Task(("back_roll", "left_hip_pitch", "left_knee_pitch"), (0.4, 1.5, 1.5), duration=0.64, control_dt=0.032, **{**options, **hold})
+
+
+def _at_goal(description, offset=(0.0, 0.0, 0.0)):
+    """Standing on the right foot in the goal posture (the left leg lifted), the task joints
+    ``offset`` from their set points; a PID (kp 4 per step) on each task joint, W = I."""
+    q = description.standing_q()
+    for name, value, off in zip(("back_roll", "left_hip_pitch", "left_knee_pitch"), (0.4, 1.5, 1.5), offset):
+        q[description.joint_names.index(name)] = value + off
+    pid = PIDLayer(3)
+    pid.set_params([4.0, 0.0, 0.0] * 3)
+    return InitialState(description.standing_base_position, np.array([0, 0, 0, 1.0]), q), Controller([pid, LinearLayer(3)])
+
+
+def test_a_goal_at_rest_counts_once_the_same_controller_holds_it_past_the_end(description):
+    from lccfw.com import FallChecker
+
+    checker = FallChecker(description)
+    start, ctrl = _at_goal(description)
+    robot = OneLeg(description)
+    held = run_episode(robot, _goal_task(), ctrl, start, fall_checker=checker)
+    assert robot.steps == 20 + 40  # the episode, then again to T + hold_s (40 control steps)
+    assert held.goal_at_end and held.at_rest and held.goal_reached
+    assert held.hold.held and held.hold.held_s == pytest.approx(40 * 0.032) and held.hold.ended_by is None
+    assert held.hold.min_margin_m == pytest.approx(held.final_support_margin_m) and held.final_support_margin_m > 0.002
+    # the hold never enters the cost, and hold_s = 0 judges the goal at T alone
+    alone = run_episode(OneLeg(description), _goal_task(hold_s=0.0), ctrl, start, fall_checker=checker)
+    assert alone.goal_reached and alone.hold is None and alone.cost == held.cost
+
+
+@pytest.mark.parametrize(
+    ("robot", "hold", "ended_by", "held_s"),
+    [
+        ({"down_at": 20 + 25}, {}, "foot down", 25 * 0.032),  # the lifted foot touches the floor 0.8 s past T
+        ({"drift": [0.0, 0.0, 0.6], "drift_at": 20}, {}, "joint out of tolerance", None),  # the knee gives way past T
+        ({}, {"goal_margin_m": 0.004}, "margin", 0.0),  # the CoM nearer the sole's edge than asked, from T on
+    ],
+)
+def test_a_goal_at_t_that_does_not_hold_is_no_goal_and_says_why_and_when(description, robot, hold, ended_by, held_s):
+    from lccfw.com import FallChecker
+
+    start, ctrl = _at_goal(description)
+    result = run_episode(OneLeg(description, **robot), _goal_task(**hold), ctrl, start, fall_checker=FallChecker(description))
+    assert result.goal_at_end and result.at_rest and not result.goal_reached
+    assert not result.hold.held and result.hold.ended_by == ended_by
+    if held_s is not None:
+        assert result.hold.held_s == pytest.approx(held_s)
+    else:  # the knee settles 0.15 rad off its set point (the drift against the PID's kp 4): out past 0.1 rad
+        assert 0.0 < result.hold.held_s < 1.28 and result.hold.max_error_rad <= 0.1
+
+
+def test_a_goal_passed_through_at_t_is_not_at_rest_and_is_not_held(description):
+    from lccfw.com import FallChecker
+
+    # the knee starts 0.5 rad short: at T it is 0.03 rad off, inside the tolerance, but still closing at 0.13 rad/s
+    start, ctrl = _at_goal(description, offset=(0.0, 0.0, -0.5))
+    robot = OneLeg(description)
+    result = run_episode(robot, _goal_task(), ctrl, start, fall_checker=FallChecker(description))
+    assert result.goal_at_end and not result.at_rest and not result.goal_reached and result.hold is None
+    assert result.final_joint_speed_rad_s > 0.05 and robot.steps == 20  # nothing simulated past T

@@ -235,10 +235,10 @@ def test_overshoot_steady_state_error_and_time_beyond_on_known_traces():
     assert rp.time_beyond(trace([1.0, 0.2, 0.3, 0.4]), 0.4, 0.02) == pytest.approx(0.2)  # below a set point reached from above
 
 
-def evidence(*, fell=True, goal=False, W=None, before=None, after=None, back=None, hip=None):
+def evidence(*, fell=True, goal=False, W=None, before=None, after=None, back=None, hip=None, hold=None):
     result = {
         "baseline": {"fell": fell, "time_on_ground_s": 10.5 if fell else 0.0, "ended_at_fall_s": 1.5 if fell else None, "one_leg_time_s": 0.0},
-        "final": {"fell": False, "one_leg_time_s": 9.0, "final_errors_rad": {"a": 0.01, "b": -0.02, "c": 0.03}, "cost": 50.0},
+        "final": {"fell": False, "one_leg_time_s": 9.0, "final_errors_rad": {"a": 0.01, "b": -0.02, "c": 0.03}, "cost": 50.0, "hold": hold},
         "goal_reached": goal, "first_goal_evaluation": 600 if goal else None, "evaluations": 700,
         "W": (np.eye(3) if W is None else np.asarray(W)).tolist(), "layer1_params": {"back": [0.7, 0.1, 0.07], "hip": [0.7, 0.03, 0.0]},
     }
@@ -255,8 +255,18 @@ def test_c1_holds_when_w_identity_fell_and_c2_when_the_goal_was_reached():
     assert outcome("C1", evidence(fell=True)).text == "fell (stopped at 1.50 s), 10.50 s on the ground"
     assert outcome("C1", evidence(fell=False)).holds is False
     assert outcome("C2", evidence(goal=True)).holds is True
-    assert outcome("C2", evidence(goal=True)).text == "goal at evaluation 601; 9.00 s on one leg, final errors +0.010 / -0.020 / +0.030 rad"
+    held = {"held": True, "held_s": 10.016, "ended_by": None}
+    assert outcome("C2", evidence(goal=True, hold=held)).text == (
+        "held goal at evaluation 601; 9.00 s on one leg, final errors +0.010 / -0.020 / +0.030 rad, held 10.02 s past T"
+    )
     assert outcome("C2", evidence(goal=False)).holds is False
+    # a goal at T that did not hold is no goal, and says how long it stood and why it ended
+    tipped = outcome("C2", evidence(goal=False, hold={"held": False, "held_s": 1.376, "ended_by": "margin"}))
+    assert tipped.holds is False and tipped.values["held_s"] == 1.376
+    assert tipped.text == (
+        "no held goal in 700 evaluations (did not fall, 9.00 s on one leg, final errors +0.010 / -0.020 / +0.030 rad, "
+        "the goal at T held 1.38 s past it (margin))"
+    )
 
 
 def test_c3_needs_an_off_diagonal_term_of_the_stated_size_and_reports_the_papers_signs():

@@ -32,5 +32,12 @@ def evaluate(
         typer.echo(
             f"  {label}: fell {'yes' if s['fell'] else 'no '}  time on ground {s['time_on_ground_s']:6.2f} s  "
             f"on one leg {s['one_leg_time_s']:5.2f} s  stands on one leg at the end {'yes' if s['one_leg_stand'] else 'no'}  "
-            f"cost {s['cost']:.2f}"
+            f"goal (held) {'yes' if s['goal_reached'] else 'no'}{_hold_words(s.get('hold'))}  cost {s['cost']:.2f}"
         )
+
+
+def _hold_words(hold: dict | None) -> str:
+    """" (held 10.02 s)" or " (held 1.38 s, then margin)" after the goal, nothing where no hold was simulated."""
+    if hold is None:
+        return ""
+    return f" (held {hold['held_s']:.2f} s" + ("" if hold["held"] else f", then {hold['ended_by']}") + ")"
