@@ -64,13 +64,17 @@ class Servo(NamedTuple):
     armature: float  # [kg m^2]
 
 
-#: humanoid25's servo (kp, kv, armature at 10 N m). A joint stronger than 10 N m gets it scaled by
-#: E / 10 N m: the same error saturates it (0.02 rad), and the same rotor time constants
+#: humanoid25's servo (kp, kv, armature at 10 N m): as stiff as MuJoCo integrates it stably at the
+#: 4 ms step on the armature alone, without counting on the damping (dt^2 kp / armature = 3.2 < 4;
+#: kp 2000 relied on the damping and made the planted ankles chatter), so that the stance leg's held
+#: joints give 2.3 mrad under the one-leg load instead of 4.7 at kp 500 (robots/humanoid25/README.md,
+#: "The stance on one leg"). A joint stronger than 10 N m gets it scaled by E / 10 N m: the same
+#: error saturates it (0.01 rad), and the same rotor time constants
 #: (armature / kv, kp / armature) keep it as stable at the physics step. A weaker joint keeps it
 #: unscaled: softening it with the effort would let the held joints of a weaker robot give more
 #: under the same share of their torque (mini13, 4 N m: 0.016 rad of base tilt standing on one leg
 #: at kp 200, 0.006 at 500; robots/README.md)
-SERVO_DEFAULTS = Servo(kp=500.0, kv=2.0, armature=0.005)
+SERVO_DEFAULTS = Servo(kp=1000.0, kv=2.0, armature=0.005)
 
 
 @dataclass(frozen=True)

@@ -73,11 +73,13 @@ def test_joints_are_the_urdf_ones(robot, description):
         assert m.dof_armature[dof] == 0.005  # derived from the 10 N m effort (robot.toml has no [actuator])
         a = m.actuator(j.name).id
         assert m.actuator_trnid[a, 0] == jid
-        assert (m.actuator_gainprm[a, 0], m.actuator_biasprm[a, 1], m.actuator_biasprm[a, 2]) == (500.0, -500.0, -2.0)
+        assert (m.actuator_gainprm[a, 0], m.actuator_biasprm[a, 1], m.actuator_biasprm[a, 2]) == (1000.0, -1000.0, -2.0)
         assert m.actuator_forcelimited[a]
         np.testing.assert_allclose(m.actuator_forcerange[a], [-j.effort, j.effort])
     assert m.opt.timestep == 0.004
     assert m.opt.integrator == mujoco.mjtIntegrator.mjINT_IMPLICITFAST
+    # every contact as stiff as MuJoCo integrates at the step: a time constant of 2 physics steps
+    np.testing.assert_array_equal(m.geom_solref, [[0.008, 1.0]] * m.ngeom)
     np.testing.assert_allclose(m.opt.gravity, [0, 0, -9.81])
 
 
@@ -184,7 +186,7 @@ def test_fixed_base_placed_at_reset_equals_a_model_compiled_at_that_pose(robot, 
     d.qpos[:] = description.standing_q()
     d.act[:] = description.standing_q()  # the servo references start at the reset angles
     idx = [description.joint_names.index(j) for j in TASK_JOINTS]
-    lead = 10.0 / 500.0  # anti-windup: effort / kp, once per control period
+    lead = 10.0 / 1000.0  # anti-windup: effort / kp, once per control period
     for v in commands:
         d.act[idx] = np.clip(d.act[idx], d.qpos[idx] - lead, d.qpos[idx] + lead)
         d.ctrl[idx] = v

@@ -257,19 +257,19 @@ def _scaled(factor):
 
 def test_actuator_settings_come_from_the_robot_else_from_humanoid25s_servo(tmp_path):
     """Every joint's servo: robot.toml [actuator.<joint>] over [actuator] over humanoid25's servo
-    (kp 500, kv 2, armature 0.005), scaled by E / 10 N m for a joint stronger than 10 N m; a backend
+    (kp 1000, kv 2, armature 0.005), scaled by E / 10 N m for a joint stronger than 10 N m; a backend
     option, where set, for every joint. MuJoCo builds its actuators from it, PyBullet its anti-windup."""
     from lccfw.backends.mujoco_ import MuJoCoOptions, MuJoCoRobot
     from lccfw.backends.pybullet_ import PyBulletOptions, PyBulletRobot
     from lccfw.robot import Servo, load_description
 
     plain = load_description(tiny_robot(tmp_path / "plain"))  # effort 5 N m on both joints
-    assert [plain.servo(j) for j in ("hip", "knee")] == [Servo(500.0, 2.0, 0.005)] * 2
+    assert [plain.servo(j) for j in ("hip", "knee")] == [Servo(1000.0, 2.0, 0.005)] * 2
     strong = tiny_robot(tmp_path / "strong")
     (strong / "robot.toml").write_text((strong / "robot.toml").read_text() + "[limits.knee]\neffort = 25.0\n")
-    assert load_description(strong).servo("knee") == Servo(1250.0, 5.0, 0.0125)
+    assert load_description(strong).servo("knee") == Servo(2500.0, 5.0, 0.0125)
     placeholder = load_description(tiny_robot(tmp_path / "placeholder", lambda u: u.replace('effort="5"', 'effort="1000"')))
-    assert placeholder.servo("knee") == Servo(500.0, 2.0, 0.005)  # not a 0.5 kg m^2 rotor: 1000 N m is no actuator's
+    assert placeholder.servo("knee") == Servo(1000.0, 2.0, 0.005)  # not a 0.5 kg m^2 rotor: 1000 N m is no actuator's
     folder = tiny_robot(tmp_path / "own")
     (folder / "robot.toml").write_text((folder / "robot.toml").read_text() + "[actuator]\nkp = 300.0\n[actuator.knee]\nkv = 0.5\narmature = 0\n")
     d = load_description(folder)
@@ -310,7 +310,7 @@ def test_a_heavier_robot_with_stronger_motors_moves_like_the_original_by_default
 
     reference = run(original)
     np.testing.assert_allclose(run(heavy), reference, atol=1e-9)
-    unscaled = run(heavy, MuJoCoOptions(servo_kp=500.0, servo_kv=2.0, armature=0.005))
+    unscaled = run(heavy, MuJoCoOptions(servo_kp=1000.0, servo_kv=2.0, armature=0.005))
     assert np.abs(unscaled - reference).max() > 1e-3
 
 
@@ -350,9 +350,9 @@ def test_robots_check_prints_each_joints_servo(tmp_path):
     assert res.exit_code == 0, res.output
     lines = res.output.splitlines()
     at = lines.index("servos (robot.toml [actuator]; backend options override them): kp [N m/rad], kv [N m s/rad], armature [kg m^2]")
-    assert lines[at + 1 : at + 3] == ["  500 / 2 / 0.005: hip", "  500 / 0.5 / 0.005: knee"]
+    assert lines[at + 1 : at + 3] == ["  1000 / 2 / 0.005: hip", "  1000 / 0.5 / 0.005: knee"]
     res = CliRunner().invoke(app, ["robots", "check", "--robot", str(folder), "--backend", "mujoco", "--format", "json"])
-    assert json.loads(res.stdout)["servos"] == {"hip": {"kp": 500.0, "kv": 2.0, "armature": 0.005}, "knee": {"kp": 500.0, "kv": 0.5, "armature": 0.005}}
+    assert json.loads(res.stdout)["servos"] == {"hip": {"kp": 1000.0, "kv": 2.0, "armature": 0.005}, "knee": {"kp": 1000.0, "kv": 0.5, "armature": 0.005}}
     res = CliRunner().invoke(app, ["robots", "check", "--robot", str(folder), "--backend", "mujoco", "--set", "backend.servo_kp=800"])
     lines = res.output.splitlines()
     at = lines.index("servos (robot.toml [actuator]; backend.servo_kp = 800 for every joint): kp [N m/rad], kv [N m s/rad], armature [kg m^2]")

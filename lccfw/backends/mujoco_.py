@@ -105,7 +105,7 @@ class MuJoCoOptions(BackendOptions):
         gt=0,
         description="stiffness of every joint's servo [N m/rad]: torque = kp (r - q) - kv v, clipped to the URDF effort, "
         "where the reference r integrates the velocity command (held joints: command 0, r = the reset angle). "
-        "Unset: the robot's (robot.toml [actuator], else 500, times E / 10 N m for a joint of effort E above 10 N m)",
+        "Unset: the robot's (robot.toml [actuator], else 1000, times E / 10 N m for a joint of effort E above 10 N m)",
     )
     servo_kv: float | None = Field(
         None,
@@ -121,6 +121,13 @@ class MuJoCoOptions(BackendOptions):
         "(robot.toml [actuator], else 0.005, times E / 10 N m above 10 N m)",
     )
     solver_iterations: int = Field(100, ge=1, description="constraint solver (Newton) iterations (MuJoCo's default)")
+    contact_timeconst: float | None = Field(
+        None,
+        gt=0,
+        description="time constant of every contact's constraint (MuJoCo's solref[0]) [s], damping ratio 1. Unset: "
+        "2 physics steps, the stiffest contact MuJoCo integrates stably at the step (its own floor for solref); "
+        "MuJoCo's default 0.02 s lets a sole loaded at its edge sink and tilt it (robot README, 'The contact')",
+    )
     cone: Literal["pyramidal", "elliptic"] = Field(
         "pyramidal",
         description="friction cone (MuJoCo's default pyramidal, or elliptic: Coulomb's circular cone, as PyBullet's "
@@ -293,6 +300,10 @@ class MuJoCoRobot(Robot):
         spec.worldbody.add_geom(
             name=FLOOR, type=mujoco.mjtGeom.mjGEOM_PLANE, size=[0.0, 0.0, 1.0], friction=[mu, 0.0, 0.0], condim=3
         )
+        timeconst = self.options.contact_timeconst
+        solref = [2.0 * self.physics_dt if timeconst is None else timeconst, 1.0]
+        for geom in spec.geoms:  # every contact: both geoms carry the same solref, so that is the pair's
+            geom.solref = solref
         for k, j in enumerate(desc.joints):
             joint = spec.joint(j.name)
             if joint is None:

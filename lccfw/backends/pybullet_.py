@@ -107,7 +107,7 @@ class PyBulletOptions(BackendOptions):
         None,
         gt=0,
         description="largest lead of a task joint's integrated reference over its angle [rad] (anti-windup). Unset: "
-        "MuJoCo's, each joint's effort / kp of the robot's servo (robot.toml [actuator]; 0.02 rad on humanoid25)",
+        "MuJoCo's, each joint's effort / kp of the robot's servo (robot.toml [actuator]; 0.01 rad on humanoid25)",
     )
 
     @model_validator(mode="before")
