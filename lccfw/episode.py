@@ -16,7 +16,7 @@ from lccfw.exceptions import SimulationError
 from lccfw.robot import DIVERGENCE_COM_BELOW_FLOOR, BlockLoop, InitialState, Robot, check_state, divergence_speeds
 from lccfw.task import Task
 
-__all__ = ["Trajectory", "Hold", "EpisodeResult", "run_episode", "goal_reached"]
+__all__ = ["Trajectory", "Hold", "EpisodeResult", "run_episode", "goal_reached", "stand_broken", "at_rest"]
 
 
 @dataclass(frozen=True)
@@ -50,9 +50,8 @@ class Hold:
     held: bool  # held for the whole hold_s
     min_margin_m: float  # the smallest support margin over the samples that held (from T on) [m]
     max_error_rad: float  # the largest task-joint error over the samples that held (from T on) [rad]
-    #: what ended the stand, None when it held: "fell", "foot down" (a link but the stance foot
-    #: touched the floor), "joint out of tolerance", "margin" (the CoM nearer the sole's edge than
-    #: task.goal_margin_m), "diverged"
+    #: what ended the stand, None when it held: one of :func:`stand_broken`'s reasons ("fell",
+    #: "foot down", "joint out of tolerance", "margin"), or "diverged" (the engine blew up)
     ended_by: str | None = None
 
 
@@ -76,7 +75,7 @@ class EpisodeResult:
     #: last simulated sample (held to T). Under mass perturbations it decides the goal (docs/robustness.md)
     final_support_margin_m: float = float("nan")
     goal_at_end: bool = False  # the goal configuration at T alone (the criterion before the hold check)
-    at_rest: bool = False  # at T every task joint under task.rest_joint_speed_rad_s, the CoM under rest_com_speed_m_s
+    at_rest: bool = False  # goal_at_end, and at T every task joint under task.rest_joint_speed_rad_s, the CoM under rest_com_speed_m_s
     final_joint_speed_rad_s: float = float("nan")  # the fastest task joint at T [rad/s]
     final_com_speed_m_s: float = float("nan")  # the CoM's horizontal speed over the last control step [m/s]
     hold: Hold | None = None  # None: not simulated (no goal at rest at T, or task.hold_s = 0)
@@ -242,11 +241,11 @@ def run_episode(
     goal_at_end = check and goal_reached(task, fell=fell, contacts=last_contacts, feet=fall_checker.feet, unsupported=bool(unsupported[-1]), final_errors=final_errors)  # type: ignore[union-attr]
     joint_speed = float(np.abs(dtheta[-1]).max()) if len(idx) else 0.0
     com_speed = float(np.linalg.norm(com[-1, :2] - com[-2, :2]) / dt) if check and n_steps > 0 else float("nan")
-    at_rest = bool(goal_at_end and joint_speed <= task.rest_joint_speed_rad_s and com_speed <= task.rest_com_speed_m_s)
+    resting = goal_at_end and at_rest(task, joint_speed=joint_speed, com_speed=com_speed)
     hold = None
-    if at_rest and task.hold_steps > 0:
+    if resting and task.hold_steps > 0:
         hold = _hold(robot, task, controller, start, fall_checker)  # type: ignore[arg-type]
-    goal = at_rest and (hold is None or hold.held)
+    goal = resting and (hold is None or hold.held)
     drift = float(np.linalg.norm(com[-1, :2] - com[0, :2])) if check else 0.0
     trajectory = None
     if record:
@@ -284,7 +283,7 @@ def run_episode(
         ended_at_fall_s=None if ended is None else ended * dt,
         final_support_margin_m=float(margin[-1]),
         goal_at_end=goal_at_end,
-        at_rest=at_rest,
+        at_rest=resting,
         final_joint_speed_rad_s=joint_speed,
         final_com_speed_m_s=com_speed,
         hold=hold,
@@ -294,34 +293,45 @@ def run_episode(
 def _hold(robot: Robot, task: Task, controller: Controller, start: InitialState, fall_checker: FallChecker) -> Hold:
     """The hold check: the episode simulated again from ``start`` to T + ``task.hold_s`` with the
     same controller (its first T are the episode's own samples, bit for bit), and samples T ..
-    T + hold judged in order: on the stance foot alone and not fallen, every task joint within
-    the goal tolerance, the CoM at least ``task.goal_margin_m`` inside the stance sole."""
+    T + hold judged in order by :func:`stand_broken`."""
     longer = replace(task, duration=task.duration + task.hold_s, hold_s=0.0, end_on_fall=True)
     r = run_episode(robot, longer, controller, start, fall_checker=fall_checker, record=True)
     tr = r.trajectory
     assert tr is not None
-    k = task.n_steps
-    dt = task.control_dt
-    stance = fall_checker.feet - {task.lifted_foot}
+    k, dt = task.n_steps, task.control_dt
     names = tr.contact_links
-    on_stance_only = [frozenset(n for n, c in zip(names, row) if c) <= stance for row in tr.contacts[k:]]
-    errors = np.abs(task.targets - tr.theta[k:]).max(axis=1)
-    margins = tr.support_margin[k:]
-    failed = {
-        "fell": tr.on_ground[k:] | tr.unsupported[k:],
-        "foot down": ~np.array(on_stance_only) | ~tr.on_one_leg[k:],
-        "joint out of tolerance": errors > task.goal_tolerance_rad,
-        "margin": ~(margins >= task.goal_margin_m),
-    }
-    first = {why: int(np.argmax(bad)) for why, bad in failed.items() if bad.any()}
-    if not first:
-        return Hold(task.hold_steps * dt, True, float(margins.min()), float(errors.max()))
-    why = min(first, key=lambda w: (first[w], list(failed).index(w)))
-    end = first[why]
-    if why == "fell" and r.diverged is not None:
-        why = "diverged"  # the samples after a blow-up count as on the ground
-    kept = slice(0, max(end, 1))
-    return Hold(end * dt, False, float(margins[kept].min()), float(errors[kept].max()), why)
+    errors = task.targets - tr.theta
+    for s in range(k, len(tr.time)):
+        contacts = frozenset(n for n, c in zip(names, tr.contacts[s]) if c)
+        why = stand_broken(task, contacts=contacts, feet=fall_checker.feet, on_ground=bool(tr.on_ground[s]), errors=errors[s], margin=float(tr.support_margin[s]))
+        if why is not None:
+            if why == "fell" and r.diverged is not None:
+                why = "diverged"  # the samples after a blow-up count as on the ground
+            kept = slice(k, max(s, k + 1))
+            return Hold((s - k) * dt, False, float(tr.support_margin[kept].min()), float(np.abs(errors[kept]).max()), why)
+    return Hold(task.hold_steps * dt, True, float(tr.support_margin[k:].min()), float(np.abs(errors[k:]).max()))
+
+
+def stand_broken(task: Task, *, contacts: frozenset[str], feet: frozenset[str], on_ground: bool, errors: np.ndarray, margin: float) -> str | None:
+    """Why one sample of the hold breaks the stand, the first that applies in this order, or None:
+    "fell" (on the ground), "foot down" (a link but the stance foot on the floor, or none),
+    "joint out of tolerance" (a task joint's error ``errors`` [rad] beyond
+    ``task.goal_tolerance_rad``), "margin" (the CoM projection less than ``task.goal_margin_m``
+    inside the stance sole; ``margin`` [m] is its signed distance)."""
+    if on_ground:
+        return "fell"
+    if not contacts or not contacts <= feet - {task.lifted_foot}:
+        return "foot down"
+    if np.abs(errors).max() > task.goal_tolerance_rad:
+        return "joint out of tolerance"
+    if not margin >= task.goal_margin_m:
+        return "margin"
+    return None
+
+
+def at_rest(task: Task, *, joint_speed: float, com_speed: float) -> bool:
+    """At rest at T: the fastest task joint [rad/s] and the CoM's horizontal speed [m/s] under the task's bounds."""
+    return bool(joint_speed <= task.rest_joint_speed_rad_s and com_speed <= task.rest_com_speed_m_s)
 
 
 def goal_reached(task: Task, *, fell: bool, contacts: frozenset[str], feet: frozenset[str], unsupported: bool, final_errors: np.ndarray) -> bool:
