@@ -32,14 +32,14 @@ def test_importing_lccfw_gym_registers_the_environment():
     assert lccfw.gym.ENV_IDS == (ENV_ID,)
     assert ENV_ID in gym.registry
     assert gym.registry[ENV_ID].entry_point == "lccfw.gym.env:OneLegEquilibriumEnv"
-    assert gym.registry[ENV_ID].max_episode_steps == 375  # 12 s / 32 ms, the default task
+    assert gym.registry[ENV_ID].max_episode_steps == 375 + 313  # 12 s / 32 ms, the default task, and its 10 s hold
 
 
 def test_time_aware_observation_works_with_the_registered_time_limit():
     from gymnasium.wrappers import TimeAwareObservation
 
     env = TimeAwareObservation(gym.make(ENV_ID, overrides=SHORT))  # raised without max_episode_steps
-    assert env.spec.max_episode_steps == 375
+    assert env.spec.max_episode_steps == 375 + 313
     obs, _ = env.reset(seed=0)
     assert obs.shape == (61,) and obs[-1] == 0
     obs, *_ = env.step(np.zeros(3, dtype=np.float32))

@@ -27,9 +27,10 @@ __all__ = ["ENV_IDS", "MAX_EPISODE_STEPS", "OneLegEquilibriumEnv", "LCCPolicy"]
 #: every environment id this package registers
 ENV_IDS = ("lccfw/OneLegEquilibrium-v0",)
 
-#: steps of the default task (12 s at 32 ms): the TimeLimit ``gym.make`` applies. The env truncates
-#: itself after ``task.duration``; for a longer task pass ``max_episode_steps`` to ``gym.make``.
-MAX_EPISODE_STEPS = 375
+#: steps of the default task and its hold (12 s and 10 s at 32 ms: 375 + 313): the TimeLimit
+#: ``gym.make`` applies. The env truncates itself after ``task.duration``, or after the hold that
+#: follows a goal at rest at T; for a longer task pass ``max_episode_steps`` to ``gym.make``.
+MAX_EPISODE_STEPS = 375 + 313
 
 if ENV_IDS[0] not in gymnasium.registry:
     gymnasium.register(id=ENV_IDS[0], entry_point="lccfw.gym.env:OneLegEquilibriumEnv", max_episode_steps=MAX_EPISODE_STEPS)

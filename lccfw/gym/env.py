@@ -14,7 +14,7 @@ from gymnasium import spaces
 from lccfw.config import load_config
 from lccfw.exceptions import InvalidConfig, LccfwError, ShapeError, SimulationError
 from lccfw.protocol import Experiment
-from lccfw.episode import _below_floor
+from lccfw.episode import _below_floor, at_rest, goal_reached, stand_broken
 from lccfw.robot import DIVERGENCE_COM_BELOW_FLOOR, InitialState, Observation, check_state, divergence_speeds
 
 __all__ = ["OneLegEquilibriumEnv"]
@@ -62,9 +62,19 @@ class OneLegEquilibriumEnv(gymnasium.Env[np.ndarray, np.ndarray]):
       whatever happens (time on the ground then costs ``task.fall_penalty_per_s`` per second); with
       ``task.end_on_fall`` (lccfw's default) it ends at the fall as lccfw's own episodes do. Either
       way the return equals minus the cost of ``lccfw evaluate``.
-    - **Truncation**: after ``task.duration`` (``task.duration / task.control_dt`` steps). The
-      registered id has ``max_episode_steps=375`` (the default 12 s); pass a task's own step count
-      to ``gym.make`` for a longer one.
+    - **Truncation**: after ``task.duration`` (``task.duration / task.control_dt`` steps), unless
+      the hold follows.
+    - **The held goal** (``hold=True``, the default; docs/modelling.md): an episode that ends in
+      the goal configuration at rest at T goes on for ``task.hold_s`` (313 steps of 32 ms by
+      default) with the same policy, every reward 0 (the hold is not part of the cost), and ends at
+      the first sample that breaks the stand (:func:`lccfw.episode.stand_broken`: terminated on a
+      fall, else truncated) or after the hold. The last step's ``info`` says ``goal_reached`` (the
+      held goal, as ``lccfw evaluate`` judges it), ``goal_at_end``, ``at_rest`` and ``hold``
+      (``held``, ``held_s``, ``ended_by``, ``min_margin_m``, ``max_error_rad``; None where no hold
+      ran), and ``info["phase"]`` is ``"hold"`` on its steps. ``hold=False`` ends every episode at T
+      (``goal_reached`` is then the goal at rest at T). The registered id has
+      ``max_episode_steps=688`` (12 s and the 10 s hold); pass a task's own count to ``gym.make``
+      for a longer one.
     - **Rendering**: ``"rgb_array"`` (the backend's headless renderer, CoM and support polygon
       drawn) or ``"human"`` (the engine's window, refreshed every step; without a display the
       constructor raises :class:`~lccfw.exceptions.RenderError`).
@@ -93,6 +103,7 @@ class OneLegEquilibriumEnv(gymnasium.Env[np.ndarray, np.ndarray]):
         overrides: Sequence[str] = (),
         joints: Sequence[str] | None = None,
         terminate_on_fall: bool = True,
+        hold: bool = True,
         initial_noise: float = 0.0,
         normalize_reward: bool = False,
         dtype: type | str = np.float32,
@@ -118,6 +129,8 @@ class OneLegEquilibriumEnv(gymnasium.Env[np.ndarray, np.ndarray]):
         self.experiment = exp = Experiment(cfg)
         self.task = exp.task
         self.terminate_on_fall = bool(terminate_on_fall)
+        #: control steps of the hold that follows a goal at rest at T (0: none)
+        self.hold_steps = self.task.hold_steps if hold else 0
         self.initial_noise = float(initial_noise)
         self.render_mode = render_mode
         self.width, self.height = int(width), int(height)
@@ -171,6 +184,7 @@ class OneLegEquilibriumEnv(gymnasium.Env[np.ndarray, np.ndarray]):
         self._sampled: int | None = None
         self._action_shape = self.action_space.shape
         self._n_steps, self._dt = self.task.n_steps, self.robot.control_dt
+        self._last_step = self._n_steps + self.hold_steps  # the last sample an episode can reach
         self._penalty, self._no_penalty = self.task.fall_penalty(self._dt), self.task.fall_penalty(0.0)  # a sample's, on the ground or not
         self._max_unsupported = self.fall_checker.max_unsupported_s - 1e-12
         com_model = self.fall_checker.com_model
@@ -216,13 +230,13 @@ class OneLegEquilibriumEnv(gymnasium.Env[np.ndarray, np.ndarray]):
         state = InitialState(self._start.base_position.copy(), self._start.base_quat_xyzw.copy(), q0)
         obs = self.robot.reset(state, velocity_joints=self.action_joints)
         self._state = state
-        self._commands = np.zeros((self._n_steps + 1, len(self.action_joints)))
+        self._commands = np.zeros((self._last_step + 1, len(self.action_joints)))
         # the backend's compiled loop where it offers one (MuJoCo with the fast extra): the same
         # numbers as apply -> step -> observe, bit for bit; it writes each sample's observation
         # row and Pinocchio configuration too
-        self._rows = np.zeros((self._n_steps + 1, self.observation_space.shape[0]))
+        self._rows = np.zeros((self._last_step + 1, self.observation_space.shape[0]))
         self._loop = self.robot.command_loop(
-            self._n_steps, self._commands, configuration=(self._cfg, self.fall_checker.com_model._q_idx), rows=self._rows
+            self._last_step, self._commands, configuration=(self._cfg, self.fall_checker.com_model._q_idx), rows=self._rows
         )
         self._t = 0
         self._theta = [obs.q[self._task_idx]]
@@ -232,8 +246,12 @@ class OneLegEquilibriumEnv(gymnasium.Env[np.ndarray, np.ndarray]):
         self._fell = False
         self._diverged: str | None = None
         self._simulated: int | None = None  # samples simulated, when the episode ended at its fall
+        self._goal: dict[str, Any] = {"goal_reached": False, "goal_at_end": False, "at_rest": False, "hold": None}
+        self._holding: list[float] | None = None  # in the hold: [min margin, max error]
+        self._com = np.full(3, np.nan)  # the last sample's CoM
         self._done = False
         status = self.fall_checker(obs)
+        self._com = status.com.copy()
         self._record(obs, status, 0)
         self._pending = self._sample_cost(self._theta[-1], self._dtheta[-1], status.on_ground)
         if self._viewer is not None:
@@ -265,6 +283,9 @@ class OneLegEquilibriumEnv(gymnasium.Env[np.ndarray, np.ndarray]):
             theta, dtheta = obs.q[self._task_idx], obs.dq[self._task_idx]
         if com[2] < self._below_floor:  # a blow-up the engine does not report (as run_episode)
             return self._diverge(_below_floor(com[2], obs.time if obs is not None else self._loop.sample(t)[0].time))  # type: ignore[union-attr]
+        if self._holding is not None:
+            return self._hold_step(obs, row if obs is None else None, com, contacts, status, theta, t)
+        previous_com, self._com = self._com, com.copy()
         self._t = t
         self._theta.append(theta)
         self._dtheta.append(dtheta)
@@ -276,6 +297,8 @@ class OneLegEquilibriumEnv(gymnasium.Env[np.ndarray, np.ndarray]):
             cost += self._end_at_fall()
         terminated = ends and self._fell
         truncated = self._t >= self._n_steps and not terminated
+        if truncated:
+            truncated = not self._judge_goal(contacts, status, theta, dtheta, previous_com)
         self._done = terminated or truncated
         info = self._info(contacts, status)
         info["cost"] = float(cost)
@@ -417,9 +440,72 @@ class OneLegEquilibriumEnv(gymnasium.Env[np.ndarray, np.ndarray]):
         self._t = self.task.n_steps
         return remaining
 
+    def _judge_goal(self, contacts: frozenset[str], status, theta: np.ndarray, dtheta: np.ndarray, previous_com: np.ndarray) -> bool:
+        """At T: the goal configuration and rest, judged as ``run_episode`` judges them; True where
+        the hold follows (the episode goes on)."""
+        task = self.task
+        goal = goal_reached(
+            task, fell=self._fell, contacts=contacts, feet=self.fall_checker.feet, unsupported=bool(status.unsupported),
+            final_errors=task.targets - theta,
+        )
+        joint_speed = float(np.abs(dtheta).max())
+        com_speed = float(np.linalg.norm(status.com[:2] - previous_com[:2]) / self._dt)
+        resting = goal and at_rest(task, joint_speed=joint_speed, com_speed=com_speed)
+        self._goal = {"goal_reached": resting and self.hold_steps == 0, "goal_at_end": goal, "at_rest": resting, "hold": None}
+        if not resting or self.hold_steps == 0:
+            return False
+        # the hold judges the sample at T too (the margin asked for, as run_episode's hold does)
+        errors = task.targets - theta
+        self._holding = [float(status.support_margin), float(np.abs(errors).max())]
+        why = stand_broken(task, contacts=contacts, feet=self.fall_checker.feet, on_ground=bool(status.on_ground), errors=errors, margin=float(status.support_margin))
+        if why is not None:
+            self._end_hold(why, self._n_steps)
+            return False
+        return True
+
+    def _hold_step(self, obs: Observation | None, row: np.ndarray | None, com: np.ndarray, contacts: frozenset[str], status, theta: np.ndarray, t: int):
+        """One step of the hold: reward 0; the sample judged by :func:`lccfw.episode.stand_broken`."""
+        self._t = t
+        self._obs, self._sampled, self._last_margin = obs, t, status.support_margin
+        errors = self.task.targets - theta
+        why = stand_broken(self.task, contacts=contacts, feet=self.fall_checker.feet, on_ground=bool(status.on_ground), errors=errors, margin=float(status.support_margin))
+        if why is None:
+            self._holding[0] = min(self._holding[0], float(status.support_margin))  # type: ignore[index]
+            self._holding[1] = max(self._holding[1], float(np.abs(errors).max()))  # type: ignore[index]
+        if why is not None or t >= self._last_step:
+            self._end_hold(why, t)
+        info = self._info(contacts, status)
+        info["cost"], info["phase"] = 0.0, "hold"
+        if self._done:
+            info.update(self._episode_info())
+        observation = row.astype(self.dtype) if row is not None else self._observation(obs, com)  # type: ignore[arg-type]
+        return observation, 0.0, bool(self._done and why in ("fell", "diverged")), bool(self._done and why not in ("fell", "diverged")), info
+
+    def _end_hold(self, why: str | None, t: int) -> None:
+        """The hold is over at sample ``t``: held to its end (``why`` None) or broken for ``why``."""
+        low, high = self._holding  # type: ignore[misc]
+        held_s = (t - self._n_steps) * self._dt if why is not None else self.hold_steps * self._dt
+        self._goal = {**self._goal, "goal_reached": why is None, "hold": {
+            "held": why is None, "held_s": held_s, "ended_by": why, "min_margin_m": float(low), "max_error_rad": float(high),
+        }}
+        self._holding = None
+        self._done = True
+        self._fell = self._fell or why in ("fell", "diverged")
+
     def _diverge(self, message: str) -> tuple[np.ndarray, float, bool, bool, dict[str, Any]]:
         """The engine diverged: like ``run_episode``, the remaining samples keep the last good angles
-        at zero velocity and count as time on the ground; the episode terminates."""
+        at zero velocity and count as time on the ground; the episode terminates. In the hold the
+        stand is broken ("diverged") and nothing is charged."""
+        if self._holding is not None:
+            self._end_hold("diverged", self._t + 1)
+            obs = self._observed()
+            assert obs is not None
+            status = self.fall_checker(obs)
+            info = self._info(obs.contacts, status)
+            info["cost"], info["phase"] = 0.0, "hold"
+            info.update(self._episode_info())
+            info["diverged"] = message
+            return self._observation(obs, status.com), 0.0, True, False, info
         last = self._theta[-1]
         cost = sum(self._sample_cost(last, np.zeros_like(last), True) for _ in range(self.task.n_steps - self._t))
         self._hold_to_end()
@@ -460,4 +546,5 @@ class OneLegEquilibriumEnv(gymnasium.Env[np.ndarray, np.ndarray]):
             "episode_joint_costs": dict(zip(task.joints, joint_costs.tolist())),
             "time_on_ground_s": time_on_ground,
             "diverged": self._diverged,
+            **self._goal,
         }
