@@ -162,6 +162,8 @@ def comparison_rows(records: list[Record]) -> list[tuple[str, list[Any]]]:
         ("cost W = I", col(lambda d: d["baseline"]["cost"])),
         ("cost learned", col(lambda d: d["final"]["cost"])),
         ("learned reaches the goal", col(lambda d: d["final"].get("goal_reached", "-"))),
+        ("learned: goal configuration at T", col(lambda d: d["final"].get("goal_at_end", "-"))),
+        ("learned: held past T [s]", col(lambda d: _held(d["final"]))),
         ("W = I fell", col(lambda d: d["baseline"]["fell"])),
         ("learned fell", col(lambda d: d["final"]["fell"])),
         ("time on ground W = I [s]", col(lambda d: d["baseline"]["time_on_ground_s"])),
@@ -176,6 +178,14 @@ def comparison_rows(records: list[Record]) -> list[tuple[str, list[Any]]]:
         (f"RMS angle diff vs {records[0].label} [rad]", [rms_difference(records[0], r) for r in records]),
     ]
     return rows + condition_rows(records) + robustness_rows(records)
+
+
+def _held(episode: dict[str, Any]) -> Any:
+    """How long past T the learned goal held, with what ended it ("-": no hold was simulated)."""
+    hold = episode.get("hold")
+    if not hold:
+        return "-"
+    return round(hold["held_s"], 2) if hold["held"] else f"{hold['held_s']:.2f} ({hold['ended_by']})"
 
 
 def condition_rows(records: list[Record]) -> list[tuple[str, list[Any]]]:

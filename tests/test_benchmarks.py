@@ -96,3 +96,13 @@ def test_margin_under_mass_reads_a_runs_final_posture_and_refuses_bad_options(tm
     for bad, message in ((["--sweep", "elbow=1"], "'elbow' is not a joint of humanoid25"), (["--mass", "1.5"], "--mass must be in [0, 1), got 1.5")):
         proc = subprocess.run([sys.executable, str(script), str(run), *bad], capture_output=True, text=True, timeout=120)
         assert proc.returncode == 2 and message in proc.stderr, proc.stderr
+
+
+def test_the_goal_posture_benchmark_lifts_mujocos_robot_and_holds_the_posture_with_the_margin_the_docs_state():
+    script = SUITE.parent / "goal_posture_hold.py"
+    proc = subprocess.run([sys.executable, str(script), "--backend", "mujoco", "--hold", "1"], capture_output=True, text=True, timeout=300)
+    assert proc.returncode == 0, proc.stderr
+    lift, standing = proc.stdout.splitlines()
+    # the robot README's row of today's MuJoCo: 1.61 mm of the posture's 2.95, and standing still
+    assert lift.startswith("mujoco   dt 4 ms (defaults)") and "stands; margin at 12 s  1.61 mm" in lift
+    assert standing.strip().startswith("standing: fastest joint after 1 s 0.0000 rad/s")

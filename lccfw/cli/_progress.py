@@ -32,7 +32,7 @@ def format_progress(p: StageProgress, *, stop_on_goal: bool) -> str:
     left = max(0, p.budget - done) * rate
     # stage 2 stops at the goal: the budget's end is the latest it can finish
     eta = f"ETA {'<= ' if stop_on_goal and p.label.startswith('stage 2') else ''}{_clock(left)}"
-    goal = "  goal reached" if p.goal else ""
+    goal = "  held goal reached" if p.goal else ""
     return (
         f"{p.label} [{p.stage_index + 1}/{p.stages}]  {done}/{p.budget} evaluations  best J {p.best_cost:.2f} "
         f"(on one leg {p.best_one_leg_s:.2f} s){goal}  elapsed {_clock(p.elapsed_s)}  {eta}"

@@ -129,7 +129,7 @@ def run(
     s1, s2 = p.stage_iterations("stage1"), p.stage_iterations("stage2")
     stages = f"{s1} iterations per stage" if s1 == s2 else f"{s1} iterations per stage-1 joint, {s2} in stage 2"
     if p.stop_on_goal and p.stage2:
-        stages += " (stage 2 stops at the goal)"
+        stages += " (stage 2 stops at the held goal)"
     ex = cfg.execution
     # the executor first: an executor that cannot start (no Ray, no cluster) leaves no run directory
     workers = ex.workers if ex.kind == "ray" else ex.local_workers
