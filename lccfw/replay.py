@@ -214,6 +214,11 @@ def _title(rec: Recording, ep: RecordedEpisode, engine: str) -> str:
             outcome = f": fell, {s.get('time_on_ground_s', 0):.2f} s on the ground"
         else:
             outcome = f": did not fall, {s.get('one_leg_time_s', 0):.2f} s on one leg"
+        hold = s.get("hold")
+        if s.get("goal_reached"):
+            outcome += f", the held goal ({hold['held_s']:.0f} s more)" if hold else ", the goal"
+        elif hold is not None:
+            outcome += f", the goal at the end held {hold['held_s']:.2f} s more ({hold['ended_by']})"
     return f"{rec.path.name}  {label}, {simulated}{outcome}"
 
 
