@@ -72,8 +72,11 @@ def test_velocity_commands_are_clipped_to_the_urdf_velocity_limit(robot, descrip
     traj = drive(robot, suspended(description), ["left_knee_pitch"], [[50.0]] * 3)
     k = description.joint_names.index("left_knee_pitch")
     # the command is clipped to 6 rad/s; the servo's position term on top of it corrects the
-    # reference error, which converged PyBullet turns into 7e-6 rad/s more (measured)
-    assert 0 < traj[-1, 25 + k] <= 6.0 * (1 + 1e-5)
+    # reference error, which converged PyBullet turns into 7e-6 rad/s more (measured). MuJoCo's
+    # servo is a spring (kp 1000 N m/rad) on the reference ramp: the joint's speed rings about the
+    # clipped 6 rad/s by its own transient, 6.034 at this sample (0.6 %; kp 500 gave 5.977)
+    tolerance = 1e-5 if robot.backend_name == "pybullet" else 1e-2
+    assert 0 < traj[-1, 25 + k] <= 6.0 * (1 + tolerance)
 
 
 def test_standing_robot_with_every_joint_held_stays_standing(robot, description, standing):

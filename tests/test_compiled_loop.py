@@ -409,7 +409,9 @@ def test_a_diverging_gym_episode_is_the_plain_ones_and_is_judged_as_run_episode_
     from lccfw.gym import OneLegEquilibriumEnv
 
     mujoco.set_mju_user_warning(lambda message: None)
-    env = OneLegEquilibriumEnv(backend="mujoco", overrides=["task.duration=2", "task.physics_dt=0.032", "task.control_dt=0.032"])
+    # one physics step per control step and a servo too stiff for it (kp 2000 at 32 ms): a joint blows up
+    overrides = ["task.duration=2", "task.physics_dt=0.032", "task.control_dt=0.032", "backend.servo_kp=2000"]
+    env = OneLegEquilibriumEnv(backend="mujoco", overrides=overrides)
     try:
         n, limit = env.task.n_steps, env.action_space.high
         actions = np.tile(limit, (n, 1)) * np.array([1.0, -1.0, 1.0])[: limit.size]  # flat out: a joint blows up

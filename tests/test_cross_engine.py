@@ -84,19 +84,19 @@ def test_open_loop_joint_angles_agree_between_engines(report):
     assert report.open_loop_rms_angle["pybullet"] == 0.0  # the reference engine
     rms = report.open_loop_rms_angle["mujoco"]
     assert 0 < rms <= BEHAVIOUR_LIMITS["open_loop_rms_rad"] == 0.03
-    # the robot itself does not follow: PyBullet tips back onto its heels and falls, MuJoCo's default
-    # pyramidal friction cone keeps it up (the robot README; not met)
-    assert report.open_loop_fell == {"pybullet": True, "mujoco": False}
+    # the robot follows too: both tip back onto their heels and fall (until 25 Dec 2026 MuJoCo's
+    # softer contact and servo kept it up; the robot README)
+    assert report.open_loop_fell == {"pybullet": True, "mujoco": True}
 
 
-def test_with_coulombs_friction_cone_mujoco_falls_back_as_pybullet_does(description):
-    # The open-loop sequence drags the planted left heel and turns the robot 20 to 25 degrees about
-    # its stance foot. Where the two engines part is the friction cone: with PyBullet's iterative
-    # solver and Coulomb's circular cone (PyBullet's default), MuJoCo's elliptic cone (the same
-    # circle) follows PyBullet's CoM until the fall and falls back too; its default pyramidal cone
-    # drifts away and stays up (the robot README's figures). PyBullet's default dantzig solver
-    # bounds each friction direction separately: it falls back as well, nearer the iterative
-    # solver's pyramid than its circular cone.
+def test_mujocos_default_contact_and_servo_fall_back_on_the_open_loop_sequence_as_pybullet_does(description):
+    # The open-loop sequence drags the planted left heel and turns the robot about its stance foot.
+    # With MuJoCo's contact and servo as stiff as its step allows (25 Dec 2026), its default
+    # pyramidal cone follows the CoM of PyBullet's iterative solver (Coulomb's circular cone) within
+    # 6.4 mm until the fall and falls back too; its elliptic cone now drifts away and stays up (the
+    # robot README's figures; with the soft contact and servo of before it was the other way round).
+    # PyBullet's default dantzig solver bounds each friction direction separately: it falls back as
+    # well, nearer the iterative solver's pyramid than its circular cone.
     checker = FallChecker(description, description.joint_names)
     start = InitialState(description.standing_base_position.copy(), np.array([0.0, 0.0, 0.0, 1.0]), description.standing_q())
     commands = open_loop_commands(len(TASK), 0.032)
@@ -112,11 +112,11 @@ def test_with_coulombs_friction_cone_mujoco_falls_back_as_pybullet_does(descript
             traces[label] = open_loop(robot, checker, start, TASK, commands)
     before_fall = slice(0, int(2.3 / 0.032) + 1)  # PyBullet's CoM leaves the soles after 2.3 s
     gap = {k: np.linalg.norm(traces[k][1][before_fall] - traces["pybullet"][1][before_fall], axis=1).max() for k in ("pyramidal", "elliptic")}
-    assert gap["elliptic"] < 0.015 < 0.04 < gap["pyramidal"], gap
-    assert {k: tr[2] for k, tr in traces.items()} == {"pybullet": True, "pyramidal": False, "elliptic": True, "bullet pyramid": True, "dantzig": True}
+    assert gap["pyramidal"] < 0.01 < 0.03 < gap["elliptic"], gap  # 6.4 and 41 mm
+    assert {k: tr[2] for k, tr in traces.items()} == {"pybullet": True, "pyramidal": True, "elliptic": False, "bullet pyramid": True, "dantzig": True}
     assert not np.array_equal(traces["bullet pyramid"][1], traces["pybullet"][1])  # the option reaches PyBullet
     # both fall backwards: the CoM ends far behind the feet (x < -0.2 m; the standing one is near 0)
-    assert traces["pybullet"][1][-1, 0] < -0.2 and traces["elliptic"][1][-1, 0] < -0.2 < traces["pyramidal"][1][-1, 0]
+    assert traces["pybullet"][1][-1, 0] < -0.2 and traces["pyramidal"][1][-1, 0] < -0.2 < traces["elliptic"][1][-1, 0]
     assert traces["dantzig"][1][-1, 0] < -0.2
     rms = {k: np.sqrt(np.mean(np.sum((traces["dantzig"][1] - traces[k][1]) ** 2, axis=1))) for k in ("pybullet", "bullet pyramid")}
     assert rms["bullet pyramid"] < 0.02 < 0.03 < rms["pybullet"], rms  # 11 and 42 mm

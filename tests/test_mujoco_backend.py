@@ -148,7 +148,9 @@ def test_velocity_commands_are_clipped_to_the_urdf_velocity_limit(robot, descrip
     assert robot.data.ctrl[robot.model.actuator("left_knee_pitch").id] == 6.0
     traj = drive(robot, suspended(description), ["left_knee_pitch"], [[50.0]] * 3)
     k = description.joint_names.index("left_knee_pitch")
-    assert 0 < traj[-1, 25 + k] <= 6.0 + 1e-6
+    # the reference ramps at the clipped 6 rad/s; the joint on its 1000 N m/rad spring rings about
+    # that speed by the servo's own transient (6.034 rad/s at this sample, measured; 5.977 at kp 500)
+    assert 0 < traj[-1, 25 + k] <= 6.0 * (1 + 1e-2)
 
 
 def test_actuator_forces_never_exceed_the_torque_limit(robot, standing):

@@ -131,10 +131,10 @@ class MuJoCoOptions(BackendOptions):
     cone: Literal["pyramidal", "elliptic"] = Field(
         "pyramidal",
         description="friction cone (MuJoCo's default pyramidal, or elliptic: Coulomb's circular cone, as PyBullet's "
-        "iterative solver with cone friction). On the open-loop sequence of robots check --behaviour, elliptic follows "
-        "that solver's CoM within 11 mm for 2.3 s and falls backwards as it does (on the ground at 2.88 s, PyBullet "
-        "3.01 s); pyramidal drifts 54 mm away and stays up (robot README; PyBullet's default dantzig solver bounds "
-        "friction as a pyramid and falls backwards too). About 20 % more CPU on that sequence",
+        "iterative solver with cone friction). On the open-loop sequence of robots check --behaviour, pyramidal follows "
+        "that solver's CoM within 6.4 mm for 2.3 s and falls backwards as it does (and as PyBullet's default dantzig "
+        "solver does); elliptic drifts 41 mm away and stays up (robot README, with the contact and servo of 25 Dec 2026; "
+        "with the softer ones of before it was the other way round). About 20 % more CPU on that sequence",
     )
     impratio: float = Field(
         1.0,

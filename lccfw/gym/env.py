@@ -248,10 +248,9 @@ class OneLegEquilibriumEnv(gymnasium.Env[np.ndarray, np.ndarray]):
         self._simulated: int | None = None  # samples simulated, when the episode ended at its fall
         self._goal: dict[str, Any] = {"goal_reached": False, "goal_at_end": False, "at_rest": False, "hold": None}
         self._holding: list[float] | None = None  # in the hold: [min margin, max error]
-        self._com = np.full(3, np.nan)  # the last sample's CoM
         self._done = False
         status = self.fall_checker(obs)
-        self._com = status.com.copy()
+        self._com = status.com.copy()  # the last sample's CoM (the CoM's speed at T)
         self._record(obs, status, 0)
         self._pending = self._sample_cost(self._theta[-1], self._dtheta[-1], status.on_ground)
         if self._viewer is not None:
