@@ -124,3 +124,23 @@ def test_the_gymnasium_env_judges_the_held_goal_as_run_episode_does(backend, mar
     assert phases[:steps] == [None] * steps and set(phases[steps:]) <= {"hold"}
     assert len(rewards) == steps + (env.hold_steps if held else 0) and truncated and not terminated
     assert -sum(rewards) == pytest.approx(expected.cost, rel=1e-12) and info["episode_cost"] == pytest.approx(expected.cost, rel=1e-12)
+
+
+def test_without_the_hold_the_env_ends_at_t_and_judges_the_goal_at_rest_there():
+    pytest.importorskip("gymnasium")
+    from lccfw.gym import OneLegEquilibriumEnv
+
+    env = OneLegEquilibriumEnv(backend="mujoco", overrides=["task.duration=12.8", "task.hold_s=3.2"], hold=False, dtype=np.float64)
+    lift = Lift(3)
+    obs, _ = env.reset()
+    lift.reset()
+    index = env.observation_index["q"].start + env.robot.joint_indices(env.task.joints)
+    steps = 0
+    while True:
+        obs, _, terminated, truncated, info = env.step(lift(env.task.targets - obs[index]))
+        steps += 1
+        if terminated or truncated:
+            break
+    env.close()
+    assert env.hold_steps == 0 and steps == env.task.n_steps and truncated and "phase" not in info
+    assert info["goal_reached"] and info["goal_at_end"] and info["at_rest"] and info["hold"] is None
