@@ -58,7 +58,7 @@ class TaskConfig(_Section):
         10.0,
         ge=0,
         le=MAX_DURATION_S,
-        description="the held goal: a goal at T counts only if the same controller, simulated this long past T, keeps it "
+        description="the held goal: a goal at T counts only if the same controller, simulated this long past T (whole control steps, at least this), keeps it "
         "(on the stance foot alone, task joints within the tolerance, CoM at least goal_margin_m inside the stance sole) [s]; "
         "0: judged at T alone. Not part of the cost",
     )
@@ -70,10 +70,10 @@ class TaskConfig(_Section):
         "(a third of the goal posture's own static margin on humanoid25, 2.95 mm)",
     )
     rest_joint_speed_rad_s: float = Field(
-        0.05, gt=0, le=1e3, description="the held goal: at rest at T, every task joint slower than this [rad/s]"
+        0.05, gt=0, le=1e3, description="the held goal: at rest at T, every task joint at most this fast [rad/s]"
     )
     rest_com_speed_m_s: float = Field(
-        0.005, gt=0, le=1e3, description="the held goal: at rest at T, the CoM's horizontal speed under this [m/s]"
+        0.005, gt=0, le=1e3, description="the held goal: at rest at T, the CoM's horizontal speed at most this [m/s]"
     )
 
     @model_validator(mode="after")

@@ -16,7 +16,7 @@ from lccfw.exceptions import SimulationError
 from lccfw.robot import DIVERGENCE_COM_BELOW_FLOOR, BlockLoop, InitialState, Robot, check_state, divergence_speeds
 from lccfw.task import Task
 
-__all__ = ["Trajectory", "Hold", "EpisodeResult", "run_episode", "goal_reached", "stand_broken", "at_rest"]
+__all__ = ["Trajectory", "Hold", "HoldCheck", "EpisodeResult", "run_episode", "goal_reached", "stand_broken", "at_rest"]
 
 
 @dataclass(frozen=True)
@@ -46,7 +46,7 @@ class Hold:
     controller simulated :attr:`Task.hold_s` past T (:func:`run_episode`). Samples T .. T + hold
     are judged; the first that fails ends the stand."""
 
-    held_s: float  # how long past T the stand held [s]: the task's hold_s, or when the first failing sample came
+    held_s: float  # how long past T the stand held [s]: Task.hold_steps control steps (at least hold_s), or when the first failing sample came
     held: bool  # held for the whole hold_s
     min_margin_m: float  # the smallest support margin over the samples that held (from T on) [m]
     max_error_rad: float  # the largest task-joint error over the samples that held (from T on) [rad]
@@ -68,7 +68,7 @@ class EpisodeResult:
     com_drift: float  # horizontal CoM displacement start -> end [m]
     trajectory: Trajectory | None = None
     diverged: str | None = None  # the engine's error when the simulation diverged (episode failed)
-    goal_reached: bool = False  # the task's goal at T: see :func:`goal_reached`
+    goal_reached: bool = False  # the held goal: the configuration at T, at rest, held (see the fields below)
     ended_at_fall_s: float | None = None  # with Task.end_on_fall: when the simulation was stopped [s]
     #: how far the CoM projection is inside the support polygon at T [m]: < 0 outside, -inf with no
     #: foot down, NaN with the base fixed; for an episode ended at its fall or diverged, that of its
@@ -244,7 +244,7 @@ def run_episode(
     resting = goal_at_end and at_rest(task, joint_speed=joint_speed, com_speed=com_speed)
     hold = None
     if resting and task.hold_steps > 0:
-        hold = _hold(robot, task, controller, start, fall_checker)  # type: ignore[arg-type]
+        hold = _hold(robot, task, controller, start, fall_checker, compiled)  # type: ignore[arg-type]
     goal = resting and (hold is None or hold.held)
     drift = float(np.linalg.norm(com[-1, :2] - com[0, :2])) if check else 0.0
     trajectory = None
@@ -290,26 +290,55 @@ def run_episode(
     )
 
 
-def _hold(robot: Robot, task: Task, controller: Controller, start: InitialState, fall_checker: FallChecker) -> Hold:
-    """The hold check: the episode simulated again from ``start`` to T + ``task.hold_s`` with the
-    same controller (its first T are the episode's own samples, bit for bit), and samples T ..
-    T + hold judged in order by :func:`stand_broken`."""
-    longer = replace(task, duration=task.duration + task.hold_s, hold_s=0.0, end_on_fall=True)
-    r = run_episode(robot, longer, controller, start, fall_checker=fall_checker, record=True)
+def _hold(robot: Robot, task: Task, controller: Controller, start: InitialState, fall_checker: FallChecker, compiled: bool) -> Hold:
+    """The hold check: the episode simulated again from ``start`` for ``task.hold_steps`` control
+    steps past T with the same controller (its first T are the episode's own samples, bit for
+    bit), and samples T .. T + hold judged in order by a :class:`HoldCheck`."""
+    steps = task.n_steps + task.hold_steps
+    longer = replace(task, duration=steps * task.control_dt, hold_s=0.0, end_on_fall=True)
+    r = run_episode(robot, longer, controller, start, fall_checker=fall_checker, record=True, compiled=compiled)
     tr = r.trajectory
-    assert tr is not None
-    k, dt = task.n_steps, task.control_dt
+    assert tr is not None and len(tr.time) == steps + 1
+    check = HoldCheck(task, fall_checker.feet)
     names = tr.contact_links
-    errors = task.targets - tr.theta
-    for s in range(k, len(tr.time)):
+    for s in range(task.n_steps, steps + 1):
         contacts = frozenset(n for n, c in zip(names, tr.contacts[s]) if c)
-        why = stand_broken(task, contacts=contacts, feet=fall_checker.feet, on_ground=bool(tr.on_ground[s]), errors=errors[s], margin=float(tr.support_margin[s]))
+        hold = check.add(contacts=contacts, on_ground=bool(tr.on_ground[s]), errors=task.targets - tr.theta[s], margin=float(tr.support_margin[s]))
+        if hold is not None:
+            if hold.ended_by == "fell" and r.diverged is not None:
+                return replace(hold, ended_by="diverged")  # the samples after a blow-up count as on the ground
+            return hold
+    raise AssertionError("a hold check ends by its last sample")
+
+
+class HoldCheck:
+    """The hold judged sample by sample from T on, for :func:`run_episode`'s re-simulation and the
+    Gymnasium env's hold phase alike: :meth:`add` each sample (the one at T first) until it returns
+    the :class:`Hold`, on the first sample that breaks the stand (:func:`stand_broken`) or at the
+    last of the hold's ``task.hold_steps``. The smallest margin and largest error are those of the
+    samples that held (the sample at T alone when the stand is broken there)."""
+
+    def __init__(self, task: Task, feet: frozenset[str]) -> None:
+        self.task, self.feet = task, feet
+        self.samples = 0  # samples judged so far
+        self._low, self._high = np.inf, 0.0
+
+    def add(self, *, contacts: frozenset[str], on_ground: bool, errors: np.ndarray, margin: float) -> Hold | None:
+        """Judge the next sample; the Hold once the stand is broken or held to its end, else None."""
+        task, k = self.task, self.samples
+        why = stand_broken(task, contacts=contacts, feet=self.feet, on_ground=on_ground, errors=errors, margin=margin)
+        self.samples += 1
+        if why is None or k == 0:
+            self._low, self._high = min(self._low, margin), max(self._high, float(np.abs(errors).max()))
         if why is not None:
-            if why == "fell" and r.diverged is not None:
-                why = "diverged"  # the samples after a blow-up count as on the ground
-            kept = slice(k, max(s, k + 1))
-            return Hold((s - k) * dt, False, float(tr.support_margin[kept].min()), float(np.abs(errors[kept]).max()), why)
-    return Hold(task.hold_steps * dt, True, float(tr.support_margin[k:].min()), float(np.abs(errors[k:]).max()))
+            return Hold(k * task.control_dt, False, float(self._low), self._high, why)
+        if k == task.hold_steps:
+            return Hold(k * task.control_dt, True, float(self._low), self._high)
+        return None
+
+    def diverged(self) -> Hold:
+        """The engine blew up on the step to the next sample: the stand ends there."""
+        return Hold(self.samples * self.task.control_dt, False, float(self._low), self._high, "diverged")
 
 
 def stand_broken(task: Task, *, contacts: frozenset[str], feet: frozenset[str], on_ground: bool, errors: np.ndarray, margin: float) -> str | None:

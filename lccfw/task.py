@@ -47,8 +47,8 @@ class Task:
     goal_tolerance_rad: float = 0.1  # the goal: every task joint this close to its set point at T [rad]
     end_on_fall: bool = False  # end the simulation at the fall; the rest is charged as time on the ground
     #: the held goal (docs/modelling.md, "The goal is a stand that holds"): at T the robot is at rest
-    #: (every task joint slower than ``rest_joint_speed_rad_s``, the CoM's horizontal speed under
-    #: ``rest_com_speed_m_s``), and the same controller simulated ``hold_s`` past T keeps the stand
+    #: (every task joint at most ``rest_joint_speed_rad_s`` fast, the CoM's horizontal speed at
+    #: most ``rest_com_speed_m_s``), and the same controller simulated ``hold_s`` past T keeps the stand
     #: (on the stance foot alone, every task joint within the goal tolerance, the CoM at least
     #: ``goal_margin_m`` inside the stance sole). 0 s: judged at T alone. Never part of the cost.
     hold_s: float = 0.0  # [s]

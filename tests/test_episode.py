@@ -266,7 +266,7 @@ def test_a_goal_at_rest_counts_once_the_same_controller_holds_it_past_the_end(de
     start, ctrl = _at_goal(description)
     robot = OneLeg(description)
     held = run_episode(robot, _goal_task(), ctrl, start, fall_checker=checker)
-    assert robot.steps == 20 + 40  # the episode, then again to T + hold_s (40 control steps)
+    assert robot.steps == 20 + 40  # the re-simulation from the start to T + hold_s (40 control steps)
     assert held.goal_at_end and held.at_rest and held.goal_reached
     assert held.hold.held and held.hold.held_s == pytest.approx(40 * 0.032) and held.hold.ended_by is None
     assert held.hold.min_margin_m == pytest.approx(held.final_support_margin_m) and held.final_support_margin_m > 0.002
@@ -281,6 +281,8 @@ def test_a_goal_at_rest_counts_once_the_same_controller_holds_it_past_the_end(de
         ({"down_at": 20 + 25}, {}, "foot down", 25 * 0.032),  # the lifted foot touches the floor 0.8 s past T
         ({"drift": [0.0, 0.0, 0.6], "drift_at": 20}, {}, "joint out of tolerance", None),  # the knee gives way past T
         ({}, {"goal_margin_m": 0.004}, "margin", 0.0),  # the CoM nearer the sole's edge than asked, from T on
+        # a hold of 1 s is 32 whole control steps (1.024 s): its last sample is judged too
+        ({"down_at": 20 + 32}, {"hold_s": 1.0}, "foot down", 32 * 0.032),
     ],
 )
 def test_a_goal_at_t_that_does_not_hold_is_no_goal_and_says_why_and_when(description, robot, hold, ended_by, held_s):

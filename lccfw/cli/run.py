@@ -310,7 +310,7 @@ def summary(experiment: Experiment, result: ProtocolResult, run_dir: Path) -> st
         lines.append(f"  J {s2.initial_cost:.2f} (initial) -> {s2.cost:.2f} (learned), {s2.iterations} iterations{stop}")
     goal = next((e for e in result.history if e.goal), None)
     if goal is not None:
-        lines.append(f"  first evaluation that reached the goal: #{goal.evaluation + 1} ({goal.stage}, iteration {goal.iteration})")
+        lines.append(f"  first evaluation that reached the held goal: #{goal.evaluation + 1} ({goal.stage}, iteration {goal.iteration})")
     first = next((e for e in result.history if e.one_leg), None)
     if first is not None:
         lines.append(f"  first evaluation that ended on one leg without falling: #{first.evaluation + 1} ({first.stage}, iteration {first.iteration})")
@@ -341,7 +341,7 @@ def summary(experiment: Experiment, result: ProtocolResult, run_dir: Path) -> st
     lines += divergence_warnings(result)
     tol = task.goal_tolerance_rad
     every = " under every condition" if result.conditions else ""
-    held = f", at rest, and still so {task.hold_s:g} s past the end of the episode" if task.hold_s > 0 else ", at rest"
+    held = f", at rest, and still so {task.hold_steps * task.control_dt:g} s past the end of the episode" if task.hold_steps > 0 else ", at rest"
     lines.append(
         f"Success: the learned coordination reaches the goal configuration on one leg{every} (every task joint within {tol:g} rad of its set point{held})."
         if result.success

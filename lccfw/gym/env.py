@@ -14,7 +14,8 @@ from gymnasium import spaces
 from lccfw.config import load_config
 from lccfw.exceptions import InvalidConfig, LccfwError, ShapeError, SimulationError
 from lccfw.protocol import Experiment
-from lccfw.episode import _below_floor, at_rest, goal_reached, stand_broken
+from lccfw.episode import HoldCheck, _below_floor, at_rest, goal_reached
+from lccfw.record import hold_summary
 from lccfw.robot import DIVERGENCE_COM_BELOW_FLOOR, InitialState, Observation, check_state, divergence_speeds
 
 __all__ = ["OneLegEquilibriumEnv"]
@@ -67,8 +68,9 @@ class OneLegEquilibriumEnv(gymnasium.Env[np.ndarray, np.ndarray]):
     - **The held goal** (``hold=True``, the default; docs/modelling.md): an episode that ends in
       the goal configuration at rest at T goes on for ``task.hold_s`` (313 steps of 32 ms by
       default) with the same policy, every reward 0 (the hold is not part of the cost), and ends at
-      the first sample that breaks the stand (:func:`lccfw.episode.stand_broken`: terminated on a
-      fall, else truncated) or after the hold. The last step's ``info`` says ``goal_reached`` (the
+      the first sample that breaks the stand (:class:`lccfw.episode.HoldCheck`: terminated on a
+      fall or a blow-up, whatever ``terminate_on_fall``, else truncated) or after the hold;
+      ``info["fell"]`` and ``info["diverged"]`` stay those of the episode to T. The last step's ``info`` says ``goal_reached`` (the
       held goal, as ``lccfw evaluate`` judges it), ``goal_at_end``, ``at_rest`` and ``hold``
       (``held``, ``held_s``, ``ended_by``, ``min_margin_m``, ``max_error_rad``; None where no hold
       ran), and ``info["phase"]`` is ``"hold"`` on its steps. ``hold=False`` ends every episode at T
@@ -247,7 +249,7 @@ class OneLegEquilibriumEnv(gymnasium.Env[np.ndarray, np.ndarray]):
         self._diverged: str | None = None
         self._simulated: int | None = None  # samples simulated, when the episode ended at its fall
         self._goal: dict[str, Any] = {"goal_reached": False, "goal_at_end": False, "at_rest": False, "hold": None}
-        self._holding: list[float] | None = None  # in the hold: [min margin, max error]
+        self._holding: HoldCheck | None = None  # in the hold: its check
         self._done = False
         status = self.fall_checker(obs)
         self._com = status.com.copy()  # the last sample's CoM (the CoM's speed at T)
@@ -440,8 +442,8 @@ class OneLegEquilibriumEnv(gymnasium.Env[np.ndarray, np.ndarray]):
         return remaining
 
     def _judge_goal(self, contacts: frozenset[str], status, theta: np.ndarray, dtheta: np.ndarray, previous_com: np.ndarray) -> bool:
-        """At T: the goal configuration and rest, judged as ``run_episode`` judges them; True where
-        the hold follows (the episode goes on)."""
+        """At T: the goal configuration and rest, judged as ``run_episode`` judges them, and the
+        sample at T as the hold's first; True where the hold follows (the episode goes on)."""
         task = self.task
         goal = goal_reached(
             task, fell=self._fell, contacts=contacts, feet=self.fall_checker.feet, unsupported=bool(status.unsupported),
@@ -453,57 +455,52 @@ class OneLegEquilibriumEnv(gymnasium.Env[np.ndarray, np.ndarray]):
         self._goal = {"goal_reached": resting and self.hold_steps == 0, "goal_at_end": goal, "at_rest": resting, "hold": None}
         if not resting or self.hold_steps == 0:
             return False
-        # the hold judges the sample at T too (the margin asked for, as run_episode's hold does)
-        errors = task.targets - theta
-        self._holding = [float(status.support_margin), float(np.abs(errors).max())]
-        why = stand_broken(task, contacts=contacts, feet=self.fall_checker.feet, on_ground=bool(status.on_ground), errors=errors, margin=float(status.support_margin))
-        if why is not None:
-            self._end_hold(why, self._n_steps)
-            return False
-        return True
+        self._holding = HoldCheck(task, self.fall_checker.feet)
+        return not self._judge_hold(contacts, status, theta)
+
+    def _judge_hold(self, contacts: frozenset[str], status, theta: np.ndarray) -> bool:
+        """One sample of the hold judged; True where that ends it (held to its end or broken)."""
+        hold = self._holding.add(  # type: ignore[union-attr]
+            contacts=contacts, on_ground=bool(status.on_ground), errors=self.task.targets - theta, margin=float(status.support_margin)
+        )
+        if hold is not None:
+            self._end_hold(hold)
+        return hold is not None
 
     def _hold_step(self, obs: Observation | None, row: np.ndarray | None, com: np.ndarray, contacts: frozenset[str], status, theta: np.ndarray, t: int):
-        """One step of the hold: reward 0; the sample judged by :func:`lccfw.episode.stand_broken`."""
+        """One step of the hold: reward 0, the sample judged by the hold's check. A fall ends the
+        episode as terminated, any other end of the hold as truncated."""
         self._t = t
         self._obs, self._sampled, self._last_margin = obs, t, status.support_margin
-        errors = self.task.targets - theta
-        why = stand_broken(self.task, contacts=contacts, feet=self.fall_checker.feet, on_ground=bool(status.on_ground), errors=errors, margin=float(status.support_margin))
-        if why is None:
-            self._holding[0] = min(self._holding[0], float(status.support_margin))  # type: ignore[index]
-            self._holding[1] = max(self._holding[1], float(np.abs(errors).max()))  # type: ignore[index]
-        if why is not None or t >= self._last_step:
-            self._end_hold(why, t)
+        self._judge_hold(contacts, status, theta)
         info = self._info(contacts, status)
         info["cost"], info["phase"] = 0.0, "hold"
         if self._done:
             info.update(self._episode_info())
         observation = row.astype(self.dtype) if row is not None else self._observation(obs, com)  # type: ignore[arg-type]
-        return observation, 0.0, bool(self._done and why in ("fell", "diverged")), bool(self._done and why not in ("fell", "diverged")), info
+        ended_by = (self._goal["hold"] or {}).get("ended_by")
+        fell = self._done and ended_by == "fell"
+        return observation, 0.0, fell, self._done and not fell, info
 
-    def _end_hold(self, why: str | None, t: int) -> None:
-        """The hold is over at sample ``t``: held to its end (``why`` None) or broken for ``why``."""
-        low, high = self._holding  # type: ignore[misc]
-        held_s = (t - self._n_steps) * self._dt if why is not None else self.hold_steps * self._dt
-        self._goal = {**self._goal, "goal_reached": why is None, "hold": {
-            "held": why is None, "held_s": held_s, "ended_by": why, "min_margin_m": float(low), "max_error_rad": float(high),
-        }}
+    def _end_hold(self, hold) -> None:
+        """The hold is over: its outcome becomes the episode's goal (the episode's own fall and
+        divergence, up to T, are unchanged: as in ``run_episode``, the hold is not the episode)."""
+        self._goal = {**self._goal, "goal_reached": hold.held, "hold": hold_summary(hold)}
         self._holding = None
         self._done = True
-        self._fell = self._fell or why in ("fell", "diverged")
 
     def _diverge(self, message: str) -> tuple[np.ndarray, float, bool, bool, dict[str, Any]]:
         """The engine diverged: like ``run_episode``, the remaining samples keep the last good angles
         at zero velocity and count as time on the ground; the episode terminates. In the hold the
         stand is broken ("diverged") and nothing is charged."""
         if self._holding is not None:
-            self._end_hold("diverged", self._t + 1)
+            self._end_hold(self._holding.diverged())
             obs = self._observed()
             assert obs is not None
             status = self.fall_checker(obs)
             info = self._info(obs.contacts, status)
             info["cost"], info["phase"] = 0.0, "hold"
             info.update(self._episode_info())
-            info["diverged"] = message
             return self._observation(obs, status.com), 0.0, True, False, info
         last = self._theta[-1]
         cost = sum(self._sample_cost(last, np.zeros_like(last), True) for _ in range(self.task.n_steps - self._t))
