@@ -16,7 +16,7 @@ import numpy as np
 
 from lccfw.datafile import DataError, read_npz
 from lccfw.evaluate import RUN_KEYS, load_run, require_keys
-from lccfw.record import RESULT_FILE
+from lccfw.record import RESULT_FILE, held_words
 from lccfw.exceptions import InvalidConfig, RunDirectoryError
 
 __all__ = ["Record", "load_record", "comparison_rows", "robustness_rows", "rms_difference", "format_table", "overlay_plot", "FORMATS"]
@@ -163,7 +163,7 @@ def comparison_rows(records: list[Record]) -> list[tuple[str, list[Any]]]:
         ("cost learned", col(lambda d: d["final"]["cost"])),
         ("learned reaches the goal", col(lambda d: d["final"].get("goal_reached", "-"))),
         ("learned: goal configuration at T", col(lambda d: d["final"].get("goal_at_end", "-"))),
-        ("learned: held past T [s]", col(lambda d: _held(d["final"]))),
+        ("learned: held past T [s]", col(lambda d: held_words(d["final"].get("hold")))),
         ("W = I fell", col(lambda d: d["baseline"]["fell"])),
         ("learned fell", col(lambda d: d["final"]["fell"])),
         ("time on ground W = I [s]", col(lambda d: d["baseline"]["time_on_ground_s"])),
@@ -178,14 +178,6 @@ def comparison_rows(records: list[Record]) -> list[tuple[str, list[Any]]]:
         (f"RMS angle diff vs {records[0].label} [rad]", [rms_difference(records[0], r) for r in records]),
     ]
     return rows + condition_rows(records) + robustness_rows(records)
-
-
-def _held(episode: dict[str, Any]) -> Any:
-    """How long past T the learned goal held, with what ended it ("-": no hold was simulated)."""
-    hold = episode.get("hold")
-    if not hold:
-        return "-"
-    return round(hold["held_s"], 2) if hold["held"] else f"{hold['held_s']:.2f} ({hold['ended_by']})"
 
 
 def condition_rows(records: list[Record]) -> list[tuple[str, list[Any]]]:

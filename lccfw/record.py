@@ -97,6 +97,14 @@ def episode_summary(ep: EpisodeResult, joints: tuple[str, ...]) -> dict[str, Any
     }
 
 
+def held_words(hold: dict[str, Any] | None) -> str:
+    """A :func:`hold_summary` for a table: "10.02" (held that long past T), "1.38 (margin)" (broken
+    then, and why), "-" (no hold was simulated)."""
+    if not hold:
+        return "-"
+    return f"{hold['held_s']:.2f}" + ("" if hold["held"] else f" ({hold['ended_by']})")
+
+
 def hold_summary(hold: Hold | None) -> dict[str, Any] | None:
     """result.json's ``hold`` of an episode: None where it was not simulated (no goal at rest at T)."""
     if hold is None:

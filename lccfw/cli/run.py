@@ -16,7 +16,6 @@ from lccfw.config import dump_config, load_config
 from lccfw.exceptions import InvalidConfig, LccfwError, RunDirectoryError
 
 if TYPE_CHECKING:
-    from lccfw.episode import EpisodeResult
     from lccfw.protocol import Experiment, ProtocolResult
 
 
@@ -262,18 +261,13 @@ def condition_lines(result: ProtocolResult) -> list[str]:
     return out
 
 
-def _held(ep: EpisodeResult) -> str:
-    """How long past T a goal at rest held ("-" where none was reached at T at rest), and why it ended."""
-    if ep.hold is None:
-        return "-"
-    return f"{ep.hold.held_s:.2f}" + ("" if ep.hold.held else f" ({ep.hold.ended_by})")
-
-
 def _yes(flag: bool) -> str:
     return "yes" if flag else "no"
 
 
 def summary(experiment: Experiment, result: ProtocolResult, run_dir: Path) -> str:
+    from lccfw.record import held_words, hold_summary
+
     task = experiment.task
     lines = [f"Run finished in {result.wall_time_s:.1f} s, {result.evaluations} learning evaluations -> {run_dir}", ""]
     family1, family2 = experiment.config.controller.layer1, experiment.config.controller.layer2
@@ -321,7 +315,7 @@ def summary(experiment: Experiment, result: ProtocolResult, run_dir: Path) -> st
         ("cost J", f"{b.cost:.2f}", f"{f.cost:.2f}"),
         ("goal reached (held)", _yes(b.goal_reached), _yes(f.goal_reached)),
         ("goal configuration at T", _yes(b.goal_at_end), _yes(f.goal_at_end)),
-        (f"held past T [s] (of {task.hold_s:g})", _held(b), _held(f)),
+        (f"held past T [s] (of {task.hold_s:g})", held_words(hold_summary(b.hold)), held_words(hold_summary(f.hold))),
         ("fell", _yes(b.fell), _yes(f.fell)),
         ("time on ground [s]", f"{b.time_on_ground_s:.2f}", f"{f.time_on_ground_s:.2f}"),
         ("time on one leg [s]", f"{b.one_leg_time_s:.2f}", f"{f.one_leg_time_s:.2f}"),
@@ -341,7 +335,7 @@ def summary(experiment: Experiment, result: ProtocolResult, run_dir: Path) -> st
     lines += divergence_warnings(result)
     tol = task.goal_tolerance_rad
     every = " under every condition" if result.conditions else ""
-    held = f", at rest, and still so {task.hold_steps * task.control_dt:g} s past the end of the episode" if task.hold_steps > 0 else ", at rest"
+    held = f", at rest, and still so {task.hold_s:g} s past the end of the episode" if task.hold_steps > 0 else ", at rest"
     lines.append(
         f"Success: the learned coordination reaches the goal configuration on one leg{every} (every task joint within {tol:g} rad of its set point{held})."
         if result.success
