@@ -496,3 +496,21 @@ def test_a_loop_refuses_steps_outside_its_episode_and_rows_too_narrow_for_an_obs
             robot.command_loop(n_steps, command[:5])
     finally:
         ev.close()
+
+
+def test_a_held_goal_is_judged_the_same_through_the_compiled_loop_and_the_plain_one():
+    """The hold's re-simulation goes through the compiled loop where the episode did: a learned
+    controller (MuJoCo seed 1's of 25 Dec 2026) reaches the held goal either way, bit for bit."""
+    ev = evaluator()
+    exp = ev.experiment
+    gains = (0.5396838064033518, 0.0, 0.0, 0.5884115439438233, 0.05730257533958079, 0.0, 0.6361829612854889, 0.0, 0.0)
+    w = np.array([1.0142133161981906, 0.3143277879605232, 0.19784905607617928, -0.06675823777381251, 0.8817245091498103,
+                  -0.33935215130615215, -0.05162672982641143, -0.12407778055453134, 0.7604732035241252])
+    spec = EpisodeSpec("final", exp.task.joints, fixed_base=False, pid_gains=gains, coordination=True)
+    try:
+        assert loop_for(ev, spec, w)[0] is not None
+        compiled, plain = both(ev, spec, w, record=False)
+    finally:
+        ev.close()
+    assert compiled.goal_reached and compiled.hold.held and compiled.hold.held_s == pytest.approx(313 * 0.032)
+    assert episode_digest(compiled) == episode_digest(plain)
