@@ -126,7 +126,7 @@ class MuJoCoOptions(BackendOptions):
         gt=0,
         description="time constant of every contact's constraint (MuJoCo's solref[0]) [s], damping ratio 1. Unset: "
         "2 physics steps, the stiffest contact MuJoCo integrates stably at the step (its own floor for solref); "
-        "MuJoCo's default 0.02 s lets a sole loaded at its edge sink and tilt it (robot README, 'The contact')",
+        "MuJoCo's default 0.02 s lets a sole loaded at its edge sink and tilt it (robot README, 'The stance on one leg')",
     )
     cone: Literal["pyramidal", "elliptic"] = Field(
         "pyramidal",
