@@ -18,8 +18,10 @@ import time
 
 import numpy as np
 
-from lccfw.config import load_config
-from lccfw.protocol import EpisodeSpec, Evaluator, Experiment
+from lccfw.core.config import load_config
+from lccfw.core.records import EpisodeSpec
+from lccfw.learning.evaluator import Evaluator
+from lccfw.learning.experiment import Experiment
 
 
 def median_time(fn, repeats: int) -> float:
@@ -63,8 +65,8 @@ def main() -> None:
         ("standing, W = I (falls)", standing, coord, w),
         ("suspended, hip PID alone", suspended, hip, np.array([1.0, 0.0, 0.0])),
     ):
-        t_raw = median_time(lambda: raw(start), args.repeats)
-        t_full = median_time(lambda: ev(spec, x), args.repeats)
+        t_raw = median_time(lambda start=start: raw(start), args.repeats)
+        t_full = median_time(lambda spec=spec, x=x: ev(spec, x), args.repeats)
         rows.append((label, t_raw, t_full))
     ev.close()
 

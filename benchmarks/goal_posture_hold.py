@@ -26,10 +26,10 @@ import time
 
 import numpy as np
 
-from lccfw.com import FallChecker
-from lccfw.config import load_config
-from lccfw.protocol import Experiment
-from lccfw.robot import InitialState
+from lccfw.core.config import load_config
+from lccfw.learning.experiment import Experiment
+from lccfw.sim.falls import FallChecker
+from lccfw.sim.robot import InitialState
 
 #: the settings of the robot README's table: (backend, physics_dt, overrides)
 TABLE = (

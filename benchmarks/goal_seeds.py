@@ -85,7 +85,7 @@ def margins(final: dict) -> str:
 
 def outcome(run: Path, engine: str, duration: float) -> str:
     """The learned controller of ``run`` on ``engine`` over ``duration`` s and the hold after it."""
-    from lccfw.evaluate import evaluate_episodes
+    from lccfw.analysis.evaluate import evaluate_episodes
 
     _, _, final = evaluate_episodes(run, backend=engine, overrides=[f"task.duration={duration}"])
     if final.goal_reached:

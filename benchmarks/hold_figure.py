@@ -20,7 +20,7 @@ from pathlib import Path
 
 import numpy as np
 
-from lccfw.evaluate import evaluate_episodes
+from lccfw.analysis.evaluate import evaluate_episodes
 
 
 def parse(spec: str) -> tuple[str, Path, str | None, list[str]]:
@@ -59,7 +59,7 @@ def main() -> None:
         col = backends.index(backend)
         margin = np.where(tr.on_ground, np.nan, tr.support_margin * 1e3)
         (line,) = axes[0, col].plot(tr.time, margin, label=label)
-        for k, joint in enumerate(task.joints):
+        for k, _joint in enumerate(task.joints):
             axes[1, col].plot(tr.time, tr.theta[:, k], color=line.get_color(), lw=1, label=label if k == 0 else None)
     for col, backend in enumerate(backends):
         top, bottom = axes[0, col], axes[1, col]

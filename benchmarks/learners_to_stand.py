@@ -27,10 +27,11 @@ import json
 import time
 from pathlib import Path
 
-from lccfw.config import load_config
-from lccfw.executors import make_executor
-from lccfw.io import atomic_write_json
-from lccfw.protocol import Experiment, run_protocol
+from lccfw.core.config import load_config
+from lccfw.core.io import atomic_write_json
+from lccfw.learning.executors import make_executor
+from lccfw.learning.experiment import Experiment
+from lccfw.learning.runner import run_protocol
 
 PRESETS: dict[str, list[str]] = {
     "wp": ["learner.name=wp"],

@@ -18,17 +18,17 @@ would survive the perturbation. The robot and task are the run's own (its ``conf
 from __future__ import annotations
 
 import argparse
-import json
 from pathlib import Path
 
 import numpy as np
 import pinocchio as pin
 
-from lccfw.com import CenterOfMassModel, support_margins
-from lccfw.config import load_config
-from lccfw.evaluate import load_run
-from lccfw.exceptions import LccfwError
-from lccfw.protocol import Experiment
+from lccfw.analysis.evaluate import load_run
+from lccfw.core.config import load_config
+from lccfw.core.exceptions import LccfwError
+from lccfw.learning.experiment import Experiment
+from lccfw.sim.kinematics import CenterOfMassModel
+from lccfw.sim.support import support_margins
 
 
 def margins(model: CenterOfMassModel, base: np.ndarray, quat: np.ndarray, q: np.ndarray, feet: list[str], frac: float, draws: int, seed: int) -> tuple[float, float]:

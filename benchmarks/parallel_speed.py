@@ -22,10 +22,12 @@ from pathlib import Path
 
 import numpy as np
 
-from lccfw.checkpoint import Checkpoint
-from lccfw.config import load_config
-from lccfw.executors import Job, make_executor
-from lccfw.protocol import EpisodeSpec, Experiment, run_protocol
+from lccfw.core.config import load_config
+from lccfw.core.records import EpisodeSpec, Job
+from lccfw.learning.checkpoint import Checkpoint
+from lccfw.learning.executors import make_executor
+from lccfw.learning.experiment import Experiment
+from lccfw.learning.runner import run_protocol
 
 
 def batch(experiment: Experiment, n: int) -> list[Job]:

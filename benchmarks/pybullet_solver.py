@@ -27,12 +27,14 @@ from pathlib import Path
 
 import numpy as np
 
+from lccfw.analysis.evaluate import layer1_params, load_run
+from lccfw.analysis.parity import BASE_TILT, HELD_JOINTS, hold_and_track, load_cases
 from lccfw.backends.pybullet_ import PyBulletRobot
-from lccfw.config import load_config
-from lccfw.evaluate import layer1_params, load_run
-from lccfw.parity import BASE_TILT, HELD_JOINTS, hold_and_track, load_cases
-from lccfw.protocol import EpisodeSpec, Evaluator, Experiment
-from lccfw.robot import load_description
+from lccfw.core.config import load_config
+from lccfw.core.description import load_description
+from lccfw.core.records import EpisodeSpec
+from lccfw.learning.evaluator import Evaluator
+from lccfw.learning.experiment import Experiment
 
 TASK = ("back_roll", "left_hip_pitch", "left_knee_pitch")
 SETPOINTS = (0.4, 1.5, 1.5)

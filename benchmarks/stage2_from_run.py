@@ -23,11 +23,14 @@ from pathlib import Path
 
 import numpy as np
 
-from lccfw.config import load_config
-from lccfw.evaluate import layer1_params, load_run
-from lccfw.io import atomic_write_json
-from lccfw.executors import make_executor
-from lccfw.protocol import EpisodeSpec, Evaluator, Experiment, ProtocolRunner, StagePlan
+from lccfw.analysis.evaluate import layer1_params, load_run
+from lccfw.core.config import load_config
+from lccfw.core.io import atomic_write_json
+from lccfw.core.records import EpisodeSpec
+from lccfw.learning.evaluator import Evaluator
+from lccfw.learning.executors import make_executor
+from lccfw.learning.experiment import Experiment
+from lccfw.learning.runner import ProtocolRunner, StagePlan
 
 
 def main() -> None:

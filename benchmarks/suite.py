@@ -56,9 +56,11 @@ from typing import Any
 
 import numpy as np
 
-from lccfw.config import load_config
-from lccfw.episode import run_episode
-from lccfw.protocol import EpisodeSpec, Evaluator, Experiment
+from lccfw.core.config import load_config
+from lccfw.core.records import EpisodeSpec
+from lccfw.learning.evaluator import Evaluator
+from lccfw.learning.experiment import Experiment
+from lccfw.task.episode import run_episode
 
 BENCHMARKS = ("episode", "fall_check", "reset", "floor", "stand", "env_step", "executor", "to_goal")
 
@@ -218,7 +220,7 @@ def bench_episode(backend: str, args: argparse.Namespace) -> Iterator[dict]:
                 for obs in observations:
                     falls.add(obs)
             try:
-                from lccfw.episode import _fill_margins, _judge_support
+                from lccfw.task.episode import _fill_margins, _judge_support
             except ImportError:  # lccfw before the judgement of margins that are needed only
                 falls.margins()
                 return
@@ -260,7 +262,7 @@ def sample_reads(robot: Any, com_model: Any, *, pinocchio: bool, log: list | Non
     if robot.backend_name == "mujoco":
         import mujoco
 
-        from lccfw.backends.mujoco_ import _QPOS_XYZW
+        from lccfw.backends._mujoco_constants import _QPOS_XYZW
 
         m, d, world = robot.model, robot.data, robot._w
         kinematics, contacts, qpos = mujoco.mj_kinematics, robot._contacts, world.qpos
@@ -359,7 +361,8 @@ def bench_env_step(backend: str, args: argparse.Namespace) -> Iterator[dict]:
 
 def bench_executors(backend: str, args: argparse.Namespace) -> Iterator[dict]:
     """Evaluations per second: raw_s is serial's time per episode, lccfw_s the executor's."""
-    from lccfw.executors import Job, make_executor
+    from lccfw.core.records import Job
+    from lccfw.learning.executors import make_executor
 
     exp = experiment(backend, args.duration)
     spec, w = coordination(exp)
@@ -398,7 +401,7 @@ def bench_to_goal(backend: str, args: argparse.Namespace) -> Iterator[dict]:
     configuration on one leg, as ``lccfw run`` does, or ``--max-evaluations``): evaluations used,
     the first goal-reaching one, success, wall time (serial, every episode to its end or its fall
     as in the default protocol)."""
-    from lccfw.protocol import run_protocol
+    from lccfw.learning.runner import run_protocol
 
     exp = experiment(backend, args.duration, [
         f"protocol.stage1_iterations={args.iterations}", "protocol.stage2_iterations=1000000",
@@ -415,7 +418,7 @@ def bench_to_goal(backend: str, args: argparse.Namespace) -> Iterator[dict]:
 
 
 def _observations(tr: Any) -> Iterator[Any]:
-    from lccfw.robot import Observation
+    from lccfw.sim.robot import Observation
 
     for t in range(len(tr.time)):
         contacts = frozenset(name for name, c in zip(tr.contact_links, tr.contacts[t]) if c)

@@ -8,17 +8,50 @@ The Python API (:mod:`lccfw.api`): :func:`load_run` reads a finished run directo
 (``lccfw study``), :func:`study_summary` summarises one and :func:`import_robot` drafts a robot
 folder from a URDF or xacro (``lccfw robots import``). Plugin authors use :func:`hookimpl`,
 :class:`Layer`, :class:`Learner` and their options models (see docs/plugins.md).
+
+The names below are imported on first use (a module ``__getattr__``, as Gymnasium does), so that
+``import lccfw`` stays light and no module of lccfw needs to import the package itself. The
+package's layers, one way down, are drawn in docs/layout.md.
 """
 
-from lccfw.api import LearnedController, RunEvaluation, RunRecord, compare, import_robot, learn, load_run, run_study, study_summary
-from lccfw.controller import Controller, Layer, LayerContext, LayerOptions
-from lccfw.exceptions import LccfwError
-from lccfw.learner import Candidate, Learner, LearnerOptions
-from lccfw.plugins import hookimpl
-from lccfw.robot import InitialState, Observation, Robot, RobotDescription
-from lccfw.task import Task
+from __future__ import annotations
 
-__version__ = "0.1.0"
+import importlib
+from typing import TYPE_CHECKING, Any
+
+from lccfw.core import __version__
+
+if TYPE_CHECKING:
+    from lccfw.api import (
+        LearnedController,
+        RunEvaluation,
+        RunRecord,
+        compare,
+        import_robot,
+        learn,
+        load_run,
+        run_study,
+        study_summary,
+    )
+    from lccfw.controllers.base import Controller, Layer, LayerContext, LayerOptions
+    from lccfw.core.description import RobotDescription
+    from lccfw.core.exceptions import LccfwError
+    from lccfw.core.plugins import hookimpl
+    from lccfw.learners.base import Candidate, Learner, LearnerOptions
+    from lccfw.sim.robot import InitialState, Observation, Robot
+    from lccfw.task.definition import Task
+
+#: each public name -> the module that defines it
+_HOMES = {
+    **dict.fromkeys(['LearnedController', 'RunEvaluation', 'RunRecord', 'compare', 'import_robot', 'learn', 'load_run', 'run_study', 'study_summary'], "lccfw.api"),
+    **dict.fromkeys(['Controller', 'Layer', 'LayerContext', 'LayerOptions'], "lccfw.controllers.base"),
+    **dict.fromkeys(['LccfwError'], "lccfw.core.exceptions"),
+    **dict.fromkeys(['Candidate', 'Learner', 'LearnerOptions'], "lccfw.learners.base"),
+    **dict.fromkeys(['hookimpl'], "lccfw.core.plugins"),
+    **dict.fromkeys(['RobotDescription'], "lccfw.core.description"),
+    **dict.fromkeys(['InitialState', 'Observation', 'Robot'], "lccfw.sim.robot"),
+    **dict.fromkeys(['Task'], "lccfw.task.definition"),
+}
 
 __all__ = [
     "__version__",
@@ -46,3 +79,16 @@ __all__ = [
     "RobotDescription",
     "Task",
 ]
+
+
+def __getattr__(name: str) -> Any:
+    home = _HOMES.get(name)
+    if home is None:
+        raise AttributeError(f"module 'lccfw' has no attribute '{name}'")
+    value = getattr(importlib.import_module(home), name)
+    globals()[name] = value  # later lookups skip __getattr__
+    return value
+
+
+def __dir__() -> list[str]:
+    return sorted(set(globals()) | set(__all__))

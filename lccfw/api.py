@@ -23,10 +23,10 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 if TYPE_CHECKING:
-    from lccfw.config import Config
-    from lccfw.episode import EpisodeResult
-    from lccfw.robot_import import ImportReport
-    from lccfw.study_summary import StudySummary
+    from lccfw.analysis.robot_import import ImportReport
+    from lccfw.core.config import Config
+    from lccfw.core.records import EpisodeResult
+    from lccfw.study.summary import StudySummary
 
 __all__ = ["LearnedController", "RunRecord", "RunEvaluation", "load_run", "learn", "compare", "run_study", "study_summary"]
 
@@ -55,7 +55,7 @@ class LearnedController:
 class RunEvaluation:
     """The two episodes of an evaluation: ``baseline`` (the learned layer 1 with the initial
     coordination, W = I) and ``final`` (with the learned one). Each is an
-    :class:`lccfw.episode.EpisodeResult` (``cost``, ``fell``, ``goal_reached``,
+    :class:`lccfw.core.records.EpisodeResult` (``cost``, ``fell``, ``goal_reached``,
     ``time_on_ground_s``, ``one_leg_time_s``, ``final_errors`` ...). ``out`` is the evaluation
     directory when one was written, else None."""
 
@@ -91,7 +91,7 @@ class RunRecord:
         Nothing is written unless ``write=True``, which writes ``RUN_DIR/evaluations/<backend>/``
         exactly as ``lccfw evaluate`` does. Errors (an unknown backend, a bad override) are
         :class:`lccfw.LccfwError` with a one-line message."""
-        from lccfw.evaluate import evaluate_episodes, evaluate_run
+        from lccfw.analysis.evaluate import evaluate_episodes, evaluate_run
 
         name = backend if backend is not None else self.backend
         report = progress if progress is not None else (lambda msg: None)
@@ -105,11 +105,12 @@ class RunRecord:
 def load_run(run_dir: str | Path) -> RunRecord:
     """The finished run in ``run_dir`` (it has ``config.toml`` and ``result.json``) as a
     :class:`RunRecord`. An unfinished or damaged directory is a
-    :class:`lccfw.exceptions.RunDirectoryError` naming what is missing."""
-    from lccfw.config import load_config
-    from lccfw.evaluate import layer1_params, load_run as read_result, require_keys
-    from lccfw.exceptions import RunDirectoryError
-    from lccfw.record import RESULT_FILE
+    :class:`lccfw.core.exceptions.RunDirectoryError` naming what is missing."""
+    from lccfw.analysis.evaluate import layer1_params, require_keys
+    from lccfw.analysis.evaluate import load_run as read_result
+    from lccfw.analysis.run_dir import RESULT_FILE
+    from lccfw.core.config import load_config
+    from lccfw.core.exceptions import RunDirectoryError
 
     path = Path(run_dir)
     doc = read_result(path)
@@ -153,19 +154,20 @@ def learn(
     ``runs/<time>-<backend>-<learner>-seed<seed>``) and return it as a :class:`RunRecord`.
 
     ``config`` is a TOML file (a run's ``config.toml`` repeats that run) or a
-    :class:`lccfw.config.Config`; ``overrides`` are ``--set`` values; ``backend``, ``learner``,
+    :class:`lccfw.core.config.Config`; ``overrides`` are ``--set`` values; ``backend``, ``learner``,
     ``seed`` and ``iterations`` are the options of ``lccfw run``; ``workers`` > 1 evaluates
     episodes on that many processes (same numbers). ``progress`` receives progress messages.
     """
     from datetime import datetime
 
-    from lccfw.checkpoint import Checkpoint
-    from lccfw.config import Config, dump_config, load_config
-    from lccfw.exceptions import InvalidConfig
-    from lccfw.executors import make_executor
-    from lccfw.lock import RunDirectoryLock
-    from lccfw.protocol import Experiment, ProtocolRunner
-    from lccfw.record import prepare_run_dir, write_config, write_results
+    from lccfw.analysis.run_dir import prepare_run_dir, write_config, write_results
+    from lccfw.core.config import Config, dump_config, load_config
+    from lccfw.core.exceptions import InvalidConfig
+    from lccfw.core.lock import RunDirectoryLock
+    from lccfw.learning.checkpoint import Checkpoint
+    from lccfw.learning.executors import make_executor
+    from lccfw.learning.experiment import Experiment
+    from lccfw.learning.runner import ProtocolRunner
 
     if isinstance(workers, bool) or not isinstance(workers, int) or workers < 1:
         raise InvalidConfig(f"workers must be an integer >= 1, got {workers!r}")
@@ -204,8 +206,8 @@ def compare(runs: Sequence[str | Path]) -> Any:
     (``label``, ``path`` and every metric of ``lccfw compare``: backend, costs, falls, goal,
     time on the ground, final errors, RMS difference to the first record ...). A pandas
     ``DataFrame`` indexed by label when pandas is installed, else a list of dicts."""
-    from lccfw.comparison import comparison_rows, load_record
-    from lccfw.exceptions import InvalidConfig, RunDirectoryError
+    from lccfw.analysis.comparison import comparison_rows, load_record
+    from lccfw.core.exceptions import InvalidConfig, RunDirectoryError
 
     if isinstance(runs, str | Path) or not runs:
         raise InvalidConfig(f"compare() takes a non-empty list of run or evaluation directories, got {runs!r}")
@@ -233,15 +235,16 @@ def run_study(
     progress: Callable[[str], None] | None = None,
 ) -> StudySummary:
     """Run a study into the study directory ``out`` as ``lccfw study`` does and return its
-    summary (:class:`lccfw.study_summary.StudySummary`: ``cells``, ``groups``, ...).
+    summary (:class:`lccfw.study.summary.StudySummary`: ``cells``, ``groups``, ...).
 
     ``study`` is a STUDY.toml, a study directory (to continue it), or the study's TOML document
     as a dict. ``workers`` cells run at a time (``executor``: serial, process or ray; default
     process if ``workers`` > 1, else serial). Finished cells are skipped, interrupted ones
     continued; a failed cell is in the summary (``status == "failed"``, ``error``), not raised."""
-    from lccfw.exceptions import InvalidConfig
-    from lccfw.study import Study, load_study, run_study as run
-    from lccfw.study_summary import summarize
+    from lccfw.core.exceptions import InvalidConfig
+    from lccfw.study.runner import run_study as run
+    from lccfw.study.spec import Study, load_study
+    from lccfw.study.summary import summarize
 
     if isinstance(workers, bool) or not isinstance(workers, int) or workers < 1:
         raise InvalidConfig(f"workers must be an integer >= 1, got {workers!r}")
@@ -254,7 +257,7 @@ def run_study(
 def study_summary(out: str | Path) -> StudySummary:
     """Rebuild the summary files of the study directory ``out`` from its run directories (as
     ``lccfw study DIR --summary``) and return the summary."""
-    from lccfw.study_summary import write_summary
+    from lccfw.study.summary import write_summary
 
     return write_summary(Path(out))
 
@@ -265,8 +268,8 @@ def import_robot(
     """Draft the robot folder ``out`` from a URDF or xacro, as ``lccfw robots import`` does: the
     URDF with its meshes copied into ``out/meshes/`` (DAE converted to STL) and a ``robot.toml``
     guessed from the geometry. ``packages`` maps ROS package names to folders (``--package``).
-    Returns a :class:`lccfw.robot_import.ImportReport` (``guesses`` and ``warnings`` to check);
+    Returns a :class:`lccfw.analysis.robot_import.ImportReport` (``guesses`` and ``warnings`` to check);
     then ``lccfw robots check --robot OUT``."""
-    from lccfw.robot_import import import_robot as _import
+    from lccfw.analysis.robot_import import import_robot as _import
 
     return _import(source, out, name=name, packages=packages)

@@ -16,7 +16,7 @@ and the broken rule at the first violation. What they check:
 
 - :func:`check_layer`: the class declares ``family``, ``role`` and an ``Options`` model whose
   defaults exist and survive a TOML-style round trip; initial parameters are flat float64,
-  deterministic and inside :meth:`~lccfw.controller.Layer.bounds`; ``set_params`` round-trips
+  deterministic and inside :meth:`~lccfw.controllers.base.Layer.bounds`; ``set_params`` round-trips
   exactly, copies its input and refuses a wrong shape with ``ShapeError``, as do ``n = 0`` and an
   input of the wrong length; views write the parameters; ``describe()`` is JSON; outputs have
   shape (n,), are finite and are identical after ``reset()`` and for a second instance with the
@@ -25,7 +25,7 @@ and the broken rule at the first violation. What they check:
   the initial parameters give ``v = u`` exactly (``expect_identity=False`` to skip).
   A layer that overrides ``observe`` is bound to lccfw's ``humanoid25`` robot and observed in
   its standing pose unless ``context`` and ``observation`` are given.
-- :func:`check_learner`: ``ask()`` returns non-empty lists of :class:`~lccfw.learner.Candidate`
+- :func:`check_learner`: ``ask()`` returns non-empty lists of :class:`~lccfw.learners.base.Candidate`
   with flat float64 vectors of the right size and a role, not aliased to the learner's state;
   ``tell`` refuses a wrong number of costs, counts iterations and keeps ``best_x`` /
   ``best_cost`` of everything told; candidates and iterates stay inside bounds; a start outside
@@ -49,10 +49,10 @@ from typing import Any
 import numpy as np
 import tomli_w
 
-from lccfw.controller import ROLES, Layer, LayerContext, LayerOptions
-from lccfw.exceptions import ShapeError
-from lccfw.learner import Candidate, Learner, LearnerOptions
-from lccfw.robot import Observation
+from lccfw.controllers.base import ROLES, Layer, LayerContext, LayerOptions
+from lccfw.core.exceptions import ShapeError
+from lccfw.learners.base import Candidate, Learner, LearnerOptions
+from lccfw.sim.robot import Observation
 
 __all__ = ["check_layer", "check_learner", "standing_context", "standing_observation"]
 
@@ -61,7 +61,7 @@ _TASK_JOINTS = ("back_roll", "left_hip_pitch", "left_knee_pitch")
 
 def standing_context(n: int, robot: str = "humanoid25") -> LayerContext:
     """A context for n joints of an lccfw robot (the one-leg task joints first)."""
-    from lccfw.robot import load_description
+    from lccfw.core.description import load_description
 
     description = load_description(robot)
     names = list(_TASK_JOINTS) + [j for j in description.joint_names if j not in _TASK_JOINTS]
@@ -159,7 +159,7 @@ def check_layer(
     observation: Observation | None = None,
     expect_identity: bool = True,
 ) -> None:
-    """Check that ``cls`` follows the :class:`lccfw.controller.Layer` contract (module docstring).
+    """Check that ``cls`` follows the :class:`lccfw.controllers.base.Layer` contract (module docstring).
 
     Raises :class:`AssertionError` at the first violation, naming the class and the rule, with
     the parameters and inputs used, what was expected and what was got.
@@ -296,7 +296,7 @@ def check_learner(
     iterations: int = 20,
     stochastic: bool | None = None,
 ) -> None:
-    """Check that ``cls`` follows the :class:`lccfw.learner.Learner` ask/tell contract (module docstring).
+    """Check that ``cls`` follows the :class:`lccfw.learners.base.Learner` ask/tell contract (module docstring).
 
     Raises :class:`AssertionError` at the first violation, naming the class and the rule, with
     the start, seed and candidates involved, what was expected and what was got. The learner is
@@ -389,7 +389,7 @@ def check_learner(
 
 
 def _check_learner_state(cls: type, options: Any, a: Learner, x0: np.ndarray, seed: int, cost: Callable[[np.ndarray], float]) -> None:
-    from lccfw.datafile import DataError, decode_document, encode_document
+    from lccfw.core.datafile import DataError, decode_document, encode_document
 
     try:
         state = a.state_dict()

@@ -15,7 +15,7 @@ os.environ.setdefault("LCCFW_COMPILED", "0")
 import numpy as np  # noqa: E402
 import pytest  # noqa: E402
 
-from lccfw.robot import load_description  # noqa: E402
+from lccfw.core.description import load_description  # noqa: E402
 
 
 @pytest.fixture(scope="session")
@@ -34,6 +34,6 @@ def pybullet_robot(description):
 
 @pytest.fixture()
 def standing(description):
-    from lccfw.robot import InitialState
+    from lccfw.sim.robot import InitialState
 
     return InitialState(description.standing_base_position.copy(), np.array([0, 0, 0, 1.0]), description.standing_q())

@@ -10,7 +10,7 @@ from pathlib import Path
 
 import numpy as np
 
-from lccfw.robot import InitialState
+from lccfw.sim.robot import InitialState
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -95,7 +95,7 @@ class DyingEvaluator:
     def __init__(self, config):
         import os
 
-        from lccfw.protocol import evaluator_from_config
+        from lccfw.learning.experiment import evaluator_from_config
 
         self.inner = evaluator_from_config(config)
         self.rule = os.environ.get("LCCFW_TEST_DIE", "")
@@ -127,7 +127,7 @@ class InterruptingEvaluator:
     def __init__(self, config):
         import os
 
-        from lccfw.protocol import evaluator_from_config
+        from lccfw.learning.experiment import evaluator_from_config
 
         self.inner = evaluator_from_config(config)
         self.at = int(os.environ["LCCFW_TEST_INTERRUPT_AT"])

@@ -7,10 +7,10 @@ import sys
 
 import numpy as np
 import pytest
+from helpers import doc_block
 
 import lccfw
-from lccfw.exceptions import InvalidConfig, RunDirectoryError, UnknownPluginError
-from helpers import doc_block
+from lccfw.core.exceptions import InvalidConfig, RunDirectoryError, UnknownPluginError
 
 
 @pytest.fixture(scope="module")
@@ -100,9 +100,9 @@ def test_compare_returns_a_dataframe_with_pandas(run):
 
 
 def test_lccfw_compare_stays_the_function_after_the_cli_and_modules_are_imported():
+    import lccfw.analysis.comparison  # noqa: F401
     import lccfw.api
     import lccfw.cli.compare  # noqa: F401
-    import lccfw.comparison  # noqa: F401
 
     assert lccfw.compare is lccfw.api.compare and lccfw.learn is lccfw.api.learn and lccfw.load_run is lccfw.api.load_run
 

@@ -6,12 +6,13 @@ checks live in tests/test_<engine>_backend.py.
 
 import numpy as np
 import pytest
-
-from lccfw.com import CenterOfMassModel, FallChecker
-from lccfw.exceptions import InvalidConfig, SimulationError
-from lccfw.plugins import get_registry
-from lccfw.robot import InitialState
 from helpers import drive, suspended
+
+from lccfw.core.exceptions import InvalidConfig, SimulationError
+from lccfw.core.plugins import get_registry
+from lccfw.sim.falls import FallChecker
+from lccfw.sim.kinematics import CenterOfMassModel
+from lccfw.sim.robot import InitialState
 
 TASK_JOINTS = ["back_roll", "left_hip_pitch", "left_knee_pitch"]
 BACKENDS = get_registry().names("backend")

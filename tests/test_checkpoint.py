@@ -8,14 +8,15 @@ import sys
 import time
 
 import pytest
-
-from lccfw.checkpoint import Checkpoint
-from lccfw.config import load_config
-from lccfw.exceptions import CheckpointError, ExecutionError
-from lccfw.executors import make_executor
-from lccfw.protocol import Experiment, run_protocol
-from lccfw.record import history_csv
 from helpers import claimed_output, doc_block, doc_quote
+
+from lccfw.analysis.run_dir import history_csv
+from lccfw.core.config import load_config
+from lccfw.core.exceptions import CheckpointError, ExecutionError
+from lccfw.learning.checkpoint import Checkpoint
+from lccfw.learning.executors import make_executor
+from lccfw.learning.experiment import Experiment
+from lccfw.learning.runner import run_protocol
 
 # long enough to be stopped with seconds to spare (964 MuJoCo episodes of 0.64 s, several s on an idle core)
 RUN = ["--backend", "mujoco", "--set", "task.duration=0.64", "--iterations", "120", "--seed", "4"]
@@ -157,7 +158,7 @@ def test_resuming_with_another_config_is_refused(tmp_path):
     experiment = Experiment(config)
     checkpoint = Checkpoint(tmp_path)
     checkpoint.create()
-    from lccfw.checkpoint import RunState
+    from lccfw.learning.checkpoint import RunState
 
     checkpoint.save_state(RunState(config_hash=experiment.config_hash()))
     other = Experiment(load_config(None, ["backend.name=mujoco", "task.duration=0.32", "protocol.iterations=2"]))

@@ -1,8 +1,10 @@
 import numpy as np
 import pytest
 
-from lccfw.com import CenterOfMassModel, FallChecker, convex_hull, signed_distance_to_polygon
-from lccfw.robot import InitialState
+from lccfw.sim.falls import FallChecker
+from lccfw.sim.kinematics import CenterOfMassModel
+from lccfw.sim.robot import InitialState
+from lccfw.sim.support import convex_hull, signed_distance_to_polygon
 
 
 def _quat_xyzw(axis, angle):

@@ -7,17 +7,19 @@ are compared through a digest of everything they hold, trajectories included.
 
 import numpy as np
 import pytest
+from helpers import episode_digest
+from test_fast_harness import episodes
 
-from lccfw.config import load_config
-from lccfw.controller import Controller
+from lccfw.controllers.base import Controller
 from lccfw.controllers.linear import LinearLayer
 from lccfw.controllers.mlp import MLPLayer
 from lccfw.controllers.pid import PIDLayer
-from lccfw.episode import run_episode
-from lccfw.protocol import EpisodeSpec, Evaluator, Experiment
-from lccfw.robot import Push
-from helpers import episode_digest
-from test_fast_harness import episodes
+from lccfw.core.config import load_config
+from lccfw.core.records import EpisodeSpec
+from lccfw.learning.evaluator import Evaluator
+from lccfw.learning.experiment import Experiment
+from lccfw.sim.robot import Push
+from lccfw.task.episode import run_episode
 
 
 @pytest.fixture(autouse=True)
@@ -78,7 +80,7 @@ def test_learned_looking_controllers_and_perturbed_models_stay_bit_for_bit():
     n = len(joints)
     rng = np.random.default_rng(3)
     try:
-        for k in range(4):  # random PID gains (derivative and integral terms too) and dense W
+        for _k in range(4):  # random PID gains (derivative and integral terms too) and dense W
             gains = tuple(float(g) for g in np.abs(rng.normal([1.0, 0.1, 0.01], [0.3, 0.1, 0.01], size=(n, 3))).ravel())
             spec = EpisodeSpec("stage2", joints, fixed_base=False, pid_gains=gains, coordination=True)
             compiled, plain = both(ev, spec, np.eye(n).ravel() + rng.normal(0.0, 0.3, n * n))
@@ -183,7 +185,7 @@ def test_a_pushed_episode_runs_the_plain_loop_and_is_unchanged():
 
 
 class StepByStepLoop:
-    """A :class:`lccfw.robot.BlockLoop` that runs the plain loop's own steps on a fake engine: for
+    """A :class:`lccfw.sim.robot.BlockLoop` that runs the plain loop's own steps on a fake engine: for
     the logic of ``run_episode`` around a compiled loop (chunks, the plain loop's decisions
     replayed on them, an error inside a chunk), not a substitute for the real one above."""
 
@@ -194,8 +196,8 @@ class StepByStepLoop:
         self.chunks = []
 
     def run(self, t0, t1):
-        from lccfw.exceptions import SimulationError
-        from lccfw.robot import check_state, divergence_speeds
+        from lccfw.core.exceptions import SimulationError
+        from lccfw.sim.robot import check_state, divergence_speeds
 
         self.chunks.append((t0, t1))
         assert len(self.observations) == t0 + 1  # consecutive chunks, from the last sample simulated
@@ -213,7 +215,7 @@ class StepByStepLoop:
         return -1
 
     def samples(self, a, b):
-        from lccfw.robot import Samples
+        from lccfw.sim.robot import Samples
 
         got = self.observations[a:b]
         return Samples([o.time for o in got], np.array([o.q for o in got]), np.array([o.dq for o in got]),
@@ -226,9 +228,9 @@ class StepByStepLoop:
 def test_the_episode_around_a_block_loop_decides_as_the_plain_loop(description, case, end_on_fall, record):
     from test_episode import Integrator
 
-    from lccfw.com import FallChecker
-    from lccfw.robot import InitialState
-    from lccfw.task import Task
+    from lccfw.sim.falls import FallChecker
+    from lccfw.sim.robot import InitialState
+    from lccfw.task.definition import Task
 
     class Blocky(Integrator):
         loops = []
@@ -319,7 +321,7 @@ def test_no_compiled_loop_without_numba_or_with_its_jit_disabled(tmp_path):
 
 def test_by_default_a_process_runs_compiled_from_its_fiftieth_episode_on(monkeypatch):
     from lccfw.backends import _mujoco_compiled
-    from lccfw.exceptions import InvalidConfig
+    from lccfw.core.exceptions import InvalidConfig
 
     monkeypatch.delenv("LCCFW_COMPILED")  # unset: auto
     monkeypatch.setattr(_mujoco_compiled, "_asked", 0)
@@ -346,7 +348,8 @@ def test_by_default_a_process_runs_compiled_from_its_fiftieth_episode_on(monkeyp
 
 
 def test_a_process_pool_of_compiled_workers_gives_the_serial_plain_histories(monkeypatch):
-    from lccfw.executors import Job, make_executor
+    from lccfw.core.records import Job
+    from lccfw.learning.executors import make_executor
 
     exp = Experiment(load_config(None, ["task.duration=2"], cli={"backend.name": "mujoco"}))
     rng = np.random.default_rng(6)
@@ -458,9 +461,9 @@ def test_a_command_loop_numba_cannot_compile_leaves_the_gym_env_on_the_plain_ste
 
 
 def test_a_support_margin_numba_cannot_compile_is_computed_in_python_with_one_warning(monkeypatch):
-    from lccfw import _fall_compiled
-    from lccfw.com import FallChecker
-    from lccfw.robot import load_description
+    from lccfw.core.description import load_description
+    from lccfw.sim import _fall_compiled
+    from lccfw.sim.falls import FallChecker
 
     def broken(*args):
         raise TypeError("No implementation of function <built-in function hypot> found for signature")

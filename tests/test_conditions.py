@@ -9,15 +9,16 @@ import pytest
 from typer.testing import CliRunner
 
 import lccfw
-from lccfw.checkpoint import Checkpoint
+from lccfw.analysis.run_dir import history_csv
 from lccfw.cli import app
-from lccfw.conditions import draw
-from lccfw.config import load_config
-from lccfw.exceptions import InvalidConfig
-from lccfw.executors import make_executor
-from lccfw.plugins import get_registry
-from lccfw.protocol import Experiment, run_protocol
-from lccfw.record import history_csv
+from lccfw.core.config import load_config
+from lccfw.core.exceptions import InvalidConfig
+from lccfw.core.plugins import get_registry
+from lccfw.learning.checkpoint import Checkpoint
+from lccfw.learning.conditions import draw
+from lccfw.learning.executors import make_executor
+from lccfw.learning.experiment import Experiment
+from lccfw.learning.runner import run_protocol
 
 runner = CliRunner()
 TINY = ["task.duration=0.32", "protocol.iterations=1"]
@@ -88,7 +89,7 @@ def test_a_condition_on_an_unknown_backend_or_with_its_bad_options_is_an_error()
 
 def test_a_perturbation_the_backend_does_not_support_is_an_error_before_anything_is_written(tmp_path):
     from lccfw.backends.mujoco_ import MuJoCoRobot
-    from lccfw.plugins import get_plugin_manager, reset
+    from lccfw.core.plugins import get_plugin_manager, reset
 
     class Stiff(MuJoCoRobot):
         backend_name = "stiff"
@@ -223,7 +224,7 @@ def test_result_has_a_conditions_table_and_success_means_every_condition(two_con
 
 
 def test_compare_shows_each_condition(two_condition_run):
-    from lccfw.comparison import format_table, load_record
+    from lccfw.analysis.comparison import format_table, load_record
 
     _, out, _ = two_condition_run
     table = format_table([load_record(out)])

@@ -2,11 +2,10 @@ import shutil
 
 import numpy as np
 import pytest
-
-from lccfw.config import dump_config, load_config, parse_set
-from lccfw.exceptions import InvalidConfig
-
 from helpers import tiny_robot
+
+from lccfw.core.config import dump_config, load_config, parse_set
+from lccfw.core.exceptions import InvalidConfig
 
 
 def test_defaults_are_the_papers_task():
@@ -127,8 +126,8 @@ def test_a_bad_robot_task_table_is_one_error_naming_robot_toml(tmp_path, task, m
 
 
 def test_per_foot_soles_override_the_common_one(tmp_path):
-    from lccfw.com import CenterOfMassModel
-    from lccfw.robot import load_description
+    from lccfw.core.description import load_description
+    from lccfw.sim.kinematics import CenterOfMassModel
 
     robot = tmp_path / "two"
     shutil.copytree(load_description("humanoid25").folder, robot, ignore=shutil.ignore_patterns("__pycache__"))

@@ -1,11 +1,11 @@
 import numpy as np
 import pytest
 
-from lccfw.controller import Controller
+from lccfw.controllers.base import Controller
 from lccfw.controllers.linear import LinearLayer
 from lccfw.controllers.mlp import MLPLayer, MLPOptions
 from lccfw.controllers.pid import PIDLayer, PIDOptions
-from lccfw.exceptions import ShapeError
+from lccfw.core.exceptions import ShapeError
 
 
 def test_pid_layer_computes_equation_9_step_by_step():

@@ -7,12 +7,12 @@ import numpy as np
 import pytest
 from typer.testing import CliRunner
 
+from lccfw.analysis.parity import BEHAVIOUR_LIMITS, RESPONSE_SPEED, behaviour, open_loop, open_loop_commands
 from lccfw.backends.mujoco_ import MuJoCoRobot
 from lccfw.backends.pybullet_ import PyBulletRobot
 from lccfw.cli import app
-from lccfw.com import FallChecker
-from lccfw.parity import BEHAVIOUR_LIMITS, RESPONSE_SPEED, behaviour, open_loop, open_loop_commands
-from lccfw.robot import InitialState
+from lccfw.sim.falls import FallChecker
+from lccfw.sim.robot import InitialState
 
 TASK = ["back_roll", "left_hip_pitch", "left_knee_pitch"]
 SETPOINTS = [0.4, 1.5, 1.5]
@@ -52,8 +52,8 @@ def test_a_zero_command_holds_the_task_joints_under_load(report, engine):
 
 
 def test_the_one_leg_case_stands_on_the_stance_sole_with_the_task_joints_at_their_set_points(description):
-    from lccfw.com import CenterOfMassModel
-    from lccfw.parity import one_leg_state
+    from lccfw.analysis.parity import one_leg_state
+    from lccfw.sim.kinematics import CenterOfMassModel
 
     state = one_leg_state(description, TASK, SETPOINTS, "left_foot")
     q = state.q
@@ -72,7 +72,7 @@ def test_the_one_leg_case_stands_on_the_stance_sole_with_the_task_joints_at_thei
 
 @pytest.mark.parametrize("engine", ENGINES)
 def test_a_velocity_command_is_tracked_within_5_percent_under_load(report, engine):
-    from lccfw.parity import TRACKED_CASES
+    from lccfw.analysis.parity import TRACKED_CASES
 
     assert set(report.step_tracking[engine]) == set(TRACKED_CASES) == {"standing", "suspended_setpoints"}  # measured, not skipped
     for case, errors in report.step_tracking[engine].items():

@@ -7,7 +7,7 @@
   checks the output the page claims (this file, tests/test_api.py, tests/test_checkpoint.py and
   tests/test_plugin_packages.py); every ``lccfw`` and ``python benchmarks/...`` command of the docs
   names options that exist.
-- docs/plugins.md: every hook of lccfw/hookspecs.py is documented there with its docstring, and the
+- docs/plugins.md: every hook of lccfw/core/hookspecs.py is documented there with its docstring, and the
   complete minimal plugin it shows installs, passes its own tests and runs.
 """
 
@@ -22,9 +22,9 @@ import sys
 from pathlib import Path
 
 import pytest
-
-from lccfw import hookspecs
 from helpers import claimed_output, doc_block, doc_blocks, lccfw, pip_install_target, with_plugins
+
+from lccfw.core import hookspecs
 
 ROOT = Path(__file__).resolve().parents[1]
 GUIDE = ROOT / "docs" / "plugins.md"

@@ -3,13 +3,13 @@
 import numpy as np
 import pytest
 
-from lccfw.controller import Controller
+from lccfw.controllers.base import Controller
 from lccfw.controllers.linear import LinearLayer
 from lccfw.controllers.pid import PIDLayer
-from lccfw.episode import run_episode
-from lccfw.exceptions import SimulationError
-from lccfw.robot import InitialState, Observation, Robot
-from lccfw.task import Task
+from lccfw.core.exceptions import SimulationError
+from lccfw.sim.robot import InitialState, Observation, Robot
+from lccfw.task.definition import Task
+from lccfw.task.episode import run_episode
 
 
 class Integrator(Robot):
@@ -83,7 +83,7 @@ def test_a_diverged_simulation_fails_the_episode_with_a_finite_penalty(descripti
 
 
 def test_time_on_one_leg_counts_samples_with_only_the_stance_foot_down(description):
-    from lccfw.com import FallChecker
+    from lccfw.sim.falls import FallChecker
 
     _, task, ctrl, _ = _setup(description)
     standing = InitialState(description.standing_base_position, np.array([0, 0, 0, 1.0]), description.standing_q())
@@ -100,7 +100,7 @@ def test_time_on_one_leg_counts_samples_with_only_the_stance_foot_down(descripti
 
 
 def test_goal_needs_the_stance_foot_alone_the_com_over_it_and_every_joint_within_tolerance(description):
-    from lccfw.episode import goal_reached
+    from lccfw.task.goal import goal_reached
 
     task = Task(("back_roll",), (0.4,), duration=0.32, control_dt=0.032, goal_tolerance_rad=0.1)
     feet = frozenset({"left_foot", "right_foot"})
@@ -117,7 +117,7 @@ def test_goal_needs_the_stance_foot_alone_the_com_over_it_and_every_joint_within
 def test_an_episode_ended_at_its_fall_charges_the_rest_as_time_on_the_ground(description):
     from dataclasses import replace
 
-    from lccfw.com import FallChecker
+    from lccfw.sim.falls import FallChecker
 
     _, task, ctrl, _ = _setup(description)
     standing = InitialState(description.standing_base_position, np.array([0, 0, 0, 1.0]), description.standing_q())
@@ -158,7 +158,7 @@ class RecordsState(LinearLayer):
 
 
 def test_a_state_aware_layer_observes_every_step_right_before_it_is_called(description):
-    from lccfw.controller import LayerContext
+    from lccfw.controllers.base import LayerContext
 
     robot, task, _, start = _setup(description)
     pid = PIDLayer(1)
@@ -193,7 +193,7 @@ def test_a_fall_is_found_wherever_its_unsupported_run_completes(description, aft
     as anywhere else, and one that would complete at the last sample (50) has nothing left to end."""
     from dataclasses import replace
 
-    from lccfw.com import FallChecker
+    from lccfw.sim.falls import FallChecker
 
     _, task, ctrl, _ = _setup(description)
     task = replace(task, duration=1.6, end_on_fall=True)  # 50 control steps
@@ -210,8 +210,8 @@ def test_a_fall_is_found_wherever_its_unsupported_run_completes(description, aft
 
 
 def test_the_final_support_margin_is_the_last_samples_and_reads_as_json(description):
-    from lccfw.com import FallChecker
-    from lccfw.record import episode_summary
+    from lccfw.analysis.run_dir import episode_summary
+    from lccfw.sim.falls import FallChecker
 
     _, task, ctrl, fixed = _setup(description)
     standing = InitialState(description.standing_base_position, np.array([0, 0, 0, 1.0]), description.standing_q())
@@ -260,7 +260,7 @@ def _at_goal(description, offset=(0.0, 0.0, 0.0)):
 
 
 def test_a_goal_at_rest_counts_once_the_same_controller_holds_it_past_the_end(description):
-    from lccfw.com import FallChecker
+    from lccfw.sim.falls import FallChecker
 
     checker = FallChecker(description)
     start, ctrl = _at_goal(description)
@@ -286,7 +286,7 @@ def test_a_goal_at_rest_counts_once_the_same_controller_holds_it_past_the_end(de
     ],
 )
 def test_a_goal_at_t_that_does_not_hold_is_no_goal_and_says_why_and_when(description, robot, hold, ended_by, held_s):
-    from lccfw.com import FallChecker
+    from lccfw.sim.falls import FallChecker
 
     start, ctrl = _at_goal(description)
     result = run_episode(OneLeg(description, **robot), _goal_task(**hold), ctrl, start, fall_checker=FallChecker(description))
@@ -299,7 +299,7 @@ def test_a_goal_at_t_that_does_not_hold_is_no_goal_and_says_why_and_when(descrip
 
 
 def test_a_goal_passed_through_at_t_is_not_at_rest_and_is_not_held(description):
-    from lccfw.com import FallChecker
+    from lccfw.sim.falls import FallChecker
 
     # the knee starts 0.5 rad short: at T it is 0.03 rad off, inside the tolerance, but still closing at 0.13 rad/s
     start, ctrl = _at_goal(description, offset=(0.0, 0.0, -0.5))

@@ -6,8 +6,8 @@ import numpy as np
 import pytest
 from typer.testing import CliRunner
 
+from lccfw.analysis.comparison import format_table, load_record
 from lccfw.cli import app
-from lccfw.comparison import format_table, load_record
 
 runner = CliRunner()
 
@@ -68,7 +68,7 @@ def test_compare_prints_one_column_per_record_in_every_format(run_dir, tmp_path)
 def test_rms_difference_measures_angle_disagreement(run_dir):
     rec = load_record(run_dir)
     shifted = type(rec)("shifted", rec.path, rec.doc, {**rec.trajectories, "final/theta": rec.theta() + 0.1})
-    from lccfw.comparison import rms_difference
+    from lccfw.analysis.comparison import rms_difference
 
     assert rms_difference(rec, shifted) == pytest.approx(0.1)
 

@@ -6,13 +6,15 @@ import os
 
 import numpy as np
 import pytest
-
-from lccfw.config import load_config
-from lccfw.exceptions import ExecutionError, InvalidConfig
-from lccfw.executors import Job, make_executor
-from lccfw.protocol import EpisodeSpec, Experiment, run_protocol
-from lccfw.record import history_csv
 from helpers import episode_digest
+
+from lccfw.analysis.run_dir import history_csv
+from lccfw.core.config import load_config
+from lccfw.core.exceptions import ExecutionError, InvalidConfig
+from lccfw.core.records import EpisodeSpec, Job
+from lccfw.learning.executors import make_executor
+from lccfw.learning.experiment import Experiment
+from lccfw.learning.runner import run_protocol
 
 TINY = ["task.duration=0.32", "protocol.iterations=2"]
 
@@ -134,10 +136,10 @@ def test_the_ray_executor_connects_to_an_existing_cluster_given_its_address(tmp_
     import secrets
     import shutil
     import signal
-    import tempfile
     import socket
     import subprocess
     import sys
+    import tempfile
     import time
     from pathlib import Path
 
@@ -188,7 +190,7 @@ def test_only_the_ray_executor_imports_ray():
     import subprocess
     import sys
 
-    code = "import sys, lccfw.executors, lccfw.executors.process; print('ray' in sys.modules)"
+    code = "import sys, lccfw.learning.executors, lccfw.learning.executors.process; print('ray' in sys.modules)"
     proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
     assert proc.returncode == 0, proc.stderr
     assert proc.stdout.strip() == "False"

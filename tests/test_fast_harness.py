@@ -8,12 +8,14 @@ compared through a digest of everything their results hold, trajectories include
 
 import numpy as np
 import pytest
-
-from lccfw.com import convex_hull, signed_distance_to_polygon, support_margin, support_margins
-from lccfw.config import load_config
-from lccfw.protocol import EpisodeSpec, Evaluator, Experiment
-from lccfw.robot import Observation
 from helpers import episode_digest
+
+from lccfw.core.config import load_config
+from lccfw.core.records import EpisodeSpec
+from lccfw.learning.evaluator import Evaluator
+from lccfw.learning.experiment import Experiment
+from lccfw.sim.robot import Observation
+from lccfw.sim.support import convex_hull, signed_distance_to_polygon, support_margin, support_margins
 
 
 class PerStepFallCheck:
@@ -54,7 +56,7 @@ def every_geom_contacts(robot):
     """MuJoCo's contacts the plain way: every robot geom's distance to the floor."""
     import mujoco
 
-    from lccfw.backends.mujoco_ import CONTACT_DISTANCE
+    from lccfw.backends._mujoco_constants import CONTACT_DISTANCE
 
     m, d, w = robot.model, robot.data, robot._w
     fromto = np.zeros(6)
@@ -141,7 +143,7 @@ def test_an_episode_ended_at_its_fall_stops_at_the_first_fallen_sample_of_the_wh
 
 
 def test_a_sample_called_surely_supported_is_inside_the_exact_support_polygon():
-    from lccfw.com import _surely_inside
+    from lccfw.sim.support import _surely_inside
 
     rng = np.random.default_rng(5)
     local = np.array([[sx, sy] for sx in (-1, 1) for sy in (-1, 1)])
@@ -216,8 +218,8 @@ def random_states(description, checker, rng, n, *, spread):
 def test_random_states_called_surely_supported_by_the_fall_check_have_positive_exact_margins(robot):
     # through EpisodeFallCheck.add itself: its sole projections from Pinocchio's placements,
     # tilted and turned feet, CoMs near and far from the soles
-    from lccfw.com import FallChecker
-    from lccfw.robot import load_description
+    from lccfw.core.description import load_description
+    from lccfw.sim.falls import FallChecker
 
     description = load_description(robot)
     checker = FallChecker(description)
@@ -232,7 +234,7 @@ def test_random_states_called_surely_supported_by_the_fall_check_have_positive_e
 
 
 def test_the_two_soles_of_a_row_are_its_first_and_second_flagged_in_foot_order_with_any_number_of_feet():
-    from lccfw.com import EpisodeFallCheck
+    from lccfw.sim.falls import EpisodeFallCheck
 
     rng = np.random.default_rng(2)
     for n_feet in (2, 3, 4):
@@ -251,8 +253,8 @@ def test_the_two_soles_of_a_row_are_its_first_and_second_flagged_in_foot_order_w
 def test_a_block_of_samples_is_added_as_sample_by_sample_bit_for_bit(robot):
     # EpisodeFallCheck.add_block (the compiled loop's samples) against add, on random states:
     # tilted and turned feet, one, two or no feet down, CoMs near and far from the soles
-    from lccfw.com import FallChecker
-    from lccfw.robot import load_description
+    from lccfw.core.description import load_description
+    from lccfw.sim.falls import FallChecker
 
     rng = np.random.default_rng(8)
     description = load_description(robot)
@@ -286,13 +288,13 @@ def test_an_episode_whose_com_goes_below_the_floor_keeps_the_per_step_fall_check
     # final margin is that sample's, computed although the sample was surely supported
     from test_episode import Integrator
 
-    from lccfw.com import FallChecker
-    from lccfw.controller import Controller
+    from lccfw.controllers.base import Controller
     from lccfw.controllers.linear import LinearLayer
     from lccfw.controllers.pid import PIDLayer
-    from lccfw.episode import run_episode
-    from lccfw.robot import InitialState
-    from lccfw.task import Task
+    from lccfw.sim.falls import FallChecker
+    from lccfw.sim.robot import InitialState
+    from lccfw.task.definition import Task
+    from lccfw.task.episode import run_episode
 
     class Sinking(Integrator):
         def step(self):
@@ -374,9 +376,9 @@ def test_the_per_sample_fall_checker_gives_the_reference_status_on_real_episodes
 def test_a_diverged_episode_keeps_the_per_step_fall_checks_numbers(description, contacts):
     from test_episode import Integrator, _setup
 
-    from lccfw.com import FallChecker
-    from lccfw.episode import run_episode
-    from lccfw.robot import InitialState
+    from lccfw.sim.falls import FallChecker
+    from lccfw.sim.robot import InitialState
+    from lccfw.task.episode import run_episode
 
     _, task, ctrl, _ = _setup(description)
     standing = InitialState(description.standing_base_position, np.array([0, 0, 0, 1.0]), description.standing_q())
@@ -395,7 +397,7 @@ def test_a_diverged_episode_keeps_the_per_step_fall_checks_numbers(description, 
 
 def reference_checked_command(self, v, velocity_limits):
     """Robot.checked_command before its fast path."""
-    from lccfw.exceptions import SimulationError
+    from lccfw.core.exceptions import SimulationError
 
     v = np.asarray(v, dtype=float)
     if v.shape != velocity_limits.shape:
@@ -428,8 +430,8 @@ def reference_mujoco_step(self):
 
     import mujoco
 
-    from lccfw.backends.mujoco_ import _DIVERGENCE_INDEX
-    from lccfw.exceptions import SimulationError
+    from lccfw.backends._mujoco_constants import _DIVERGENCE_INDEX
+    from lccfw.core.exceptions import SimulationError
 
     m, d = self.model, self.data
     q = d.qpos[self._vel_qadr]
@@ -447,7 +449,7 @@ def reference_mujoco_observe(self):
     """MuJoCoRobot.observe before its fast path (index arrays; contacts pre-tested as z - r < near)."""
     import mujoco
 
-    from lccfw.backends.mujoco_ import _XYZW, CONTACT_DISTANCE
+    from lccfw.backends._mujoco_constants import _XYZW, CONTACT_DISTANCE
 
     w, m, d = self._w, self.model, self.data
     q, dq = w.qpos[w.qadr], w.qvel[w.vadr]
@@ -464,11 +466,11 @@ def reference_mujoco_observe(self):
 
 def plain_harness(monkeypatch, backend):
     """Every per-step fast path replaced by the plain code it stands for."""
-    import lccfw.episode
+    import lccfw.task.episode
     from lccfw.controllers.pid import PIDLayer
-    from lccfw.robot import Robot, _check_state
+    from lccfw.sim.robot import Robot, _check_state
 
-    monkeypatch.setattr(lccfw.episode, "check_state", _check_state)
+    monkeypatch.setattr(lccfw.task.episode, "check_state", _check_state)
     monkeypatch.setattr(Robot, "checked_command", reference_checked_command)
     monkeypatch.setattr(PIDLayer, "reset", reference_pid_reset)
     monkeypatch.setattr(PIDLayer, "__call__", reference_pid_call)
@@ -507,13 +509,13 @@ def test_the_pid_layer_in_floats_gives_the_array_formula_bit_for_bit():
     rng = np.random.default_rng(5)
     for n in (1, 3, 7):
         fast, plain = PIDLayer(n), PIDLayer(n)
-        for episode in range(3):
+        for _episode in range(3):
             gains = rng.normal(0.0, 2.0, 3 * n) * rng.choice([0.0, 1.0, 1e-8, 1e8], 3 * n)
             fast.set_params(gains)
             plain.set_params(gains)
             fast.reset()
             reference_pid_reset(plain)
-            for t in range(60):
+            for _t in range(60):
                 e = rng.normal(0.0, 10.0 ** rng.integers(-12, 3), n)
                 e[rng.random(n) < 0.1] = 0.0
                 u, ref = fast(e), reference_pid_call(plain, e)
@@ -524,7 +526,7 @@ def test_the_pid_layer_in_floats_gives_the_array_formula_bit_for_bit():
 def test_a_samples_cost_in_floats_is_the_array_formulas_sum_bit_for_bit():
     from dataclasses import dataclass
 
-    from lccfw.task import Task
+    from lccfw.task.definition import Task
 
     @dataclass(frozen=True)
     class Doubled(Task):  # a task with costs of its own: sample_cost must use them
@@ -552,7 +554,7 @@ def outcome(fn, *args):
 
 
 def test_checked_command_gives_the_plain_checks_result_or_error_for_every_input(description):
-    from lccfw.robot import Robot
+    from lccfw.sim.robot import Robot
 
     class Stub(Robot):
         reset = apply = step = observe = close = lambda self, *a, **k: None
@@ -571,7 +573,7 @@ def test_checked_command_gives_the_plain_checks_result_or_error_for_every_input(
 
 
 def test_check_state_gives_the_plain_checks_verdict_and_message_for_every_state():
-    from lccfw.robot import DIVERGENCE_BOX_XY, DIVERGENCE_BOX_Z, _check_state, check_state
+    from lccfw.sim.robot import DIVERGENCE_BOX_XY, DIVERGENCE_BOX_Z, _check_state, check_state
 
     rng = np.random.default_rng(8)
     max_speed = np.array([120.0, 40.0, 200.0, 60.0])
@@ -606,15 +608,15 @@ def test_check_state_gives_the_plain_checks_verdict_and_message_for_every_state(
 
 @pytest.mark.parametrize("robot", ["humanoid25", "mini13"])
 def test_the_compiled_support_margin_is_the_python_ones_bit_for_bit(robot):
-    # FallChecker.judge with compiled=True (lccfw._fall_compiled: the sole corners through numpy's
+    # FallChecker.judge with compiled=True (lccfw.sim._fall_compiled: the sole corners through numpy's
     # dgemm, the hull and the distances in numba) against the same call in Python, on random
     # states (feet tilted, turned, vertical) and CoMs inside, on a corner, on an edge, far away
     # and non-finite
     import pinocchio as pin
 
-    from lccfw import _fall_compiled
-    from lccfw.com import FallChecker
-    from lccfw.robot import load_description
+    from lccfw.core.description import load_description
+    from lccfw.sim import _fall_compiled
+    from lccfw.sim.falls import FallChecker
 
     assert _fall_compiled.unavailable() is None  # the test extra installs numba
     description = load_description(robot)

@@ -7,10 +7,10 @@ from dataclasses import replace
 import numpy as np
 import pytest
 
-from lccfw.config import load_config
-from lccfw.controller import Controller, Layer
-from lccfw.episode import run_episode
-from lccfw.protocol import Experiment
+from lccfw.controllers.base import Controller, Layer
+from lccfw.core.config import load_config
+from lccfw.learning.experiment import Experiment
+from lccfw.task.episode import run_episode
 
 ENGINES = ("pybullet", "mujoco")
 

@@ -10,9 +10,9 @@ from typer.testing import CliRunner
 
 import lccfw.gym
 from lccfw.cli import app
-from lccfw.exceptions import InvalidConfig, LccfwError, RenderError, ShapeError
+from lccfw.core.exceptions import InvalidConfig, LccfwError, RenderError, ShapeError
+from lccfw.core.plugins import get_registry
 from lccfw.gym import LCCPolicy, OneLegEquilibriumEnv
-from lccfw.plugins import get_registry
 
 BACKENDS = get_registry().names("backend")
 ENV_ID = "lccfw/OneLegEquilibrium-v0"
@@ -111,7 +111,7 @@ def test_identical_seeds_give_identical_episodes(backend):
 
 @pytest.mark.parametrize("backend", BACKENDS)
 def test_lcc_controller_as_a_policy_reproduces_lccfw_evaluate(run_dir, backend):
-    from lccfw.evaluate import evaluate_run
+    from lccfw.analysis.evaluate import evaluate_run
 
     if backend == "mujoco":  # the training engine: the run's own final episode
         expected = json.loads((run_dir / "result.json").read_text())["final"]
@@ -179,7 +179,7 @@ def test_a_configurable_joint_set_and_bad_actions():
 def test_the_policy_passes_the_robot_state_to_layers_that_read_it():
     """A state-aware layer (a gravity term needs every joint and the base) gets an Observation
     rebuilt from the env's observation vector: q, dq, base position and orientation."""
-    from lccfw.controller import Controller
+    from lccfw.controllers.base import Controller
     from lccfw.controllers.linear import LinearLayer
     from lccfw.controllers.pid import PIDLayer
 

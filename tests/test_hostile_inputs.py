@@ -17,18 +17,20 @@ import time
 
 import numpy as np
 import pytest
+from helpers import claimed_output, doc_quote, fake_distribution, with_plugins
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from helpers import claimed_output, doc_quote, fake_distribution, with_plugins
-from lccfw.checkpoint import Checkpoint
-from lccfw.config import dump_config, load_config
-from lccfw.datafile import DataError, decode_document, encode_document
-from lccfw.exceptions import InvalidConfig, RunDirectoryError, SimulationError
-from lccfw.executors import make_executor
-from lccfw.lock import RunDirectoryLock
-from lccfw.protocol import Experiment, run_protocol
-from lccfw.robot import Observation, check_state, divergence_speeds, load_description, robot_files_hash
+from lccfw.core.config import dump_config, load_config
+from lccfw.core.datafile import DataError, decode_document, encode_document
+from lccfw.core.description import load_description, robot_files_hash
+from lccfw.core.exceptions import InvalidConfig, RunDirectoryError, SimulationError
+from lccfw.core.lock import RunDirectoryLock
+from lccfw.learning.checkpoint import Checkpoint
+from lccfw.learning.executors import make_executor
+from lccfw.learning.experiment import Experiment
+from lccfw.learning.runner import run_protocol
+from lccfw.sim.robot import Observation, check_state, divergence_speeds
 
 SMALL = ["backend.name=mujoco", "task.duration=0.32", "protocol.iterations=2"]
 
@@ -538,7 +540,7 @@ def test_evaluate_into_an_unwritable_place_is_one_line_and_leaves_nothing(finish
 
 
 def test_a_failed_evaluation_leaves_no_partial_directory(finished, tmp_path, monkeypatch):
-    from lccfw import evaluate
+    from lccfw.analysis import evaluate
 
     run = tmp_path / "run"
     shutil.copytree(finished, run)

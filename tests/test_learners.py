@@ -2,7 +2,7 @@ import numpy as np
 import pytest
 from pydantic import ValidationError
 
-from lccfw.exceptions import ShapeError
+from lccfw.core.exceptions import ShapeError
 from lccfw.learners.weight_perturbation import WeightPerturbation, WeightPerturbationOptions
 
 

@@ -7,11 +7,12 @@ import pytest
 
 mujoco = pytest.importorskip("mujoco")
 
-from lccfw.backends.mujoco_ import MuJoCoOptions, MuJoCoRobot  # noqa: E402
-from lccfw.com import CenterOfMassModel  # noqa: E402
-from lccfw.exceptions import InvalidConfig, SimulationError  # noqa: E402
-from lccfw.robot import InitialState  # noqa: E402
 from helpers import drive, suspended  # noqa: E402
+
+from lccfw.backends.mujoco_ import MuJoCoOptions, MuJoCoRobot  # noqa: E402
+from lccfw.core.exceptions import InvalidConfig, SimulationError  # noqa: E402
+from lccfw.sim.kinematics import CenterOfMassModel  # noqa: E402
+from lccfw.sim.robot import InitialState  # noqa: E402
 
 TASK_JOINTS = ["back_roll", "left_hip_pitch", "left_knee_pitch"]
 
@@ -62,7 +63,7 @@ def test_joints_are_the_urdf_ones(robot, description):
     assert m.nq == 7 + 25 and m.nv == 6 + 25 and m.nu == 25
     hinge = [m.joint(i).name for i in range(m.njnt) if m.jnt_type[i] == mujoco.mjtJoint.mjJNT_HINGE]
     assert tuple(hinge) == description.joint_names
-    for k, j in enumerate(description.joints):
+    for _k, j in enumerate(description.joints):
         jid = m.joint(j.name).id
         np.testing.assert_allclose(m.jnt_axis[jid], j.axis, atol=1e-12, err_msg=j.name)
         np.testing.assert_allclose(m.jnt_range[jid], [j.lower, j.upper], atol=1e-12, err_msg=j.name)

@@ -2,12 +2,11 @@ import json
 
 import numpy as np
 import pytest
+from helpers import TINY_URDF, tiny_robot
 from typer.testing import CliRunner
 
+from lccfw.analysis.parity import model_infos, parity_checks
 from lccfw.cli import app
-from lccfw.parity import model_infos, parity_checks
-
-from helpers import TINY_URDF, tiny_robot
 
 
 def test_pybullet_and_mujoco_read_the_urdf_like_pinocchio(description):
@@ -40,7 +39,7 @@ def test_rotated_inertial_frames_and_a_fixed_link_are_read_alike(tmp_path):
     """Two things humanoid25 does not have: link inertial frames rotated and offset from the link
     frame (PyBullet's joint axis is given in that inertial frame) and a massive link on a fixed joint
     (Pinocchio merges it into its parent's joint inertia, which must not count it twice)."""
-    from lccfw.robot import load_description
+    from lccfw.core.description import load_description
 
     (tmp_path / "tiny.urdf").write_text(TINY_URDF)
     (tmp_path / "robot.toml").write_text(
@@ -64,8 +63,8 @@ BUMPER = (  # a box on the foot reaching up into the base: base and foot (not pa
 
 
 def test_model_problems_of_humanoid25_and_of_a_sound_robot(tmp_path):
-    from lccfw.parity import model_problems
-    from lccfw.robot import load_description
+    from lccfw.analysis.parity import model_problems
+    from lccfw.core.description import load_description
 
     assert model_problems(load_description("humanoid25"), ["back_roll", "left_hip_pitch", "left_knee_pitch"], [0.4, 1.5, 1.5]) == []
     assert model_problems(load_description(tiny_robot(tmp_path / "tiny")), ["hip"], [0.5]) == []
@@ -89,8 +88,8 @@ def test_model_problems_of_humanoid25_and_of_a_sound_robot(tmp_path):
     ids=["massless", "no-inertia", "no-limit", "placeholder-effort", "zero-velocity", "base-link", "buried", "overlap"],
 )
 def test_model_problems_name_the_file_and_what_is_wrong(tmp_path, edit, toml, expected):
-    from lccfw.parity import model_problems
-    from lccfw.robot import load_description
+    from lccfw.analysis.parity import model_problems
+    from lccfw.core.description import load_description
 
     problems = model_problems(load_description(tiny_robot(tmp_path / "tiny", edit, **toml)), ["hip"], [0.5])
     assert problems[0].startswith(expected), problems
@@ -123,10 +122,11 @@ def test_robots_check_behaviour_takes_the_robots_task_joints(tmp_path):
 def test_contact_exclude_pairs_apply_in_every_engine_and_in_the_check(tmp_path):
     import mujoco
 
+    from lccfw.analysis.parity import model_problems
     from lccfw.backends.mujoco_ import MuJoCoRobot
     from lccfw.backends.pybullet_ import PyBulletRobot
-    from lccfw.parity import model_problems
-    from lccfw.robot import InitialState, load_description
+    from lccfw.core.description import load_description
+    from lccfw.sim.robot import InitialState
 
     def contacts(description):
         """Base-foot contacts of each engine after one control step from the standing pose."""
@@ -155,9 +155,11 @@ def test_contact_exclude_pairs_apply_in_every_engine_and_in_the_check(tmp_path):
 
 
 def test_per_link_friction_is_the_link_floor_coefficient_in_both_engines(tmp_path):
-    from lccfw.backends.mujoco_ import FLOOR, MuJoCoRobot
+    from lccfw.backends._mujoco_constants import FLOOR
+    from lccfw.backends.mujoco_ import MuJoCoRobot
     from lccfw.backends.pybullet_ import PyBulletRobot
-    from lccfw.robot import InitialState, load_description
+    from lccfw.core.description import load_description
+    from lccfw.sim.robot import InitialState
 
     d = load_description(tiny_robot(tmp_path / "tiny", contact="lateral_friction = 0.8\nfriction = { foot = 0.5 }"))
     assert d.link_friction == {"foot": 0.5}
@@ -176,8 +178,8 @@ def test_per_link_friction_is_the_link_floor_coefficient_in_both_engines(tmp_pat
 
 
 def test_bad_per_link_friction_is_one_error(tmp_path):
-    from lccfw.exceptions import InvalidConfig
-    from lccfw.robot import load_description
+    from lccfw.core.description import load_description
+    from lccfw.core.exceptions import InvalidConfig
 
     for table, message in [("{ fot = 0.5 }", "contact.friction names 'fot', which is not a link of the robot. Did you mean 'foot'?"),
                            ("{ foot = -1 }", "contact.friction.foot must be a finite number > 0, got -1")]:
@@ -192,10 +194,10 @@ def test_limits_overrides_reach_every_engine_and_pinocchio(tmp_path):
     and Pinocchio load: the check compares them on it, the problem is gone, the joint stops there."""
     from helpers import drive, suspended
 
+    from lccfw.analysis.parity import model_problems
     from lccfw.backends.mujoco_ import MuJoCoRobot
     from lccfw.backends.pybullet_ import PyBulletRobot
-    from lccfw.parity import model_problems
-    from lccfw.robot import load_description
+    from lccfw.core.description import load_description
 
     placeholder = lambda u: u.replace('effort="5"', 'effort="1000"')  # noqa: E731
     vendor = load_description(tiny_robot(tmp_path / "vendor", placeholder))
@@ -238,8 +240,8 @@ def test_limits_overrides_reach_every_engine_and_pinocchio(tmp_path):
     ],
 )
 def test_bad_robot_toml_tables_are_one_error_naming_robot_toml(tmp_path, table, message):
-    from lccfw.exceptions import InvalidConfig
-    from lccfw.robot import load_description
+    from lccfw.core.description import load_description
+    from lccfw.core.exceptions import InvalidConfig
 
     folder = tiny_robot(tmp_path / "tiny")
     (folder / "robot.toml").write_text((folder / "robot.toml").read_text() + table + "\n")
@@ -261,7 +263,7 @@ def test_actuator_settings_come_from_the_robot_else_from_humanoid25s_servo(tmp_p
     option, where set, for every joint. MuJoCo builds its actuators from it, PyBullet its anti-windup."""
     from lccfw.backends.mujoco_ import MuJoCoOptions, MuJoCoRobot
     from lccfw.backends.pybullet_ import PyBulletOptions, PyBulletRobot
-    from lccfw.robot import Servo, load_description
+    from lccfw.core.description import Servo, load_description
 
     plain = load_description(tiny_robot(tmp_path / "plain"))  # effort 5 N m on both joints
     assert [plain.servo(j) for j in ("hip", "knee")] == [Servo(1000.0, 2.0, 0.005)] * 2
@@ -295,7 +297,7 @@ def test_a_heavier_robot_with_stronger_motors_moves_like_the_original_by_default
     from helpers import drive, suspended
 
     from lccfw.backends.mujoco_ import MuJoCoOptions, MuJoCoRobot
-    from lccfw.robot import load_description
+    from lccfw.core.description import load_description
 
     original = tiny_robot(tmp_path / "original")
     (original / "robot.toml").write_text((original / "robot.toml").read_text() + "[limits]\neffort = 10.0\n")
@@ -363,8 +365,8 @@ def test_a_continuous_joint_is_a_problem_until_limits_give_it_a_range(tmp_path):
     """lccfw reads a continuous joint's range as [0, 0] and Pinocchio gives it two configuration
     entries: the check names it, and a [limits.<joint>] range makes it revolute in the URDF every
     engine and Pinocchio load."""
-    from lccfw.parity import model_problems
-    from lccfw.robot import load_description
+    from lccfw.analysis.parity import model_problems
+    from lccfw.core.description import load_description
 
     continuous = lambda u: u.replace('<joint name="knee" type="revolute">', '<joint name="knee" type="continuous">')  # noqa: E731
     assert '<joint name="knee" type="revolute">' in TINY_URDF

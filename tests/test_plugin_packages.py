@@ -13,7 +13,6 @@ import sys
 from pathlib import Path
 
 import pytest
-
 from helpers import doc_block, lccfw, pip_install_target, with_plugins
 
 ROOT = Path(__file__).resolve().parents[1]

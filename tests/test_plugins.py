@@ -4,13 +4,13 @@ import sys
 import textwrap
 
 import pytest
-
-import lccfw
-from lccfw.exceptions import DuplicatePluginError, PluginImportError, SkippedPluginError, UnknownPluginError
-from lccfw.plugins import get_plugin_manager, get_registry, reset
-from lccfw.registry import Registration, Registry
 from helpers import doc_quote, fake_distribution
 from helpers import lccfw as lccfw_cli
+
+import lccfw
+from lccfw.core.exceptions import DuplicatePluginError, PluginImportError, SkippedPluginError, UnknownPluginError
+from lccfw.core.plugins import get_plugin_manager, get_registry, reset
+from lccfw.core.registry import Registration, Registry
 
 
 def lccfw_package():

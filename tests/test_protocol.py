@@ -1,9 +1,12 @@
 import numpy as np
 import pytest
 
-from lccfw.config import load_config
-from lccfw.exceptions import InvalidConfig
-from lccfw.protocol import EpisodeSpec, Evaluator, Experiment, run_protocol
+from lccfw.core.config import load_config
+from lccfw.core.exceptions import InvalidConfig
+from lccfw.core.records import EpisodeSpec
+from lccfw.learning.evaluator import Evaluator
+from lccfw.learning.experiment import Experiment
+from lccfw.learning.runner import run_protocol
 
 TINY = ["task.duration=0.32", "protocol.iterations=2"]
 
@@ -96,8 +99,8 @@ def test_a_family_in_the_wrong_slot_is_rejected_naming_the_families_of_each_slot
 
 # -- stopping criteria: the logic around the executor, with a fake one (no simulator) ----------
 
-from lccfw.episode import EpisodeResult  # noqa: E402
-from lccfw.executors import Executor  # noqa: E402
+from lccfw.core.records import EpisodeResult  # noqa: E402
+from lccfw.learning.executors.base import Executor  # noqa: E402
 
 
 class FakeExecutor(Executor):
@@ -196,8 +199,8 @@ def test_a_learner_that_never_evaluates_its_iterate_reports_its_best_for_progres
     """Antithetic weight perturbation never evaluates w: each iteration's rows carry what the
     learner reports (Learner.recommend: by default the best cost told so far), the progress lines
     print it as J, and cost_per_iteration.png plots it."""
-    from lccfw import plots
-    from lccfw.plots import _cost_per_iteration
+    from lccfw.analysis import plots
+    from lccfw.analysis.plots import _cost_per_iteration
 
     messages = []
     exp = Experiment(load_config(None, ["task.duration=0.32", "protocol.iterations=3", "learner.antithetic=true", "backend.name=mujoco"]))

@@ -3,7 +3,6 @@
 import numpy as np
 import pytest
 
-
 TASK_JOINTS = ["back_roll", "left_hip_pitch", "left_knee_pitch"]
 
 
@@ -21,8 +20,10 @@ def _episode_bytes(result):
 
 
 def test_kept_worlds_give_the_episodes_of_a_freshly_built_world_in_any_order():
-    from lccfw.config import load_config
-    from lccfw.protocol import EpisodeSpec, Evaluator, Experiment
+    from lccfw.core.config import load_config
+    from lccfw.core.records import EpisodeSpec
+    from lccfw.learning.evaluator import Evaluator
+    from lccfw.learning.experiment import Experiment
 
     exp = Experiment(load_config(None, ["task.duration=1.5"], cli={"backend.name": "pybullet"}))
     joints = exp.task.joints
@@ -55,8 +56,10 @@ def test_the_solver_is_dantzig_unless_si_is_named_or_implied_by_an_older_runs_it
     (what every PyBullet run wrote before backend.solver existed) means the iterative solver, so an
     older run's config.toml repeats that run; the two solvers give different episodes."""
     from lccfw.backends.pybullet_ import PyBulletOptions
-    from lccfw.config import load_config
-    from lccfw.protocol import EpisodeSpec, Evaluator, Experiment
+    from lccfw.core.config import load_config
+    from lccfw.core.records import EpisodeSpec
+    from lccfw.learning.evaluator import Evaluator
+    from lccfw.learning.experiment import Experiment
 
     assert PyBulletOptions().solver == "dantzig" and PyBulletOptions().cfm == 1e-6
     assert PyBulletOptions(solver="si").cfm == 0.0
@@ -78,7 +81,7 @@ def test_the_solver_is_dantzig_unless_si_is_named_or_implied_by_an_older_runs_it
 def test_a_non_finite_state_from_the_engine_is_a_simulation_error_and_a_huge_finite_one_is_not(pybullet_robot, standing):
     """observe() tests the state with one finite sum and leaves a sum that overflows to the full
     per-entry test: NaN and inf in a joint or the base raise, finite values that overflow the sum do not."""
-    from lccfw.exceptions import SimulationError
+    from lccfw.core.exceptions import SimulationError
 
     robot = pybullet_robot
     p = robot._p

@@ -8,9 +8,9 @@ import numpy as np
 import pytest
 from PIL import Image
 
-from lccfw.plugins import get_registry
-from lccfw.render import Camera, Overlay, Pose, draw_overlay, fit_camera
-from lccfw.replay import load_recording, select_frames
+from lccfw.analysis.replay import load_recording, select_frames
+from lccfw.core.plugins import get_registry
+from lccfw.sim.render import Camera, Overlay, Pose, draw_overlay, fit_camera
 
 BACKENDS = get_registry().names("backend")
 W, H = 160, 120
@@ -91,7 +91,7 @@ def test_overlay_is_green_over_a_supported_com_and_red_otherwise():
 # -- every backend's renderer draws the robot where the camera says -----------------------------------
 @pytest.mark.parametrize("backend", BACKENDS)
 def test_renderer_draws_the_robot_where_the_camera_projects_it(backend, description):
-    from lccfw.com import CenterOfMassModel
+    from lccfw.sim.kinematics import CenterOfMassModel
 
     cls = get_registry().load("backend", backend)
     standing, lying = _standing(description), _lying(description)
@@ -153,7 +153,7 @@ def test_filmstrip_frames_show_the_robot_fall(mujoco_run, tmp_path):
     assert doc["baseline"]["fell"]
     rec = load_recording(mujoco_run)
     ep = rec.episode("baseline")
-    from lccfw.replay import episode_camera
+    from lccfw.analysis.replay import episode_camera
 
     cam = episode_camera(rec.description, ep, width=W, height=H)
     cls = get_registry().load("backend", "pybullet")
@@ -246,7 +246,7 @@ def test_replay_without_gui_prints_the_timeline_of_the_fall(mujoco_run):
 
 
 def test_render_and_replay_modules_import_no_simulator():
-    code = "import sys, lccfw.render, lccfw.replay, lccfw.cli; print(sorted(m for m in ('pybullet', 'mujoco', 'pinocchio') if m in sys.modules))"
+    code = "import sys, lccfw.sim.render, lccfw.analysis.replay, lccfw.cli; print(sorted(m for m in ('pybullet', 'mujoco', 'pinocchio') if m in sys.modules))"
     proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
     assert proc.returncode == 0, proc.stderr
     assert proc.stdout.strip() == "[]"
@@ -257,7 +257,7 @@ def test_mujoco_renders_headless_even_when_mujoco_was_imported_first(description
     code = (
         "import mujoco, numpy as np\n"
         "from lccfw.robot import load_description\n"
-        "from lccfw.render import Camera, Pose\n"
+        "from lccfw.sim.render import Camera, Pose\n"
         "from lccfw.backends.mujoco_ import MuJoCoRobot\n"
         "d = load_description('humanoid25')\n"
         "with MuJoCoRobot.renderer(d, width=64, height=48) as r:\n"

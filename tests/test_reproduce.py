@@ -9,11 +9,26 @@ import numpy as np
 import pytest
 from typer.testing import CliRunner
 
-from lccfw import reproduce as rp
 from lccfw.cli import app
-from lccfw.datafile import read_npz
-from lccfw.exceptions import RenderError
-from lccfw.reproduce import CLAIMS, Outcome, RunEvidence, Trace, verdict
+from lccfw.core.datafile import read_npz
+from lccfw.core.exceptions import RenderError
+from lccfw.study import figures
+from lccfw.study.claims import (
+    C3_MIN_OFF_DIAGONAL,
+    C4_BAND,
+    CLAIMS,
+    PAPER_W,
+    Outcome,
+    RunEvidence,
+    Trace,
+    band_edge,
+    overshoot,
+    steady_state_error,
+    time_beyond,
+    verdict,
+)
+from lccfw.study.evidence import best_run
+from lccfw.study.report import write_report
 
 runner = CliRunner()
 
@@ -70,17 +85,17 @@ def test_each_claims_verdict_is_the_one_its_criterion_gives_on_the_runs_files(re
         assert c2["holds"] is result["goal_reached"]
         W = np.array(result["W"])
         assert c3["values"]["W"] == result["W"]
-        assert c3["holds"] is bool(np.max(np.abs(W - np.diag(np.diag(W)))) >= rp.C3_MIN_OFF_DIAGONAL)
+        assert c3["holds"] is bool(np.max(np.abs(W - np.diag(np.diag(W)))) >= C3_MIN_OFF_DIAGONAL)
         ev = read_npz((out / "runs" / cell / "evaluations" / "mujoco" / "trajectory.npz").read_bytes())
         before = Trace(ev["baseline/time"], ev["baseline/theta"][:, 0], False)
         after = Trace(ev["final/time"], ev["final/theta"][:, 0], False)
-        band = rp.C4_BAND * abs(0.4 - before.theta[0])
+        band = C4_BAND * abs(0.4 - before.theta[0])
         assert before.time[-1] == pytest.approx(0.288)  # the whole (tiny) episode
-        assert c4["values"]["time_beyond_before_s"] == rp.time_beyond(before, 0.4, band)
-        assert c4["values"]["time_beyond_after_s"] == rp.time_beyond(after, 0.4, band)
+        assert c4["values"]["time_beyond_before_s"] == time_beyond(before, 0.4, band)
+        assert c4["values"]["time_beyond_after_s"] == time_beyond(after, 0.4, band)
         run = read_npz((out / "runs" / cell / "trajectory.npz").read_bytes())
         back = Trace(run["stage1_back_roll/time"], run["stage1_back_roll/theta"][:, 0], False)
-        assert c5["values"]["back_roll"]["overshoot"] == rp.overshoot(back, 0.4)
+        assert c5["values"]["back_roll"]["overshoot"] == overshoot(back, 0.4)
         assert c5["values"]["back_roll"]["learned_gains"] == result["layer1_params"]["back_roll"]
     for c in doc["claims"]:
         runs = c["runs"]
@@ -148,8 +163,8 @@ def test_without_a_renderer_the_report_says_so_and_draws_the_other_figures(repro
     def no_renderer(engine, description, *, width, height):
         raise RenderError(f"{engine} cannot render here")
 
-    monkeypatch.setattr(rp, "_open_renderer", no_renderer)
-    report = rp.write_report(out)
+    monkeypatch.setattr(figures, "_open_renderer", no_renderer)
+    report = write_report(out)
     assert sorted(p.name for p in (out / "figures").iterdir()) == ["fig4.png", "fig6a.png", "fig6b.png"]
     doc = json.loads((out / "report.json").read_text())
     assert doc["figures"]["fig3_mujoco"] is None and doc["figures"]["fig4"] == "figures/fig4.png"
@@ -226,13 +241,13 @@ def trace(theta, dt=0.1, fell=False):
 
 def test_overshoot_steady_state_error_and_time_beyond_on_known_traces():
     up = trace([0.0, 0.2, 0.5, 0.45, 0.41, 0.40, 0.40])
-    assert rp.overshoot(up, 0.4) == pytest.approx(0.25)  # 0.1 past a step of 0.4
-    assert rp.overshoot(trace([0.0, 0.1, 0.3]), 0.4) == 0.0  # never reached
-    assert rp.overshoot(trace([1.0, 0.2, 0.5]), 0.4) == pytest.approx(0.2 / 0.6)  # a step down, 0.2 below
-    assert rp.steady_state_error(up, 0.4, 0.2) == pytest.approx(abs(np.mean([0.41, 0.40, 0.40]) - 0.4) / 0.4)
+    assert overshoot(up, 0.4) == pytest.approx(0.25)  # 0.1 past a step of 0.4
+    assert overshoot(trace([0.0, 0.1, 0.3]), 0.4) == 0.0  # never reached
+    assert overshoot(trace([1.0, 0.2, 0.5]), 0.4) == pytest.approx(0.2 / 0.6)  # a step down, 0.2 below
+    assert steady_state_error(up, 0.4, 0.2) == pytest.approx(abs(np.mean([0.41, 0.40, 0.40]) - 0.4) / 0.4)
     # beyond 0.42: the samples at 0.5 and 0.45 start two intervals of 0.1 s
-    assert rp.time_beyond(up, 0.4, 0.02) == pytest.approx(0.2)
-    assert rp.time_beyond(trace([1.0, 0.2, 0.3, 0.4]), 0.4, 0.02) == pytest.approx(0.2)  # below a set point reached from above
+    assert time_beyond(up, 0.4, 0.02) == pytest.approx(0.2)
+    assert time_beyond(trace([1.0, 0.2, 0.3, 0.4]), 0.4, 0.02) == pytest.approx(0.2)  # below a set point reached from above
 
 
 def evidence(*, fell=True, goal=False, W=None, before=None, after=None, back=None, hip=None, hold=None):
@@ -272,11 +287,11 @@ def test_c1_holds_when_w_identity_fell_and_c2_when_the_goal_was_reached():
 def test_c3_needs_an_off_diagonal_term_of_the_stated_size_and_reports_the_papers_signs():
     assert outcome("C3", evidence(W=np.eye(3))).holds is False
     grown = np.eye(3)
-    grown[2, 0] = -rp.C3_MIN_OFF_DIAGONAL
+    grown[2, 0] = -C3_MIN_OFF_DIAGONAL
     assert outcome("C3", evidence(W=grown)).holds is True
     grown[2, 0] = -0.099
     assert outcome("C3", evidence(W=grown)).holds is False
-    paper = np.array(rp.PAPER_W)
+    paper = np.array(PAPER_W)
     o = outcome("C3", evidence(W=paper * [[1, 1, -1], [1, 1, 1], [1, 1, 1]]))  # W13 of the other sign
     assert o.holds is True and o.values["largest_at"] == [1, 2] and o.values["largest_off_diagonal"] == pytest.approx(0.364336)
     assert [t["same_sign"] for t in o.values["paper_terms"].values()] == [True, False, True]
@@ -296,7 +311,7 @@ def test_c4_holds_when_the_back_spends_less_time_past_its_set_point_after_learni
                        trace([0.0, -0.5, -0.5, -0.4, -0.4]), trace([0.0, -0.4, -0.4, -0.4, -0.4]))
     o = outcome("C4", down)
     assert o.holds is True and "beyond -0.420 rad" in o.text
-    assert rp.band_edge(trace([0.0, -0.4]), -0.4, 0.02) == pytest.approx(-0.42) and rp.band_edge(trace([0.0, 0.4]), 0.4, 0.02) == pytest.approx(0.42)
+    assert band_edge(trace([0.0, -0.4]), -0.4, 0.02) == pytest.approx(-0.42) and band_edge(trace([0.0, 0.4]), 0.4, 0.02) == pytest.approx(0.42)
 
 
 def test_c5_asks_a_large_back_overshoot_without_steady_error_or_fall_and_a_hip_that_tracks():
@@ -330,9 +345,9 @@ def test_the_best_run_is_the_cheapest_that_reached_the_goal_else_the_cheapest():
         e.result["final"]["cost"] = cost
         return RunEvidence(f"s{seed}", "mujoco", seed, e.result, e.joints, e.setpoints)
 
-    assert rp.best_run([run(0, 10.0, False), run(1, 50.0, True), run(2, 40.0, True)]).seed == 2
-    assert rp.best_run([run(0, 10.0, False), run(1, 5.0, False)]).seed == 1
-    assert rp.best_run([]) is None
+    assert best_run([run(0, 10.0, False), run(1, 50.0, True), run(2, 40.0, True)]).seed == 2
+    assert best_run([run(0, 10.0, False), run(1, 5.0, False)]).seed == 1
+    assert best_run([]) is None
 
 
 def test_the_docs_quote_every_criterion_as_the_code_states_it():
@@ -359,4 +374,4 @@ def test_a_failed_run_is_in_the_report_and_the_exit_code_is_1(repro, tmp_path):
     c1 = claim(doc, "C1")
     assert c1["runs"][1]["status"] == "failed" and c1["runs"][1]["holds"] is None
     assert c1["engines"]["mujoco"]["measured"] == 1 and c1["engines"]["mujoco"]["text"].endswith("of 1 seed (1 not measured)")
-    assert f"| mujoco | 1 | run failed: learning: " in (out / "REPORT.md").read_text()
+    assert "| mujoco | 1 | run failed: learning: " in (out / "REPORT.md").read_text()

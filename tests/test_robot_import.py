@@ -13,7 +13,7 @@ from helpers import ROOT, TINY_URDF, doc_quote
 from typer.testing import CliRunner
 
 from lccfw.cli import app
-from lccfw.robot import load_description
+from lccfw.core.description import load_description
 
 #: the tiny robot standing with its sole flat (knee not rolled), as tests/helpers.tiny_robot writes it
 FLAT = TINY_URDF.replace('<origin xyz="0 0 -0.2" rpy="0.2 0 0"/>', '<origin xyz="0 0 -0.2" rpy="0 0 0"/>')
@@ -40,7 +40,7 @@ def test_import_of_a_urdf_drafts_the_folder_from_the_geometry(tmp_path):
     assert "  - base_link = 'base': the URDF's root link" in lines
     assert "  - found 1 feet (foot), a biped has two: check feet and the zero pose (legs straight, soles level?)" in lines
     assert lines[-1] == f"next: lccfw robots check --robot {out}   (then: lccfw run --set robot={out})"
-    from lccfw.parity import model_problems
+    from lccfw.analysis.parity import model_problems
 
     assert model_problems(load_description(out), ["hip"], [0.5]) == []
 
@@ -73,7 +73,7 @@ def test_import_leaves_out_a_massless_root_and_gives_a_massless_fixed_link_an_ex
     assert "# [limits]\n# [limits.hip]\n# effort = ...      # [N m]\n" in toml
     d = load_description(out)
     assert d.name == "mine" and d.links[0] == "base" and "imu" in d.links
-    from lccfw.parity import model_infos, model_problems
+    from lccfw.analysis.parity import model_infos, model_problems
 
     # the zero-mass sensor frame is no problem; the placeholder is one
     assert model_problems(d, ["hip"], [0.5]) == ["joint 'hip' of mine.urdf has effort limit 1000 N m, a placeholder: give the actuator's real limit"]
@@ -268,8 +268,9 @@ def test_mini13_passes_robots_check_on_both_engines(mini13):
 
 @pytest.mark.parametrize("backend", ["mujoco", "pybullet"])
 def test_mini13_runs_the_protocol_with_its_task_table_alone(mini13, backend):
-    from lccfw.config import load_config
-    from lccfw.protocol import Experiment, run_protocol
+    from lccfw.core.config import load_config
+    from lccfw.learning.experiment import Experiment
+    from lccfw.learning.runner import run_protocol
 
     out, _ = mini13
     config = load_config(None, [f"robot='{out}'", "task.duration=0.32", "protocol.iterations=1", f"backend.name={backend}"])
@@ -314,8 +315,8 @@ def test_the_error_the_import_page_quotes_is_the_one_the_import_prints(tmp_path,
 def test_a_mass_of_zero_is_accepted_on_a_fixed_link_only(tmp_path):
     from helpers import tiny_robot
 
-    from lccfw.exceptions import InvalidConfig
-    from lccfw.parity import model_problems
+    from lccfw.analysis.parity import model_problems
+    from lccfw.core.exceptions import InvalidConfig
 
     imu = '<inertial><mass value="0.1"/><inertia ixx="1e-4" iyy="1e-4" izz="1e-4" ixy="0" ixz="0" iyz="0"/></inertial>'
     zero = '<inertial><mass value="0"/><inertia ixx="0" iyy="0" izz="0" ixy="0" ixz="0" iyz="0"/></inertial>'
@@ -331,7 +332,7 @@ def test_a_mass_of_zero_is_accepted_on_a_fixed_link_only(tmp_path):
 
 
 def test_shapes_in_contact_at_the_standing_pose_are_reported_with_the_exclude_that_would_accept_them(tmp_path):
-    from lccfw.parity import model_problems
+    from lccfw.analysis.parity import model_problems
 
     bumper = '<collision><origin xyz="0 0 0.2"/><geometry><box size="0.03 0.03 0.1"/></geometry></collision>'  # on the foot, up into the base
     (tmp_path / "bumper.urdf").write_text(FLAT.replace('<collision><origin xyz="0.02 0 -0.01"/>', bumper + '<collision><origin xyz="0.02 0 -0.01"/>'))

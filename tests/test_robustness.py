@@ -6,17 +6,18 @@ import json
 
 import numpy as np
 import pytest
+from helpers import claimed_output, doc_quote, drive
 from typer.testing import CliRunner
 
 import lccfw
 from lccfw.cli import app
-from lccfw.controller import Controller
+from lccfw.controllers.base import Controller
 from lccfw.controllers.linear import LinearLayer
-from lccfw.exceptions import InvalidConfig
-from lccfw.plugins import get_registry
-from lccfw.robot import Push, Robot
-from lccfw.robustness import PerturbedController, RobustnessOptions, draw_conditions
-from helpers import claimed_output, doc_quote, drive
+from lccfw.core.exceptions import InvalidConfig
+from lccfw.core.plugins import get_registry
+from lccfw.sim.perturbations import RobustnessOptions, draw_conditions
+from lccfw.sim.robot import Push, Robot
+from lccfw.task.perturbed import PerturbedController
 
 TASK_JOINTS = ["back_roll", "left_hip_pitch", "left_knee_pitch"]
 BACKENDS = get_registry().names("backend")
@@ -107,7 +108,7 @@ def test_a_nominal_episode_after_perturbed_ones_is_bit_identical_to_a_fresh_robo
 
 
 def test_perturb_rejects_an_unknown_link(make_robot):
-    from lccfw.exceptions import SimulationError
+    from lccfw.core.exceptions import SimulationError
 
     robot = make_robot()
     with pytest.raises(SimulationError, match="mass_scale names 'tail', which is not a link of robot 'humanoid25'"):
@@ -285,7 +286,7 @@ def test_a_directory_without_result_json_and_an_existing_name_are_errors(run_dir
 
 def test_a_backend_without_a_perturbation_is_an_error_naming_the_option(run_dir):
     from lccfw.backends.mujoco_ import MuJoCoRobot
-    from lccfw.plugins import get_plugin_manager, reset
+    from lccfw.core.plugins import get_plugin_manager, reset
 
     class Stiff(MuJoCoRobot):
         backend_name = "stiff"
@@ -313,7 +314,7 @@ def test_a_backend_without_a_perturbation_is_an_error_naming_the_option(run_dir)
 
 
 def test_compare_shows_transfer_and_robustness_side_by_side(run_dir, tmp_path):
-    from lccfw.comparison import format_table, load_record
+    from lccfw.analysis.comparison import format_table, load_record
 
     _robustness(run_dir, "--backend", "mujoco", "--samples", "2", "--workers", "1", "--mass", "0.1", "--name", "cmp")
     res = runner.invoke(app, ["evaluate", str(run_dir), "--backend", "pybullet", "--quiet"])
@@ -345,7 +346,7 @@ def test_an_evaluation_that_fails_leaves_another_ones_results_and_takes_the_next
     other is writing into (simulated: the failing evaluation finds the other's files appear)."""
     import shutil
 
-    import lccfw.robustness as rob
+    import lccfw.analysis.robustness as rob
 
     run = tmp_path / "run"
     shutil.copytree(run_dir, run, ignore=shutil.ignore_patterns("robustness"))
@@ -369,8 +370,8 @@ def test_an_evaluation_that_fails_leaves_another_ones_results_and_takes_the_next
 
 
 def test_the_summary_median_margin_counts_no_foot_down_as_minus_infinity_and_writes_null():
-    from lccfw.episode import EpisodeResult
-    from lccfw.robustness import _episode, _summary
+    from lccfw.analysis.robustness import _episode, _summary
+    from lccfw.core.records import EpisodeResult
 
     def result(margin, goal):
         return EpisodeResult(

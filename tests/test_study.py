@@ -10,10 +10,11 @@ import pytest
 from typer.testing import CliRunner
 
 from lccfw.cli import app
-from lccfw.config import dump_config
-from lccfw.exceptions import InvalidConfig
-from lccfw.lock import RunDirectoryLock
-from lccfw.study import Study, load_study, run_study
+from lccfw.core.config import dump_config
+from lccfw.core.exceptions import InvalidConfig
+from lccfw.core.lock import RunDirectoryLock
+from lccfw.study.runner import run_study
+from lccfw.study.spec import Study, load_study
 
 runner = CliRunner()
 
@@ -127,11 +128,12 @@ def test_running_a_finished_study_again_skips_every_cell(study_dir):
 
 
 def test_an_interrupted_study_skips_finished_cells_and_continues_the_checkpoint_of_the_others(study_dir, tmp_path, monkeypatch):
-    from lccfw.checkpoint import Checkpoint
-    from lccfw.config import dump_config
-    from lccfw.executors import make_executor
-    from lccfw.protocol import Experiment, ProtocolRunner
-    from lccfw.record import write_config
+    from lccfw.analysis.run_dir import write_config
+    from lccfw.core.config import dump_config
+    from lccfw.learning.checkpoint import Checkpoint
+    from lccfw.learning.executors import make_executor
+    from lccfw.learning.experiment import Experiment
+    from lccfw.learning.runner import ProtocolRunner
 
     done, _ = study_dir
     out = tmp_path / "again"
@@ -315,7 +317,7 @@ def test_the_study_file_written_reads_back_as_the_same_study(tmp_path):
 
 def test_the_live_line_says_cells_finished_failed_running_and_the_eta():
     from lccfw.cli._progress import format_study_status
-    from lccfw.study import CellProgress, StudyStatus
+    from lccfw.study.runner import CellProgress, StudyStatus
 
     s = StudyStatus(total=10, finished=3, failed=1, busy=0, running={"seed=4": CellProgress(None, True)}, pending=5, elapsed_s=83.0, eta_s=296.0)
     assert format_study_status(s) == "study: 3/10 finished, 1 failed, 1 running, 5 pending  elapsed 1:23  ETA ~4:56"
@@ -360,7 +362,7 @@ def test_a_finished_cell_whose_run_has_another_config_is_reported_not_mixed_in(s
 
 
 def test_learning_curves_read_the_cost_the_learner_was_told(tmp_path):
-    from lccfw.study_summary import _curve
+    from lccfw.study.summary import _curve
 
     rows = [
         "evaluation,stage,joint,iteration,role,cost,condition",

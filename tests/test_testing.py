@@ -10,8 +10,8 @@ import lccfw
 from lccfw.controllers.linear import LinearLayer
 from lccfw.controllers.mlp import MLPLayer, MLPOptions
 from lccfw.controllers.pid import PIDLayer
+from lccfw.core.plugins import get_registry
 from lccfw.learners.weight_perturbation import WeightPerturbation
-from lccfw.plugins import get_registry
 from lccfw.testing import check_layer, check_learner
 
 REGISTRY = get_registry()

@@ -1,6 +1,6 @@
 """Built-in simulator backends, registered lazily so that listing them imports no simulator."""
 
-from lccfw.plugins import hookimpl
+from lccfw.core.plugins import hookimpl
 
 
 @hookimpl

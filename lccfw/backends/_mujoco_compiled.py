@@ -7,7 +7,7 @@ acting. One compiled call simulates a block of control steps: per step the PID i
 (``cblas_dgemv``, which is what ``W @ u`` calls: a plain sum of the products would differ in the
 last bit), the command's check and clip, the servo references' anti-windup, the physics steps,
 ``mj_kinematics`` and the floor-contact query (MuJoCo's own C functions through ctypes on the model
-and data the backend built), the divergence counters and :func:`~lccfw.robot.check_state`'s tests.
+and data the backend built), the divergence counters and :func:`~lccfw.sim.robot.check_state`'s tests.
 It records each sample's ``qpos``, ``qvel``, the geoms touching the floor and the norm of the
 base's quaternion (through numpy's ``cblas_ddot``, as the fall check's ``configuration()`` computes
 it); the episode then judges the samples in Python as it judges those of its own loop (the fall
@@ -20,7 +20,7 @@ per call instead of thirty-two).
 
 Every result is the plain loop's bit for bit (``tests/test_compiled_loop.py`` runs both). Anything
 the compiled loop does not word itself (a diverged step, a state or command that fails a check)
-makes it report the step, and :func:`lccfw.episode.run_episode` runs the episode again in Python,
+makes it report the step, and :func:`lccfw.task.episode.run_episode` runs the episode again in Python,
 which words the error as always.
 
 numba compiles the loop once per process (3 to 5 s here); the functions reference MuJoCo's and
@@ -49,7 +49,7 @@ from math import sqrt
 import mujoco
 import numpy as np
 
-from lccfw.robot import Observation
+from lccfw.sim.robot import Observation
 
 __all__ = ["AUTO_AFTER_EPISODES", "CompiledLoop", "offered", "unavailable"]
 
@@ -76,7 +76,7 @@ def offered() -> bool:
     value = os.environ.get(ENV, "")
     mode = _MODES.get(value.strip().lower())
     if mode is None:
-        from lccfw.exceptions import InvalidConfig
+        from lccfw.core.exceptions import InvalidConfig
 
         raise InvalidConfig(f"{ENV}={value!r}: expected 1 (compiled from the first episode), 0 (never) or auto (from the {AUTO_AFTER_EPISODES}th episode)")
     if mode == "off":
@@ -129,9 +129,9 @@ def _mujoco_functions():
 
 
 def _numpy_openblas() -> ctypes.CDLL:
-    """numpy's own OpenBLAS (:func:`lccfw._fall_compiled.numpy_openblas`): what ``W @ u`` and
+    """numpy's own OpenBLAS (:func:`lccfw.sim._fall_compiled.numpy_openblas`): what ``W @ u`` and
     ``a.dot(a)`` call, so the compiled loop calls it too to keep numpy's bits."""
-    from lccfw._fall_compiled import numpy_openblas
+    from lccfw.sim._fall_compiled import numpy_openblas
 
     lib = numpy_openblas()
     if lib is None:
@@ -158,7 +158,7 @@ def _numpy_ddot():
 
 
 def _build():
-    from lccfw._fall_compiled import numba_missing
+    from lccfw.sim._fall_compiled import numba_missing
 
     missing = numba_missing()
     if missing is not None:
@@ -169,7 +169,7 @@ def _build():
         raise _Unavailable(f"mujoco {mujoco.__version__} does not expose MjModel._address / MjData._address")
     mj_step, mj_kinematics, mj_geom_distance = _mujoco_functions()
     dgemv, ddot = _numpy_dgemv(), _numpy_ddot()
-    from lccfw.robot import DIVERGENCE_BOX_XY, DIVERGENCE_BOX_Z
+    from lccfw.sim.robot import DIVERGENCE_BOX_XY, DIVERGENCE_BOX_Z
 
     lo_z, hi_z = DIVERGENCE_BOX_Z
     box_xy = DIVERGENCE_BOX_XY
@@ -312,7 +312,7 @@ def _build():
 
 class CompiledLoop:
     """One episode's compiled control loop on the robot's current world, made right after its
-    reset (:class:`lccfw.robot.BlockLoop`).
+    reset (:class:`lccfw.sim.robot.BlockLoop`).
 
     :meth:`run` simulates blocks of control steps and writes their commands into ``command`` (the
     episode's array), or with ``layers=None`` applies the commands the caller wrote there
@@ -321,8 +321,8 @@ class CompiledLoop:
     """
 
     def __init__(self, robot, layers, targets: np.ndarray | None, n_steps: int, command: np.ndarray, configuration=None, rows=None) -> None:
-        from lccfw.backends.mujoco_ import _DIVERGENCE_SLICE, _QPOS_XYZW, _XYZW, CONTACT_DISTANCE
-        from lccfw.robot import divergence_speeds
+        from lccfw.backends._mujoco_constants import _DIVERGENCE_SLICE, _QPOS_XYZW, _XYZW, CONTACT_DISTANCE
+        from lccfw.sim.robot import divergence_speeds
 
         w = robot._w
         m, d = w.model, w.data
@@ -386,7 +386,7 @@ class CompiledLoop:
     @staticmethod
     def _writes(robot, configuration, rows) -> tuple[tuple[np.ndarray, type], ...]:
         """The kernel's ``cfg, cfg_at, rows, rows_at`` with their dtypes (see :meth:`MuJoCoRobot.command_loop`)."""
-        from lccfw.backends.mujoco_ import _QPOS_XYZW
+        from lccfw.backends._mujoco_constants import _QPOS_XYZW
 
         w = robot._w
         cfg, cfg_at = np.zeros(0), np.zeros(0, dtype=np.int64)
@@ -437,7 +437,7 @@ class CompiledLoop:
 
     def samples(self, a: int, b: int):
         """Samples ``a .. b-1`` as the backend's ``observe()`` reports them."""
-        from lccfw.robot import Samples
+        from lccfw.sim.robot import Samples
 
         for t in range(a, b):
             self.contacts(t)

@@ -30,68 +30,34 @@ from __future__ import annotations
 
 import copy
 import math
-import os
-import re
-import sys
-import threading
 from collections.abc import Mapping, Sequence
 from typing import Literal
 
-# MuJoCo picks its OpenGL platform when it is imported. EGL renders headless (no display needed);
-# a user's own MUJOCO_GL (osmesa, glfw) wins. Simulation does not use OpenGL at all.
-if sys.platform.startswith("linux"):
-    os.environ.setdefault("MUJOCO_GL", "egl")
+import numpy as np
+from pydantic import Field
 
-from lccfw.exceptions import RenderError, SimulationError  # noqa: E402
-
-try:
-    import mujoco  # noqa: E402
-except ImportError:
-    raise
-except Exception as _exc:  # e.g. MUJOCO_GL=osmesa without OSMesa: PyOpenGL fails inside mujoco's import
-    raise RenderError(
-        f"mujoco cannot be imported: {type(_exc).__name__}: {_exc} (MUJOCO_GL={os.environ.get('MUJOCO_GL', '')!r} names an "
-        "OpenGL platform that does not work here; unset MUJOCO_GL, or install it: apt-get install libosmesa6 for osmesa, libegl1 for egl)"
-    ) from None
-import numpy as np  # noqa: E402
-from pydantic import Field  # noqa: E402
-
-from lccfw.render import Camera, Pose, Renderer, Viewer  # noqa: E402
-from lccfw.robot import BackendOptions, InitialState, ModelInfo, Observation, Push, Robot, RobotDescription, clip  # noqa: E402
-
-__all__ = ["MuJoCoOptions", "MuJoCoRobot", "MuJoCoRenderer", "MuJoCoViewer"]
-
-GRAVITY = -9.81  # [m/s^2]
-FLOOR = "floor"
-# Links whose collision geometry is closer to the floor than this are reported as contacts.
-# PyBullet reports links up to ~1 mm above the floor (measured: at 1 mm yes, at 2 mm no). MuJoCo's
-# own contact list (margin 0) only holds penetrating pairs, so the standing robot of a reset, whose
-# soles are exactly on z = 0, would report no contact; the distance is asked of mj_geomDistance,
-# only for geoms whose bounding sphere comes that close to the floor (the same sets, 4 calls a step
-# instead of 15 standing). MuJoCo's own list, even with a floor margin, describes the state before
-# the last substep of mj_step, not the state reached, and a margin changes the model the physics runs.
-CONTACT_DISTANCE = 0.001  # [m]
-
-_INTEGRATORS = {
-    "euler": mujoco.mjtIntegrator.mjINT_EULER,
-    "implicit": mujoco.mjtIntegrator.mjINT_IMPLICIT,
-    "implicitfast": mujoco.mjtIntegrator.mjINT_IMPLICITFAST,
-    "rk4": mujoco.mjtIntegrator.mjINT_RK4,
-}
-_CONES = {"pyramidal": mujoco.mjtCone.mjCONE_PYRAMIDAL, "elliptic": mujoco.mjtCone.mjCONE_ELLIPTIC}
-# MuJoCo resets the simulation by itself when one of these happens (then counts it here)
-_DIVERGENCE_WARNINGS = (
-    mujoco.mjtWarning.mjWARN_BADQACC,
-    mujoco.mjtWarning.mjWARN_BADQVEL,
-    mujoco.mjtWarning.mjWARN_BADQPOS,
+from lccfw.backends._mujoco_constants import (
+    _CONES,
+    _DIVERGENCE_INDEX,
+    _DIVERGENCE_SLICE,
+    _DIVERGENCE_WARNINGS,
+    _INTEGRATORS,
+    _QPOS_XYZW,
+    _XYZW,
+    CONTACT_DISTANCE,
+    FLOOR,
+    GRAVITY,
+    _sum,
+    mujoco,
 )
-_DIVERGENCE_INDEX = np.array([int(w) for w in _DIVERGENCE_WARNINGS])
-# ... read as one slice of the warning counters (they are neighbours in mjtWarning)
-_DIVERGENCE_SLICE = slice(int(_DIVERGENCE_INDEX.min()), int(_DIVERGENCE_INDEX.max()) + 1)
+from lccfw.backends._mujoco_render import MuJoCoRenderer, MuJoCoViewer
+from lccfw.core.description import RobotDescription
+from lccfw.core.exceptions import SimulationError
+from lccfw.sim.render import Camera
+from lccfw.sim.robot import BackendOptions, InitialState, ModelInfo, Observation, Push, Robot, clip
+
+__all__ = ["MuJoCoOptions", "MuJoCoRobot"]
 assert sorted(_DIVERGENCE_INDEX.tolist()) == list(range(_DIVERGENCE_SLICE.start, _DIVERGENCE_SLICE.stop))
-_XYZW = np.array([1, 2, 3, 0])  # MuJoCo's quaternions are (w, x, y, z)
-_sum = np.add.reduce  # ndarray.sum without its Python wrapper
-_QPOS_XYZW = _XYZW + 3  # the free joint's quaternion in qpos
 
 
 class MuJoCoOptions(BackendOptions):
@@ -186,7 +152,7 @@ def _as_slice(index: np.ndarray) -> slice | np.ndarray:
 
 
 class MuJoCoRobot(Robot):
-    """One humanoid on a flat floor in a headless MuJoCo world (see :class:`lccfw.robot.Robot`).
+    """One humanoid on a flat floor in a headless MuJoCo world (see :class:`lccfw.sim.robot.Robot`).
 
     Engine settings (documented with their reasons in the robot README):
     - URDF inertias as written (``inertiafromgeom`` false, ``balanceinertia`` false), no fusing of
@@ -477,12 +443,12 @@ class MuJoCoRobot(Robot):
 
     def block_loop(self, controller, targets: np.ndarray, n_steps: int, command: np.ndarray):
         """The compiled control loop (:mod:`lccfw.backends._mujoco_compiled`, needs numba) for a
-        plain :class:`~lccfw.controller.Controller` of the PID layer, alone or followed by the
+        plain :class:`~lccfw.controllers.base.Controller` of the PID layer, alone or followed by the
         linear layer, driving the velocity joints of the last reset with no push acting; None for
         anything else, where numba is missing, and as ``LCCFW_COMPILED`` says
         (:func:`lccfw.backends._mujoco_compiled.offered`: by default from a process's 50th such
         episode on)."""
-        from lccfw.controller import Controller
+        from lccfw.controllers.base import Controller
         from lccfw.controllers.linear import LinearLayer
         from lccfw.controllers.pid import PIDLayer
 
@@ -519,7 +485,7 @@ class MuJoCoRobot(Robot):
     def _fixed_base_in_box(self) -> bool:
         """Whether a fixed base is inside check_state's box (the plain loop checks its place at
         every step, the compiled one only once: it never moves); True for a floating base."""
-        from lccfw.robot import DIVERGENCE_BOX_XY, DIVERGENCE_BOX_Z
+        from lccfw.sim.robot import DIVERGENCE_BOX_XY, DIVERGENCE_BOX_Z
 
         if not self._fixed:
             return True
@@ -568,194 +534,3 @@ class MuJoCoRobot(Robot):
         bodies = range(1, m.nbody)  # body 0 is the world
         names = [m.body(b).name for b in bodies]
         return names, m.body_mass[1:].copy(), d.xipos[1:].copy()
-
-
-# -- pictures ---------------------------------------------------------------------------------------
-class _PosedModel:
-    """A model made for drawing: the URDF's visual geoms (MuJoCo's URDF import drops them unless
-    told otherwise), a checkered floor, a light, a free base; posed by writing ``qpos``."""
-
-    def __init__(self, description: RobotDescription, *, width: int = 640, height: int = 480) -> None:
-        text = description.urdf.read_text()
-        # the URDF extension element <mujoco><compiler .../></mujoco> keeps the visual geoms
-        text, n = re.subn(r"(<robot\b[^>]*>)", r'\1<mujoco><compiler discardvisual="false" fusestatic="false"/></mujoco>', text, count=1)
-        try:
-            if n != 1:
-                raise ValueError("no <robot> element")
-            spec = mujoco.MjSpec.from_string(text)
-            spec.meshdir = str((description.source_urdf or description.urdf).parent)
-        except Exception as exc:
-            raise SimulationError(f"MuJoCo could not load {description.urdf} for drawing: {exc}") from exc
-        for geom in spec.geoms:
-            if geom.contype or geom.conaffinity:
-                geom.group = 3  # collision geometry: hidden (the visual geoms are group 1)
-        base = spec.body(description.base_link)
-        base.add_freejoint(name="base_free_joint")
-        spec.add_texture(
-            name="lccfw_floor", type=mujoco.mjtTexture.mjTEXTURE_2D, builtin=mujoco.mjtBuiltin.mjBUILTIN_CHECKER,
-            rgb1=[0.92, 0.92, 0.95], rgb2=[0.62, 0.70, 0.88], width=256, height=256,
-        )
-        mat = spec.add_material(name="lccfw_floor", texrepeat=[1.0, 1.0], texuniform=True, reflectance=0.0)
-        mat.textures[mujoco.mjtTextureRole.mjTEXROLE_RGB] = "lccfw_floor"
-        spec.worldbody.add_geom(name="floor", type=mujoco.mjtGeom.mjGEOM_PLANE, size=[0.0, 0.0, 1.0], material="lccfw_floor", group=2)
-        spec.add_texture(
-            name="lccfw_sky", type=mujoco.mjtTexture.mjTEXTURE_SKYBOX, builtin=mujoco.mjtBuiltin.mjBUILTIN_GRADIENT,
-            rgb1=[1.0, 1.0, 1.0], rgb2=[0.75, 0.8, 0.9], width=64, height=64,
-        )
-        # no shadows: on a software OpenGL (llvmpipe, as on headless servers) they cost 100 ms a frame
-        spec.worldbody.add_light(type=mujoco.mjtLightType.mjLIGHT_DIRECTIONAL, pos=[0, 0, 3], dir=[-0.4, 0.2, -1.0], castshadow=False, diffuse=[0.6, 0.6, 0.6])
-        spec.visual.headlight.ambient = [0.35, 0.35, 0.35]
-        spec.visual.headlight.diffuse = [0.4, 0.4, 0.4]
-        spec.visual.global_.offwidth = max(640, int(width))
-        spec.visual.global_.offheight = max(480, int(height))
-        spec.visual.map.zfar = 200.0
-        self.model = spec.compile()
-        self.data = mujoco.MjData(self.model)
-        m = self.model
-        self.qadr = np.array([m.jnt_qposadr[m.joint(n).id] for n in description.joint_names], dtype=int)
-        self.base_adr = m.jnt_qposadr[m.joint("base_free_joint").id]
-
-    def place(self, pose: Pose) -> None:
-        d, a = self.data, self.base_adr
-        x, y, z, w = np.asarray(pose.base_quat_xyzw, dtype=float)
-        d.qpos[a:a + 3] = pose.base_position
-        d.qpos[a + 3:a + 7] = np.array([w, x, y, z]) / np.linalg.norm([w, x, y, z])
-        d.qpos[self.qadr] = pose.q
-        mujoco.mj_kinematics(self.model, d)
-        mujoco.mj_camlight(self.model, d)
-
-    def free_camera(self, camera: Camera, cam: mujoco.MjvCamera | None = None) -> mujoco.MjvCamera:
-        """lccfw's camera as MuJoCo's free camera (its azimuth/elevation are the viewing direction)."""
-        cam = cam if cam is not None else mujoco.MjvCamera()
-        cam.type = mujoco.mjtCamera.mjCAMERA_FREE
-        cam.lookat[:] = camera.target
-        cam.distance = camera.distance
-        cam.azimuth = camera.azimuth_deg + 180.0
-        cam.elevation = -camera.elevation_deg
-        self.model.vis.global_.fovy = camera.fovy_deg
-        return cam
-
-
-def _chosen_gl() -> str:
-    """The MUJOCO_GL that MuJoCo read when it was first imported (a later change has no effect)."""
-    chosen = sys.modules.get("mujoco.rendering.classic.gl_context")
-    return str(getattr(chosen, "_MUJOCO_GL", os.environ.get("MUJOCO_GL", "")))
-
-
-def _gl_hint() -> str:
-    return (
-        f"MUJOCO_GL={_chosen_gl()!r} when mujoco was imported; unset MUJOCO_GL for lccfw's default (egl), or install "
-        "what it names: headless rendering needs EGL (Debian/Ubuntu: apt-get install libegl1) or OSMesa (apt-get install "
-        "libosmesa6, then MUJOCO_GL=osmesa); or render with --backend pybullet, which needs no OpenGL"
-    )
-
-
-def _gl_context(width: int, height: int):
-    """An OpenGL context for offscreen rendering: the platform MUJOCO_GL chose, except that when
-    mujoco was imported without MUJOCO_GL (so it chose GLFW, which needs a display) on a Linux
-    machine without a display, EGL is used, as lccfw's own import of mujoco would have chosen."""
-    from mujoco.rendering.classic import gl_context
-
-    headless = sys.platform.startswith("linux") and not (os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY"))
-    if _chosen_gl() == "" and headless:
-        from mujoco.egl import GLContext
-    else:
-        GLContext = getattr(gl_context, "GLContext", None)
-        if GLContext is None:
-            raise RenderError(f"MuJoCo has no OpenGL platform (MUJOCO_GL={_chosen_gl()!r})")
-    # A context whose __init__ fails (no libOSMesa, no EGL device) is still finalised, and mujoco's
-    # GLContext.__del__ then raises on the attribute __init__ never set, which Python prints as a
-    # traceback at exit. Give it a freeable empty state before __init__ runs.
-    context = GLContext.__new__(GLContext)
-    context._context = None
-    context._buffer = None
-    context.__init__(width, height)
-    return context
-
-
-class MuJoCoRenderer(Renderer):
-    """MuJoCo's OpenGL renderer (the calls of ``mujoco.Renderer``), headless through EGL."""
-
-    engine = "mujoco"
-
-    def __init__(self, description: RobotDescription, *, width: int, height: int) -> None:
-        super().__init__(width=width, height=height)
-        self._posed = _PosedModel(description, width=width, height=height)
-        self._gl = self._context = None
-        m = self._posed.model
-        try:
-            self._gl = _gl_context(self.width, self.height)
-            self._gl.make_current()
-            self._context = mujoco.MjrContext(m, mujoco.mjtFontScale.mjFONTSCALE_150.value)
-            mujoco.mjr_setBuffer(mujoco.mjtFramebuffer.mjFB_OFFSCREEN.value, self._context)
-        except RenderError:
-            raise
-        except Exception as exc:  # ImportError, RuntimeError, mujoco.FatalError: no usable OpenGL context
-            self.close()
-            raise RenderError(f"MuJoCo cannot render: {type(exc).__name__}: {exc} ({_gl_hint()})") from None
-        self._scene = mujoco.MjvScene(m, maxgeom=1000)
-        self._rect = mujoco.MjrRect(0, 0, self.width, self.height)
-        self._camera = mujoco.MjvCamera()
-        self._option = mujoco.MjvOption()
-
-    def render(self, pose: Pose, camera: Camera) -> np.ndarray:
-        if self._context is None:
-            raise RenderError("the MuJoCo renderer was closed")
-        posed = self._posed
-        posed.place(pose)
-        cam = posed.free_camera(camera, self._camera)
-        self._gl.make_current()
-        mujoco.mjv_updateScene(posed.model, posed.data, self._option, None, cam, mujoco.mjtCatBit.mjCAT_ALL.value, self._scene)
-        mujoco.mjr_render(self._rect, self._scene, self._context)
-        rgb = np.empty((self.height, self.width, 3), dtype=np.uint8)
-        mujoco.mjr_readPixels(rgb, None, self._rect, self._context)
-        return np.flipud(rgb).copy()  # OpenGL's first row is the bottom one
-
-    def close(self) -> None:
-        if self._context is not None:
-            self._gl.make_current()
-            self._context.free()
-            self._context = None
-        if self._gl is not None:
-            self._gl.free()
-            self._gl = None
-
-
-class MuJoCoViewer(Viewer):
-    """MuJoCo's interactive viewer (``mujoco.viewer.launch_passive``; needs a display)."""
-
-    def __init__(self, description: RobotDescription, *, camera: Camera) -> None:
-        if not (os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY")) and sys.platform.startswith("linux"):
-            raise RenderError(
-                "no display: neither $DISPLAY nor $WAYLAND_DISPLAY is set, so the MuJoCo viewer cannot open a window "
-                "(run it in a desktop session or with X forwarding; `lccfw render` makes images headless)"
-            )
-        self._posed = _PosedModel(description)
-        try:
-            import mujoco.viewer
-
-            before = set(threading.enumerate())
-            self._handle = mujoco.viewer.launch_passive(self._posed.model, self._posed.data, show_left_ui=False, show_right_ui=False)
-            self._threads = [t for t in threading.enumerate() if t not in before]
-        except Exception as exc:
-            raise RenderError(f"the MuJoCo viewer could not open a window: {type(exc).__name__}: {exc}") from None
-        with self._handle.lock():
-            self._posed.free_camera(camera, self._handle.cam)
-
-    def show(self, pose: Pose, time: float) -> None:
-        with self._handle.lock():
-            self._posed.place(pose)
-            self._posed.data.time = time
-        self._handle.sync()
-
-    def is_running(self) -> bool:
-        return self._handle is not None and self._handle.is_running()
-
-    def close(self) -> None:
-        if self._handle is not None:
-            handle, self._handle = self._handle, None
-            handle.close()
-            # the window closes on the viewer's own thread: wait for it to finish (exiting the
-            # process while it still tears down its window crashes the interpreter in GLFW)
-            for thread in self._threads:
-                thread.join(timeout=5.0)

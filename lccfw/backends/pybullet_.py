@@ -30,6 +30,14 @@ from math import isfinite
 from typing import Any, Literal
 
 import numpy as np
+from pydantic import Field, model_validator
+
+from lccfw.core.description import RobotDescription
+from lccfw.core.exceptions import RenderError, SimulationError
+from lccfw.sim.render import Camera, Pose, Renderer, Viewer
+from lccfw.sim.robot import BackendOptions, InitialState, ModelInfo, Observation, Push, Robot, clip
+
+__all__ = ["PyBulletRobot", "PyBulletRenderer", "PyBulletViewer"]
 
 
 @contextlib.contextmanager
@@ -54,14 +62,6 @@ def _silence_c_output() -> Iterator[None]:
 with _silence_c_output():
     import pybullet
     from pybullet_utils.bullet_client import BulletClient
-
-from lccfw.exceptions import RenderError, SimulationError
-from pydantic import Field, model_validator
-
-from lccfw.render import Camera, Pose, Renderer, Viewer
-from lccfw.robot import BackendOptions, InitialState, ModelInfo, Observation, Push, Robot, RobotDescription, clip
-
-__all__ = ["PyBulletRobot", "PyBulletRenderer", "PyBulletViewer"]
 
 GRAVITY = -9.81  # [m/s^2]
 #: the dantzig solver's default globalCFM (PyBulletOptions.global_cfm)
@@ -129,7 +129,7 @@ class PyBulletOptions(BackendOptions):
 
 
 class PyBulletRobot(Robot):
-    """One humanoid on a flat floor in a headless PyBullet world (see :class:`lccfw.robot.Robot`).
+    """One humanoid on a flat floor in a headless PyBullet world (see :class:`lccfw.sim.robot.Robot`).
 
     Engine settings (documented with their reasons in the robot README):
     - URDF inertias are used as written (``URDF_USE_INERTIA_FROM_FILE``), not recomputed from

@@ -8,8 +8,8 @@ from lccfw.cli import compare as _compare
 from lccfw.cli import evaluate as _evaluate
 from lccfw.cli import plugins as _plugins
 from lccfw.cli import render as _render
-from lccfw.cli import reproduce as _reproduce
 from lccfw.cli import replay as _replay
+from lccfw.cli import reproduce as _reproduce
 from lccfw.cli import robots as _robots
 from lccfw.cli import robustness as _robustness
 from lccfw.cli import run as _run

@@ -11,10 +11,10 @@ from typing import TYPE_CHECKING, Any, TypeVar
 
 import typer
 
-from lccfw.exceptions import LccfwError
+from lccfw.core.exceptions import LccfwError
 
 if TYPE_CHECKING:
-    from lccfw.robot import RobotDescription
+    from lccfw.core.description import RobotDescription
 
 F = TypeVar("F", bound=Callable[..., Any])
 
@@ -40,7 +40,7 @@ def reports_errors(func: F) -> F:
 
 def warn_skipped_plugins() -> None:
     """One ``Warning:`` line on stderr per plugin that was skipped (the command goes on)."""
-    from lccfw.plugins import get_registry
+    from lccfw.core.plugins import get_registry
 
     for skip in get_registry().skipped:
         typer.echo(f"Warning: {skip}", err=True)
@@ -54,7 +54,7 @@ def warn_robot_problems(description: RobotDescription, task_joints: Sequence[str
     """One ``Warning:`` line on stderr per problem ``lccfw robots check`` fails the robot on (a
     massless link, a placeholder limit, shapes in contact ...): the command goes on, but a result
     on such a robot is not one to trust without looking."""
-    from lccfw.parity import model_problems
+    from lccfw.analysis.parity import model_problems
 
     problems = model_problems(description, task_joints, setpoints)
     for problem in problems[:ROBOT_PROBLEMS_SHOWN]:

@@ -7,8 +7,8 @@ import time
 from typing import TYPE_CHECKING
 
 if TYPE_CHECKING:
-    from lccfw.protocol import StageProgress
-    from lccfw.study import StudyStatus
+    from lccfw.learning.runner import StageProgress
+    from lccfw.study.runner import StudyStatus
 
 __all__ = ["LiveProgress", "StudyLiveProgress", "wants_live_display", "format_progress", "format_study_status"]
 

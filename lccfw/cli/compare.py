@@ -17,9 +17,8 @@ def compare(
     plot: Annotated[Path | None, typer.Option(help="Write the overlay plot of the learned controllers to this PNG file (none without it).")] = None,
 ) -> None:
     """Print a column per run or evaluation: backend, learner, seed, costs, falls, errors, CoM drift."""
-    from lccfw.comparison import format_table, load_record, overlay_plot
-
-    from lccfw.exceptions import RunDirectoryError
+    from lccfw.analysis.comparison import format_table, load_record, overlay_plot
+    from lccfw.core.exceptions import RunDirectoryError
 
     loaded = [load_record(p) for p in records]
     try:

@@ -18,7 +18,7 @@ def evaluate(
     quiet: Annotated[bool, typer.Option("--quiet", "-q", help="No progress lines.")] = False,
 ) -> None:
     """Evaluate the run's W = I and learned controllers on BACKEND; write RUN_DIR/evaluations/BACKEND/."""
-    from lccfw.evaluate import evaluate_run
+    from lccfw.analysis.evaluate import evaluate_run
 
     progress = progress_printer(quiet)
 

@@ -5,7 +5,7 @@ from __future__ import annotations
 import typer
 
 from lccfw.cli._errors import reports_errors
-from lccfw.plugins import get_registry
+from lccfw.core.plugins import get_registry
 
 
 @reports_errors

@@ -30,7 +30,7 @@ def render(
     quiet: Annotated[bool, typer.Option("--quiet", "-q", help="No progress lines.")] = False,
 ) -> None:
     """Write <episode>_<engine>.png (a filmstrip, time under each frame) and <episode>_<engine>.gif for each episode."""
-    from lccfw.replay import render_recording
+    from lccfw.analysis.replay import render_recording
 
     progress = progress_printer(quiet)
 

@@ -23,7 +23,7 @@ def replay(
     every: Annotated[float, typer.Option(help="Without --gui: one timeline line per this many seconds.")] = 0.5,
 ) -> None:
     """Replay the recorded states of an episode (no simulation): in a window with --gui, else as a text timeline."""
-    from lccfw.replay import replay_in_viewer, timeline
+    from lccfw.analysis.replay import replay_in_viewer, timeline
 
     if gui:
         replay_in_viewer(run_dir, episode=episode, backend=backend, speed=speed, loop=loop, progress=lambda m: typer.echo(m, err=True))

@@ -8,7 +8,7 @@ from typing import Annotated
 import typer
 
 from lccfw.cli._errors import reports_errors
-from lccfw.exceptions import InvalidConfig
+from lccfw.core.exceptions import InvalidConfig
 
 #: where the study goes without --out (in the current directory)
 DEFAULT_OUT = Path("reproduce")
@@ -51,9 +51,10 @@ def reproduce(
     interrupted.
     """
     from lccfw.cli.study import exit_if_interrupted, exit_on_failed_cells, run_with_display
-    from lccfw.reproduce import is_reproduce_study, reproduce_study, write_report
-    from lccfw.study import STUDY_FILE, read_study_dir
-    from lccfw.study_summary import write_summary
+    from lccfw.study.report import write_report
+    from lccfw.study.reproduce import is_reproduce_study, reproduce_study
+    from lccfw.study.spec import STUDY_FILE, read_study_dir
+    from lccfw.study.summary import write_summary
 
     directory = out if out is not None else DEFAULT_OUT
     if report:
@@ -80,9 +81,9 @@ def reproduce(
 
 def _check_same(the_study: object, out: Path) -> None:
     """A reproduction into a DIR that holds another one is refused, with the command that continues that one."""
-    from lccfw.exceptions import RunDirectoryError
-    from lccfw.reproduce import is_reproduce_study, study_overrides
-    from lccfw.study import STUDY_FILE, Study, read_study_dir
+    from lccfw.core.exceptions import RunDirectoryError
+    from lccfw.study.reproduce import is_reproduce_study, study_overrides
+    from lccfw.study.spec import STUDY_FILE, Study, read_study_dir
 
     assert isinstance(the_study, Study)
     if not (out / STUDY_FILE).is_file():
@@ -114,7 +115,8 @@ def _command(out: Path, seeds: int | None, backends: list[str] | None, evaluate_
 
 
 def _print(report: object, out: Path) -> None:
-    from lccfw.reproduce import Report, verdict_lines
+    from lccfw.study.evidence import Report
+    from lccfw.study.report import verdict_lines
 
     assert isinstance(report, Report)
     finished = sum(c.finished for c in report.cells)

@@ -9,7 +9,7 @@ import typer
 from lccfw.cli._errors import reports_errors
 
 if TYPE_CHECKING:
-    from lccfw.robot import RobotDescription
+    from lccfw.core.description import RobotDescription
 
 app = typer.Typer(help="Robot descriptions: list them, import one from a URDF or xacro, check engine parity.", no_args_is_help=True)
 
@@ -18,7 +18,7 @@ app = typer.Typer(help="Robot descriptions: list them, import one from a URDF or
 @reports_errors
 def list_robots() -> None:
     """The installed robot descriptions."""
-    from lccfw.robot import available_robots, load_description
+    from lccfw.core.description import available_robots, load_description
 
     for name in available_robots():
         d = load_description(name)
@@ -39,7 +39,7 @@ def import_(
     """Draft a robot folder from a published URDF or xacro: the URDF with its meshes copied
     (DAE converted to STL), and a robot.toml (base link, feet, soles, standing height, task)
     guessed from the geometry. Prints what it guessed and what you must check."""
-    from lccfw.robot_import import import_robot, parse_packages
+    from lccfw.analysis.robot_import import import_robot, parse_packages
 
     report = import_robot(path, out, name=name, packages=parse_packages(package or []))
     lines = [f"wrote {report.folder}/: {report.urdf.name}, robot.toml" + (f", {len(report.meshes)} mesh(es) in meshes/" if report.meshes else "")]
@@ -73,11 +73,11 @@ def check(
     """
     import json
 
-    from lccfw.config import load_config, resolve_plugin_options
-    from lccfw.exceptions import InvalidConfig
-    from lccfw.parity import format_report, model_infos, model_problems, parity_checks
-    from lccfw.plugins import get_registry
-    from lccfw.robot import load_description
+    from lccfw.analysis.parity import format_report, model_infos, model_problems, parity_checks
+    from lccfw.core.config import load_config, resolve_plugin_options
+    from lccfw.core.description import load_description
+    from lccfw.core.exceptions import InvalidConfig
+    from lccfw.core.plugins import get_registry
 
     if format_ not in ("text", "json"):
         raise InvalidConfig(f"--format must be text or json, got '{format_}'")
@@ -109,8 +109,8 @@ def check(
     text += [format_report(checks, infos, verbose=verbose)]
     text += [_servo_lines(description, servos, given)]
     if behaviour:
-        from lccfw.parity import behaviour as run_behaviour
-        from lccfw.parity import format_behaviour
+        from lccfw.analysis.parity import behaviour as run_behaviour
+        from lccfw.analysis.parity import format_behaviour
 
         unknown = sorted(k for k in extra if not any(k in registry.load("backend", n).Options.model_fields for n in names))
         if unknown:

@@ -28,7 +28,8 @@ def robustness(
     quiet: Annotated[bool, typer.Option("--quiet", "-q", help="No progress lines.")] = False,
 ) -> None:
     """Evaluate the run's learned controller and W = I under perturbations; write RUN_DIR/robustness/NAME/."""
-    from lccfw.robustness import RobustnessOptions, robustness_run
+    from lccfw.analysis.robustness import robustness_run
+    from lccfw.sim.perturbations import RobustnessOptions
 
     options = RobustnessOptions(samples=samples, seed=seed, mass=mass, friction=friction, joint_noise=joint_noise, delay=delay, sensor_noise=sensor_noise, push=push)
     record = robustness_run(run_dir, options, backends=backend, name=name, overrides=set_ or [], workers=workers, progress=progress_printer(quiet))

@@ -11,12 +11,19 @@ import numpy as np
 import typer
 from pydantic import ValidationError
 
-from lccfw.cli._errors import progress_printer, reports_errors, sigterm_as_interrupt, warn_robot_problems, warn_skipped_plugins
-from lccfw.config import dump_config, load_config
-from lccfw.exceptions import InvalidConfig, LccfwError, RunDirectoryError
+from lccfw.cli._errors import (
+    progress_printer,
+    reports_errors,
+    sigterm_as_interrupt,
+    warn_robot_problems,
+    warn_skipped_plugins,
+)
+from lccfw.core.config import dump_config, load_config
+from lccfw.core.exceptions import InvalidConfig, LccfwError, RunDirectoryError
 
 if TYPE_CHECKING:
-    from lccfw.protocol import Experiment, ProtocolResult
+    from lccfw.learning.experiment import Experiment
+    from lccfw.learning.runner import ProtocolResult
 
 
 RESUME_FORBIDDEN = ("backend", "learner", "controller", "layer1", "layer2", "seed", "iterations", "out", "config", "set")
@@ -64,14 +71,15 @@ def run(
     Results do not depend on --workers or --executor.
     """
     # imported here: `lccfw --help` and `lccfw plugins` must not load Pinocchio or a simulator
-    from lccfw.checkpoint import STATE_FILE, Checkpoint
-    from lccfw.config import ExecutionConfig
-    from lccfw.exceptions import CheckpointError
-    from lccfw.executors import make_executor
-    from lccfw.lock import RunDirectoryLock
-    from lccfw.plugins import get_registry
-    from lccfw.protocol import Experiment, ProtocolRunner, layer_role
-    from lccfw.record import RESULT_FILE, prepare_run_dir, write_config, write_results
+    from lccfw.analysis.run_dir import RESULT_FILE, prepare_run_dir, write_config, write_results
+    from lccfw.core.config import ExecutionConfig
+    from lccfw.core.exceptions import CheckpointError
+    from lccfw.core.lock import RunDirectoryLock
+    from lccfw.core.plugins import get_registry
+    from lccfw.learning.checkpoint import STATE_FILE, Checkpoint
+    from lccfw.learning.executors import make_executor
+    from lccfw.learning.experiment import Experiment, layer_role
+    from lccfw.learning.runner import ProtocolRunner
 
     given = {"executor": executor, "workers": workers, "ray_address": ray_address}
     if resume is not None:
@@ -210,7 +218,7 @@ def run(
         lock.release()
     typer.echo(summary(experiment, result, run_dir))
     if render:
-        from lccfw.replay import render_after_run
+        from lccfw.analysis.replay import render_after_run
 
         render_after_run(run_dir, backend=cfg.backend.name, progress=progress)
 
@@ -266,7 +274,7 @@ def _yes(flag: bool) -> str:
 
 
 def summary(experiment: Experiment, result: ProtocolResult, run_dir: Path) -> str:
-    from lccfw.record import held_words, hold_summary
+    from lccfw.analysis.run_dir import held_words, hold_summary
 
     task = experiment.task
     lines = [f"Run finished in {result.wall_time_s:.1f} s, {result.evaluations} learning evaluations -> {run_dir}", ""]

@@ -11,7 +11,7 @@ import typer
 from pydantic import ValidationError
 
 from lccfw.cli._errors import progress_printer, reports_errors, sigterm_as_interrupt, warn_skipped_plugins
-from lccfw.exceptions import InvalidConfig
+from lccfw.core.exceptions import InvalidConfig
 
 
 @reports_errors
@@ -34,8 +34,8 @@ def study(
     interrupted ones; two study processes on one DIR never run a cell twice. The exit code is
     1 when a cell failed (or another process still runs one), 130 when interrupted.
     """
-    from lccfw.study import STUDY_FILE, load_study
-    from lccfw.study_summary import write_summary
+    from lccfw.study.spec import STUDY_FILE, load_study
+    from lccfw.study.summary import write_summary
 
     if summary:
         clash = [f"--{k}" for k, v in (("out", out), ("workers", workers), ("executor", executor), ("ray-address", ray_address)) if v is not None]
@@ -57,7 +57,7 @@ def study(
     the_study = load_study(path)
     outcome, terminated = run_with_display(the_study, out, workers=workers, executor=executor, ray_address=ray_address, quiet=quiet)
     exit_if_interrupted(outcome, terminated, "cells", f"lccfw study {out}")
-    from lccfw.study_summary import summarize
+    from lccfw.study.summary import summarize
 
     typer.echo(_report(summarize(out), out))
     exit_on_failed_cells(outcome, out / "summary.md", f"lccfw study {out}")
@@ -69,8 +69,8 @@ def run_with_display(
     """Run ``the_study`` into ``out`` on the executor the options give, with the live display (a
     terminal) or plain progress lines; return the outcome and the SIGTERM list of
     :func:`sigterm_as_interrupt` (shared by ``lccfw study`` and ``lccfw reproduce``)."""
-    from lccfw.config import ExecutionConfig
-    from lccfw.study import run_study
+    from lccfw.core.config import ExecutionConfig
+    from lccfw.study.runner import run_study
 
     given = {"executor": executor, "workers": workers, "ray_address": ray_address}
     try:
@@ -138,7 +138,7 @@ def _every(seconds: float, call: Callable[[Any], None]) -> Callable[[Any], None]
 
 
 def _report(s: object, out: Path) -> str:
-    from lccfw.study_summary import StudySummary, summary_markdown
+    from lccfw.study.summary import StudySummary, summary_markdown
 
     assert isinstance(s, StudySummary)
     counts = {k: sum(c.status == k for c in s.cells) for k in ("finished", "failed", "unfinished")}

@@ -1,6 +1,6 @@
 """Built-in controller layer families, registered through the same hook a plugin uses."""
 
-from lccfw.plugins import hookimpl
+from lccfw.core.plugins import hookimpl
 
 
 @hookimpl

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from lccfw.controller import Layer
+from lccfw.controllers.base import Layer
 
 __all__ = ["LinearLayer"]
 

@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 from pydantic import Field
 
-from lccfw.controller import Layer, LayerOptions
+from lccfw.controllers.base import Layer, LayerOptions
 
 __all__ = ["PIDLayer"]
 

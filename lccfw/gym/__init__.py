@@ -13,7 +13,7 @@ has no entry-point discovery of third-party environments: a module has to be imp
 
 from __future__ import annotations
 
-from lccfw.exceptions import PluginImportError
+from lccfw.core.exceptions import PluginImportError
 
 try:
     import gymnasium

@@ -11,12 +11,13 @@ import gymnasium
 import numpy as np
 from gymnasium import spaces
 
-from lccfw.config import load_config
-from lccfw.exceptions import InvalidConfig, LccfwError, ShapeError, SimulationError
-from lccfw.protocol import Experiment
-from lccfw.episode import HoldCheck, _below_floor, at_rest, goal_reached
-from lccfw.record import hold_summary
-from lccfw.robot import DIVERGENCE_COM_BELOW_FLOOR, InitialState, Observation, check_state, divergence_speeds
+from lccfw.analysis.run_dir import hold_summary
+from lccfw.core.config import load_config
+from lccfw.core.exceptions import InvalidConfig, LccfwError, ShapeError, SimulationError
+from lccfw.learning.experiment import Experiment
+from lccfw.sim.robot import DIVERGENCE_COM_BELOW_FLOOR, InitialState, Observation, check_state, divergence_speeds
+from lccfw.task.episode import below_floor_message
+from lccfw.task.goal import HoldCheck, at_rest, goal_reached
 
 __all__ = ["OneLegEquilibriumEnv"]
 
@@ -47,16 +48,16 @@ class OneLegEquilibriumEnv(gymnasium.Env[np.ndarray, np.ndarray]):
       joint angle ``q`` [rad] and velocity ``dq`` [rad/s] (URDF joint order, :attr:`joint_names`),
       the base position [m] and orientation (x, y, z, w), and the centre of mass [m] computed by
       Pinocchio from that state.
-    - **Reward**: minus the task cost of each new sample (``lccfw.task.Task``, eq. 10 plus the fall
+    - **Reward**: minus the task cost of each new sample (``lccfw.task.definition.Task``, eq. 10 plus the fall
       penalty per second on the ground; ``info["cost"]``), divided by :attr:`reward_scale` (1; with
       ``normalize_reward=True`` the cost of a whole episode on the ground, 1200 by default); the
       first step also carries the cost of the sample at reset. The return of a whole episode is minus the cost ``lccfw evaluate`` reports for the same
       commands (to rounding); ``info["episode_cost"]`` at the end is that cost computed exactly as
-      ``lccfw.episode.run_episode`` computes it.
+      ``lccfw.task.episode.run_episode`` computes it.
     - **Termination**: on a fall as the Pinocchio check judges it (a non-foot link on the floor, the
       CoM below its threshold, or the CoM outside the support polygon for ``fall.max_unsupported_s``),
       or when the engine diverges (as ``run_episode`` judges it: an error of the engine, a state
-      :func:`~lccfw.robot.check_state` calls a blow-up, or the CoM below the floor; ``info["diverged"]``
+      :func:`~lccfw.sim.robot.check_state` calls a blow-up, or the CoM below the floor; ``info["diverged"]``
       words it). A fall that ends the episode charges every remaining sample as
       time on the ground in the last reward, so falling early never pays. With
       ``terminate_on_fall=False`` and ``task.end_on_fall=false`` the episode runs its full duration
@@ -68,7 +69,7 @@ class OneLegEquilibriumEnv(gymnasium.Env[np.ndarray, np.ndarray]):
     - **The held goal** (``hold=True``, the default; docs/modelling.md): an episode that ends in
       the goal configuration at rest at T goes on for ``task.hold_s`` (313 steps of 32 ms by
       default) with the same policy, every reward 0 (the hold is not part of the cost), and ends at
-      the first sample that breaks the stand (:class:`lccfw.episode.HoldCheck`: terminated on a
+      the first sample that breaks the stand (:class:`lccfw.task.goal.HoldCheck`: terminated on a
       fall or a blow-up, whatever ``terminate_on_fall``, else truncated) or after the hold;
       ``info["fell"]`` and ``info["diverged"]`` stay those of the episode to T. The last step's ``info`` says ``goal_reached`` (the
       held goal, as ``lccfw evaluate`` judges it), ``goal_at_end``, ``at_rest`` and ``hold``
@@ -79,8 +80,8 @@ class OneLegEquilibriumEnv(gymnasium.Env[np.ndarray, np.ndarray]):
       for a longer one.
     - **Rendering**: ``"rgb_array"`` (the backend's headless renderer, CoM and support polygon
       drawn) or ``"human"`` (the engine's window, refreshed every step; without a display the
-      constructor raises :class:`~lccfw.exceptions.RenderError`).
-    - **Speed**: on a backend that offers :meth:`~lccfw.robot.Robot.command_loop` (MuJoCo with
+      constructor raises :class:`~lccfw.core.exceptions.RenderError`).
+    - **Speed**: on a backend that offers :meth:`~lccfw.sim.robot.Robot.command_loop` (MuJoCo with
       the ``fast`` extra, as ``LCCFW_COMPILED`` allows: by default from a process's 50th episode)
       a step runs compiled, the support margin too: the same numbers bit for bit, about 1.2 times
       the engine's own step instead of 1.7 (docs/speed.md).
@@ -283,7 +284,7 @@ class OneLegEquilibriumEnv(gymnasium.Env[np.ndarray, np.ndarray]):
             com, contacts = status.com, obs.contacts
             theta, dtheta = obs.q[self._task_idx], obs.dq[self._task_idx]
         if com[2] < self._below_floor:  # a blow-up the engine does not report (as run_episode)
-            return self._diverge(_below_floor(com[2], obs.time if obs is not None else self._loop.sample(t)[0].time))  # type: ignore[union-attr]
+            return self._diverge(below_floor_message(com[2], obs.time if obs is not None else self._loop.sample(t)[0].time))  # type: ignore[union-attr]
         if self._holding is not None:
             return self._hold_step(obs, row if obs is None else None, com, contacts, status, theta, t)
         previous_com, self._com = self._com, com.copy()
@@ -333,7 +334,7 @@ class OneLegEquilibriumEnv(gymnasium.Env[np.ndarray, np.ndarray]):
             return None
         if obs is None:
             raise LccfwError("render() needs a state: call reset() first")
-        from lccfw.render import Overlay, Pose, draw_overlay
+        from lccfw.sim.render import Overlay, Pose, draw_overlay
 
         if self._renderer is None:
             self._renderer = self.experiment.backend_cls.renderer(self.experiment.description, width=self.width, height=self.height)
@@ -346,7 +347,7 @@ class OneLegEquilibriumEnv(gymnasium.Env[np.ndarray, np.ndarray]):
 
     def close(self) -> None:
         """Release the engine, the renderer and the window. Closing twice is harmless; after it,
-        ``reset()``, ``step()`` and ``render()`` raise :class:`~lccfw.exceptions.LccfwError`.
+        ``reset()``, ``step()`` and ``render()`` raise :class:`~lccfw.core.exceptions.LccfwError`.
         A renderer or window that fails while closing does not make ``close()`` raise (the
         engine is released whatever happens)."""
         self._closed = True
@@ -367,12 +368,12 @@ class OneLegEquilibriumEnv(gymnasium.Env[np.ndarray, np.ndarray]):
             raise LccfwError(f"{call} on a closed environment: close() released its engine; make a new environment")
 
     def _camera(self, base: np.ndarray):
-        from lccfw.render import Camera
+        from lccfw.sim.render import Camera
 
         return Camera(target=(float(base[0]), float(base[1]), 0.22), distance=1.5)
 
     def _show(self) -> None:
-        from lccfw.render import Pose
+        from lccfw.sim.render import Pose
 
         obs = self._observed()
         assert obs is not None and self._viewer is not None
@@ -381,7 +382,7 @@ class OneLegEquilibriumEnv(gymnasium.Env[np.ndarray, np.ndarray]):
     # -- helpers ----------------------------------------------------------------------------------
     def _advance(self, a: np.ndarray) -> Observation | None:
         """One control step with command ``a``: the new observation (checked as ``run_episode``
-        checks it: :func:`~lccfw.robot.check_state`), or None where the compiled loop took the
+        checks it: :func:`~lccfw.sim.robot.check_state`), or None where the compiled loop took the
         step (its sample is in ``self._rows``, ``self._cfg`` and the loop). Raises
         :class:`SimulationError` where the engine diverged."""
         loop, t = self._loop, self._t
@@ -530,7 +531,7 @@ class OneLegEquilibriumEnv(gymnasium.Env[np.ndarray, np.ndarray]):
         }
 
     def _episode_info(self) -> dict[str, Any]:
-        """The episode's cost and fall outcome, computed as ``lccfw.episode.run_episode`` does."""
+        """The episode's cost and fall outcome, computed as ``lccfw.task.episode.run_episode`` does."""
         task = self.task
         theta, dtheta = np.array(self._theta), np.array(self._dtheta)
         on_ground = np.array(self._on_ground, dtype=bool)

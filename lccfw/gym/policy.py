@@ -6,12 +6,13 @@ from pathlib import Path
 
 import numpy as np
 
-from lccfw.config import load_config
-from lccfw.controller import Controller
-from lccfw.evaluate import layer1_params, load_run
-from lccfw.exceptions import InvalidConfig
-from lccfw.protocol import EpisodeSpec, Experiment
-from lccfw.robot import Observation
+from lccfw.analysis.evaluate import layer1_params, load_run
+from lccfw.controllers.base import Controller
+from lccfw.core.config import load_config
+from lccfw.core.exceptions import InvalidConfig
+from lccfw.core.records import EpisodeSpec
+from lccfw.learning.experiment import Experiment
+from lccfw.sim.robot import Observation
 
 __all__ = ["LCCPolicy"]
 
@@ -22,7 +23,7 @@ class LCCPolicy:
     Call order: ``policy.reset()`` at every ``env.reset()`` (it clears the PID integrators), then
     one call per step. It reads the task joint angles from the observation of
     :class:`~lccfw.gym.env.OneLegEquilibriumEnv` and returns their velocity commands [rad/s],
-    the same numbers ``lccfw.episode.run_episode`` applies, so an episode driven by it reproduces
+    the same numbers ``lccfw.task.episode.run_episode`` applies, so an episode driven by it reproduces
     ``lccfw evaluate`` (the env must act on the task joints, its default).
     """
 

@@ -33,8 +33,8 @@ from typing import Literal
 import numpy as np
 from pydantic import Field, field_validator
 
-from lccfw.exceptions import ShapeError
-from lccfw.learner import Candidate, Learner, LearnerOptions
+from lccfw.core.exceptions import ShapeError
+from lccfw.learners.base import Candidate, Learner, LearnerOptions
 
 __all__ = ["FiniteDifferences", "FiniteDifferencesOptions"]
 

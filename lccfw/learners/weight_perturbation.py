@@ -45,7 +45,7 @@ from __future__ import annotations
 import numpy as np
 from pydantic import Field
 
-from lccfw.learner import Candidate, Learner, LearnerOptions
+from lccfw.learners.base import Candidate, Learner, LearnerOptions
 
 __all__ = ["WeightPerturbation", "WeightPerturbationOptions"]
 

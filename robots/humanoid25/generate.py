@@ -196,7 +196,7 @@ def f(x: float) -> str:
     x = float(x)
     if x == 0.0:
         return "0"
-    s = "%.8g" % x
+    s = f"{x:.8g}"
     if "e" not in s and "." in s:
         s = s.rstrip("0").rstrip(".")
     return s

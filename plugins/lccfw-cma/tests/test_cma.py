@@ -3,9 +3,9 @@ and an end-to-end run on MuJoCo with the plugin found through its entry point.""
 
 import numpy as np
 import pytest
+from lccfw_cma.learner import CMAES, CMAESOptions
 
 from lccfw.testing import check_learner
-from lccfw_cma.learner import CMAES, CMAESOptions
 
 
 @pytest.mark.parametrize("dim", [1, 3, 9])

@@ -3,13 +3,13 @@ computation (the gradient of the potential energy), and an end-to-end run on MuJ
 
 import numpy as np
 import pytest
+from lccfw_pdgrav.layer import PDGravityLayer, PDGravityOptions
 
 from lccfw import LayerContext, Observation
 from lccfw.com import CenterOfMassModel
 from lccfw.controllers.pid import PIDLayer
 from lccfw.robot import load_description
 from lccfw.testing import check_layer, standing_context
-from lccfw_pdgrav.layer import PDGravityLayer, PDGravityOptions
 
 JOINTS = ("back_roll", "left_hip_pitch", "left_knee_pitch")
 

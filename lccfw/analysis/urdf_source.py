@@ -1,0 +1,331 @@
+"""What ``lccfw robots import`` reads from a vendor's robot: xacro expanded, the URDF's kinematic
+tree and frames, its meshes found, copied or converted, and the feet and their soles."""
+
+from __future__ import annotations
+
+import json
+import re
+import shutil
+import xml.etree.ElementTree as ET
+from collections.abc import Mapping
+from pathlib import Path
+
+import numpy as np
+
+from lccfw.core.exceptions import InvalidConfig
+
+__all__ = ["MESH_FORMATS", "FOOT_TOLERANCE"]
+
+#: mesh formats every engine and Pinocchio read as they are (MuJoCo's URDF compiler reads STL and
+#: OBJ, not DAE; PyBullet reads STL, OBJ and DAE); any other format is converted to STL
+MESH_FORMATS = (".stl", ".obj")
+#: a link whose lowest point is within this of the robot's lowest point at the zero pose is a foot [m]
+FOOT_TOLERANCE = 0.005
+#: the sole is the foot's collision geometry within this of its lowest point, seen from above [m]
+SOLE_DEPTH = 0.003
+
+
+class _UnknownPackage(Exception):
+    def __init__(self, package: str) -> None:
+        super().__init__(package)
+        self.package = package
+
+
+def _expand_xacro(source: Path, packages: Mapping[str, Path]) -> str:
+    """The URDF text of a xacro, with ``$(find pkg)`` resolved from ``packages`` (the pip ``xacro``
+    resolves it from a ROS installation, which lccfw does not need)."""
+    try:
+        import xacro
+        from xacro import substitution_args
+    except ImportError:
+        raise InvalidConfig(f"{source}: expanding a xacro needs the 'xacro' package (pip install xacro)") from None
+    import xml.parsers.expat
+
+    def find(package: str) -> str:
+        if package not in packages:
+            raise _UnknownPackage(package)
+        return str(packages[package])
+
+    saved = substitution_args._eval_find, substitution_args._eval_dict.get("find")
+    substitution_args._eval_find = find
+    substitution_args._eval_dict["find"] = find
+    try:
+        doc = xacro.process_file(str(source.resolve()))
+        return doc.toprettyxml(indent="  ")
+    except xml.parsers.expat.ExpatError as exc:
+        raise InvalidConfig(f"{source} is not well-formed XML: {exc}") from None
+    except Exception as exc:  # xacro wraps everything in XacroException, the cause in .exc
+        cause: BaseException | None = exc
+        while cause is not None and not isinstance(cause, _UnknownPackage):
+            cause = getattr(cause, "exc", None) or cause.__cause__ or cause.__context__
+        if isinstance(cause, _UnknownPackage):
+            raise InvalidConfig(_unknown_package(source, cause.package, f"in $(find {cause.package})")) from None
+        where = xacro.filestack[-1] if getattr(xacro, "filestack", None) else None
+        raise InvalidConfig(f"{where or source}: xacro cannot expand it: {' '.join(str(exc).split())}") from None
+    finally:
+        substitution_args._eval_find = saved[0]
+        if saved[1] is not None:
+            substitution_args._eval_dict["find"] = saved[1]
+
+
+def _unknown_package(source: Path, package: str, how: str) -> str:
+    return f"{source}: ROS package '{package}' ({how}) is not known: pass --package {package}=DIR (the folder of that package)"
+
+
+# -- kinematics at the zero pose ---------------------------------------------------------------
+
+
+def _floats(text: str | None, n: int, default: str) -> np.ndarray:
+    values = (text if text is not None else default).split()
+    try:
+        out = np.array([float(v) for v in values], dtype=float)
+    except ValueError:
+        out = np.zeros(0)
+    return out if out.shape == (n,) and np.all(np.isfinite(out)) else np.full(n, np.nan)
+
+
+def _transform(origin: ET.Element | None) -> np.ndarray:
+    """The 4x4 transform of a URDF ``<origin xyz rpy>`` (rpy: fixed-axis roll, pitch, yaw)."""
+    xyz = _floats(origin.get("xyz") if origin is not None else None, 3, "0 0 0")
+    r, p, y = _floats(origin.get("rpy") if origin is not None else None, 3, "0 0 0")
+    cr, sr, cp, sp, cy, sy = np.cos(r), np.sin(r), np.cos(p), np.sin(p), np.cos(y), np.sin(y)
+    t = np.eye(4)
+    t[:3, :3] = [[cy * cp, cy * sp * sr - sy * cr, cy * sp * cr + sy * sr], [sy * cp, sy * sp * sr + cy * cr, sy * sp * cr - cy * sr], [-sp, cp * sr, cp * cr]]
+    t[:3, 3] = xyz
+    return t
+
+
+class _Tree:
+    """The links and joints of a URDF, as a tree."""
+
+    def __init__(self, source: Path, root: ET.Element) -> None:
+        self.source = source
+        self.links = {link.get("name", ""): link for link in root.findall("link")}
+        self.joints = root.findall("joint")
+        self.parent_joint: dict[str, ET.Element] = {}
+        self.children: dict[str, list[ET.Element]] = {n: [] for n in self.links}
+        for j in self.joints:
+            name = j.get("name", "")
+            ends = {}
+            for end in ("parent", "child"):
+                element = j.find(end)
+                link = element.get("link") if element is not None else None
+                if link not in self.links:
+                    given = f"no <{end}>" if element is None else f"<{end} link='{link}'>, which is not a link"
+                    raise InvalidConfig(f"{source}: joint '{name}' has {given}")
+                ends[end] = link
+            if ends["child"] in self.parent_joint:
+                raise InvalidConfig(f"{source}: link '{ends['child']}' is the child of two joints ('{self.parent_joint[ends['child']].get('name')}' and '{name}')")
+            self.parent_joint[ends["child"]] = j
+            self.children[ends["parent"]].append(j)
+        roots = [n for n in self.links if n not in self.parent_joint]
+        if len(roots) != 1:
+            raise InvalidConfig(f"{source}: a URDF is one tree of links, but it has {len(roots)} root links ({', '.join(roots) or 'a cycle'})")
+        self.root = roots[0]
+
+    def parent(self, link: str) -> str | None:
+        j = self.parent_joint.get(link)
+        return j.find("parent").get("link") if j is not None else None  # type: ignore[union-attr]
+
+    def ancestors(self, link: str) -> list[str]:
+        out = []
+        while (link := self.parent(link)) is not None:  # type: ignore[assignment]
+            out.append(link)
+        return out
+
+    def chain(self, link: str) -> list[ET.Element]:
+        """The joints from the root down to ``link``."""
+        out = []
+        while link in self.parent_joint:
+            out.append(self.parent_joint[link])
+            link = self.parent(link)  # type: ignore[assignment]
+        return out[::-1]
+
+    def world(self) -> dict[str, np.ndarray]:
+        """Every link frame in the root frame at the zero pose."""
+        frames = {self.root: np.eye(4)}
+        todo = [self.root]
+        while todo:
+            link = todo.pop()
+            for j in self.children[link]:
+                child = j.find("child").get("link")  # type: ignore[union-attr]
+                frames[child] = frames[link] @ _transform(j.find("origin"))
+                if not np.all(np.isfinite(frames[child])):
+                    origin = j.find("origin")
+                    given = " ".join(f"{k}='{v}'" for k, v in (origin.attrib.items() if origin is not None else ()))
+                    raise InvalidConfig(f"{self.source}: joint '{j.get('name')}' has <origin {given}>, not three numbers each")
+                todo.append(child)
+        return frames
+
+    def subtree(self, link: str) -> list[str]:
+        out, todo = [], [link]
+        while todo:
+            n = todo.pop()
+            out.append(n)
+            todo += [j.find("child").get("link") for j in self.children[n]]  # type: ignore[union-attr,misc]
+        return out
+
+
+def _mass(link: ET.Element) -> float:
+    mass = link.find("inertial/mass")
+    try:
+        return float(mass.get("value", "0")) if mass is not None else 0.0
+    except ValueError:
+        return 0.0
+
+
+def _resolve(source: Path, filename: str, packages: Mapping[str, Path]) -> Path:
+    if filename.startswith("package://"):
+        package, _, rest = filename[len("package://"):].partition("/")
+        if package not in packages:
+            raise InvalidConfig(_unknown_package(source, package, f"in the mesh '{filename}'"))
+        return packages[package] / rest
+    if filename.startswith("file://"):
+        return Path(filename[len("file://"):])
+    if "://" in filename:
+        raise InvalidConfig(f"{source}: mesh '{filename}' has a scheme lccfw cannot resolve (package://, file:// or a path)")
+    path = Path(filename)
+    return path if path.is_absolute() else source.resolve().parent / path
+
+
+def _copy_meshes(source: Path, root: ET.Element, folder: Path, packages: Mapping[str, Path]) -> list[str]:
+    """Every ``<mesh>`` copied (or converted to STL) into ``folder/meshes/``, its filename rewritten."""
+    done: dict[Path, str] = {}
+    lines = []
+    for mesh in root.iter("mesh"):
+        filename = mesh.get("filename", "")
+        path = _resolve(source, filename, packages).resolve()
+        if path not in done:
+            if not path.is_file():
+                raise InvalidConfig(f"{source}: mesh '{filename}' not found (looked for {path})")
+            suffix = path.suffix.lower()
+            target_suffix = suffix if suffix in MESH_FORMATS else ".stl"
+            stem, k = re.sub(r"[^A-Za-z0-9_.-]+", "_", path.stem), 1
+            relative = f"meshes/{stem}{target_suffix}"
+            while relative in done.values():
+                k += 1
+                relative = f"meshes/{stem}_{k}{target_suffix}"
+            target = folder / relative
+            target.parent.mkdir(exist_ok=True)
+            if suffix in MESH_FORMATS:
+                shutil.copyfile(path, target)
+                lines.append(f"{filename} -> {relative} (copied)")
+            else:
+                scale = _convert_mesh(source, filename, path, target)
+                lines.append(f"{filename} -> {relative} (converted from {suffix[1:].upper()}" + (f", unit {scale:g} m" if scale != 1 else "") + ")")
+            done[path] = relative
+        mesh.set("filename", done[path])
+    return lines
+
+
+def _convert_mesh(source: Path, filename: str, path: Path, target: Path) -> float:
+    """``path`` written as the STL ``target`` (every node of a scene, with its transform); the
+    factor its COLLADA ``<unit meter>`` applies, as PyBullet applies it (the ``<up_axis>`` is ignored:
+    PyBullet ignores it too, measured)."""
+    import logging
+
+    try:
+        import trimesh
+    except ImportError:
+        raise InvalidConfig(f"{source}: mesh '{filename}' is {path.suffix[1:].upper()}, which MuJoCo cannot read; converting it needs 'trimesh' (pip install trimesh pycollada)") from None
+    scale = 1.0
+    if path.suffix.lower() == ".dae":
+        try:
+            unit = next((e for e in ET.parse(path).getroot().iter() if e.tag.endswith("}unit") or e.tag == "unit"), None)
+        except ET.ParseError as exc:
+            raise InvalidConfig(f"{path} (mesh '{filename}' of {source.name}) is not well-formed COLLADA XML: {exc}") from None
+        if unit is not None and unit.get("meter"):
+            scale = float(_floats(unit.get("meter"), 1, "nan")[0])
+            if not scale > 0:
+                raise InvalidConfig(f"{path} (mesh '{filename}' of {source.name}) has <unit meter='{unit.get('meter')}'>, not a number > 0")
+    log = logging.getLogger("trimesh")
+    level = log.level
+    log.setLevel(logging.ERROR)  # its warnings (e.g. a vertex-normal fallback without scipy) are not the user's concern
+    try:
+        mesh = trimesh.load(str(path), force="mesh")
+    except Exception as exc:  # trimesh raises many kinds (ValueError, KeyError, its loaders' own)
+        raise InvalidConfig(f"{path} (mesh '{filename}' of {source.name}) cannot be read as a mesh: {type(exc).__name__}: {exc}") from None
+    finally:
+        log.setLevel(level)
+    if not hasattr(mesh, "vertices") or len(mesh.vertices) == 0:
+        raise InvalidConfig(f"{path} (mesh '{filename}' of {source.name}) has no triangles")
+    if scale != 1.0:
+        mesh.apply_scale(scale)
+    mesh.export(str(target))
+    return scale
+
+
+def _collision_points(source: Path, link: ET.Element, folder: Path) -> np.ndarray:
+    """Points (k, 3) in the link frame that bound the link's collision geometry."""
+    pts = []
+    name = link.get("name", "")
+    for col in link.findall("collision"):
+        t = _transform(col.find("origin"))
+        geom = col.find("geometry")
+        if geom is None or len(geom) == 0:
+            continue
+        shape = geom[0]
+        if shape.tag == "box":
+            half = _floats(shape.get("size"), 3, "0 0 0") / 2
+            local = np.array([[sx, sy, sz] for sx in (-1, 1) for sy in (-1, 1) for sz in (-1, 1)]) * half
+        elif shape.tag == "cylinder":
+            r, half_length = _floats(shape.get("radius"), 1, "nan")[0], _floats(shape.get("length"), 1, "nan")[0] / 2
+            a = np.linspace(0, 2 * np.pi, 32, endpoint=False)
+            ring = np.column_stack([r * np.cos(a), r * np.sin(a)])
+            local = np.vstack([np.column_stack([ring, np.full(32, z)]) for z in (-half_length, half_length)])
+        elif shape.tag == "sphere":
+            r = _floats(shape.get("radius"), 1, "nan")[0]
+            local = np.vstack([np.eye(3) * r, -np.eye(3) * r])
+        elif shape.tag == "mesh":
+            import trimesh
+
+            path = folder / shape.get("filename", "")
+            try:
+                local = np.asarray(trimesh.load(str(path), force="mesh").vertices, dtype=float).reshape(-1, 3)
+            except Exception as exc:  # trimesh raises many kinds for a file it cannot parse
+                raise InvalidConfig(f"{source}: the mesh of link '{name}' ({path.name}) cannot be read: {type(exc).__name__}: {exc}") from None
+            if not len(local):
+                raise InvalidConfig(f"{source}: the mesh of link '{name}' ({path.name}) has no vertices")
+            local = local * _floats(shape.get("scale"), 3, "1 1 1")
+        else:
+            continue
+        placed = local @ t[:3, :3].T + t[:3, 3]
+        if not np.all(np.isfinite(placed)):
+            attrs = " ".join(f"{k}='{v}'" for k, v in shape.attrib.items())
+            raise InvalidConfig(f"{source}: link '{name}' has a collision <{shape.tag} {attrs}> or <origin> that is not numbers")
+        pts.append(placed)
+    return np.vstack(pts) if pts else np.zeros((0, 3))
+
+
+def _feet(tree: _Tree, frames: dict[str, np.ndarray], points: dict[str, np.ndarray], guesses: list[str], warnings: list[str]) -> list[str]:
+    """The lowest links at the zero pose, one per leg (the link nearest the root of each chain of
+    low links: a toe below its foot belongs to the foot's leg)."""
+    low = {n: float((p @ frames[n][:3, :3].T + frames[n][:3, 3])[:, 2].min()) for n, p in points.items() if len(p)}
+    if not low:
+        raise InvalidConfig("the URDF has no <collision> geometry: lccfw needs the feet's collision shapes to find the feet and their soles")
+    floor = min(low.values())
+    candidates = [n for n, z in low.items() if z <= floor + FOOT_TOLERANCE]
+    feet = [n for n in candidates if not any(a in candidates for a in tree.ancestors(n))]
+    others = sorted(set(candidates) - set(feet))
+    feet.sort(key=lambda n: -frames[n][1, 3])  # left (+y) first
+    guesses.append(
+        f"feet = {json.dumps(feet)}: the links whose collision geometry reaches within {FOOT_TOLERANCE * 1000:g} mm of the lowest point "
+        "at the zero pose, one per leg (floor contact of any other link is a fall)"
+    )
+    if others:
+        warnings.append(f"links {', '.join(others)} also reach the floor below their foot: a foot link's children touching the floor count as a fall; check feet")
+    if len(feet) != 2:
+        warnings.append(f"found {len(feet)} feet ({', '.join(feet)}), a biped has two: check feet and the zero pose (legs straight, soles level?)")
+    return feet
+
+
+def _sole(foot: str, frame: np.ndarray, pts: np.ndarray, warnings: list[str]) -> tuple[np.ndarray, np.ndarray]:
+    """The sole rectangle of a foot in its link frame: the bounds, seen from above, of its
+    collision geometry within :data:`SOLE_DEPTH` of its lowest point."""
+    if frame[2, 2] < 0.9999:
+        warnings.append(f"the {foot} frame is tilted at the zero pose (its z axis is {np.round(frame[:3, 2], 3).tolist()}): its sole rectangle, drafted in that frame, cannot be level; give [sole.{foot}] by hand")
+    bottom = pts[pts[:, 2] <= pts[:, 2].min() + SOLE_DEPTH]
+    lo, hi = bottom.min(axis=0), bottom.max(axis=0)
+    center = np.array([(lo[0] + hi[0]) / 2, (lo[1] + hi[1]) / 2, pts[:, 2].min()])
+    half = np.maximum((hi[:2] - lo[:2]) / 2, 1e-4)
+    return center, half

@@ -1,0 +1,22 @@
+"""The task: its set points, cost and termination (:mod:`.definition`), its goal and hold
+(:mod:`.goal`), and the episode loop that runs a controller on a robot and judges it
+(:mod:`.episode`, :mod:`.perturbed`).
+
+Imports :mod:`lccfw.core`, :mod:`lccfw.sim` and :mod:`lccfw.controllers`; a backend only
+through the :class:`~lccfw.sim.robot.Robot` interface it implements.
+"""
+
+from typing import TYPE_CHECKING
+
+__all__ = ["Task"]
+
+if TYPE_CHECKING:
+    from lccfw.task.definition import Task
+
+
+def __getattr__(name: str):
+    if name == "Task":  # lccfw.task.definition.Task, as before the task became a package
+        from lccfw.task.definition import Task
+
+        return Task
+    raise AttributeError(f"module 'lccfw.task.definition' has no attribute '{name}'")
