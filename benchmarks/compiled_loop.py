@@ -32,7 +32,7 @@ def main(argv: list[str] | None = None) -> None:
         import numba
     except ImportError:
         parser.exit(2, "compiled_loop.py needs numba: pip install 'lccfw[fast]'\n")
-    from lccfw.backends._mujoco_compiled import _Unavailable
+    from lccfw.backends._mujoco_kernel import _Unavailable
 
     try:
         row = gemv(numba, args.cases)
@@ -42,7 +42,7 @@ def main(argv: list[str] | None = None) -> None:
 
 
 def gemv(numba, cases: int) -> dict:
-    from lccfw.backends._mujoco_compiled import _numpy_dgemv
+    from lccfw.backends._mujoco_kernel import _numpy_dgemv
 
     f = _numpy_dgemv()  # what lccfw's compiled loop calls
     row_major, no_trans = 101, 111

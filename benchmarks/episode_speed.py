@@ -18,7 +18,7 @@ import time
 
 import numpy as np
 
-from lccfw.core.config import load_config
+from lccfw.core.config_load import load_config
 from lccfw.core.records import EpisodeSpec
 from lccfw.learning.evaluator import Evaluator
 from lccfw.learning.experiment import Experiment

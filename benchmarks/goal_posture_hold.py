@@ -26,7 +26,7 @@ import time
 
 import numpy as np
 
-from lccfw.core.config import load_config
+from lccfw.core.config_load import load_config
 from lccfw.learning.experiment import Experiment
 from lccfw.sim.falls import FallChecker
 from lccfw.sim.robot import InitialState

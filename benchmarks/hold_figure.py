@@ -1,4 +1,4 @@
-"""The support margin and the task joints of learned controllers over a longer episode.
+r"""The support margin and the task joints of learned controllers over a longer episode.
 
 Each ``--run LABEL=RUN_DIR[@BACKEND][;KEY=VALUE;...]`` is a finished run whose learned controller
 is evaluated (in memory: nothing is written into the run) on BACKEND (default: the run's own) for
@@ -8,8 +8,8 @@ support polygon (Pinocchio, from the engine's state), the bottom row the task jo
 set points. Prints one line per controller: where the margin ends, its minimum after 12 s, and
 whether (and when) the robot fell.
 
-    python benchmarks/hold_figure.py --out docs/images/hold_30s.png \\
-        --run "MuJoCo before=runs/mj-old;backend.servo_kp=500;backend.contact_timeconst=0.02" \\
+    python benchmarks/hold_figure.py --out docs/images/hold_30s.png \
+        --run "MuJoCo before=runs/mj-old;backend.servo_kp=500;backend.contact_timeconst=0.02" \
         --run "MuJoCo now=runs/mj-new" --run "PyBullet now=runs/pb-new"
 """
 

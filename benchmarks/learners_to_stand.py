@@ -27,7 +27,7 @@ import json
 import time
 from pathlib import Path
 
-from lccfw.core.config import load_config
+from lccfw.core.config_load import load_config
 from lccfw.core.io import atomic_write_json
 from lccfw.learning.executors import make_executor
 from lccfw.learning.experiment import Experiment

@@ -24,7 +24,7 @@ import numpy as np
 import pinocchio as pin
 
 from lccfw.analysis.evaluate import load_run
-from lccfw.core.config import load_config
+from lccfw.core.config_load import load_config
 from lccfw.core.exceptions import LccfwError
 from lccfw.learning.experiment import Experiment
 from lccfw.sim.kinematics import CenterOfMassModel

@@ -22,7 +22,7 @@ from pathlib import Path
 
 import numpy as np
 
-from lccfw.core.config import load_config
+from lccfw.core.config_load import load_config
 from lccfw.core.records import EpisodeSpec, Job
 from lccfw.learning.checkpoint import Checkpoint
 from lccfw.learning.executors import make_executor

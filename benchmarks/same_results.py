@@ -8,9 +8,9 @@ For each backend and seed, ``lccfw run`` (its defaults; ``--quick``: 3 iteration
 on ``PYTHONPATH``) and once with this tree's. ``history.csv`` and ``trajectory.npz`` must be equal
 byte for byte, ``result.json`` equal but for ``wall_time_s`` and ``versions`` (the time taken and
 the library versions, which a run records and which change nothing it computes). With
-``--resume``, a third run is started with the revision's code, interrupted (SIGINT) halfway through
-its time, and resumed with this tree's (``lccfw run --resume``): a checkpoint written before the
-change must continue to the same files. Everything is written to a temporary directory, removed at
+``--resume``, a third run is started with the revision's code, interrupted (SIGINT, as Ctrl-C) once
+its checkpoint holds two finished learning stages, and resumed with this tree's code (``lccfw run
+--resume``): a checkpoint written before the change must continue to the same files. Everything is written to a temporary directory, removed at
 the end. Exit status 1 if any file differs.
 
 A refactoring (issue 30's layering, for one) is checked with it: docs/layout.md.
@@ -34,7 +34,7 @@ VOLATILE = ("wall_time_s", "versions")
 QUICK = ["--iterations", "3", "--set", "task.duration=2"]
 
 
-def run(tree: Path, out: Path, backend: str, seed: int, quick: bool, *, interrupt_after: float | None = None, resume: bool = False) -> float:
+def run(tree: Path, out: Path, backend: str, seed: int, quick: bool, *, interrupt: bool = False, resume: bool = False) -> float:
     env = dict(os.environ, PYTHONPATH=str(tree))
     cmd = [sys.executable, "-c", "import sys, lccfw.cli; sys.exit(lccfw.cli.main())", "run"]
     if resume:
@@ -47,13 +47,13 @@ def run(tree: Path, out: Path, backend: str, seed: int, quick: bool, *, interrup
     if not where.startswith(str(tree)):
         sys.exit(f"the code of {tree} is not the one imported ({where}): is lccfw installed non-editable?")
     t0 = time.perf_counter()
-    if interrupt_after is not None:
-        child = subprocess.Popen(cmd, env=env, cwd=tree, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
-        try:
-            child.wait(interrupt_after)
-        except subprocess.TimeoutExpired:
+    if interrupt:
+        child = subprocess.Popen(cmd, env=env, cwd=tree, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+        while child.poll() is None and not (out / "checkpoint" / "stage-1.json").exists():
+            time.sleep(0.05)
+        if child.poll() is None:
             child.send_signal(signal.SIGINT)  # Ctrl-C: the run saves its state and stops
-            child.wait()
+        child.wait()
         return time.perf_counter() - t0
     proc = subprocess.run(cmd, env=env, cwd=tree, capture_output=True, text=True)
     if proc.returncode not in (0, 1):  # 1: the run ended without the goal, which is a result too
@@ -110,14 +110,14 @@ def main() -> int:
                     print(f"{backend:<10} {seed:>4}  {ta:>10.1f} {tb:>10.1f}  {'same' if not diff else 'DIFFERENT: ' + ', '.join(diff)}")
                     if args.resume:
                         c = Path(tmp) / f"{backend}-{seed}-resumed"
-                        run(old, c, backend, seed, args.quick, interrupt_after=ta / 2)
+                        ti = run(old, c, backend, seed, args.quick, interrupt=True)
                         if (c / "result.json").exists():
-                            print(f"{'':<10} {'':>4}  the interrupted run had finished within {ta / 2:.1f} s: nothing resumed")
+                            print(f"{'':<10} {'':>4}  the run to interrupt had finished before its second stage was saved: nothing resumed")
                             continue
                         tc = run(ROOT, c, backend, seed, args.quick, resume=True)
                         diff = compare(a, c)
                         differ += bool(diff)
-                        print(f"{'  resumed':<10} {seed:>4}  {ta / 2:>10.1f} {tc:>10.1f}  {'same' if not diff else 'DIFFERENT: ' + ', '.join(diff)}")
+                        print(f"{'  resumed':<10} {seed:>4}  {ti:>10.1f} {tc:>10.1f}  {'same' if not diff else 'DIFFERENT: ' + ', '.join(diff)}")
         finally:
             subprocess.run(["git", "-C", str(ROOT), "worktree", "remove", "--force", str(old)], check=False)
     print(f"{commit[:10]} against this tree: {'the same results' if not differ else f'{differ} run(s) differ'}")

@@ -24,7 +24,7 @@ from pathlib import Path
 import numpy as np
 
 from lccfw.analysis.evaluate import layer1_params, load_run
-from lccfw.core.config import load_config
+from lccfw.core.config_load import load_config
 from lccfw.core.io import atomic_write_json
 from lccfw.core.records import EpisodeSpec
 from lccfw.learning.evaluator import Evaluator

@@ -22,6 +22,17 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
+from lccfw.analysis.robot_import import import_robot as _import
+from lccfw.core.config import Config
+from lccfw.core.config_load import dump_config, load_config
+from lccfw.core.exceptions import InvalidConfig, RunDirectoryError
+from lccfw.core.lock import RunDirectoryLock
+from lccfw.learning.checkpoint import Checkpoint
+from lccfw.learning.executors import make_executor
+from lccfw.study.runner import run_study as run
+from lccfw.study.spec import Study, load_study
+from lccfw.study.summary import summarize, write_summary
+
 if TYPE_CHECKING:
     from lccfw.analysis.robot_import import ImportReport
     from lccfw.core.config import Config
@@ -109,8 +120,6 @@ def load_run(run_dir: str | Path) -> RunRecord:
     from lccfw.analysis.evaluate import layer1_params, require_keys
     from lccfw.analysis.evaluate import load_run as read_result
     from lccfw.analysis.run_dir import RESULT_FILE
-    from lccfw.core.config import load_config
-    from lccfw.core.exceptions import RunDirectoryError
 
     path = Path(run_dir)
     doc = read_result(path)
@@ -161,11 +170,6 @@ def learn(
     from datetime import datetime
 
     from lccfw.analysis.run_dir import prepare_run_dir, write_config, write_results
-    from lccfw.core.config import Config, dump_config, load_config
-    from lccfw.core.exceptions import InvalidConfig
-    from lccfw.core.lock import RunDirectoryLock
-    from lccfw.learning.checkpoint import Checkpoint
-    from lccfw.learning.executors import make_executor
     from lccfw.learning.experiment import Experiment
     from lccfw.learning.runner import ProtocolRunner
 
@@ -207,7 +211,6 @@ def compare(runs: Sequence[str | Path]) -> Any:
     time on the ground, final errors, RMS difference to the first record ...). A pandas
     ``DataFrame`` indexed by label when pandas is installed, else a list of dicts."""
     from lccfw.analysis.comparison import comparison_rows, load_record
-    from lccfw.core.exceptions import InvalidConfig, RunDirectoryError
 
     if isinstance(runs, str | Path) or not runs:
         raise InvalidConfig(f"compare() takes a non-empty list of run or evaluation directories, got {runs!r}")
@@ -241,11 +244,6 @@ def run_study(
     as a dict. ``workers`` cells run at a time (``executor``: serial, process or ray; default
     process if ``workers`` > 1, else serial). Finished cells are skipped, interrupted ones
     continued; a failed cell is in the summary (``status == "failed"``, ``error``), not raised."""
-    from lccfw.core.exceptions import InvalidConfig
-    from lccfw.study.runner import run_study as run
-    from lccfw.study.spec import Study, load_study
-    from lccfw.study.summary import summarize
-
     if isinstance(workers, bool) or not isinstance(workers, int) or workers < 1:
         raise InvalidConfig(f"workers must be an integer >= 1, got {workers!r}")
     spec = Study.from_document(study) if isinstance(study, dict) else load_study(Path(study))
@@ -257,8 +255,6 @@ def run_study(
 def study_summary(out: str | Path) -> StudySummary:
     """Rebuild the summary files of the study directory ``out`` from its run directories (as
     ``lccfw study DIR --summary``) and return the summary."""
-    from lccfw.study.summary import write_summary
-
     return write_summary(Path(out))
 
 
@@ -270,6 +266,4 @@ def import_robot(
     guessed from the geometry. ``packages`` maps ROS package names to folders (``--package``).
     Returns a :class:`lccfw.analysis.robot_import.ImportReport` (``guesses`` and ``warnings`` to check);
     then ``lccfw robots check --robot OUT``."""
-    from lccfw.analysis.robot_import import import_robot as _import
-
     return _import(source, out, name=name, packages=packages)

@@ -1,7 +1,7 @@
 """``lccfw.protocol``: a stable import path. Its names now live in :mod:`lccfw.core.records`,
-:mod:`lccfw.learning.experiment`, :mod:`lccfw.learning.runner` (docs/layout.md); they are re-
-exported here unchanged, so code written against this path keeps working. Nothing inside lccfw
-imports this module."""
+:mod:`lccfw.learning.evaluator`, :mod:`lccfw.learning.experiment`, :mod:`lccfw.learning.runner`
+(docs/layout.md); they are re-exported here unchanged, so code written against this path keeps
+working. Nothing inside lccfw imports this module."""
 
 from lccfw.core.records import EpisodeSpec, Evaluation, StageResult
 from lccfw.learning.evaluator import Evaluator

@@ -1,21 +1,18 @@
 """``lccfw.robot``: a stable import path. Its names now live in :mod:`lccfw.core.description`,
-:mod:`lccfw.sim.robot` (docs/layout.md); they are re-exported here unchanged, so code written
-against this path keeps working. Nothing inside lccfw imports this module."""
+:mod:`lccfw.core.robot_toml`, :mod:`lccfw.sim.robot` (docs/layout.md); they are re-exported here
+unchanged, so code written against this path keeps working. Nothing inside lccfw imports this
+module."""
 
 from lccfw.core.description import (
-    LIMIT_KEYS,
     PLACEHOLDER_LIMIT,
-    ROBOT_TOML_KEYS,
-    SERVO_DEFAULTS,
-    SERVO_REFERENCE_EFFORT,
     JointInfo,
     RobotDescription,
-    Servo,
     available_robots,
     load_description,
     robot_files_hash,
     urdf_problems,
 )
+from lccfw.core.robot_toml import LIMIT_KEYS, ROBOT_TOML_KEYS, SERVO_DEFAULTS, SERVO_REFERENCE_EFFORT, Servo
 from lccfw.sim.robot import (
     DIVERGENCE_BOX_XY,
     DIVERGENCE_BOX_Z,

@@ -50,6 +50,8 @@ import numpy as np
 import tomli_w
 
 from lccfw.controllers.base import ROLES, Layer, LayerContext, LayerOptions
+from lccfw.core.datafile import DataError, decode_document, encode_document
+from lccfw.core.description import load_description
 from lccfw.core.exceptions import ShapeError
 from lccfw.learners.base import Candidate, Learner, LearnerOptions
 from lccfw.sim.robot import Observation
@@ -61,8 +63,6 @@ _TASK_JOINTS = ("back_roll", "left_hip_pitch", "left_knee_pitch")
 
 def standing_context(n: int, robot: str = "humanoid25") -> LayerContext:
     """A context for n joints of an lccfw robot (the one-leg task joints first)."""
-    from lccfw.core.description import load_description
-
     description = load_description(robot)
     names = list(_TASK_JOINTS) + [j for j in description.joint_names if j not in _TASK_JOINTS]
     return LayerContext(description, tuple(names[:n]))
@@ -389,8 +389,6 @@ def check_learner(
 
 
 def _check_learner_state(cls: type, options: Any, a: Learner, x0: np.ndarray, seed: int, cost: Callable[[np.ndarray], float]) -> None:
-    from lccfw.core.datafile import DataError, decode_document, encode_document
-
     try:
         state = a.state_dict()
     except Exception as exc:  # noqa: BLE001

@@ -11,7 +11,7 @@ import pytest
 from helpers import claimed_output, doc_block, doc_quote
 
 from lccfw.analysis.run_dir import history_csv
-from lccfw.core.config import load_config
+from lccfw.core.config_load import load_config
 from lccfw.core.exceptions import CheckpointError, ExecutionError
 from lccfw.learning.checkpoint import Checkpoint
 from lccfw.learning.executors import make_executor

@@ -14,7 +14,7 @@ from lccfw.controllers.base import Controller
 from lccfw.controllers.linear import LinearLayer
 from lccfw.controllers.mlp import MLPLayer
 from lccfw.controllers.pid import PIDLayer
-from lccfw.core.config import load_config
+from lccfw.core.config_load import load_config
 from lccfw.core.records import EpisodeSpec
 from lccfw.learning.evaluator import Evaluator
 from lccfw.learning.experiment import Experiment

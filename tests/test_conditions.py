@@ -11,7 +11,7 @@ from typer.testing import CliRunner
 import lccfw
 from lccfw.analysis.run_dir import history_csv
 from lccfw.cli import app
-from lccfw.core.config import load_config
+from lccfw.core.config_load import load_config
 from lccfw.core.exceptions import InvalidConfig
 from lccfw.core.plugins import get_registry
 from lccfw.learning.checkpoint import Checkpoint

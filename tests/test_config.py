@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 from helpers import tiny_robot
 
-from lccfw.core.config import dump_config, load_config, parse_set
+from lccfw.core.config_load import dump_config, load_config, parse_set
 from lccfw.core.exceptions import InvalidConfig
 
 

@@ -9,7 +9,7 @@ import pytest
 from helpers import episode_digest
 
 from lccfw.analysis.run_dir import history_csv
-from lccfw.core.config import load_config
+from lccfw.core.config_load import load_config
 from lccfw.core.exceptions import ExecutionError, InvalidConfig
 from lccfw.core.records import EpisodeSpec, Job
 from lccfw.learning.executors import make_executor

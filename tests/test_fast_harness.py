@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 from helpers import episode_digest
 
-from lccfw.core.config import load_config
+from lccfw.core.config_load import load_config
 from lccfw.core.records import EpisodeSpec
 from lccfw.learning.evaluator import Evaluator
 from lccfw.learning.experiment import Experiment

@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from lccfw.controllers.base import Controller, Layer
-from lccfw.core.config import load_config
+from lccfw.core.config_load import load_config
 from lccfw.learning.experiment import Experiment
 from lccfw.task.episode import run_episode
 

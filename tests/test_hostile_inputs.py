@@ -21,7 +21,7 @@ from helpers import claimed_output, doc_quote, fake_distribution, with_plugins
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from lccfw.core.config import dump_config, load_config
+from lccfw.core.config_load import dump_config, load_config
 from lccfw.core.datafile import DataError, decode_document, encode_document
 from lccfw.core.description import load_description, robot_files_hash
 from lccfw.core.exceptions import InvalidConfig, RunDirectoryError, SimulationError

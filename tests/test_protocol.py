@@ -1,7 +1,7 @@
 import numpy as np
 import pytest
 
-from lccfw.core.config import load_config
+from lccfw.core.config_load import load_config
 from lccfw.core.exceptions import InvalidConfig
 from lccfw.core.records import EpisodeSpec
 from lccfw.learning.evaluator import Evaluator

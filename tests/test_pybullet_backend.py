@@ -20,7 +20,7 @@ def _episode_bytes(result):
 
 
 def test_kept_worlds_give_the_episodes_of_a_freshly_built_world_in_any_order():
-    from lccfw.core.config import load_config
+    from lccfw.core.config_load import load_config
     from lccfw.core.records import EpisodeSpec
     from lccfw.learning.evaluator import Evaluator
     from lccfw.learning.experiment import Experiment
@@ -56,7 +56,7 @@ def test_the_solver_is_dantzig_unless_si_is_named_or_implied_by_an_older_runs_it
     (what every PyBullet run wrote before backend.solver existed) means the iterative solver, so an
     older run's config.toml repeats that run; the two solvers give different episodes."""
     from lccfw.backends.pybullet_ import PyBulletOptions
-    from lccfw.core.config import load_config
+    from lccfw.core.config_load import load_config
     from lccfw.core.records import EpisodeSpec
     from lccfw.learning.evaluator import Evaluator
     from lccfw.learning.experiment import Experiment

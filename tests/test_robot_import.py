@@ -268,7 +268,7 @@ def test_mini13_passes_robots_check_on_both_engines(mini13):
 
 @pytest.mark.parametrize("backend", ["mujoco", "pybullet"])
 def test_mini13_runs_the_protocol_with_its_task_table_alone(mini13, backend):
-    from lccfw.core.config import load_config
+    from lccfw.core.config_load import load_config
     from lccfw.learning.experiment import Experiment
     from lccfw.learning.runner import run_protocol
 

@@ -10,7 +10,7 @@ import pytest
 from typer.testing import CliRunner
 
 from lccfw.cli import app
-from lccfw.core.config import dump_config
+from lccfw.core.config_load import dump_config
 from lccfw.core.exceptions import InvalidConfig
 from lccfw.core.lock import RunDirectoryLock
 from lccfw.study.runner import run_study
@@ -129,7 +129,7 @@ def test_running_a_finished_study_again_skips_every_cell(study_dir):
 
 def test_an_interrupted_study_skips_finished_cells_and_continues_the_checkpoint_of_the_others(study_dir, tmp_path, monkeypatch):
     from lccfw.analysis.run_dir import write_config
-    from lccfw.core.config import dump_config
+    from lccfw.core.config_load import dump_config
     from lccfw.learning.checkpoint import Checkpoint
     from lccfw.learning.executors import make_executor
     from lccfw.learning.experiment import Experiment

@@ -18,6 +18,7 @@ from lccfw.analysis.evaluate import RUN_KEYS, load_run, require_keys
 from lccfw.analysis.run_dir import RESULT_FILE, held_words
 from lccfw.core.datafile import DataError, read_npz
 from lccfw.core.exceptions import InvalidConfig, RunDirectoryError
+from lccfw.core.io import atomic_write_bytes
 
 __all__ = ["Record", "load_record", "comparison_rows", "robustness_rows", "rms_difference", "format_table", "overlay_plot", "FORMATS"]
 
@@ -253,8 +254,6 @@ def overlay_plot(records: list[Record], path: Path) -> Path:
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
-
-    from lccfw.core.io import atomic_write_bytes
 
     joints = records[0].doc["task_joints"]
     fig, axes = plt.subplots(1, len(joints) + 2, figsize=(3.8 * (len(joints) + 2), 3.4), squeeze=False)

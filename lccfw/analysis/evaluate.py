@@ -25,7 +25,7 @@ from lccfw.analysis.run_dir import (
     trajectory_arrays,
     write_config,
 )
-from lccfw.core.config import dump_config, load_config
+from lccfw.core.config_load import dump_config, load_config
 from lccfw.core.exceptions import InvalidConfig, LccfwError, RunDirectoryError
 from lccfw.core.io import atomic_save_npz, atomic_write_json
 from lccfw.core.records import EpisodeResult, EpisodeSpec

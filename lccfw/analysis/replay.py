@@ -19,9 +19,11 @@ from typing import Any
 
 import numpy as np
 
+from lccfw.core.config_load import load_config
 from lccfw.core.datafile import DataError, read_npz
 from lccfw.core.description import RobotDescription, load_description
 from lccfw.core.exceptions import InvalidConfig, LccfwError, RenderError, RunDirectoryError, did_you_mean
+from lccfw.core.plugins import get_registry
 from lccfw.sim.render import Camera, Overlay, Pose, Renderer, draw_overlay, fit_camera, write_filmstrip, write_gif
 
 __all__ = ["RecordedEpisode", "Recording", "RenderedEpisode", "load_recording", "select_frames", "render_episode", "render_filmstrip", "render_recording", "replay_in_viewer", "timeline"]
@@ -102,8 +104,6 @@ class Recording:
 def load_recording(path: Path) -> Recording:
     """A run directory (``lccfw run``) or an evaluation directory (``lccfw evaluate``) with its
     ``config.toml`` and ``trajectory.npz``; clear errors for anything else."""
-    from lccfw.core.config import load_config
-
     path = Path(path)
     if not path.is_dir():
         raise RunDirectoryError(f"'{path}' is not a run directory (no such directory)")
@@ -282,8 +282,6 @@ def _check_counts(frames: int, fps: float) -> None:
 
 
 def _backend_class(name: str) -> Any:
-    from lccfw.core.plugins import get_registry
-
     return get_registry().load("backend", name)
 
 

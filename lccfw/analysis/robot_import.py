@@ -41,6 +41,7 @@ from lccfw.analysis.urdf_source import (
     _sole,
     _Tree,
 )
+from lccfw.core.description import PLACEHOLDER_LIMIT, load_description
 from lccfw.core.exceptions import InvalidConfig
 
 __all__ = ["ImportReport", "import_robot", "parse_packages", "TASK_SETPOINTS"]
@@ -232,7 +233,6 @@ def _check_draft(folder: Path, warnings: list[str]) -> list[tuple[str, str]]:
     contact. The task motion is left to ``robots check``: its ten poses cost seconds each with
     vendor meshes."""
     from lccfw.analysis.parity import model_problems
-    from lccfw.core.description import load_description
 
     try:
         problems = model_problems(load_description(folder))
@@ -253,8 +253,6 @@ def _check_draft(folder: Path, warnings: list[str]) -> list[tuple[str, str]]:
 def _limit_warnings(tree: _Tree, warnings: list[str]) -> dict[str, list[str]]:
     """Joints whose ``<limit>`` is missing, zero or a placeholder: joint -> the keys to give
     (``"*"`` -> the keys every revolute joint lacks, for one ``[limits]`` line each)."""
-    from lccfw.core.description import PLACEHOLDER_LIMIT
-
     todo: dict[str, list[str]] = {}
     bad: dict[tuple[str, str], list[str]] = {}  # (key, value) -> joints
     joints = [j for j in tree.joints if j.get("type") in ("revolute", "continuous")]

@@ -51,10 +51,13 @@ import numpy as np
 
 from lccfw.analysis.evaluate import check_task_joints, learned_params, load_run, require_keys
 from lccfw.analysis.run_dir import RESULT_FILE, episode_summary, finite_or_none, library_versions
-from lccfw.core.config import Config, config_document, load_config
+from lccfw.core.config import Config, ExecutionConfig
+from lccfw.core.config_load import config_document, load_config
 from lccfw.core.exceptions import InvalidConfig, LccfwError, RunDirectoryError
 from lccfw.core.io import atomic_write_bytes, atomic_write_json, atomic_write_text
+from lccfw.core.plugins import get_registry
 from lccfw.core.records import EpisodeResult, Job
+from lccfw.learning.executors import make_executor
 from lccfw.learning.experiment import FACTORY, Experiment
 from lccfw.sim.perturbations import PUSH_DURATION_S, PUSH_LINK, Condition, RobustnessOptions, draw_conditions
 from lccfw.sim.robot import unsupported_perturbation
@@ -109,9 +112,6 @@ def robustness_run(
     """Evaluate a finished run under ``options`` on ``backends`` (default: every registered
     backend) and write ``RUN_DIR/robustness/<name>/``. Everything is checked before the
     directory is made; a failure leaves nothing behind."""
-    from lccfw.core.config import ExecutionConfig
-    from lccfw.core.plugins import get_registry
-
     run_dir = Path(run_dir)
     source = load_run(run_dir)
     if source.get("kind") in ("evaluation", "robustness"):
@@ -186,8 +186,6 @@ def _evaluate_into(
     out: Path, run_dir: Path, source: dict[str, Any], options: RobustnessOptions, chosen: list[_Backend],
     conditions: list[Condition], pid: np.ndarray, w: np.ndarray, progress: Callable[[str], None],
 ) -> RobustnessRecord:
-    from lccfw.learning.executors import make_executor
-
     started = time.perf_counter()
     for b in chosen:
         exp = b.experiment

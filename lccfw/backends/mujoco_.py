@@ -1,4 +1,5 @@
-"""MuJoCo backend. The only module of lccfw that imports mujoco.
+"""MuJoCo backend (with its modules _mujoco_constants, which imports mujoco, _mujoco_render and
+_mujoco_compiled, the only modules of lccfw that use mujoco).
 
 The model is compiled from the same URDF as every other engine (``MjSpec.from_file``), with the
 compiler options that matter set explicitly, a free joint added to the base link (MuJoCo's URDF
@@ -36,6 +37,7 @@ from typing import Literal
 import numpy as np
 from pydantic import Field
 
+from lccfw.backends import _mujoco_compiled
 from lccfw.backends._mujoco_constants import (
     _CONES,
     _DIVERGENCE_INDEX,
@@ -51,10 +53,23 @@ from lccfw.backends._mujoco_constants import (
     mujoco,
 )
 from lccfw.backends._mujoco_render import MuJoCoRenderer, MuJoCoViewer
+from lccfw.controllers.base import Controller
+from lccfw.controllers.linear import LinearLayer
+from lccfw.controllers.pid import PIDLayer
 from lccfw.core.description import RobotDescription
 from lccfw.core.exceptions import SimulationError
 from lccfw.sim.render import Camera
-from lccfw.sim.robot import BackendOptions, InitialState, ModelInfo, Observation, Push, Robot, clip
+from lccfw.sim.robot import (
+    DIVERGENCE_BOX_XY,
+    DIVERGENCE_BOX_Z,
+    BackendOptions,
+    InitialState,
+    ModelInfo,
+    Observation,
+    Push,
+    Robot,
+    clip,
+)
 
 __all__ = ["MuJoCoOptions", "MuJoCoRobot"]
 assert sorted(_DIVERGENCE_INDEX.tolist()) == list(range(_DIVERGENCE_SLICE.start, _DIVERGENCE_SLICE.stop))
@@ -448,10 +463,6 @@ class MuJoCoRobot(Robot):
         anything else, where numba is missing, and as ``LCCFW_COMPILED`` says
         (:func:`lccfw.backends._mujoco_compiled.offered`: by default from a process's 50th such
         episode on)."""
-        from lccfw.controllers.base import Controller
-        from lccfw.controllers.linear import LinearLayer
-        from lccfw.controllers.pid import PIDLayer
-
         if type(controller) is not Controller or self._push is not None or self._closed:
             return None
         layers = controller.layers
@@ -460,7 +471,6 @@ class MuJoCoRobot(Robot):
             return None
         if not self._fixed_base_in_box():
             return None
-        from lccfw.backends import _mujoco_compiled
 
         if not _mujoco_compiled.offered():
             return None
@@ -476,7 +486,6 @@ class MuJoCoRobot(Robot):
             return None
         if self._fixed and (configuration is not None or rows is not None):
             return None
-        from lccfw.backends import _mujoco_compiled
 
         if not _mujoco_compiled.offered():
             return None
@@ -485,8 +494,6 @@ class MuJoCoRobot(Robot):
     def _fixed_base_in_box(self) -> bool:
         """Whether a fixed base is inside check_state's box (the plain loop checks its place at
         every step, the compiled one only once: it never moves); True for a floating base."""
-        from lccfw.sim.robot import DIVERGENCE_BOX_XY, DIVERGENCE_BOX_Z
-
         if not self._fixed:
             return True
         x, y, z = self.model.body_pos[self._w.base_body].tolist()

@@ -12,6 +12,7 @@ from typing import TYPE_CHECKING, Any, TypeVar
 import typer
 
 from lccfw.core.exceptions import LccfwError
+from lccfw.core.plugins import get_registry
 
 if TYPE_CHECKING:
     from lccfw.core.description import RobotDescription
@@ -40,8 +41,6 @@ def reports_errors(func: F) -> F:
 
 def warn_skipped_plugins() -> None:
     """One ``Warning:`` line on stderr per plugin that was skipped (the command goes on)."""
-    from lccfw.core.plugins import get_registry
-
     for skip in get_registry().skipped:
         typer.echo(f"Warning: {skip}", err=True)
 

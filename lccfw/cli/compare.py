@@ -8,6 +8,7 @@ from typing import Annotated
 import typer
 
 from lccfw.cli._errors import reports_errors
+from lccfw.core.exceptions import RunDirectoryError
 
 
 @reports_errors
@@ -18,7 +19,6 @@ def compare(
 ) -> None:
     """Print a column per run or evaluation: backend, learner, seed, costs, falls, errors, CoM drift."""
     from lccfw.analysis.comparison import format_table, load_record, overlay_plot
-    from lccfw.core.exceptions import RunDirectoryError
 
     loaded = [load_record(p) for p in records]
     try:

@@ -7,6 +7,7 @@ from typing import Annotated
 
 import typer
 
+from lccfw.analysis.replay import render_recording
 from lccfw.cli._errors import progress_printer, reports_errors
 
 
@@ -30,8 +31,6 @@ def render(
     quiet: Annotated[bool, typer.Option("--quiet", "-q", help="No progress lines.")] = False,
 ) -> None:
     """Write <episode>_<engine>.png (a filmstrip, time under each frame) and <episode>_<engine>.gif for each episode."""
-    from lccfw.analysis.replay import render_recording
-
     progress = progress_printer(quiet)
 
     results = render_recording(run_dir, backend=backend, episodes=episode or None, out_dir=out, width=width, height=height,

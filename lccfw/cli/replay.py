@@ -7,6 +7,7 @@ from typing import Annotated
 
 import typer
 
+from lccfw.analysis.replay import replay_in_viewer, timeline
 from lccfw.cli._errors import reports_errors
 
 
@@ -23,8 +24,6 @@ def replay(
     every: Annotated[float, typer.Option(help="Without --gui: one timeline line per this many seconds.")] = 0.5,
 ) -> None:
     """Replay the recorded states of an episode (no simulation): in a window with --gui, else as a text timeline."""
-    from lccfw.analysis.replay import replay_in_viewer, timeline
-
     if gui:
         replay_in_viewer(run_dir, episode=episode, backend=backend, speed=speed, loop=loop, progress=lambda m: typer.echo(m, err=True))
     else:

@@ -8,7 +8,13 @@ from typing import Annotated
 import typer
 
 from lccfw.cli._errors import reports_errors
-from lccfw.core.exceptions import InvalidConfig
+from lccfw.cli.study import exit_if_interrupted, exit_on_failed_cells, run_with_display
+from lccfw.core.exceptions import InvalidConfig, RunDirectoryError
+from lccfw.study.evidence import Report
+from lccfw.study.report import verdict_lines, write_report
+from lccfw.study.reproduce import is_reproduce_study, reproduce_study, study_overrides
+from lccfw.study.spec import STUDY_FILE, Study, read_study_dir
+from lccfw.study.summary import write_summary
 
 #: where the study goes without --out (in the current directory)
 DEFAULT_OUT = Path("reproduce")
@@ -50,12 +56,6 @@ def reproduce(
     finished runs and continues interrupted ones. The exit code is 1 when a run failed, 130 when
     interrupted.
     """
-    from lccfw.cli.study import exit_if_interrupted, exit_on_failed_cells, run_with_display
-    from lccfw.study.report import write_report
-    from lccfw.study.reproduce import is_reproduce_study, reproduce_study
-    from lccfw.study.spec import STUDY_FILE, read_study_dir
-    from lccfw.study.summary import write_summary
-
     directory = out if out is not None else DEFAULT_OUT
     if report:
         named = (("seeds", seeds), ("backends", backends), ("evaluate-on", evaluate_on), ("set", set_), ("workers", workers),
@@ -81,10 +81,6 @@ def reproduce(
 
 def _check_same(the_study: object, out: Path) -> None:
     """A reproduction into a DIR that holds another one is refused, with the command that continues that one."""
-    from lccfw.core.exceptions import RunDirectoryError
-    from lccfw.study.reproduce import is_reproduce_study, study_overrides
-    from lccfw.study.spec import STUDY_FILE, Study, read_study_dir
-
     assert isinstance(the_study, Study)
     if not (out / STUDY_FILE).is_file():
         return
@@ -115,9 +111,6 @@ def _command(out: Path, seeds: int | None, backends: list[str] | None, evaluate_
 
 
 def _print(report: object, out: Path) -> None:
-    from lccfw.study.evidence import Report
-    from lccfw.study.report import verdict_lines
-
     assert isinstance(report, Report)
     finished = sum(c.finished for c in report.cells)
     typer.echo(f"Reproduction {out}: {len(report.cells)} runs, {finished} finished -> {out / 'REPORT.md'}, {out / 'REPORT.html'}, {out / 'report.json'}")

@@ -6,7 +6,12 @@ from typing import TYPE_CHECKING, Annotated
 
 import typer
 
+from lccfw.analysis.robot_import import import_robot, parse_packages
 from lccfw.cli._errors import reports_errors
+from lccfw.core.config_load import load_config, resolve_plugin_options
+from lccfw.core.description import available_robots, load_description
+from lccfw.core.exceptions import InvalidConfig
+from lccfw.core.plugins import get_registry
 
 if TYPE_CHECKING:
     from lccfw.core.description import RobotDescription
@@ -18,8 +23,6 @@ app = typer.Typer(help="Robot descriptions: list them, import one from a URDF or
 @reports_errors
 def list_robots() -> None:
     """The installed robot descriptions."""
-    from lccfw.core.description import available_robots, load_description
-
     for name in available_robots():
         d = load_description(name)
         typer.echo(f"{name:<14} {len(d.joints)} joints  {d.source_urdf or d.urdf}")
@@ -39,8 +42,6 @@ def import_(
     """Draft a robot folder from a published URDF or xacro: the URDF with its meshes copied
     (DAE converted to STL), and a robot.toml (base link, feet, soles, standing height, task)
     guessed from the geometry. Prints what it guessed and what you must check."""
-    from lccfw.analysis.robot_import import import_robot, parse_packages
-
     report = import_robot(path, out, name=name, packages=parse_packages(package or []))
     lines = [f"wrote {report.folder}/: {report.urdf.name}, robot.toml" + (f", {len(report.meshes)} mesh(es) in meshes/" if report.meshes else "")]
     lines += [f"  mesh: {m}" for m in report.meshes]
@@ -74,10 +75,6 @@ def check(
     import json
 
     from lccfw.analysis.parity import format_report, model_infos, model_problems, parity_checks
-    from lccfw.core.config import load_config, resolve_plugin_options
-    from lccfw.core.description import load_description
-    from lccfw.core.exceptions import InvalidConfig
-    from lccfw.core.plugins import get_registry
 
     if format_ not in ("text", "json"):
         raise InvalidConfig(f"--format must be text or json, got '{format_}'")

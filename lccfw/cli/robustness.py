@@ -8,6 +8,7 @@ from typing import Annotated
 import typer
 
 from lccfw.cli._errors import progress_printer, reports_errors, warn_skipped_plugins
+from lccfw.sim.perturbations import RobustnessOptions
 
 
 @reports_errors
@@ -29,7 +30,6 @@ def robustness(
 ) -> None:
     """Evaluate the run's learned controller and W = I under perturbations; write RUN_DIR/robustness/NAME/."""
     from lccfw.analysis.robustness import robustness_run
-    from lccfw.sim.perturbations import RobustnessOptions
 
     options = RobustnessOptions(samples=samples, seed=seed, mass=mass, friction=friction, joint_noise=joint_noise, delay=delay, sensor_noise=sensor_noise, push=push)
     record = robustness_run(run_dir, options, backends=backend, name=name, overrides=set_ or [], workers=workers, progress=progress_printer(quiet))

@@ -11,6 +11,7 @@ import numpy as np
 import typer
 from pydantic import ValidationError
 
+from lccfw.analysis.replay import render_after_run
 from lccfw.cli._errors import (
     progress_printer,
     reports_errors,
@@ -18,8 +19,14 @@ from lccfw.cli._errors import (
     warn_robot_problems,
     warn_skipped_plugins,
 )
-from lccfw.core.config import dump_config, load_config
-from lccfw.core.exceptions import InvalidConfig, LccfwError, RunDirectoryError
+from lccfw.cli._progress import LiveProgress, wants_live_display
+from lccfw.core.config import ExecutionConfig
+from lccfw.core.config_load import dump_config, load_config
+from lccfw.core.exceptions import CheckpointError, InvalidConfig, LccfwError, RunDirectoryError
+from lccfw.core.lock import RunDirectoryLock
+from lccfw.core.plugins import get_registry
+from lccfw.learning.checkpoint import STATE_FILE, Checkpoint
+from lccfw.learning.executors import make_executor
 
 if TYPE_CHECKING:
     from lccfw.learning.experiment import Experiment
@@ -72,12 +79,6 @@ def run(
     """
     # imported here: `lccfw --help` and `lccfw plugins` must not load Pinocchio or a simulator
     from lccfw.analysis.run_dir import RESULT_FILE, prepare_run_dir, write_config, write_results
-    from lccfw.core.config import ExecutionConfig
-    from lccfw.core.exceptions import CheckpointError
-    from lccfw.core.lock import RunDirectoryLock
-    from lccfw.core.plugins import get_registry
-    from lccfw.learning.checkpoint import STATE_FILE, Checkpoint
-    from lccfw.learning.executors import make_executor
     from lccfw.learning.experiment import Experiment, layer_role
     from lccfw.learning.runner import ProtocolRunner
 
@@ -127,7 +128,6 @@ def run(
         if (checkpoint.dir / "state.pkl").exists():
             checkpoint.read_state()  # an old pickle checkpoint is named as such (and never loaded)
         raise CheckpointError(f"--resume '{run_dir}' has no checkpoint ({checkpoint.dir / STATE_FILE} is missing)")
-    from lccfw.cli._progress import LiveProgress, wants_live_display
 
     live = LiveProgress(stop_on_goal=cfg.protocol.stop_on_goal) if wants_live_display(quiet) else None
     progress = live.message if live is not None else progress_printer(quiet)
@@ -218,8 +218,6 @@ def run(
         lock.release()
     typer.echo(summary(experiment, result, run_dir))
     if render:
-        from lccfw.analysis.replay import render_after_run
-
         render_after_run(run_dir, backend=cfg.backend.name, progress=progress)
 
 

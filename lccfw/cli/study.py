@@ -11,7 +11,13 @@ import typer
 from pydantic import ValidationError
 
 from lccfw.cli._errors import progress_printer, reports_errors, sigterm_as_interrupt, warn_skipped_plugins
+from lccfw.cli._progress import StudyLiveProgress, format_study_status, wants_live_display
+from lccfw.cli.run import _execution_error
+from lccfw.core.config import ExecutionConfig
 from lccfw.core.exceptions import InvalidConfig
+from lccfw.study.runner import run_study
+from lccfw.study.spec import STUDY_FILE, load_study
+from lccfw.study.summary import StudySummary, summarize, summary_markdown, write_summary
 
 
 @reports_errors
@@ -34,9 +40,6 @@ def study(
     interrupted ones; two study processes on one DIR never run a cell twice. The exit code is
     1 when a cell failed (or another process still runs one), 130 when interrupted.
     """
-    from lccfw.study.spec import STUDY_FILE, load_study
-    from lccfw.study.summary import write_summary
-
     if summary:
         clash = [f"--{k}" for k, v in (("out", out), ("workers", workers), ("executor", executor), ("ray-address", ray_address)) if v is not None]
         if clash:
@@ -57,7 +60,6 @@ def study(
     the_study = load_study(path)
     outcome, terminated = run_with_display(the_study, out, workers=workers, executor=executor, ray_address=ray_address, quiet=quiet)
     exit_if_interrupted(outcome, terminated, "cells", f"lccfw study {out}")
-    from lccfw.study.summary import summarize
 
     typer.echo(_report(summarize(out), out))
     exit_on_failed_cells(outcome, out / "summary.md", f"lccfw study {out}")
@@ -69,20 +71,13 @@ def run_with_display(
     """Run ``the_study`` into ``out`` on the executor the options give, with the live display (a
     terminal) or plain progress lines; return the outcome and the SIGTERM list of
     :func:`sigterm_as_interrupt` (shared by ``lccfw study`` and ``lccfw reproduce``)."""
-    from lccfw.core.config import ExecutionConfig
-    from lccfw.study.runner import run_study
-
     given = {"executor": executor, "workers": workers, "ray_address": ray_address}
     try:
         ex = ExecutionConfig(**{k: v for k, v in given.items() if v is not None})
     except ValidationError as exc:
-        from lccfw.cli.run import _execution_error
-
         raise InvalidConfig(_execution_error(exc)) from None
     kind = ex.kind
     count = ex.workers if kind == "ray" else ex.local_workers
-
-    from lccfw.cli._progress import StudyLiveProgress, format_study_status, wants_live_display
 
     live = StudyLiveProgress() if wants_live_display(quiet) else None
     progress = live.message if live is not None else progress_printer(quiet)
@@ -138,8 +133,6 @@ def _every(seconds: float, call: Callable[[Any], None]) -> Callable[[Any], None]
 
 
 def _report(s: object, out: Path) -> str:
-    from lccfw.study.summary import StudySummary, summary_markdown
-
     assert isinstance(s, StudySummary)
     counts = {k: sum(c.status == k for c in s.cells) for k in ("finished", "failed", "unfinished")}
     text = summary_markdown(s)

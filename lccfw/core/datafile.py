@@ -37,6 +37,8 @@ from typing import Any
 
 import numpy as np
 
+from lccfw.core.records import ConditionOutcome, EpisodeResult, EpisodeSpec, Evaluation, Hold, StageResult, Trajectory
+
 __all__ = ["DataError", "FORMAT", "to_data", "from_data", "encode_document", "decode_document", "read_npz", "RECORDS"]
 
 FORMAT = 2
@@ -50,16 +52,6 @@ class DataError(ValueError):
 
 
 def _records() -> dict[str, type]:
-    from lccfw.core.records import (
-        ConditionOutcome,
-        EpisodeResult,
-        EpisodeSpec,
-        Evaluation,
-        Hold,
-        StageResult,
-        Trajectory,
-    )
-
     return {cls.__name__: cls for cls in (EpisodeResult, Hold, Trajectory, EpisodeSpec, Evaluation, StageResult, ConditionOutcome)}
 
 

@@ -12,9 +12,10 @@ import numpy as np
 from gymnasium import spaces
 
 from lccfw.analysis.run_dir import hold_summary
-from lccfw.core.config import load_config
+from lccfw.core.config_load import load_config
 from lccfw.core.exceptions import InvalidConfig, LccfwError, ShapeError, SimulationError
 from lccfw.learning.experiment import Experiment
+from lccfw.sim.render import Camera, Overlay, Pose, draw_overlay
 from lccfw.sim.robot import DIVERGENCE_COM_BELOW_FLOOR, InitialState, Observation, check_state, divergence_speeds
 from lccfw.task.episode import below_floor_message
 from lccfw.task.goal import HoldCheck, at_rest, goal_reached
@@ -334,7 +335,6 @@ class OneLegEquilibriumEnv(gymnasium.Env[np.ndarray, np.ndarray]):
             return None
         if obs is None:
             raise LccfwError("render() needs a state: call reset() first")
-        from lccfw.sim.render import Overlay, Pose, draw_overlay
 
         if self._renderer is None:
             self._renderer = self.experiment.backend_cls.renderer(self.experiment.description, width=self.width, height=self.height)
@@ -368,13 +368,9 @@ class OneLegEquilibriumEnv(gymnasium.Env[np.ndarray, np.ndarray]):
             raise LccfwError(f"{call} on a closed environment: close() released its engine; make a new environment")
 
     def _camera(self, base: np.ndarray):
-        from lccfw.sim.render import Camera
-
         return Camera(target=(float(base[0]), float(base[1]), 0.22), distance=1.5)
 
     def _show(self) -> None:
-        from lccfw.sim.render import Pose
-
         obs = self._observed()
         assert obs is not None and self._viewer is not None
         self._viewer.show(Pose(obs.base_position, obs.base_quat_xyzw, obs.q), obs.time)

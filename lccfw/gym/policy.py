@@ -8,7 +8,7 @@ import numpy as np
 
 from lccfw.analysis.evaluate import layer1_params, load_run
 from lccfw.controllers.base import Controller
-from lccfw.core.config import load_config
+from lccfw.core.config_load import load_config
 from lccfw.core.exceptions import InvalidConfig
 from lccfw.core.records import EpisodeSpec
 from lccfw.learning.experiment import Experiment

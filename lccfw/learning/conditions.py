@@ -31,9 +31,12 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from lccfw.core.config import BackendSection, ConditionConfig, resolve_plugin_options
+from lccfw.core.config import BackendSection, ConditionConfig
+from lccfw.core.config_load import resolve_plugin_options
 from lccfw.core.exceptions import InvalidConfig, LccfwError
 from lccfw.core.records import ConditionOutcome, EpisodeSpec, Evaluation
+from lccfw.sim.perturbations import Condition, RobustnessOptions, draw_condition
+from lccfw.sim.robot import unsupported_perturbation
 
 if TYPE_CHECKING:
     from lccfw.core.records import EpisodeResult
@@ -105,9 +108,6 @@ class ConditionResult:
 def resolve_conditions(experiment: Experiment) -> tuple[ConditionSetting, ...]:
     """The run's conditions, each checked: a registered backend that supports its perturbations,
     options that backend accepts, a delay no longer than the episode. () without conditions."""
-    from lccfw.sim.perturbations import RobustnessOptions
-    from lccfw.sim.robot import unsupported_perturbation
-
     config = experiment.config
     given: list[ConditionConfig] | None = config.protocol.conditions
     if given is None:
@@ -161,8 +161,6 @@ def draw(
     """The perturbation of ``setting`` for history row ``evaluation`` (of learning stage
     ``stage_index``, learner iteration ``iteration``); ``evaluation=None``: the baseline and final
     episodes' draw."""
-    from lccfw.sim.perturbations import Condition, draw_condition
-
     if not setting.perturbation.used:
         return Condition(0)
     name = _name_key(setting.name)

@@ -10,7 +10,8 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from lccfw.controllers.base import ROLES, Controller, Layer, LayerContext
-from lccfw.core.config import Config, check_data, config_document, resolve_plugin_options
+from lccfw.core.config import Config
+from lccfw.core.config_load import check_data, config_document, resolve_plugin_options
 from lccfw.core.description import load_description, robot_files_hash
 from lccfw.core.exceptions import InvalidConfig, LccfwError, PluginImportError, did_you_mean
 from lccfw.core.plugins import get_registry

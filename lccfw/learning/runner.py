@@ -33,6 +33,7 @@ from lccfw.core.exceptions import CheckpointError, InvalidConfig
 from lccfw.core.records import EpisodeResult, EpisodeSpec, Evaluation, Job, StageResult
 from lccfw.learners.base import Candidate, Learner
 from lccfw.learning.checkpoint import Checkpoint, RunState, SavedLearner
+from lccfw.learning.conditions import ConditionResult, aggregate_row, condition_spec, draw, outcome
 from lccfw.learning.executors import SerialExecutor
 from lccfw.learning.executors.base import Executor
 
@@ -221,8 +222,6 @@ class ProtocolRunner:
             baseline, final = episodes[0], episodes[m]
             conditions = []
             if self.experiment.conditions:
-                from lccfw.learning.conditions import ConditionResult, draw
-
                 conditions = [
                     ConditionResult(
                         setting, draw(self.experiment, setting, evaluation=None), episodes[j], episodes[m + j],
@@ -428,7 +427,6 @@ class ProtocolRunner:
         evaluation), or the one nominal job without conditions."""
         if not self.experiment.conditions:
             return [Job(spec, x, record=record, label=label)]
-        from lccfw.learning.conditions import condition_spec, draw
 
         exp = self.experiment
         return [
@@ -447,7 +445,6 @@ class ProtocolRunner:
                 evaluation, stage, joint, iteration, role, r.cost, r.fell, r.time_on_ground_s, r.one_leg_stand and not r.fell,
                 tuple(x.tolist()), r.goal_reached, r.one_leg_time_s, diverged=r.diverged is not None,
             )
-        from lccfw.learning.conditions import aggregate_row, outcome
 
         outcomes = [outcome(s.name, r) for s, r in zip(self.experiment.conditions, results)]
         return aggregate_row(evaluation, stage, joint, iteration, role, x, outcomes, self.config.protocol.aggregate)

@@ -25,6 +25,7 @@ import numpy as np
 import pinocchio as pin
 
 from lccfw.core.description import RobotDescription
+from lccfw.sim import _fall_compiled
 from lccfw.sim.kinematics import CenterOfMassModel, _frame_placement
 from lccfw.sim.robot import Observation
 from lccfw.sim.support import (
@@ -92,7 +93,6 @@ class FallChecker:
             try:
                 margin = kernel(com, indices, self._buffer, self._stack)
             except Exception as exc:  # numba failed to compile it (it raises nothing once compiled)
-                from lccfw.sim import _fall_compiled
 
                 _fall_compiled.give_up(exc)
                 self._kernel = None
@@ -123,8 +123,6 @@ class FallChecker:
 
     def _compiled(self):
         """The compiled margin (lccfw.sim._fall_compiled) with its buffers, or None."""
-        from lccfw.sim import _fall_compiled
-
         kernel = _fall_compiled.margin()
         if kernel is not None and self._buffer is None:
             soles = np.array([self.com_model._sole_corners[f] for f in sorted(self.feet)], dtype=float).reshape(-1, 4, 3)

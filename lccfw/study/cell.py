@@ -11,9 +11,14 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, NamedTuple
 
-from lccfw.core.config import Config, config_document
+from lccfw.core.config import Config
+from lccfw.core.config_load import config_document, dump_config, load_config
 from lccfw.core.exceptions import InvalidConfig, LccfwError, RunDirectoryError
 from lccfw.core.io import atomic_write_json
+from lccfw.core.lock import LOCK_FILE, RunDirectoryLock
+from lccfw.learning.checkpoint import Checkpoint
+from lccfw.learning.executors import SerialExecutor
+from lccfw.learning.executors.base import describe_exception
 from lccfw.study.spec import ERROR_FILE, RobustnessPlan, Study, _flatten, _toml
 
 __all__ = ["CellTask", "CellOutcome", "run_cell", "cell_complete", "config_mismatch"]
@@ -48,7 +53,6 @@ def config_mismatch(run_dir: Path, config: Config) -> str | None:
     changes results (plugin options resolved, ``[execution]`` aside), or None when it does not
     (or has no config.toml). Guards a study against mixing runs of other configs, e.g. of an
     lccfw whose defaults changed since the cell ran."""
-    from lccfw.core.config import load_config
     from lccfw.learning.experiment import Experiment
 
     path = run_dir / "config.toml"
@@ -96,8 +100,6 @@ def run_cell(
     evaluation it lacks. A failure is written to ``RUN_DIR/error.json`` and returned, never
     raised; KeyboardInterrupt is raised (the checkpoint keeps the learning state)."""
     from lccfw.analysis.run_dir import RESULT_FILE
-    from lccfw.core.lock import RunDirectoryLock
-    from lccfw.learning.executors.base import describe_exception
 
     started = time.perf_counter()
     run_dir = task.run_dir
@@ -146,10 +148,6 @@ def run_cell(
 def _learn(task: CellTask, progress: Callable[[str], None], on_iteration: Callable[[Any], None] | None) -> None:
     """What ``lccfw run`` (or ``lccfw run --resume``) does, with a serial executor."""
     from lccfw.analysis.run_dir import write_config, write_results
-    from lccfw.core.config import dump_config, load_config
-    from lccfw.core.lock import LOCK_FILE
-    from lccfw.learning.checkpoint import Checkpoint
-    from lccfw.learning.executors import SerialExecutor
     from lccfw.learning.experiment import Experiment
     from lccfw.learning.runner import ProtocolRunner
 

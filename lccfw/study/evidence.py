@@ -11,17 +11,18 @@ from typing import Any
 
 import numpy as np
 
+from lccfw.core.config_load import load_config
+from lccfw.core.datafile import DataError, read_npz
 from lccfw.core.exceptions import LccfwError, RunDirectoryError
 from lccfw.study.claims import BACK, CLAIMS, Outcome, RunEvidence, Trace, verdict
 from lccfw.study.reproduce import is_reproduce_study, study_overrides
+from lccfw.study.summary import _curve, stage2_rows, summarize
 
 __all__ = ["read_evidence", "best_run", "Report", "build_report"]
 
 
 # -- reading the runs ------------------------------------------------------------------------------------
 def _npz(path: Path) -> dict[str, np.ndarray]:
-    from lccfw.core.datafile import DataError, read_npz
-
     try:
         return read_npz(path.read_bytes())
     except (OSError, DataError):
@@ -46,9 +47,6 @@ def _trace(arrays: dict[str, np.ndarray], episode: str, column: int, max_unsuppo
 
 def read_evidence(run_dir: Path, cell: str, result: dict[str, Any]) -> RunEvidence:
     """What the claims need of the finished run in ``run_dir`` (missing parts are left empty)."""
-    from lccfw.core.config import load_config
-    from lccfw.study.summary import _curve
-
     try:
         max_unsupported = load_config(run_dir / "config.toml").fall.max_unsupported_s
     except LccfwError:
@@ -87,8 +85,6 @@ def read_evidence(run_dir: Path, cell: str, result: dict[str, Any]) -> RunEviden
 
 def _iterations(run_dir: Path) -> tuple[list[float], list[bool]]:
     """Per stage-2 iteration of history.csv: the lowest cost of its evaluations, and whether one reached the goal."""
-    from lccfw.study.summary import stage2_rows
-
     per: dict[int, list[dict[str, str]]] = {}
     for r in stage2_rows(run_dir) or []:
         per.setdefault(int(r["iteration"]), []).append(r)
@@ -128,8 +124,6 @@ def best_run(runs: Sequence[RunEvidence]) -> RunEvidence | None:
 
 def build_report(out: Path) -> Report:
     """Read the reproduce study in ``out`` and test every claim on every finished run (no files written)."""
-    from lccfw.study.summary import summarize
-
     out = Path(out)
     s = summarize(out)
     if not is_reproduce_study(s.study):

@@ -8,7 +8,9 @@ from typing import Any
 
 import numpy as np
 
+from lccfw.analysis.replay import load_recording, render_filmstrip
 from lccfw.core.exceptions import LccfwError
+from lccfw.core.plugins import get_registry
 from lccfw.study.claims import BACK, C4_BAND, PAPER_PID, band_edge, step_size
 from lccfw.study.evidence import Report
 
@@ -116,15 +118,11 @@ def _fig6b(report: Report) -> Any:
 
 
 def _open_renderer(engine: str, description: Any, *, width: int, height: int) -> Any:
-    from lccfw.core.plugins import get_registry
-
     return get_registry().load("backend", engine).renderer(description, width=width, height=height)
 
 
 def _renderer_engines(recorded_on: str) -> list[str]:
     """PyBullet's software TinyRenderer first (no OpenGL needed), then the recording's own engine."""
-    from lccfw.core.plugins import get_registry
-
     names = get_registry().names("backend")
     return list(dict.fromkeys([*(["pybullet"] if "pybullet" in names else []), recorded_on]))
 
@@ -132,8 +130,6 @@ def _renderer_engines(recorded_on: str) -> list[str]:
 def _filmstrips(report: Report, *, frames: int = 8, width: int = 240, height: int = 180) -> None:
     """Figures 3 (W = I falls, simulated to the end) and 5 (the learned W) of each engine's best
     run, drawn by the first renderer that works; a note says why when none does."""
-    from lccfw.analysis.replay import load_recording, render_filmstrip
-
     failures: dict[str, str] = {}
     for e in report.engines:
         if e not in report.best:

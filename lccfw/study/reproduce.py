@@ -24,7 +24,10 @@ from __future__ import annotations
 from collections.abc import Sequence
 from typing import Any
 
+from lccfw.core.config_load import parse_set
 from lccfw.core.exceptions import InvalidConfig
+from lccfw.core.plugins import get_registry
+from lccfw.study.spec import Study, _flatten, _nest, _toml
 
 __all__ = ["DESCRIPTION", "EVALUATE_SET", "reproduce_study"]
 
@@ -41,10 +44,6 @@ def reproduce_study(
     learned on and on ``evaluate_on`` (default: every registered backend), with every evaluation's
     episodes simulated to the end. ``overrides`` (``key=value``) change every run's config: the
     report then says that it is not the paper's protocol."""
-    from lccfw.core.config import parse_set
-    from lccfw.core.plugins import get_registry
-    from lccfw.study.spec import Study, _nest
-
     if isinstance(seeds, bool) or not isinstance(seeds, int) or seeds < 1:
         raise InvalidConfig(f"--seeds must be a whole number of seeds >= 1 (seeds 0 to N-1), got {seeds!r}")
     registry = get_registry()
@@ -91,6 +90,4 @@ def is_reproduce_study(study: Any) -> bool:
 
 def study_overrides(study: Any) -> list[str]:
     """The ``key=value`` overrides of the paper's protocol in a reproduce study's [base]."""
-    from lccfw.study.spec import _flatten, _toml
-
     return [f"{k}={_toml(v)}" for k, v in _flatten(study.base).items()]

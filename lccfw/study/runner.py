@@ -16,6 +16,7 @@ from lccfw.core.exceptions import InvalidConfig, did_you_mean
 from lccfw.core.io import atomic_write_json
 from lccfw.study.cell import CellOutcome, CellTask, cell_complete, config_mismatch, run_cell
 from lccfw.study.spec import ERROR_FILE, RUNS_DIR, Study, _check_out, prepare_study_dir
+from lccfw.study.summary import write_summary
 
 __all__ = ["CellProgress", "StudyStatus", "StudyOutcome", "run_study"]
 
@@ -72,8 +73,6 @@ def run_study(
     at a time; None: every CPU of the cluster). Everything is validated before ``out`` is made
     (``check=False``: the caller did it). Ctrl-C stops the cells (their checkpoints are kept);
     the outcome is then ``interrupted``."""
-    from lccfw.study.summary import write_summary
-
     out = Path(out)
     configs = study.check() if check else {c.name: study.cell_config(c) for c in study.cells()}
     _check_out(out, study)

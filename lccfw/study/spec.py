@@ -57,9 +57,13 @@ from typing import Any
 
 import tomli_w
 
-from lccfw.core.config import Config, ExecutionConfig, config_document, read_toml, validate_config
+from lccfw.core.config import Config, ExecutionConfig
+from lccfw.core.config_load import assign_key, config_document, parse_set, read_toml, validate_config
 from lccfw.core.exceptions import InvalidConfig, LccfwError, RunDirectoryError, did_you_mean
 from lccfw.core.io import atomic_write_text
+from lccfw.core.plugins import get_registry
+from lccfw.sim.perturbations import RobustnessOptions
+from lccfw.sim.robot import unsupported_perturbation
 
 __all__ = ["STUDY_FILE", "RUNS_DIR", "ERROR_FILE", "MAX_NAME", "Cell", "RobustnessPlan", "Study", "load_study", "read_study_dir", "prepare_study_dir"]
 
@@ -234,7 +238,6 @@ class Study:
         options, the task on the robot), each evaluation it asks for, and, with ``engines``, that
         each engine loads the robot; return cell name -> config. The first bad cell is an
         :class:`InvalidConfig` naming it."""
-        from lccfw.core.plugins import get_registry
         from lccfw.learning.experiment import Experiment
 
         registry = get_registry()
@@ -254,7 +257,6 @@ class Study:
                 for b in robust if self.robustness else []:
                     other = _evaluation_experiment(resolved, b)
                     _engine_key(engines_seen, other)
-                    from lccfw.sim.robot import unsupported_perturbation
 
                     options = self.robustness.options
                     try:
@@ -352,8 +354,6 @@ def _backend_list(value: Any, what: str, where: str) -> list[str]:
 
 def _evaluate_set(value: Any, where: str) -> list[str]:
     """``[evaluate] set``: ``key=value`` overrides, as ``lccfw evaluate --set`` takes them."""
-    from lccfw.core.config import parse_set
-
     if not isinstance(value, list) or not all(isinstance(v, str) for v in value):
         raise InvalidConfig(f"[evaluate] set must be a list of \"key=value\" strings (e.g. [\"task.end_on_fall=false\"]), got {_toml(value)}{where}")
     for item in value:
@@ -369,8 +369,6 @@ def _evaluate_set(value: Any, where: str) -> list[str]:
 
 
 def _robustness_plan(table: Any, where: str) -> RobustnessPlan:
-    from lccfw.sim.perturbations import RobustnessOptions
-
     if not isinstance(table, dict):
         raise InvalidConfig(f"[evaluate] robustness must be a table ([evaluate.robustness]), got {_toml(table)}{where}")
     names = [f.name for f in fields(RobustnessOptions)]
@@ -400,8 +398,6 @@ def _robustness_plan(table: Any, where: str) -> RobustnessPlan:
 def _robustness_message(exc: InvalidConfig) -> str:
     """A message of RobustnessOptions.check, which names options (--joint-noise), naming the
     keys of [evaluate.robustness] (joint_noise) instead."""
-    from lccfw.sim.perturbations import RobustnessOptions
-
     message = str(exc)
     for f in fields(RobustnessOptions):
         message = message.replace(f"--{f.name.replace('_', '-')}", f.name)
@@ -412,7 +408,6 @@ def _evaluation_experiment(resolved: dict[str, Any], backend: str, overrides: tu
     """The experiment ``lccfw evaluate`` builds to run a cell's controller on ``backend`` (with
     ``--set`` ``overrides``): the cell's config with that backend, the training engine's options
     left out (as load_config does for a --backend that changes a config file's backend)."""
-    from lccfw.core.config import assign_key, parse_set
     from lccfw.learning.experiment import Experiment
 
     data = json.loads(json.dumps(resolved))

@@ -25,9 +25,10 @@ from __future__ import annotations
 from collections.abc import Iterator, Sequence
 from typing import TYPE_CHECKING, Any
 
-from lccfw.core.exceptions import InvalidConfig
+from lccfw.core.exceptions import InvalidConfig, did_you_mean
 from lccfw.core.records import Job
 from lccfw.learning.executors.base import DEFAULT_EVALUATOR_FACTORY, EXECUTORS, Executor, NotifyFn, load_factory
+from lccfw.learning.executors.process import ProcessPoolExecutor
 
 if TYPE_CHECKING:
     from lccfw.core.records import EpisodeResult
@@ -82,8 +83,6 @@ def make_executor(
     inject faults).
     """
     if kind not in EXECUTORS:
-        from lccfw.core.exceptions import did_you_mean
-
         raise InvalidConfig(f"'{kind}' is not an executor (executors: {', '.join(EXECUTORS)}).{did_you_mean(kind, EXECUTORS)}")
     if workers is not None and workers < 1:
         raise InvalidConfig(f"--workers must be >= 1, got {workers}")
@@ -94,8 +93,6 @@ def make_executor(
             raise InvalidConfig(f"the serial executor runs 1 worker, got --workers {workers}; use --executor process")
         return SerialExecutor(experiment, notify=notify, factory=factory)
     if kind == "process":
-        from lccfw.learning.executors.process import ProcessPoolExecutor
-
         return ProcessPoolExecutor(experiment.config, workers=workers or 1, notify=notify, factory=factory or DEFAULT_EVALUATOR_FACTORY)
     from lccfw.learning.executors.ray_ import RayExecutor
 
