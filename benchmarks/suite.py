@@ -161,7 +161,7 @@ def against_raw(ev: Evaluator, spec: EpisodeSpec, x: np.ndarray, repeats: int) -
 
 
 def loop_in_use(ev: Evaluator, spec: EpisodeSpec, x: np.ndarray) -> str:
-    """"compiled" where the backend runs this episode through its compiled loop, else "plain"."""
+    """The loop of this episode: "compiled" where the backend runs it through its compiled loop, else "plain"."""
     exp = ev.experiment
     task = exp.task.subset(spec.joints)
     ev.robot.reset(ev._starts[spec.fixed_base], velocity_joints=task.joints)

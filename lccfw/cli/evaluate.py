@@ -37,7 +37,7 @@ def evaluate(
 
 
 def _hold_words(hold: dict | None) -> str:
-    """" (held 10.02 s)" or " (held 1.38 s, then margin)" after the goal, nothing where no hold was simulated."""
+    """What follows the goal's verdict: " (held 10.02 s)" or " (held 1.38 s, then margin)", nothing where no hold was simulated."""
     if hold is None:
         return ""
     return f" (held {hold['held_s']:.2f} s" + ("" if hold["held"] else f", then {hold['ended_by']}") + ")"
