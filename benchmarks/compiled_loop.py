@@ -49,7 +49,20 @@ def gemv(numba, cases: int) -> dict:
 
     @numba.njit(cache=False)
     def product(w, u, y):
-        f(row_major, no_trans, w.shape[0], w.shape[1], 1.0, w.ctypes.data, w.shape[1], u.ctypes.data, 1, 0.0, y.ctypes.data, 1)
+        f(
+            row_major,
+            no_trans,
+            w.shape[0],
+            w.shape[1],
+            1.0,
+            w.ctypes.data,
+            w.shape[1],
+            u.ctypes.data,
+            1,
+            0.0,
+            y.ctypes.data,
+            1,
+        )
 
     def naive(row: list[float], x: list[float]) -> float:
         total = row[0] * x[0]
@@ -75,8 +88,17 @@ def gemv(numba, cases: int) -> dict:
         rows, x = w.tolist(), u.tolist()
         plain += all(naive(r, x) == e for r, e in zip(rows, expected.tolist()))
         fused += all(fma_chain(r, x) == e for r, e in zip(rows, expected.tolist()))
-    return dict(name="gemv", backend=None, raw_s=None, lccfw_s=None, ratio=None, cases=cases, same_bits=same,
-                naive_same=plain, fma_chain_same=fused)
+    return dict(
+        name="gemv",
+        backend=None,
+        raw_s=None,
+        lccfw_s=None,
+        ratio=None,
+        cases=cases,
+        same_bits=same,
+        naive_same=plain,
+        fma_chain_same=fused,
+    )
 
 
 if __name__ == "__main__":

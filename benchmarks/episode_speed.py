@@ -41,7 +41,11 @@ def main() -> None:
     args = parser.parse_args()
 
     # every episode simulated to its end (no end at the fall), like the raw loop it is compared with
-    exp = Experiment(load_config(None, [f"task.duration={args.duration}", "task.end_on_fall=false"], cli={"backend.name": args.backend}))
+    exp = Experiment(
+        load_config(
+            None, [f"task.duration={args.duration}", "task.end_on_fall=false"], cli={"backend.name": args.backend}
+        )
+    )
     ev = Evaluator(exp)
     robot = ev.robot
     task = exp.task
@@ -70,7 +74,9 @@ def main() -> None:
         rows.append((label, t_raw, t_full))
     ev.close()
 
-    print(f"backend {args.backend}: episode {args.duration} s = {n_steps} control steps x {robot.substeps} physics steps")
+    print(
+        f"backend {args.backend}: episode {args.duration} s = {n_steps} control steps x {robot.substeps} physics steps"
+    )
     print(f"reset: {reset * 1e3:.1f} ms")
     print(f"{'episode':<28} {'raw [s]':>8} {'harness [s]':>12} {'harness/raw':>12} {'episodes/s':>11}")
     for label, t_raw, t_full in rows:

@@ -55,14 +55,17 @@ def ramp(t: float, goal: np.ndarray) -> np.ndarray:
 def standing(robot, exp: Experiment) -> str:
     """12 s standing on both feet with every joint held: does a servo chatter against the contact?"""
     d = exp.description
-    robot.reset(InitialState(d.standing_base_position.copy(), np.array([0, 0, 0, 1.0]), d.standing_q()), velocity_joints=exp.task.joints)
+    robot.reset(
+        InitialState(d.standing_base_position.copy(), np.array([0, 0, 0, 1.0]), d.standing_q()),
+        velocity_joints=exp.task.joints,
+    )
     speeds = []
     for _ in range(int(round(12.0 / robot.control_dt))):
         robot.apply(np.zeros(len(exp.task.joints)))
         robot.step()
         obs = robot.observe()
         speeds.append(np.abs(obs.dq).max())
-    settled = np.array(speeds[int(round(1.0 / robot.control_dt)):])
+    settled = np.array(speeds[int(round(1.0 / robot.control_dt)) :])
     moved = np.linalg.norm(obs.base_position[:2] - d.standing_base_position[:2])
     return f"standing: fastest joint after 1 s {settled.max():.4f} rad/s, base moved {moved * 1e3:.2f} mm"
 
@@ -77,7 +80,10 @@ def hold(backend: str, physics_dt: float, overrides: dict[str, object], seconds:
     checker = FallChecker(exp.description, robot.joint_names)
     goal = task.targets
     d = exp.description
-    obs = robot.reset(InitialState(d.standing_base_position.copy(), np.array([0, 0, 0, 1.0]), d.standing_q()), velocity_joints=task.joints)
+    obs = robot.reset(
+        InitialState(d.standing_base_position.copy(), np.array([0, 0, 0, 1.0]), d.standing_q()),
+        velocity_joints=task.joints,
+    )
     idx = robot.joint_indices(task.joints)
     held_idx = np.setdiff1d(np.arange(len(robot.joint_names)), idx)
     dt = robot.control_dt

@@ -32,7 +32,9 @@ def main() -> None:
     parser.add_argument("--backends", nargs="+", default=["pybullet", "mujoco"])
     parser.add_argument("--seeds", nargs="+", type=int, default=[0, 1, 2, 3, 4])
     parser.add_argument("--set", dest="overrides", action="append", default=[], help="extra --set for every run")
-    parser.add_argument("--evaluate", nargs="*", default=["pybullet", "mujoco"], help="engines to evaluate every learned controller on")
+    parser.add_argument(
+        "--evaluate", nargs="*", default=["pybullet", "mujoco"], help="engines to evaluate every learned controller on"
+    )
     parser.add_argument("--long", type=float, default=30.0, help="task.duration of those evaluations [s]")
     args = parser.parse_args()
     rows = []
@@ -46,7 +48,9 @@ def main() -> None:
                 print("$ " + " ".join(cmd), file=sys.stderr, flush=True)
                 subprocess.run(cmd, check=True, stdout=subprocess.DEVNULL)
             doc = json.loads((run / "result.json").read_text())
-            stage2 = sum(1 for line in (run / "history.csv").read_text().splitlines()[1:] if line.split(",")[1] == "stage2")
+            stage2 = sum(
+                1 for line in (run / "history.csv").read_text().splitlines()[1:] if line.split(",")[1] == "stage2"
+            )
             first = doc["first_goal_evaluation"]
             final = doc["final"]
             errors = " / ".join(f"{v:+.3f}" for v in final["final_errors_rad"].values())
@@ -54,7 +58,8 @@ def main() -> None:
             rows.append(
                 f"| {backend} | {seed} | {'yes' if doc['goal_reached'] else 'no'} | {'-' if first is None else first + 1} | "
                 f"{stage2} | {doc['stage2']['stop_reason']} | {doc['wall_time_s']:.0f} | {held(final)} | {margins(final)} | {errors} | "
-                + " | ".join(long) + " |"
+                + " | ".join(long)
+                + " |"
             )
             print(rows[-1], file=sys.stderr, flush=True)
     joints = ", ".join(doc["task_joints"])

@@ -44,7 +44,9 @@ def main() -> None:
     curves = []
     for spec in a.run:
         label, run, backend, sets = parse(spec)
-        exp, _, final = evaluate_episodes(run, backend=backend, overrides=[f"task.duration={a.duration}", "task.hold_s=0", *sets], record=True)
+        exp, _, final = evaluate_episodes(
+            run, backend=backend, overrides=[f"task.duration={a.duration}", "task.hold_s=0", *sets], record=True
+        )
         tr = final.trajectory
         late = tr.time >= 12.0
         fell = f"fell, on the ground from {tr.time[np.argmax(tr.on_ground)]:.2f} s" if final.fell else "stands"

@@ -36,7 +36,13 @@ from lccfw.learning.runner import run_protocol
 PRESETS: dict[str, list[str]] = {
     "wp": ["learner.name=wp"],
     "wp-mirrored": ["learner.name=wp", "learner.antithetic=true", "learner.directions=4"],
-    "ars": ["learner.name=wp", "learner.antithetic=true", "learner.directions=4", "learner.scale_by_cost_std=true", "learner.eta=0.5"],
+    "ars": [
+        "learner.name=wp",
+        "learner.antithetic=true",
+        "learner.directions=4",
+        "learner.scale_by_cost_std=true",
+        "learner.eta=0.5",
+    ],
     "fd": ["learner.name=fd"],
 }
 
@@ -80,14 +86,18 @@ def measure(backend: str, learner: str, seed: int, args: argparse.Namespace, exe
 
 
 def table(out: Path) -> str:
-    docs = sorted((json.loads(p.read_text()) for p in out.glob("*.json")), key=lambda d: (d["backend"], d["learner"], d["seed"]))
+    docs = sorted(
+        (json.loads(p.read_text()) for p in out.glob("*.json")), key=lambda d: (d["backend"], d["learner"], d["seed"])
+    )
     lines = [
         "| backend | learner | seed | evaluations to the first one-leg stand | stage-2 evaluations | best stage-2 J | selected W: on one leg [s] / on ground [s] | wall time [s] |",
         "|---|---|---|---|---|---|---|---|",
     ]
     for d in docs:
         reached = d["evaluations_to_first_one_leg_stand"]
-        reached = str(reached) if reached is not None else f"not within {d['stage1_evaluations'] + d['stage2_evaluations']}"
+        reached = (
+            str(reached) if reached is not None else f"not within {d['stage1_evaluations'] + d['stage2_evaluations']}"
+        )
         lines.append(
             f"| {d['backend']} | {d['learner']} | {d['seed']} | {reached} | {d['stage2_evaluations']} | {d['best_stage2_cost']:.1f} | "
             f"{d['final_one_leg_time_s']:.2f} / {d['final_time_on_ground_s']:.2f} | {d['wall_time_s']:.0f} |"
@@ -116,7 +126,10 @@ def main() -> None:
                         continue
                     doc = measure(backend, learner, seed, args, executors)
                     atomic_write_json(path, doc)
-                    print(f"{backend} {learner} seed {seed}: {doc['evaluations_to_first_one_leg_stand']} ({doc['wall_time_s']:.0f} s)", flush=True)
+                    print(
+                        f"{backend} {learner} seed {seed}: {doc['evaluations_to_first_one_leg_stand']} ({doc['wall_time_s']:.0f} s)",
+                        flush=True,
+                    )
     finally:
         for ex in executors.values():
             ex.close()

@@ -31,7 +31,16 @@ from lccfw.sim.kinematics import CenterOfMassModel
 from lccfw.sim.support import support_margins
 
 
-def margins(model: CenterOfMassModel, base: np.ndarray, quat: np.ndarray, q: np.ndarray, feet: list[str], frac: float, draws: int, seed: int) -> tuple[float, float]:
+def margins(
+    model: CenterOfMassModel,
+    base: np.ndarray,
+    quat: np.ndarray,
+    q: np.ndarray,
+    feet: list[str],
+    frac: float,
+    draws: int,
+    seed: int,
+) -> tuple[float, float]:
     """The CoM's margin [m] in the support polygon of ``feet`` and the fraction of mass draws inside."""
     com = model.com(base, quat, q)
     corners = np.concatenate([model.sole_corners(f)[:, :2] for f in feet])
@@ -72,7 +81,9 @@ def main() -> None:
             parser.error(str(exc))
         desc, lifted = exp.description, exp.task.lifted_foot
         if sweep is not None and sweep[0] not in desc.joint_names:
-            parser.error(f"--sweep: '{sweep[0]}' is not a joint of {desc.name} (its joints: {', '.join(desc.joint_names)})")
+            parser.error(
+                f"--sweep: '{sweep[0]}' is not a joint of {desc.name} (its joints: {', '.join(desc.joint_names)})"
+            )
         model = CenterOfMassModel(desc)
         with np.load(run / "trajectory.npz") as tr:
             base, quat, q = tr["final/base_position"][-1], tr["final/base_quat_xyzw"][-1], tr["final/q"][-1]
@@ -82,7 +93,9 @@ def main() -> None:
             print(f"{run}: no foot on the floor at T")
             continue
         m, inside = margins(model, base, quat, q, feet, args.mass, args.draws, args.seed)
-        print(f"{run}: CoM {m * 1000:+.2f} mm inside {'+'.join(feet)} at T; inside under +-{args.mass:.0%} link masses in {inside:.0%} of {args.draws} draws")
+        print(
+            f"{run}: CoM {m * 1000:+.2f} mm inside {'+'.join(feet)} at T; inside under +-{args.mass:.0%} link masses in {inside:.0%} of {args.draws} draws"
+        )
         if sweep is None:
             continue
         stance = [f for f in feet if f != lifted]
@@ -101,7 +114,9 @@ def main() -> None:
             moved = kept * (model.data.oMf[foot].inverse() * b0)  # the base that keeps the stance foot in place
             xyzq = pin.SE3ToXYZQUAT(moved)
             m, inside = margins(model, xyzq[:3], xyzq[3:], qn, stance, args.mass, args.draws, args.seed)
-            print(f"  {joint} = {value:+.3f} rad (final {q[k]:+.3f}): CoM {m * 1000:+.2f} mm inside; inside under the draws in {inside:.0%}")
+            print(
+                f"  {joint} = {value:+.3f} rad (final {q[k]:+.3f}): CoM {m * 1000:+.2f} mm inside; inside under the draws in {inside:.0%}"
+            )
 
 
 if __name__ == "__main__":

@@ -37,7 +37,9 @@ def batch(experiment: Experiment, n: int) -> list[Job]:
     return [Job(spec, np.eye(len(joints)).ravel() + rng.normal(0.0, 0.032, len(joints) ** 2)) for _ in range(n)]
 
 
-def episodes_per_second(experiment: Experiment, kind: str, workers: int | None, jobs: list[Job]) -> tuple[float, list[float]]:
+def episodes_per_second(
+    experiment: Experiment, kind: str, workers: int | None, jobs: list[Job]
+) -> tuple[float, list[float]]:
     with make_executor(experiment, kind=kind, workers=workers) as ex:
         ex.run(jobs[: max(2, workers or 1)])  # start and warm up every worker
         t = time.perf_counter()
@@ -81,7 +83,9 @@ def main() -> None:
                 rate, costs = episodes_per_second(experiment, kind, workers, jobs)
                 if costs != reference:
                     raise SystemExit(f"{kind} with {workers} workers gave other costs than serial: not bit-identical")
-                print(f"{backend:<9} {kind:<8} {workers:>7} {rate:11.2f} {rate / serial:9.2f} {rate / serial / workers:11.2f}")
+                print(
+                    f"{backend:<9} {kind:<8} {workers:>7} {rate:11.2f} {rate / serial:9.2f} {rate / serial / workers:11.2f}"
+                )
     print()
     print(f"{'backend':<9} {'checkpoint every iteration / none':>34}   (protocol run, 5 iterations per stage)")
     for backend in args.backends:

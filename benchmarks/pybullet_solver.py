@@ -48,7 +48,9 @@ def hold(iterations: int, hold_s: float, solver: str = "si") -> dict:
         started = time.process_time()
         one_leg, _ = hold_and_track(robot, description, TASK, {"one_leg": cases["one_leg"]}, hold_s=hold_s, track=False)
         cpu = time.process_time() - started
-        standing, _ = hold_and_track(robot, description, TASK, {"standing": cases["standing"]}, hold_s=hold_s, track=False)
+        standing, _ = hold_and_track(
+            robot, description, TASK, {"standing": cases["standing"]}, hold_s=hold_s, track=False
+        )
     return {
         "one_leg_tilt_rad": one_leg["one_leg"][BASE_TILT],
         "one_leg_held_rad": one_leg["one_leg"][HELD_JOINTS],
@@ -70,7 +72,10 @@ def transfer(run: Path, iterations: int, solver: str = "si") -> dict:
     pid = layer1_params(source, joints)
     evaluator = Evaluator(experiment)
     try:
-        result = evaluator(EpisodeSpec("final", joints, False, tuple(pid.tolist()), True), np.asarray(source["layer2_params"], dtype=float))
+        result = evaluator(
+            EpisodeSpec("final", joints, False, tuple(pid.tolist()), True),
+            np.asarray(source["layer2_params"], dtype=float),
+        )
     finally:
         evaluator.close()
     return {"run": str(run), "goal": bool(result.goal_reached), "fell": bool(result.fell), "cost": float(result.cost)}
@@ -80,7 +85,9 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--solver", choices=["si", "dantzig"], default="si", help="the constraint solver (default: si)")
     parser.add_argument("--iterations", nargs="+", type=int, default=[30, 60, 100, 150, 300])
-    parser.add_argument("--runs", nargs="*", type=Path, default=[], help="run directories whose learned controller is evaluated")
+    parser.add_argument(
+        "--runs", nargs="*", type=Path, default=[], help="run directories whose learned controller is evaluated"
+    )
     parser.add_argument("--hold-s", type=float, default=12.0, help="seconds of zero command per hold")
     parser.add_argument("--json", action="store_true", help="one JSON object per iteration count")
     args = parser.parse_args()
@@ -95,7 +102,10 @@ def main() -> None:
             print(json.dumps(row), flush=True)
     if args.json:
         return
-    print("| solver | iterations | one leg: base tilt [mrad] | one leg: held joints [mrad] | standing: base tilt [mrad] | hold CPU [s] | ratio |" + (" goal |" if args.runs else ""))
+    print(
+        "| solver | iterations | one leg: base tilt [mrad] | one leg: held joints [mrad] | standing: base tilt [mrad] | hold CPU [s] | ratio |"
+        + (" goal |" if args.runs else "")
+    )
     print("| --- | --- | --- | --- | --- | --- | --- |" + (" --- |" if args.runs else ""))
     for row in rows:
         goal = f" {row['goal']} of {len(row['runs'])} |" if args.runs else ""

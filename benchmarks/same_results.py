@@ -34,7 +34,9 @@ VOLATILE = ("wall_time_s", "versions")
 QUICK = ["--iterations", "3", "--set", "task.duration=2"]
 
 
-def run(tree: Path, out: Path, backend: str, seed: int, quick: bool, *, interrupt: bool = False, resume: bool = False) -> float:
+def run(
+    tree: Path, out: Path, backend: str, seed: int, quick: bool, *, interrupt: bool = False, resume: bool = False
+) -> float:
     env = dict(os.environ, PYTHONPATH=str(tree))
     cmd = [sys.executable, "-c", "import sys, lccfw.cli; sys.exit(lccfw.cli.main())", "run"]
     if resume:
@@ -42,7 +44,12 @@ def run(tree: Path, out: Path, backend: str, seed: int, quick: bool, *, interrup
     else:
         cmd += ["--backend", backend, "--seed", str(seed), "--out", str(out), "-q", *(QUICK if quick else [])]
     where = subprocess.run(
-        [sys.executable, "-c", "import lccfw; print(lccfw.__file__)"], env=env, cwd=tree, capture_output=True, text=True, check=True
+        [sys.executable, "-c", "import lccfw; print(lccfw.__file__)"],
+        env=env,
+        cwd=tree,
+        capture_output=True,
+        text=True,
+        check=True,
     ).stdout.strip()
     if not where.startswith(str(tree)):
         sys.exit(f"the code of {tree} is not the one imported ({where}): is lccfw installed non-editable?")
@@ -78,14 +85,22 @@ def compare(a: Path, b: Path) -> list[str]:
 
 
 def main() -> int:
-    p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0], formatter_class=argparse.RawDescriptionHelpFormatter)
-    p.add_argument("--against", required=True, help="the git revision to compare with (e.g. a commit before the change)")
+    p = argparse.ArgumentParser(
+        description=__doc__.split("\n\n")[0], formatter_class=argparse.RawDescriptionHelpFormatter
+    )
+    p.add_argument(
+        "--against", required=True, help="the git revision to compare with (e.g. a commit before the change)"
+    )
     p.add_argument("--backends", default="mujoco,pybullet", help="comma-separated backends (default: mujoco,pybullet)")
     p.add_argument("--seeds", default="0", help="comma-separated seeds (default: 0)")
     p.add_argument("--quick", action="store_true", help="3 iterations per stage, 2 s episodes (seconds, not minutes)")
-    p.add_argument("--resume", action="store_true", help="also resume with this tree a run the revision's code was interrupted in")
+    p.add_argument(
+        "--resume", action="store_true", help="also resume with this tree a run the revision's code was interrupted in"
+    )
     args = p.parse_args()
-    rev = subprocess.run(["git", "-C", str(ROOT), "rev-parse", "--verify", f"{args.against}^{{commit}}"], capture_output=True, text=True)
+    rev = subprocess.run(
+        ["git", "-C", str(ROOT), "rev-parse", "--verify", f"{args.against}^{{commit}}"], capture_output=True, text=True
+    )
     if rev.returncode:
         p.error(f"--against {args.against!r} is not a commit of {ROOT}")
     commit = rev.stdout.strip()
@@ -107,17 +122,23 @@ def main() -> int:
                     tb = run(ROOT, b, backend, seed, args.quick)
                     diff = compare(a, b)
                     differ += bool(diff)
-                    print(f"{backend:<10} {seed:>4}  {ta:>10.1f} {tb:>10.1f}  {'same' if not diff else 'DIFFERENT: ' + ', '.join(diff)}")
+                    print(
+                        f"{backend:<10} {seed:>4}  {ta:>10.1f} {tb:>10.1f}  {'same' if not diff else 'DIFFERENT: ' + ', '.join(diff)}"
+                    )
                     if args.resume:
                         c = Path(tmp) / f"{backend}-{seed}-resumed"
                         ti = run(old, c, backend, seed, args.quick, interrupt=True)
                         if (c / "result.json").exists():
-                            print(f"{'':<10} {'':>4}  the run to interrupt had finished before its second stage was saved: nothing resumed")
+                            print(
+                                f"{'':<10} {'':>4}  the run to interrupt had finished before its second stage was saved: nothing resumed"
+                            )
                             continue
                         tc = run(ROOT, c, backend, seed, args.quick, resume=True)
                         diff = compare(a, c)
                         differ += bool(diff)
-                        print(f"{'  resumed':<10} {seed:>4}  {ti:>10.1f} {tc:>10.1f}  {'same' if not diff else 'DIFFERENT: ' + ', '.join(diff)}")
+                        print(
+                            f"{'  resumed':<10} {seed:>4}  {ti:>10.1f} {tc:>10.1f}  {'same' if not diff else 'DIFFERENT: ' + ', '.join(diff)}"
+                        )
         finally:
             subprocess.run(["git", "-C", str(ROOT), "worktree", "remove", "--force", str(old)], check=False)
     print(f"{commit[:10]} against this tree: {'the same results' if not differ else f'{differ} run(s) differ'}")

@@ -40,7 +40,9 @@ def main() -> None:
     parser.add_argument("--seed", type=int, default=None, help="default: the run's seed")
     parser.add_argument("--set", dest="overrides", action="append", default=[])
     parser.add_argument("--json", type=Path, default=None, help="write the history and summary here")
-    parser.add_argument("--evaluate-on", action="append", default=[], help="also evaluate the selected W on this backend")
+    parser.add_argument(
+        "--evaluate-on", action="append", default=[], help="also evaluate the selected W on this backend"
+    )
     parser.add_argument("--workers", type=int, default=1, help="episodes in parallel (process pool)")
     args = parser.parse_args()
 
@@ -54,14 +56,20 @@ def main() -> None:
     seed = np.random.SeedSequence(exp.config.seed).spawn(len(joints) + 1)[-1]
     started = time.perf_counter()
     with make_executor(exp, kind="process" if args.workers > 1 else "serial", workers=args.workers) as executor:
-        runner = ProtocolRunner(exp, executor=executor, progress=lambda msg: print(f"[{time.perf_counter() - started:7.1f} s] {msg}", flush=True))
+        runner = ProtocolRunner(
+            exp,
+            executor=executor,
+            progress=lambda msg: print(f"[{time.perf_counter() - started:7.1f} s] {msg}", flush=True),
+        )
         result = runner.learn_stage(StagePlan(spec, "stage 2", seed))
     history = runner.history
     first_standing = next((h.iteration for h in history if not h.fell), None)
     ep = result.episode
     elsewhere = {}
     for backend in args.evaluate_on:
-        other = Experiment(load_config(args.run_dir / "config.toml", args.overrides, cli={**cli, "backend.name": backend}))
+        other = Experiment(
+            load_config(args.run_dir / "config.toml", args.overrides, cli={**cli, "backend.name": backend})
+        )
         ev = Evaluator(other)
         try:
             res = ev(EpisodeSpec("final", joints, False, pid, True), result.params)

@@ -74,7 +74,9 @@ def experiment(backend: str, duration: float, extra: list[str] | None = None, *,
 
 def coordination(exp: Experiment) -> tuple[EpisodeSpec, np.ndarray]:
     n = len(exp.task.joints)
-    return EpisodeSpec("stage2", exp.task.joints, fixed_base=False, pid_gains=(1.0, 0.0, 0.0) * n, coordination=True), np.eye(n).ravel()
+    return EpisodeSpec(
+        "stage2", exp.task.joints, fixed_base=False, pid_gains=(1.0, 0.0, 0.0) * n, coordination=True
+    ), np.eye(n).ravel()
 
 
 def side_by_side(raw: Callable[[], Any], lccfw: Callable[[], Any], repeats: int) -> tuple[float, float, float]:
@@ -83,7 +85,7 @@ def side_by_side(raw: Callable[[], Any], lccfw: Callable[[], Any], repeats: int)
     raws, ours, ratios = [], [], []
     for k in range(repeats):
         pair = []
-        for fn in ((raw, lccfw) if k % 2 == 0 else (lccfw, raw)):
+        for fn in (raw, lccfw) if k % 2 == 0 else (lccfw, raw):
             t = time.perf_counter()
             fn()
             pair.append((fn, time.perf_counter() - t))
@@ -98,8 +100,14 @@ def side_by_side(raw: Callable[[], Any], lccfw: Callable[[], Any], repeats: int)
 class RawLoop:
     """The engine stepping the robot's own model with a recorded command sequence, nothing else."""
 
-    def __init__(self, robot: Any, start: Any, joints: tuple[str, ...], commands: np.ndarray,
-                 after_step: Callable[[], Any] | None = None) -> None:
+    def __init__(
+        self,
+        robot: Any,
+        start: Any,
+        joints: tuple[str, ...],
+        commands: np.ndarray,
+        after_step: Callable[[], Any] | None = None,
+    ) -> None:
         # after_step: called after every control step (the floor benchmark's per-sample reads)
         self.robot, self.start, self.joints, self.after_step = robot, start, joints, after_step
         idx = robot.joint_indices(joints)
@@ -131,9 +139,21 @@ class RawLoop:
         import pybullet
 
         # the engine's functions with the client id, not through BulletClient's attribute lookup
-        cid, body, ids, forces, gains, ones = robot._p._client, robot._body, robot._vel_ids, robot._vel_force, robot._gains, robot._ones
+        cid, body, ids, forces, gains, ones = (
+            robot._p._client,
+            robot._body,
+            robot._vel_ids,
+            robot._vel_force,
+            robot._gains,
+            robot._ones,
+        )
         ref, lo, hi, lead, dt = robot._ref.copy(), robot._ref_lo, robot._ref_hi, robot._lead, robot.physics_dt
-        motors, states, step, n = pybullet.setJointMotorControlArray, pybullet.getJointStates, pybullet.stepSimulation, robot.substeps
+        motors, states, step, n = (
+            pybullet.setJointMotorControlArray,
+            pybullet.getJointStates,
+            pybullet.stepSimulation,
+            robot.substeps,
+        )
         after = self.after_step
         if after is not None:
             after()
@@ -142,8 +162,17 @@ class RawLoop:
             ref = np.clip(ref, q - lead, q + lead)
             velocities = v.tolist()
             for _ in range(n):
-                motors(body, ids, pybullet.POSITION_CONTROL, targetPositions=ref.tolist(), targetVelocities=velocities,
-                       forces=forces, positionGains=gains, velocityGains=ones, physicsClientId=cid)
+                motors(
+                    body,
+                    ids,
+                    pybullet.POSITION_CONTROL,
+                    targetPositions=ref.tolist(),
+                    targetVelocities=velocities,
+                    forces=forces,
+                    positionGains=gains,
+                    velocityGains=ones,
+                    physicsClientId=cid,
+                )
                 ref = np.clip(ref + v * dt, lo, hi)
                 step(physicsClientId=cid)
             if after is not None:
@@ -151,7 +180,9 @@ class RawLoop:
         return np.array([s[0] for s in states(body, robot._idx.tolist(), physicsClientId=cid)])
 
 
-def against_raw(ev: Evaluator, spec: EpisodeSpec, x: np.ndarray, repeats: int) -> tuple[Any, bool, tuple[float, float, float]]:
+def against_raw(
+    ev: Evaluator, spec: EpisodeSpec, x: np.ndarray, repeats: int
+) -> tuple[Any, bool, tuple[float, float, float]]:
     """The episode recorded once, whether the raw loop of its commands ends in its state
     (``same_physics``), and :func:`side_by_side` of that raw loop against the episode."""
     recorded = ev(spec, x, record=True)
@@ -166,7 +197,11 @@ def loop_in_use(ev: Evaluator, spec: EpisodeSpec, x: np.ndarray) -> str:
     task = exp.task.subset(spec.joints)
     ev.robot.reset(ev._starts[spec.fixed_base], velocity_joints=task.joints)
     command = np.zeros((task.n_steps + 1, len(task.joints)))
-    return "plain" if ev.robot.block_loop(exp.build_controller(spec, x), task.targets, task.n_steps, command) is None else "compiled"
+    return (
+        "plain"
+        if ev.robot.block_loop(exp.build_controller(spec, x), task.targets, task.n_steps, command) is None
+        else "compiled"
+    )
 
 
 @contextlib.contextmanager
@@ -191,11 +226,31 @@ def bench_episode(backend: str, args: argparse.Namespace) -> Iterator[dict]:
     start = ev._starts[False]
     loop = loop_in_use(ev, spec, x)
     recorded, same, (r, o, ratio) = against_raw(ev, spec, x, args.repeats)
-    yield dict(name="episode", backend=backend, raw_s=r, lccfw_s=o, ratio=ratio, steps=task.n_steps, fell=recorded.fell, same_physics=same, loop=loop)
+    yield dict(
+        name="episode",
+        backend=backend,
+        raw_s=r,
+        lccfw_s=o,
+        ratio=ratio,
+        steps=task.n_steps,
+        fell=recorded.fell,
+        same_physics=same,
+        loop=loop,
+    )
     if loop == "compiled":  # the same episode through the plain loop, for the comparison
         with plain_loop():
             plain, same, (r, o, ratio) = against_raw(ev, spec, x, args.repeats)
-        yield dict(name="episode", backend=backend, raw_s=r, lccfw_s=o, ratio=ratio, steps=task.n_steps, fell=plain.fell, same_physics=same, loop="plain")
+        yield dict(
+            name="episode",
+            backend=backend,
+            raw_s=r,
+            lccfw_s=o,
+            ratio=ratio,
+            steps=task.n_steps,
+            fell=plain.fell,
+            same_physics=same,
+            loop="plain",
+        )
     if "fall_check" in args.only:
         nofall = lambda: run_episode(ev.robot, task, exp.build_controller(spec, x), start)  # noqa: E731
         r, o, ratio = side_by_side(nofall, lambda: ev(spec, x), args.repeats)
@@ -203,7 +258,9 @@ def bench_episode(backend: str, args: argparse.Namespace) -> Iterator[dict]:
         # added as the episode adds them (all at once from the compiled loop, else one by one) and
         # judged as it judges them (the margins of the samples not surely decided, and the last's)
         observations = list(_observations(recorded.trajectory))
-        block = [np.array([getattr(o, name) for o in observations]) for name in ("base_position", "base_quat_xyzw", "q")]
+        block = [
+            np.array([getattr(o, name) for o in observations]) for name in ("base_position", "base_quat_xyzw", "q")
+        ]
         contacts = [o.contacts for o in observations]
         norms = np.array([np.sqrt(o.base_quat_xyzw.dot(o.base_quat_xyzw)) for o in observations])  # the compiled loop's
 
@@ -229,14 +286,31 @@ def bench_episode(backend: str, args: argparse.Namespace) -> Iterator[dict]:
             _fill_margins(falls, margin, np.array([falls.count - 1]))
 
         _, alone, _ = side_by_side(fall_check, fall_check, args.repeats)
-        yield dict(name="fall_check", backend=backend, raw_s=r, lccfw_s=o, ratio=ratio, share=1.0 - 1.0 / ratio, fall_check_s=alone, direct_share=alone / o, loop=loop)
+        yield dict(
+            name="fall_check",
+            backend=backend,
+            raw_s=r,
+            lccfw_s=o,
+            ratio=ratio,
+            share=1.0 - 1.0 / ratio,
+            fall_check_s=alone,
+            direct_share=alone / o,
+            loop=loop,
+        )
     if "reset" in args.only:
         times = []
         for _ in range(max(3, args.repeats)):
             t = time.perf_counter()
             ev.robot.reset(start, velocity_joints=spec.joints)
             times.append(time.perf_counter() - t)
-        yield dict(name="reset", backend=backend, raw_s=None, lccfw_s=statistics.median(times), ratio=None, resets_per_s=1.0 / statistics.median(times))
+        yield dict(
+            name="reset",
+            backend=backend,
+            raw_s=None,
+            lccfw_s=statistics.median(times),
+            ratio=None,
+            resets_per_s=1.0 / statistics.median(times),
+        )
     ev.close()
 
 
@@ -315,16 +389,23 @@ def bench_floor(backend: str, args: argparse.Namespace) -> Iterator[dict]:
     times: dict[str, list[float]] = {name: [] for name in loops}
     names = list(loops)
     for k in range(args.repeats):
-        for name in names[k % 3:] + names[:k % 3]:  # each loop first in turn
+        for name in names[k % 3 :] + names[: k % 3]:  # each loop first in turn
             t = time.perf_counter()
             loops[name]()
             times[name].append(time.perf_counter() - t)
     raw, queries, floor = (np.array(times[name]) for name in names)
     ev.close()
     yield dict(
-        name="floor", backend=backend, raw_s=float(np.median(raw)), lccfw_s=float(np.median(floor)),
-        ratio=float(np.median(floor / raw)), queries_ratio=float(np.median(queries / raw)),
-        pinocchio_ratio=float(np.median((floor - queries) / raw)), steps=len(commands), same_physics=same, same_reads=bool(same_reads),
+        name="floor",
+        backend=backend,
+        raw_s=float(np.median(raw)),
+        lccfw_s=float(np.median(floor)),
+        ratio=float(np.median(floor / raw)),
+        queries_ratio=float(np.median(queries / raw)),
+        pinocchio_ratio=float(np.median((floor - queries) / raw)),
+        steps=len(commands),
+        same_physics=same,
+        same_reads=bool(same_reads),
     )
 
 
@@ -335,14 +416,18 @@ def bench_stand(backend: str, args: argparse.Namespace) -> Iterator[dict]:
     loop = loop_in_use(ev, spec, x)
     recorded, same, (r, o, ratio) = against_raw(ev, spec, x, args.repeats)
     ev.close()
-    yield dict(name="stand", backend=backend, raw_s=r, lccfw_s=o, ratio=ratio, fell=recorded.fell, same_physics=same, loop=loop)
+    yield dict(
+        name="stand", backend=backend, raw_s=r, lccfw_s=o, ratio=ratio, fell=recorded.fell, same_physics=same, loop=loop
+    )
 
 
 def bench_env_step(backend: str, args: argparse.Namespace) -> Iterator[dict]:
     from lccfw.gym import OneLegEquilibriumEnv
 
     # every step simulated (no end at the fall): the raw loop replays every action
-    env = OneLegEquilibriumEnv(backend=backend, overrides=[f"task.duration={args.duration}", "task.end_on_fall=false"], terminate_on_fall=False)
+    env = OneLegEquilibriumEnv(
+        backend=backend, overrides=[f"task.duration={args.duration}", "task.end_on_fall=false"], terminate_on_fall=False
+    )
     n = env.task.n_steps
     lim = env.action_space.high
     actions = np.random.default_rng(0).uniform(-0.2, 0.2, size=(n, lim.size)) * lim
@@ -377,7 +462,18 @@ def bench_executors(backend: str, args: argparse.Namespace) -> Iterator[dict]:
             return (time.perf_counter() - t) / len(jobs), [r.cost for r in results]
 
     serial, reference = rate("serial", None)
-    yield dict(name="executor", backend=backend, raw_s=serial, lccfw_s=serial, ratio=1.0, executor="serial", workers=1, evaluations_per_s=1.0 / serial, efficiency=1.0, same_costs=True)
+    yield dict(
+        name="executor",
+        backend=backend,
+        raw_s=serial,
+        lccfw_s=serial,
+        ratio=1.0,
+        executor="serial",
+        workers=1,
+        evaluations_per_s=1.0 / serial,
+        efficiency=1.0,
+        same_costs=True,
+    )
     pool: dict[int, float] = {}
     for kind in args.executors:
         if kind == "serial":
@@ -385,8 +481,16 @@ def bench_executors(backend: str, args: argparse.Namespace) -> Iterator[dict]:
         for workers in args.workers:
             per, costs = rate(kind, workers)
             row = dict(
-                name="executor", backend=backend, raw_s=serial, lccfw_s=per, ratio=per / serial, executor=kind, workers=workers,
-                evaluations_per_s=1.0 / per, efficiency=serial / per / workers, overhead_ms=(per * workers - serial) * 1e3,
+                name="executor",
+                backend=backend,
+                raw_s=serial,
+                lccfw_s=per,
+                ratio=per / serial,
+                executor=kind,
+                workers=workers,
+                evaluations_per_s=1.0 / per,
+                efficiency=serial / per / workers,
+                overhead_ms=(per * workers - serial) * 1e3,
                 same_costs=costs == reference,
             )
             if kind == "process":
@@ -403,16 +507,30 @@ def bench_to_goal(backend: str, args: argparse.Namespace) -> Iterator[dict]:
     as in the default protocol)."""
     from lccfw.learning.runner import run_protocol
 
-    exp = experiment(backend, args.duration, [
-        f"protocol.stage1_iterations={args.iterations}", "protocol.stage2_iterations=1000000",
-        f"protocol.max_evaluations={args.max_evaluations}", "protocol.stop_on_goal=true",
-    ], to_the_end=False)
+    exp = experiment(
+        backend,
+        args.duration,
+        [
+            f"protocol.stage1_iterations={args.iterations}",
+            "protocol.stage2_iterations=1000000",
+            f"protocol.max_evaluations={args.max_evaluations}",
+            "protocol.stop_on_goal=true",
+        ],
+        to_the_end=False,
+    )
     t = time.perf_counter()
     result = run_protocol(exp)
     wall = time.perf_counter() - t
     yield dict(
-        name="to_goal", backend=backend, raw_s=None, lccfw_s=wall, ratio=None, evaluations=result.evaluations,
-        first_goal_evaluation=result.first_goal_evaluation, success=bool(result.success), stage1_iterations=args.iterations,
+        name="to_goal",
+        backend=backend,
+        raw_s=None,
+        lccfw_s=wall,
+        ratio=None,
+        evaluations=result.evaluations,
+        first_goal_evaluation=result.first_goal_evaluation,
+        success=bool(result.success),
+        stage1_iterations=args.iterations,
         s_per_evaluation=wall / max(1, result.evaluations),
     )
 
@@ -422,7 +540,9 @@ def _observations(tr: Any) -> Iterator[Any]:
 
     for t in range(len(tr.time)):
         contacts = frozenset(name for name, c in zip(tr.contact_links, tr.contacts[t]) if c)
-        yield Observation(float(tr.time[t]), tr.q[t], np.zeros_like(tr.q[t]), tr.base_position[t], tr.base_quat_xyzw[t], contacts)
+        yield Observation(
+            float(tr.time[t]), tr.q[t], np.zeros_like(tr.q[t]), tr.base_position[t], tr.base_quat_xyzw[t], contacts
+        )
 
 
 def main(argv: list[str] | None = None) -> None:
@@ -431,21 +551,35 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("--repeats", type=int, default=7)
     parser.add_argument("--duration", type=float, default=12.0, help="episode length [s]")
     parser.add_argument("--only", nargs="+", choices=BENCHMARKS, default=list(BENCHMARKS))
-    parser.add_argument("--executors", nargs="+", default=["serial", "process", "ray"], choices=["serial", "process", "ray"])
+    parser.add_argument(
+        "--executors", nargs="+", default=["serial", "process", "ray"], choices=["serial", "process", "ray"]
+    )
     parser.add_argument("--workers", type=int, nargs="+", default=[1, 2])
     parser.add_argument("--episodes", type=int, default=24, help="episodes per executor measurement")
     parser.add_argument("--iterations", type=int, default=40, help="stage-1 iterations per joint of the to_goal run")
     parser.add_argument("--max-evaluations", type=int, default=2000, help="evaluation budget of the to_goal run")
     parser.add_argument("--json", action="store_true", help="one JSON object per line per benchmark")
     parser.add_argument("--quick", action="store_true", help="every benchmark at a tiny size (checks the suite runs)")
-    parser.add_argument("--plain", action="store_true", help="every episode through the plain Python loop (LCCFW_COMPILED=0)")
+    parser.add_argument(
+        "--plain", action="store_true", help="every episode through the plain Python loop (LCCFW_COMPILED=0)"
+    )
     args = parser.parse_args(argv)
     # MuJoCo's compiled loop (where numba is installed) from the first episode, or never
     os.environ["LCCFW_COMPILED"] = "0" if args.plain else "1"
     if args.quick:
-        args.repeats, args.duration, args.episodes, args.iterations, args.workers, args.max_evaluations = 1, 0.32, 2, 1, [1], 20
+        args.repeats, args.duration, args.episodes, args.iterations, args.workers, args.max_evaluations = (
+            1,
+            0.32,
+            2,
+            1,
+            [1],
+            20,
+        )
     if not args.json:
-        print(f"{os.cpu_count()} CPUs, episodes of {args.duration} s, median of {args.repeats} side-by-side pairs", file=sys.stderr)
+        print(
+            f"{os.cpu_count()} CPUs, episodes of {args.duration} s, median of {args.repeats} side-by-side pairs",
+            file=sys.stderr,
+        )
     for backend in args.backends:
         parts = []
         if {"episode", "fall_check", "reset"} & set(args.only):
@@ -471,8 +605,15 @@ def emit(row: dict, as_json: bool) -> None:
         return
     ratio = f"{row['ratio']:.3f}" if row.get("ratio") is not None else "-"
     raw = f"{row['raw_s']:.3g}" if row.get("raw_s") is not None else "-"
-    extra = ", ".join(f"{k}={v:.3g}" if isinstance(v, float) else f"{k}={v}" for k, v in row.items() if k not in ("name", "backend", "raw_s", "lccfw_s", "ratio"))
-    print(f"{row['name']:<10} {row['backend']:<9} raw_s {raw:>8}  lccfw_s {row['lccfw_s']:<8.3g}  ratio {ratio:>6}  {extra}", flush=True)
+    extra = ", ".join(
+        f"{k}={v:.3g}" if isinstance(v, float) else f"{k}={v}"
+        for k, v in row.items()
+        if k not in ("name", "backend", "raw_s", "lccfw_s", "ratio")
+    )
+    print(
+        f"{row['name']:<10} {row['backend']:<9} raw_s {raw:>8}  lccfw_s {row['lccfw_s']:<8.3g}  ratio {ratio:>6}  {extra}",
+        flush=True,
+    )
 
 
 if __name__ == "__main__":

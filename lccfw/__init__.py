@@ -43,14 +43,27 @@ if TYPE_CHECKING:
 
 #: each public name -> the module that defines it
 _HOMES = {
-    **dict.fromkeys(['LearnedController', 'RunEvaluation', 'RunRecord', 'compare', 'import_robot', 'learn', 'load_run', 'run_study', 'study_summary'], "lccfw.api"),
-    **dict.fromkeys(['Controller', 'Layer', 'LayerContext', 'LayerOptions'], "lccfw.controllers.base"),
-    **dict.fromkeys(['LccfwError'], "lccfw.core.exceptions"),
-    **dict.fromkeys(['Candidate', 'Learner', 'LearnerOptions'], "lccfw.learners.base"),
-    **dict.fromkeys(['hookimpl'], "lccfw.core.plugins"),
-    **dict.fromkeys(['RobotDescription'], "lccfw.core.description"),
-    **dict.fromkeys(['InitialState', 'Observation', 'Robot'], "lccfw.sim.robot"),
-    **dict.fromkeys(['Task'], "lccfw.task.definition"),
+    **dict.fromkeys(
+        [
+            "LearnedController",
+            "RunEvaluation",
+            "RunRecord",
+            "compare",
+            "import_robot",
+            "learn",
+            "load_run",
+            "run_study",
+            "study_summary",
+        ],
+        "lccfw.api",
+    ),
+    **dict.fromkeys(["Controller", "Layer", "LayerContext", "LayerOptions"], "lccfw.controllers.base"),
+    **dict.fromkeys(["LccfwError"], "lccfw.core.exceptions"),
+    **dict.fromkeys(["Candidate", "Learner", "LearnerOptions"], "lccfw.learners.base"),
+    **dict.fromkeys(["hookimpl"], "lccfw.core.plugins"),
+    **dict.fromkeys(["RobotDescription"], "lccfw.core.description"),
+    **dict.fromkeys(["InitialState", "Observation", "Robot"], "lccfw.sim.robot"),
+    **dict.fromkeys(["Task"], "lccfw.task.definition"),
 }
 
 __all__ = [

@@ -39,7 +39,16 @@ if TYPE_CHECKING:
     from lccfw.core.records import EpisodeResult
     from lccfw.study.summary import StudySummary
 
-__all__ = ["LearnedController", "RunRecord", "RunEvaluation", "load_run", "learn", "compare", "run_study", "study_summary"]
+__all__ = [
+    "LearnedController",
+    "RunRecord",
+    "RunEvaluation",
+    "load_run",
+    "learn",
+    "compare",
+    "run_study",
+    "study_summary",
+]
 
 
 @dataclass(frozen=True)
@@ -95,7 +104,14 @@ class RunRecord:
         """The learned controller reached the goal configuration on one leg (``result.json``)."""
         return bool(self.result.get("success"))
 
-    def evaluate(self, backend: str | None = None, *, overrides: Sequence[str] = (), write: bool = False, progress: Callable[[str], None] | None = None) -> RunEvaluation:
+    def evaluate(
+        self,
+        backend: str | None = None,
+        *,
+        overrides: Sequence[str] = (),
+        write: bool = False,
+        progress: Callable[[str], None] | None = None,
+    ) -> RunEvaluation:
         """Run the W = I and the learned controller on ``backend`` (default: the run's own) with
         the run's config and ``overrides`` (``["task.duration=2"]``, as ``--set``).
 
@@ -109,7 +125,9 @@ class RunRecord:
         if write:
             ev = evaluate_run(self.path, backend=name, overrides=list(overrides), progress=report)
             return RunEvaluation(ev.experiment.config.backend.name, ev.baseline, ev.final, ev.out)
-        experiment, baseline, final = evaluate_episodes(self.path, backend=name, overrides=list(overrides), progress=report)
+        experiment, baseline, final = evaluate_episodes(
+            self.path, backend=name, overrides=list(overrides), progress=report
+        )
         return RunEvaluation(experiment.config.backend.name, baseline, final, None)
 
 
@@ -124,7 +142,9 @@ def load_run(run_dir: str | Path) -> RunRecord:
     path = Path(run_dir)
     doc = read_result(path)
     if doc.get("kind") == "evaluation":
-        raise RunDirectoryError(f"'{path}' is an evaluation record, not a run; load the run it came from ({doc.get('source_run')})")
+        raise RunDirectoryError(
+            f"'{path}' is an evaluation record, not a run; load the run it came from ({doc.get('source_run')})"
+        )
     require_keys(doc, path / RESULT_FILE)
     if not (path / "config.toml").is_file():
         raise RunDirectoryError(f"'{path}' has no config.toml: it is not a complete run directory")
@@ -133,7 +153,9 @@ def load_run(run_dir: str | Path) -> RunRecord:
     try:
         flat = layer1_params(doc, joints)
     except (KeyError, TypeError, ValueError) as exc:
-        raise RunDirectoryError(f"'{path / RESULT_FILE}' has no usable layer-1 parameters: {type(exc).__name__}: {exc}") from None
+        raise RunDirectoryError(
+            f"'{path / RESULT_FILE}' has no usable layer-1 parameters: {type(exc).__name__}: {exc}"
+        ) from None
     per_joint = np.split(flat, len(joints)) if joints else []
     controller = LearnedController(
         layer1=doc["controller"]["layer1"],
@@ -191,7 +213,9 @@ def learn(
     if out is None:
         stamp = datetime.now().strftime("%Y%m%d-%H%M%S")
         out = Path("runs") / f"{stamp}-{cfg.backend.name}-{cfg.learner.name}-seed{cfg.seed}"
-    pool = make_executor(experiment, kind="serial" if workers == 1 else "process", workers=workers, address=None, notify=report)
+    pool = make_executor(
+        experiment, kind="serial" if workers == 1 else "process", workers=workers, address=None, notify=report
+    )
     try:
         run_dir = prepare_run_dir(Path(out))
         with RunDirectoryLock(run_dir):
@@ -219,8 +243,13 @@ def compare(runs: Sequence[str | Path]) -> Any:
         rows = comparison_rows(records)
     except (KeyError, TypeError, IndexError) as exc:
         cause = f"a record lacks {exc}" if isinstance(exc, KeyError) else f"{type(exc).__name__}: {exc}"
-        raise RunDirectoryError(f"the records cannot be compared: {cause} (is each a complete run or evaluation?)") from None
-    table = [{"label": r.label, "path": str(r.path), **{metric: values[k] for metric, values in rows}} for k, r in enumerate(records)]
+        raise RunDirectoryError(
+            f"the records cannot be compared: {cause} (is each a complete run or evaluation?)"
+        ) from None
+    table = [
+        {"label": r.label, "path": str(r.path), **{metric: values[k] for metric, values in rows}}
+        for k, r in enumerate(records)
+    ]
     try:
         import pandas as pd
     except ImportError:
@@ -248,7 +277,14 @@ def run_study(
         raise InvalidConfig(f"workers must be an integer >= 1, got {workers!r}")
     spec = Study.from_document(study) if isinstance(study, dict) else load_study(Path(study))
     kind = executor or ("process" if workers > 1 else "serial")
-    run(spec, Path(out), executor=kind, workers=workers, ray_address=ray_address, progress=progress or (lambda msg: None))
+    run(
+        spec,
+        Path(out),
+        executor=kind,
+        workers=workers,
+        ray_address=ray_address,
+        progress=progress or (lambda msg: None),
+    )
     return summarize(Path(out))
 
 

@@ -20,4 +20,19 @@ from lccfw.sim.support import (
     support_margins,
 )
 
-__all__ = ["pinocchio_model_info", "CenterOfMassModel", "FallStatus", "FallChecker", "EpisodeFallCheck", "convex_hull", "signed_distance_to_polygon", "support_margin", "support_margins", "CONTACT_DISTANCE", "SOLE_ON_FLOOR_TOL", "SURELY_INSIDE", "SURELY_OUTSIDE_M", "pose_problems"]
+__all__ = [
+    "pinocchio_model_info",
+    "CenterOfMassModel",
+    "FallStatus",
+    "FallChecker",
+    "EpisodeFallCheck",
+    "convex_hull",
+    "signed_distance_to_polygon",
+    "support_margin",
+    "support_margins",
+    "CONTACT_DISTANCE",
+    "SOLE_ON_FLOOR_TOL",
+    "SURELY_INSIDE",
+    "SURELY_OUTSIDE_M",
+    "pose_problems",
+]

@@ -37,4 +37,34 @@ from lccfw.core.config_load import (
 )
 from lccfw.core.robot_toml import ROBOT_TASK_KEYS
 
-__all__ = ["Config", "load_config", "validate_config", "read_toml", "parse_set", "resolve_plugin_options", "dump_config", "config_document", "AGGREGATE_ROW", "BackendSection", "CONDITION_PERTURBATIONS", "ConditionConfig", "ControllerConfig", "ExecutionConfig", "FallConfig", "LearnerSection", "MAX_CONTROL_STEPS", "MAX_DEFAULT_WORKERS", "MAX_DURATION_S", "MAX_ITERATIONS", "NOMINAL_CONDITION", "PluginSection", "ProtocolConfig", "ROBOT_TASK_KEYS", "STAGE1_ITERATIONS", "STAGE2_ITERATIONS", "TOML_INT_MAX", "TaskConfig", "check_data"]
+__all__ = [
+    "Config",
+    "load_config",
+    "validate_config",
+    "read_toml",
+    "parse_set",
+    "resolve_plugin_options",
+    "dump_config",
+    "config_document",
+    "AGGREGATE_ROW",
+    "BackendSection",
+    "CONDITION_PERTURBATIONS",
+    "ConditionConfig",
+    "ControllerConfig",
+    "ExecutionConfig",
+    "FallConfig",
+    "LearnerSection",
+    "MAX_CONTROL_STEPS",
+    "MAX_DEFAULT_WORKERS",
+    "MAX_DURATION_S",
+    "MAX_ITERATIONS",
+    "NOMINAL_CONDITION",
+    "PluginSection",
+    "ProtocolConfig",
+    "ROBOT_TASK_KEYS",
+    "STAGE1_ITERATIONS",
+    "STAGE2_ITERATIONS",
+    "TOML_INT_MAX",
+    "TaskConfig",
+    "check_data",
+]

@@ -18,4 +18,18 @@ from lccfw.core.exceptions import (
     did_you_mean,
 )
 
-__all__ = ["LccfwError", "UnknownPluginError", "SkippedPluginError", "DuplicatePluginError", "PluginImportError", "InvalidConfig", "RunDirectoryError", "SimulationError", "ShapeError", "ExecutionError", "CheckpointError", "RenderError", "did_you_mean"]
+__all__ = [
+    "LccfwError",
+    "UnknownPluginError",
+    "SkippedPluginError",
+    "DuplicatePluginError",
+    "PluginImportError",
+    "InvalidConfig",
+    "RunDirectoryError",
+    "SimulationError",
+    "ShapeError",
+    "ExecutionError",
+    "CheckpointError",
+    "RenderError",
+    "did_you_mean",
+]

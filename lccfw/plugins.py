@@ -13,4 +13,13 @@ from lccfw.core.plugins import (
     reset,
 )
 
-__all__ = ["BUILTIN_PLUGINS", "ENTRY_POINT_GROUP", "PluginManager", "hookimpl", "get_plugin_manager", "get_registry", "reset", "AUTOLOAD_ENV"]
+__all__ = [
+    "BUILTIN_PLUGINS",
+    "ENTRY_POINT_GROUP",
+    "PluginManager",
+    "hookimpl",
+    "get_plugin_manager",
+    "get_registry",
+    "reset",
+    "AUTOLOAD_ENV",
+]

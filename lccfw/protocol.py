@@ -8,4 +8,20 @@ from lccfw.learning.evaluator import Evaluator
 from lccfw.learning.experiment import IDENTITY_QUAT, Experiment, evaluator_from_config, families_by_role, layer_role
 from lccfw.learning.runner import ProgressFn, ProtocolResult, ProtocolRunner, StagePlan, StageProgress, run_protocol
 
-__all__ = ["Experiment", "EpisodeSpec", "Evaluation", "Evaluator", "evaluator_from_config", "families_by_role", "layer_role", "StagePlan", "StageResult", "ProtocolResult", "ProtocolRunner", "StageProgress", "run_protocol", "IDENTITY_QUAT", "ProgressFn"]
+__all__ = [
+    "Experiment",
+    "EpisodeSpec",
+    "Evaluation",
+    "Evaluator",
+    "evaluator_from_config",
+    "families_by_role",
+    "layer_role",
+    "StagePlan",
+    "StageResult",
+    "ProtocolResult",
+    "ProtocolRunner",
+    "StageProgress",
+    "run_protocol",
+    "IDENTITY_QUAT",
+    "ProgressFn",
+]

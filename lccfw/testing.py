@@ -71,7 +71,14 @@ def standing_context(n: int, robot: str = "humanoid25") -> LayerContext:
 def standing_observation(context: LayerContext) -> Observation:
     """The robot of ``context`` standing still in its standing pose."""
     d = context.description
-    return Observation(0.0, d.standing_q(), np.zeros(len(d.joints)), d.standing_base_position.copy(), np.array([0.0, 0.0, 0.0, 1.0]), frozenset(d.feet))
+    return Observation(
+        0.0,
+        d.standing_q(),
+        np.zeros(len(d.joints)),
+        d.standing_base_position.copy(),
+        np.array([0.0, 0.0, 0.0, 1.0]),
+        frozenset(d.feet),
+    )
 
 
 def _fail(cls: type, message: str) -> None:
@@ -116,20 +123,32 @@ def _expect_shape_error(cls: type, what: str, fn: Callable[[], Any]) -> None:
 
 
 def _check_options(cls: type, base: type, options: Any) -> Any:
-    _expect(cls, isinstance(cls.Options, type) and issubclass(cls.Options, base), f"Options must subclass {base.__module__}.{base.__name__}")
+    _expect(
+        cls,
+        isinstance(cls.Options, type) and issubclass(cls.Options, base),
+        f"Options must subclass {base.__module__}.{base.__name__}",
+    )
     if options is None:
         try:
             options = cls.Options()
         except Exception as exc:  # noqa: BLE001
             _fail(cls, f"every option needs a default (Options() raised {type(exc).__name__}: {exc})")
-    _expect(cls, isinstance(options, cls.Options), f"options must be an instance of {cls.__name__}.Options, got {type(options).__name__}")
+    _expect(
+        cls,
+        isinstance(options, cls.Options),
+        f"options must be an instance of {cls.__name__}.Options, got {type(options).__name__}",
+    )
     dumped = options.model_dump(mode="json", exclude_none=True)  # as config.toml is written
     try:
         loaded = tomllib.loads(tomli_w.dumps({"options": dumped}))["options"]
         same = cls.Options.model_validate(loaded) == options
     except Exception as exc:  # noqa: BLE001
         _fail(cls, f"options do not survive the config.toml round trip ({type(exc).__name__}: {exc}): {dumped}")
-    _expect(cls, same, f"options do not survive the config.toml round trip (an option left None needs the default None): {dumped}")
+    _expect(
+        cls,
+        same,
+        f"options do not survive the config.toml round trip (an option left None needs the default None): {dumped}",
+    )
     return options
 
 
@@ -182,7 +201,11 @@ def check_layer(
             deliberately starts elsewhere (the run's baseline then is not W = I).
     """
     _expect(cls, isinstance(cls, type) and issubclass(cls, Layer), "must subclass lccfw.Layer")
-    _expect(cls, isinstance(cls.family, str) and bool(cls.family), "must set the class attribute family (its registered name)")
+    _expect(
+        cls,
+        isinstance(cls.family, str) and bool(cls.family),
+        "must set the class attribute family (its registered name)",
+    )
     _expect(cls, cls.role in ROLES, f"role must be one of {', '.join(ROLES)}, got {cls.role!r}")
     options = _check_options(cls, LayerOptions, options)
     rng = np.random.default_rng(seed)
@@ -202,30 +225,66 @@ def check_layer(
     _expect_shape_error(cls, f"{cls.__name__}(0)", lambda: cls(0, options))
     layer = make(n)
     params = layer.params
-    _expect(cls, isinstance(params, np.ndarray) and params.dtype == np.float64 and params.ndim == 1, f"params must be a flat float64 array, got {getattr(params, 'dtype', type(params))} of shape {np.shape(params)}")
+    _expect(
+        cls,
+        isinstance(params, np.ndarray) and params.dtype == np.float64 and params.ndim == 1,
+        f"params must be a flat float64 array, got {getattr(params, 'dtype', type(params))} of shape {np.shape(params)}",
+    )
     p0 = params.copy()
-    _expect(cls, p0.size > 0 and layer.n_params == p0.size, f"n_params ({layer.n_params}) must equal params.size ({p0.size}) and be > 0")
+    _expect(
+        cls,
+        p0.size > 0 and layer.n_params == p0.size,
+        f"n_params ({layer.n_params}) must equal params.size ({p0.size}) and be > 0",
+    )
     _expect(cls, np.all(np.isfinite(p0)), f"initial params must be finite, got {p0.tolist()}")
-    _expect(cls, np.array_equal(make(n).params, p0), f"initial params differ between two instances (they must be deterministic): first {_show(p0)}, second {_show(make(n).params)}")
+    _expect(
+        cls,
+        np.array_equal(make(n).params, p0),
+        f"initial params differ between two instances (they must be deterministic): first {_show(p0)}, second {_show(make(n).params)}",
+    )
     lower, upper = (np.asarray(b, dtype=float) for b in layer.bounds())
-    _expect(cls, lower.shape == p0.shape and upper.shape == p0.shape, f"bounds() must be two arrays of shape {p0.shape}, got {lower.shape} and {upper.shape}")
-    _expect(cls, bool(np.all(lower <= p0) and np.all(p0 <= upper)), f"initial params must lie inside bounds(): params {_show(p0)}, lower {_show(lower)}, upper {_show(upper)}")
+    _expect(
+        cls,
+        lower.shape == p0.shape and upper.shape == p0.shape,
+        f"bounds() must be two arrays of shape {p0.shape}, got {lower.shape} and {upper.shape}",
+    )
+    _expect(
+        cls,
+        bool(np.all(lower <= p0) and np.all(p0 <= upper)),
+        f"initial params must lie inside bounds(): params {_show(p0)}, lower {_show(lower)}, upper {_show(upper)}",
+    )
 
     # parameters: round trip, copy, shape errors, views
     x = _sample_params(layer, rng)
     given = x.copy()
     layer.set_params(given)
-    _expect(cls, np.array_equal(layer.params, x), f"set_params(x) then params does not give x back exactly: x {_show(x)}, got {_show(layer.params)}")
+    _expect(
+        cls,
+        np.array_equal(layer.params, x),
+        f"set_params(x) then params does not give x back exactly: x {_show(x)}, got {_show(layer.params)}",
+    )
     given[:] = 12345.0
-    _expect(cls, np.array_equal(layer.params, x), "set_params must copy its input (changing the array afterwards changed the layer)")
+    _expect(
+        cls,
+        np.array_equal(layer.params, x),
+        "set_params must copy its input (changing the array afterwards changed the layer)",
+    )
     _expect_shape_error(cls, f"set_params of {p0.size + 1} values", lambda: layer.set_params(np.zeros(p0.size + 1)))
     _expect_shape_error(cls, f"set_params of shape (1, {p0.size})", lambda: layer.set_params(np.zeros((1, p0.size))))
     views = layer.views()
     _expect(cls, isinstance(views, dict) and bool(views), "views() must return a non-empty dict of name -> array")
     for name, view in views.items():
-        _expect(cls, isinstance(view, np.ndarray) and np.shares_memory(view, layer.params), f"view '{name}' must be a view into params (writing it must write the parameters)")
+        _expect(
+            cls,
+            isinstance(view, np.ndarray) and np.shares_memory(view, layer.params),
+            f"view '{name}' must be a view into params (writing it must write the parameters)",
+        )
     described = layer.describe()
-    _expect(cls, set(described) == set(views), f"describe() keys {sorted(described)} differ from views() keys {sorted(views)}")
+    _expect(
+        cls,
+        set(described) == set(views),
+        f"describe() keys {sorted(described)} differ from views() keys {sorted(views)}",
+    )
     try:
         json.dumps(described)
     except TypeError as exc:
@@ -241,19 +300,38 @@ def check_layer(
     _expect(cls, first.shape == (len(inputs), n), f"each call must return shape ({n},), got {first.shape[1:]}")
     if not np.all(np.isfinite(first)):
         k = int(np.flatnonzero(~np.isfinite(first).all(axis=1))[0])
-        _fail(cls, f"outputs must be finite for finite inputs: at call {k} with params {_show(x)}, input {_show(inputs[k])}, got {_show(first[k])}")
+        _fail(
+            cls,
+            f"outputs must be finite for finite inputs: at call {k} with params {_show(x)}, input {_show(inputs[k])}, got {_show(first[k])}",
+        )
     again = _run_layer(layer, inputs, obs)
-    _expect(cls, np.array_equal(again, first), f"the same inputs after reset() gave other outputs (state carried over, or randomness), params {_show(x)}: {_mismatch(inputs, first, again)}")
+    _expect(
+        cls,
+        np.array_equal(again, first),
+        f"the same inputs after reset() gave other outputs (state carried over, or randomness), params {_show(x)}: {_mismatch(inputs, first, again)}",
+    )
     twin = make(n)
     twin.set_params(x)
     second = _run_layer(twin, inputs, obs)
-    _expect(cls, np.array_equal(second, first), f"a second instance with the same parameters {_show(x)} gave other outputs: {_mismatch(inputs, first, second)}")
+    _expect(
+        cls,
+        np.array_equal(second, first),
+        f"a second instance with the same parameters {_show(x)} gave other outputs: {_mismatch(inputs, first, second)}",
+    )
 
     if cls.role == "layer1":
         one = make(1, None if context is None else LayerContext(context.description, context.joints[:1]))
-        _expect(cls, np.array_equal(p0, np.tile(one.params, n)), f"a layer-1 family's initial params for n={n} must be n copies of those for n=1 (joint-major, separable): expected {_show(np.tile(one.params, n))}, got {_show(p0)}")
+        _expect(
+            cls,
+            np.array_equal(p0, np.tile(one.params, n)),
+            f"a layer-1 family's initial params for n={n} must be n copies of those for n=1 (joint-major, separable): expected {_show(np.tile(one.params, n))}, got {_show(p0)}",
+        )
         lo1, up1 = one.bounds()
-        _expect(cls, np.array_equal(lower, np.tile(lo1, n)) and np.array_equal(upper, np.tile(up1, n)), "a layer-1 family's bounds must be separable per joint like its params")
+        _expect(
+            cls,
+            np.array_equal(lower, np.tile(lo1, n)) and np.array_equal(upper, np.tile(up1, n)),
+            "a layer-1 family's bounds must be separable per joint like its params",
+        )
         k = one.n_params
         for j in range(n):
             single = make(1, None if context is None else LayerContext(context.description, (context.joints[j],)))
@@ -269,7 +347,11 @@ def check_layer(
     elif expect_identity:
         start = make(n)
         out = _run_layer(start, inputs, obs)
-        _expect(cls, np.array_equal(out, inputs), f"a layer-2 family's initial parameters must give v = u exactly (the direct solution W = I): {_mismatch(inputs, inputs, out)}; pass expect_identity=False for a family that starts elsewhere on purpose")
+        _expect(
+            cls,
+            np.array_equal(out, inputs),
+            f"a layer-2 family's initial parameters must give v = u exactly (the direct solution W = I): {_mismatch(inputs, inputs, out)}; pass expect_identity=False for a family that starts elsewhere on purpose",
+        )
 
 
 def _quadratic(target: np.ndarray) -> Callable[[np.ndarray], float]:
@@ -277,7 +359,15 @@ def _quadratic(target: np.ndarray) -> Callable[[np.ndarray], float]:
     return lambda x: float(np.sum(scale * (x - target) ** 2))
 
 
-def _run_learner(cls: type[Learner], options: LearnerOptions, x0: np.ndarray, seed: int, iterations: int, cost: Callable[[np.ndarray], float], bounds=None) -> tuple[list[tuple[str, np.ndarray]], Learner]:
+def _run_learner(
+    cls: type[Learner],
+    options: LearnerOptions,
+    x0: np.ndarray,
+    seed: int,
+    iterations: int,
+    cost: Callable[[np.ndarray], float],
+    bounds=None,
+) -> tuple[list[tuple[str, np.ndarray]], Learner]:
     learner = cls(x0.copy(), options=options, rng=np.random.default_rng(seed), bounds=bounds)
     asked = []
     for _ in range(iterations):
@@ -316,28 +406,52 @@ def check_learner(
             the class says ``deterministic = True``. False skips that check; True forces it.
     """
     _expect(cls, isinstance(cls, type) and issubclass(cls, Learner), "must subclass lccfw.Learner")
-    _expect(cls, isinstance(cls.name, str) and bool(cls.name), "must set the class attribute name (its registered name)")
+    _expect(
+        cls, isinstance(cls.name, str) and bool(cls.name), "must set the class attribute name (its registered name)"
+    )
     options = _check_options(cls, LearnerOptions, options)
     x0 = np.linspace(0.5, 0.1, dim)
     target = x0 + np.linspace(0.3, -0.2, dim)
     cost = _quadratic(target)
 
     learner = cls(x0.copy(), options=options, rng=np.random.default_rng(seed))
-    _expect(cls, np.array_equal(learner.x, x0) and learner.iteration == 0 and learner.best_cost == np.inf, "a new learner must start at x0, iteration 0, best_cost inf")
+    _expect(
+        cls,
+        np.array_equal(learner.x, x0) and learner.iteration == 0 and learner.best_cost == np.inf,
+        "a new learner must start at x0, iteration 0, best_cost inf",
+    )
     candidates = learner.ask()
-    _expect(cls, isinstance(candidates, list) and bool(candidates), f"ask() must return a non-empty list, got {candidates!r}")
+    _expect(
+        cls,
+        isinstance(candidates, list) and bool(candidates),
+        f"ask() must return a non-empty list, got {candidates!r}",
+    )
     for c in candidates:
         _expect(cls, isinstance(c, Candidate), f"ask() must return lccfw.Candidate items, got {type(c).__name__}")
-        _expect(cls, isinstance(c.x, np.ndarray) and c.x.dtype == np.float64 and c.x.shape == (dim,), f"a candidate's x must be float64 of shape ({dim},), got {getattr(c.x, 'dtype', type(c.x))} {np.shape(c.x)}")
+        _expect(
+            cls,
+            isinstance(c.x, np.ndarray) and c.x.dtype == np.float64 and c.x.shape == (dim,),
+            f"a candidate's x must be float64 of shape ({dim},), got {getattr(c.x, 'dtype', type(c.x))} {np.shape(c.x)}",
+        )
         _expect(cls, bool(np.all(np.isfinite(c.x))), f"a candidate's x must be finite, got {c.x.tolist()}")
-        _expect(cls, isinstance(c.role, str) and bool(c.role), f"a candidate needs a role (e.g. 'current'), got {c.role!r}")
+        _expect(
+            cls, isinstance(c.role, str) and bool(c.role), f"a candidate needs a role (e.g. 'current'), got {c.role!r}"
+        )
     x_before = learner.x.copy()
     for c in candidates:
         c.x[...] += 1000.0  # a caller may scribble on what it was given
-    _expect(cls, np.array_equal(learner.x, x_before), "ask() must return copies: changing a candidate's x changed the learner's x")
+    _expect(
+        cls,
+        np.array_equal(learner.x, x_before),
+        "ask() must return copies: changing a candidate's x changed the learner's x",
+    )
     for c in candidates:
         c.x[...] -= 1000.0
-    _expect_shape_error(cls, f"tell() with {len(candidates) + 1} costs for {len(candidates)} candidates", lambda: learner.tell(candidates, [0.0] * (len(candidates) + 1)))
+    _expect_shape_error(
+        cls,
+        f"tell() with {len(candidates) + 1} costs for {len(candidates)} candidates",
+        lambda: learner.tell(candidates, [0.0] * (len(candidates) + 1)),
+    )
 
     # iterations, best tracking
     learner = cls(x0.copy(), options=options, rng=np.random.default_rng(seed))
@@ -347,11 +461,27 @@ def check_learner(
         costs = [cost(c.x) for c in candidates]
         told.extend((f, c.x.copy()) for f, c in zip(costs, candidates))
         learner.tell(candidates, costs)
-        _expect(cls, learner.iteration == it + 1, f"iteration must count tell() calls: expected {it + 1}, got {learner.iteration}")
+        _expect(
+            cls,
+            learner.iteration == it + 1,
+            f"iteration must count tell() calls: expected {it + 1}, got {learner.iteration}",
+        )
         best = min(told, key=lambda t: t[0])
-        _expect(cls, learner.best_cost == best[0] and np.array_equal(learner.best_x, best[1]), f"best_cost / best_x must be the lowest cost told so far and its candidate: after iteration {it + 1} expected {best[0]!r} at {_show(best[1])}, got {learner.best_cost!r} at {_show(learner.best_x)}")
-        _expect(cls, isinstance(learner.x, np.ndarray) and learner.x.shape == (dim,) and bool(np.all(np.isfinite(learner.x))), "x must stay a finite vector of the start's shape")
-    _expect(cls, learner.best_cost < cost(x0), f"after {iterations} iterations on the quadratic sum(linspace(1, 3, {dim}) * (x - {_show(target)})**2) from x0 {_show(x0)}, the best cost must be below the start's: expected < {cost(x0)!r}, got {learner.best_cost!r} at {_show(learner.best_x)}")
+        _expect(
+            cls,
+            learner.best_cost == best[0] and np.array_equal(learner.best_x, best[1]),
+            f"best_cost / best_x must be the lowest cost told so far and its candidate: after iteration {it + 1} expected {best[0]!r} at {_show(best[1])}, got {learner.best_cost!r} at {_show(learner.best_x)}",
+        )
+        _expect(
+            cls,
+            isinstance(learner.x, np.ndarray) and learner.x.shape == (dim,) and bool(np.all(np.isfinite(learner.x))),
+            "x must stay a finite vector of the start's shape",
+        )
+    _expect(
+        cls,
+        learner.best_cost < cost(x0),
+        f"after {iterations} iterations on the quadratic sum(linspace(1, 3, {dim}) * (x - {_show(target)})**2) from x0 {_show(x0)}, the best cost must be below the start's: expected < {cost(x0)!r}, got {learner.best_cost!r} at {_show(learner.best_x)}",
+    )
 
     # determinism: only the generator passed in
     np.random.seed(1)
@@ -360,18 +490,30 @@ def check_learner(
     np.random.seed(2)
     random.seed(2)
     again, b = _run_learner(cls, options, x0, seed, iterations, cost)
-    same = len(first) == len(again) and all(r1 == r2 and np.array_equal(x1, x2) for (r1, x1), (r2, x2) in zip(first, again))
+    same = len(first) == len(again) and all(
+        r1 == r2 and np.array_equal(x1, x2) for (r1, x1), (r2, x2) in zip(first, again)
+    )
     if not (same and np.array_equal(a.x, b.x)):
-        k = next((i for i, ((r1, x1), (r2, x2)) in enumerate(zip(first, again)) if r1 != r2 or not np.array_equal(x1, x2)), min(len(first), len(again)))
+        k = next(
+            (i for i, ((r1, x1), (r2, x2)) in enumerate(zip(first, again)) if r1 != r2 or not np.array_equal(x1, x2)),
+            min(len(first), len(again)),
+        )
         where = (
             f"candidate {k} (seed {seed}, x0 {_show(x0)}): expected {first[k][0]!r} {_show(first[k][1])}, got {again[k][0]!r} {_show(again[k][1])}"
             if k < min(len(first), len(again))
             else f"{len(first)} candidates, then {len(again)}; final x expected {_show(a.x)}, got {_show(b.x)}"
         )
-        _fail(cls, f"the same seed gave other candidates (randomness must come only from the rng passed in, not numpy.random or random): {where}")
+        _fail(
+            cls,
+            f"the same seed gave other candidates (randomness must come only from the rng passed in, not numpy.random or random): {where}",
+        )
     if stochastic if stochastic is not None else not cls.deterministic:
         other, _ = _run_learner(cls, options, x0, seed + 1, iterations, cost)
-        _expect(cls, any(not np.array_equal(x1, x2) for (_, x1), (_, x2) in zip(first, other)), "another seed gave the same candidates (is the rng used?)")
+        _expect(
+            cls,
+            any(not np.array_equal(x1, x2) for (_, x1), (_, x2) in zip(first, other)),
+            "another seed gave the same candidates (is the rng used?)",
+        )
 
     # checkpoints save the learner's state_dict() after every iteration, as data: a fresh learner
     # (another seed) that loads it must go on exactly the same
@@ -383,12 +525,26 @@ def check_learner(
     far = _quadratic(x0 + 10.0)
     asked, bounded = _run_learner(cls, options, x0, seed, iterations, far, bounds=(lower, upper))
     for role, x in asked:
-        _expect(cls, bool(np.all(x >= lower) and np.all(x <= upper)), f"a '{role}' candidate {x.tolist()} left the bounds [{lower.tolist()}, {upper.tolist()}] (x0 {x0.tolist()}, optimum at x0 + 10)")
-    _expect(cls, bool(np.all(bounded.x >= lower) and np.all(bounded.x <= upper)), f"x left the bounds: x {bounded.x.tolist()}, bounds [{lower.tolist()}, {upper.tolist()}]")
-    _expect_shape_error(cls, "a start outside the bounds", lambda: cls(x0 + 1.0, options=options, rng=np.random.default_rng(seed), bounds=(lower, upper)))
+        _expect(
+            cls,
+            bool(np.all(x >= lower) and np.all(x <= upper)),
+            f"a '{role}' candidate {x.tolist()} left the bounds [{lower.tolist()}, {upper.tolist()}] (x0 {x0.tolist()}, optimum at x0 + 10)",
+        )
+    _expect(
+        cls,
+        bool(np.all(bounded.x >= lower) and np.all(bounded.x <= upper)),
+        f"x left the bounds: x {bounded.x.tolist()}, bounds [{lower.tolist()}, {upper.tolist()}]",
+    )
+    _expect_shape_error(
+        cls,
+        "a start outside the bounds",
+        lambda: cls(x0 + 1.0, options=options, rng=np.random.default_rng(seed), bounds=(lower, upper)),
+    )
 
 
-def _check_learner_state(cls: type, options: Any, a: Learner, x0: np.ndarray, seed: int, cost: Callable[[np.ndarray], float]) -> None:
+def _check_learner_state(
+    cls: type, options: Any, a: Learner, x0: np.ndarray, seed: int, cost: Callable[[np.ndarray], float]
+) -> None:
     try:
         state = a.state_dict()
     except Exception as exc:  # noqa: BLE001
@@ -403,16 +559,32 @@ def _check_learner_state(cls: type, options: Any, a: Learner, x0: np.ndarray, se
     for v in state.values():
         if isinstance(v, np.ndarray) and v.dtype.kind == "f":
             v[...] += 1000.0  # a caller may scribble on what it was given
-    _expect(cls, np.array_equal(a.x, before["x"]) if "x" in before else True, "state_dict() must return copies: changing its x changed the learner's x")
+    _expect(
+        cls,
+        np.array_equal(a.x, before["x"]) if "x" in before else True,
+        "state_dict() must return copies: changing its x changed the learner's x",
+    )
     copy = cls(x0.copy(), options=options, rng=np.random.default_rng(seed + 1000))
     try:
         copy.load_state_dict(restored)
     except Exception as exc:  # noqa: BLE001
         _fail(cls, f"load_state_dict(state_dict()) raised {type(exc).__name__}: {exc}")
-    _expect(cls, copy.iteration == a.iteration and copy.best_cost == a.best_cost and np.array_equal(copy.x, a.x), f"a learner loaded with load_state_dict() must have the original's x, iteration and best_cost: expected {_show(a.x)}, {a.iteration}, {a.best_cost!r}, got {_show(copy.x)}, {copy.iteration}, {copy.best_cost!r}")
+    _expect(
+        cls,
+        copy.iteration == a.iteration and copy.best_cost == a.best_cost and np.array_equal(copy.x, a.x),
+        f"a learner loaded with load_state_dict() must have the original's x, iteration and best_cost: expected {_show(a.x)}, {a.iteration}, {a.best_cost!r}, got {_show(copy.x)}, {copy.iteration}, {copy.best_cost!r}",
+    )
     for _ in range(3):
         ca, cb = a.ask(), copy.ask()
-        _expect(cls, len(ca) == len(cb) and all(np.array_equal(x.x, y.x) for x, y in zip(ca, cb)), f"a learner restored with load_state_dict(state_dict()) asked for other candidates than the original: expected {[_show(c.x) for c in ca]}, got {[_show(c.x) for c in cb]}")
+        _expect(
+            cls,
+            len(ca) == len(cb) and all(np.array_equal(x.x, y.x) for x, y in zip(ca, cb)),
+            f"a learner restored with load_state_dict(state_dict()) asked for other candidates than the original: expected {[_show(c.x) for c in ca]}, got {[_show(c.x) for c in cb]}",
+        )
         a.tell(ca, [cost(c.x) for c in ca])
         copy.tell(cb, [cost(c.x) for c in cb])
-    _expect(cls, np.array_equal(a.x, copy.x) and np.array_equal(a.best_x, copy.best_x), f"a learner restored with load_state_dict(state_dict()) ended elsewhere than the original: expected x {_show(a.x)}, got {_show(copy.x)}")
+    _expect(
+        cls,
+        np.array_equal(a.x, copy.x) and np.array_equal(a.best_x, copy.best_x),
+        f"a learner restored with load_state_dict(state_dict()) ended elsewhere than the original: expected x {_show(a.x)}, got {_show(copy.x)}",
+    )

@@ -69,7 +69,12 @@ def claimed_output(line, **placeholders):
 
 def suspended(description, height=0.1):
     """The standing pose with the base welded ``height`` [m] above standing (stage-1 hip/knee)."""
-    return InitialState(description.standing_base_position + [0, 0, height], np.array([0, 0, 0, 1.0]), description.standing_q(), fixed_base=True)
+    return InitialState(
+        description.standing_base_position + [0, 0, height],
+        np.array([0, 0, 0, 1.0]),
+        description.standing_q(),
+        fixed_base=True,
+    )
 
 
 def drive(robot, start, joints, commands):
@@ -152,7 +157,18 @@ def pip_install_target(sources, target):
         shutil.copytree(src, copy, ignore=shutil.ignore_patterns("build", "*.egg-info", "__pycache__", ".pytest_cache"))
         copies.append(str(copy))
     proc = subprocess.run(
-        [sys.executable, "-m", "pip", "install", "--quiet", "--no-deps", "--disable-pip-version-check", "--target", str(target), *copies],
+        [
+            sys.executable,
+            "-m",
+            "pip",
+            "install",
+            "--quiet",
+            "--no-deps",
+            "--disable-pip-version-check",
+            "--target",
+            str(target),
+            *copies,
+        ],
         capture_output=True,
         text=True,
         timeout=600,
@@ -168,7 +184,14 @@ def with_plugins(site):
 
 
 def lccfw(site, *args, cwd=None):
-    return subprocess.run([sys.executable, "-m", "lccfw", *args], capture_output=True, text=True, env=with_plugins(site), cwd=cwd, timeout=600)
+    return subprocess.run(
+        [sys.executable, "-m", "lccfw", *args],
+        capture_output=True,
+        text=True,
+        env=with_plugins(site),
+        cwd=cwd,
+        timeout=600,
+    )
 
 
 def episode_digest(result):
@@ -238,7 +261,7 @@ def tiny_robot(folder, urdf=None, task=None, contact=None, **toml):
     meta = {"base_link": '"base"', "feet": '["foot"]', "base_position": "[0.0, 0.0, 0.27]", **toml}
     (folder / "robot.toml").write_text(
         f'name = "tiny"\nurdf = "tiny.urdf"\nbase_link = {meta["base_link"]}\nfeet = {meta["feet"]}\n'
-        f'[sole]\ncenter = [0.02, 0.0, -0.02]\nhalf_extents = [0.05, 0.03]\n[standing]\nbase_position = {meta["base_position"]}\n'
+        f"[sole]\ncenter = [0.02, 0.0, -0.02]\nhalf_extents = [0.05, 0.03]\n[standing]\nbase_position = {meta['base_position']}\n"
         + (f"[contact]\n{contact}\n" if contact else "")
         + (f"[task]\n{task}\n" if task else "")
     )

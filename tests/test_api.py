@@ -18,7 +18,9 @@ def run(tmp_path_factory):
     """A MuJoCo run learned through the API, 1 iteration per stage, 1.6 s episodes."""
     out = tmp_path_factory.mktemp("api") / "run"
     messages = []
-    record = lccfw.learn(backend="mujoco", iterations=1, overrides=["task.duration=1.6"], out=out, progress=messages.append)
+    record = lccfw.learn(
+        backend="mujoco", iterations=1, overrides=["task.duration=1.6"], out=out, progress=messages.append
+    )
     assert messages and any("stage 2" in m for m in messages)
     return record
 
@@ -26,7 +28,13 @@ def run(tmp_path_factory):
 def test_learn_writes_a_run_directory_and_returns_its_record(run):
     assert isinstance(run, lccfw.RunRecord)
     assert sorted(p.name for p in run.path.iterdir()) == [
-        "back_before_after.png", "config.toml", "cost_per_iteration.png", "history.csv", "result.json", "stage1_joints.png", "trajectory.npz",
+        "back_before_after.png",
+        "config.toml",
+        "cost_per_iteration.png",
+        "history.csv",
+        "result.json",
+        "stage1_joints.png",
+        "trajectory.npz",
     ]
     assert run.backend == "mujoco" and run.config.task.duration == 1.6 and run.config.protocol.iterations == 1
     assert run.result["kind"] == "run" and isinstance(run.success, bool)
@@ -68,15 +76,22 @@ def test_evaluate_with_overrides_and_write(run):
 
 
 def test_the_api_reports_bad_input_in_one_line(run, tmp_path):
-    with pytest.raises(RunDirectoryError, match=rf"^'{re.escape(str(tmp_path))}' has no result.json: it is not a finished run$"):
+    with pytest.raises(
+        RunDirectoryError, match=rf"^'{re.escape(str(tmp_path))}' has no result.json: it is not a finished run$"
+    ):
         lccfw.load_run(tmp_path)
-    with pytest.raises(UnknownPluginError, match=r"'mujoko' is not a registered backend \(registered: mujoco, pybullet\)\. Did you mean 'mujoco'\?"):
+    with pytest.raises(
+        UnknownPluginError,
+        match=r"'mujoko' is not a registered backend \(registered: mujoco, pybullet\)\. Did you mean 'mujoco'\?",
+    ):
         run.evaluate("mujoko")
     with pytest.raises(InvalidConfig, match=r"task.duration"):
         run.evaluate(overrides=["task.duration=-1"])
     with pytest.raises(InvalidConfig, match=r"^workers must be an integer >= 1, got 0$"):
         lccfw.learn(workers=0)
-    with pytest.raises(InvalidConfig, match=r"^compare\(\) takes a non-empty list of run or evaluation directories, got "):
+    with pytest.raises(
+        InvalidConfig, match=r"^compare\(\) takes a non-empty list of run or evaluation directories, got "
+    ):
         lccfw.compare(str(run.path))
     if (run.path / "evaluations" / "mujoco").exists():
         with pytest.raises(RunDirectoryError, match="is an evaluation record, not a run"):
@@ -104,7 +119,9 @@ def test_lccfw_compare_stays_the_function_after_the_cli_and_modules_are_imported
     import lccfw.api
     import lccfw.cli.compare  # noqa: F401
 
-    assert lccfw.compare is lccfw.api.compare and lccfw.learn is lccfw.api.learn and lccfw.load_run is lccfw.api.load_run
+    assert (
+        lccfw.compare is lccfw.api.compare and lccfw.learn is lccfw.api.learn and lccfw.load_run is lccfw.api.load_run
+    )
 
 
 def test_every_public_name_has_a_docstring():

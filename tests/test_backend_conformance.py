@@ -56,7 +56,9 @@ def test_pinocchio_com_from_the_observation_equals_the_engine_link_coms(robot, d
     obs = robot.reset(InitialState(np.array([0.1, -0.2, 0.6]), quat, q), velocity_joints=[])
     names, masses, coms = robot.link_world_coms()
     model = CenterOfMassModel(description, robot.joint_names)
-    np.testing.assert_allclose(model.com(obs.base_position, obs.base_quat_xyzw, obs.q), masses @ coms / masses.sum(), atol=1e-7)
+    np.testing.assert_allclose(
+        model.com(obs.base_position, obs.base_quat_xyzw, obs.q), masses @ coms / masses.sum(), atol=1e-7
+    )
     assert masses.sum() == pytest.approx(model.total_mass, abs=1e-9)
 
 
@@ -118,7 +120,9 @@ def test_apply_rejects_a_command_of_the_wrong_length_or_not_finite(robot, standi
 
 
 def test_unknown_joint_names_the_valid_ones(robot, standing):
-    with pytest.raises(InvalidConfig, match="'left_hip_pich' is not a joint of robot 'humanoid25'.*Did you mean 'left_hip_pitch'"):
+    with pytest.raises(
+        InvalidConfig, match="'left_hip_pich' is not a joint of robot 'humanoid25'.*Did you mean 'left_hip_pitch'"
+    ):
         robot.reset(standing, velocity_joints=["left_hip_pich"])
 
 

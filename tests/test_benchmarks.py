@@ -10,8 +10,21 @@ SUITE = Path(__file__).resolve().parents[1] / "benchmarks" / "suite.py"
 
 def test_the_benchmark_suite_runs_quick_and_prints_one_json_object_per_benchmark():
     proc = subprocess.run(
-        [sys.executable, str(SUITE), "--quick", "--json", "--backends", "mujoco", "pybullet", "--executors", "serial", "process"],
-        capture_output=True, text=True, timeout=600,
+        [
+            sys.executable,
+            str(SUITE),
+            "--quick",
+            "--json",
+            "--backends",
+            "mujoco",
+            "pybullet",
+            "--executors",
+            "serial",
+            "process",
+        ],
+        capture_output=True,
+        text=True,
+        timeout=600,
     )
     assert proc.returncode == 0, proc.stderr
     rows = [json.loads(line) for line in proc.stdout.splitlines()]
@@ -26,7 +39,10 @@ def test_the_benchmark_suite_runs_quick_and_prints_one_json_object_per_benchmark
     # the floor reads what the episode read: the same CoM and contacts at every sample
     assert all(row["same_reads"] and row["queries_ratio"] > 0 for row in rows if row["name"] == "floor")
     assert not any(row["fell"] for row in rows if row["name"] == "stand")
-    assert {(row["executor"], row["workers"]) for row in rows if row["name"] == "executor"} == {("serial", 1), ("process", 1)}
+    assert {(row["executor"], row["workers"]) for row in rows if row["name"] == "executor"} == {
+        ("serial", 1),
+        ("process", 1),
+    }
     assert all(row["same_costs"] for row in rows if row["name"] == "executor")
     assert all(row["evaluations"] > 0 for row in rows if row["name"] == "to_goal")
     # MuJoCo's episode through its compiled loop (numba is a test dependency), then through the
@@ -38,15 +54,24 @@ def test_the_benchmark_suite_runs_quick_and_prints_one_json_object_per_benchmark
 def test_the_benchmark_suite_table_has_a_line_per_benchmark():
     proc = subprocess.run(
         [sys.executable, str(SUITE), "--quick", "--backends", "mujoco", "--only", "episode", "reset"],
-        capture_output=True, text=True, timeout=300,
+        capture_output=True,
+        text=True,
+        timeout=300,
     )
     assert proc.returncode == 0, proc.stderr
     lines = proc.stdout.splitlines()
     assert [line.split()[0] for line in lines] == ["episode", "episode", "reset"]  # compiled, then plain
-    assert "ratio" in lines[0] and "same_physics=True" in lines[0] and "loop=compiled" in lines[0] and "loop=plain" in lines[1]
+    assert (
+        "ratio" in lines[0]
+        and "same_physics=True" in lines[0]
+        and "loop=compiled" in lines[0]
+        and "loop=plain" in lines[1]
+    )
     plain = subprocess.run(
         [sys.executable, str(SUITE), "--quick", "--plain", "--backends", "mujoco", "--only", "episode"],
-        capture_output=True, text=True, timeout=300,
+        capture_output=True,
+        text=True,
+        timeout=300,
     )
     assert plain.returncode == 0, plain.stderr
     assert [line.split()[0] for line in plain.stdout.splitlines()] == ["episode"] and "loop=plain" in plain.stdout
@@ -56,20 +81,26 @@ def test_the_pybullet_solver_benchmark_prints_the_hold_and_the_transfer_per_iter
     script = SUITE.parent / "pybullet_solver.py"
     proc = subprocess.run(
         [sys.executable, str(script), "--iterations", "30", "150", "--hold-s", "1", "--json"],
-        capture_output=True, text=True, timeout=600,
+        capture_output=True,
+        text=True,
+        timeout=600,
     )
     assert proc.returncode == 0, proc.stderr
     rows = [json.loads(line) for line in proc.stdout.splitlines()]
     assert [row["iterations"] for row in rows] == [30, 150]
     for row in rows:
-        assert {"one_leg_tilt_rad", "one_leg_held_rad", "standing_tilt_rad", "cpu_s", "ratio", "runs", "goal"} <= set(row)
+        assert {"one_leg_tilt_rad", "one_leg_held_rad", "standing_tilt_rad", "cpu_s", "ratio", "runs", "goal"} <= set(
+            row
+        )
     # on one leg the unconverged solver lets the base rock: the reason si needs 150 iterations
     assert rows[0]["one_leg_tilt_rad"] > 0.01 > rows[1]["one_leg_tilt_rad"]
     assert {row["solver"] for row in rows} == {"si"}
     # the default dantzig solver, exact where si converges slowly: a tenth of si's tilt at 150
     proc = subprocess.run(
         [sys.executable, str(script), "--solver", "dantzig", "--iterations", "150", "--hold-s", "1", "--json"],
-        capture_output=True, text=True, timeout=600,
+        capture_output=True,
+        text=True,
+        timeout=600,
     )
     assert proc.returncode == 0, proc.stderr
     (exact,) = [json.loads(line) for line in proc.stdout.splitlines()]
@@ -83,24 +114,52 @@ def test_margin_under_mass_reads_a_runs_final_posture_and_refuses_bad_options(tm
     from lccfw.cli import app
 
     run = tmp_path / "run"
-    res = CliRunner().invoke(app, ["run", "--backend", "mujoco", "--iterations", "1", "--set", "task.duration=0.32", "--workers", "1", "--out", str(run), "--quiet"])
+    res = CliRunner().invoke(
+        app,
+        [
+            "run",
+            "--backend",
+            "mujoco",
+            "--iterations",
+            "1",
+            "--set",
+            "task.duration=0.32",
+            "--workers",
+            "1",
+            "--out",
+            str(run),
+            "--quiet",
+        ],
+    )
     assert res.exit_code == 0, res.output
     script = SUITE.parent / "margin_under_mass.py"
-    proc = subprocess.run([sys.executable, str(script), str(run), "--draws", "200", "--sweep", "back_roll=0.4"], capture_output=True, text=True, timeout=120)
+    proc = subprocess.run(
+        [sys.executable, str(script), str(run), "--draws", "200", "--sweep", "back_roll=0.4"],
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
     assert proc.returncode == 0, proc.stderr
     first, second = proc.stdout.splitlines()
     # 0.32 s from standing: both soles down, the CoM tens of millimetres inside, every draw too
     margin = float(first.split("CoM ")[1].split(" mm")[0])
     assert "inside left_foot+right_foot at T" in first and margin > 10 and "in 100% of 200 draws" in first
     assert second == "  --sweep skipped: at T the feet down are left_foot+right_foot, not the stance foot alone"
-    for bad, message in ((["--sweep", "elbow=1"], "'elbow' is not a joint of humanoid25"), (["--mass", "1.5"], "--mass must be in [0, 1), got 1.5")):
-        proc = subprocess.run([sys.executable, str(script), str(run), *bad], capture_output=True, text=True, timeout=120)
+    for bad, message in (
+        (["--sweep", "elbow=1"], "'elbow' is not a joint of humanoid25"),
+        (["--mass", "1.5"], "--mass must be in [0, 1), got 1.5"),
+    ):
+        proc = subprocess.run(
+            [sys.executable, str(script), str(run), *bad], capture_output=True, text=True, timeout=120
+        )
         assert proc.returncode == 2 and message in proc.stderr, proc.stderr
 
 
 def test_the_goal_posture_benchmark_lifts_mujocos_robot_and_holds_the_posture_with_the_margin_the_docs_state():
     script = SUITE.parent / "goal_posture_hold.py"
-    proc = subprocess.run([sys.executable, str(script), "--backend", "mujoco", "--hold", "1"], capture_output=True, text=True, timeout=300)
+    proc = subprocess.run(
+        [sys.executable, str(script), "--backend", "mujoco", "--hold", "1"], capture_output=True, text=True, timeout=300
+    )
     assert proc.returncode == 0, proc.stderr
     lift, standing = proc.stdout.splitlines()
     # the robot README's row of today's MuJoCo: 1.61 mm of the posture's 2.95, and standing still

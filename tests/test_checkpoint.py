@@ -35,7 +35,11 @@ def _default_sigint():
 
 def start(*args):
     return subprocess.Popen(
-        [sys.executable, "-m", "lccfw", *args], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, preexec_fn=_default_sigint
+        [sys.executable, "-m", "lccfw", *args],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+        preexec_fn=_default_sigint,
     )
 
 
@@ -122,7 +126,9 @@ def test_results_finished_before_a_worker_failure_are_kept_and_reused_on_resume(
     reference = run_protocol(experiment)
     monkeypatch.setenv("LCCFW_TEST_DIE", "identity")  # stage 2's first episode (W = I) kills every worker
     with make_executor(experiment, kind="process", workers=2, factory="helpers:DyingEvaluator") as ex:
-        with pytest.raises(ExecutionError, match=r"stage 2, iteration 0, candidate 0 \(current\)' killed its worker twice") as raised:
+        with pytest.raises(
+            ExecutionError, match=r"stage 2, iteration 0, candidate 0 \(current\)' killed its worker twice"
+        ) as raised:
             run_protocol(experiment, executor=ex, checkpoint=Checkpoint(tmp_path))
     assert doc_quote("docs/running.md", "episode 'stage 2,") in str(raised.value)  # the message docs/running.md quotes
     state = Checkpoint(tmp_path).read_state()
@@ -137,7 +143,9 @@ def test_results_finished_before_a_worker_failure_are_kept_and_reused_on_resume(
 
 @pytest.mark.parametrize("at", [2, 6])
 def test_an_iteration_interrupted_half_way_resumes_with_the_same_candidates(tmp_path, monkeypatch, at):
-    config = load_config(None, ["backend.name=mujoco", "task.duration=0.32", "protocol.iterations=4", "protocol.stage1=false"])
+    config = load_config(
+        None, ["backend.name=mujoco", "task.duration=0.32", "protocol.iterations=4", "protocol.stage1=false"]
+    )
     experiment = Experiment(config)
     reference = run_protocol(experiment)
     monkeypatch.setenv("LCCFW_TEST_INTERRUPT_AT", str(at))  # the perturbed candidate of iteration 0 or 2
@@ -162,10 +170,17 @@ def test_resuming_with_another_config_is_refused(tmp_path):
 
     checkpoint.save_state(RunState(config_hash=experiment.config_hash()))
     other = Experiment(load_config(None, ["backend.name=mujoco", "task.duration=0.32", "protocol.iterations=2"]))
-    with pytest.raises(CheckpointError, match=r"is not the config the run started with \(config hash [0-9a-f]{12}, checkpoint [0-9a-f]{12}\)"):
+    with pytest.raises(
+        CheckpointError,
+        match=r"is not the config the run started with \(config hash [0-9a-f]{12}, checkpoint [0-9a-f]{12}\)",
+    ):
         Checkpoint(tmp_path).load(other.config_hash())
     # the message also says that the resolved defaults count (a newer lccfw's added options do too)
-    newer = Experiment(load_config(None, ["backend.name=mujoco", "task.duration=0.32", "protocol.iterations=1", "backend.cone=elliptic"]))
+    newer = Experiment(
+        load_config(
+            None, ["backend.name=mujoco", "task.duration=0.32", "protocol.iterations=1", "backend.cone=elliptic"]
+        )
+    )
     with pytest.raises(CheckpointError, match=r"resume with the lccfw that started the run$"):
         Checkpoint(tmp_path).load(newer.config_hash())
     # how episodes are executed is not part of the hash: another worker count resumes
@@ -175,7 +190,10 @@ def test_resuming_with_another_config_is_refused(tmp_path):
 
 def test_resume_errors_are_one_line(uninterrupted, tmp_path):
     cases = [
-        (["--resume", str(uninterrupted)], f"Error: --resume '{uninterrupted}' is a finished run (it has result.json); there is nothing to resume"),
+        (
+            ["--resume", str(uninterrupted)],
+            f"Error: --resume '{uninterrupted}' is a finished run (it has result.json); there is nothing to resume",
+        ),
         (["--resume", str(tmp_path)], f"Error: --resume '{tmp_path}' is not a run directory (it has no config.toml)"),
         (
             ["--resume", str(uninterrupted), "--backend", "pybullet", "--seed", "1"],
@@ -185,7 +203,12 @@ def test_resume_errors_are_one_line(uninterrupted, tmp_path):
     ]
     (tmp_path / "old").mkdir()
     (tmp_path / "old" / "config.toml").write_text((uninterrupted / "config.toml").read_text())
-    cases.append((["--resume", str(tmp_path / "old")], f"Error: --resume '{tmp_path / 'old'}' has no checkpoint ({tmp_path / 'old' / 'checkpoint' / 'state.json'} is missing)"))
+    cases.append(
+        (
+            ["--resume", str(tmp_path / "old")],
+            f"Error: --resume '{tmp_path / 'old'}' has no checkpoint ({tmp_path / 'old' / 'checkpoint' / 'state.json'} is missing)",
+        )
+    )
     for args, message in cases:
         proc = lccfw("run", *args)
         assert proc.returncode != 0
@@ -194,7 +217,9 @@ def test_resume_errors_are_one_line(uninterrupted, tmp_path):
 
 def test_the_checkpoint_state_stays_small_and_the_history_is_an_append_only_log(tmp_path):
     """The history is appended, not rewritten, so a save costs the same late in a run as early."""
-    config = load_config(None, ["backend.name=mujoco", "task.duration=0.064", "protocol.iterations=30", "protocol.stage1=false"])
+    config = load_config(
+        None, ["backend.name=mujoco", "task.duration=0.064", "protocol.iterations=30", "protocol.stage1=false"]
+    )
     checkpoint = Checkpoint(tmp_path)
     run_protocol(Experiment(config), checkpoint=checkpoint)
     log = (tmp_path / "checkpoint" / "history.log").stat().st_size

@@ -73,7 +73,7 @@ def test_standing_robot_is_not_fallen_and_a_pushed_one_is(description, pybullet_
             pybullet_robot.push([40.0, 0.0, 0.0], link="torso")
         pybullet_robot.step()
         statuses.append(checker(pybullet_robot.observe()))
-    pushed = statuses[-int(1.0 / 0.032):]
+    pushed = statuses[-int(1.0 / 0.032) :]
     assert all(s.on_ground for s in pushed)
     assert all(s.unsupported for s in pushed)
     assert pushed[-1].com[2] < checker.min_com_height
@@ -112,6 +112,9 @@ def test_signed_distance_matches_a_brute_force_computation_on_random_polygons():
         poly = convex_hull(rng.normal(size=(8, 2)))
         for p in rng.normal(size=(50, 2)) * 2:
             edges = [(poly[i], poly[(i + 1) % len(poly)]) for i in range(len(poly))]
-            dist = min(np.linalg.norm(p - (a + np.clip(np.dot(p - a, b - a) / np.dot(b - a, b - a), 0, 1) * (b - a))) for a, b in edges)
+            dist = min(
+                np.linalg.norm(p - (a + np.clip(np.dot(p - a, b - a) / np.dot(b - a, b - a), 0, 1) * (b - a)))
+                for a, b in edges
+            )
             expected = dist if Path(poly).contains_point(p) else -dist
             assert signed_distance_to_polygon(p, poly) == pytest.approx(expected, abs=1e-12)

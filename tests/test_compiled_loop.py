@@ -44,7 +44,9 @@ def both(ev, spec, x, *, record=True):
     checker = None if spec.fixed_base else ev.fall_checker
     start = ev._starts[spec.fixed_base]
     compiled = run_episode(ev.robot, task, exp.build_controller(spec, x), start, fall_checker=checker, record=record)
-    plain = run_episode(ev.robot, task, exp.build_controller(spec, x), start, fall_checker=checker, record=record, compiled=False)
+    plain = run_episode(
+        ev.robot, task, exp.build_controller(spec, x), start, fall_checker=checker, record=record, compiled=False
+    )
     return compiled, plain
 
 
@@ -113,7 +115,10 @@ def test_the_loops_samples_are_what_observe_reports_after_each_step():
             robot.step()
             observed.append(robot.observe())
         for name in ("q", "dq", "base_position", "base_quat_xyzw"):
-            assert np.array([getattr(o, name) for o in observed]).tobytes() == np.ascontiguousarray(getattr(got, name)).tobytes(), name
+            assert (
+                np.array([getattr(o, name) for o in observed]).tobytes()
+                == np.ascontiguousarray(getattr(got, name)).tobytes()
+            ), name
         assert [o.contacts for o in observed] == got.contacts and [o.time for o in observed] == got.time
         # the norms as the fall check's configuration() computes them, from numpy's dot
         assert got.quat_norms.tolist() == [sqrt(o.base_quat_xyzw.dot(o.base_quat_xyzw)) for o in observed]
@@ -134,7 +139,11 @@ def test_a_step_the_plain_loop_would_fail_reruns_the_episode_there_with_the_same
         status = loop.run(0, ev.experiment.task.n_steps)
         assert 0 <= status < ev.experiment.task.n_steps  # the compiled loop stops at the step and reports it
         compiled, plain = both(ev, spec, x)
-        assert compiled.diverged and compiled.diverged.startswith("a joint moved at") and compiled.diverged == plain.diverged
+        assert (
+            compiled.diverged
+            and compiled.diverged.startswith("a joint moved at")
+            and compiled.diverged == plain.diverged
+        )
         assert episode_digest(compiled) == episode_digest(plain)
         ev.close()
     finally:
@@ -218,13 +227,22 @@ class StepByStepLoop:
         from lccfw.sim.robot import Samples
 
         got = self.observations[a:b]
-        return Samples([o.time for o in got], np.array([o.q for o in got]), np.array([o.dq for o in got]),
-                       np.array([o.base_position for o in got]), np.array([o.base_quat_xyzw for o in got]), [o.contacts for o in got])
+        return Samples(
+            [o.time for o in got],
+            np.array([o.q for o in got]),
+            np.array([o.dq for o in got]),
+            np.array([o.base_position for o in got]),
+            np.array([o.base_quat_xyzw for o in got]),
+            [o.contacts for o in got],
+        )
 
 
 @pytest.mark.parametrize("record", [False, True])
 @pytest.mark.parametrize("end_on_fall", [False, True])
-@pytest.mark.parametrize("case", ["sinks below the floor", "drops through the floor", "unsupported on one foot", "hand down", "diverges", "stands"])
+@pytest.mark.parametrize(
+    "case",
+    ["sinks below the floor", "drops through the floor", "unsupported on one foot", "hand down", "diverges", "stands"],
+)
 def test_the_episode_around_a_block_loop_decides_as_the_plain_loop(description, case, end_on_fall, record):
     from test_episode import Integrator
 
@@ -246,8 +264,12 @@ def test_the_episode_around_a_block_loop_decides_as_the_plain_loop(description, 
             self.loops.append(StepByStepLoop(self, controller, targets, command))
             return self.loops[-1]
 
-    contacts = {"unsupported on one foot": {"right_foot"}, "hand down": {"right_foot", "left_hand"}}.get(case, {"left_foot", "right_foot"})
-    task = Task(("left_hip_pitch",), (1.0,), duration=1.6, control_dt=0.032, fall_penalty_per_s=100.0, end_on_fall=end_on_fall)
+    contacts = {"unsupported on one foot": {"right_foot"}, "hand down": {"right_foot", "left_hand"}}.get(
+        case, {"left_foot", "right_foot"}
+    )
+    task = Task(
+        ("left_hip_pitch",), (1.0,), duration=1.6, control_dt=0.032, fall_penalty_per_s=100.0, end_on_fall=end_on_fall
+    )
     start = InitialState(description.standing_base_position, np.array([0, 0, 0, 1.0]), description.standing_q())
     checker = FallChecker(description)
     results = []
@@ -255,13 +277,23 @@ def test_the_episode_around_a_block_loop_decides_as_the_plain_loop(description, 
         pid = PIDLayer(1)
         pid.set_params([1.0, 0.1, 0.01])
         robot = Blocky(description, fail_after=30 if case == "diverges" else None, contacts=contacts)
-        results.append(run_episode(robot, task, Controller([pid, LinearLayer(1)]), start, fall_checker=checker, record=record, compiled=compiled))
+        results.append(
+            run_episode(
+                robot,
+                task,
+                Controller([pid, LinearLayer(1)]),
+                start,
+                fall_checker=checker,
+                record=record,
+                compiled=compiled,
+            )
+        )
     blocks, plain = results
     assert episode_digest(blocks) == episode_digest(plain)
     chunks = Blocky.loops[0].chunks
     assert chunks[0][0] == 0 and all(a1 == b0 for (_, a1), (b0, _) in zip(chunks, chunks[1:]))
     if end_on_fall:  # chunks of limit (16 samples) steps, doubling
-        assert [b - a for a, b in chunks[:2]] == [16, 32][:len(chunks[:2])]
+        assert [b - a for a, b in chunks[:2]] == [16, 32][: len(chunks[:2])]
     expected = {
         "sinks below the floor": ("fell at its fall height" if end_on_fall else "below the floor"),
         "drops through the floor": "below the floor",
@@ -296,8 +328,16 @@ def test_a_loop_numba_cannot_compile_leaves_the_plain_loop_with_one_warning(monk
         monkeypatch.setattr(_mujoco_compiled, "_reason", None)
         with pytest.warns(RuntimeWarning, match="plain loop: numba could not compile it .TypeError: No implementation"):
             result = ev(spec, np.eye(n).ravel())
-        assert episode_digest(result) == episode_digest(run_episode(ev.robot, ev.experiment.task, ev.experiment.build_controller(spec, np.eye(n).ravel()),
-                                                                    ev._starts[False], fall_checker=ev.fall_checker, compiled=False))
+        assert episode_digest(result) == episode_digest(
+            run_episode(
+                ev.robot,
+                ev.experiment.task,
+                ev.experiment.build_controller(spec, np.eye(n).ravel()),
+                ev._starts[False],
+                fall_checker=ev.fall_checker,
+                compiled=False,
+            )
+        )
         assert result.cost == expected.cost and loop_for(ev, spec, np.eye(n).ravel())[0] is None  # and no more tries
     finally:
         ev.close()
@@ -316,7 +356,9 @@ def test_no_compiled_loop_without_numba_or_with_its_jit_disabled(tmp_path):
     (tmp_path / "numba.py").write_text("raise ImportError('no numba here')\n")
     env = {**os.environ, "PYTHONPATH": str(tmp_path)}
     out = subprocess.run([sys.executable, "-c", probe], env=env, capture_output=True, text=True, timeout=120)
-    assert out.returncode == 0 and out.stdout.startswith("numba is not installed (pip install 'lccfw[fast]')"), out.stderr
+    assert out.returncode == 0 and out.stdout.startswith("numba is not installed (pip install 'lccfw[fast]')"), (
+        out.stderr
+    )
 
 
 def test_by_default_a_process_runs_compiled_from_its_fiftieth_episode_on(monkeypatch):
@@ -331,7 +373,10 @@ def test_by_default_a_process_runs_compiled_from_its_fiftieth_episode_on(monkeyp
     monkeypatch.setenv("LCCFW_COMPILED", "0")
     assert not _mujoco_compiled.offered()
     monkeypatch.setenv("LCCFW_COMPILED", "sometimes")
-    with pytest.raises(InvalidConfig, match=r"LCCFW_COMPILED='sometimes': expected 1 \(compiled from the first episode\), 0 \(never\) or auto \(from the 50th episode\)"):
+    with pytest.raises(
+        InvalidConfig,
+        match=r"LCCFW_COMPILED='sometimes': expected 1 \(compiled from the first episode\), 0 \(never\) or auto \(from the 50th episode\)",
+    ):
         _mujoco_compiled.offered()
     # an episode of a controller it cannot run does not count
     monkeypatch.delenv("LCCFW_COMPILED")
@@ -341,7 +386,12 @@ def test_by_default_a_process_runs_compiled_from_its_fiftieth_episode_on(monkeyp
         n = len(ev.experiment.task.joints)
         ev.robot.reset(ev._starts[False], velocity_joints=ev.experiment.task.joints)
         command = np.zeros((ev.experiment.task.n_steps + 1, n))
-        assert ev.robot.block_loop(Controller([PIDLayer(n), MLPLayer(n)]), ev.experiment.task.targets, ev.experiment.task.n_steps, command) is None
+        assert (
+            ev.robot.block_loop(
+                Controller([PIDLayer(n), MLPLayer(n)]), ev.experiment.task.targets, ev.experiment.task.n_steps, command
+            )
+            is None
+        )
         assert _mujoco_compiled._asked == 0
     finally:
         ev.close()
@@ -380,11 +430,14 @@ def same_outputs(a, b):
     return pickle.dumps(a) == pickle.dumps(b)
 
 
-@pytest.mark.parametrize("options", [
-    {},
-    {"terminate_on_fall": False, "overrides": ["task.duration=3", "task.end_on_fall=false"]},
-    {"initial_noise": 0.05, "dtype": np.float64, "overrides": ["task.duration=3"]},
-])
+@pytest.mark.parametrize(
+    "options",
+    [
+        {},
+        {"terminate_on_fall": False, "overrides": ["task.duration=3", "task.end_on_fall=false"]},
+        {"initial_noise": 0.05, "dtype": np.float64, "overrides": ["task.duration=3"]},
+    ],
+)
 def test_the_gym_environment_steps_through_the_compiled_loop_bit_for_bit(monkeypatch, options):
     from lccfw.gym import OneLegEquilibriumEnv
 
@@ -400,7 +453,9 @@ def test_the_gym_environment_steps_through_the_compiled_loop_bit_for_bit(monkeyp
             compiled = gym_episode(env, seed, actions)
             assert env._loop is not None  # it ran compiled to the end
             assert same_outputs(compiled, plain)  # observations, rewards, flags and infos
-            assert compiled[-1][4]["episode_cost"] == pytest.approx(-sum(step[1] for step in compiled[1:]) * env.reward_scale)
+            assert compiled[-1][4]["episode_cost"] == pytest.approx(
+                -sum(step[1] for step in compiled[1:]) * env.reward_scale
+            )
             assert env.render() is None  # the last sample's observation is there (no render mode)
     finally:
         env.close()
@@ -470,7 +525,9 @@ def test_a_support_margin_numba_cannot_compile_is_computed_in_python_with_one_wa
 
     description = load_description("humanoid25")
     checker = FallChecker(description)
-    com = checker.com_model.com(description.standing_base_position, np.array([0.0, 0.0, 0.0, 1.0]), description.standing_q())
+    com = checker.com_model.com(
+        description.standing_base_position, np.array([0.0, 0.0, 0.0, 1.0]), description.standing_q()
+    )
     feet = frozenset(checker.feet)
     expected = checker.judge(com, feet)
     monkeypatch.setattr(_fall_compiled, "_function", broken)
@@ -507,8 +564,19 @@ def test_a_held_goal_is_judged_the_same_through_the_compiled_loop_and_the_plain_
     ev = evaluator()
     exp = ev.experiment
     gains = (0.5396838064033518, 0.0, 0.0, 0.5884115439438233, 0.05730257533958079, 0.0, 0.6361829612854889, 0.0, 0.0)
-    w = np.array([1.0142133161981906, 0.3143277879605232, 0.19784905607617928, -0.06675823777381251, 0.8817245091498103,
-                  -0.33935215130615215, -0.05162672982641143, -0.12407778055453134, 0.7604732035241252])
+    w = np.array(
+        [
+            1.0142133161981906,
+            0.3143277879605232,
+            0.19784905607617928,
+            -0.06675823777381251,
+            0.8817245091498103,
+            -0.33935215130615215,
+            -0.05162672982641143,
+            -0.12407778055453134,
+            0.7604732035241252,
+        ]
+    )
     spec = EpisodeSpec("final", exp.task.joints, fixed_base=False, pid_gains=gains, coordination=True)
     try:
         assert loop_for(ev, spec, w)[0] is not None

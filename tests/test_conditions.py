@@ -55,15 +55,42 @@ def _error(overrides):
 @pytest.mark.parametrize(
     ("overrides", "message"),
     [
-        (["protocol.conditions=[]"], "invalid configuration: protocol.conditions is an empty list; give at least one [[protocol.conditions]] table, or leave the key out for the single nominal condition"),
-        (['protocol.conditions=[{name="a"}, {name="a"}]'], "invalid configuration: protocol.conditions[1].name 'a' is the name of protocol.conditions[0] already; each condition needs its own name"),
-        (['protocol.conditions=[{name=""}]'], "invalid configuration: protocol.conditions[0].name must be 1 to 64 letters, digits, '.', '_', '+' or '-' (not starting with one of the last four), got ''"),
-        (['protocol.conditions=[{name="aggregate"}]'], "invalid configuration: protocol.conditions[0].name cannot be 'aggregate': history.csv names the rows of the aggregate cost so"),
-        (['protocol.conditions=[{name="a", mass=1.5}]'], "invalid configuration: protocol.conditions[0].mass ('a') must be a fraction in [0, 1): every mass stays > 0, got 1.5"),
-        (['protocol.conditions=[{name="a", push=-1.0}]'], "invalid configuration: protocol.conditions[0].push ('a') must be a force >= 0 N, got -1.0"),
-        (['protocol.conditions=[{name="a", draw="once"}]'], "invalid configuration: protocol.conditions[0].draw input should be 'per_evaluation', 'per_iteration' or 'fixed', got 'once'"),
-        (['protocol.aggregate="max"'], "invalid configuration: protocol.aggregate is 'max', but there are no protocol.conditions to aggregate over; add [[protocol.conditions]] tables, or leave protocol.aggregate out"),
-        (['protocol.conditions=[{name="a", delay=11}]'], "invalid configuration: protocol.conditions[0] ('a').delay must be at most the episode's 10 control steps, got 11"),
+        (
+            ["protocol.conditions=[]"],
+            "invalid configuration: protocol.conditions is an empty list; give at least one [[protocol.conditions]] table, or leave the key out for the single nominal condition",
+        ),
+        (
+            ['protocol.conditions=[{name="a"}, {name="a"}]'],
+            "invalid configuration: protocol.conditions[1].name 'a' is the name of protocol.conditions[0] already; each condition needs its own name",
+        ),
+        (
+            ['protocol.conditions=[{name=""}]'],
+            "invalid configuration: protocol.conditions[0].name must be 1 to 64 letters, digits, '.', '_', '+' or '-' (not starting with one of the last four), got ''",
+        ),
+        (
+            ['protocol.conditions=[{name="aggregate"}]'],
+            "invalid configuration: protocol.conditions[0].name cannot be 'aggregate': history.csv names the rows of the aggregate cost so",
+        ),
+        (
+            ['protocol.conditions=[{name="a", mass=1.5}]'],
+            "invalid configuration: protocol.conditions[0].mass ('a') must be a fraction in [0, 1): every mass stays > 0, got 1.5",
+        ),
+        (
+            ['protocol.conditions=[{name="a", push=-1.0}]'],
+            "invalid configuration: protocol.conditions[0].push ('a') must be a force >= 0 N, got -1.0",
+        ),
+        (
+            ['protocol.conditions=[{name="a", draw="once"}]'],
+            "invalid configuration: protocol.conditions[0].draw input should be 'per_evaluation', 'per_iteration' or 'fixed', got 'once'",
+        ),
+        (
+            ['protocol.aggregate="max"'],
+            "invalid configuration: protocol.aggregate is 'max', but there are no protocol.conditions to aggregate over; add [[protocol.conditions]] tables, or leave protocol.aggregate out",
+        ),
+        (
+            ['protocol.conditions=[{name="a", delay=11}]'],
+            "invalid configuration: protocol.conditions[0] ('a').delay must be at most the episode's 10 control steps, got 11",
+        ),
     ],
 )
 def test_bad_conditions_are_one_line_errors_naming_the_value(overrides, message):
@@ -105,23 +132,39 @@ def test_a_perturbation_the_backend_does_not_support_is_an_error_before_anything
         get_plugin_manager().register(Plugin(), name="stiff-plugin")
         get_registry.cache_clear()
         out = tmp_path / "run"
-        res = runner.invoke(app, ["run", "--set", 'protocol.conditions=[{name="s", backend="stiff", mass=0.1}]', "--out", str(out), "--quiet"])
+        res = runner.invoke(
+            app,
+            [
+                "run",
+                "--set",
+                'protocol.conditions=[{name="s", backend="stiff", mass=0.1}]',
+                "--out",
+                str(out),
+                "--quiet",
+            ],
+        )
         assert res.exit_code != 0
         assert res.output.startswith(
             "Error: invalid configuration: protocol.conditions[0] ('s'): backend 'stiff' does not support mass (its perturbations: none;"
         ), res.output
         assert not out.exists()
         # what is not the engine's (delay, sensor noise) works on any backend
-        Experiment(load_config(None, TINY + ['protocol.conditions=[{name="s", backend="stiff", delay=1, sensor_noise=0.01}]']))
+        Experiment(
+            load_config(None, TINY + ['protocol.conditions=[{name="s", backend="stiff", delay=1, sensor_noise=0.01}]'])
+        )
     finally:
         reset()
 
 
 def test_a_bad_condition_leaves_no_run_directory(tmp_path):
     out = tmp_path / "run"
-    res = runner.invoke(app, ["run", "--set", 'protocol.conditions=[{name="a"}, {name="a"}]', "--out", str(out), "--quiet"])
+    res = runner.invoke(
+        app, ["run", "--set", 'protocol.conditions=[{name="a"}, {name="a"}]', "--out", str(out), "--quiet"]
+    )
     assert res.exit_code != 0
-    assert res.output.startswith("Error: invalid configuration: protocol.conditions[1].name 'a' is the name of protocol.conditions[0] already")
+    assert res.output.startswith(
+        "Error: invalid configuration: protocol.conditions[1].name 'a' is the name of protocol.conditions[0] already"
+    )
     assert not out.exists()
 
 
@@ -131,7 +174,23 @@ def test_the_docs_randomised_learning_configs_run_under_their_conditions(tmp_pat
 
     config = Path(__file__).parent.parent / "docs" / "examples" / example
     out = tmp_path / "run"
-    res = runner.invoke(app, ["run", "--config", str(config), "--iterations", "1", "--set", "task.duration=0.32", "--workers", "1", "--out", str(out), "--quiet"])
+    res = runner.invoke(
+        app,
+        [
+            "run",
+            "--config",
+            str(config),
+            "--iterations",
+            "1",
+            "--set",
+            "task.duration=0.32",
+            "--workers",
+            "1",
+            "--out",
+            str(out),
+            "--quiet",
+        ],
+    )
     assert res.exit_code == 0, res.output
     doc = json.loads((out / "result.json").read_text())
     assert doc["backend"] == "mujoco" and doc["aggregate"] == "mean"
@@ -140,22 +199,33 @@ def test_the_docs_randomised_learning_configs_run_under_their_conditions(tmp_pat
     assert list(table) == ["nominal", *random]
     assert table["nominal"]["draw"] == "per_evaluation" and not table["nominal"]["perturbations"]["mass"]
     for name in random:
-        assert table[name]["draw"] == "per_iteration" and table[name]["perturbations"]["mass"] == table[name]["perturbations"]["friction"] == 0.1
+        assert (
+            table[name]["draw"] == "per_iteration"
+            and table[name]["perturbations"]["mass"] == table[name]["perturbations"]["friction"] == 0.1
+        )
     rows = list(csv.DictReader((out / "history.csv").open()))
     assert {r["condition"] for r in rows} == {*table, "aggregate"}
 
 
 # -- draws ------------------------------------------------------------------------------------------
 def test_draws_are_keyed_by_condition_name_and_evaluation_or_iteration():
-    cfg = load_config(None, TINY + [
-        'protocol.conditions=[{name="e", mass=0.1}, {name="i", mass=0.1, draw="per_iteration"}, {name="f", mass=0.1, draw="fixed"}, {name="n"}]'
-    ])
+    cfg = load_config(
+        None,
+        TINY
+        + [
+            'protocol.conditions=[{name="e", mass=0.1}, {name="i", mass=0.1, draw="per_iteration"}, {name="f", mass=0.1, draw="fixed"}, {name="n"}]'
+        ],
+    )
     exp = Experiment(cfg)
     e, i, f, n = exp.conditions
     assert draw(exp, e, evaluation=3) == draw(exp, e, evaluation=3)
     assert draw(exp, e, evaluation=3) != draw(exp, e, evaluation=4)
-    assert draw(exp, i, evaluation=3, stage_index=1, iteration=2) == draw(exp, i, evaluation=4, stage_index=1, iteration=2)
-    assert draw(exp, i, evaluation=3, stage_index=1, iteration=2) != draw(exp, i, evaluation=5, stage_index=1, iteration=3)
+    assert draw(exp, i, evaluation=3, stage_index=1, iteration=2) == draw(
+        exp, i, evaluation=4, stage_index=1, iteration=2
+    )
+    assert draw(exp, i, evaluation=3, stage_index=1, iteration=2) != draw(
+        exp, i, evaluation=5, stage_index=1, iteration=3
+    )
     assert draw(exp, f, evaluation=3) == draw(exp, f, evaluation=99) == draw(exp, f, evaluation=None)
     assert draw(exp, n, evaluation=3).nominal
     # the same name draws the same, wherever it is in the list; another seed draws otherwise
@@ -204,7 +274,14 @@ def test_result_has_a_conditions_table_and_success_means_every_condition(two_con
     assert doc["aggregate"] == how
     assert [c["name"] for c in table] == ["pybullet", "mujoco-perturbed"]
     assert [c["backend"] for c in table] == ["pybullet", "mujoco"]
-    assert table[1]["perturbations"] == {"mass": 0.1, "friction": 0.1, "joint_noise": 0.0, "delay": 0, "sensor_noise": 0.0, "push": 0.0}
+    assert table[1]["perturbations"] == {
+        "mass": 0.1,
+        "friction": 0.1,
+        "joint_noise": 0.0,
+        "delay": 0,
+        "sensor_noise": 0.0,
+        "push": 0.0,
+    }
     assert table[0]["drawn"]["nominal"] and not table[1]["drawn"]["nominal"]
     assert 0.9 <= table[1]["drawn"]["friction_scale"] <= 1.1
     assert table[0]["options"]["solver_iterations"] == 150 and table[1]["options"]["integrator"] == "implicitfast"
@@ -246,7 +323,11 @@ def test_one_unperturbed_condition_gives_the_numbers_of_a_run_without_conditions
 
 
 def test_a_two_condition_iteration_is_the_same_serially_and_on_a_process_pool():
-    cfg = load_config(None, TINY + ["protocol.stage1=false", "protocol.iterations=2", TWO.replace("friction=0.1", "friction=0.1, push=30.0")])
+    cfg = load_config(
+        None,
+        TINY
+        + ["protocol.stage1=false", "protocol.iterations=2", TWO.replace("friction=0.1", "friction=0.1, push=30.0")],
+    )
     exp = Experiment(cfg)
     serial = run_protocol(exp)
     with make_executor(exp, kind="process", workers=2) as ex:
@@ -256,10 +337,15 @@ def test_a_two_condition_iteration_is_the_same_serially_and_on_a_process_pool():
 
 
 def test_a_run_with_conditions_interrupted_half_way_resumes_bit_identically(tmp_path, monkeypatch):
-    cfg = load_config(None, [
-        "task.duration=0.32", "protocol.iterations=3", "protocol.stage1=false",
-        'protocol.conditions=[{name="a", backend="mujoco", mass=0.1, draw="per_iteration"}, {name="b", backend="mujoco", friction=0.2, joint_noise=0.02}]',
-    ])
+    cfg = load_config(
+        None,
+        [
+            "task.duration=0.32",
+            "protocol.iterations=3",
+            "protocol.stage1=false",
+            'protocol.conditions=[{name="a", backend="mujoco", mass=0.1, draw="per_iteration"}, {name="b", backend="mujoco", friction=0.2, joint_noise=0.02}]',
+        ],
+    )
     experiment = Experiment(cfg)
     reference = run_protocol(experiment)
     monkeypatch.setenv("LCCFW_TEST_INTERRUPT_AT", "7")  # iteration 1, candidate 1 under condition a

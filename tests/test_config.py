@@ -47,11 +47,15 @@ def test_duration_must_be_positive_and_the_error_names_the_value(tmp_path):
     path.write_text("[task]\nduration = -1.0\n")
     with pytest.raises(InvalidConfig) as err:
         load_config(path)
-    assert str(err.value) == f"invalid configuration: task.duration input should be greater than 0, got -1.0 (in {path})"
+    assert (
+        str(err.value) == f"invalid configuration: task.duration input should be greater than 0, got -1.0 (in {path})"
+    )
 
 
 def test_control_period_must_be_a_multiple_of_the_physics_step():
-    with pytest.raises(InvalidConfig, match=r"task.control_dt \(0.032 s\) must be a whole multiple of task.physics_dt \(0.005 s\)"):
+    with pytest.raises(
+        InvalidConfig, match=r"task.control_dt \(0.032 s\) must be a whole multiple of task.physics_dt \(0.005 s\)"
+    ):
         load_config(None, ["task.physics_dt=0.005"])
 
 
@@ -70,7 +74,9 @@ def test_resolved_config_round_trips_through_toml(tmp_path):
     path = tmp_path / "config.toml"
     path.write_text(text)
     again = load_config(path)
-    expected = load_config(None, ["task.duration=2", "learner.sigma=0.05", "learner.eta=0.05", "learner.delta_max=0.02"])
+    expected = load_config(
+        None, ["task.duration=2", "learner.sigma=0.05", "learner.eta=0.05", "learner.delta_max=0.02"]
+    )
     assert again.model_dump() == expected.model_dump()
     assert again.task.duration == 2.0
     assert again.learner.model_extra == {"sigma": 0.05, "eta": 0.05, "delta_max": 0.02}
@@ -100,7 +106,12 @@ TINY_TASK = 'joints = ["hip"]\nsetpoints = [0.5]\nlifted_foot = "foot"\nsuspende
 def test_a_robots_task_table_gives_the_task_defaults(tmp_path):
     robot = tiny_robot(tmp_path / "tiny", task=TINY_TASK)
     c = load_config(None, [f"robot='{robot}'"])
-    assert (c.task.joints, c.task.setpoints, c.task.lifted_foot, c.protocol.suspended_joints) == (["hip"], [0.5], "foot", [])
+    assert (c.task.joints, c.task.setpoints, c.task.lifted_foot, c.protocol.suspended_joints) == (
+        ["hip"],
+        [0.5],
+        "foot",
+        [],
+    )
     # what the user gives wins; joints and set points (and with them the suspended joints) go together
     c = load_config(None, [f"robot='{robot}'", "task.joints=['knee']", "task.setpoints=[0.2]", "task.lifted_foot=base"])
     assert (c.task.joints, c.task.setpoints, c.task.lifted_foot) == (["knee"], [0.2], "base")
@@ -112,9 +123,18 @@ def test_a_robots_task_table_gives_the_task_defaults(tmp_path):
 @pytest.mark.parametrize(
     "task, message",
     [
-        ('joint = ["hip"]', "[task] has unknown key 'joint' (valid: joints, setpoints, lifted_foot, suspended_joints). Did you mean 'joints'?"),
-        ('joints = ["hips"]\nsetpoints = [0.5]', "task.joints has 'hips', which is not a joint of the robot. Did you mean 'hip'?"),
-        ('joints = ["hip"]\nsetpoints = [0.5, 1.0]', "task.setpoints must be a list of 1 finite numbers, got [0.5, 1.0]"),
+        (
+            'joint = ["hip"]',
+            "[task] has unknown key 'joint' (valid: joints, setpoints, lifted_foot, suspended_joints). Did you mean 'joints'?",
+        ),
+        (
+            'joints = ["hips"]\nsetpoints = [0.5]',
+            "task.joints has 'hips', which is not a joint of the robot. Did you mean 'hip'?",
+        ),
+        (
+            'joints = ["hip"]\nsetpoints = [0.5, 1.0]',
+            "task.setpoints must be a list of 1 finite numbers, got [0.5, 1.0]",
+        ),
         ('lifted_foot = "hand"', "task.lifted_foot 'hand' is not a link of the robot"),
     ],
 )
@@ -132,7 +152,9 @@ def test_per_foot_soles_override_the_common_one(tmp_path):
     robot = tmp_path / "two"
     shutil.copytree(load_description("humanoid25").folder, robot, ignore=shutil.ignore_patterns("__pycache__"))
     toml = robot / "robot.toml"
-    toml.write_text(toml.read_text().replace("[standing]", "[sole.left_foot]\nhalf_extents = [0.05, 0.03]\n\n[standing]", 1))
+    toml.write_text(
+        toml.read_text().replace("[standing]", "[sole.left_foot]\nhalf_extents = [0.05, 0.03]\n\n[standing]", 1)
+    )
     d = load_description(robot)
     np.testing.assert_array_equal(d.soles["left_foot"][1], [0.05, 0.03])
     np.testing.assert_array_equal(d.soles["right_foot"][1], [0.06, 0.035])
@@ -142,5 +164,8 @@ def test_per_foot_soles_override_the_common_one(tmp_path):
     left, right = m.sole_corners("left_foot"), m.sole_corners("right_foot")
     assert np.ptp(left[:, 0]) == pytest.approx(0.10) and np.ptp(right[:, 0]) == pytest.approx(0.12)
     toml.write_text(toml.read_text().replace("[sole.left_foot]", "[sole.left_fot]"))
-    with pytest.raises(InvalidConfig, match=r"\[sole\] has unknown key 'left_fot' \(valid: center, half_extents, or a table per foot: left_foot, right_foot\)"):
+    with pytest.raises(
+        InvalidConfig,
+        match=r"\[sole\] has unknown key 'left_fot' \(valid: center, half_extents, or a table per foot: left_foot, right_foot\)",
+    ):
         load_description(robot)

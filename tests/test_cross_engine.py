@@ -22,7 +22,9 @@ ENGINES = ("pybullet", "mujoco")
 
 @pytest.fixture(scope="module")
 def report(description):
-    return behaviour(description, list(ENGINES), TASK, setpoints=SETPOINTS, suspended=SUSPENDED, lifted_foot="left_foot")
+    return behaviour(
+        description, list(ENGINES), TASK, setpoints=SETPOINTS, suspended=SUSPENDED, lifted_foot="left_foot"
+    )
 
 
 def test_every_joint_commanded_positive_moves_positive_in_both_engines(report):
@@ -59,8 +61,13 @@ def test_the_one_leg_case_stands_on_the_stance_sole_with_the_task_joints_at_thei
     q = state.q
     for name, target in zip(TASK, SETPOINTS):
         assert q[description.joint_names.index(name)] == target
-    hip, ankle = q[description.joint_names.index("right_hip_roll")], q[description.joint_names.index("right_ankle_roll")]
-    assert hip == pytest.approx(-ankle) and 0.05 < abs(hip) < 0.5  # the pelvis shifted over the right foot, the sole level
+    hip, ankle = (
+        q[description.joint_names.index("right_hip_roll")],
+        q[description.joint_names.index("right_ankle_roll")],
+    )
+    assert (
+        hip == pytest.approx(-ankle) and 0.05 < abs(hip) < 0.5
+    )  # the pelvis shifted over the right foot, the sole level
     model = CenterOfMassModel(description)
     com = model.com(state.base_position, state.base_quat_xyzw, q)
     sole = model.sole_corners("right_foot")
@@ -74,7 +81,9 @@ def test_the_one_leg_case_stands_on_the_stance_sole_with_the_task_joints_at_thei
 def test_a_velocity_command_is_tracked_within_5_percent_under_load(report, engine):
     from lccfw.analysis.parity import TRACKED_CASES
 
-    assert set(report.step_tracking[engine]) == set(TRACKED_CASES) == {"standing", "suspended_setpoints"}  # measured, not skipped
+    assert (
+        set(report.step_tracking[engine]) == set(TRACKED_CASES) == {"standing", "suspended_setpoints"}
+    )  # measured, not skipped
     for case, errors in report.step_tracking[engine].items():
         assert set(errors) == set(TASK)
         assert max(errors.values()) <= BEHAVIOUR_LIMITS["step_tracking_error"] == 0.05, (case, errors)
@@ -98,7 +107,9 @@ def test_mujocos_default_contact_and_servo_fall_back_on_the_open_loop_sequence_a
     # PyBullet's default dantzig solver bounds each friction direction separately: it falls back as
     # well, nearer the iterative solver's pyramid than its circular cone.
     checker = FallChecker(description, description.joint_names)
-    start = InitialState(description.standing_base_position.copy(), np.array([0.0, 0.0, 0.0, 1.0]), description.standing_q())
+    start = InitialState(
+        description.standing_base_position.copy(), np.array([0.0, 0.0, 0.0, 1.0]), description.standing_q()
+    )
     commands = open_loop_commands(len(TASK), 0.032)
     traces = {}
     for label, cls, options in (
@@ -111,14 +122,26 @@ def test_mujocos_default_contact_and_servo_fall_back_on_the_open_loop_sequence_a
         with cls(description, physics_dt=0.004, control_dt=0.032, options=cls.Options(**options)) as robot:
             traces[label] = open_loop(robot, checker, start, TASK, commands)
     before_fall = slice(0, int(2.3 / 0.032) + 1)  # PyBullet's CoM leaves the soles after 2.3 s
-    gap = {k: np.linalg.norm(traces[k][1][before_fall] - traces["pybullet"][1][before_fall], axis=1).max() for k in ("pyramidal", "elliptic")}
+    gap = {
+        k: np.linalg.norm(traces[k][1][before_fall] - traces["pybullet"][1][before_fall], axis=1).max()
+        for k in ("pyramidal", "elliptic")
+    }
     assert gap["pyramidal"] < 0.01 < 0.03 < gap["elliptic"], gap  # 6.4 and 41 mm
-    assert {k: tr[2] for k, tr in traces.items()} == {"pybullet": True, "pyramidal": True, "elliptic": False, "bullet pyramid": True, "dantzig": True}
+    assert {k: tr[2] for k, tr in traces.items()} == {
+        "pybullet": True,
+        "pyramidal": True,
+        "elliptic": False,
+        "bullet pyramid": True,
+        "dantzig": True,
+    }
     assert not np.array_equal(traces["bullet pyramid"][1], traces["pybullet"][1])  # the option reaches PyBullet
     # both fall backwards: the CoM ends far behind the feet (x < -0.2 m; the standing one is near 0)
     assert traces["pybullet"][1][-1, 0] < -0.2 and traces["pyramidal"][1][-1, 0] < -0.2 < traces["elliptic"][1][-1, 0]
     assert traces["dantzig"][1][-1, 0] < -0.2
-    rms = {k: np.sqrt(np.mean(np.sum((traces["dantzig"][1] - traces[k][1]) ** 2, axis=1))) for k in ("pybullet", "bullet pyramid")}
+    rms = {
+        k: np.sqrt(np.mean(np.sum((traces["dantzig"][1] - traces[k][1]) ** 2, axis=1)))
+        for k in ("pybullet", "bullet pyramid")
+    }
     assert rms["bullet pyramid"] < 0.02 < 0.03 < rms["pybullet"], rms  # 11 and 42 mm
 
 
@@ -127,7 +150,9 @@ def test_open_loop_com_difference_is_measured_and_reported_as_a_failure_above_it
     # engines' contact models part (see the robot README): measured, finite, and reported when above 3 mm
     com = report.open_loop_rms_com["mujoco"]
     assert np.isfinite(com) and com > 0
-    assert any(f.startswith("open_loop_com_rms_m mujoco") for f in report.failures()) == (com > BEHAVIOUR_LIMITS["open_loop_com_rms_m"])
+    assert any(f.startswith("open_loop_com_rms_m mujoco") for f in report.failures()) == (
+        com > BEHAVIOUR_LIMITS["open_loop_com_rms_m"]
+    )
 
 
 def test_behaviour_json_has_every_target_per_engine(description):

@@ -66,7 +66,10 @@ def prose(text):
 def mkdocs_build(config, site):
     return subprocess.run(
         [sys.executable, "-m", "mkdocs", "build", "--strict", "--config-file", str(config), "--site-dir", str(site)],
-        capture_output=True, text=True, timeout=300, cwd=Path(config).parent,
+        capture_output=True,
+        text=True,
+        timeout=300,
+        cwd=Path(config).parent,
     )
 
 
@@ -76,7 +79,9 @@ def test_the_documentation_site_builds_strictly_without_a_warning(tmp_path):
     assert proc.returncode == 0 and "WARNING" not in proc.stderr, proc.stderr
     home = (site / "index.html").read_text()
     assert "Quick start" in home and 'href="results/"' in home  # README.md is the home page, its links rewritten
-    assert (site / "robots" / "humanoid25" / "index.html").is_file() and (site / "images" / "goal_mujoco_seed0.png").is_file()
+    assert (site / "robots" / "humanoid25" / "index.html").is_file() and (
+        site / "images" / "goal_mujoco_seed0.png"
+    ).is_file()
     assert not (site / "hooks").exists()
 
 
@@ -113,7 +118,12 @@ def github_anchors(text):
 
 def test_the_link_check_gives_headings_the_anchors_github_gives_them():
     text = "# lccfw — Layered\n## The actuator, the fall rule: what `W` did\n```\n# a comment\n```\n## Same robot\n## Same robot\n"
-    assert github_anchors(text) == {"lccfw--layered", "the-actuator-the-fall-rule-what-w-did", "same-robot", "same-robot-1"}
+    assert github_anchors(text) == {
+        "lccfw--layered",
+        "the-actuator-the-fall-rule-what-w-did",
+        "same-robot",
+        "same-robot-1",
+    }
 
 
 def test_every_relative_link_of_the_markdown_resolves_to_a_file_and_an_anchor():
@@ -141,7 +151,9 @@ def test_the_readme_is_short_and_links_every_page_of_the_docs():
     linked = set(LINK.findall(readme))
     pages = {f"docs/{p.name}" for p in (ROOT / "docs").glob("*.md")}
     assert pages <= linked, f"the README's map of the docs misses {sorted(pages - linked)}"
-    assert "python3.11 -m venv .venv && . .venv/bin/activate && pip install -e '.[test]' && pytest" in readme  # .ci/run's command
+    assert (
+        "python3.11 -m venv .venv && . .venv/bin/activate && pip install -e '.[test]' && pytest" in readme
+    )  # .ci/run's command
 
 
 def test_the_readmes_mujoco_table_is_the_one_of_the_measured_results():
@@ -158,7 +170,9 @@ def test_the_readmes_mujoco_table_is_the_one_of_the_measured_results():
 
 def test_every_block_the_docs_mark_is_executed_by_a_test():
     marked = {(rel(path), name) for path in MARKDOWN for name in doc_blocks(rel(path))}
-    assert marked == set(TESTED_BLOCKS), f"marked but not tested: {sorted(marked - set(TESTED_BLOCKS))}, gone: {sorted(set(TESTED_BLOCKS) - marked)}"
+    assert marked == set(TESTED_BLOCKS), (
+        f"marked but not tested: {sorted(marked - set(TESTED_BLOCKS))}, gone: {sorted(set(TESTED_BLOCKS) - marked)}"
+    )
     for (page, name), test in TESTED_BLOCKS.items():
         assert f'"{page}", "{name}"' in (ROOT / test).read_text(), f"{test} does not read the block {name} of {page}"
 
@@ -206,7 +220,9 @@ def test_every_lccfw_command_of_the_docs_names_a_command_and_options_that_exist(
             wrong.append(f"{where}: {command} (no such command)")
             continue
         known = {opt for param in cmd.params for opt in (*param.opts, *param.secondary_opts)} | {"--help"}
-        wrong += [f"{where}: {command} ({opt} is not an option of lccfw {cmd.name})" for opt in options if opt not in known]
+        wrong += [
+            f"{where}: {command} ({opt} is not an option of lccfw {cmd.name})" for opt in options if opt not in known
+        ]
     assert not wrong, "\n".join(wrong)
 
 
@@ -221,9 +237,16 @@ def test_every_benchmark_command_of_the_docs_has_the_options_it_shows():
         if not (ROOT / script).is_file():
             wrong.append(f"{uses[0][0]}: {uses[0][1]} (no such script)")
             continue
-        proc = subprocess.run([sys.executable, str(ROOT / script), "--help"], capture_output=True, text=True, timeout=120, cwd=ROOT)
+        proc = subprocess.run(
+            [sys.executable, str(ROOT / script), "--help"], capture_output=True, text=True, timeout=120, cwd=ROOT
+        )
         assert proc.returncode == 0, proc.stderr
-        wrong += [f"{where}: {command} ({opt} is not in {script} --help)" for where, command, options in uses for opt in options if opt not in proc.stdout]
+        wrong += [
+            f"{where}: {command} ({opt} is not in {script} --help)"
+            for where, command, options in uses
+            for opt in options
+            if opt not in proc.stdout
+        ]
     assert not wrong, "\n".join(wrong)
 
 
@@ -252,7 +275,9 @@ def test_the_robustness_command_of_the_docs_prints_the_lines_it_shows(demo_run):
     printed = res.stdout.strip().splitlines()
     assert len(printed) == len(shown) - 1, res.output
     for claim, line in zip(shown[1:], printed):
-        assert claimed_output(claim, RUN_DIR=demo_run).fullmatch(line.strip()), f"the docs show\n{claim}\nit printed\n{line}"
+        assert claimed_output(claim, RUN_DIR=demo_run).fullmatch(line.strip()), (
+            f"the docs show\n{claim}\nit printed\n{line}"
+        )
 
 
 def test_the_gymnasium_example_of_the_docs_prints_the_lines_it_shows(demo_run, monkeypatch, capsys):
@@ -271,11 +296,20 @@ def test_the_gymnasium_example_of_the_docs_prints_the_lines_it_shows(demo_run, m
 
 def test_the_goal_posture_example_of_the_robot_readme_gives_the_figures_it_states(capsys):
     namespace: dict = {}
-    exec(compile(doc_block("robots/humanoid25/README.md", "goal-posture-com"), "robots/humanoid25/README.md", "exec"), namespace)
+    exec(
+        compile(doc_block("robots/humanoid25/README.md", "goal-posture-com"), "robots/humanoid25/README.md", "exec"),
+        namespace,
+    )
     assert capsys.readouterr().out.strip()
     text = (ROOT / "robots" / "humanoid25" / "README.md").read_text()
-    assert "the back roll can move the CoM only 13 mm to the\nright, so the goal posture is balanced on one foot with a 3 mm margin" in text
-    com, margin = namespace["com"], namespace["signed_distance_to_polygon"](namespace["com"][:2], namespace["m"].support_polygon(["right_foot"]))
+    assert (
+        "the back roll can move the CoM only 13 mm to the\nright, so the goal posture is balanced on one foot with a 3 mm margin"
+        in text
+    )
+    com, margin = (
+        namespace["com"],
+        namespace["signed_distance_to_polygon"](namespace["com"][:2], namespace["m"].support_polygon(["right_foot"])),
+    )
     assert round(-com[1] * 1000) == 13 and round(abs(margin) * 1000) == 3
 
 
@@ -285,7 +319,8 @@ def hook_names():
     return [
         node.name
         for node in tree.body
-        if isinstance(node, ast.FunctionDef) and any(isinstance(d, ast.Name) and d.id == "hookspec" for d in node.decorator_list)
+        if isinstance(node, ast.FunctionDef)
+        and any(isinstance(d, ast.Name) and d.id == "hookspec" for d in node.decorator_list)
     ]
 
 
@@ -300,10 +335,14 @@ def test_every_hook_is_documented_in_the_plugin_guide_with_its_docstring():
     assert hooks and hooks == [h for h in hookspecs.__all__ if h.startswith("lccfw_")]  # the parse found them all
     sections = guide_sections()
     documented = {name for name in sections if name.startswith("lccfw_")}
-    assert documented == set(hooks), f"undocumented: {sorted(set(hooks) - documented)}, not hooks: {sorted(documented - set(hooks))}"
+    assert documented == set(hooks), (
+        f"undocumented: {sorted(set(hooks) - documented)}, not hooks: {sorted(documented - set(hooks))}"
+    )
     for name in hooks:
         doc = inspect.cleandoc(getattr(hookspecs, name).__doc__)
-        assert doc in sections[name], f"docs/plugins.md's section on {name} does not quote its docstring from hookspecs.py"
+        assert doc in sections[name], (
+            f"docs/plugins.md's section on {name} does not quote its docstring from hookspecs.py"
+        )
 
 
 def minimal_plugin_files():
@@ -319,20 +358,35 @@ def test_the_minimal_plugin_of_the_guide_installs_passes_its_tests_and_runs(tmp_
         (tmp_path / path).write_text(text)
     shown = [line.split("#", 1) for line in doc_block("docs/plugins.md", "minimal-plugin-commands").splitlines()]
     assert [words.split() for words, *_ in shown] == [
-        ["pip", "install", "./lccfw-diag"], ["lccfw", "plugins"], ["pytest", "lccfw-diag/tests"], ["lccfw", "run", "--backend", "mujoco", "--controller", "diag"],
+        ["pip", "install", "./lccfw-diag"],
+        ["lccfw", "plugins"],
+        ["pytest", "lccfw-diag/tests"],
+        ["lccfw", "run", "--backend", "mujoco", "--controller", "diag"],
     ]
     site = tmp_path / "site"
     pip_install_target([tmp_path / "lccfw-diag"], site)
     listed = lccfw(site, "plugins")
     assert listed.returncode == 0, listed.stderr
-    assert shown[1][1].split() == ["controller", "diag", "lccfw-diag", "0.1.0", "lccfw_diag:DiagLayer"]  # the row the guide shows
+    assert shown[1][1].split() == [
+        "controller",
+        "diag",
+        "lccfw-diag",
+        "0.1.0",
+        "lccfw_diag:DiagLayer",
+    ]  # the row the guide shows
     assert shown[1][1].split() in [line.split() for line in listed.stdout.splitlines()]
     tests = subprocess.run(
         [sys.executable, "-m", "pytest", str(tmp_path / "lccfw-diag" / "tests"), "-q", "-p", "no:cacheprovider"],
-        capture_output=True, text=True, env=with_plugins(site), cwd=tmp_path, timeout=300,
+        capture_output=True,
+        text=True,
+        env=with_plugins(site),
+        cwd=tmp_path,
+        timeout=300,
     )
     assert tests.returncode == 0 and "2 passed" in tests.stdout, tests.stdout + tests.stderr
     out = tmp_path / "run"
-    run = lccfw(site, *shown[3][0].split()[1:], "--iterations", "1", "--set", "task.duration=0.32", "--quiet", "--out", str(out))
+    run = lccfw(
+        site, *shown[3][0].split()[1:], "--iterations", "1", "--set", "task.duration=0.32", "--quiet", "--out", str(out)
+    )
     assert run.returncode == 0, run.stderr
     assert '"layer2": "diag"' in (out / "result.json").read_text()

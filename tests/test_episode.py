@@ -93,9 +93,13 @@ def test_time_on_one_leg_counts_samples_with_only_the_stance_foot_down(descripti
     # the CoM stays between the feet, outside the right sole: unsupported for 0.352 s, under the
     # 0.5 s that makes a fall, but the episode does not end balanced on one leg
     assert not on_right.fell and not on_right.one_leg_stand
-    both = run_episode(Integrator(description, contacts={"right_foot", "left_foot"}), task, ctrl, standing, fall_checker=checker)
+    both = run_episode(
+        Integrator(description, contacts={"right_foot", "left_foot"}), task, ctrl, standing, fall_checker=checker
+    )
     assert both.one_leg_time_s == 0.0 and not both.fell
-    hand = run_episode(Integrator(description, contacts={"right_foot", "left_hand"}), task, ctrl, standing, fall_checker=checker)
+    hand = run_episode(
+        Integrator(description, contacts={"right_foot", "left_hand"}), task, ctrl, standing, fall_checker=checker
+    )
     assert hand.one_leg_time_s == 0.0 and hand.fell and hand.time_on_ground_s == pytest.approx(11 * 0.032)
 
 
@@ -104,7 +108,9 @@ def test_goal_needs_the_stance_foot_alone_the_com_over_it_and_every_joint_within
 
     task = Task(("back_roll",), (0.4,), duration=0.32, control_dt=0.032, goal_tolerance_rad=0.1)
     feet = frozenset({"left_foot", "right_foot"})
-    ok = dict(fell=False, contacts=frozenset({"right_foot"}), feet=feet, unsupported=False, final_errors=np.array([0.1]))
+    ok = dict(
+        fell=False, contacts=frozenset({"right_foot"}), feet=feet, unsupported=False, final_errors=np.array([0.1])
+    )
     assert goal_reached(task, **ok)
     assert not goal_reached(task, **{**ok, "fell": True})
     assert not goal_reached(task, **{**ok, "contacts": feet})  # both feet down
@@ -122,7 +128,14 @@ def test_an_episode_ended_at_its_fall_charges_the_rest_as_time_on_the_ground(des
     _, task, ctrl, _ = _setup(description)
     standing = InitialState(description.standing_base_position, np.array([0, 0, 0, 1.0]), description.standing_q())
     checker = FallChecker(description)
-    full = run_episode(Integrator(description, contacts={"right_foot", "left_hand"}), task, ctrl, standing, fall_checker=checker, record=True)
+    full = run_episode(
+        Integrator(description, contacts={"right_foot", "left_hand"}),
+        task,
+        ctrl,
+        standing,
+        fall_checker=checker,
+        record=True,
+    )
     robot = Integrator(description, contacts={"right_foot", "left_hand"})
     ended = run_episode(robot, replace(task, end_on_fall=True), ctrl, standing, fall_checker=checker, record=True)
     assert robot.steps == 0 and ended.ended_at_fall_s == 0.0 and full.ended_at_fall_s is None  # on the ground at t = 0
@@ -133,7 +146,9 @@ def test_an_episode_ended_at_its_fall_charges_the_rest_as_time_on_the_ground(des
     # an episode that does not fall runs to its end and costs the same either way
     both = {"right_foot", "left_foot"}
     a = run_episode(Integrator(description, contacts=both), task, ctrl, standing, fall_checker=checker)
-    b = run_episode(Integrator(description, contacts=both), replace(task, end_on_fall=True), ctrl, standing, fall_checker=checker)
+    b = run_episode(
+        Integrator(description, contacts=both), replace(task, end_on_fall=True), ctrl, standing, fall_checker=checker
+    )
     assert (a.cost, a.fell, b.ended_at_fall_s) == (b.cost, False, None)
 
 
@@ -198,13 +213,18 @@ def test_a_fall_is_found_wherever_its_unsupported_run_completes(description, aft
     _, task, ctrl, _ = _setup(description)
     task = replace(task, duration=1.6, end_on_fall=True)  # 50 control steps
     standing = InitialState(description.standing_base_position, np.array([0, 0, 0, 1.0]), description.standing_q())
-    result = run_episode(LiftsTheLeftFoot(description, after), task, ctrl, standing, fall_checker=FallChecker(description), record=True)
+    result = run_episode(
+        LiftsTheLeftFoot(description, after), task, ctrl, standing, fall_checker=FallChecker(description), record=True
+    )
     fallen_at = after + 15  # the 16th unsupported sample
     assert result.fell and result.longest_unsupported_s >= 0.5
     if fallen_at < 50:
         assert result.ended_at_fall_s == pytest.approx(fallen_at * 0.032)
         assert result.time_on_ground_s == pytest.approx((50 - fallen_at) * 0.032)
-        assert result.trajectory.on_ground[fallen_at + 1:].all() and not result.trajectory.on_ground[: fallen_at + 1].any()
+        assert (
+            result.trajectory.on_ground[fallen_at + 1 :].all()
+            and not result.trajectory.on_ground[: fallen_at + 1].any()
+        )
     else:
         assert result.ended_at_fall_s is None and result.time_on_ground_s == 0.0
 
@@ -216,7 +236,14 @@ def test_the_final_support_margin_is_the_last_samples_and_reads_as_json(descript
     _, task, ctrl, fixed = _setup(description)
     standing = InitialState(description.standing_base_position, np.array([0, 0, 0, 1.0]), description.standing_q())
     checker = FallChecker(description)
-    both = run_episode(Integrator(description, contacts={"right_foot", "left_foot"}), task, ctrl, standing, fall_checker=checker, record=True)
+    both = run_episode(
+        Integrator(description, contacts={"right_foot", "left_foot"}),
+        task,
+        ctrl,
+        standing,
+        fall_checker=checker,
+        record=True,
+    )
     margin = both.trajectory.support_margin[-1]
     assert both.final_support_margin_m == margin > 0.0  # standing on both soles: the CoM well inside
     assert episode_summary(both, task.joints)["final_support_margin_m"] == margin
@@ -224,7 +251,11 @@ def test_the_final_support_margin_is_the_last_samples_and_reads_as_json(descript
     air = run_episode(Integrator(description), task, ctrl, standing, fall_checker=checker)
     held = run_episode(Integrator(description), task, ctrl, fixed)
     assert air.final_support_margin_m == -np.inf and np.isnan(held.final_support_margin_m)
-    assert episode_summary(air, task.joints)["final_support_margin_m"] is None is episode_summary(held, task.joints)["final_support_margin_m"]
+    assert (
+        episode_summary(air, task.joints)["final_support_margin_m"]
+        is None
+        is episode_summary(held, task.joints)["final_support_margin_m"]
+    )
 
 
 class OneLeg(Integrator):
@@ -245,7 +276,13 @@ class OneLeg(Integrator):
 
 def _goal_task(**hold):
     options = dict(hold_s=1.28, goal_margin_m=0.001, rest_joint_speed_rad_s=0.05, rest_com_speed_m_s=0.005)
-    return Task(("back_roll", "left_hip_pitch", "left_knee_pitch"), (0.4, 1.5, 1.5), duration=0.64, control_dt=0.032, **{**options, **hold})
+    return Task(
+        ("back_roll", "left_hip_pitch", "left_knee_pitch"),
+        (0.4, 1.5, 1.5),
+        duration=0.64,
+        control_dt=0.032,
+        **{**options, **hold},
+    )
 
 
 def _at_goal(description, offset=(0.0, 0.0, 0.0)):
@@ -256,7 +293,9 @@ def _at_goal(description, offset=(0.0, 0.0, 0.0)):
         q[description.joint_names.index(name)] = value + off
     pid = PIDLayer(3)
     pid.set_params([4.0, 0.0, 0.0] * 3)
-    return InitialState(description.standing_base_position, np.array([0, 0, 0, 1.0]), q), Controller([pid, LinearLayer(3)])
+    return InitialState(description.standing_base_position, np.array([0, 0, 0, 1.0]), q), Controller(
+        [pid, LinearLayer(3)]
+    )
 
 
 def test_a_goal_at_rest_counts_once_the_same_controller_holds_it_past_the_end(description):
@@ -289,7 +328,9 @@ def test_a_goal_at_t_that_does_not_hold_is_no_goal_and_says_why_and_when(descrip
     from lccfw.sim.falls import FallChecker
 
     start, ctrl = _at_goal(description)
-    result = run_episode(OneLeg(description, **robot), _goal_task(**hold), ctrl, start, fall_checker=FallChecker(description))
+    result = run_episode(
+        OneLeg(description, **robot), _goal_task(**hold), ctrl, start, fall_checker=FallChecker(description)
+    )
     assert result.goal_at_end and result.at_rest and not result.goal_reached
     assert not result.hold.held and result.hold.ended_by == ended_by
     if held_s is not None:

@@ -45,8 +45,20 @@ def test_compare_prints_one_column_per_record_in_every_format(run_dir, tmp_path)
     rows = list(csv.reader(io.StringIO(res.stdout)))
     assert rows[0] == ["metric", "run", "run on pybullet"]
     metrics = {r[0]: r[1:] for r in rows[1:]}
-    for key in ("backend", "learner", "controller", "seed", "learning evaluations", "wall time [s]", "stage 2 J",
-                "W = I fell", "learned fell", "time on ground learned [s]", "final error back_roll [rad]", "CoM drift learned [m]"):
+    for key in (
+        "backend",
+        "learner",
+        "controller",
+        "seed",
+        "learning evaluations",
+        "wall time [s]",
+        "stage 2 J",
+        "W = I fell",
+        "learned fell",
+        "time on ground learned [s]",
+        "final error back_roll [rad]",
+        "CoM drift learned [m]",
+    ):
         assert key in metrics, key
     assert metrics["record"] == ["run", "evaluation"]
     # what only training measured is not repeated under the evaluation; its own costs are
@@ -98,12 +110,21 @@ def test_an_evaluation_needs_no_learner_and_names_the_robot_and_plugins(run_dir,
     copy = tmp_path / "run"
     shutil.copytree(run_dir, copy, ignore=shutil.ignore_patterns("evaluations"))
     src = json.loads((copy / "result.json").read_text())
-    assert src["plugins"]["used"]["learner"] == {"name": "wp", "plugin": "lccfw-learners", "package": src["plugins"]["used"]["backend"]["package"]}
+    assert src["plugins"]["used"]["learner"] == {
+        "name": "wp",
+        "plugin": "lccfw-learners",
+        "package": src["plugins"]["used"]["backend"]["package"],
+    }
     assert src["plugins"]["used"]["backend"]["package"].startswith("lccfw ")
     assert set(src["plugins"]["installed"]) == {"lccfw-backends", "lccfw-controllers", "lccfw-learners"}
-    for name in ("config.toml", "result.json"):  # as if trained with a learner 'es11' from a plugin that is not installed
+    for name in (
+        "config.toml",
+        "result.json",
+    ):  # as if trained with a learner 'es11' from a plugin that is not installed
         path = copy / name
-        path.write_text(path.read_text().replace('name = "wp"', 'name = "es11"').replace('"learner": "wp"', '"learner": "es11"'))
+        path.write_text(
+            path.read_text().replace('name = "wp"', 'name = "es11"').replace('"learner": "wp"', '"learner": "es11"')
+        )
     res = runner.invoke(app, ["evaluate", str(copy), "--backend", "pybullet", "--quiet"])
     assert res.exit_code == 0, res.output
     doc = json.loads((copy / "evaluations" / "pybullet" / "result.json").read_text())
@@ -111,5 +132,7 @@ def test_an_evaluation_needs_no_learner_and_names_the_robot_and_plugins(run_dir,
     assert doc["plugins"]["used"]["backend"]["name"] == "pybullet"
     assert doc["final"]["cost"] == src["final"]["cost"]
     # a learning run with that config does need it
-    res = runner.invoke(app, ["run", "--config", str(copy / "config.toml"), "--out", str(tmp_path / "again"), "--quiet"])
+    res = runner.invoke(
+        app, ["run", "--config", str(copy / "config.toml"), "--out", str(tmp_path / "again"), "--quiet"]
+    )
     assert res.exit_code != 0 and "'es11' is not a registered learner" in res.output

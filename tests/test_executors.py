@@ -72,11 +72,15 @@ def test_a_worker_that_dies_is_replaced_and_its_episode_run_again(tmp_path, monk
     monkeypatch.setenv("LCCFW_TEST_DIE", f"once:{tmp_path / 'died'}")
     experiment = Experiment(load_config(None, TINY + ["backend.name=mujoco"]))
     notes = []
-    with make_executor(experiment, kind="process", workers=2, notify=notes.append, factory="helpers:DyingEvaluator") as ex:
+    with make_executor(
+        experiment, kind="process", workers=2, notify=notes.append, factory="helpers:DyingEvaluator"
+    ) as ex:
         result = run_protocol(experiment, executor=ex)
         pids_after = ex.pids
     assert (tmp_path / "died").exists()
-    assert len(notes) == 1 and "died (exit code 3) during episode 'stage 1 back_roll, iteration 0, candidate" in notes[0]
+    assert (
+        len(notes) == 1 and "died (exit code 3) during episode 'stage 1 back_roll, iteration 0, candidate" in notes[0]
+    )
     assert "restarted it, running the episode again" in notes[0]
     assert all(pid is not None for pid in pids_after)
     reference = run_protocol(experiment)
@@ -110,7 +114,9 @@ def test_a_worker_that_cannot_build_its_simulator_is_reported_not_retried():
     experiment = Experiment(load_config(None, TINY + ["backend.name=mujoco"]))
     spec = EpisodeSpec("stage1", ("back_roll",), fixed_base=False)
     with make_executor(experiment, kind="process", workers=1, factory="helpers:no_such_factory") as ex:
-        with pytest.raises(ExecutionError, match=r"^worker 0 could not build its simulator: AttributeError: .*no_such_factory"):
+        with pytest.raises(
+            ExecutionError, match=r"^worker 0 could not build its simulator: AttributeError: .*no_such_factory"
+        ):
             ex.run([Job(spec, np.array([0.5, 0.0, 0.0]))])
 
 
@@ -120,8 +126,14 @@ def test_a_worker_that_cannot_build_its_simulator_is_reported_not_retried():
         ({"kind": "threads"}, "'threads' is not an executor (executors: serial, process, ray)."),
         ({"kind": "proces"}, "'proces' is not an executor (executors: serial, process, ray). Did you mean 'process'?"),
         ({"kind": "process", "workers": 0}, "--workers must be >= 1, got 0"),
-        ({"kind": "serial", "workers": 2}, "the serial executor runs 1 worker, got --workers 2; use --executor process"),
-        ({"kind": "process", "address": "auto"}, "a Ray address ('auto') needs the ray executor (--executor ray), not 'process'"),
+        (
+            {"kind": "serial", "workers": 2},
+            "the serial executor runs 1 worker, got --workers 2; use --executor process",
+        ),
+        (
+            {"kind": "process", "address": "auto"},
+            "a Ray address ('auto') needs the ray executor (--executor ray), not 'process'",
+        ),
     ],
 )
 def test_bad_executor_choices_are_clear_errors(kwargs, message):
@@ -155,22 +167,59 @@ def test_the_ray_executor_connects_to_an_existing_cluster_given_its_address(tmp_
     # --block keeps the head node in this process group, so the test stops exactly this cluster
     # (`ray stop` would stop every Ray on the machine)
     head = subprocess.Popen(
-        [str(ray_cli), "start", "--head", "--block", f"--port={port}", "--num-cpus=2", "--include-dashboard=false",
-         "--disable-usage-stats", f"--temp-dir={ray_tmp}"],
-        stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, env=env, start_new_session=True,
+        [
+            str(ray_cli),
+            "start",
+            "--head",
+            "--block",
+            f"--port={port}",
+            "--num-cpus=2",
+            "--include-dashboard=false",
+            "--disable-usage-stats",
+            f"--temp-dir={ray_tmp}",
+        ],
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.DEVNULL,
+        env=env,
+        start_new_session=True,
     )
     try:
         deadline = time.monotonic() + 120
-        while subprocess.run([str(ray_cli), "status", f"--address=127.0.0.1:{port}"], capture_output=True, env=env).returncode != 0:
+        while (
+            subprocess.run(
+                [str(ray_cli), "status", f"--address=127.0.0.1:{port}"], capture_output=True, env=env
+            ).returncode
+            != 0
+        ):
             assert head.poll() is None and time.monotonic() < deadline, "the Ray head node did not start"
             time.sleep(1)
         args = ["--backend", "mujoco", "--set", "task.duration=0.32", "--iterations", "1", "--quiet"]
         remote = subprocess.run(
-            [sys.executable, "-m", "lccfw", "run", *args, "--executor", "ray", "--ray-address", f"127.0.0.1:{port}", "--out", str(tmp_path / "on-ray")],
-            capture_output=True, text=True, env=env, timeout=300,
+            [
+                sys.executable,
+                "-m",
+                "lccfw",
+                "run",
+                *args,
+                "--executor",
+                "ray",
+                "--ray-address",
+                f"127.0.0.1:{port}",
+                "--out",
+                str(tmp_path / "on-ray"),
+            ],
+            capture_output=True,
+            text=True,
+            env=env,
+            timeout=300,
         )
         assert remote.returncode == 0, remote.stderr
-        local = subprocess.run([sys.executable, "-m", "lccfw", "run", *args, "--out", str(tmp_path / "serial")], capture_output=True, text=True, env=env)
+        local = subprocess.run(
+            [sys.executable, "-m", "lccfw", "run", *args, "--out", str(tmp_path / "serial")],
+            capture_output=True,
+            text=True,
+            env=env,
+        )
         assert local.returncode == 0, local.stderr
         assert (tmp_path / "on-ray" / "history.csv").read_bytes() == (tmp_path / "serial" / "history.csv").read_bytes()
         doc = json.loads((tmp_path / "on-ray" / "result.json").read_text())

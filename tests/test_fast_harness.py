@@ -42,7 +42,10 @@ class PerStepFallCheck:
 
     def add_block(self, positions, quats, qs, contacts, quat_norms=None):
         """add() sample by sample (the block of a compiled loop's samples; the norms computed again)."""
-        out = [self.add(Observation(0.0, q, None, p, np.ascontiguousarray(x), c)) for p, x, q, c in zip(positions, quats, qs, contacts)]
+        out = [
+            self.add(Observation(0.0, q, None, p, np.ascontiguousarray(x), c))
+            for p, x, q, c in zip(positions, quats, qs, contacts)
+        ]
         return np.array([com for com, _ in out]).reshape(-1, 3), np.array([down for _, down in out], dtype=bool)
 
     def margins(self, start=0):
@@ -61,7 +64,9 @@ def every_geom_contacts(robot):
     m, d, w = robot.model, robot.data, robot._w
     fromto = np.zeros(6)
     return frozenset(
-        w.geom_link[g] for g in w.robot_geoms if mujoco.mj_geomDistance(m, d, g, w.floor, CONTACT_DISTANCE, fromto) < CONTACT_DISTANCE
+        w.geom_link[g]
+        for g in w.robot_geoms
+        if mujoco.mj_geomDistance(m, d, g, w.floor, CONTACT_DISTANCE, fromto) < CONTACT_DISTANCE
     )
 
 
@@ -69,11 +74,16 @@ def episodes(exp):
     joints = exp.task.joints
     n = len(joints)
     rng = np.random.default_rng(12)
-    coordination = [EpisodeSpec("stage2", joints, fixed_base=False, pid_gains=(1.0, 0.0, 0.0) * n, coordination=True)] * 3
+    coordination = [
+        EpisodeSpec("stage2", joints, fixed_base=False, pid_gains=(1.0, 0.0, 0.0) * n, coordination=True)
+    ] * 3
     xs = [np.eye(n).ravel() + rng.normal(0.0, 0.3 * k, n * n) for k in range(3)]  # falls forward, sideways, ...
     return [
         *zip(coordination, xs),
-        (EpisodeSpec("stage2", joints, fixed_base=False, pid_gains=(0.2, 0.0, 0.0) * n, coordination=True), np.zeros(n * n)),  # stands
+        (
+            EpisodeSpec("stage2", joints, fixed_base=False, pid_gains=(0.2, 0.0, 0.0) * n, coordination=True),
+            np.zeros(n * n),
+        ),  # stands
         (EpisodeSpec("stage1", (joints[0],), fixed_base=False), np.array([2.0, 0.1, 0.0])),
         (EpisodeSpec("stage1", ("left_hip_pitch",), fixed_base=True), np.array([1.0, 0.0, 0.0])),
     ]
@@ -82,7 +92,13 @@ def episodes(exp):
 @pytest.mark.parametrize("end_on_fall", [False, True])
 @pytest.mark.parametrize("backend,duration", [("mujoco", 4.0), ("pybullet", 1.5)])
 def test_batched_fall_check_gives_the_per_step_fall_checks_episodes_bit_for_bit(backend, duration, end_on_fall):
-    exp = Experiment(load_config(None, [f"task.duration={duration}", f"task.end_on_fall={str(end_on_fall).lower()}"], cli={"backend.name": backend}))
+    exp = Experiment(
+        load_config(
+            None,
+            [f"task.duration={duration}", f"task.end_on_fall={str(end_on_fall).lower()}"],
+            cli={"backend.name": backend},
+        )
+    )
     ev = Evaluator(exp)
     try:
         fast = [ev(spec, x, record=record) for spec, x in episodes(exp) for record in (True, False)]
@@ -91,7 +107,9 @@ def test_batched_fall_check_gives_the_per_step_fall_checks_episodes_bit_for_bit(
     finally:
         ev.close()
     assert any(r.fell for r in fast) and not all(r.fell for r in fast)
-    assert any(r.trajectory is not None and r.trajectory.unsupported.any() and not r.trajectory.on_ground.all() for r in fast)
+    assert any(
+        r.trajectory is not None and r.trajectory.unsupported.any() and not r.trajectory.on_ground.all() for r in fast
+    )
     assert [episode_digest(r) for r in fast] == [episode_digest(r) for r in plain]
 
 
@@ -114,7 +132,9 @@ def test_an_episode_ended_at_its_fall_stops_at_the_first_fallen_sample_of_the_wh
     # the support margins of an episode that ends at its fall are judged in blocks: the sample it
     # stops at must be the one a whole simulation first falls at (on the ground, or 16 samples of
     # 32 ms in a row outside the support polygon), and everything up to it the same
-    whole = Experiment(load_config(None, ["task.duration=4.0", "task.end_on_fall=false"], cli={"backend.name": backend}))
+    whole = Experiment(
+        load_config(None, ["task.duration=4.0", "task.end_on_fall=false"], cli={"backend.name": backend})
+    )
     ended = Experiment(load_config(None, ["task.duration=4.0", "task.end_on_fall=true"], cli={"backend.name": backend}))
     a, b = Evaluator(whole), Evaluator(ended)
     try:
@@ -136,7 +156,9 @@ def test_an_episode_ended_at_its_fall_stops_at_the_first_fallen_sample_of_the_wh
             np.testing.assert_array_equal(cut.trajectory.q[:k], tr.q[:k])
             np.testing.assert_array_equal(cut.trajectory.support_margin[:k], tr.support_margin[:k])
             np.testing.assert_array_equal(cut.trajectory.q[k:], np.repeat(tr.q[first:k], len(tr.time) - k, axis=0))
-            assert cut.time_on_ground_s == pytest.approx((len(tr.time) - first - (0 if tr.on_ground[first] else 1)) * 0.032, abs=1e-9)
+            assert cut.time_on_ground_s == pytest.approx(
+                (len(tr.time) - first - (0 if tr.on_ground[first] else 1)) * 0.032, abs=1e-9
+            )
     finally:
         a.close()
         b.close()
@@ -177,7 +199,9 @@ def test_a_sample_called_surely_supported_is_inside_the_exact_support_polygon():
 
 @pytest.mark.parametrize("backend,duration", [("mujoco", 4.0), ("pybullet", 1.5)])
 def test_real_episodes_call_most_supported_samples_surely_supported_and_never_an_unsupported_one(backend, duration):
-    exp = Experiment(load_config(None, [f"task.duration={duration}", "task.end_on_fall=false"], cli={"backend.name": backend}))
+    exp = Experiment(
+        load_config(None, [f"task.duration={duration}", "task.end_on_fall=false"], cli={"backend.name": backend})
+    )
     ev = Evaluator(exp)
     checks = []
     episode = ev.fall_checker.episode
@@ -189,9 +213,11 @@ def test_real_episodes_call_most_supported_samples_surely_supported_and_never_an
     supported = sure = unsupported = outside = 0
     for r, falls in zip(results, checks):
         tr = r.trajectory
-        flags = falls.surely_supported[:len(tr.time)]
-        out = falls.surely_outside[:len(tr.time)]
-        assert np.all(tr.support_margin[flags] > 0.0) and np.all(tr.support_margin[out] < 0.0) and not (flags & out).any()
+        flags = falls.surely_supported[: len(tr.time)]
+        out = falls.surely_outside[: len(tr.time)]
+        assert (
+            np.all(tr.support_margin[flags] > 0.0) and np.all(tr.support_margin[out] < 0.0) and not (flags & out).any()
+        )
         supported += int((tr.support_margin >= 0.0).sum())
         sure += int(flags.sum())
         unsupported += int(((tr.support_margin < 0.0) & tr.contacts.any(axis=1)).sum())  # a foot or more down
@@ -283,7 +309,9 @@ def test_a_block_of_samples_is_added_as_sample_by_sample_bit_for_bit(robot):
 
 @pytest.mark.parametrize("record", [False, True])
 @pytest.mark.parametrize("end_on_fall", [False, True])
-def test_an_episode_whose_com_goes_below_the_floor_keeps_the_per_step_fall_checks_numbers(description, end_on_fall, record):
+def test_an_episode_whose_com_goes_below_the_floor_keeps_the_per_step_fall_checks_numbers(
+    description, end_on_fall, record
+):
     # simulated to the end, the episode stops at the sample before the one below the floor: its
     # final margin is that sample's, computed although the sample was surely supported
     from test_episode import Integrator
@@ -304,7 +332,14 @@ def test_an_episode_whose_com_goes_below_the_floor_keeps_the_per_step_fall_check
 
     results = []
     for reference in (False, True):
-        task = Task(("left_hip_pitch",), (1.0,), duration=0.64, control_dt=0.032, fall_penalty_per_s=100.0, end_on_fall=end_on_fall)
+        task = Task(
+            ("left_hip_pitch",),
+            (1.0,),
+            duration=0.64,
+            control_dt=0.032,
+            fall_penalty_per_s=100.0,
+            end_on_fall=end_on_fall,
+        )
         pid = PIDLayer(1)
         pid.set_params([1.0, 0.0, 0.0])
         start = InitialState(description.standing_base_position, np.array([0, 0, 0, 1.0]), description.standing_q())
@@ -312,7 +347,9 @@ def test_an_episode_whose_com_goes_below_the_floor_keeps_the_per_step_fall_check
         if reference:
             checker.episode = lambda n, c=checker: PerStepFallCheck(c, n)
         robot = Sinking(description, contacts={"left_foot", "right_foot"})
-        results.append(run_episode(robot, task, Controller([pid, LinearLayer(1)]), start, fall_checker=checker, record=record))
+        results.append(
+            run_episode(robot, task, Controller([pid, LinearLayer(1)]), start, fall_checker=checker, record=record)
+        )
     fast, plain = results
     if end_on_fall:  # the CoM drops below its fall height first: the episode ends at that fall
         assert fast.diverged is None and fast.ended_at_fall_s is not None
@@ -362,12 +399,16 @@ def test_the_per_sample_fall_checker_gives_the_reference_status_on_real_episodes
         tr = r.trajectory
         for t in range(len(tr.time)):
             contacts = frozenset(name for name, c in zip(tr.contact_links, tr.contacts[t]) if c)
-            obs = Observation(tr.time[t], tr.q[t], np.zeros_like(tr.q[t]), tr.base_position[t], tr.base_quat_xyzw[t], contacts)
+            obs = Observation(
+                tr.time[t], tr.q[t], np.zeros_like(tr.q[t]), tr.base_position[t], tr.base_quat_xyzw[t], contacts
+            )
             status = checker(obs)
             com, on_ground = reference.add(obs)
             assert (status.com.tobytes(), status.on_ground) == (com.tobytes(), on_ground)
             assert np.float64(status.support_margin).tobytes() == np.float64(reference.statuses[-1]).tobytes()
-            assert status.support_margin == tr.support_margin[t] or (np.isinf(status.support_margin) and np.isinf(tr.support_margin[t]))
+            assert status.support_margin == tr.support_margin[t] or (
+                np.isinf(status.support_margin) and np.isinf(tr.support_margin[t])
+            )
             checked += 1
     assert checked > 300
 
@@ -383,9 +424,23 @@ def test_a_diverged_episode_keeps_the_per_step_fall_checks_numbers(description, 
     _, task, ctrl, _ = _setup(description)
     standing = InitialState(description.standing_base_position, np.array([0, 0, 0, 1.0]), description.standing_q())
     checker = FallChecker(description)
-    fast = run_episode(Integrator(description, fail_after=4, contacts=contacts), task, ctrl, standing, fall_checker=checker, record=True)
+    fast = run_episode(
+        Integrator(description, fail_after=4, contacts=contacts),
+        task,
+        ctrl,
+        standing,
+        fall_checker=checker,
+        record=True,
+    )
     checker.episode = lambda n: PerStepFallCheck(checker, n)
-    plain = run_episode(Integrator(description, fail_after=4, contacts=contacts), task, ctrl, standing, fall_checker=checker, record=True)
+    plain = run_episode(
+        Integrator(description, fail_after=4, contacts=contacts),
+        task,
+        ctrl,
+        standing,
+        fall_checker=checker,
+        record=True,
+    )
     assert fast.diverged == "diverged at t=0.128 s"
     assert np.isfinite(fast.trajectory.support_margin).all() and fast.trajectory.unsupported[5:].all()
     assert episode_digest(fast) == episode_digest(plain)
@@ -440,7 +495,9 @@ def reference_mujoco_step(self):
     before = self._w.warnings[_DIVERGENCE_INDEX].tolist()
     mujoco.mj_step(m, d, nstep=self.substeps)
     self._time += self.control_dt
-    if self._w.warnings[_DIVERGENCE_INDEX].tolist() != before or not math.isfinite(self._w.qpos.sum() + self._w.qvel.sum()):
+    if self._w.warnings[_DIVERGENCE_INDEX].tolist() != before or not math.isfinite(
+        self._w.qpos.sum() + self._w.qvel.sum()
+    ):
         raise SimulationError("diverged")
     mujoco.mj_kinematics(m, d)
 
@@ -459,7 +516,9 @@ def reference_mujoco_observe(self):
         pos, xyzw = w.qpos[0:3].copy(), w.qpos[_XYZW + 3]
     near = np.flatnonzero(w.geom_z - w.rbound < w.near_floor).tolist()
     contacts = frozenset(
-        w.geom_link[g] for g in near if mujoco.mj_geomDistance(m, d, g, w.floor, CONTACT_DISTANCE, w.fromto) < CONTACT_DISTANCE
+        w.geom_link[g]
+        for g in near
+        if mujoco.mj_geomDistance(m, d, g, w.floor, CONTACT_DISTANCE, w.fromto) < CONTACT_DISTANCE
     )
     return Observation(self._time, q, dq, pos, xyzw, contacts)
 
@@ -484,7 +543,13 @@ def plain_harness(monkeypatch, backend):
 @pytest.mark.parametrize("layer2", ["linear", "mlp"])
 @pytest.mark.parametrize("backend,duration", [("mujoco", 4.0), ("pybullet", 0.8)])
 def test_the_per_step_fast_paths_give_the_plain_codes_episodes_bit_for_bit(monkeypatch, backend, duration, layer2):
-    exp = Experiment(load_config(None, [f"task.duration={duration}", "task.end_on_fall=false", f"controller.layer2={layer2}"], cli={"backend.name": backend}))
+    exp = Experiment(
+        load_config(
+            None,
+            [f"task.duration={duration}", "task.end_on_fall=false", f"controller.layer2={layer2}"],
+            cli={"backend.name": backend},
+        )
+    )
     cases = [(spec, x) for spec, x in episodes(exp) if layer2 == "linear" or not spec.coordination]
     if layer2 == "mlp":  # the mlp's own parameters, perturbed: its tanh units act
         spec = episodes(exp)[0][0]
@@ -536,11 +601,21 @@ def test_a_samples_cost_in_floats_is_the_array_formulas_sum_bit_for_bit():
     rng = np.random.default_rng(8)
     for n in (1, 3, 7, 8, 11):
         for cls, ew, vw in ((Task, 1.0, 1.0), (Task, 0.37, 2.5), (Task, 1, 0), (Doubled, 1.0, 0.5)):
-            task = cls(tuple(f"j{i}" for i in range(n)), tuple(rng.normal(size=n).tolist()), 1.0, 0.032, error_weight=ew, velocity_weight=vw)
+            task = cls(
+                tuple(f"j{i}" for i in range(n)),
+                tuple(rng.normal(size=n).tolist()),
+                1.0,
+                0.032,
+                error_weight=ew,
+                velocity_weight=vw,
+            )
             for _ in range(200):
                 theta, dtheta = (rng.normal(size=n) * 10.0 ** rng.integers(-8, 4) for _ in range(2))
                 theta[rng.random(n) < 0.1] = -0.0
-                fast, plain = task.sample_cost(theta, dtheta), float(task.joint_costs(theta[None, :], dtheta[None, :]).sum())
+                fast, plain = (
+                    task.sample_cost(theta, dtheta),
+                    float(task.joint_costs(theta[None, :], dtheta[None, :]).sum()),
+                )
                 assert np.float64(fast).tobytes() == np.float64(plain).tobytes()
 
 
@@ -550,7 +625,9 @@ def outcome(fn, *args):
         result = fn(*args)
     except Exception as exc:  # noqa: BLE001 - the reference's error is part of what is compared
         return (type(exc).__name__, str(exc))
-    return None if result is None else (np.asarray(result).dtype, np.asarray(result).shape, np.asarray(result).tobytes())
+    return (
+        None if result is None else (np.asarray(result).dtype, np.asarray(result).shape, np.asarray(result).tobytes())
+    )
 
 
 def test_checked_command_gives_the_plain_checks_result_or_error_for_every_input(description):
@@ -563,10 +640,22 @@ def test_checked_command_gives_the_plain_checks_result_or_error_for_every_input(
     limits = np.array([6.0, 0.5, 3.0])
     nan, inf, big = float("nan"), float("inf"), 1e308
     inputs = [
-        np.array([0.1, -0.7, 3.0]), np.array([7.0, 0.5, -3.0]), np.array([-0.0, 0.0, -6.1]), np.array([big, big, -big]),
-        np.array([nan, 0.0, 0.0]), np.array([inf, -inf, 0.0]), np.array([0.0, inf, 0.0]), np.zeros(2), np.zeros((3, 1)),
-        np.array([1, 2, -9]), np.array([0.2, 0.4, 9.0], dtype=np.float32), [0.1, 7.0, -1.0], (1.0, 2.0, 3.0), 0.5,
-        np.array([1.0, 2.0, 3.0, 4.0])[::2].copy(), np.array([1.0, 2.0, 3.0, 4.0, 5.0, 6.0])[::2],
+        np.array([0.1, -0.7, 3.0]),
+        np.array([7.0, 0.5, -3.0]),
+        np.array([-0.0, 0.0, -6.1]),
+        np.array([big, big, -big]),
+        np.array([nan, 0.0, 0.0]),
+        np.array([inf, -inf, 0.0]),
+        np.array([0.0, inf, 0.0]),
+        np.zeros(2),
+        np.zeros((3, 1)),
+        np.array([1, 2, -9]),
+        np.array([0.2, 0.4, 9.0], dtype=np.float32),
+        [0.1, 7.0, -1.0],
+        (1.0, 2.0, 3.0),
+        0.5,
+        np.array([1.0, 2.0, 3.0, 4.0])[::2].copy(),
+        np.array([1.0, 2.0, 3.0, 4.0, 5.0, 6.0])[::2],
     ]
     for v in inputs:
         assert outcome(robot.checked_command, v, limits) == outcome(reference_checked_command, robot, v, limits), v
@@ -629,9 +718,18 @@ def test_the_compiled_support_margin_is_the_python_ones_bit_for_bit(robot):
     compared = handed_over = 0
     for position, quat, q, contacts in states:
         com = checker.com_model.com(position, quat, q)
-        corners = [checker.com_model.sole_corners(f)[:, :2] for f in sorted(checker.feet & contacts)] or [np.zeros((2, 2))]
+        corners = [checker.com_model.sole_corners(f)[:, :2] for f in sorted(checker.feet & contacts)] or [
+            np.zeros((2, 2))
+        ]
         corner = np.round(corners[0][0], 12)
-        for point in (com[:2], corner, 0.5 * (corner + np.round(corners[0][1], 12)), com[:2] * 1e4, [np.nan, 0.0], [0.0, np.inf]):
+        for point in (
+            com[:2],
+            corner,
+            0.5 * (corner + np.round(corners[0][1], 12)),
+            com[:2] * 1e4,
+            [np.nan, 0.0],
+            [0.0, np.inf],
+        ):
             c = np.r_[point, com[2]]
             plain, compiled = checker.judge(c, contacts), checker.judge(c, contacts, compiled=True)
             assert np.float64(plain.support_margin).tobytes() == np.float64(compiled.support_margin).tobytes()

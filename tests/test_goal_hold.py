@@ -48,7 +48,9 @@ class Lift(Layer):
 
 
 def _experiment(backend, *sets):
-    return Experiment(load_config(None, [f"backend.name={backend}", "task.duration=12.8", "task.hold_s=3.2", *sets]), learner=False)
+    return Experiment(
+        load_config(None, [f"backend.name={backend}", "task.duration=12.8", "task.hold_s=3.2", *sets]), learner=False
+    )
 
 
 def _lift(exp):
@@ -60,7 +62,9 @@ def test_a_slow_lift_to_the_goal_posture_is_a_held_goal_on_both_engines(backend)
     exp = _experiment(backend)
     robot = exp.make_robot()
     try:
-        result = run_episode(robot, exp.task, _lift(exp), exp.start_state(fixed_base=False), fall_checker=exp.make_fall_checker(robot))
+        result = run_episode(
+            robot, exp.task, _lift(exp), exp.start_state(fixed_base=False), fall_checker=exp.make_fall_checker(robot)
+        )
     finally:
         robot.close()
     assert result.goal_at_end and result.at_rest and result.goal_reached
@@ -78,16 +82,24 @@ def test_the_hold_simulates_the_episodes_own_samples_again_then_goes_on(backend)
     checker = exp.make_fall_checker(robot)
     start = exp.start_state(fixed_base=False)
     try:
-        short = run_episode(robot, replace(exp.task, duration=3.2), _lift(exp), start, fall_checker=checker, record=True)
-        longer = run_episode(robot, replace(exp.task, duration=4.8), _lift(exp), start, fall_checker=checker, record=True)
+        short = run_episode(
+            robot, replace(exp.task, duration=3.2), _lift(exp), start, fall_checker=checker, record=True
+        )
+        longer = run_episode(
+            robot, replace(exp.task, duration=4.8), _lift(exp), start, fall_checker=checker, record=True
+        )
     finally:
         robot.close()
     n = short.trajectory.time.size
     for name in ("theta", "dtheta", "com", "base_position", "q", "support_margin"):
-        np.testing.assert_array_equal(getattr(longer.trajectory, name)[:n], getattr(short.trajectory, name), err_msg=name)
+        np.testing.assert_array_equal(
+            getattr(longer.trajectory, name)[:n], getattr(short.trajectory, name), err_msg=name
+        )
 
 
-@pytest.mark.parametrize(("backend", "margin", "held"), [("pybullet", "0.001", True), ("mujoco", "0.001", True), ("mujoco", "0.002", False)])
+@pytest.mark.parametrize(
+    ("backend", "margin", "held"), [("pybullet", "0.001", True), ("mujoco", "0.001", True), ("mujoco", "0.002", False)]
+)
 def test_the_gymnasium_env_judges_the_held_goal_as_run_episode_does(backend, margin, held):
     pytest.importorskip("gymnasium")
     from lccfw.gym import OneLegEquilibriumEnv
@@ -96,10 +108,14 @@ def test_the_gymnasium_env_judges_the_held_goal_as_run_episode_does(backend, mar
     exp = _experiment(backend, *sets)
     robot = exp.make_robot()
     try:
-        expected = run_episode(robot, exp.task, _lift(exp), exp.start_state(fixed_base=False), fall_checker=exp.make_fall_checker(robot))
+        expected = run_episode(
+            robot, exp.task, _lift(exp), exp.start_state(fixed_base=False), fall_checker=exp.make_fall_checker(robot)
+        )
     finally:
         robot.close()
-    env = OneLegEquilibriumEnv(backend=backend, overrides=["task.duration=12.8", "task.hold_s=3.2", *sets], dtype=np.float64)
+    env = OneLegEquilibriumEnv(
+        backend=backend, overrides=["task.duration=12.8", "task.hold_s=3.2", *sets], dtype=np.float64
+    )
     lift = Lift(3)
     obs, _ = env.reset()
     lift.reset()
@@ -123,14 +139,18 @@ def test_the_gymnasium_env_judges_the_held_goal_as_run_episode_does(backend, mar
     steps = env.task.n_steps
     assert phases[:steps] == [None] * steps and set(phases[steps:]) <= {"hold"}
     assert len(rewards) == steps + (env.hold_steps if held else 0) and truncated and not terminated
-    assert -sum(rewards) == pytest.approx(expected.cost, rel=1e-12) and info["episode_cost"] == pytest.approx(expected.cost, rel=1e-12)
+    assert -sum(rewards) == pytest.approx(expected.cost, rel=1e-12) and info["episode_cost"] == pytest.approx(
+        expected.cost, rel=1e-12
+    )
 
 
 def test_without_the_hold_the_env_ends_at_t_and_judges_the_goal_at_rest_there():
     pytest.importorskip("gymnasium")
     from lccfw.gym import OneLegEquilibriumEnv
 
-    env = OneLegEquilibriumEnv(backend="mujoco", overrides=["task.duration=12.8", "task.hold_s=3.2"], hold=False, dtype=np.float64)
+    env = OneLegEquilibriumEnv(
+        backend="mujoco", overrides=["task.duration=12.8", "task.hold_s=3.2"], hold=False, dtype=np.float64
+    )
     lift = Lift(3)
     obs, _ = env.reset()
     lift.reset()

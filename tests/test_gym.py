@@ -23,7 +23,10 @@ SHORT = ["task.duration=0.32"]
 def run_dir(tmp_path_factory):
     """A finished MuJoCo run with 2.5 s episodes (its W = I episode falls in them)."""
     out = tmp_path_factory.mktemp("gym") / "run"
-    res = CliRunner().invoke(app, ["run", "--backend", "mujoco", "--iterations", "1", "--set", "task.duration=2.5", "--out", str(out), "--quiet"])
+    res = CliRunner().invoke(
+        app,
+        ["run", "--backend", "mujoco", "--iterations", "1", "--set", "task.duration=2.5", "--out", str(out), "--quiet"],
+    )
     assert res.exit_code == 0, res.output
     return out
 
@@ -66,7 +69,9 @@ def test_environment_passes_gymnasiums_env_checker(backend):
 @pytest.mark.parametrize("backend", BACKENDS)
 def test_spaces_describe_the_joints_and_observations_stay_inside(backend):
     # the whole episode is simulated: terminate_on_fall=False, and no end at the fall (task.end_on_fall)
-    env = OneLegEquilibriumEnv(backend=backend, overrides=["task.duration=2.5", "task.end_on_fall=false"], terminate_on_fall=False)
+    env = OneLegEquilibriumEnv(
+        backend=backend, overrides=["task.duration=2.5", "task.end_on_fall=false"], terminate_on_fall=False
+    )
     n = len(env.joint_names)
     assert env.action_space.shape == (3,) and np.all(env.action_space.high == 6.0)
     assert env.action_space.dtype == np.float32  # as Gymnasium and Stable-Baselines3 recommend
@@ -169,7 +174,9 @@ def test_a_configurable_joint_set_and_bad_actions():
     env = OneLegEquilibriumEnv(overrides=SHORT, joints=["back_roll", "right_hip_roll"])
     assert env.action_space.shape == (2,)
     env.reset()
-    with pytest.raises(ShapeError, match=r"the action must have shape \(2,\) \(velocities of back_roll, right_hip_roll\), got \(3,\)"):
+    with pytest.raises(
+        ShapeError, match=r"the action must have shape \(2,\) \(velocities of back_roll, right_hip_roll\), got \(3,\)"
+    ):
         env.step(np.zeros(3))
     env.close()
     with pytest.raises(LccfwError, match="'back_rol' is not a joint of robot 'humanoid25'"):
@@ -190,7 +197,9 @@ def test_the_policy_passes_the_robot_state_to_layers_that_read_it():
             self.seen = obs
 
     layer = ReadsState(1)
-    policy = LCCPolicy(Controller([PIDLayer(1), layer]), targets=np.array([1.0]), joint_index=np.array([3]), n_joints=25)
+    policy = LCCPolicy(
+        Controller([PIDLayer(1), layer]), targets=np.array([1.0]), joint_index=np.array([3]), n_joints=25
+    )
     observation = np.arange(2 * 25 + 10, dtype=float)
     policy.reset()
     assert policy(observation)[0] == pytest.approx(0.5 * (1.0 - 3.0))
@@ -199,7 +208,9 @@ def test_the_policy_passes_the_robot_state_to_layers_that_read_it():
     np.testing.assert_array_equal(layer.seen.base_position, observation[50:53])
     np.testing.assert_array_equal(layer.seen.base_quat_xyzw, observation[53:57])
     with pytest.raises(LccfwError, match="give LCCPolicy n_joints"):
-        LCCPolicy(Controller([PIDLayer(1), ReadsState(1)]), targets=np.array([1.0]), joint_index=np.array([3]))(observation)
+        LCCPolicy(Controller([PIDLayer(1), ReadsState(1)]), targets=np.array([1.0]), joint_index=np.array([3]))(
+            observation
+        )
 
 
 @pytest.mark.parametrize("backend", BACKENDS)
@@ -209,7 +220,9 @@ def test_falling_never_pays_the_return_is_minus_the_episode_cost_however_it_ends
     on the ground, so the return is minus the episode cost and worse than standing still."""
 
     def episode(action, **kwargs):
-        env = OneLegEquilibriumEnv(backend=backend, overrides=["task.duration=2.5", *kwargs.pop("overrides", [])], dtype=np.float64, **kwargs)
+        env = OneLegEquilibriumEnv(
+            backend=backend, overrides=["task.duration=2.5", *kwargs.pop("overrides", [])], dtype=np.float64, **kwargs
+        )
         env.reset(seed=0)
         total, steps = 0.0, 0
         while True:
@@ -236,7 +249,9 @@ def test_falling_never_pays_the_return_is_minus_the_episode_cost_however_it_ends
 def test_observations_stay_in_the_space_under_random_actions(backend):
     """Random velocity commands fall and fling the limbs into their end stops: every angle stays
     inside the declared bounds (URDF limits + JOINT_LIMIT_SLACK, measured on both engines)."""
-    env = OneLegEquilibriumEnv(backend=backend, overrides=["task.duration=2", "task.end_on_fall=false"], terminate_on_fall=False)
+    env = OneLegEquilibriumEnv(
+        backend=backend, overrides=["task.duration=2", "task.end_on_fall=false"], terminate_on_fall=False
+    )
     q = env.observation_index["q"]
     worst = 0.0
     for seed in range(6):
@@ -245,7 +260,11 @@ def test_observations_stay_in_the_space_under_random_actions(backend):
         done = False
         while not done:
             obs, _, terminated, truncated, _ = env.step(env.action_space.sample())
-            assert obs in env.observation_space, (seed, obs[q] - env.observation_space.low[q], env.observation_space.high[q] - obs[q])
+            assert obs in env.observation_space, (
+                seed,
+                obs[q] - env.observation_space.low[q],
+                env.observation_space.high[q] - obs[q],
+            )
             done = terminated or truncated
             lower = np.array([j.lower for j in env.experiment.description.joints])
             upper = np.array([j.upper for j in env.experiment.description.joints])
@@ -279,8 +298,15 @@ def test_a_closed_environment_refuses_reset_step_and_render_and_closing_never_ra
     assert env.render().shape == (48, 64, 3)
     env.close()
     env.close()  # twice is harmless
-    for call, fn in (("reset()", env.reset), ("render()", env.render), ("step()", lambda: env.unwrapped.step(np.zeros(3)))):
-        with pytest.raises(LccfwError, match=rf"^{re.escape(call)} on a closed environment: close\(\) released its engine; make a new environment$"):
+    for call, fn in (
+        ("reset()", env.reset),
+        ("render()", env.render),
+        ("step()", lambda: env.unwrapped.step(np.zeros(3))),
+    ):
+        with pytest.raises(
+            LccfwError,
+            match=rf"^{re.escape(call)} on a closed environment: close\(\) released its engine; make a new environment$",
+        ):
             fn()
 
 
@@ -290,7 +316,9 @@ def test_human_rendering_without_a_display_is_a_clear_error(backend, monkeypatch
     monkeypatch.delenv("WAYLAND_DISPLAY", raising=False)
     with pytest.raises(RenderError, match="display"):
         gym.make(ENV_ID, backend=backend, overrides=SHORT, render_mode="human")
-    with pytest.raises(InvalidConfig, match=r"^render_mode must be one of \['human', 'rgb_array'\] or None, got 'ansi'$"):
+    with pytest.raises(
+        InvalidConfig, match=r"^render_mode must be one of \['human', 'rgb_array'\] or None, got 'ansi'$"
+    ):
         OneLegEquilibriumEnv(overrides=SHORT, render_mode="ansi")
 
 

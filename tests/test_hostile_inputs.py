@@ -39,7 +39,13 @@ def lccfw(*args, cwd=None, env=None, preexec_fn=None):
     env = dict(os.environ, LCCFW_DISABLE_PLUGIN_AUTOLOAD="1") if env is None else dict(env)
     env.pop("LCCFW_DEBUG", None)
     return subprocess.run(
-        [sys.executable, "-m", "lccfw", *args], capture_output=True, text=True, env=env, cwd=cwd, timeout=300, preexec_fn=preexec_fn
+        [sys.executable, "-m", "lccfw", *args],
+        capture_output=True,
+        text=True,
+        env=env,
+        cwd=cwd,
+        timeout=300,
+        preexec_fn=preexec_fn,
     )
 
 
@@ -127,7 +133,9 @@ def test_a_hostile_history_log_is_never_unpickled(run_copy, tmp_path):
     log.write_bytes(hostile_pickle(marker).ljust(size, b"."))  # same size: only the hash can tell
     proc = lccfw("run", "--resume", str(run_copy))
     one_error_line(
-        proc, f"Error: the checkpoint in '{run_copy / 'checkpoint'}' is damaged: history.log does not match its hash in state.json", 2
+        proc,
+        f"Error: the checkpoint in '{run_copy / 'checkpoint'}' is damaged: history.log does not match its hash in state.json",
+        2,
     )
     assert not marker.exists()
 
@@ -168,13 +176,19 @@ def test_a_hostile_npz_with_a_matching_hash_is_refused_without_unpickling(run_co
     assert not marker.exists()
     # the same npz as a run's trajectory.npz: compare and render read it without pickle too
     done = tmp_path / "done"
-    proc = lccfw("run", "--backend", "mujoco", "--iterations", "1", "--set", "task.duration=0.32", "--out", str(done), "--quiet")
+    proc = lccfw(
+        "run", "--backend", "mujoco", "--iterations", "1", "--set", "task.duration=0.32", "--out", str(done), "--quiet"
+    )
     assert proc.returncode == 0, proc.stderr
     (done / "trajectory.npz").write_bytes(npz)
     for args in (["compare", str(done)], ["render", str(done)]):
         proc = lccfw(*args)
         assert proc.returncode != 0 and "Traceback" not in proc.stderr, proc.stderr
-        assert proc.stderr.strip().splitlines()[-1].startswith(f"Error: '{done / 'trajectory.npz'}' cannot be read: not a data-only .npz file")
+        assert (
+            proc.stderr.strip()
+            .splitlines()[-1]
+            .startswith(f"Error: '{done / 'trajectory.npz'}' cannot be read: not a data-only .npz file")
+        )
     assert not marker.exists()
 
 
@@ -207,11 +221,23 @@ def test_arbitrary_bytes_as_a_document_are_a_data_error_never_anything_else(data
 @pytest.mark.parametrize(
     ("damage", "message"),
     [
-        ("truncate-state", "Error: the checkpoint in '{c}' is damaged: state.json: not a JSON document (JSONDecodeError: "),
+        (
+            "truncate-state",
+            "Error: the checkpoint in '{c}' is damaged: state.json: not a JSON document (JSONDecodeError: ",
+        ),
         ("zero-state", "Error: the checkpoint in '{c}' is damaged: state.json: not a JSON document (JSONDecodeError: "),
-        ("edit-state", "Error: the checkpoint in '{c}' is damaged: state.json: its content hash does not match (the file was damaged or edited)"),
-        ("zero-stage", "Error: the checkpoint in '{c}' is damaged: stage-1.json: not a JSON document (JSONDecodeError: "),
-        ("truncate-log", "Error: the checkpoint in '{c}' is damaged: history.log has 100 bytes, the state expects at least "),
+        (
+            "edit-state",
+            "Error: the checkpoint in '{c}' is damaged: state.json: its content hash does not match (the file was damaged or edited)",
+        ),
+        (
+            "zero-stage",
+            "Error: the checkpoint in '{c}' is damaged: stage-1.json: not a JSON document (JSONDecodeError: ",
+        ),
+        (
+            "truncate-log",
+            "Error: the checkpoint in '{c}' is damaged: history.log has 100 bytes, the state expects at least ",
+        ),
     ],
 )
 def test_a_damaged_checkpoint_piece_is_one_line_and_nothing_is_changed(run_copy, damage, message):
@@ -263,7 +289,9 @@ def test_a_second_writer_gets_one_line_naming_the_holder(run_copy):
             "wait for it to end or stop it, then try again",
             1,
         )
-        quoted = doc_quote("docs/running.md", "Error: run directory 'RUN_DIR' is being written")  # as docs/running.md quotes it
+        quoted = doc_quote(
+            "docs/running.md", "Error: run directory 'RUN_DIR' is being written"
+        )  # as docs/running.md quotes it
         assert claimed_output(quoted, RUN_DIR=run_copy, N=None).match(proc.stderr.strip()), (quoted, proc.stderr)
         assert {k: v for k, v in snapshot(run_copy).items() if k.name != ".lccfw.lock"} == before
     assert not (run_copy / ".lccfw.lock").exists()  # the holder removes it when done
@@ -273,8 +301,25 @@ def test_a_resume_while_the_run_goes_on_is_refused_and_the_run_finishes(tmp_path
     out = tmp_path / "busy"
     env = dict(os.environ, LCCFW_DISABLE_PLUGIN_AUTOLOAD="1")
     proc = subprocess.Popen(
-        [sys.executable, "-m", "lccfw", "run", "--backend", "mujoco", "--set", "task.duration=0.32", "--iterations", "3", "--out", str(out), "--quiet"],
-        stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env,
+        [
+            sys.executable,
+            "-m",
+            "lccfw",
+            "run",
+            "--backend",
+            "mujoco",
+            "--set",
+            "task.duration=0.32",
+            "--iterations",
+            "3",
+            "--out",
+            str(out),
+            "--quiet",
+        ],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+        env=env,
     )
     deadline = time.monotonic() + 120
     while not (out / "checkpoint" / "state.json").exists():
@@ -305,17 +350,38 @@ def test_a_lock_left_by_a_killed_run_does_not_block_the_resume(run_copy):
 # -- 3. validation before anything is written --------------------------------------------------------
 
 BAD_RUNS = [
-    (["--set", "task.duration=inf"], "Error: invalid configuration: task.duration must be a finite number, got inf (from --set task.duration=inf)"),
-    (["--set", "task.setpoints=[nan,1.5,1.5]"], "Error: invalid configuration: task.setpoints[0] must be a finite number, got nan (from --set task.setpoints=[nan,1.5,1.5])"),
-    (["--set", "task.error_weight=inf"], "Error: invalid configuration: task.error_weight must be a finite number, got inf (from --set task.error_weight=inf)"),
-    (["--set", "learner.sigma=nan"], "Error: invalid configuration: learner.sigma must be a finite number, got nan (from --set learner.sigma=nan)"),
-    (["--set", "task.duration=1e9"], "Error: invalid configuration: task.duration input should be less than or equal to 3600, got 1000000000.0 (from --set task.duration=1e9)"),
+    (
+        ["--set", "task.duration=inf"],
+        "Error: invalid configuration: task.duration must be a finite number, got inf (from --set task.duration=inf)",
+    ),
+    (
+        ["--set", "task.setpoints=[nan,1.5,1.5]"],
+        "Error: invalid configuration: task.setpoints[0] must be a finite number, got nan (from --set task.setpoints=[nan,1.5,1.5])",
+    ),
+    (
+        ["--set", "task.error_weight=inf"],
+        "Error: invalid configuration: task.error_weight must be a finite number, got inf (from --set task.error_weight=inf)",
+    ),
+    (
+        ["--set", "learner.sigma=nan"],
+        "Error: invalid configuration: learner.sigma must be a finite number, got nan (from --set learner.sigma=nan)",
+    ),
+    (
+        ["--set", "task.duration=1e9"],
+        "Error: invalid configuration: task.duration input should be less than or equal to 3600, got 1000000000.0 (from --set task.duration=1e9)",
+    ),
     (
         ["--set", "task.control_dt=0.001", "--set", "task.physics_dt=0.001", "--set", "task.duration=3000"],
         "Error: invalid configuration: task.duration (3000.0 s) is more than 1000000 control periods of 0.001 s; shorten it or lengthen task.control_dt",
     ),
-    (["--iterations", "10000000"], "Error: invalid configuration: protocol.iterations input should be less than or equal to 1000000, got 10000000 (from --iterations)"),
-    (["--seed", str(2**70)], f"Error: invalid configuration: seed is {2**70}, outside the integers a config file can hold (-2**63 to 2**63 - 1) (from --seed)"),
+    (
+        ["--iterations", "10000000"],
+        "Error: invalid configuration: protocol.iterations input should be less than or equal to 1000000, got 10000000 (from --iterations)",
+    ),
+    (
+        ["--seed", str(2**70)],
+        f"Error: invalid configuration: seed is {2**70}, outside the integers a config file can hold (-2**63 to 2**63 - 1) (from --seed)",
+    ),
     (
         ["--set", "task.setpoints=[0.4,2.5,1.5]"],
         "Error: invalid configuration: task.setpoints[1] is 2.5 rad for joint 'left_hip_pitch', outside its limits [-1.0, 1.8] rad (robot 'humanoid25')",
@@ -335,8 +401,14 @@ BAD_RUNS = [
         "Error: invalid configuration: learner 'wp' cannot learn the 3 parameters of stage 1 (one joint's layer 1) with controller.layer1 'pid': "
         "its initial parameters [-1.0, 0.0, 0.0] are not inside its bounds [[0.0, 0.0, 0.0], [inf, inf, inf]]",
     ),
-    (["--iterations", "nan"], "Error: Invalid value for '--iterations': Input should be a valid integer, unable to parse string as an integer (see '{prog} run --help')"),
-    (["--seed", "1.5"], "Error: Invalid value for '--seed': Input should be a valid integer, unable to parse string as an integer (see '{prog} run --help')"),
+    (
+        ["--iterations", "nan"],
+        "Error: Invalid value for '--iterations': Input should be a valid integer, unable to parse string as an integer (see '{prog} run --help')",
+    ),
+    (
+        ["--seed", "1.5"],
+        "Error: Invalid value for '--seed': Input should be a valid integer, unable to parse string as an integer (see '{prog} run --help')",
+    ),
     (["--bogus"], "Error: No such option: --bogus (Possible options: --out) (see '{prog} run --help')"),
 ]
 
@@ -349,9 +421,21 @@ def test_bad_input_is_one_line_before_anything_is_written(tmp_path, args, messag
     assert not out.exists()
 
 
-FLOAT_KEYS = ["task.duration", "task.control_dt", "task.physics_dt", "task.error_weight", "task.velocity_weight",
-              "task.fall_penalty_per_s", "fall.com_height_ratio", "fall.max_unsupported_s", "protocol.suspension_height",
-              "protocol.stage1_target_cost", "learner.sigma", "learner.eta", "learner.delta_max"]
+FLOAT_KEYS = [
+    "task.duration",
+    "task.control_dt",
+    "task.physics_dt",
+    "task.error_weight",
+    "task.velocity_weight",
+    "task.fall_penalty_per_s",
+    "fall.com_height_ratio",
+    "fall.max_unsupported_s",
+    "protocol.suspension_height",
+    "protocol.stage1_target_cost",
+    "learner.sigma",
+    "learner.eta",
+    "learner.delta_max",
+]
 
 
 @settings(max_examples=80, deadline=None, suppress_health_check=[HealthCheck.too_slow])
@@ -359,7 +443,10 @@ FLOAT_KEYS = ["task.duration", "task.control_dt", "task.physics_dt", "task.error
 def test_no_non_finite_float_passes_validation_anywhere(key, value):
     with pytest.raises(InvalidConfig) as err:
         load_config(None, [f"{key}={value}"])
-    assert str(err.value) == f"invalid configuration: {key} must be a finite number, got {float(value)} (from --set {key}={value})"
+    assert (
+        str(err.value)
+        == f"invalid configuration: {key} must be a finite number, got {float(value)} (from --set {key}={value})"
+    )
 
 
 @settings(max_examples=50, deadline=None)
@@ -409,15 +496,39 @@ def _edit(path, old, new):
 @pytest.mark.parametrize(
     ("edit", "message"),
     [
-        (lambda r: (r / "robot.toml").write_bytes(b"\xff\x00"), "Error: {r}/robot.toml is not valid TOML: 'utf-8' codec can't decode byte 0xff in position 0: invalid start byte"),
+        (
+            lambda r: (r / "robot.toml").write_bytes(b"\xff\x00"),
+            "Error: {r}/robot.toml is not valid TOML: 'utf-8' codec can't decode byte 0xff in position 0: invalid start byte",
+        ),
         (lambda r: (r / "robot.toml").write_text('name = "x"\n'), "Error: {r}/robot.toml: missing key 'urdf'"),
-        (lambda r: _edit(r / "robot.toml", "[sole]", "[soles]"), "Error: {r}/robot.toml: missing key 'sole' (a [sole] table with center = [x, y, z]"),
-        (lambda r: _edit(r / "robot.toml", "center = [0.015, 0.0, -0.035]", "center = [0.015, 0.0]"), "Error: {r}/robot.toml: sole.center must be a list of 3 finite numbers, got [0.015, 0.0]"),
-        (lambda r: _edit(r / "robot.toml", 'urdf = "humanoid25.urdf"', 'urdf = "h25.urdf"'), "Error: {r}/robot.toml: urdf = 'h25.urdf', but {r}/h25.urdf does not exist"),
-        (lambda r: (r / "humanoid25.urdf").write_text("<robot><link"), "Error: {r}/humanoid25.urdf is not well-formed XML: unclosed token: line 1, column 7"),
-        (lambda r: _edit(r / "humanoid25.urdf", '<mass value="', '<mass value="-'), "Error: {r}/humanoid25.urdf: link 'pelvis' has mass -"),
-        (lambda r: _edit(r / "humanoid25.urdf", '<parent link="pelvis"/>', ""), "Error: {r}/humanoid25.urdf: joint 'back_roll' has no <parent>"),
-        (lambda r: _edit(r / "humanoid25.urdf", 'effort="10"', 'effort="ten"'), "Error: {r}/humanoid25.urdf: joint 'back_roll' has effort='ten', not a number"),
+        (
+            lambda r: _edit(r / "robot.toml", "[sole]", "[soles]"),
+            "Error: {r}/robot.toml: missing key 'sole' (a [sole] table with center = [x, y, z]",
+        ),
+        (
+            lambda r: _edit(r / "robot.toml", "center = [0.015, 0.0, -0.035]", "center = [0.015, 0.0]"),
+            "Error: {r}/robot.toml: sole.center must be a list of 3 finite numbers, got [0.015, 0.0]",
+        ),
+        (
+            lambda r: _edit(r / "robot.toml", 'urdf = "humanoid25.urdf"', 'urdf = "h25.urdf"'),
+            "Error: {r}/robot.toml: urdf = 'h25.urdf', but {r}/h25.urdf does not exist",
+        ),
+        (
+            lambda r: (r / "humanoid25.urdf").write_text("<robot><link"),
+            "Error: {r}/humanoid25.urdf is not well-formed XML: unclosed token: line 1, column 7",
+        ),
+        (
+            lambda r: _edit(r / "humanoid25.urdf", '<mass value="', '<mass value="-'),
+            "Error: {r}/humanoid25.urdf: link 'pelvis' has mass -",
+        ),
+        (
+            lambda r: _edit(r / "humanoid25.urdf", '<parent link="pelvis"/>', ""),
+            "Error: {r}/humanoid25.urdf: joint 'back_roll' has no <parent>",
+        ),
+        (
+            lambda r: _edit(r / "humanoid25.urdf", 'effort="10"', 'effort="ten"'),
+            "Error: {r}/humanoid25.urdf: joint 'back_roll' has effort='ten', not a number",
+        ),
     ],
 )
 def test_broken_robot_files_are_one_line_before_anything_is_written(tmp_path, edit, message):
@@ -439,24 +550,48 @@ def test_broken_robot_files_are_one_line_before_anything_is_written(tmp_path, ed
 def test_a_blown_up_simulation_is_flagged_in_history_summary_and_result(tmp_path):
     out = tmp_path / "blowup"
     proc = lccfw(
-        "run", "--backend", "mujoco", "--iterations", "1", "--set", "task.duration=2", "--set", "task.physics_dt=0.2",
-        "--set", "task.control_dt=0.2", "--out", str(out), "--quiet",
+        "run",
+        "--backend",
+        "mujoco",
+        "--iterations",
+        "1",
+        "--set",
+        "task.duration=2",
+        "--set",
+        "task.physics_dt=0.2",
+        "--set",
+        "task.control_dt=0.2",
+        "--out",
+        str(out),
+        "--quiet",
     )
     assert proc.returncode == 0, proc.stderr
     result = json.loads((out / "result.json").read_text())
     assert result["baseline"]["diverged"] and result["final"]["diverged"]
     assert result["diverged_evaluations"] == result["evaluations"] == 12
     header, *rows = (out / "history.csv").read_text().splitlines()
-    assert header.split(",")[-2:] == ["diverged", "condition"] and all(r.split(",")[-2:] == ["1", "nominal"] for r in rows)
+    assert header.split(",")[-2:] == ["diverged", "condition"] and all(
+        r.split(",")[-2:] == ["1", "nominal"] for r in rows
+    )
     loud = f"Warning: the baseline episode (W = I) DIVERGED: {result['baseline']['diverged']}; its numbers are those of a fall, not of physics"
     assert loud in proc.stderr.splitlines() and loud in proc.stdout.splitlines()
-    assert "Warning: 12 of 12 learning evaluations diverged in the engine (column 'diverged' of history.csv)" in proc.stderr
+    assert (
+        "Warning: 12 of 12 learning evaluations diverged in the engine (column 'diverged' of history.csv)"
+        in proc.stderr
+    )
     assert "diverged (engine blow-up)                 yes         yes" in proc.stdout
 
 
 def _obs(**kw):
     n = len(load_description("humanoid25").joints)
-    base = dict(time=0.5, q=np.zeros(n), dq=np.zeros(n), base_position=np.array([0.0, 0.0, 0.8]), base_quat_xyzw=np.array([0, 0, 0, 1.0]), contacts=frozenset())
+    base = dict(
+        time=0.5,
+        q=np.zeros(n),
+        dq=np.zeros(n),
+        base_position=np.array([0.0, 0.0, 0.8]),
+        base_quat_xyzw=np.array([0, 0, 0, 1.0]),
+        contacts=frozenset(),
+    )
     base.update(kw)
     return Observation(**base)
 
@@ -465,9 +600,18 @@ def _obs(**kw):
     ("obs", "message"),
     [
         (dict(q=np.full(25, np.nan)), "the state became non-finite at t=0.500 s"),
-        (dict(dq=np.r_[np.zeros(24), 500.0]), "a joint moved at 500 rad/s at t=0.500 s, far beyond its limit (blow-up threshold 120 rad/s)"),
-        (dict(base_position=np.array([2.1e4, 0.0, 0.8])), "the base left the world's bounding box at t=0.500 s (position [2.1e+04, 0, 0.8] m; |x|, |y| <= 100 m, -1 <= z <= 100 m)"),
-        (dict(base_position=np.array([0.0, 0.0, -3.0])), "the base left the world's bounding box at t=0.500 s (position [0, 0, -3] m; |x|, |y| <= 100 m, -1 <= z <= 100 m)"),
+        (
+            dict(dq=np.r_[np.zeros(24), 500.0]),
+            "a joint moved at 500 rad/s at t=0.500 s, far beyond its limit (blow-up threshold 120 rad/s)",
+        ),
+        (
+            dict(base_position=np.array([2.1e4, 0.0, 0.8])),
+            "the base left the world's bounding box at t=0.500 s (position [2.1e+04, 0, 0.8] m; |x|, |y| <= 100 m, -1 <= z <= 100 m)",
+        ),
+        (
+            dict(base_position=np.array([0.0, 0.0, -3.0])),
+            "the base left the world's bounding box at t=0.500 s (position [0, 0, -3] m; |x|, |y| <= 100 m, -1 <= z <= 100 m)",
+        ),
     ],
 )
 def test_physically_absurd_states_are_simulation_errors(obs, message):
@@ -484,7 +628,9 @@ def test_physically_absurd_states_are_simulation_errors(obs, message):
 @pytest.fixture(scope="module")
 def finished(tmp_path_factory):
     out = tmp_path_factory.mktemp("runs") / "finished"
-    proc = lccfw("run", "--backend", "mujoco", "--iterations", "1", "--set", "task.duration=0.32", "--out", str(out), "--quiet")
+    proc = lccfw(
+        "run", "--backend", "mujoco", "--iterations", "1", "--set", "task.duration=0.32", "--out", str(out), "--quiet"
+    )
     assert proc.returncode == 0, proc.stderr
     return out
 
@@ -492,8 +638,19 @@ def finished(tmp_path_factory):
 def test_output_files_honour_the_umask(tmp_path):
     for mask, mode in ((0o022, 0o644), (0o077, 0o600)):
         out = tmp_path / f"u{mask:o}"
-        proc = lccfw("run", "--backend", "mujoco", "--iterations", "1", "--set", "task.duration=0.32", "--out", str(out), "--quiet",
-                     preexec_fn=lambda mask=mask: os.umask(mask))
+        proc = lccfw(
+            "run",
+            "--backend",
+            "mujoco",
+            "--iterations",
+            "1",
+            "--set",
+            "task.duration=0.32",
+            "--out",
+            str(out),
+            "--quiet",
+            preexec_fn=lambda mask=mask: os.umask(mask),
+        )
         assert proc.returncode == 0, proc.stderr
         for name in ("config.toml", "history.csv", "result.json", "trajectory.npz"):
             assert (out / name).stat().st_mode & 0o777 == mode, (name, oct(mask))
@@ -503,7 +660,10 @@ def test_output_files_honour_the_umask(tmp_path):
     ("doc", "message"),
     [
         ("[]", "Error: '{p}' is not a run record: it holds a JSON list, not an object"),
-        ('{"kind": "run"}', "Error: '{p}' is not a complete run record: it lacks backend, learner, controller, robot, seed, task_joints, layer2_params, baseline, final, evaluations"),
+        (
+            '{"kind": "run"}',
+            "Error: '{p}' is not a complete run record: it lacks backend, learner, controller, robot, seed, task_joints, layer2_params, baseline, final, evaluations",
+        ),
         ("\0\0\0", "Error: '{p}' is not valid JSON: Expecting value: line 1 column 1 (char 0)"),
     ],
 )
@@ -521,7 +681,9 @@ def test_compare_on_a_truncated_npz_and_into_a_missing_folder_are_one_line(finis
     run = tmp_path / "run"
     shutil.copytree(finished, run)
     proc = lccfw("compare", str(run), "--plot", str(tmp_path / "no" / "such" / "dir.png"))
-    one_error_line(proc, f"Error: cannot write the plot '{tmp_path / 'no' / 'such' / 'dir.png'}': No such file or directory", 1)
+    one_error_line(
+        proc, f"Error: cannot write the plot '{tmp_path / 'no' / 'such' / 'dir.png'}': No such file or directory", 1
+    )
     npz = run / "trajectory.npz"
     npz.write_bytes(npz.read_bytes()[:200])
     proc = lccfw("compare", str(run))
@@ -535,7 +697,9 @@ def test_evaluate_into_an_unwritable_place_is_one_line_and_leaves_nothing(finish
     shutil.copytree(finished, run)
     (run / "evaluations").write_text("a file where the folder goes")
     proc = lccfw("evaluate", str(run), "--backend", "mujoco")
-    one_error_line(proc, f"Error: cannot create evaluation directory '{run / 'evaluations' / 'mujoco'}': Not a directory", 1)
+    one_error_line(
+        proc, f"Error: cannot create evaluation directory '{run / 'evaluations' / 'mujoco'}': Not a directory", 1
+    )
     assert (run / "evaluations").read_text() == "a file where the folder goes"
 
 
@@ -551,7 +715,10 @@ def test_a_failed_evaluation_leaves_no_partial_directory(finished, tmp_path, mon
     monkeypatch.setattr(evaluate, "atomic_save_npz", full_disk)
     with pytest.raises(RunDirectoryError) as err:
         evaluate.evaluate_run(run, backend="mujoco")
-    assert str(err.value) == f"cannot write the evaluation into '{run / 'evaluations' / 'mujoco'}': No space left on device"
+    assert (
+        str(err.value)
+        == f"cannot write the evaluation into '{run / 'evaluations' / 'mujoco'}': No space left on device"
+    )
     assert not (run / "evaluations").exists()  # the next evaluation is evaluations/mujoco again, not mujoco-2
 
 
@@ -579,8 +746,12 @@ def test_a_full_disk_mid_run_is_one_line_with_the_resume_command_and_the_run_res
     proc = lccfw("run", *args, "--out", str(out), preexec_fn=limit)
     assert proc.returncode == 1 and "Traceback" not in proc.stderr, proc.stderr
     (line,) = proc.stderr.strip().splitlines()
-    assert line.startswith("Error: cannot write ") and ": File too large; the learning state is saved after " in line, line
-    assert line.endswith(f" evaluations. To continue, free space (or fix the cause), then resume with: lccfw run --resume {out}"), line
+    assert line.startswith("Error: cannot write ") and ": File too large; the learning state is saved after " in line, (
+        line
+    )
+    assert line.endswith(
+        f" evaluations. To continue, free space (or fix the cause), then resume with: lccfw run --resume {out}"
+    ), line
     resumed = lccfw("run", "--resume", str(out), "--quiet")
     assert resumed.returncode == 0, resumed.stderr
     assert (out / "history.csv").read_bytes() == (whole / "history.csv").read_bytes()
@@ -600,7 +771,11 @@ def test_ctrl_c_during_start_up_is_one_line_without_a_traceback(tmp_path):
     out = tmp_path / "never"
     proc = subprocess.Popen(
         [sys.executable, "-m", "lccfw", "run", "--backend", "mujoco", "--out", str(out)],
-        stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env, preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL),
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+        env=env,
+        preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL),
     )
     deadline = time.monotonic() + 120
     while not _loaded(proc.pid, "pinocchio"):  # the run command is importing its heavy libraries
@@ -620,30 +795,57 @@ def test_ctrl_c_during_start_up_is_one_line_without_a_traceback(tmp_path):
 
 
 def test_plugins_that_exit_or_register_a_non_class_are_skipped_or_refused_with_one_line(tmp_path):
-    fake_distribution(tmp_path, "lccfw-exiter", "0.1.0", "exiter", "lccfw_exiter", """
+    fake_distribution(
+        tmp_path,
+        "lccfw-exiter",
+        "0.1.0",
+        "exiter",
+        "lccfw_exiter",
+        """
         import sys
         sys.exit(7)
-        """)
-    fake_distribution(tmp_path, "lccfw-hookexit", "0.1.0", "hookexit", "lccfw_hookexit", """
+        """,
+    )
+    fake_distribution(
+        tmp_path,
+        "lccfw-hookexit",
+        "0.1.0",
+        "hookexit",
+        "lccfw_hookexit",
+        """
         import sys
         import lccfw
 
         @lccfw.hookimpl
         def lccfw_register_learners():
             sys.exit(8)
-        """)
-    fake_distribution(tmp_path, "lccfw-nonclass", "0.1.0", "nonclass", "lccfw_nonclass", """
+        """,
+    )
+    fake_distribution(
+        tmp_path,
+        "lccfw-nonclass",
+        "0.1.0",
+        "nonclass",
+        "lccfw_nonclass",
+        """
         import lccfw
 
         @lccfw.hookimpl
         def lccfw_register_learners():
             return {"notaclass": "os:getcwd"}
-        """)
+        """,
+    )
     env = with_plugins(tmp_path)
     proc = lccfw("plugins", env=env)
     assert proc.returncode == 0, proc.stderr
-    assert "plugin 'exiter' (lccfw-exiter 0.1.0) was skipped: importing 'lccfw_exiter' failed: SystemExit: 7" in proc.stdout
-    assert "plugin 'hookexit' (lccfw-hookexit 0.1.0) was skipped: lccfw_register_learners raised SystemExit: 8" in proc.stdout
+    assert (
+        "plugin 'exiter' (lccfw-exiter 0.1.0) was skipped: importing 'lccfw_exiter' failed: SystemExit: 7"
+        in proc.stdout
+    )
+    assert (
+        "plugin 'hookexit' (lccfw-hookexit 0.1.0) was skipped: lccfw_register_learners raised SystemExit: 8"
+        in proc.stdout
+    )
     out = tmp_path / "never"
     proc = lccfw("run", "--learner", "notaclass", "--out", str(out), env=env)
     assert proc.returncode != 0 and "Traceback" not in proc.stderr and not out.exists()

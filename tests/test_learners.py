@@ -11,7 +11,11 @@ def quadratic(x):
 
 
 def optimise(seed, iterations=400, options=None):
-    learner = WeightPerturbation(np.zeros(3), options=options or WeightPerturbationOptions(sigma=0.1, eta=0.3, delta_max=0.1), rng=np.random.default_rng(seed))
+    learner = WeightPerturbation(
+        np.zeros(3),
+        options=options or WeightPerturbationOptions(sigma=0.1, eta=0.3, delta_max=0.1),
+        rng=np.random.default_rng(seed),
+    )
     trace = []
     for _ in range(iterations):
         cands = learner.ask()
@@ -53,7 +57,9 @@ def test_weight_perturbation_makes_exactly_the_table_1_update():
 
 
 def test_weight_perturbation_clips_each_step_to_delta_max():
-    learner = WeightPerturbation(np.zeros(4), options=WeightPerturbationOptions(delta_max=0.02), rng=np.random.default_rng(0))
+    learner = WeightPerturbation(
+        np.zeros(4), options=WeightPerturbationOptions(delta_max=0.02), rng=np.random.default_rng(0)
+    )
     cands = learner.ask()
     learner.tell(cands, [0.0, 1e6])
     assert np.all(np.abs(learner.x) == 0.02)
@@ -127,7 +133,9 @@ def test_several_directions_average_the_estimates_and_start_with_table_1_draw():
 
 def test_scaling_by_the_cost_spread_makes_the_step_independent_of_the_cost_scale():
     def step(scale):
-        opts = WeightPerturbationOptions(sigma=0.1, eta=0.01, delta_max=1.0, antithetic=True, directions=4, scale_by_cost_std=True)
+        opts = WeightPerturbationOptions(
+            sigma=0.1, eta=0.01, delta_max=1.0, antithetic=True, directions=4, scale_by_cost_std=True
+        )
         learner = WeightPerturbation(np.zeros(3), options=opts, rng=np.random.default_rng(2))
         cands = learner.ask()
         learner.tell(cands, [scale * quadratic(c.x) for c in cands])
@@ -141,7 +149,14 @@ def test_scaling_by_the_cost_spread_makes_the_step_independent_of_the_cost_scale
     np.testing.assert_array_equal(flat.x, np.ones(2))
 
 
-@pytest.mark.parametrize("options", [{"antithetic": True}, {"directions": 4}, {"antithetic": True, "directions": 4, "scale_by_cost_std": True, "eta": 0.05}])
+@pytest.mark.parametrize(
+    "options",
+    [
+        {"antithetic": True},
+        {"directions": 4},
+        {"antithetic": True, "directions": 4, "scale_by_cost_std": True, "eta": 0.05},
+    ],
+)
 def test_weight_perturbation_variants_converge_on_a_known_quadratic(options):
     base = {"sigma": 0.1, "eta": 0.3, "delta_max": 0.1}
     learner, _ = optimise(1, iterations=1500, options=WeightPerturbationOptions(**{**base, **options}))
@@ -161,7 +176,9 @@ def grad_quadratic(x):
 def test_finite_differences_gradient_matches_the_analytic_gradient(variant):
     x0 = np.array([0.3, 0.1, -0.4])
     h = 1e-4
-    learner = FiniteDifferences(x0, options=FiniteDifferencesOptions(variant=variant, step=h, eta=1e-3), rng=np.random.default_rng(0))
+    learner = FiniteDifferences(
+        x0, options=FiniteDifferencesOptions(variant=variant, step=h, eta=1e-3), rng=np.random.default_rng(0)
+    )
     cands = learner.ask()
     assert len(cands) == (4 if variant == "forward" else 7) and cands[0].role == "current"
     learner.tell(cands, [quadratic(c.x) for c in cands])
@@ -172,7 +189,9 @@ def test_finite_differences_gradient_matches_the_analytic_gradient(variant):
 
 
 def test_finite_differences_take_one_step_per_parameter_and_check_its_length():
-    learner = FiniteDifferences(np.zeros(3), options=FiniteDifferencesOptions(step=[0.1, 0.2, 0.3]), rng=np.random.default_rng(0))
+    learner = FiniteDifferences(
+        np.zeros(3), options=FiniteDifferencesOptions(step=[0.1, 0.2, 0.3]), rng=np.random.default_rng(0)
+    )
     cands = learner.ask()
     np.testing.assert_array_equal([c.x[i] for i, c in enumerate(cands[1:])], [0.1, 0.2, 0.3])
     assert [c.role for c in cands] == ["current", "plus0", "plus1", "plus2"]
@@ -185,7 +204,12 @@ def test_finite_differences_take_one_step_per_parameter_and_check_its_length():
 def test_finite_differences_probe_inside_the_bounds_and_divide_by_the_distance_probed():
     x0 = np.array([0.0, 1.0])
     bounds = (np.zeros(2), np.full(2, np.inf))
-    learner = FiniteDifferences(x0, options=FiniteDifferencesOptions(variant="central", step=0.5, eta=0.1), rng=np.random.default_rng(0), bounds=bounds)
+    learner = FiniteDifferences(
+        x0,
+        options=FiniteDifferencesOptions(variant="central", step=0.5, eta=0.1),
+        rng=np.random.default_rng(0),
+        bounds=bounds,
+    )
     cands = learner.ask()
     np.testing.assert_array_equal(cands[2].x, [0.0, 1.0])  # x0 - h e0 projected back onto the bound
     f = lambda x: 3 * x[0] + x[1] ** 2  # noqa: E731
@@ -196,7 +220,11 @@ def test_finite_differences_probe_inside_the_bounds_and_divide_by_the_distance_p
 
 def test_finite_differences_converge_on_a_known_quadratic_and_are_deterministic():
     def run():
-        learner = FiniteDifferences(np.zeros(3), options=FiniteDifferencesOptions(variant="central", eta=0.1, delta_max=0.1), rng=np.random.default_rng(0))
+        learner = FiniteDifferences(
+            np.zeros(3),
+            options=FiniteDifferencesOptions(variant="central", eta=0.1, delta_max=0.1),
+            rng=np.random.default_rng(0),
+        )
         for _ in range(300):
             cands = learner.ask()
             learner.tell(cands, [quadratic(c.x) for c in cands])
@@ -208,5 +236,7 @@ def test_finite_differences_converge_on_a_known_quadratic_and_are_deterministic(
 
 
 def test_finite_differences_default_step_size_matches_weight_perturbation_on_average():
-    assert FiniteDifferencesOptions().eta == pytest.approx(WeightPerturbationOptions().eta * WeightPerturbationOptions().sigma ** 2)
+    assert FiniteDifferencesOptions().eta == pytest.approx(
+        WeightPerturbationOptions().eta * WeightPerturbationOptions().sigma ** 2
+    )
     assert FiniteDifferencesOptions().step == WeightPerturbationOptions().sigma

@@ -29,7 +29,9 @@ def _urdf_inertials(description):
     for link in ET.parse(description.urdf).getroot().findall("link"):
         inertial = link.find("inertial")
         i = {k: float(v) for k, v in inertial.find("inertia").attrib.items()}
-        inertia = np.array([[i["ixx"], i["ixy"], i["ixz"]], [i["ixy"], i["iyy"], i["iyz"]], [i["ixz"], i["iyz"], i["izz"]]])
+        inertia = np.array(
+            [[i["ixx"], i["ixy"], i["ixz"]], [i["ixy"], i["iyy"], i["iyz"]], [i["ixz"], i["iyz"], i["izz"]]]
+        )
         xyz = np.array([float(v) for v in inertial.find("origin").get("xyz").split()])
         out[link.get("name")] = (float(inertial.find("mass").get("value")), xyz, inertia)
     return out
@@ -120,6 +122,7 @@ def test_pinocchio_com_from_the_observation_equals_mujoco_body_coms(robot, descr
 
 # -- resets ---------------------------------------------------------------------------------------
 
+
 def test_reset_puts_the_world_exactly_into_the_initial_state(robot, description, standing):
     drive(robot, standing, TASK_JOINTS, [[2.0, 2.0, 2.0]] * 5)
     obs = robot.reset(standing, velocity_joints=[])
@@ -178,7 +181,12 @@ def test_fixed_base_stays_exactly_put(robot, description):
 
 
 def test_fixed_base_placed_at_reset_equals_a_model_compiled_at_that_pose(robot, description):
-    start = InitialState(np.array([0.2, -0.1, 0.4]), np.array([0.0, 0.0, np.sin(0.3), np.cos(0.3)]), description.standing_q(), fixed_base=True)
+    start = InitialState(
+        np.array([0.2, -0.1, 0.4]),
+        np.array([0.0, 0.0, np.sin(0.3), np.cos(0.3)]),
+        description.standing_q(),
+        fixed_base=True,
+    )
     commands = [[1.5, -2.0, 3.0]] * 6
     ours = drive(robot, start, TASK_JOINTS, commands)
     spec = robot._spec(fixed_base=True)
@@ -229,10 +237,14 @@ def test_options_and_versions(description):
         MuJoCoOptions(integrator="rk45")
     with pytest.raises(InvalidConfig, match="whole multiple"):
         MuJoCoRobot(description, physics_dt=0.005, control_dt=0.032)
-    r = MuJoCoRobot(description, physics_dt=0.004, control_dt=0.032, options=MuJoCoOptions(integrator="rk4", armature=0.0))
+    r = MuJoCoRobot(
+        description, physics_dt=0.004, control_dt=0.032, options=MuJoCoOptions(integrator="rk4", armature=0.0)
+    )
     assert r.model.opt.integrator == mujoco.mjtIntegrator.mjINT_RK4 and not r.model.dof_armature.any()
     assert r.model.opt.cone == mujoco.mjtCone.mjCONE_PYRAMIDAL and r.model.opt.impratio == 1.0  # MuJoCo's defaults
-    r = MuJoCoRobot(description, physics_dt=0.004, control_dt=0.032, options=MuJoCoOptions(cone="elliptic", impratio=10))
+    r = MuJoCoRobot(
+        description, physics_dt=0.004, control_dt=0.032, options=MuJoCoOptions(cone="elliptic", impratio=10)
+    )
     assert r.model.opt.cone == mujoco.mjtCone.mjCONE_ELLIPTIC and r.model.opt.impratio == 10.0
     for bad in ({"cone": "circular"}, {"impratio": 0}):
         with pytest.raises(ValueError):
@@ -254,13 +266,18 @@ def test_a_saturating_velocity_step_settles_without_a_limit_cycle(description):
 
 
 def test_model_info_reports_the_urdf_limits_and_world_axes(robot, description, standing):
-    robot.reset(InitialState(standing.base_position, np.array([0.0, 0.0, np.sin(0.5), np.cos(0.5)]), standing.q), velocity_joints=[])
+    robot.reset(
+        InitialState(standing.base_position, np.array([0.0, 0.0, np.sin(0.5), np.cos(0.5)]), standing.q),
+        velocity_joints=[],
+    )
     info = robot.model_info()
     assert info.joint_names == description.joint_names
     np.testing.assert_allclose(info.joint_lower, [j.lower for j in description.joints])
     np.testing.assert_allclose(info.joint_upper, [j.upper for j in description.joints])
     np.testing.assert_allclose(info.joint_effort, [j.effort for j in description.joints])
-    yaw = _quat_to_matrix([np.cos(0.5), 0.0, 0.0, np.sin(0.5)])  # 1 rad about z; arm/leg joints are at rest except shoulder roll
+    yaw = _quat_to_matrix(
+        [np.cos(0.5), 0.0, 0.0, np.sin(0.5)]
+    )  # 1 rad about z; arm/leg joints are at rest except shoulder roll
     k = description.joint_names.index("left_hip_pitch")
     np.testing.assert_allclose(info.joint_axes_world[k], yaw @ np.array(description.joints[k].axis), atol=1e-12)
     assert info.total_mass == pytest.approx(CenterOfMassModel(description).total_mass, abs=1e-9)

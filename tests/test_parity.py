@@ -66,23 +66,56 @@ def test_model_problems_of_humanoid25_and_of_a_sound_robot(tmp_path):
     from lccfw.analysis.parity import model_problems
     from lccfw.core.description import load_description
 
-    assert model_problems(load_description("humanoid25"), ["back_roll", "left_hip_pitch", "left_knee_pitch"], [0.4, 1.5, 1.5]) == []
+    assert (
+        model_problems(
+            load_description("humanoid25"), ["back_roll", "left_hip_pitch", "left_knee_pitch"], [0.4, 1.5, 1.5]
+        )
+        == []
+    )
     assert model_problems(load_description(tiny_robot(tmp_path / "tiny")), ["hip"], [0.5]) == []
 
 
 @pytest.mark.parametrize(
     "edit, toml, expected",
     [
-        (lambda u: u.replace('<inertial><mass value="0.1"/><inertia ixx="1e-4" iyy="1e-4" izz="1e-4" ixy="0" ixz="0" iyz="0"/></inertial>', ""), {},
-         "link 'imu' of tiny.urdf has no <inertial> mass (PyBullet would give it 1 kg, fixed joint or not; "
-         'a massless frame takes <mass value="0"/> and a zero <inertia>)'),
-        (lambda u: u.replace('ixx="0.002" iyy="0.003"', 'ixx="0" iyy="0.003"'), {}, "link 'thigh' of tiny.urdf has no positive <inertia> diagonal"),
-        (lambda u: u.replace('<limit lower="-1" upper="1" effort="5" velocity="6"/></joint>\n  <link name="foot">', '</joint>\n  <link name="foot">'), {},
-         "joint 'hip' of tiny.urdf has no <limit>: its motor would have 0 N m"),
-        (lambda u: u.replace('effort="5"', 'effort="1000"', 1), {}, "joint 'hip' of tiny.urdf has effort limit 1000 N m, a placeholder"),
-        (lambda u: u.replace('velocity="6"', 'velocity="0"', 1), {}, "joint 'hip' of tiny.urdf has velocity limit 0 rad/s"),
+        (
+            lambda u: u.replace(
+                '<inertial><mass value="0.1"/><inertia ixx="1e-4" iyy="1e-4" izz="1e-4" ixy="0" ixz="0" iyz="0"/></inertial>',
+                "",
+            ),
+            {},
+            "link 'imu' of tiny.urdf has no <inertial> mass (PyBullet would give it 1 kg, fixed joint or not; "
+            'a massless frame takes <mass value="0"/> and a zero <inertia>)',
+        ),
+        (
+            lambda u: u.replace('ixx="0.002" iyy="0.003"', 'ixx="0" iyy="0.003"'),
+            {},
+            "link 'thigh' of tiny.urdf has no positive <inertia> diagonal",
+        ),
+        (
+            lambda u: u.replace(
+                '<limit lower="-1" upper="1" effort="5" velocity="6"/></joint>\n  <link name="foot">',
+                '</joint>\n  <link name="foot">',
+            ),
+            {},
+            "joint 'hip' of tiny.urdf has no <limit>: its motor would have 0 N m",
+        ),
+        (
+            lambda u: u.replace('effort="5"', 'effort="1000"', 1),
+            {},
+            "joint 'hip' of tiny.urdf has effort limit 1000 N m, a placeholder",
+        ),
+        (
+            lambda u: u.replace('velocity="6"', 'velocity="0"', 1),
+            {},
+            "joint 'hip' of tiny.urdf has velocity limit 0 rad/s",
+        ),
         (None, {"base_link": '"pelvis"'}, "base_link 'pelvis' of robot.toml is not a link of tiny.urdf"),
-        (None, {"base_position": "[0.0, 0.0, 0.0]"}, "the foot sole is at z = -0.2700 .. -0.2700 m at the standing pose, not on the floor"),
+        (
+            None,
+            {"base_position": "[0.0, 0.0, 0.0]"},
+            "the foot sole is at z = -0.2700 .. -0.2700 m at the standing pose, not on the floor",
+        ),
         (lambda u: u.replace(*BUMPER), {}, "links base and foot are in contact (distance"),
     ],
     ids=["massless", "no-inertia", "no-limit", "placeholder-effort", "zero-velocity", "base-link", "buried", "overlap"],
@@ -94,7 +127,13 @@ def test_model_problems_name_the_file_and_what_is_wrong(tmp_path, edit, toml, ex
     problems = model_problems(load_description(tiny_robot(tmp_path / "tiny", edit, **toml)), ["hip"], [0.5])
     assert problems[0].startswith(expected), problems
     if "no <limit>" in expected:  # not a valid URDF for urdfdom either
-        assert len(problems) == 2 and problems[1].startswith("Pinocchio cannot read ") and problems[1].endswith("tiny.urdf does not contain a valid URDF model (urdfdom's reason is printed above)")
+        assert (
+            len(problems) == 2
+            and problems[1].startswith("Pinocchio cannot read ")
+            and problems[1].endswith(
+                "tiny.urdf does not contain a valid URDF model (urdfdom's reason is printed above)"
+            )
+        )
     else:
         assert len(problems) == 1, problems
 
@@ -112,8 +151,12 @@ def test_robots_check_fails_on_a_problem_with_one_line_each(tmp_path):
 
 
 def test_robots_check_behaviour_takes_the_robots_task_joints(tmp_path):
-    folder = tiny_robot(tmp_path / "tiny", task='joints = ["hip"]\nsetpoints = [0.5]\nlifted_foot = "foot"\nsuspended_joints = []')
-    res = CliRunner().invoke(app, ["robots", "check", "--robot", str(folder), "--behaviour", "--backend", "mujoco", "--format", "json"])
+    folder = tiny_robot(
+        tmp_path / "tiny", task='joints = ["hip"]\nsetpoints = [0.5]\nlifted_foot = "foot"\nsuspended_joints = []'
+    )
+    res = CliRunner().invoke(
+        app, ["robots", "check", "--robot", str(folder), "--behaviour", "--backend", "mujoco", "--format", "json"]
+    )
     doc = json.loads(res.stdout)
     assert doc["problems"] == [] and set(doc["behaviour"]["hold_drift_rad"]["mujoco"]["standing"]) >= {"hip"}
     assert "left_hip_pitch" not in res.stdout
@@ -131,24 +174,32 @@ def test_contact_exclude_pairs_apply_in_every_engine_and_in_the_check(tmp_path):
     def contacts(description):
         """Base-foot contacts of each engine after one control step from the standing pose."""
         out = {}
-        state = InitialState(description.standing_base_position.copy(), np.array([0.0, 0.0, 0.0, 1.0]), description.standing_q())
+        state = InitialState(
+            description.standing_base_position.copy(), np.array([0.0, 0.0, 0.0, 1.0]), description.standing_q()
+        )
         for cls in (PyBulletRobot, MuJoCoRobot):
             with cls(description, physics_dt=0.004, control_dt=0.032) as robot:
                 robot.reset(state, velocity_joints=[])
                 robot.step()
                 if cls is PyBulletRobot:
                     p, body = robot._p, robot._body  # base is link -1, foot link 2; a pair is reported in either order
-                    out["pybullet"] = len(p.getContactPoints(body, body, -1, 2)) + len(p.getContactPoints(body, body, 2, -1))
+                    out["pybullet"] = len(p.getContactPoints(body, body, -1, 2)) + len(
+                        p.getContactPoints(body, body, 2, -1)
+                    )
                 else:
                     m, d = robot.model, robot.data
                     base, foot = (mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, n) for n in ("base", "foot"))
-                    out["mujoco"] = sum({m.geom_bodyid[c.geom1], m.geom_bodyid[c.geom2]} == {base, foot} for c in d.contact[: d.ncon])
+                    out["mujoco"] = sum(
+                        {m.geom_bodyid[c.geom1], m.geom_bodyid[c.geom2]} == {base, foot} for c in d.contact[: d.ncon]
+                    )
         return out
 
     plain = load_description(tiny_robot(tmp_path / "plain", lambda u: u.replace(*BUMPER)))
     assert model_problems(plain)[0].startswith("links base and foot are in contact")
     assert all(n > 0 for n in contacts(plain).values()), contacts(plain)
-    excluded = load_description(tiny_robot(tmp_path / "excluded", lambda u: u.replace(*BUMPER), contact='exclude = [["foot", "base"]]'))
+    excluded = load_description(
+        tiny_robot(tmp_path / "excluded", lambda u: u.replace(*BUMPER), contact='exclude = [["foot", "base"]]')
+    )
     assert excluded.contact_exclude == (("foot", "base"),)
     assert model_problems(excluded) == []
     assert contacts(excluded) == {"pybullet": 0, "mujoco": 0}
@@ -167,23 +218,32 @@ def test_per_link_friction_is_the_link_floor_coefficient_in_both_engines(tmp_pat
     with PyBulletRobot(d, physics_dt=0.004, control_dt=0.032) as robot:
         robot.reset(state, velocity_joints=[])
         settings = robot.contact_settings()
-        assert (settings["foot"] * settings["floor"], settings["thigh"] * settings["floor"]) == (0.5, 0.8)  # Bullet multiplies the two
+        assert (settings["foot"] * settings["floor"], settings["thigh"] * settings["floor"]) == (
+            0.5,
+            0.8,
+        )  # Bullet multiplies the two
     with MuJoCoRobot(d, physics_dt=0.004, control_dt=0.032) as robot:
         robot.reset(state, velocity_joints=[])
         robot.step()
         m, data = robot.model, robot.data
         floor = m.geom(FLOOR).id
         foot_floor = [c.friction[0] for c in data.contact[: data.ncon] if floor in (c.geom1, c.geom2)]
-        assert foot_floor and all(f == 0.5 for f in foot_floor)  # the foot's, not MuJoCo's maximum of foot and floor (0.8)
+        assert foot_floor and all(
+            f == 0.5 for f in foot_floor
+        )  # the foot's, not MuJoCo's maximum of foot and floor (0.8)
 
 
 def test_bad_per_link_friction_is_one_error(tmp_path):
     from lccfw.core.description import load_description
     from lccfw.core.exceptions import InvalidConfig
 
-    for table, message in [("{ fot = 0.5 }", "contact.friction names 'fot', which is not a link of the robot. Did you mean 'foot'?"),
-                           ("{ foot = -1 }", "contact.friction.foot must be a finite number > 0, got -1")]:
-        folder = tiny_robot(tmp_path / table.replace(" ", "").replace("=", "_").strip("{}"), contact=f"friction = {table}")
+    for table, message in [
+        ("{ fot = 0.5 }", "contact.friction names 'fot', which is not a link of the robot. Did you mean 'foot'?"),
+        ("{ foot = -1 }", "contact.friction.foot must be a finite number > 0, got -1"),
+    ]:
+        folder = tiny_robot(
+            tmp_path / table.replace(" ", "").replace("=", "_").strip("{}"), contact=f"friction = {table}"
+        )
         with pytest.raises(InvalidConfig) as err:
             load_description(folder)
         assert str(err.value) == f"{folder / 'robot.toml'}: {message}"
@@ -206,15 +266,22 @@ def test_limits_overrides_reach_every_engine_and_pinocchio(tmp_path):
         "joint 'knee' of tiny.urdf has effort limit 1000 N m",
     ]
     folder = tiny_robot(tmp_path / "fixed", placeholder)
-    (folder / "robot.toml").write_text((folder / "robot.toml").read_text() + "[limits]\neffort = 4.0\n[limits.hip]\nlower = -0.5\nupper = 0.7\n")
+    (folder / "robot.toml").write_text(
+        (folder / "robot.toml").read_text() + "[limits]\neffort = 4.0\n[limits.hip]\nlower = -0.5\nupper = 0.7\n"
+    )
     d = load_description(folder)
     assert d.source_urdf == folder / "tiny.urdf" and d.urdf != d.source_urdf
-    assert [(j.name, j.lower, j.upper, j.effort, j.velocity) for j in d.joints] == [("hip", -0.5, 0.7, 4.0, 6.0), ("knee", -1.0, 1.0, 4.0, 6.0)]
+    assert [(j.name, j.lower, j.upper, j.effort, j.velocity) for j in d.joints] == [
+        ("hip", -0.5, 0.7, 4.0, 6.0),
+        ("knee", -1.0, 1.0, 4.0, 6.0),
+    ]
     assert (folder / "tiny.urdf").read_text().count('effort="1000"') == 2  # the robot's own file is never written
     assert model_problems(d) == []
     infos = model_infos(d, ["pybullet", "mujoco"])
     assert [c.quantity for c in parity_checks(infos) if not c.ok] == []
-    assert all(list(info.joint_effort) == [4.0, 4.0] and list(info.joint_upper) == [0.7, 1.0] for info in infos.values())
+    assert all(
+        list(info.joint_effort) == [4.0, 4.0] and list(info.joint_upper) == [0.7, 1.0] for info in infos.values()
+    )
     for cls in (PyBulletRobot, MuJoCoRobot):
         with cls(d, physics_dt=0.004, control_dt=0.032) as robot:
             q = drive(robot, suspended(d), ["hip"], [[3.0]] * 30)[-1]
@@ -225,7 +292,10 @@ def test_limits_overrides_reach_every_engine_and_pinocchio(tmp_path):
     "table, message",
     [
         ("[limits]\neffort = 0", "limits.effort must be a finite number > 0, got 0"),
-        ("[limits]\nforce = 3", "[limits] has unknown key 'force' (valid: effort, velocity for every joint, or a [limits.<joint>] table)"),
+        (
+            "[limits]\nforce = 3",
+            "[limits] has unknown key 'force' (valid: effort, velocity for every joint, or a [limits.<joint>] table)",
+        ),
         ("[limits.hips]\nlower = 0", "[limits.hips]: 'hips' is not a revolute joint of tiny.urdf. Did you mean 'hip'?"),
         ("[limits.hip]\nlower = 2.0", "joint 'hip' would have lower limit 2 >= upper limit 1 rad"),
         ("[actuator]\nkp = 0", "actuator.kp must be a finite number > 0, got 0"),
@@ -233,10 +303,15 @@ def test_limits_overrides_reach_every_engine_and_pinocchio(tmp_path):
         ("[actuator]\ndamping = 1.0", "[actuator] has unknown key 'damping' (valid: kp, kv, armature)."),
         ("[actuator.hips]\nkp = 100.0", "[actuator.hips]: 'hips' is not a joint of the robot. Did you mean 'hip'?"),
         ("[actuator.hip]\narmature = 'x'", "actuator.hip.armature must be a finite number, got 'x'"),
-        ("[actuators]\nkp = 100.0", "unknown key 'actuators' (valid: name, urdf, base_link, feet, sole, standing, contact, "
-         "limits, task, actuator; see robots/README.md). Did you mean 'actuator'?"),
-        ("[contact]\nbounce = 0.5", "[contact] has unknown key 'bounce' (valid: lateral_friction, friction, exclude; "
-         "see robots/README.md)."),
+        (
+            "[actuators]\nkp = 100.0",
+            "unknown key 'actuators' (valid: name, urdf, base_link, feet, sole, standing, contact, "
+            "limits, task, actuator; see robots/README.md). Did you mean 'actuator'?",
+        ),
+        (
+            "[contact]\nbounce = 0.5",
+            "[contact] has unknown key 'bounce' (valid: lateral_friction, friction, exclude; see robots/README.md).",
+        ),
     ],
 )
 def test_bad_robot_toml_tables_are_one_error_naming_robot_toml(tmp_path, table, message):
@@ -254,7 +329,9 @@ def _scaled(factor):
     """The tiny robot's URDF with every mass and inertia times ``factor``."""
     import re
 
-    return lambda u: re.sub(r'(mass value|ixx|iyy|izz)="([0-9.e-]+)"', lambda m: f'{m[1]}="{float(m[2]) * factor!r}"', u)
+    return lambda u: re.sub(
+        r'(mass value|ixx|iyy|izz)="([0-9.e-]+)"', lambda m: f'{m[1]}="{float(m[2]) * factor!r}"', u
+    )
 
 
 def test_actuator_settings_come_from_the_robot_else_from_humanoid25s_servo(tmp_path):
@@ -270,16 +347,27 @@ def test_actuator_settings_come_from_the_robot_else_from_humanoid25s_servo(tmp_p
     strong = tiny_robot(tmp_path / "strong")
     (strong / "robot.toml").write_text((strong / "robot.toml").read_text() + "[limits.knee]\neffort = 25.0\n")
     assert load_description(strong).servo("knee") == Servo(2500.0, 5.0, 0.0125)
-    placeholder = load_description(tiny_robot(tmp_path / "placeholder", lambda u: u.replace('effort="5"', 'effort="1000"')))
+    placeholder = load_description(
+        tiny_robot(tmp_path / "placeholder", lambda u: u.replace('effort="5"', 'effort="1000"'))
+    )
     assert placeholder.servo("knee") == Servo(1000.0, 2.0, 0.005)  # not a 0.5 kg m^2 rotor: 1000 N m is no actuator's
     folder = tiny_robot(tmp_path / "own")
-    (folder / "robot.toml").write_text((folder / "robot.toml").read_text() + "[actuator]\nkp = 300.0\n[actuator.knee]\nkv = 0.5\narmature = 0\n")
+    (folder / "robot.toml").write_text(
+        (folder / "robot.toml").read_text() + "[actuator]\nkp = 300.0\n[actuator.knee]\nkv = 0.5\narmature = 0\n"
+    )
     d = load_description(folder)
     assert (d.servo("hip"), d.servo("knee")) == (Servo(300.0, 2.0, 0.005), Servo(300.0, 0.5, 0.0))
     with MuJoCoRobot(d, physics_dt=0.004, control_dt=0.032) as robot:
         m = robot.model
-        got = [(m.actuator_gainprm[a, 0], -m.actuator_biasprm[a, 1], -m.actuator_biasprm[a, 2], m.dof_armature[m.jnt_dofadr[m.actuator_trnid[a, 0]]])
-               for a in (m.actuator("hip").id, m.actuator("knee").id)]
+        got = [
+            (
+                m.actuator_gainprm[a, 0],
+                -m.actuator_biasprm[a, 1],
+                -m.actuator_biasprm[a, 2],
+                m.dof_armature[m.jnt_dofadr[m.actuator_trnid[a, 0]]],
+            )
+            for a in (m.actuator("hip").id, m.actuator("knee").id)
+        ]
         assert got == [(300.0, 300.0, 2.0, 0.005), (300.0, 300.0, 0.5, 0.0)]
     with MuJoCoRobot(d, physics_dt=0.004, control_dt=0.032, options=MuJoCoOptions(servo_kv=1.0)) as robot:
         assert robot.servo_kv.tolist() == [1.0, 1.0] and robot.servo_kp.tolist() == [300.0, 300.0]
@@ -329,9 +417,29 @@ def test_lccfw_run_warns_of_every_robot_problem_and_goes_on(tmp_path):
     env = dict(os.environ, LCCFW_DISABLE_PLUGIN_AUTOLOAD="1")
     for robot, out in ((vendor, tmp_path / "run_vendor"), (sound, tmp_path / "run_sound")):
         proc = subprocess.run(
-            [sys.executable, "-m", "lccfw", "run", "--backend", "mujoco", "--set", f"robot='{robot}'", "--iterations", "1",
-             "--set", "task.duration=0.32", "--set", "protocol.stage2=false", "--out", str(out), "--quiet"],
-            capture_output=True, text=True, env=env, timeout=300,
+            [
+                sys.executable,
+                "-m",
+                "lccfw",
+                "run",
+                "--backend",
+                "mujoco",
+                "--set",
+                f"robot='{robot}'",
+                "--iterations",
+                "1",
+                "--set",
+                "task.duration=0.32",
+                "--set",
+                "protocol.stage2=false",
+                "--out",
+                str(out),
+                "--quiet",
+            ],
+            capture_output=True,
+            text=True,
+            env=env,
+            timeout=300,
         )
         assert proc.returncode == 0 and (out / "result.json").is_file(), proc.stderr
         warnings = [line for line in proc.stderr.splitlines() if line.startswith("Warning:")]
@@ -351,13 +459,24 @@ def test_robots_check_prints_each_joints_servo(tmp_path):
     res = CliRunner().invoke(app, ["robots", "check", "--robot", str(folder), "--backend", "mujoco"])
     assert res.exit_code == 0, res.output
     lines = res.output.splitlines()
-    at = lines.index("servos (robot.toml [actuator]; backend options override them): kp [N m/rad], kv [N m s/rad], armature [kg m^2]")
+    at = lines.index(
+        "servos (robot.toml [actuator]; backend options override them): kp [N m/rad], kv [N m s/rad], armature [kg m^2]"
+    )
     assert lines[at + 1 : at + 3] == ["  1000 / 2 / 0.005: hip", "  1000 / 0.5 / 0.005: knee"]
-    res = CliRunner().invoke(app, ["robots", "check", "--robot", str(folder), "--backend", "mujoco", "--format", "json"])
-    assert json.loads(res.stdout)["servos"] == {"hip": {"kp": 1000.0, "kv": 2.0, "armature": 0.005}, "knee": {"kp": 1000.0, "kv": 0.5, "armature": 0.005}}
-    res = CliRunner().invoke(app, ["robots", "check", "--robot", str(folder), "--backend", "mujoco", "--set", "backend.servo_kp=800"])
+    res = CliRunner().invoke(
+        app, ["robots", "check", "--robot", str(folder), "--backend", "mujoco", "--format", "json"]
+    )
+    assert json.loads(res.stdout)["servos"] == {
+        "hip": {"kp": 1000.0, "kv": 2.0, "armature": 0.005},
+        "knee": {"kp": 1000.0, "kv": 0.5, "armature": 0.005},
+    }
+    res = CliRunner().invoke(
+        app, ["robots", "check", "--robot", str(folder), "--backend", "mujoco", "--set", "backend.servo_kp=800"]
+    )
     lines = res.output.splitlines()
-    at = lines.index("servos (robot.toml [actuator]; backend.servo_kp = 800 for every joint): kp [N m/rad], kv [N m s/rad], armature [kg m^2]")
+    at = lines.index(
+        "servos (robot.toml [actuator]; backend.servo_kp = 800 for every joint): kp [N m/rad], kv [N m s/rad], armature [kg m^2]"
+    )
     assert lines[at + 1 : at + 3] == ["  800 / 2 / 0.005: hip", "  800 / 0.5 / 0.005: knee"]
 
 
@@ -379,7 +498,9 @@ def test_a_continuous_joint_is_a_problem_until_limits_give_it_a_range(tmp_path):
     # ... and the wrong kinematics shows: Pinocchio's (cos, sin) entries filled with the angle lift the sole
     assert problems[1].startswith("the foot sole is at z = +0.0200 .. +0.0200 m at the standing pose, not on the floor")
     folder = tiny_robot(tmp_path / "ranged", continuous)
-    (folder / "robot.toml").write_text((folder / "robot.toml").read_text() + "[limits.knee]\nlower = -2.0\nupper = 2.0\n")
+    (folder / "robot.toml").write_text(
+        (folder / "robot.toml").read_text() + "[limits.knee]\nlower = -2.0\nupper = 2.0\n"
+    )
     d = load_description(folder)
     assert model_problems(d) == [] and (d.joint("knee").lower, d.joint("knee").upper) == (-2.0, 2.0)
     infos = model_infos(d, ["pybullet", "mujoco"])

@@ -29,7 +29,10 @@ def site(tmp_path_factory):
 def test_installed_plugins_are_listed_with_their_packages(site):
     shown = doc_block("docs/controllers.md", "example-plugins").splitlines()  # what the docs tell a user to type
     assert shown[0] == "pip install " + " ".join(f"./plugins/{name}" for name in PACKAGES)  # the packages of `site`
-    assert shown[1].split("#")[0].split() == ["lccfw", "plugins"] and "lists pdgrav and cma with their packages" in shown[1]
+    assert (
+        shown[1].split("#")[0].split() == ["lccfw", "plugins"]
+        and "lists pdgrav and cma with their packages" in shown[1]
+    )
     proc = lccfw(site, "plugins")
     assert proc.returncode == 0, proc.stderr
     rows = {tuple(line.split()[:4]) for line in proc.stdout.splitlines()[1:] if line.strip()}
@@ -42,15 +45,29 @@ def test_installed_plugins_are_listed_with_their_packages(site):
         "assert CliRunner().invoke(app, ['plugins']).exit_code == 0; "
         "print(sorted(m for m in ('pinocchio', 'cma', 'mujoco', 'pybullet') if m in sys.modules))"
     )
-    imported = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, env=with_plugins(site), timeout=120)
+    imported = subprocess.run(
+        [sys.executable, "-c", code], capture_output=True, text=True, env=with_plugins(site), timeout=120
+    )
     assert imported.stdout.strip() == "[]", imported.stderr
 
 
 def test_a_run_uses_a_plugin_layer_1_the_mlp_layer_2_and_the_cma_learner_end_to_end(site, tmp_path):
     out = tmp_path / "run"
-    args = doc_block("docs/controllers.md", "example-plugins").splitlines()[3].split()[1:]  # the docs' command, at a small size:
+    args = (
+        doc_block("docs/controllers.md", "example-plugins").splitlines()[3].split()[1:]
+    )  # the docs' command, at a small size:
     assert args == ["run", "--backend", "mujoco", "--controller", "pdgrav", "--layer2", "mlp", "--learner", "cma"]
-    args += ["--set", "learner.popsize=4", "--set", "task.duration=0.5", "--iterations", "1", "--quiet", "--out", str(out)]
+    args += [
+        "--set",
+        "learner.popsize=4",
+        "--set",
+        "task.duration=0.5",
+        "--iterations",
+        "1",
+        "--quiet",
+        "--out",
+        str(out),
+    ]
     proc = lccfw(site, *args)
     assert proc.returncode == 0, proc.stderr
     result = json.loads((out / "result.json").read_text())
@@ -90,5 +107,7 @@ def test_each_plugin_passes_its_own_tests_when_installed(site, package, tmp_path
     # the tests ran against the installed copy, not the source tree
     module = PACKAGES[package]
     code = f"import {module}; print({module}.__file__)"
-    where = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, env=with_plugins(site), cwd=tmp_path, check=True).stdout
+    where = subprocess.run(
+        [sys.executable, "-c", code], capture_output=True, text=True, env=with_plugins(site), cwd=tmp_path, check=True
+    ).stdout
     assert where.startswith(str(site))

@@ -39,7 +39,10 @@ def test_builtins_register_through_the_hooks(fresh_plugins):
 def test_unknown_backend_names_the_registered_ones_and_suggests_the_closest(fresh_plugins):
     with pytest.raises(UnknownPluginError) as err:
         get_registry().get("backend", "pybulet")
-    assert str(err.value) == "'pybulet' is not a registered backend (registered: mujoco, pybullet). Did you mean 'pybullet'?"
+    assert (
+        str(err.value)
+        == "'pybulet' is not a registered backend (registered: mujoco, pybullet). Did you mean 'pybullet'?"
+    )
 
 
 def test_a_plugin_registered_at_run_time_is_listed_and_loaded(fresh_plugins):
@@ -53,7 +56,11 @@ def test_a_plugin_registered_at_run_time_is_listed_and_loaded(fresh_plugins):
     class Plugin:
         @lccfw.hookimpl
         def lccfw_register_learners(self):
-            return {"mine": MyLearner, "lazy": "lccfw.learners.weight_perturbation:WeightPerturbation", "notone": "collections:OrderedDict"}
+            return {
+                "mine": MyLearner,
+                "lazy": "lccfw.learners.weight_perturbation:WeightPerturbation",
+                "notone": "collections:OrderedDict",
+            }
 
     fresh_plugins.register(Plugin(), name="my-plugin")
     reg = Registry.from_plugin_manager(fresh_plugins)
@@ -66,7 +73,10 @@ def test_a_plugin_registered_at_run_time_is_listed_and_loaded(fresh_plugins):
     # what a lazy reference names is checked when it is loaded: a class of the right kind
     with pytest.raises(PluginImportError) as err:
         reg.load("learner", "notone")
-    assert str(err.value) == "learner 'notone' (from module test_plugins) is <class 'collections.OrderedDict'>, not a subclass of lccfw.learner.Learner"
+    assert (
+        str(err.value)
+        == "learner 'notone' (from module test_plugins) is <class 'collections.OrderedDict'>, not a subclass of lccfw.learner.Learner"
+    )
 
 
 def test_a_plugin_registering_a_name_that_exists_is_skipped_naming_both_plugins(fresh_plugins):
@@ -90,7 +100,10 @@ def test_a_plugin_registering_a_name_that_exists_is_skipped_naming_both_plugins(
     # none of the skipped plugin's names is registered, and asking for one names the plugin
     with pytest.raises(SkippedPluginError) as err:
         reg.get("learner", "other")
-    assert str(err.value) == f"learner 'other' comes from plugin 'impostor' ({skip.package}), which was skipped: {skip.reason}"
+    assert (
+        str(err.value)
+        == f"learner 'other' comes from plugin 'impostor' ({skip.package}), which was skipped: {skip.reason}"
+    )
 
 
 def test_registry_built_by_hand_refuses_duplicate_names_naming_both_plugins():
@@ -127,7 +140,9 @@ def test_lazy_registration_of_a_missing_module_says_how_to_install_it(fresh_plug
     reg = Registry.from_plugin_manager(fresh_plugins)
     with pytest.raises(PluginImportError) as err:
         reg.load("backend", "ghost")
-    assert "module 'ghost_simulator_xyz' is not installed. Install it with: pip install ghost_simulator_xyz" in str(err.value)
+    assert "module 'ghost_simulator_xyz' is not installed. Install it with: pip install ghost_simulator_xyz" in str(
+        err.value
+    )
 
 
 def _run(code, env_extra=None, path=None):
@@ -186,7 +201,13 @@ def test_third_party_package_is_found_through_the_lccfw_entry_point_group(tmp_pa
 def broken_plugins(tmp_path_factory):
     """One good third-party plugin beside four broken ones, each broken in its own way."""
     root = tmp_path_factory.mktemp("site")
-    fake_distribution(root, "lccfw-good", "1.0.0", "good", "lccfw_good", """
+    fake_distribution(
+        root,
+        "lccfw-good",
+        "1.0.0",
+        "good",
+        "lccfw_good",
+        """
         import lccfw
         from lccfw.learners.weight_perturbation import WeightPerturbation
 
@@ -196,16 +217,30 @@ def broken_plugins(tmp_path_factory):
         @lccfw.hookimpl
         def lccfw_register_learners():
             return {"good": Good}
-        """)
-    fake_distribution(root, "lccfw-noimport", "0.1.0", "noimport", "lccfw_noimport", """
+        """,
+    )
+    fake_distribution(
+        root,
+        "lccfw-noimport",
+        "0.1.0",
+        "noimport",
+        "lccfw_noimport",
+        """
         import lccfw
         import not_a_module_xyz
 
         @lccfw.hookimpl
         def lccfw_register_learners():
             return {"noimp": "lccfw_noimport:X"}
-        """)
-    fake_distribution(root, "lccfw-raiser", "0.2.0", "raiser", "lccfw_raiser", """
+        """,
+    )
+    fake_distribution(
+        root,
+        "lccfw-raiser",
+        "0.2.0",
+        "raiser",
+        "lccfw_raiser",
+        """
         import lccfw
 
         @lccfw.hookimpl
@@ -215,21 +250,36 @@ def broken_plugins(tmp_path_factory):
         @lccfw.hookimpl
         def lccfw_register_learners():
             raise RuntimeError("boom")
-        """)
-    fake_distribution(root, "lccfw-dup", "0.3.0", "dup", "lccfw_dup", """
+        """,
+    )
+    fake_distribution(
+        root,
+        "lccfw-dup",
+        "0.3.0",
+        "dup",
+        "lccfw_dup",
+        """
         import lccfw
 
         @lccfw.hookimpl
         def lccfw_register_learners():
             return {"wp": "lccfw_dup:WP", "dupl": "lccfw_dup:Other"}
-        """)
-    fake_distribution(root, "lccfw-typo", "0.4.0", "typo", "lccfw_typo", """
+        """,
+    )
+    fake_distribution(
+        root,
+        "lccfw-typo",
+        "0.4.0",
+        "typo",
+        "lccfw_typo",
+        """
         import lccfw
 
         @lccfw.hookimpl
         def lccfw_register_learner():
             return {"typo": "lccfw_typo:T"}
-        """)
+        """,
+    )
     return root
 
 
@@ -258,7 +308,21 @@ def test_broken_plugins_are_listed_as_skipped_with_the_reason_and_the_others_sti
 
 def test_a_run_with_a_working_plugin_goes_on_and_warns_about_the_skipped_ones(broken_plugins, tmp_path):
     out = tmp_path / "run"
-    proc = lccfw_cli(broken_plugins, "run", "--backend", "mujoco", "--learner", "good", "--iterations", "1", "--set", "task.duration=0.32", "--quiet", "--out", str(out))
+    proc = lccfw_cli(
+        broken_plugins,
+        "run",
+        "--backend",
+        "mujoco",
+        "--learner",
+        "good",
+        "--iterations",
+        "1",
+        "--set",
+        "task.duration=0.32",
+        "--quiet",
+        "--out",
+        str(out),
+    )
     assert proc.returncode == 0, proc.stderr
     assert proc.stderr.splitlines() == [f"Warning: {s.format(lccfw=lccfw_package())}" for s in SKIPPED]
     assert (out / "result.json").is_file()
@@ -278,7 +342,9 @@ def test_a_run_needing_a_skipped_plugin_names_it_its_package_and_why(broken_plug
     assert proc.returncode != 0 and not out.exists()
     (line,) = proc.stderr.splitlines()
     listed = lccfw_cli(broken_plugins, "plugins").stdout.partition("\n\n")[0].splitlines()[1:]
-    learners = ", ".join(sorted(row.split()[1] for row in listed if row.startswith("learner ")))  # good, wp (+ any installed)
+    learners = ", ".join(
+        sorted(row.split()[1] for row in listed if row.startswith("learner "))
+    )  # good, wp (+ any installed)
     assert line == (
         f"Error: 'noimp' is not a registered learner (registered: {learners}). Skipped plugins that may provide it: "
         + "; ".join(SKIPPED[i] for i in (0, 1, 3))
@@ -289,7 +355,9 @@ def test_a_typo_in_a_lazy_reference_names_the_plugins_package_not_pip(fresh_plug
     package = tmp_path / "lccfw_typo_plugin"
     package.mkdir()
     (package / "__init__.py").write_text("")
-    (package / "learner.py").write_text("from lccfw.learners.weight_perturbation import WeightPerturbation as MyLearner\n")
+    (package / "learner.py").write_text(
+        "from lccfw.learners.weight_perturbation import WeightPerturbation as MyLearner\n"
+    )
     (package / "hooks.py").write_text(
         "import lccfw\n\n\n@lccfw.hookimpl\ndef lccfw_register_learners():\n"
         "    return {'typo': 'lccfw_typo_plugin.lerner:MyLearner', 'right': 'lccfw_typo_plugin.learner:MyLearner'}\n"
@@ -305,7 +373,7 @@ def test_a_typo_in_a_lazy_reference_names_the_plugins_package_not_pip(fresh_plug
     assert str(err.value) == (
         f"learner 'typo' (from {package_name}) refers to 'lccfw_typo_plugin.lerner:MyLearner', but module "
         "'lccfw_typo_plugin.lerner' was not found in the plugin's package 'lccfw_typo_plugin': check the "
-        "\"module:Class\" reference that its hook registers"
+        '"module:Class" reference that its hook registers'
     )
     assert "pip install" not in str(err.value)
     assert reg.load("learner", "right").__name__ == "WeightPerturbation"

@@ -54,12 +54,16 @@ def test_initial_coordination_is_the_direct_solution():
 
 
 def test_suspended_joint_that_is_not_a_task_joint_is_rejected():
-    with pytest.raises(InvalidConfig, match="protocol.suspended_joints lists 'right_knee_pitch', which is not a task joint"):
+    with pytest.raises(
+        InvalidConfig, match="protocol.suspended_joints lists 'right_knee_pitch', which is not a task joint"
+    ):
         Experiment(load_config(None, ["protocol.suspended_joints=['right_knee_pitch']"]))
 
 
 def test_stages_can_have_their_own_iteration_counts():
-    res = run_protocol(Experiment(load_config(None, TINY + ["protocol.stage1_iterations=1", "protocol.stage2_iterations=3"])))
+    res = run_protocol(
+        Experiment(load_config(None, TINY + ["protocol.stage1_iterations=1", "protocol.stage2_iterations=3"]))
+    )
     assert [e.iteration for e in res.history if e.stage == "stage1" and e.joint == "back_roll"] == [0, 0, 1]
     assert [e.iteration for e in res.history if e.stage == "stage2"] == [0, 0, 1, 1, 2, 2, 3]
 
@@ -68,20 +72,34 @@ def test_mlp_coordination_starts_exactly_where_linear_starts_on_a_real_episode()
     """Baseline with mlp's initial parameters = baseline with W = I, bit for bit (MuJoCo, 1 s)."""
     results = {}
     for family in ("linear", "mlp"):
-        exp = Experiment(load_config(None, ["task.duration=0.96", f"controller.layer2={family}"], cli={"backend.name": "mujoco"}))
+        exp = Experiment(
+            load_config(None, ["task.duration=0.96", f"controller.layer2={family}"], cli={"backend.name": "mujoco"})
+        )
         ev = Evaluator(exp)
         try:
-            spec = EpisodeSpec("baseline", exp.task.joints, fixed_base=False, pid_gains=(0.6, 0.02, 0.001) * 3, coordination=True)
+            spec = EpisodeSpec(
+                "baseline", exp.task.joints, fixed_base=False, pid_gains=(0.6, 0.02, 0.001) * 3, coordination=True
+            )
             results[family] = ev(spec, exp.initial_layer2_params(), record=True)
         finally:
             ev.close()
     lin, mlp = results["linear"], results["mlp"]
     assert lin.cost == mlp.cost
-    assert np.array_equal(lin.trajectory.command, mlp.trajectory.command) and np.array_equal(lin.trajectory.q, mlp.trajectory.q)
+    assert np.array_equal(lin.trajectory.command, mlp.trajectory.command) and np.array_equal(
+        lin.trajectory.q, mlp.trajectory.q
+    )
 
 
 def test_stage2_learns_the_mlp_parameters_with_the_learner():
-    res = run_protocol(Experiment(load_config(None, TINY + ["controller.layer2=mlp", "controller.layer2_options.width=4", "protocol.stage1=false"], cli={"backend.name": "mujoco"})))
+    res = run_protocol(
+        Experiment(
+            load_config(
+                None,
+                TINY + ["controller.layer2=mlp", "controller.layer2_options.width=4", "protocol.stage1=false"],
+                cli={"backend.name": "mujoco"},
+            )
+        )
+    )
     stage2 = [e for e in res.history if e.stage == "stage2"]
     assert all(len(e.params) == 4 * 3 + 4 + 3 * 4 + 3 for e in stage2)
     assert set(res.layer2_views) == {"W1", "b1", "W2", "b2"}
@@ -117,20 +135,34 @@ class FakeExecutor(Executor):
         for i, job in enumerate(jobs):
             self.episodes += 1
             n = len(job.spec.joints)
-            yield i, EpisodeResult(
-                cost=float(self.cost(job.spec, job.x)), joint_costs=np.zeros(n), fell=False, time_on_ground_s=0.0,
-                longest_unsupported_s=0.0, final_errors=np.zeros(n), one_leg_stand=bool(self.one_leg(job.spec, job.x)),
-                one_leg_time_s=0.0, com_drift=0.0, goal_reached=bool(self.goal(job.spec, job.x)),
+            yield (
+                i,
+                EpisodeResult(
+                    cost=float(self.cost(job.spec, job.x)),
+                    joint_costs=np.zeros(n),
+                    fell=False,
+                    time_on_ground_s=0.0,
+                    longest_unsupported_s=0.0,
+                    final_errors=np.zeros(n),
+                    one_leg_stand=bool(self.one_leg(job.spec, job.x)),
+                    one_leg_time_s=0.0,
+                    com_drift=0.0,
+                    goal_reached=bool(self.goal(job.spec, job.x)),
+                ),
             )
 
 
-def fake_run(settings, cost=lambda spec, x: float(np.sum(x**2)), one_leg=lambda spec, x: False, goal=lambda spec, x: False):
+def fake_run(
+    settings, cost=lambda spec, x: float(np.sum(x**2)), one_leg=lambda spec, x: False, goal=lambda spec, x: False
+):
     experiment = Experiment(load_config(None, ["protocol.iterations=10"] + settings))
     return run_protocol(experiment, executor=FakeExecutor(cost, one_leg, goal))
 
 
 def stage_rows(result, stage, joint=None):
-    return [e for e in result.history if e.stage == stage and (joint is None or e.joint == joint) and e.role != "selected"]
+    return [
+        e for e in result.history if e.stage == stage and (joint is None or e.joint == joint) and e.role != "selected"
+    ]
 
 
 def test_a_stage_stops_before_an_iteration_that_would_exceed_max_evaluations():
@@ -146,7 +178,9 @@ def test_a_stage_stops_after_patience_iterations_without_a_new_best():
 
 
 def test_a_stage_stops_once_it_reaches_its_target_cost():
-    result = fake_run(["protocol.stage2_target_cost=3.0", "protocol.stage1_target_cost=0.0"], cost=lambda spec, x: float(np.sum(x)))
+    result = fake_run(
+        ["protocol.stage2_target_cost=3.0", "protocol.stage1_target_cost=0.0"], cost=lambda spec, x: float(np.sum(x))
+    )
     assert (result.stage2.iterations, result.stage2.stop_reason) == (1, "target cost")  # J(W = I) = 3
     assert all(s.stop_reason == "iterations" and s.iterations == 10 for s in result.stage1)
 
@@ -191,7 +225,16 @@ def test_stage_iterations_default_to_40_per_joint_and_1000_in_stage_2_unless_ite
 def test_a_learner_that_never_evaluates_its_iterate_gets_one_initial_evaluation():
     result = fake_run(["protocol.stage1=false", "learner.antithetic=true", "protocol.iterations=3"])
     roles = [(e.iteration, e.role) for e in result.history if e.stage == "stage2"]
-    assert roles == [(0, "plus"), (0, "minus"), (0, "initial"), (1, "plus"), (1, "minus"), (2, "plus"), (2, "minus"), (3, "selected")]
+    assert roles == [
+        (0, "plus"),
+        (0, "minus"),
+        (0, "initial"),
+        (1, "plus"),
+        (1, "minus"),
+        (2, "plus"),
+        (2, "minus"),
+        (3, "selected"),
+    ]
     assert result.stage2.initial_cost == 3.0  # sum of squares of W = I
 
 
@@ -203,7 +246,11 @@ def test_a_learner_that_never_evaluates_its_iterate_reports_its_best_for_progres
     from lccfw.analysis.plots import _cost_per_iteration
 
     messages = []
-    exp = Experiment(load_config(None, ["task.duration=0.32", "protocol.iterations=3", "learner.antithetic=true", "backend.name=mujoco"]))
+    exp = Experiment(
+        load_config(
+            None, ["task.duration=0.32", "protocol.iterations=3", "learner.antithetic=true", "backend.name=mujoco"]
+        )
+    )
     res = run_protocol(exp, progress=messages.append)
     for stage in ("stage1", "stage2"):
         rows = [e for e in res.history if e.stage == stage and e.joint == ("all" if stage == "stage2" else "back_roll")]
@@ -219,5 +266,8 @@ def test_a_learner_that_never_evaluates_its_iterate_reports_its_best_for_progres
     labels = {ax.get_ylabel() for ax in fig.axes}
     assert labels == {"J reported by the learner"}
     line = fig.axes[-1].lines[0]
-    assert list(line.get_ydata()) == [min(e.cost for e in res.history if e.stage == "stage2" and e.role in ("plus", "minus") and e.iteration <= it) for it in range(3)]
+    assert list(line.get_ydata()) == [
+        min(e.cost for e in res.history if e.stage == "stage2" and e.role in ("plus", "minus") and e.iteration <= it)
+        for it in range(3)
+    ]
     plots.plt.close(fig)

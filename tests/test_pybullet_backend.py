@@ -16,7 +16,15 @@ def test_every_link_gets_the_robot_friction_and_the_floor_one(pybullet_robot, de
 
 def _episode_bytes(result):
     tr = result.trajectory
-    return (result.cost, result.fell, result.time_on_ground_s, tr.q.tobytes(), tr.dtheta.tobytes(), tr.base_position.tobytes(), tr.contacts.tobytes())
+    return (
+        result.cost,
+        result.fell,
+        result.time_on_ground_s,
+        tr.q.tobytes(),
+        tr.dtheta.tobytes(),
+        tr.base_position.tobytes(),
+        tr.contacts.tobytes(),
+    )
 
 
 def test_kept_worlds_give_the_episodes_of_a_freshly_built_world_in_any_order():
@@ -33,8 +41,15 @@ def test_kept_worlds_give_the_episodes_of_a_freshly_built_world_in_any_order():
     one_joint = EpisodeSpec("stage1", (joints[0],), fixed_base=False)
     suspended = EpisodeSpec("stage1", ("left_hip_pitch",), fixed_base=True)
     w = np.eye(n).ravel()
-    episodes = [(standing, np.zeros(n * n)), (one_joint, np.array([2.0, 0.1, 0.0])), (standing, np.zeros(n * n)),
-                (suspended, np.array([1.0, 0.0, 0.0])), (falling, w * 3), (standing, np.zeros(n * n)), (one_joint, np.array([2.0, 0.1, 0.0]))]
+    episodes = [
+        (standing, np.zeros(n * n)),
+        (one_joint, np.array([2.0, 0.1, 0.0])),
+        (standing, np.zeros(n * n)),
+        (suspended, np.array([1.0, 0.0, 0.0])),
+        (falling, w * 3),
+        (standing, np.zeros(n * n)),
+        (one_joint, np.array([2.0, 0.1, 0.0])),
+    ]
     kept = Evaluator(exp)
     try:
         in_sequence = [_episode_bytes(kept(spec, x, record=True)) for spec, x in episodes]
@@ -64,21 +79,32 @@ def test_the_solver_is_dantzig_unless_si_is_named_or_implied_by_an_older_runs_it
     assert PyBulletOptions().solver == "dantzig" and PyBulletOptions().cfm == 1e-6
     assert PyBulletOptions(solver="si").cfm == 0.0
     old = tmp_path / "config.toml"  # a PyBullet run's config.toml of 16 Dec 2026
-    old.write_text('[backend]\nname = "pybullet"\nsolver_iterations = 150\nservo_position_gain = 0.5\ncone_friction = true\n')
+    old.write_text(
+        '[backend]\nname = "pybullet"\nsolver_iterations = 150\nservo_position_gain = 0.5\ncone_friction = true\n'
+    )
     costs = {}
     for label, path, overrides in (("old run", old, []), ("si", None, ["backend.solver=si"]), ("default", None, [])):
-        exp = Experiment(load_config(path, ["task.duration=1.0", *overrides], cli={} if path else {"backend.name": "pybullet"}))
+        exp = Experiment(
+            load_config(path, ["task.duration=1.0", *overrides], cli={} if path else {"backend.name": "pybullet"})
+        )
         ev = Evaluator(exp)
         try:
             assert ev.robot.options.solver == ("dantzig" if label == "default" else "si")
             n = len(exp.task.joints)
-            costs[label] = ev(EpisodeSpec("stage2", exp.task.joints, fixed_base=False, pid_gains=(1.0, 0.0, 0.0) * n, coordination=True), np.eye(n).ravel()).cost
+            costs[label] = ev(
+                EpisodeSpec(
+                    "stage2", exp.task.joints, fixed_base=False, pid_gains=(1.0, 0.0, 0.0) * n, coordination=True
+                ),
+                np.eye(n).ravel(),
+            ).cost
         finally:
             ev.close()
     assert costs["old run"] == costs["si"] != costs["default"], costs
 
 
-def test_a_non_finite_state_from_the_engine_is_a_simulation_error_and_a_huge_finite_one_is_not(pybullet_robot, standing):
+def test_a_non_finite_state_from_the_engine_is_a_simulation_error_and_a_huge_finite_one_is_not(
+    pybullet_robot, standing
+):
     """observe() tests the state with one finite sum and leaves a sum that overflows to the full
     per-entry test: NaN and inf in a joint or the base raise, finite values that overflow the sum do not."""
     from lccfw.core.exceptions import SimulationError
@@ -95,6 +121,8 @@ def test_a_non_finite_state_from_the_engine_is_a_simulation_error_and_a_huge_fin
         with pytest.raises(SimulationError, match="PyBullet state became non-finite at t=0.000 s"):
             robot.observe()
     robot.reset(standing, velocity_joints=TASK_JOINTS)
-    p.resetBasePositionAndOrientation(robot._body, [1e308, 1e308, 0.8], [0, 0, 0, 1])  # the sum overflows; every entry is finite
+    p.resetBasePositionAndOrientation(
+        robot._body, [1e308, 1e308, 0.8], [0, 0, 0, 1]
+    )  # the sum overflows; every entry is finite
     assert robot.observe().base_position[0] == 1e308
     robot.reset(standing, velocity_joints=TASK_JOINTS)  # the fixture's robot back in its standing state

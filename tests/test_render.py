@@ -28,8 +28,19 @@ def mujoco_run(tmp_path_factory):
     episodes are simulated to the end (no end at the fall), so that the fall is there to draw."""
     out = tmp_path_factory.mktemp("render") / "run"
     proc = lccfw(
-        "run", "--backend", "mujoco", "--iterations", "1", "--set", "task.duration=2.5", "--set", "task.end_on_fall=false",
-        "--out", str(out), "--quiet", "--render",
+        "run",
+        "--backend",
+        "mujoco",
+        "--iterations",
+        "1",
+        "--set",
+        "task.duration=2.5",
+        "--set",
+        "task.end_on_fall=false",
+        "--out",
+        str(out),
+        "--quiet",
+        "--render",
     )
     assert proc.returncode == 0, proc.stderr
     return out
@@ -129,7 +140,12 @@ def test_renderer_draws_the_robot_where_the_camera_projects_it(backend, descript
 # -- the commands ---------------------------------------------------------------------------------------
 def test_run_with_render_writes_filmstrips_and_gifs_of_both_episodes(mujoco_run):
     renders = mujoco_run / "renders"
-    assert sorted(p.name for p in renders.iterdir()) == ["baseline_mujoco.gif", "baseline_mujoco.png", "final_mujoco.gif", "final_mujoco.png"]
+    assert sorted(p.name for p in renders.iterdir()) == [
+        "baseline_mujoco.gif",
+        "baseline_mujoco.png",
+        "final_mujoco.gif",
+        "final_mujoco.png",
+    ]
     strip = Image.open(renders / "baseline_mujoco.png")
     assert strip.size[0] >= 8 * 320 and strip.size[1] > 240  # eight frames at full size, the times underneath
     gif = Image.open(renders / "final_mujoco.gif")
@@ -145,8 +161,24 @@ def test_run_with_render_writes_filmstrips_and_gifs_of_both_episodes(mujoco_run)
 
 def test_filmstrip_frames_show_the_robot_fall(mujoco_run, tmp_path):
     """The W = I episode falls: its first frame shows a standing robot, its last a robot on the floor."""
-    proc = lccfw("render", str(mujoco_run), "--episode", "baseline", "--backend", "pybullet", "--no-overlay", "--frames", "4",
-                 "--width", str(W), "--height", str(H), "--out", str(tmp_path), "--quiet")
+    proc = lccfw(
+        "render",
+        str(mujoco_run),
+        "--episode",
+        "baseline",
+        "--backend",
+        "pybullet",
+        "--no-overlay",
+        "--frames",
+        "4",
+        "--width",
+        str(W),
+        "--height",
+        str(H),
+        "--out",
+        str(tmp_path),
+        "--quiet",
+    )
     assert proc.returncode == 0, proc.stderr
     assert "baseline_pybullet.png" in proc.stdout
     doc = json.loads((mujoco_run / "result.json").read_text())
@@ -179,7 +211,10 @@ def _assert_clean_error(proc, message):
 
 
 def test_render_rejects_bad_input_in_one_line(mujoco_run, tmp_path):
-    _assert_clean_error(lccfw("render", str(tmp_path / "nope")), f"Error: '{tmp_path / 'nope'}' is not a run directory (no such directory)")
+    _assert_clean_error(
+        lccfw("render", str(tmp_path / "nope")),
+        f"Error: '{tmp_path / 'nope'}' is not a run directory (no such directory)",
+    )
     _assert_clean_error(
         lccfw("render", str(tmp_path)),
         f"Error: '{tmp_path}' has no trajectory.npz: nothing to replay (an unfinished run, or not a run directory)",
@@ -203,24 +238,48 @@ def _env_without_egl():
 
 
 def test_a_missing_opengl_stack_is_a_clear_error(mujoco_run, tmp_path):
-    proc = lccfw("render", str(mujoco_run), "--backend", "mujoco", "--out", str(tmp_path), "--quiet", env=_env_without_egl())
+    proc = lccfw(
+        "render", str(mujoco_run), "--backend", "mujoco", "--out", str(tmp_path), "--quiet", env=_env_without_egl()
+    )
     assert proc.returncode != 0 and "Traceback" not in proc.stderr
     lines = proc.stderr.strip().splitlines()
     assert len(lines) == 1 and lines[0].startswith("Error: MuJoCo cannot render: "), proc.stderr
     assert "MUJOCO_GL='egl'" in lines[0] and "--backend pybullet" in lines[0]
     # the other engine draws without OpenGL, in the same environment
-    proc = lccfw("render", str(mujoco_run), "--backend", "pybullet", "--episode", "final", "--out", str(tmp_path), "--quiet", env=_env_without_egl())
+    proc = lccfw(
+        "render",
+        str(mujoco_run),
+        "--backend",
+        "pybullet",
+        "--episode",
+        "final",
+        "--out",
+        str(tmp_path),
+        "--quiet",
+        env=_env_without_egl(),
+    )
     assert proc.returncode == 0, proc.stderr
 
 
 @pytest.mark.skipif(ctypes.util.find_library("OSMesa") is not None, reason="OSMesa is installed here")
 def test_a_mujoco_gl_naming_a_missing_platform_is_a_clear_error(mujoco_run, tmp_path):
     env = {k: v for k, v in os.environ.items() if k != "PYOPENGL_PLATFORM"}
-    proc = lccfw("render", str(mujoco_run), "--backend", "mujoco", "--out", str(tmp_path), "--quiet", env=dict(env, MUJOCO_GL="osmesa"))
+    proc = lccfw(
+        "render",
+        str(mujoco_run),
+        "--backend",
+        "mujoco",
+        "--out",
+        str(tmp_path),
+        "--quiet",
+        env=dict(env, MUJOCO_GL="osmesa"),
+    )
     assert proc.returncode != 0 and "Traceback" not in proc.stderr
     lines = proc.stderr.strip().splitlines()
     # mujoco < 4 fails on import; mujoco 4 imports and fails when the renderer makes its context
-    assert len(lines) == 1 and lines[0].startswith(("Error: mujoco cannot be imported: ", "Error: MuJoCo cannot render: ")), proc.stderr
+    assert len(lines) == 1 and lines[0].startswith(
+        ("Error: mujoco cannot be imported: ", "Error: MuJoCo cannot render: ")
+    ), proc.stderr
     assert "MUJOCO_GL='osmesa'" in lines[0] and "unset MUJOCO_GL" in lines[0]
 
 
@@ -264,7 +323,9 @@ def test_mujoco_renders_headless_even_when_mujoco_was_imported_first(description
         "    img = r.render(Pose(d.standing_base_position, np.array([0, 0, 0, 1.0]), d.standing_q()), Camera())\n"
         "print(img.shape, int(img.std() > 10))\n"
     )
-    env = {k: v for k, v in os.environ.items() if k not in ("MUJOCO_GL", "PYOPENGL_PLATFORM", "DISPLAY", "WAYLAND_DISPLAY")}
+    env = {
+        k: v for k, v in os.environ.items() if k not in ("MUJOCO_GL", "PYOPENGL_PLATFORM", "DISPLAY", "WAYLAND_DISPLAY")
+    }
     proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, env=env, timeout=120)
     assert proc.returncode == 0, proc.stderr
     assert proc.stdout.split()[-1] == "1" and "(48, 64, 3)" in proc.stdout
@@ -273,8 +334,23 @@ def test_mujoco_renders_headless_even_when_mujoco_was_imported_first(description
 def test_run_render_failure_says_the_run_is_complete(tmp_path):
     out = tmp_path / "run"
     env = _env_without_egl()
-    proc = lccfw("run", "--backend", "mujoco", "--iterations", "0", "--set", "task.duration=0.32", "--out", str(out), "--quiet", "--render", env=env)
+    proc = lccfw(
+        "run",
+        "--backend",
+        "mujoco",
+        "--iterations",
+        "0",
+        "--set",
+        "task.duration=0.32",
+        "--out",
+        str(out),
+        "--quiet",
+        "--render",
+        env=env,
+    )
     assert proc.returncode != 0 and "Traceback" not in proc.stderr
     assert (out / "result.json").is_file() and "Run finished" in proc.stdout
     last = proc.stderr.strip().splitlines()[-1]
-    assert last.startswith(f"Error: the run in {out} is complete, but its episodes could not be drawn: MuJoCo cannot render: ")
+    assert last.startswith(
+        f"Error: the run in {out} is complete, but its episodes could not be drawn: MuJoCo cannot render: "
+    )

@@ -33,7 +33,19 @@ from lccfw.study.report import write_report
 runner = CliRunner()
 
 #: 2 seeds of 0.3 s episodes, one iteration per stage: a run is 14 episodes
-TINY = ["--seeds", "2", "--backends", "mujoco", "--set", "task.duration=0.3", "--set", "protocol.iterations=1", "--workers", "1", "--quiet"]
+TINY = [
+    "--seeds",
+    "2",
+    "--backends",
+    "mujoco",
+    "--set",
+    "task.duration=0.3",
+    "--set",
+    "protocol.iterations=1",
+    "--workers",
+    "1",
+    "--quiet",
+]
 CELLS = ["backend.name=mujoco,seed=0", "backend.name=mujoco,seed=1"]
 REPORT = ("REPORT.md", "REPORT.html", "report.json")
 
@@ -67,9 +79,15 @@ def test_reproduce_runs_every_seed_on_every_engine_evaluates_them_everywhere_and
     assert figures == ["fig3_mujoco.png", "fig4.png", "fig5_mujoco.png", "fig6a.png", "fig6b.png"]
     assert all((out / "figures" / f).read_bytes()[:8] == b"\x89PNG\r\n\x1a\n" for f in figures)
     lines = res.output.splitlines()
-    assert lines[0] == f"Reproduction {out}: 2 runs, 2 finished -> {out / 'REPORT.md'}, {out / 'REPORT.html'}, {out / 'report.json'}"
+    assert (
+        lines[0]
+        == f"Reproduction {out}: 2 runs, 2 finished -> {out / 'REPORT.md'}, {out / 'REPORT.html'}, {out / 'report.json'}"
+    )
     assert [line.split(" ", 1)[0] for line in lines[1:]] == ["C1", "C2", "C3", "C4", "C5"]
-    assert lines[1].endswith(": mujoco: " + "{verdict} ({text})".format(**json.loads((out / "report.json").read_text())["claims"][0]["engines"]["mujoco"]))
+    assert lines[1].endswith(
+        ": mujoco: "
+        + "{verdict} ({text})".format(**json.loads((out / "report.json").read_text())["claims"][0]["engines"]["mujoco"])
+    )
 
 
 def test_each_claims_verdict_is_the_one_its_criterion_gives_on_the_runs_files(repro):
@@ -111,7 +129,10 @@ def test_the_report_prints_each_criterion_once_and_embeds_every_figure(repro):
     for c in CLAIMS:
         assert md.count(c.criterion) == 1, c.id
         assert f"## {c.id}: {c.title}" in md
-    assert "**This is not the paper's protocol.** Every run's config was changed with: `task.duration=0.3`, `protocol.iterations=1`." in md
+    assert (
+        "**This is not the paper's protocol.** Every run's config was changed with: `task.duration=0.3`, `protocol.iterations=1`."
+        in md
+    )
     assert "| paper | – | [0.747, 0.110, 0.076] | [0.765, 0.030, 0.000] | [0.183, 0.011, 0.003] |" in md
     linked = re.findall(r"!\[[^\]]*\]\((figures/[^)]+)\)", md)
     assert sorted(linked) == sorted(f"figures/{p.name}" for p in (out / "figures").iterdir())
@@ -153,7 +174,9 @@ def test_running_it_again_skips_finished_runs_and_runs_only_what_is_missing(repr
         else:
             assert new.read_text() == old.read_text()
     doc = json.loads((out / "report.json").read_text())
-    assert [c["engines"] for c in doc["claims"]] == [c["engines"] for c in json.loads((done / "report.json").read_text())["claims"]]
+    assert [c["engines"] for c in doc["claims"]] == [
+        c["engines"] for c in json.loads((done / "report.json").read_text())["claims"]
+    ]
 
 
 def test_without_a_renderer_the_report_says_so_and_draws_the_other_figures(repro, tmp_path, monkeypatch):
@@ -169,9 +192,11 @@ def test_without_a_renderer_the_report_says_so_and_draws_the_other_figures(repro
     doc = json.loads((out / "report.json").read_text())
     assert doc["figures"]["fig3_mujoco"] is None and doc["figures"]["fig4"] == "figures/fig4.png"
     md = (out / "REPORT.md").read_text()
-    note = (f"fig3_mujoco (Fig. 3, mujoco seed {report.runs[report.best['mujoco']].seed}: learned PIDs and W = I (simulated to the end)) "
-            "is not drawn: no renderer works here (pybullet: pybullet cannot render here; mujoco: mujoco cannot render here). "
-            f"Draw it where one does: lccfw render {out / 'runs' / report.best['mujoco'] / 'evaluations' / 'mujoco'} --episode baseline")
+    note = (
+        f"fig3_mujoco (Fig. 3, mujoco seed {report.runs[report.best['mujoco']].seed}: learned PIDs and W = I (simulated to the end)) "
+        "is not drawn: no renderer works here (pybullet: pybullet cannot render here; mujoco: mujoco cannot render here). "
+        f"Draw it where one does: lccfw render {out / 'runs' / report.best['mujoco'] / 'evaluations' / 'mujoco'} --episode baseline"
+    )
     assert f"- {note}" in md and "fig3_mujoco.png" not in md
 
 
@@ -180,18 +205,41 @@ def test_without_a_renderer_the_report_says_so_and_draws_the_other_figures(repro
     "args, message",
     [
         (["--seeds", "0"], "Error: --seeds must be a whole number of seeds >= 1 (seeds 0 to N-1), got 0"),
-        (["--backends", "mujoko"], "Error: 'mujoko' is not a registered backend (registered: mujoco, pybullet). Did you mean 'mujoco'?"),
-        (["--evaluate-on", "pybulet"], "Error: 'pybulet' is not a registered backend (registered: mujoco, pybullet). Did you mean 'pybullet'?"),
+        (
+            ["--backends", "mujoko"],
+            "Error: 'mujoko' is not a registered backend (registered: mujoco, pybullet). Did you mean 'mujoco'?",
+        ),
+        (
+            ["--evaluate-on", "pybulet"],
+            "Error: 'pybulet' is not a registered backend (registered: mujoco, pybullet). Did you mean 'pybullet'?",
+        ),
         (["--backends", "mujoco,mujoco"], "Error: --backends names 'mujoco' twice"),
         (["--backends", "mujoco,"], "Error: --backends has an empty backend name in 'mujoco,'"),
         (["--set", "seed=3"], "Error: --set seed=3: lccfw reproduce sets seed itself; give --seeds instead"),
-        (["--set", "backend.name=mujoco"], "Error: --set backend.name=mujoco: lccfw reproduce sets backend.name itself; give --backends instead"),
-        (["--set", "execution.workers=2"], "Error: --set execution.workers=2: how the runs are executed is given with --workers/--executor/--ray-address"),
-        (["--backends", "mujoco", "--set", "task.durration=1"],
-         "Error: cell backend.name=mujoco,seed=0: invalid configuration: unknown config key 'task.durration' ([base] of lccfw reproduce) (valid keys here: "),
-        (["--executor", "foo"], "Error: invalid execution options: --executor input should be 'serial', 'process' or 'ray', got 'foo'"),
-        (["--report", "--seeds", "3"], "Error: --report rebuilds the report of the study in --out; --seeds cannot be given with it"),
-        (["--report"], "Error: --report needs a study directory made by lccfw reproduce (one with study.toml), got --out '{out}'"),
+        (
+            ["--set", "backend.name=mujoco"],
+            "Error: --set backend.name=mujoco: lccfw reproduce sets backend.name itself; give --backends instead",
+        ),
+        (
+            ["--set", "execution.workers=2"],
+            "Error: --set execution.workers=2: how the runs are executed is given with --workers/--executor/--ray-address",
+        ),
+        (
+            ["--backends", "mujoco", "--set", "task.durration=1"],
+            "Error: cell backend.name=mujoco,seed=0: invalid configuration: unknown config key 'task.durration' ([base] of lccfw reproduce) (valid keys here: ",
+        ),
+        (
+            ["--executor", "foo"],
+            "Error: invalid execution options: --executor input should be 'serial', 'process' or 'ray', got 'foo'",
+        ),
+        (
+            ["--report", "--seeds", "3"],
+            "Error: --report rebuilds the report of the study in --out; --seeds cannot be given with it",
+        ),
+        (
+            ["--report"],
+            "Error: --report needs a study directory made by lccfw reproduce (one with study.toml), got --out '{out}'",
+        ),
     ],
 )
 def test_a_bad_option_is_one_error_line_and_writes_nothing(tmp_path, args, message):
@@ -220,17 +268,25 @@ def test_report_refuses_a_study_that_reproduce_did_not_make(tmp_path):
     (out / "study.toml").write_text('[base]\n"backend.name" = "mujoco"\n[grid]\nseed = [0]\n')
     res = runner.invoke(app, ["reproduce", "--out", str(out), "--report"])
     assert res.exit_code == 2
-    assert res.output == f"Error: --out '{out}' holds a study that lccfw reproduce did not make; rebuild its summary with: lccfw study {out} --summary\n"
+    assert (
+        res.output
+        == f"Error: --out '{out}' holds a study that lccfw reproduce did not make; rebuild its summary with: lccfw study {out} --summary\n"
+    )
 
 
 def test_the_default_directory_is_reproduce_in_the_current_directory(tmp_path, monkeypatch):
     monkeypatch.chdir(tmp_path)
     res = runner.invoke(app, ["reproduce", "--report"])
-    assert res.output == "Error: --report needs a study directory made by lccfw reproduce (one with study.toml), got --out 'reproduce'\n"
+    assert (
+        res.output
+        == "Error: --report needs a study directory made by lccfw reproduce (one with study.toml), got --out 'reproduce'\n"
+    )
     import typer
 
     command = typer.main.get_command(app).commands["reproduce"]
-    assert next(p for p in command.params if p.name == "out").help.endswith("(default: ./reproduce, in the current directory)")
+    assert next(p for p in command.params if p.name == "out").help.endswith(
+        "(default: ./reproduce, in the current directory)"
+    )
 
 
 # -- the criteria on known data -------------------------------------------------------------------
@@ -247,15 +303,31 @@ def test_overshoot_steady_state_error_and_time_beyond_on_known_traces():
     assert steady_state_error(up, 0.4, 0.2) == pytest.approx(abs(np.mean([0.41, 0.40, 0.40]) - 0.4) / 0.4)
     # beyond 0.42: the samples at 0.5 and 0.45 start two intervals of 0.1 s
     assert time_beyond(up, 0.4, 0.02) == pytest.approx(0.2)
-    assert time_beyond(trace([1.0, 0.2, 0.3, 0.4]), 0.4, 0.02) == pytest.approx(0.2)  # below a set point reached from above
+    assert time_beyond(trace([1.0, 0.2, 0.3, 0.4]), 0.4, 0.02) == pytest.approx(
+        0.2
+    )  # below a set point reached from above
 
 
 def evidence(*, fell=True, goal=False, W=None, before=None, after=None, back=None, hip=None, hold=None):
     result = {
-        "baseline": {"fell": fell, "time_on_ground_s": 10.5 if fell else 0.0, "ended_at_fall_s": 1.5 if fell else None, "one_leg_time_s": 0.0},
-        "final": {"fell": False, "one_leg_time_s": 9.0, "final_errors_rad": {"a": 0.01, "b": -0.02, "c": 0.03}, "cost": 50.0, "hold": hold},
-        "goal_reached": goal, "first_goal_evaluation": 600 if goal else None, "evaluations": 700,
-        "W": (np.eye(3) if W is None else np.asarray(W)).tolist(), "layer1_params": {"back": [0.7, 0.1, 0.07], "hip": [0.7, 0.03, 0.0]},
+        "baseline": {
+            "fell": fell,
+            "time_on_ground_s": 10.5 if fell else 0.0,
+            "ended_at_fall_s": 1.5 if fell else None,
+            "one_leg_time_s": 0.0,
+        },
+        "final": {
+            "fell": False,
+            "one_leg_time_s": 9.0,
+            "final_errors_rad": {"a": 0.01, "b": -0.02, "c": 0.03},
+            "cost": 50.0,
+            "hold": hold,
+        },
+        "goal_reached": goal,
+        "first_goal_evaluation": 600 if goal else None,
+        "evaluations": 700,
+        "W": (np.eye(3) if W is None else np.asarray(W)).tolist(),
+        "layer1_params": {"back": [0.7, 0.1, 0.07], "hip": [0.7, 0.03, 0.0]},
     }
     stage1 = {k: v for k, v in (("back", back), ("hip", hip)) if v is not None}
     return RunEvidence("cell", "mujoco", 0, result, ("back", "hip", "knee"), (0.4, 1.5, 1.5), stage1, before, after)
@@ -293,9 +365,16 @@ def test_c3_needs_an_off_diagonal_term_of_the_stated_size_and_reports_the_papers
     assert outcome("C3", evidence(W=grown)).holds is False
     paper = np.array(PAPER_W)
     o = outcome("C3", evidence(W=paper * [[1, 1, -1], [1, 1, 1], [1, 1, 1]]))  # W13 of the other sign
-    assert o.holds is True and o.values["largest_at"] == [1, 2] and o.values["largest_off_diagonal"] == pytest.approx(0.364336)
+    assert (
+        o.holds is True
+        and o.values["largest_at"] == [1, 2]
+        and o.values["largest_off_diagonal"] == pytest.approx(0.364336)
+    )
     assert [t["same_sign"] for t in o.values["paper_terms"].values()] == [True, False, True]
-    assert o.values["same_sign_off_diagonal"] == 5 and "signs as the paper's: 2 of 3 of these, 5 of 6 off-diagonal terms" in o.text
+    assert (
+        o.values["same_sign_off_diagonal"] == 5
+        and "signs as the paper's: 2 of 3 of these, 5 of 6 off-diagonal terms" in o.text
+    )
 
 
 def test_c4_holds_when_the_back_spends_less_time_past_its_set_point_after_learning():
@@ -307,11 +386,22 @@ def test_c4_holds_when_the_back_spends_less_time_past_its_set_point_after_learni
     missing = outcome("C4", evidence(before=None, after=short))
     assert missing.holds is None and missing.text == "no evaluation on mujoco with the episodes simulated to their end"
     # a step down (a negative set point): the band's edge is below the set point, in the text too
-    down = RunEvidence("cell", "mujoco", 0, evidence().result, ("back", "hip", "knee"), (-0.4, 1.5, 1.5), {},
-                       trace([0.0, -0.5, -0.5, -0.4, -0.4]), trace([0.0, -0.4, -0.4, -0.4, -0.4]))
+    down = RunEvidence(
+        "cell",
+        "mujoco",
+        0,
+        evidence().result,
+        ("back", "hip", "knee"),
+        (-0.4, 1.5, 1.5),
+        {},
+        trace([0.0, -0.5, -0.5, -0.4, -0.4]),
+        trace([0.0, -0.4, -0.4, -0.4, -0.4]),
+    )
     o = outcome("C4", down)
     assert o.holds is True and "beyond -0.420 rad" in o.text
-    assert band_edge(trace([0.0, -0.4]), -0.4, 0.02) == pytest.approx(-0.42) and band_edge(trace([0.0, 0.4]), 0.4, 0.02) == pytest.approx(0.42)
+    assert band_edge(trace([0.0, -0.4]), -0.4, 0.02) == pytest.approx(-0.42) and band_edge(
+        trace([0.0, 0.4]), 0.4, 0.02
+    ) == pytest.approx(0.42)
 
 
 def test_c5_asks_a_large_back_overshoot_without_steady_error_or_fall_and_a_hip_that_tracks():
@@ -321,7 +411,9 @@ def test_c5_asks_a_large_back_overshoot_without_steady_error_or_fall_and_a_hip_t
     assert outcome("C5", evidence(back=back, hip=hip)).holds is True
     assert outcome("C5", evidence(back=trace([0.0, 0.3, 0.46, *steady]), hip=hip)).holds is False  # 15 %: not large
     assert outcome("C5", evidence(back=trace([0.0, 0.3, 0.5, *steady], fell=True), hip=hip)).holds is False
-    assert outcome("C5", evidence(back=trace([0.0, 0.3, 0.5, *[0.43] * 12]), hip=hip)).holds is False  # 7.5 % steady error
+    assert (
+        outcome("C5", evidence(back=trace([0.0, 0.3, 0.5, *[0.43] * 12]), hip=hip)).holds is False
+    )  # 7.5 % steady error
     assert outcome("C5", evidence(back=back, hip=trace([0.0, 1.0, 1.7, *[1.5] * 12]))).holds is False  # hip 13 %
     o = outcome("C5", evidence(back=None, hip=hip))
     assert o.holds is None and o.text == "no stage-1 episode of back (stage 1 not run)"
@@ -332,10 +424,21 @@ def test_c5_asks_a_large_back_overshoot_without_steady_error_or_fall_and_a_hip_t
 
 def test_a_verdict_counts_the_seeds_where_a_claim_holds():
     yes, no, unknown = Outcome(True, "", {}), Outcome(False, "", {}), Outcome(None, "", {})
-    assert verdict([yes, yes]) == {"verdict": "holds", "holds": 2, "measured": 2, "runs": 2, "text": "holds in 2 of 2 seeds"}
+    assert verdict([yes, yes]) == {
+        "verdict": "holds",
+        "holds": 2,
+        "measured": 2,
+        "runs": 2,
+        "text": "holds in 2 of 2 seeds",
+    }
     assert verdict([no])["verdict"] == "does not hold" and verdict([no])["text"] == "holds in 0 of 1 seed"
-    assert verdict([yes, no, None, unknown]) == {"verdict": "holds in some seeds", "holds": 1, "measured": 2, "runs": 4,
-                                                 "text": "holds in 1 of 2 seeds (2 not measured)"}
+    assert verdict([yes, no, None, unknown]) == {
+        "verdict": "holds in some seeds",
+        "holds": 1,
+        "measured": 2,
+        "runs": 4,
+        "text": "holds in 1 of 2 seeds (2 not measured)",
+    }
     assert verdict([None])["verdict"] == "not measured"
 
 
@@ -368,10 +471,17 @@ def test_a_failed_run_is_in_the_report_and_the_exit_code_is_1(repro, tmp_path):
     (run / "checkpoint" / "state.json").write_text("{}")  # interrupted, and its checkpoint damaged since
     res = runner.invoke(app, ["reproduce", "--out", str(out), *TINY])
     assert res.exit_code == 1, res.output
-    again = f"lccfw reproduce --out {out} --seeds 2 --backends mujoco --set task.duration=0.3 --set protocol.iterations=1"
-    assert res.output.splitlines()[-1] == f"Error: 1 cell failed (see error in {out / 'REPORT.md'}); re-run `{again}` to try them again"
+    again = (
+        f"lccfw reproduce --out {out} --seeds 2 --backends mujoco --set task.duration=0.3 --set protocol.iterations=1"
+    )
+    assert (
+        res.output.splitlines()[-1]
+        == f"Error: 1 cell failed (see error in {out / 'REPORT.md'}); re-run `{again}` to try them again"
+    )
     doc = json.loads((out / "report.json").read_text())
     c1 = claim(doc, "C1")
     assert c1["runs"][1]["status"] == "failed" and c1["runs"][1]["holds"] is None
-    assert c1["engines"]["mujoco"]["measured"] == 1 and c1["engines"]["mujoco"]["text"].endswith("of 1 seed (1 not measured)")
+    assert c1["engines"]["mujoco"]["measured"] == 1 and c1["engines"]["mujoco"]["text"].endswith(
+        "of 1 seed (1 not measured)"
+    )
     assert "| mujoco | 1 | run failed: learning: " in (out / "REPORT.md").read_text()

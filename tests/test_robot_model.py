@@ -23,15 +23,31 @@ URDF = ROBOT_DIR / "humanoid25.urdf"
 TOML = ROBOT_DIR / "robot.toml"
 
 JOINT_NAMES = [
-    "back_roll", "neck_yaw", "neck_pitch",
-    "left_shoulder_pitch", "left_shoulder_roll", "left_upper_arm_yaw",
-    "left_elbow_pitch", "left_wrist_yaw",
-    "right_shoulder_pitch", "right_shoulder_roll", "right_upper_arm_yaw",
-    "right_elbow_pitch", "right_wrist_yaw",
-    "left_hip_yaw", "left_hip_roll", "left_hip_pitch", "left_knee_pitch",
-    "left_ankle_pitch", "left_ankle_roll",
-    "right_hip_yaw", "right_hip_roll", "right_hip_pitch", "right_knee_pitch",
-    "right_ankle_pitch", "right_ankle_roll",
+    "back_roll",
+    "neck_yaw",
+    "neck_pitch",
+    "left_shoulder_pitch",
+    "left_shoulder_roll",
+    "left_upper_arm_yaw",
+    "left_elbow_pitch",
+    "left_wrist_yaw",
+    "right_shoulder_pitch",
+    "right_shoulder_roll",
+    "right_upper_arm_yaw",
+    "right_elbow_pitch",
+    "right_wrist_yaw",
+    "left_hip_yaw",
+    "left_hip_roll",
+    "left_hip_pitch",
+    "left_knee_pitch",
+    "left_ankle_pitch",
+    "left_ankle_roll",
+    "right_hip_yaw",
+    "right_hip_roll",
+    "right_hip_pitch",
+    "right_knee_pitch",
+    "right_ankle_pitch",
+    "right_ankle_roll",
 ]
 
 
@@ -77,9 +93,7 @@ class Kin:
         q = self.q(**angles)
         pin.framesForwardKinematics(self.model, self.data, q)
         return {
-            f.name: self.data.oMf[i].copy()
-            for i, f in enumerate(self.model.frames)
-            if f.type == pin.FrameType.BODY
+            f.name: self.data.oMf[i].copy() for i, f in enumerate(self.model.frames) if f.type == pin.FrameType.BODY
         }
 
     def pos(self, link: str, **angles) -> np.ndarray:
@@ -130,7 +144,9 @@ def _z_extent(R: np.ndarray, c: np.ndarray, geom: ET.Element) -> tuple[float, fl
 def test_urdf_is_up_to_date_with_generator():
     res = subprocess.run(
         [sys.executable, str(ROBOT_DIR / "generate.py"), "--check"],
-        capture_output=True, text=True, timeout=60,
+        capture_output=True,
+        text=True,
+        timeout=60,
     )
     assert res.returncode == 0, res.stdout + res.stderr
 
@@ -349,7 +365,7 @@ def test_left_right_mirror_symmetry(kin):
     assert len(left) == 11
     for name in left:
         a = P[name].translation
-        b = P["right_" + name[len("left_"):]].translation
+        b = P["right_" + name[len("left_") :]].translation
         assert np.allclose(a * [1, -1, 1], b, atol=1e-12), name
         assert a[1] > 0
 

@@ -99,7 +99,11 @@ def test_a_nominal_episode_after_perturbed_ones_is_bit_identical_to_a_fresh_robo
     fresh = drive(make_robot(), standing, TASK_JOINTS, commands)
     robot = make_robot()
     names = list(robot.description.links)
-    robot.perturb(mass_scale={n: 1.0 + 0.05 * (k % 3 - 1) for k, n in enumerate(names)}, friction_scale=1.2, push=Push("torso", (0.0, 40.0, 0.0), 0.0, 0.1))
+    robot.perturb(
+        mass_scale={n: 1.0 + 0.05 * (k % 3 - 1) for k, n in enumerate(names)},
+        friction_scale=1.2,
+        push=Push("torso", (0.0, 40.0, 0.0), 0.0, 0.1),
+    )
     perturbed = drive(robot, standing, TASK_JOINTS, commands)
     robot.perturb()
     again = drive(robot, standing, TASK_JOINTS, commands)
@@ -175,12 +179,41 @@ def test_conditions_start_nominal_stay_in_range_and_each_kind_has_its_own_stream
 @pytest.fixture(scope="module")
 def run_dir(tmp_path_factory):
     out = tmp_path_factory.mktemp("rob") / "run"
-    res = runner.invoke(app, ["run", "--backend", "mujoco", "--iterations", "1", "--workers", "1", "--set", "task.duration=0.96", "--out", str(out), "--quiet"])
+    res = runner.invoke(
+        app,
+        [
+            "run",
+            "--backend",
+            "mujoco",
+            "--iterations",
+            "1",
+            "--workers",
+            "1",
+            "--set",
+            "task.duration=0.96",
+            "--out",
+            str(out),
+            "--quiet",
+        ],
+    )
     assert res.exit_code == 0, res.output
     return out
 
 
-ALL = ["--mass", "0.1", "--friction", "0.1", "--joint-noise", "0.01", "--delay", "1", "--sensor-noise", "0.005", "--push", "30"]
+ALL = [
+    "--mass",
+    "0.1",
+    "--friction",
+    "0.1",
+    "--joint-noise",
+    "0.01",
+    "--delay",
+    "1",
+    "--sensor-noise",
+    "0.005",
+    "--push",
+    "30",
+]
 
 
 def _robustness(run_dir, *args):
@@ -238,14 +271,30 @@ def test_the_same_command_gives_the_same_files_serially_and_on_two_workers(run_d
     # the default name comes from the options, and a second run does not overwrite the first
     _robustness(run_dir, "--backend", "mujoco", "--samples", "1", "--workers", "1")
     _robustness(run_dir, "--backend", "mujoco", "--samples", "1", "--workers", "1")
-    assert (root / "nominal-n1-seed0" / "robustness.json").is_file() and (root / "nominal-n1-seed0-2" / "robustness.json").is_file()
+    assert (root / "nominal-n1-seed0" / "robustness.json").is_file() and (
+        root / "nominal-n1-seed0-2" / "robustness.json"
+    ).is_file()
 
 
 def test_robustness_on_pybullet_perturbs_and_reproduces_the_evaluation(run_dir):
     res = runner.invoke(app, ["evaluate", str(run_dir), "--backend", "pybullet", "--quiet"])
     assert res.exit_code == 0, res.output
     ev = json.loads((run_dir / "evaluations" / "pybullet" / "result.json").read_text())
-    _robustness(run_dir, "--backend", "pybullet", "--samples", "2", "--workers", "1", "--mass", "0.2", "--push", "60", "--name", "pb")
+    _robustness(
+        run_dir,
+        "--backend",
+        "pybullet",
+        "--samples",
+        "2",
+        "--workers",
+        "1",
+        "--mass",
+        "0.2",
+        "--push",
+        "60",
+        "--name",
+        "pb",
+    )
     section = json.loads((run_dir / "robustness" / "pb" / "robustness.json").read_text())["backends"]["pybullet"]
     assert section["results"][0]["learned"]["cost"] == ev["final"]["cost"]
     assert section["results"][0]["identity"]["cost"] == ev["baseline"]["cost"]
@@ -261,14 +310,22 @@ def test_robustness_on_pybullet_perturbs_and_reproduces_the_evaluation(run_dir):
         (["--delay", "-1"], "Error: --delay must be a whole number of control steps >= 0, got -1"),
         (["--delay", "31"], "Error: --delay must be at most the episode's 30 control steps, got 31"),
         (["--push", "nan"], "Error: --push must be a force >= 0 N, got nan"),
-        (["--backend", "mujoko"], "Error: 'mujoko' is not a registered backend (registered: mujoco, pybullet). Did you mean 'mujoco'?"),
+        (
+            ["--backend", "mujoko"],
+            "Error: 'mujoko' is not a registered backend (registered: mujoco, pybullet). Did you mean 'mujoco'?",
+        ),
         (["--name", "../x"], "Error: --name must be 1 to 100 letters"),
         (["--workers", "0"], "Error: --workers must be >= 1, got 0"),
     ],
 )
 def test_bad_input_is_one_error_line_and_leaves_no_directory(run_dir, args, message):
     before = sorted(p.name for p in (run_dir / "robustness").iterdir()) if (run_dir / "robustness").exists() else None
-    res = runner.invoke(app, ["robustness", str(run_dir), "--backend", "mujoco", "--quiet", *args] if "--backend" not in args else ["robustness", str(run_dir), "--quiet", *args])
+    res = runner.invoke(
+        app,
+        ["robustness", str(run_dir), "--backend", "mujoco", "--quiet", *args]
+        if "--backend" not in args
+        else ["robustness", str(run_dir), "--quiet", *args],
+    )
     assert res.exit_code != 0
     assert res.output.startswith(message) and res.output.count("\n") == 1, res.output
     after = sorted(p.name for p in (run_dir / "robustness").iterdir()) if (run_dir / "robustness").exists() else None
@@ -281,7 +338,11 @@ def test_a_directory_without_result_json_and_an_existing_name_are_errors(run_dir
     assert not (tmp_path / "robustness").exists()
     _robustness(run_dir, "--backend", "mujoco", "--samples", "1", "--workers", "1", "--name", "taken")
     res = runner.invoke(app, ["robustness", str(run_dir), "--backend", "mujoco", "--samples", "1", "--name", "taken"])
-    assert res.exit_code != 0 and res.output == f"Error: '{run_dir / 'robustness' / 'taken'}' exists already: choose another --name, or remove it\n"
+    assert (
+        res.exit_code != 0
+        and res.output
+        == f"Error: '{run_dir / 'robustness' / 'taken'}' exists already: choose another --name, or remove it\n"
+    )
 
 
 def test_a_backend_without_a_perturbation_is_an_error_naming_the_option(run_dir):
@@ -303,11 +364,30 @@ def test_a_backend_without_a_perturbation_is_an_error_naming_the_option(run_dir)
         get_registry.cache_clear()
         res = runner.invoke(app, ["robustness", str(run_dir), "--backend", "stiff", "--mass", "0.1", "--samples", "1"])
         assert res.exit_code != 0
-        assert res.output.startswith("Error: backend 'stiff' does not support --mass (its perturbations: none;"), res.output
+        assert res.output.startswith("Error: backend 'stiff' does not support --mass (its perturbations: none;"), (
+            res.output
+        )
         quoted = doc_quote("docs/robustness.md", "backend 'X' does not support")  # as docs/robustness.md quotes it
         assert claimed_output(quoted, X="stiff").match(res.output.removeprefix("Error: ")), (quoted, res.output)
         # perturbations that are not the backend's (noise, delay) work on any backend
-        res = runner.invoke(app, ["robustness", str(run_dir), "--backend", "stiff", "--delay", "1", "--samples", "2", "--workers", "1", "--quiet", "--name", "stiff"])
+        res = runner.invoke(
+            app,
+            [
+                "robustness",
+                str(run_dir),
+                "--backend",
+                "stiff",
+                "--delay",
+                "1",
+                "--samples",
+                "2",
+                "--workers",
+                "1",
+                "--quiet",
+                "--name",
+                "stiff",
+            ],
+        )
         assert res.exit_code == 0, res.output
     finally:
         reset()
@@ -333,14 +413,26 @@ def test_compare_shows_transfer_and_robustness_side_by_side(run_dir, tmp_path):
     assert table["fall rate W = I [cmp on mujoco]"] == doc["identity"]["fall_rate"]
     # the support margins at T (how near the learned stand is to tipping over), in millimetres
     margin = doc["learned"]["median_final_margin_m"]
-    assert table["median margin at T learned [mm] [cmp on mujoco]"] == ("-" if margin is None else round(1000 * margin, 3))
+    assert table["median margin at T learned [mm] [cmp on mujoco]"] == (
+        "-" if margin is None else round(1000 * margin, 3)
+    )
     final = src["final"]["final_support_margin_m"]
     assert table["support margin at T learned [mm]"] == ("-" if final is None else round(1000 * final, 3))
-    rows = list(csv.reader(io.StringIO(runner.invoke(app, ["compare", str(run_dir), "--format", "csv", "--plot", str(tmp_path / "o.png")]).stdout)))
+    rows = list(
+        csv.reader(
+            io.StringIO(
+                runner.invoke(
+                    app, ["compare", str(run_dir), "--format", "csv", "--plot", str(tmp_path / "o.png")]
+                ).stdout
+            )
+        )
+    )
     assert ["goal rate learned [cmp on mujoco]", f"{doc['learned']['goal_rate']:.4g}"] in rows
 
 
-def test_an_evaluation_that_fails_leaves_another_ones_results_and_takes_the_next_free_name(run_dir, tmp_path, monkeypatch):
+def test_an_evaluation_that_fails_leaves_another_ones_results_and_takes_the_next_free_name(
+    run_dir, tmp_path, monkeypatch
+):
     """Two evaluations of one run at once: each takes its own directory with mkdir (no
     check-then-create), and a failing one removes only its own, never the robustness/ folder the
     other is writing into (simulated: the failing evaluation finds the other's files appear)."""
@@ -364,7 +456,10 @@ def test_an_evaluation_that_fails_leaves_another_ones_results_and_takes_the_next
     assert sorted(p.name for p in (run / "robustness").iterdir()) == [f"{options.default_name()}-2"]
     monkeypatch.undo()
     rob.robustness_run(run, options, backends=["mujoco"], workers=1)  # the first free name
-    assert sorted(p.name for p in (run / "robustness").iterdir()) == [options.default_name(), f"{options.default_name()}-2"]
+    assert sorted(p.name for p in (run / "robustness").iterdir()) == [
+        options.default_name(),
+        f"{options.default_name()}-2",
+    ]
     rob.robustness_run(run, options, backends=["mujoco"], workers=1)
     assert (run / "robustness" / f"{options.default_name()}-3" / "robustness.json").is_file()
 
@@ -375,8 +470,16 @@ def test_the_summary_median_margin_counts_no_foot_down_as_minus_infinity_and_wri
 
     def result(margin, goal):
         return EpisodeResult(
-            cost=1.0, joint_costs=np.zeros(3), fell=not goal, time_on_ground_s=0.0, longest_unsupported_s=0.0,
-            final_errors=np.zeros(3), one_leg_stand=goal, one_leg_time_s=0.0, com_drift=0.0, goal_reached=goal,
+            cost=1.0,
+            joint_costs=np.zeros(3),
+            fell=not goal,
+            time_on_ground_s=0.0,
+            longest_unsupported_s=0.0,
+            final_errors=np.zeros(3),
+            one_leg_stand=goal,
+            one_leg_time_s=0.0,
+            com_drift=0.0,
+            goal_reached=goal,
             final_support_margin_m=margin,
         )
 

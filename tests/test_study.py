@@ -26,14 +26,29 @@ protocol.iterations = 1
 protocol.stage1 = false
 "backend.name" = "mujoco"
 """
-STUDY = BASE + """
+STUDY = (
+    BASE
+    + """
 [grid]
 seed = [0, 1]
 [evaluate]
 backends = ["pybullet"]
 """
+)
 #: the standalone `lccfw run` of a cell of STUDY
-SHORT = ["--backend", "mujoco", "--set", "task.duration=0.3", "--set", "protocol.iterations=1", "--set", "protocol.stage1=false", "--workers", "1", "--quiet"]
+SHORT = [
+    "--backend",
+    "mujoco",
+    "--set",
+    "task.duration=0.3",
+    "--set",
+    "protocol.iterations=1",
+    "--set",
+    "protocol.stage1=false",
+    "--workers",
+    "1",
+    "--quiet",
+]
 #: what differs between two runs of one config: the time they took
 TIMES = ("wall_time_s",)
 
@@ -76,7 +91,9 @@ def test_the_summary_has_a_row_per_cell_and_the_median_and_iqr_per_group(study_d
     out, _ = study_dir
     rows = list(csv.DictReader(io.StringIO((out / "summary.csv").read_text())))
     assert [(r["row"], r["cell"], r["seed"], r["status"]) for r in rows] == [
-        ("cell", "seed=0", "0", "finished"), ("cell", "seed=1", "1", "finished"), ("group", "all", "", "finished"),
+        ("cell", "seed=0", "0", "finished"),
+        ("cell", "seed=1", "1", "finished"),
+        ("group", "all", "", "finished"),
     ]
     costs = [json.loads((out / "runs" / c / "result.json").read_text())["final"]["cost"] for c in ("seed=0", "seed=1")]
     assert [float(r["final_cost"]) for r in rows[:2]] == costs
@@ -92,7 +109,10 @@ def test_the_summary_has_a_row_per_cell_and_the_median_and_iqr_per_group(study_d
     assert cell["grid"] == {"seed": 1} and cell["run_dir"] == "runs/seed=1" and cell["status"] == "finished"
     assert cell["result"] == json.loads((out / "runs" / "seed=1" / "result.json").read_text())
     assert cell["evaluations"]["pybullet"]["path"] == "runs/seed=1/evaluations/pybullet"
-    assert doc["transfer"] == {"evaluated_on": ["pybullet", "mujoco"], "rows": [{"group": "all", "trained_on": ["mujoco"], "goal_rate": {"pybullet": 0.0, "mujoco": 0.0}}]}
+    assert doc["transfer"] == {
+        "evaluated_on": ["pybullet", "mujoco"],
+        "rows": [{"group": "all", "trained_on": ["mujoco"], "goal_rate": {"pybullet": 0.0, "mujoco": 0.0}}],
+    }
     assert doc["groups"][0]["final_cost"]["n"] == 2
     md = (out / "summary.md").read_text()
     assert "## Groups: median [25th, 75th percentile] over seeds" in md and "| seed=1 | finished |" in md
@@ -127,7 +147,9 @@ def test_running_a_finished_study_again_skips_every_cell(study_dir):
     assert {p: p.stat().st_mtime_ns for p in stamps} == stamps
 
 
-def test_an_interrupted_study_skips_finished_cells_and_continues_the_checkpoint_of_the_others(study_dir, tmp_path, monkeypatch):
+def test_an_interrupted_study_skips_finished_cells_and_continues_the_checkpoint_of_the_others(
+    study_dir, tmp_path, monkeypatch
+):
     from lccfw.analysis.run_dir import write_config
     from lccfw.core.config_load import dump_config
     from lccfw.learning.checkpoint import Checkpoint
@@ -167,14 +189,20 @@ def test_a_cell_another_process_holds_is_left_to_it(study_dir, tmp_path):
     with RunDirectoryLock(out / "runs" / "seed=1"):
         res = runner.invoke(app, ["study", str(out), "--workers", "1", "--quiet"])
     assert res.exit_code == 1
-    assert res.output.splitlines()[-1] == f"Error: 1 cell being run by another process; re-run `lccfw study {out}` to try them again"
+    assert (
+        res.output.splitlines()[-1]
+        == f"Error: 1 cell being run by another process; re-run `lccfw study {out}` to try them again"
+    )
     assert not (out / "runs" / "seed=1" / "evaluations").exists()
     assert json.loads((out / "summary.json").read_text())["counts"] == {"finished": 1, "failed": 0, "unfinished": 1}
 
 
 def test_a_failed_cell_is_reported_and_the_other_cells_run_and_are_evaluated(tmp_path):
     out = tmp_path / "out"
-    path = write(tmp_path, BASE + "[grid]\nseed = [0, 1]\n[evaluate.robustness]\nsamples = 2\nmass = 0.05\nbackends = [\"mujoco\"]\n")
+    path = write(
+        tmp_path,
+        BASE + '[grid]\nseed = [0, 1]\n[evaluate.robustness]\nsamples = 2\nmass = 0.05\nbackends = ["mujoco"]\n',
+    )
     (out / "runs" / "seed=0" / "checkpoint").mkdir(parents=True)
     shutil.copy(path, out / "study.toml")  # the same study: resumed
     # seed=0 was interrupted, and its checkpoint is damaged since
@@ -183,7 +211,10 @@ def test_a_failed_cell_is_reported_and_the_other_cells_run_and_are_evaluated(tmp
     (out / "runs" / "seed=0" / "checkpoint" / "state.json").write_text("{}")
     res = runner.invoke(app, ["study", str(path), "--out", str(out), "--workers", "1", "--quiet"])
     assert res.exit_code == 1, res.output
-    assert res.output.splitlines()[-1] == f"Error: 1 cell failed (see error in {out / 'summary.md'}); re-run `lccfw study {out}` to try them again"
+    assert (
+        res.output.splitlines()[-1]
+        == f"Error: 1 cell failed (see error in {out / 'summary.md'}); re-run `lccfw study {out}` to try them again"
+    )
     assert (out / "runs" / "seed=1" / "result.json").is_file()
     doc = json.loads((out / "summary.json").read_text())
     failed = doc["cells"][0]
@@ -194,7 +225,9 @@ def test_a_failed_cell_is_reported_and_the_other_cells_run_and_are_evaluated(tmp
     rows = list(csv.DictReader(io.StringIO((out / "summary.csv").read_text())))
     assert rows[0]["error"] == failed["error"] and rows[2]["status"] == "failed+finished" and rows[2]["finished"] == "1"
     # the cell that ran was evaluated under perturbations too, as lccfw robustness does
-    robustness = json.loads((out / "runs" / "seed=1" / "robustness" / "mass0.05-n2-seed0" / "robustness.json").read_text())
+    robustness = json.loads(
+        (out / "runs" / "seed=1" / "robustness" / "mass0.05-n2-seed0" / "robustness.json").read_text()
+    )
     assert float(rows[1]["robust_goal_rate_on_mujoco"]) == robustness["backends"]["mujoco"]["learned"]["goal_rate"]
     assert doc["cells"][1]["robustness"] == {"mujoco": robustness["backends"]["mujoco"]["learned"]["goal_rate"]}
 
@@ -202,14 +235,21 @@ def test_a_failed_cell_is_reported_and_the_other_cells_run_and_are_evaluated(tmp
 def test_two_worker_processes_give_the_numbers_of_one(study_dir, tmp_path):
     done, _ = study_dir
     out = tmp_path / "pool"
-    res = runner.invoke(app, ["study", str(done / "study.toml"), "--out", str(out), "--workers", "2", "--executor", "process", "--quiet"])
+    res = runner.invoke(
+        app,
+        ["study", str(done / "study.toml"), "--out", str(out), "--workers", "2", "--executor", "process", "--quiet"],
+    )
     assert res.exit_code == 0, res.output
     for cell in ("seed=0", "seed=1"):
         assert (out / "runs" / cell / "history.csv").read_text() == (done / "runs" / cell / "history.csv").read_text()
-        assert result_without_times(out / "runs" / cell / "result.json") == result_without_times(done / "runs" / cell / "result.json")
+        assert result_without_times(out / "runs" / cell / "result.json") == result_without_times(
+            done / "runs" / cell / "result.json"
+        )
 
     def numbers(path):
-        return [{k: v for k, v in row.items() if not k.startswith("wall_time_s")} for row in csv.DictReader(path.open())]
+        return [
+            {k: v for k, v in row.items() if not k.startswith("wall_time_s")} for row in csv.DictReader(path.open())
+        ]
 
     assert numbers(out / "summary.csv") == numbers(done / "summary.csv")
 
@@ -218,33 +258,72 @@ def test_two_worker_processes_give_the_numbers_of_one(study_dir, tmp_path):
 @pytest.mark.parametrize(
     "text, message",
     [
-        (BASE.replace("task.duration", "task.durration") + "[grid]\nseed = [0]\n",
-         "Error: cell seed=0: invalid configuration: unknown config key 'task.durration' ([base] of {path}) (valid keys here: joints, setpoints, duration, "),
-        (BASE + '[grid]\n"backend.name" = ["mujoco", "mujoko"]\n',
-         "Error: cell backend.name=mujoko: 'mujoko' is not a registered backend (registered: mujoco, pybullet). Did you mean 'mujoco'?"),
-        (BASE + '[grid]\n"task.duration" = [0.3, -1]\n',
-         "Error: cell task.duration=-1: invalid configuration: task.duration input should be greater than 0, got -1 ([grid] of {path})"),
+        (
+            BASE.replace("task.duration", "task.durration") + "[grid]\nseed = [0]\n",
+            "Error: cell seed=0: invalid configuration: unknown config key 'task.durration' ([base] of {path}) (valid keys here: joints, setpoints, duration, ",
+        ),
+        (
+            BASE + '[grid]\n"backend.name" = ["mujoco", "mujoko"]\n',
+            "Error: cell backend.name=mujoko: 'mujoko' is not a registered backend (registered: mujoco, pybullet). Did you mean 'mujoco'?",
+        ),
+        (
+            BASE + '[grid]\n"task.duration" = [0.3, -1]\n',
+            "Error: cell task.duration=-1: invalid configuration: task.duration input should be greater than 0, got -1 ([grid] of {path})",
+        ),
         (BASE + "[grid]\nseed = []\n", "Error: [grid] seed is an empty list; give at least one value (in {path})"),
-        (BASE + "[grid]\nseed = 3\n", "Error: [grid] seed must be a list of values, got 3 (write seed = [3]) (in {path})"),
+        (
+            BASE + "[grid]\nseed = 3\n",
+            "Error: [grid] seed must be a list of values, got 3 (write seed = [3]) (in {path})",
+        ),
         (BASE + "[grid]\nseed = [1, 1]\n", "Error: [grid] seed lists 1 twice (in {path})"),
-        (BASE + "[grids]\nseed = [1]\n", "Error: unknown study table '[grids]' (in {path}) (tables: study, base, grid, evaluate). Did you mean 'grid'?"),
-        (BASE + "[grid]\n\"execution.workers\" = [1, 2]\n",
-         "Error: [grid] sets 'execution.workers', but how a study's cells run is given on the command line (lccfw study --workers/--executor/--ray-address), and each cell's episodes run serially (in {path})"),
-        (BASE + '[evaluate]\nbackend = ["mujoco"]\n', "Error: unknown key 'backend' in [evaluate] (in {path}) (keys: backends, set, robustness). Did you mean 'backends'?"),
-        (BASE + '[evaluate]\nbackends = ["pybulet"]\n', "Error: 'pybulet' is not a registered backend (registered: mujoco, pybullet). Did you mean 'pybullet'?"),
-        (BASE + '[evaluate]\nbackends = ["mujoco"]\nset = "task.duration=1"\n',
-         'Error: [evaluate] set must be a list of "key=value" strings (e.g. ["task.end_on_fall=false"]), got "task.duration=1" (in {path})'),
-        (BASE + '[evaluate]\nbackends = ["mujoco"]\nset = ["task.duration"]\n',
-         'Error: [evaluate] set expects "key=value" with a dotted key (e.g. "task.end_on_fall=false"), got "task.duration" (in {path})'),
-        (BASE + '[evaluate]\nbackends = ["mujoco"]\nset = ["backend.name=pybullet"]\n',
-         "Error: [evaluate] set cannot set 'backend.name': the engines are [evaluate] backends (in {path})"),
-        (BASE + '[evaluate]\nset = ["task.duration=1"]\n', "Error: [evaluate] set overrides the evaluations of [evaluate] backends, which lists none (in {path})"),
-        (BASE + '[evaluate]\nbackends = ["mujoco"]\nset = ["task.durration=1"]\n',
-         "Error: cell base: its controller cannot be evaluated on mujoco: invalid configuration: unknown config key 'task.durration' (valid keys here: "),
-        (BASE + "[evaluate.robustness]\nmass = 1.5\n", "Error: [evaluate.robustness] mass must be a fraction in [0, 1): every mass stays > 0, got 1.5 (in {path})"),
-        (BASE + "[evaluate.robustness]\nsample = 3\n",
-         "Error: unknown key 'sample' in [evaluate.robustness] (in {path}) (keys: samples, seed, mass, friction, joint_noise, delay, sensor_noise, push, backends). Did you mean 'samples'?"),
-        (BASE + "[evaluate.robustness]\ndelay = 100\n", "Error: cell base: [evaluate.robustness] delay must be at most the episode's 9 control steps, got 100"),
+        (
+            BASE + "[grids]\nseed = [1]\n",
+            "Error: unknown study table '[grids]' (in {path}) (tables: study, base, grid, evaluate). Did you mean 'grid'?",
+        ),
+        (
+            BASE + '[grid]\n"execution.workers" = [1, 2]\n',
+            "Error: [grid] sets 'execution.workers', but how a study's cells run is given on the command line (lccfw study --workers/--executor/--ray-address), and each cell's episodes run serially (in {path})",
+        ),
+        (
+            BASE + '[evaluate]\nbackend = ["mujoco"]\n',
+            "Error: unknown key 'backend' in [evaluate] (in {path}) (keys: backends, set, robustness). Did you mean 'backends'?",
+        ),
+        (
+            BASE + '[evaluate]\nbackends = ["pybulet"]\n',
+            "Error: 'pybulet' is not a registered backend (registered: mujoco, pybullet). Did you mean 'pybullet'?",
+        ),
+        (
+            BASE + '[evaluate]\nbackends = ["mujoco"]\nset = "task.duration=1"\n',
+            'Error: [evaluate] set must be a list of "key=value" strings (e.g. ["task.end_on_fall=false"]), got "task.duration=1" (in {path})',
+        ),
+        (
+            BASE + '[evaluate]\nbackends = ["mujoco"]\nset = ["task.duration"]\n',
+            'Error: [evaluate] set expects "key=value" with a dotted key (e.g. "task.end_on_fall=false"), got "task.duration" (in {path})',
+        ),
+        (
+            BASE + '[evaluate]\nbackends = ["mujoco"]\nset = ["backend.name=pybullet"]\n',
+            "Error: [evaluate] set cannot set 'backend.name': the engines are [evaluate] backends (in {path})",
+        ),
+        (
+            BASE + '[evaluate]\nset = ["task.duration=1"]\n',
+            "Error: [evaluate] set overrides the evaluations of [evaluate] backends, which lists none (in {path})",
+        ),
+        (
+            BASE + '[evaluate]\nbackends = ["mujoco"]\nset = ["task.durration=1"]\n',
+            "Error: cell base: its controller cannot be evaluated on mujoco: invalid configuration: unknown config key 'task.durration' (valid keys here: ",
+        ),
+        (
+            BASE + "[evaluate.robustness]\nmass = 1.5\n",
+            "Error: [evaluate.robustness] mass must be a fraction in [0, 1): every mass stays > 0, got 1.5 (in {path})",
+        ),
+        (
+            BASE + "[evaluate.robustness]\nsample = 3\n",
+            "Error: unknown key 'sample' in [evaluate.robustness] (in {path}) (keys: samples, seed, mass, friction, joint_noise, delay, sensor_noise, push, backends). Did you mean 'samples'?",
+        ),
+        (
+            BASE + "[evaluate.robustness]\ndelay = 100\n",
+            "Error: cell base: [evaluate.robustness] delay must be at most the episode's 9 control steps, got 100",
+        ),
         ("[base\n", "Error: study file '{path}' is not valid TOML: "),
     ],
 )
@@ -282,24 +361,39 @@ def test_a_non_empty_directory_that_is_not_a_study_is_refused(tmp_path):
 
 # -- cell names --------------------------------------------------------------------------------
 def test_cell_names_are_the_grid_values_in_grid_order():
-    study = Study.from_document({"grid": {"seed": [0, 1], "backend": {"name": ["pybullet", "mujoco"]}, "learner.name": ["wp"]}})
+    study = Study.from_document(
+        {"grid": {"seed": [0, 1], "backend": {"name": ["pybullet", "mujoco"]}, "learner.name": ["wp"]}}
+    )
     assert [c.name for c in study.cells()] == [
-        "seed=0,backend.name=pybullet,learner.name=wp", "seed=0,backend.name=mujoco,learner.name=wp",
-        "seed=1,backend.name=pybullet,learner.name=wp", "seed=1,backend.name=mujoco,learner.name=wp",
+        "seed=0,backend.name=pybullet,learner.name=wp",
+        "seed=0,backend.name=mujoco,learner.name=wp",
+        "seed=1,backend.name=pybullet,learner.name=wp",
+        "seed=1,backend.name=mujoco,learner.name=wp",
     ]
     assert Study.from_document({}).cells()[0].name == "base"
 
 
 def test_cell_names_that_would_lose_or_share_characters_get_a_hash_of_their_values():
-    study = Study.from_document({"grid": {"task.setpoints": [[0.4, 1.5, 1.5], [0.3, 1.5, 1.5]], "robot": ["a/b", "a_b"]}})
+    study = Study.from_document(
+        {"grid": {"task.setpoints": [[0.4, 1.5, 1.5], [0.3, 1.5, 1.5]], "robot": ["a/b", "a_b"]}}
+    )
     names = [c.name for c in study.cells()]
     assert len(set(names)) == 4 and all("/" not in n and " " not in n for n in names)
-    assert names[0].startswith("task.setpoints=_0.4,1.5,1.5_,robot=a_b~") and names[1].startswith("task.setpoints=_0.4,1.5,1.5_,robot=a_b~")
-    assert names == [c.name for c in Study.from_document({"grid": {"task.setpoints": [[0.4, 1.5, 1.5], [0.3, 1.5, 1.5]], "robot": ["a/b", "a_b"]}}).cells()]
+    assert names[0].startswith("task.setpoints=_0.4,1.5,1.5_,robot=a_b~") and names[1].startswith(
+        "task.setpoints=_0.4,1.5,1.5_,robot=a_b~"
+    )
+    assert names == [
+        c.name
+        for c in Study.from_document(
+            {"grid": {"task.setpoints": [[0.4, 1.5, 1.5], [0.3, 1.5, 1.5]], "robot": ["a/b", "a_b"]}}
+        ).cells()
+    ]
 
 
 def test_a_cell_config_leaves_the_study_unchanged():
-    study = Study.from_document({"base": {"controller": {"layer2_options": {}}}, "grid": {"controller.layer2_options.hidden": [8, 16]}})
+    study = Study.from_document(
+        {"base": {"controller": {"layer2_options": {}}}, "grid": {"controller.layer2_options.hidden": [8, 16]}}
+    )
     configs = [study.cell_document(c) for c in study.cells()]
     assert [c["controller"]["layer2_options"] for c in configs] == [{"hidden": 8}, {"hidden": 16}]
     assert study.base == {"controller": {"layer2_options": {}}}
@@ -319,7 +413,16 @@ def test_the_live_line_says_cells_finished_failed_running_and_the_eta():
     from lccfw.cli._progress import format_study_status
     from lccfw.study.runner import CellProgress, StudyStatus
 
-    s = StudyStatus(total=10, finished=3, failed=1, busy=0, running={"seed=4": CellProgress(None, True)}, pending=5, elapsed_s=83.0, eta_s=296.0)
+    s = StudyStatus(
+        total=10,
+        finished=3,
+        failed=1,
+        busy=0,
+        running={"seed=4": CellProgress(None, True)},
+        pending=5,
+        elapsed_s=83.0,
+        eta_s=296.0,
+    )
     assert format_study_status(s) == "study: 3/10 finished, 1 failed, 1 running, 5 pending  elapsed 1:23  ETA ~4:56"
 
 
@@ -376,5 +479,7 @@ def test_learning_curves_read_the_cost_the_learner_was_told(tmp_path):
     ]
     (tmp_path / "history.csv").write_text("\n".join(rows) + "\n")
     assert _curve(tmp_path) == ([5.0, 3.0], "J(w)")
-    (tmp_path / "history.csv").write_text("evaluation,stage,joint,iteration,role,cost\n0,stage2,,0,plus0,2.0\n1,stage2,,0,minus0,4.0\n")
+    (tmp_path / "history.csv").write_text(
+        "evaluation,stage,joint,iteration,role,cost\n0,stage2,,0,plus0,2.0\n1,stage2,,0,minus0,4.0\n"
+    )
     assert _curve(tmp_path) == ([3.0], "mean J of the iteration's evaluations")

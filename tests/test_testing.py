@@ -37,8 +37,12 @@ def test_importing_lccfw_testing_imports_no_simulator():
     import subprocess
     import sys
 
-    code = "import sys, lccfw.testing; print(sorted(m for m in ('pybullet', 'mujoco', 'pinocchio') if m in sys.modules))"
-    assert subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout.strip() == "[]"
+    code = (
+        "import sys, lccfw.testing; print(sorted(m for m in ('pybullet', 'mujoco', 'pinocchio') if m in sys.modules))"
+    )
+    assert (
+        subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout.strip() == "[]"
+    )
 
 
 # -- broken layers: each breaks one rule, and the check names it ---------------------------------
@@ -105,11 +109,20 @@ class NoRole(LinearLayer):
     ("cls", "message"),
     [
         (CopiedViews, "CopiedViews: view 'W' must be a view into params (writing it must write the parameters)"),
-        (NotIdentity, "NotIdentity: a layer-2 family's initial parameters must give v = u exactly (the direct solution W = I)"),
+        (
+            NotIdentity,
+            "NotIdentity: a layer-2 family's initial parameters must give v = u exactly (the direct solution W = I)",
+        ),
         (Noisy, "Noisy: the same inputs after reset() gave other outputs (state carried over, or randomness)"),
         (Stateful, "Stateful: the same inputs after reset() gave other outputs (state carried over, or randomness)"),
-        (Broadcasts, "Broadcasts: calling with an input of length 4 must raise lccfw.exceptions.ShapeError, raised ValueError"),
-        (Coupled, "Coupled: joint 0 of an n=3 layer-1 differs from a one-joint layer with its parameters (stage 1 learns joints alone)"),
+        (
+            Broadcasts,
+            "Broadcasts: calling with an input of length 4 must raise lccfw.exceptions.ShapeError, raised ValueError",
+        ),
+        (
+            Coupled,
+            "Coupled: joint 0 of an n=3 layer-1 differs from a one-joint layer with its parameters (stage 1 learns joints alone)",
+        ),
         (NoRole, "NoRole: role must be one of layer1, layer2, got ''"),
     ],
 )
@@ -181,9 +194,18 @@ class ForgetsMomentum(WeightPerturbation):
 @pytest.mark.parametrize(
     ("cls", "message"),
     [
-        (NotData, "NotData: state_dict() must be plain data (lccfw checkpoints it as JSON): function is not data lccfw can store"),
-        (ForgetsMomentum, "ForgetsMomentum: a learner restored with load_state_dict(state_dict()) asked for other candidates than the original"),
-        (GlobalRandom, "GlobalRandom: the same seed gave other candidates (randomness must come only from the rng passed in"),
+        (
+            NotData,
+            "NotData: state_dict() must be plain data (lccfw checkpoints it as JSON): function is not data lccfw can store",
+        ),
+        (
+            ForgetsMomentum,
+            "ForgetsMomentum: a learner restored with load_state_dict(state_dict()) asked for other candidates than the original",
+        ),
+        (
+            GlobalRandom,
+            "GlobalRandom: the same seed gave other candidates (randomness must come only from the rng passed in",
+        ),
         (Aliased, "Aliased: ask() must return copies: changing a candidate's x changed the learner's x"),
         (IgnoresBounds, "IgnoresBounds: a 'perturbed' candidate"),
         (ForgetsBest, "ForgetsBest: best_cost / best_x must be the lowest cost told so far and its candidate"),
@@ -205,7 +227,10 @@ def test_options_that_do_not_survive_config_toml_are_caught():
 
     with pytest.raises(AssertionError) as err:
         check_learner(NoneOption, options=NoneOptions(popsize=None))
-    assert str(err.value) == "NoneOption: options do not survive the config.toml round trip (an option left None needs the default None): {}"
+    assert (
+        str(err.value)
+        == "NoneOption: options do not survive the config.toml round trip (an option left None needs the default None): {}"
+    )
 
 
 # -- failure messages show the inputs, what was expected and what was got ------------------------
@@ -220,7 +245,10 @@ def test_a_layer_failure_shows_the_input_the_expected_and_the_got_output():
 
     with pytest.raises(AssertionError) as err:
         check_layer(NotIdentity)
-    m = re.search(r"at call 0: input (\[[^\]]*\]), expected (\[[^\]]*\]), got (\[[^\]]*\]) \(max \|difference\| ([0-9.e+-]+)\)", str(err.value))
+    m = re.search(
+        r"at call 0: input (\[[^\]]*\]), expected (\[[^\]]*\]), got (\[[^\]]*\]) \(max \|difference\| ([0-9.e+-]+)\)",
+        str(err.value),
+    )
     assert m, str(err.value)
     u, expected, got = (_floats(m.group(k)) for k in (1, 2, 3))
     np.testing.assert_array_equal(u, expected)  # v = u is what was expected
@@ -230,7 +258,10 @@ def test_a_layer_failure_shows_the_input_the_expected_and_the_got_output():
 
     with pytest.raises(AssertionError) as err:
         check_layer(Coupled)
-    m = re.search(r"params (\[[^\]]*\]), expected the one-joint layer's output, got the n-joint layer's at call 0: input (\[[^\]]*\]), expected (\[[^\]]*\]), got (\[[^\]]*\])", str(err.value))
+    m = re.search(
+        r"params (\[[^\]]*\]), expected the one-joint layer's output, got the n-joint layer's at call 0: input (\[[^\]]*\]), expected (\[[^\]]*\]), got (\[[^\]]*\])",
+        str(err.value),
+    )
     assert m, str(err.value)
     assert _floats(m.group(1)).size == 3 and not np.allclose(_floats(m.group(3)), _floats(m.group(4)))
 
@@ -244,7 +275,10 @@ def test_a_learner_failure_shows_what_was_expected_and_what_was_got():
     assert m and float(m.group(2)) < float(m.group(3)), str(err.value)
     with pytest.raises(AssertionError) as err:
         check_learner(GlobalRandom)
-    assert re.search(r": candidate \d+ \(seed 0, x0 \[[^\]]*\]\): expected 'perturbed' \[[^\]]*\], got 'perturbed' \[[^\]]*\]$", str(err.value)), str(err.value)
+    assert re.search(
+        r": candidate \d+ \(seed 0, x0 \[[^\]]*\]\): expected 'perturbed' \[[^\]]*\], got 'perturbed' \[[^\]]*\]$",
+        str(err.value),
+    ), str(err.value)
 
 
 def test_every_argument_of_the_checks_is_documented_in_their_docstrings_and_the_plugin_guide():
@@ -255,10 +289,14 @@ def test_every_argument_of_the_checks_is_documented_in_their_docstrings_and_the_
     for fn in (check_layer, check_learner):
         names = list(inspect.signature(fn).parameters)
         assert len(names) > 3
-        signature = ", ".join(["cls", "*", *(f"{p}={inspect.signature(fn).parameters[p].default!r}" for p in names[1:])])
+        signature = ", ".join(
+            ["cls", "*", *(f"{p}={inspect.signature(fn).parameters[p].default!r}" for p in names[1:])]
+        )
         assert f"`{fn.__name__}({signature})`" in guide, signature
         for name in names:
-            assert re.search(rf"^        {name}: \S", fn.__doc__, flags=re.M), f"{fn.__name__}'s docstring does not document {name}"
+            assert re.search(rf"^        {name}: \S", fn.__doc__, flags=re.M), (
+                f"{fn.__name__}'s docstring does not document {name}"
+            )
             assert f"| `{name}` |" in guide, f"docs/plugins.md does not document {fn.__name__}'s {name}"
 
 
@@ -274,7 +312,9 @@ def test_the_default_recommendation_is_the_current_candidate_else_the_best_told(
     wp.tell(candidates, [5.0, 1.0])
     x, cost = wp.recommend()
     assert cost == 5.0 and np.array_equal(x, candidates[0].x)  # J(w), not the better perturbation
-    antithetic = WeightPerturbation(np.zeros(2), options=WeightPerturbation.Options(antithetic=True), rng=np.random.default_rng(0))
+    antithetic = WeightPerturbation(
+        np.zeros(2), options=WeightPerturbation.Options(antithetic=True), rng=np.random.default_rng(0)
+    )
     candidates = antithetic.ask()
     assert "current" not in [c.role for c in candidates]
     antithetic.tell(candidates, [3.0, 2.0])

@@ -31,7 +31,9 @@ def _root(config) -> Path:
 def _extra(root: Path) -> dict[str, str]:
     found = dict(EXTRA)
     for pattern in EXTRA_GLOBS:
-        found.update({p.relative_to(root).as_posix(): p.relative_to(root).as_posix() for p in sorted(root.glob(pattern))})
+        found.update(
+            {p.relative_to(root).as_posix(): p.relative_to(root).as_posix() for p in sorted(root.glob(pattern))}
+        )
     return found
 
 
@@ -46,7 +48,7 @@ def _site_path(repo_path: str, extra: dict[str, str], docs: str) -> str | None:
     if repo_path in extra:
         return extra[repo_path]
     if repo_path.startswith(docs + "/"):
-        return repo_path[len(docs) + 1:]
+        return repo_path[len(docs) + 1 :]
     return None
 
 
@@ -73,7 +75,7 @@ def on_page_markdown(markdown: str, page, config, files: Files) -> str:
     # rewrite outside fenced code blocks only
     out, last = [], 0
     for fence in FENCE.finditer(markdown):
-        out.append(LINK.sub(rewrite, markdown[last:fence.start()]))
+        out.append(LINK.sub(rewrite, markdown[last : fence.start()]))
         out.append(fence.group(0))
         last = fence.end()
     out.append(LINK.sub(rewrite, markdown[last:]))

@@ -20,7 +20,16 @@ from lccfw.core.datafile import DataError, read_npz
 from lccfw.core.exceptions import InvalidConfig, RunDirectoryError
 from lccfw.core.io import atomic_write_bytes
 
-__all__ = ["Record", "load_record", "comparison_rows", "robustness_rows", "rms_difference", "format_table", "overlay_plot", "FORMATS"]
+__all__ = [
+    "Record",
+    "load_record",
+    "comparison_rows",
+    "robustness_rows",
+    "rms_difference",
+    "format_table",
+    "overlay_plot",
+    "FORMATS",
+]
 
 FORMATS = ("markdown", "csv", "json")
 
@@ -128,7 +137,9 @@ def comparison_rows(records: list[Record]) -> list[tuple[str, list[Any]]]:
     joints = records[0].doc["task_joints"]
     for r in records[1:]:
         if r.doc["task_joints"] != joints:
-            raise InvalidConfig(f"'{r.label}' has task joints {r.doc['task_joints']}, '{records[0].label}' has {joints}")
+            raise InvalidConfig(
+                f"'{r.label}' has task joints {r.doc['task_joints']}, '{records[0].label}' has {joints}"
+            )
 
     def col(fn):
         return [fn(r.doc) for r in records]
@@ -193,7 +204,10 @@ def condition_rows(records: list[Record]) -> list[tuple[str, list[Any]]]:
     rows: list[tuple[str, list[Any]]] = [
         ("conditions", [", ".join(t) if t else "-" for t in by_name]),
         ("condition aggregate", [r.doc.get("aggregate") or "-" for r in records]),
-        ("learned reaches the goal under every condition", [r.doc["goal_reached"] if t else "-" for r, t in zip(records, tables)]),
+        (
+            "learned reaches the goal under every condition",
+            [r.doc["goal_reached"] if t else "-" for r, t in zip(records, tables)],
+        ),
     ]
     for n in names:
         rows.append((f"cost learned [{n}]", [t[n]["final"]["cost"] if n in t else "-" for t in by_name]))
@@ -218,7 +232,12 @@ def robustness_rows(records: list[Record]) -> list[tuple[str, list[Any]]]:
         for key, label in (("learned", "learned"), ("identity", "W = I")):
             rows.append((f"goal rate {label} {where}", [s[key]["goal_rate"] if s else "-" for s in sections]))
             rows.append((f"fall rate {label} {where}", [s[key]["fall_rate"] if s else "-" for s in sections]))
-        rows.append((f"median margin at T learned [mm] {where}", [_mm(s["learned"].get("median_final_margin_m")) if s else "-" for s in sections]))
+        rows.append(
+            (
+                f"median margin at T learned [mm] {where}",
+                [_mm(s["learned"].get("median_final_margin_m")) if s else "-" for s in sections],
+            )
+        )
     return rows
 
 

@@ -66,7 +66,19 @@ def load_run(run_dir: Path) -> dict[str, Any]:
 
 
 #: the keys of result.json that evaluate and compare read
-RUN_KEYS = ("kind", "backend", "learner", "controller", "robot", "seed", "task_joints", "layer2_params", "baseline", "final", "evaluations")
+RUN_KEYS = (
+    "kind",
+    "backend",
+    "learner",
+    "controller",
+    "robot",
+    "seed",
+    "task_joints",
+    "layer2_params",
+    "baseline",
+    "final",
+    "evaluations",
+)
 
 
 def require_keys(doc: dict[str, Any], path: Path, keys: tuple[str, ...] = RUN_KEYS) -> None:
@@ -82,7 +94,6 @@ def layer1_params(doc: dict[str, Any], joints: tuple[str, ...] | list[str]) -> n
     if "layer1_params" in doc:
         return np.concatenate([np.asarray(doc["layer1_params"][j], dtype=float) for j in joints])
     return np.array([doc["pid_gains"][j][k] for j in joints for k in ("kp", "kd", "ki")], dtype=float)
-
 
 
 def check_task_joints(source: dict[str, Any], experiment: Experiment) -> None:
@@ -106,6 +117,7 @@ def learned_params(source: dict[str, Any], experiment: Experiment, result_file: 
         cause = f"it lacks {exc}" if isinstance(exc, KeyError) else f"{type(exc).__name__}: {exc}"
         raise RunDirectoryError(f"'{result_file}' is not a run record lccfw can evaluate: {cause}") from None
     return pid, w
+
 
 def _evaluation_dir(run_dir: Path, backend: str) -> Path:
     root = run_dir / "evaluations"
@@ -133,7 +145,9 @@ def _prepare(run_dir: Path, backend: str | None, overrides: list[str] | tuple[st
     run_dir = Path(run_dir)
     source = load_run(run_dir)
     if source.get("kind") == "evaluation":
-        raise InvalidConfig(f"'{run_dir}' is an evaluation record; evaluate the run it came from ({source.get('source_run')})")
+        raise InvalidConfig(
+            f"'{run_dir}' is an evaluation record; evaluate the run it came from ({source.get('source_run')})"
+        )
     require_keys(source, run_dir / RESULT_FILE)
     # the training engine's options in the run's config do not carry over to another engine
     config = load_config(run_dir / "config.toml", list(overrides), cli={"backend.name": backend})
@@ -145,7 +159,12 @@ def _prepare(run_dir: Path, backend: str | None, overrides: list[str] | tuple[st
 
 
 def evaluate_episodes(
-    run_dir: Path, *, backend: str | None = None, overrides: list[str] | tuple[str, ...] = (), record: bool = False, progress=lambda msg: None
+    run_dir: Path,
+    *,
+    backend: str | None = None,
+    overrides: list[str] | tuple[str, ...] = (),
+    record: bool = False,
+    progress=lambda msg: None,
 ) -> tuple[Experiment, EpisodeResult, EpisodeResult]:
     """Run a finished run's two controllers (its learned layer 1 with the initial coordination,
     W = I, and with the learned one) on ``backend`` with the run's config and ``overrides``;
@@ -171,7 +190,9 @@ def _episodes(prep: _Prepared, record: bool, progress: Any) -> tuple[EpisodeResu
     return baseline, final
 
 
-def evaluate_run(run_dir: Path, *, backend: str, overrides: list[str] = (), progress=lambda msg: None) -> EvaluationRecord:
+def evaluate_run(
+    run_dir: Path, *, backend: str, overrides: list[str] = (), progress=lambda msg: None
+) -> EvaluationRecord:
     """Evaluate a finished run's two controllers on ``backend`` and write the evaluation into
     ``RUN_DIR/evaluations/<backend>[-k]/`` (config.toml, trajectory.npz, result.json)."""
     prep = _prepare(Path(run_dir), backend, overrides)
@@ -201,7 +222,11 @@ def _evaluate_into(out: Path, prep: _Prepared, progress: Any) -> EvaluationRecor
     arrays.update(trajectory_arrays("baseline", baseline.trajectory))
     arrays.update(trajectory_arrays("final", final.trajectory))
     atomic_save_npz(out / "trajectory.npz", **arrays)
-    learner = (source.get("plugins") or {}).get("used", {}).get("learner") or {"name": source["learner"], "plugin": "unknown", "package": "unknown (not loaded: evaluation does not use it)"}
+    learner = (source.get("plugins") or {}).get("used", {}).get("learner") or {
+        "name": source["learner"],
+        "plugin": "unknown",
+        "package": "unknown (not loaded: evaluation does not use it)",
+    }
     doc = {
         "kind": "evaluation",
         "source_run": str(prep.run_dir),
@@ -216,7 +241,11 @@ def _evaluate_into(out: Path, prep: _Prepared, progress: Any) -> EvaluationRecor
         "seed": source["seed"],
         "task_joints": list(joints),
         "setpoints_rad": list(experiment.task.setpoints),
-        **{key: source[key] for key in ("pid_gains", "layer1_params", "layer1_views", "W", "layer2_views") if key in source},
+        **{
+            key: source[key]
+            for key in ("pid_gains", "layer1_params", "layer1_views", "W", "layer2_views")
+            if key in source
+        },
         "layer2_params": w.tolist(),
         "stage1": source.get("stage1"),
         "stage2": source.get("stage2"),

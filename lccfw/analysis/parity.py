@@ -19,7 +19,17 @@ from lccfw.sim.falls import FallChecker
 from lccfw.sim.kinematics import CenterOfMassModel, pinocchio_model_info, pose_problems
 from lccfw.sim.robot import InitialState, ModelInfo, Robot
 
-__all__ = ["TOLERANCES", "ParityCheck", "model_infos", "model_problems", "parity_checks", "format_report", "behaviour", "open_loop", "open_loop_commands"]
+__all__ = [
+    "TOLERANCES",
+    "ParityCheck",
+    "model_infos",
+    "model_problems",
+    "parity_checks",
+    "format_report",
+    "behaviour",
+    "open_loop",
+    "open_loop_commands",
+]
 
 #: quantity -> tolerance (absolute, in the quantity's unit)
 TOLERANCES = {
@@ -46,7 +56,9 @@ class ParityCheck:
         return self.max_diff <= self.tolerance
 
 
-def model_infos(description: RobotDescription, backends: Sequence[str], *, physics_dt: float = 0.004, control_dt: float = 0.032) -> dict[str, ModelInfo]:
+def model_infos(
+    description: RobotDescription, backends: Sequence[str], *, physics_dt: float = 0.004, control_dt: float = 0.032
+) -> dict[str, ModelInfo]:
     """Pinocchio's and each backend's model information in the standing pose."""
     base, quat, q = description.standing_base_position, np.array([0.0, 0.0, 0.0, 1.0]), description.standing_q()
     infos = {"pinocchio": pinocchio_model_info(CenterOfMassModel(description), base, quat, q)}
@@ -63,7 +75,9 @@ def model_infos(description: RobotDescription, backends: Sequence[str], *, physi
 TASK_MOTION_SAMPLES = 10
 
 
-def model_problems(description: RobotDescription, task_joints: Sequence[str] = (), setpoints: Sequence[float] = ()) -> list[str]:
+def model_problems(
+    description: RobotDescription, task_joints: Sequence[str] = (), setpoints: Sequence[float] = ()
+) -> list[str]:
     """Everything wrong with the robot files before any engine runs, one line each
     (:func:`lccfw.core.description.urdf_problems`, :func:`lccfw.sim.kinematics.pose_problems`): the collision check covers
     the standing pose and the task motion, the task joints moved from standing to their set points
@@ -107,7 +121,11 @@ def parity_checks(infos: dict[str, ModelInfo]) -> list[ParityCheck]:
 
     add("total mass [kg]", lambda i: f"{i.total_mass:.6f}", lambda i: abs(i.total_mass - ref.total_mass))
     add("per-link masses [kg]", lambda i: f"{len(i.link_names)} links", lambda i: link_diff(i, 0))
-    add("CoM standing [m]", lambda i: "(" + ", ".join(f"{v:.5f}" for v in i.com) + ")", lambda i: float(np.max(np.abs(i.com - ref.com))))
+    add(
+        "CoM standing [m]",
+        lambda i: "(" + ", ".join(f"{v:.5f}" for v in i.com) + ")",
+        lambda i: float(np.max(np.abs(i.com - ref.com))),
+    )
     add("per-link CoMs standing [m]", lambda i: f"{len(i.link_names)} links", lambda i: link_diff(i, 1))
     add(
         "joint names and order",
@@ -125,7 +143,11 @@ def parity_checks(infos: dict[str, ModelInfo]) -> list[ParityCheck]:
         lambda i: f"[{i.joint_lower.min():.2f}, {i.joint_upper.max():.2f}]",
         lambda i: max(same_order(i, "joint_lower"), same_order(i, "joint_upper")),
     )
-    add("joint axes (world) [-]", lambda i: f"{len(i.joint_axes_world)} axes", lambda i: same_order(i, "joint_axes_world"))
+    add(
+        "joint axes (world) [-]",
+        lambda i: f"{len(i.joint_axes_world)} axes",
+        lambda i: same_order(i, "joint_axes_world"),
+    )
     add(
         "actuator torque limits [N m]",
         lambda i: f"{i.joint_effort.min():g}..{i.joint_effort.max():g}",
@@ -139,7 +161,15 @@ def format_report(checks: list[ParityCheck], infos: dict[str, ModelInfo], *, ver
     header = ["quantity", *engines, "max diff", "tolerance", ""]
     rows = [header]
     for c in checks:
-        rows.append([c.quantity, *[c.values[e] for e in engines], f"{c.max_diff:.2e}", f"{c.tolerance:.0e}", "ok" if c.ok else "FAIL"])
+        rows.append(
+            [
+                c.quantity,
+                *[c.values[e] for e in engines],
+                f"{c.max_diff:.2e}",
+                f"{c.tolerance:.0e}",
+                "ok" if c.ok else "FAIL",
+            ]
+        )
     if verbose:
         for link in infos["pinocchio"].link_names:
             row = [f"  mass {link}"]
@@ -148,7 +178,20 @@ def format_report(checks: list[ParityCheck], infos: dict[str, ModelInfo], *, ver
                 row.append("missing" if m is None else f"{m[0]:.4f}")
             rows.append(row + ["", "", ""])
         for k, joint in enumerate(infos["pinocchio"].joint_names):
-            rows.append([f"  axis {joint}", *["(" + ", ".join(f"{v + 0.0:+.2f}" for v in infos[e].joint_axes_world[k]) + ")" if k < len(infos[e].joint_axes_world) else "-" for e in engines], "", "", ""])
+            rows.append(
+                [
+                    f"  axis {joint}",
+                    *[
+                        "(" + ", ".join(f"{v + 0.0:+.2f}" for v in infos[e].joint_axes_world[k]) + ")"
+                        if k < len(infos[e].joint_axes_world)
+                        else "-"
+                        for e in engines
+                    ],
+                    "",
+                    "",
+                    "",
+                ]
+            )
     widths = [max(len(r[i]) for r in rows) for i in range(len(header))]
     return "\n".join("  ".join(cell.ljust(w) for cell, w in zip(r, widths)).rstrip() for r in rows)
 
@@ -165,8 +208,12 @@ class BehaviourReport:
     open_loop_max_angle: dict[str, float]
     open_loop_rms_com: dict[str, float]  # [m]
     open_loop_fell: dict[str, bool]
-    hold_drift: dict[str, dict[str, dict[str, float]]]  # engine -> load case -> task joint, "held joints", "base tilt" -> |drift| over HOLD_S [rad]
-    step_tracking: dict[str, dict[str, dict[str, float]]]  # engine -> load case -> task joint -> relative velocity error
+    hold_drift: dict[
+        str, dict[str, dict[str, float]]
+    ]  # engine -> load case -> task joint, "held joints", "base tilt" -> |drift| over HOLD_S [rad]
+    step_tracking: dict[
+        str, dict[str, dict[str, float]]
+    ]  # engine -> load case -> task joint -> relative velocity error
 
     def failures(self) -> list[str]:
         """The actuator targets this report misses (:data:`BEHAVIOUR_LIMITS`), one phrase each."""
@@ -177,7 +224,10 @@ class BehaviourReport:
                 if worst > BEHAVIOUR_LIMITS[kind]:
                     out.append(f"{kind} {engine} {worst:.4f} > {BEHAVIOUR_LIMITS[kind]:g}")
         for engine in self.engines[1:]:
-            for kind, table in (("open_loop_rms_rad", self.open_loop_rms_angle), ("open_loop_com_rms_m", self.open_loop_rms_com)):
+            for kind, table in (
+                ("open_loop_rms_rad", self.open_loop_rms_angle),
+                ("open_loop_com_rms_m", self.open_loop_rms_com),
+            ):
                 if table[engine] > BEHAVIOUR_LIMITS[kind]:
                     out.append(f"{kind} {engine} {table[engine]:.4f} > {BEHAVIOUR_LIMITS[kind]:g}")
         return out
@@ -207,10 +257,17 @@ HOLD_S = 12.0  # [s] of zero command in the hold test (one episode)
 TRACK_SPEED = 0.5  # [rad/s] commanded in the tracking test
 TRACK_STEPS = 20  # control periods of the tracking command; the velocity is measured over the second half
 #: the actuator targets: hold drift [rad], relative tracking error, open-loop difference between engines [rad], [m]
-BEHAVIOUR_LIMITS = {"hold_drift_rad": 0.01, "step_tracking_error": 0.05, "open_loop_rms_rad": 0.03, "open_loop_com_rms_m": 0.003}
+BEHAVIOUR_LIMITS = {
+    "hold_drift_rad": 0.01,
+    "step_tracking_error": 0.05,
+    "open_loop_rms_rad": 0.03,
+    "open_loop_com_rms_m": 0.003,
+}
 
 
-def one_leg_state(description: RobotDescription, joints: Sequence[str], setpoints: Sequence[float], lifted_foot: str) -> InitialState | None:
+def one_leg_state(
+    description: RobotDescription, joints: Sequence[str], setpoints: Sequence[float], lifted_foot: str
+) -> InitialState | None:
     """A static stance on the foot that is not ``lifted_foot``, with the task joints at their set
     points (for humanoid25: back at 0.4 rad, left hip and knee at 1.5 rad, the left foot in the air).
 
@@ -237,7 +294,8 @@ def one_leg_state(description: RobotDescription, joints: Sequence[str], setpoint
     model.com(np.zeros(3), level, q)
     pin_model, data = model.model, model.data
     rolls = [
-        j for j in reversed(chain)
+        j
+        for j in reversed(chain)
         if abs((data.oMi[pin_model.getJointId(j.name)].rotation @ np.asarray(j.axis, dtype=float))[0]) > 0.99
     ]
     if len(rolls) < 2:
@@ -289,7 +347,9 @@ def load_cases(
             q1[description.joint_names.index(name)] = target
     cases = {
         "standing": InitialState(description.standing_base_position.copy(), quat, q0),
-        "suspended_setpoints": InitialState(description.standing_base_position + [0.0, 0.0, suspension_height], quat.copy(), q1, fixed_base=True),
+        "suspended_setpoints": InitialState(
+            description.standing_base_position + [0.0, 0.0, suspension_height], quat.copy(), q1, fixed_base=True
+        ),
     }
     one_leg = one_leg_state(description, joints, setpoints, lifted_foot) if lifted_foot is not None else None
     if one_leg is not None:
@@ -299,9 +359,11 @@ def load_cases(
 
 def _tilt(quat_xyzw: np.ndarray, reference_xyzw: np.ndarray) -> float:
     """Angle [rad] between the base's up axes of two orientations."""
+
     def up(qt: np.ndarray) -> np.ndarray:
         x, y, z, w = qt / np.linalg.norm(qt)
         return np.array([2 * (x * z + w * y), 2 * (y * z - w * x), 1 - 2 * (x * x + y * y)])
+
     return float(np.arccos(np.clip(up(quat_xyzw) @ up(reference_xyzw), -1.0, 1.0)))
 
 
@@ -312,7 +374,13 @@ TRACKED_CASES = ("standing", "suspended_setpoints")
 
 
 def hold_and_track(
-    robot, description: RobotDescription, joints: Sequence[str], cases: dict[str, InitialState], *, hold_s: float = HOLD_S, track: bool = True
+    robot,
+    description: RobotDescription,
+    joints: Sequence[str],
+    cases: dict[str, InitialState],
+    *,
+    hold_s: float = HOLD_S,
+    track: bool = True,
 ) -> tuple[dict[str, dict[str, float]], dict[str, dict[str, float]]]:
     """Per load case: the drift over :data:`HOLD_S` of a zero command of every task joint, of the
     held joints (the largest, ``"held joints"``) and, with a free base, the largest tilt of the base
@@ -401,7 +469,13 @@ def behaviour(
     tracking under load (on one leg too, given the task's ``lifted_foot``), an open-loop sequence.
     ``options`` are backend options by engine name."""
     registry = get_registry()
-    cases = load_cases(description, joints, setpoints if setpoints is not None else [0.0] * len(joints), suspended, lifted_foot=lifted_foot)
+    cases = load_cases(
+        description,
+        joints,
+        setpoints if setpoints is not None else [0.0] * len(joints),
+        suspended,
+        lifted_foot=lifted_foot,
+    )
     drift: dict[str, dict[str, dict[str, float]]] = {}
     track: dict[str, dict[str, dict[str, float]]] = {}
     base = description.standing_base_position
@@ -439,7 +513,9 @@ def behaviour(
         standing=standing,
         open_loop_rms_angle={e: float(np.sqrt(np.mean((tr[0] - ref_theta) ** 2))) for e, tr in traces.items()},
         open_loop_max_angle={e: float(np.max(np.abs(tr[0] - ref_theta))) for e, tr in traces.items()},
-        open_loop_rms_com={e: float(np.sqrt(np.mean(np.sum((tr[1] - ref_com) ** 2, axis=1)))) for e, tr in traces.items()},
+        open_loop_rms_com={
+            e: float(np.sqrt(np.mean(np.sum((tr[1] - ref_com) ** 2, axis=1)))) for e, tr in traces.items()
+        },
         open_loop_fell={e: tr[2] for e, tr in traces.items()},
         hold_drift=drift,
         step_tracking=track,
@@ -448,12 +524,17 @@ def behaviour(
 
 def format_behaviour(report: BehaviourReport, joints: Sequence[str]) -> str:
     e = report.engines
-    lines = [f"joint response to +{RESPONSE_SPEED} rad/s for 0.32 s, base held [rad] (ideal {RESPONSE_SPEED * 0.32:.3f}):"]
+    lines = [
+        f"joint response to +{RESPONSE_SPEED} rad/s for 0.32 s, base held [rad] (ideal {RESPONSE_SPEED * 0.32:.3f}):"
+    ]
     width = max(len(j) for j in report.joint_response)
     lines.append("  " + "joint".ljust(width) + "".join(f"  {n:>9}" for n in e))
     for joint, values in report.joint_response.items():
         lines.append("  " + joint.ljust(width) + "".join(f"  {values[n]:+9.4f}" for n in e))
-    lines.append("standing 2 s with every joint held: " + ", ".join(f"{n} {'stands' if report.standing[n] else 'FALLS'}" for n in e))
+    lines.append(
+        "standing 2 s with every joint held: "
+        + ", ".join(f"{n} {'stands' if report.standing[n] else 'FALLS'}" for n in e)
+    )
     lines.append(
         f"open loop ({OPEN_LOOP_S:g} s of 0.3 rad/s sines on {', '.join(joints)}), difference to {e[0]}: "
         + "; ".join(

@@ -64,7 +64,9 @@ def _cost_per_iteration(result: ProtocolResult) -> plt.Figure:
             per_it: dict[int, list] = {}
             for e in rows:
                 per_it.setdefault(e.iteration, []).append(e)
-            groups[key] = [(it, float(np.mean([e.cost for e in es])), any(e.fell for e in es)) for it, es in per_it.items()]
+            groups[key] = [
+                (it, float(np.mean([e.cost for e in es])), any(e.fell for e in es)) for it, es in per_it.items()
+            ]
             labels[key] = "mean J of the iteration's evaluations"
     n = max(1, len(groups))
     fig, axes = plt.subplots(1, n, figsize=(4.2 * n, 3.4), squeeze=False)
@@ -125,7 +127,9 @@ def _before_after(experiment: Experiment, result: ProtocolResult) -> plt.Figure:
         ax.grid(alpha=0.3)
     axes[0][0].legend(fontsize=7, loc="lower right")
     ax = axes[0][-1]
-    ax.plot(before.time, before.com[:, 2], ":", color="tab:red", label=f"before{' (fell)' if result.baseline.fell else ''}")
+    ax.plot(
+        before.time, before.com[:, 2], ":", color="tab:red", label=f"before{' (fell)' if result.baseline.fell else ''}"
+    )
     ax.plot(after.time, after.com[:, 2], "-", color="tab:blue", label=f"after{' (fell)' if result.final.fell else ''}")
     ax.set_title("centre of mass height")
     ax.set_xlabel("time [s]")

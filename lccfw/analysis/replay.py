@@ -26,12 +26,33 @@ from lccfw.core.exceptions import InvalidConfig, LccfwError, RenderError, RunDir
 from lccfw.core.plugins import get_registry
 from lccfw.sim.render import Camera, Overlay, Pose, Renderer, draw_overlay, fit_camera, write_filmstrip, write_gif
 
-__all__ = ["RecordedEpisode", "Recording", "RenderedEpisode", "load_recording", "select_frames", "render_episode", "render_filmstrip", "render_recording", "replay_in_viewer", "timeline"]
+__all__ = [
+    "RecordedEpisode",
+    "Recording",
+    "RenderedEpisode",
+    "load_recording",
+    "select_frames",
+    "render_episode",
+    "render_filmstrip",
+    "render_recording",
+    "replay_in_viewer",
+    "timeline",
+]
 
 TRAJECTORY_FILE = "trajectory.npz"
 #: the largest frame side [pixels] drawn (an offscreen buffer beyond it fails in the GL driver)
 MAX_PIXELS = 4096
-_POSE_KEYS = ("time", "base_position", "base_quat_xyzw", "q", "com", "contacts", "contact_links", "support_margin", "on_ground")
+_POSE_KEYS = (
+    "time",
+    "base_position",
+    "base_quat_xyzw",
+    "q",
+    "com",
+    "contacts",
+    "contact_links",
+    "support_margin",
+    "on_ground",
+)
 EPISODE_LABELS = {"baseline": "W = I (baseline)", "final": "learned W (final)"}
 
 
@@ -109,7 +130,9 @@ def load_recording(path: Path) -> Recording:
         raise RunDirectoryError(f"'{path}' is not a run directory (no such directory)")
     npz = path / TRAJECTORY_FILE
     if not npz.is_file():
-        raise RunDirectoryError(f"'{path}' has no {TRAJECTORY_FILE}: nothing to replay (an unfinished run, or not a run directory)")
+        raise RunDirectoryError(
+            f"'{path}' has no {TRAJECTORY_FILE}: nothing to replay (an unfinished run, or not a run directory)"
+        )
     if not (path / "config.toml").is_file():
         raise RunDirectoryError(f"'{path}' has no config.toml: it is not a run or evaluation directory")
     config = load_config(path / "config.toml")
@@ -128,7 +151,15 @@ def load_recording(path: Path) -> Recording:
         raise RunDirectoryError(f"'{npz}' cannot be read: {exc}") from None
     order = {"baseline": 0, "final": 1}
     names.sort(key=lambda n: (order.get(n, 2), n))
-    return Recording(path, str(doc.get("kind", "run")), config.backend.name, load_description(config.robot), tuple(names), arrays, doc)
+    return Recording(
+        path,
+        str(doc.get("kind", "run")),
+        config.backend.name,
+        load_description(config.robot),
+        tuple(names),
+        arrays,
+        doc,
+    )
 
 
 # -- frames, camera, overlays ---------------------------------------------------------------------
@@ -221,8 +252,16 @@ def _title(rec: Recording, ep: RecordedEpisode, engine: str) -> str:
     return f"{rec.path.name}  {label}, {simulated}{outcome}"
 
 
-def render_episode(rec: Recording, name: str, renderer: Renderer, *, out_dir: Path, frames: int = 8, fps: float = 10.0,
-                   overlay: bool = True) -> RenderedEpisode:
+def render_episode(
+    rec: Recording,
+    name: str,
+    renderer: Renderer,
+    *,
+    out_dir: Path,
+    frames: int = 8,
+    fps: float = 10.0,
+    overlay: bool = True,
+) -> RenderedEpisode:
     """Write ``<name>_<engine>.png`` (a filmstrip of ``frames`` frames, time under each) and
     ``<name>_<engine>.gif`` (every k-th sample, k = round(1 / (fps * control period)), played back in
     real time) into ``out_dir``."""
@@ -237,28 +276,59 @@ def render_episode(rec: Recording, name: str, renderer: Renderer, *, out_dir: Pa
     strip, images = _draw(rec, ep, renderer, frames, overlay, extra=gif_idx.tolist())
     out_dir.mkdir(parents=True, exist_ok=True)
     engine = renderer.engine
-    png = write_filmstrip(out_dir / f"{name}_{engine}.png", [images[i] for i in strip], [float(ep.time[i]) for i in strip],
-                          title=_title(rec, ep, engine))
-    gif = write_gif(out_dir / f"{name}_{engine}.gif", [images[i] for i in gif_idx], [float(ep.time[i]) for i in gif_idx],
-                    frame_duration_s=stride * dt, label=EPISODE_LABELS.get(name, name))
-    return RenderedEpisode(name, engine, png, gif, tuple(float(ep.time[i]) for i in strip), len(gif_idx), stride * dt,
-                           time.perf_counter() - started)
+    png = write_filmstrip(
+        out_dir / f"{name}_{engine}.png",
+        [images[i] for i in strip],
+        [float(ep.time[i]) for i in strip],
+        title=_title(rec, ep, engine),
+    )
+    gif = write_gif(
+        out_dir / f"{name}_{engine}.gif",
+        [images[i] for i in gif_idx],
+        [float(ep.time[i]) for i in gif_idx],
+        frame_duration_s=stride * dt,
+        label=EPISODE_LABELS.get(name, name),
+    )
+    return RenderedEpisode(
+        name,
+        engine,
+        png,
+        gif,
+        tuple(float(ep.time[i]) for i in strip),
+        len(gif_idx),
+        stride * dt,
+        time.perf_counter() - started,
+    )
 
 
-def render_filmstrip(rec: Recording, name: str, renderer: Renderer, path: Path, *, frames: int = 8, overlay: bool = True,
-                     title: str | None = None) -> tuple[float, ...]:
+def render_filmstrip(
+    rec: Recording,
+    name: str,
+    renderer: Renderer,
+    path: Path,
+    *,
+    frames: int = 8,
+    overlay: bool = True,
+    title: str | None = None,
+) -> tuple[float, ...]:
     """Write the filmstrip of episode ``name`` alone (``frames`` frames chosen as
     :func:`render_episode` chooses them, no GIF) to ``path``; return the times of its frames."""
     _check_counts(frames, 1.0)
     ep = rec.episode(name)
     strip, images = _draw(rec, ep, renderer, frames, overlay)
     times = tuple(float(ep.time[i]) for i in strip)
-    write_filmstrip(Path(path), [images[i] for i in strip], times, title=_title(rec, ep, renderer.engine) if title is None else title)
+    write_filmstrip(
+        Path(path),
+        [images[i] for i in strip],
+        times,
+        title=_title(rec, ep, renderer.engine) if title is None else title,
+    )
     return times
 
 
-def _draw(rec: Recording, ep: RecordedEpisode, renderer: Renderer, frames: int, overlay: bool,
-          extra: Sequence[int] = ()) -> tuple[np.ndarray, dict[int, np.ndarray]]:
+def _draw(
+    rec: Recording, ep: RecordedEpisode, renderer: Renderer, frames: int, overlay: bool, extra: Sequence[int] = ()
+) -> tuple[np.ndarray, dict[int, np.ndarray]]:
     """The ``frames`` filmstrip samples of ``ep`` (:func:`select_frames` on the links' motion) and
     the image of each of them and of the ``extra`` samples, by one camera framing the whole episode."""
     links = _link_positions(rec.description, ep)
@@ -285,9 +355,19 @@ def _backend_class(name: str) -> Any:
     return get_registry().load("backend", name)
 
 
-def render_recording(path: Path, *, backend: str | None = None, episodes: Sequence[str] | None = None, out_dir: Path | None = None,
-                     width: int = 320, height: int = 240, frames: int = 8, fps: float = 10.0, overlay: bool = True,
-                     progress: Callable[[str], None] = lambda msg: None) -> list[RenderedEpisode]:
+def render_recording(
+    path: Path,
+    *,
+    backend: str | None = None,
+    episodes: Sequence[str] | None = None,
+    out_dir: Path | None = None,
+    width: int = 320,
+    height: int = 240,
+    frames: int = 8,
+    fps: float = 10.0,
+    overlay: bool = True,
+    progress: Callable[[str], None] = lambda msg: None,
+) -> list[RenderedEpisode]:
     """Draw recorded episodes (default: baseline and final) of a run or evaluation directory with
     ``backend``'s renderer (default: the engine that recorded them); files go to ``out_dir``
     (default ``<path>/renders``)."""
@@ -299,7 +379,11 @@ def render_recording(path: Path, *, backend: str | None = None, episodes: Sequen
         raise InvalidConfig(f"--frames must be at most 1000, got {frames}")
     _check_counts(frames, fps)
     rec = load_recording(path)
-    names = list(episodes) if episodes else [n for n in ("baseline", "final") if n in rec.episodes] or list(rec.episodes[:1])
+    names = (
+        list(episodes)
+        if episodes
+        else [n for n in ("baseline", "final") if n in rec.episodes] or list(rec.episodes[:1])
+    )
     for n in names:
         rec.episode(n)  # every name is checked before anything is drawn
     engine = backend or rec.backend
@@ -322,7 +406,9 @@ def render_recording(path: Path, *, backend: str | None = None, episodes: Sequen
     return results
 
 
-def render_after_run(run_dir: Path, *, backend: str, progress: Callable[[str], None] = lambda msg: None) -> list[RenderedEpisode]:
+def render_after_run(
+    run_dir: Path, *, backend: str, progress: Callable[[str], None] = lambda msg: None
+) -> list[RenderedEpisode]:
     """``lccfw run --render``: the baseline and final episodes, drawn by the run's own engine.
     A failure to draw says that the run itself is complete."""
     try:
@@ -332,8 +418,15 @@ def render_after_run(run_dir: Path, *, backend: str, progress: Callable[[str], N
 
 
 # -- a window, a timeline ------------------------------------------------------------------------------
-def replay_in_viewer(path: Path, *, episode: str = "final", backend: str | None = None, speed: float = 1.0, loop: bool = True,
-                     progress: Callable[[str], None] = lambda msg: None) -> None:
+def replay_in_viewer(
+    path: Path,
+    *,
+    episode: str = "final",
+    backend: str | None = None,
+    speed: float = 1.0,
+    loop: bool = True,
+    progress: Callable[[str], None] = lambda msg: None,
+) -> None:
     """Play a recorded episode in the engine's own window (PyBullet GUI, MuJoCo viewer) until the
     window is closed (or once, without ``loop``)."""
     if not speed > 0:
@@ -344,7 +437,9 @@ def replay_in_viewer(path: Path, *, episode: str = "final", backend: str | None 
     cls = _backend_class(engine)
     camera = episode_camera(rec.description, ep, width=640, height=480)
     viewer = cls.viewer(rec.description, camera=camera)
-    progress(f"replaying '{episode}' ({ep.time[-1]:.2f} s, recorded on {rec.backend}) in the {engine} window; close it to stop")
+    progress(
+        f"replaying '{episode}' ({ep.time[-1]:.2f} s, recorded on {rec.backend}) in the {engine} window; close it to stop"
+    )
     offsets = ep.time - ep.time[0]
     try:
         while viewer.is_running():
@@ -385,8 +480,10 @@ def timeline(path: Path, *, episode: str = "final", every_s: float = 0.5) -> str
     if idx[-1] != len(ep) - 1:
         idx.append(len(ep) - 1)
     feet = set(rec.description.feet)
-    lines = [f"{rec.path} episode '{episode}' (recorded on {rec.backend})",
-             f"{'t [s]':>6}  {'base z [m]':>10}  {'CoM z [m]':>9}  {'margin [mm]':>11}  {'state':<12}  links on the floor"]
+    lines = [
+        f"{rec.path} episode '{episode}' (recorded on {rec.backend})",
+        f"{'t [s]':>6}  {'base z [m]':>10}  {'CoM z [m]':>9}  {'margin [mm]':>11}  {'state':<12}  links on the floor",
+    ]
     for i in idx:
         on = ep.in_contact(i)
         if ep.on_ground[i]:
@@ -402,6 +499,8 @@ def timeline(path: Path, *, episode: str = "final", every_s: float = 0.5) -> str
         margin = ep.support_margin[i] * 1000
         margin_text = f"{margin:11.1f}" if np.isfinite(margin) else f"{'-':>11}"
         com_text = f"{ep.com[i, 2]:9.3f}" if np.isfinite(ep.com[i, 2]) else f"{'-':>9}"
-        lines.append(f"{ep.time[i]:6.2f}  {ep.base_position[i, 2]:10.3f}  {com_text}  {margin_text}  {state:<12}  {', '.join(sorted(on)) or '-'}")
+        lines.append(
+            f"{ep.time[i]:6.2f}  {ep.base_position[i, 2]:10.3f}  {com_text}  {margin_text}  {state:<12}  {', '.join(sorted(on)) or '-'}"
+        )
     lines.append("state: '!' marks a CoM projection outside the support polygon")
     return "\n".join(lines)

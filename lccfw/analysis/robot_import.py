@@ -70,7 +70,9 @@ def parse_packages(items: Sequence[str]) -> dict[str, Path]:
     for item in items:
         name, sep, folder = item.partition("=")
         if not sep or not name or not folder:
-            raise InvalidConfig(f"--package '{item}' must be NAME=DIR (a ROS package name and its folder, e.g. my_robot_description=./src/my_robot_description)")
+            raise InvalidConfig(
+                f"--package '{item}' must be NAME=DIR (a ROS package name and its folder, e.g. my_robot_description=./src/my_robot_description)"
+            )
         path = Path(folder).expanduser()
         if not path.is_dir():
             raise InvalidConfig(f"--package {name}={folder}: {folder} is not a folder")
@@ -93,7 +95,9 @@ def import_robot(
         raise InvalidConfig(f"{source}: no such file (give the robot's .urdf or .xacro)")
     kind = _kind(source)
     if out.exists() and (not out.is_dir() or any(out.iterdir())):
-        raise InvalidConfig(f"--out {out} exists and is not empty: give a new folder (the import never writes into an existing robot)")
+        raise InvalidConfig(
+            f"--out {out} exists and is not empty: give a new folder (the import never writes into an existing robot)"
+        )
     text = _expand_xacro(source, pkgs) if kind == "xacro" else source.read_text(errors="replace")
     try:
         root = ET.fromstring(text)
@@ -144,7 +148,9 @@ def _robot_name(source: Path, root: ET.Element, name: str | None) -> str:
     given = name or root.get("name") or source.name.split(".")[0]
     if not re.fullmatch(r"[A-Za-z0-9][A-Za-z0-9_.-]*", given):
         if name:
-            raise InvalidConfig(f"--name '{name}' must be letters, digits, '_', '-' or '.' (it names the robot and its URDF file)")
+            raise InvalidConfig(
+                f"--name '{name}' must be letters, digits, '_', '-' or '.' (it names the robot and its URDF file)"
+            )
         given = re.sub(r"[^A-Za-z0-9_.-]+", "_", given).strip("_.-") or "robot"
     return given
 
@@ -157,7 +163,11 @@ def _draft(source: Path, root: ET.Element, name: str, folder: Path, packages: Ma
     warnings: list[str] = []
     tree = _Tree(source, root)
     # a massless root on one fixed joint (base_footprint, world) carries nothing: the base is its child
-    while _mass(tree.links[tree.root]) == 0 and len(tree.children[tree.root]) == 1 and tree.children[tree.root][0].get("type") == "fixed":
+    while (
+        _mass(tree.links[tree.root]) == 0
+        and len(tree.children[tree.root]) == 1
+        and tree.children[tree.root][0].get("type") == "fixed"
+    ):
         dummy, joint = tree.root, tree.children[tree.root][0]
         child = joint.find("child").get("link")  # type: ignore[union-attr]
         if tree.links[dummy].find("collision") is not None:
@@ -195,11 +205,19 @@ def _draft(source: Path, root: ET.Element, name: str, folder: Path, packages: Ma
     for element in root.findall("mujoco"):  # MuJoCo reads its own compiler options from a URDF; lccfw sets them
         root.remove(element)
         options = " ".join(f"{c.tag} {k}='{v}'" for c in element for k, v in c.attrib.items())
-        guesses.append(f"the URDF's <mujoco> element ({options or 'empty'}) was left out: lccfw sets MuJoCo's compiler options itself, and its meshdir would misplace meshes/")
+        guesses.append(
+            f"the URDF's <mujoco> element ({options or 'empty'}) was left out: lccfw sets MuJoCo's compiler options itself, and its meshdir would misplace meshes/"
+        )
     meshes = _copy_meshes(source, root, folder, packages)
     urdf = folder / f"{name}.urdf"
     ET.indent(root, space="  ")
-    urdf.write_text('<?xml version="1.0"?>\n<!-- drafted by lccfw robots import from ' + source.name + " -->\n" + ET.tostring(root, encoding="unicode") + "\n")
+    urdf.write_text(
+        '<?xml version="1.0"?>\n<!-- drafted by lccfw robots import from '
+        + source.name
+        + " -->\n"
+        + ET.tostring(root, encoding="unicode")
+        + "\n"
+    )
     frames = tree.world()
     points = {n: _collision_points(source, tree.links[n], folder) for n in tree.links}
     feet = _feet(tree, frames, points, guesses, warnings)
@@ -208,9 +226,13 @@ def _draft(source: Path, root: ET.Element, name: str, folder: Path, packages: Ma
     for f, (c, _) in soles.items():
         z = float((frames[f] @ np.append(c, 1.0))[2]) - lowest
         if z > 0.002:
-            warnings.append(f"the {f} sole is {z * 1000:.1f} mm above the lowest sole at the zero pose: give standing.joints that level the feet")
+            warnings.append(
+                f"the {f} sole is {z * 1000:.1f} mm above the lowest sole at the zero pose: give standing.joints that level the feet"
+            )
     height = -lowest
-    guesses.append(f"standing.base_position = [0, 0, {height:.4f}]: puts the lowest sole on the floor with every joint at 0")
+    guesses.append(
+        f"standing.base_position = [0, 0, {height:.4f}]: puts the lowest sole on the floor with every joint at 0"
+    )
     limits = _limit_warnings(tree, warnings)
     task = _task(tree, frames, feet, guesses, warnings)
     toml = folder / "robot.toml"
@@ -259,8 +281,12 @@ def _limit_warnings(tree: _Tree, warnings: list[str]) -> dict[str, list[str]]:
     for j in joints:
         name, limit = j.get("name", ""), j.find("limit")
         if limit is None:
-            todo[name] = ["lower", "upper", "effort", "velocity"] if j.get("type") == "revolute" else ["effort", "velocity"]
-            warnings.append(f"joint '{name}' has no <limit>: its motor would have 0 N m; give [limits.{name}] {', '.join(todo[name])}")
+            todo[name] = (
+                ["lower", "upper", "effort", "velocity"] if j.get("type") == "revolute" else ["effort", "velocity"]
+            )
+            warnings.append(
+                f"joint '{name}' has no <limit>: its motor would have 0 N m; give [limits.{name}] {', '.join(todo[name])}"
+            )
             continue
         for key in ("effort", "velocity"):
             try:
@@ -273,7 +299,9 @@ def _limit_warnings(tree: _Tree, warnings: list[str]) -> dict[str, list[str]]:
     for (key, value), names in bad.items():
         unit = "N m" if key == "effort" else "rad/s"
         which = f"every joint ({len(names)})" if len(names) == len(joints) else ", ".join(f"'{n}'" for n in names)
-        warnings.append(f"{which} has {key} limit {value} {unit}, a placeholder or zero: give the actuators' real {key} in [limits]")
+        warnings.append(
+            f"{which} has {key} limit {value} {unit}, a placeholder or zero: give the actuators' real {key} in [limits]"
+        )
     every = [k for k in ("effort", "velocity") if all(k in todo.get(j.get("name", ""), []) for j in joints)]
     if every:
         todo = {n: [k for k in keys if k not in every] for n, keys in todo.items()}
@@ -288,12 +316,16 @@ def _axis_world(frames: dict[str, np.ndarray], joint: ET.Element) -> np.ndarray:
     return a / (np.linalg.norm(a) or 1.0)
 
 
-def _task(tree: _Tree, frames: dict[str, np.ndarray], feet: list[str], guesses: list[str], warnings: list[str]) -> dict | None:
+def _task(
+    tree: _Tree, frames: dict[str, np.ndarray], feet: list[str], guesses: list[str], warnings: list[str]
+) -> dict | None:
     """The one-leg task's joints and set points, found from the axes: lift the left foot (the
     first); the hip and knee are the first two pitch (y-axis) joints on its chain; the back is the
     roll (x-axis) joint above no foot that carries the most mass."""
     if len(feet) != 2:
-        warnings.append("no [task] table drafted (it needs two feet): give task joints, set points and lifted_foot by hand")
+        warnings.append(
+            "no [task] table drafted (it needs two feet): give task joints, set points and lifted_foot by hand"
+        )
         return None
     lifted = feet[0]
     chain = [j for j in tree.chain(lifted) if j.get("type") == "revolute"]
@@ -307,29 +339,47 @@ def _task(tree: _Tree, frames: dict[str, np.ndarray], feet: list[str], guesses: 
             rolls.append((sum(_mass(tree.links[n]) for n in tree.subtree(child)), j))
     rolls.sort(key=lambda r: -r[0])
     if len(pitch) < 2:
-        warnings.append(f"no [task] table drafted: found no two pitch joints on the chain of {lifted}; give task joints, set points and lifted_foot by hand")
+        warnings.append(
+            f"no [task] table drafted: found no two pitch joints on the chain of {lifted}; give task joints, set points and lifted_foot by hand"
+        )
         return None
-    stance_side = -1.0 if frames[lifted][1, 3] > frames[feet[1]][1, 3] else 1.0  # the stance foot's side: -y when lifting the left
+    stance_side = (
+        -1.0 if frames[lifted][1, 3] > frames[feet[1]][1, 3] else 1.0
+    )  # the stance foot's side: -y when lifting the left
     # positive rotation about world axis a moves a point above (0, 0, 1) by a x z = (a_y, -a_x, 0)
     # and a point below by (-a_y, a_x, 0): the back tilts toward the stance side, the thigh swings
     # forward (+x), the shank folds back (-x)
     if rolls and rolls[0][0] >= 0.2 * total:
         back = rolls[0][1]
-        back_sign, back_why = np.sign(-_axis_world(frames, back)[0] * stance_side), "the roll joint carrying the most mass, tilting toward the stance foot"
+        back_sign, back_why = (
+            np.sign(-_axis_world(frames, back)[0] * stance_side),
+            "the roll joint carrying the most mass, tilting toward the stance foot",
+        )
     else:
-        stance_rolls = [j for j in tree.chain(feet[1]) if j.get("type") == "revolute" and abs(_axis_world(frames, j)[0]) > 0.9]
+        stance_rolls = [
+            j for j in tree.chain(feet[1]) if j.get("type") == "revolute" and abs(_axis_world(frames, j)[0]) > 0.9
+        ]
         if not stance_rolls:
-            warnings.append("no [task] table drafted: found no back roll joint and no hip roll joint; give task joints, set points and lifted_foot by hand")
+            warnings.append(
+                "no [task] table drafted: found no back roll joint and no hip roll joint; give task joints, set points and lifted_foot by hand"
+            )
             return None
         back = stance_rolls[0]
         # the stance leg stays put: the body above its hip turns by minus the joint's angle
-        back_sign, back_why = np.sign(_axis_world(frames, back)[0] * stance_side), "the stance hip's roll, tilting the body toward the stance foot"
+        back_sign, back_why = (
+            np.sign(_axis_world(frames, back)[0] * stance_side),
+            "the stance hip's roll, tilting the body toward the stance foot",
+        )
         warnings.append(
             f"the robot has no back roll joint carrying the upper body: the [task] shifts the body with the stance hip roll '{back.get('name')}' instead; "
             "check the task joints and set points"
         )
     hip, knee = pitch[0], pitch[1]
-    signs = {"back": back_sign, "hip": np.sign(-_axis_world(frames, hip)[1]), "knee": np.sign(_axis_world(frames, knee)[1])}
+    signs = {
+        "back": back_sign,
+        "hip": np.sign(-_axis_world(frames, hip)[1]),
+        "knee": np.sign(_axis_world(frames, knee)[1]),
+    }
     joints, setpoints = [], []
     for role, j in (("back", back), ("hip", hip), ("knee", knee)):
         value = float(signs[role] * TASK_SETPOINTS[role])
@@ -337,10 +387,14 @@ def _task(tree: _Tree, frames: dict[str, np.ndarray], feet: list[str], guesses: 
         if limit is not None and j.get("type") == "revolute":
             lo, hi = _floats(f"{limit.get('lower', '0')} {limit.get('upper', '0')}", 2, "0 0")
             if not (np.isfinite(lo) and np.isfinite(hi)):
-                raise InvalidConfig(f"{tree.source}: joint '{j.get('name')}' has <limit lower='{limit.get('lower')}' upper='{limit.get('upper')}'>, not numbers")
+                raise InvalidConfig(
+                    f"{tree.source}: joint '{j.get('name')}' has <limit lower='{limit.get('lower')}' upper='{limit.get('upper')}'>, not numbers"
+                )
             if not lo <= value <= hi:
                 clipped = round(0.9 * (hi if value > 0 else lo), 3)
-                warnings.append(f"task set point of '{j.get('name')}' {value:+g} rad is outside its range [{lo:g}, {hi:g}]: drafted {clipped:+g}")
+                warnings.append(
+                    f"task set point of '{j.get('name')}' {value:+g} rad is outside its range [{lo:g}, {hi:g}]: drafted {clipped:+g}"
+                )
                 value = clipped
         joints.append(j.get("name", ""))
         setpoints.append(value)
@@ -356,7 +410,15 @@ def _toml_list(values: Sequence) -> str:
 
 
 def _robot_toml(
-    name: str, urdf: str, base: str, feet: list[str], soles: dict, height: float, limits: dict[str, list[str]], task: dict | None, source: Path
+    name: str,
+    urdf: str,
+    base: str,
+    feet: list[str],
+    soles: dict,
+    height: float,
+    limits: dict[str, list[str]],
+    task: dict | None,
+    source: Path,
 ) -> str:
     lines = [
         f"# Drafted by `lccfw robots import` from {source.name}. Check every value, then run",
@@ -383,7 +445,11 @@ def _robot_toml(
     ]
     if limits:
         units = {"effort": "[N m]", "velocity": "[rad/s]", "lower": "[rad]", "upper": "[rad]"}
-        lines += ["", "# Limits missing, zero or placeholders in the URDF: give the actuators' real ones (then remove the #)", "# [limits]"]
+        lines += [
+            "",
+            "# Limits missing, zero or placeholders in the URDF: give the actuators' real ones (then remove the #)",
+            "# [limits]",
+        ]
         lines += [f"# {k} = ...      # {units[k]}, every revolute joint" for k in limits.get("*", [])]
         for joint, keys in limits.items():
             if joint != "*":

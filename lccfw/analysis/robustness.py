@@ -115,11 +115,15 @@ def robustness_run(
     run_dir = Path(run_dir)
     source = load_run(run_dir)
     if source.get("kind") in ("evaluation", "robustness"):
-        raise InvalidConfig(f"'{run_dir}' is an {source.get('kind')} record; give the run it came from ({source.get('source_run')})")
+        raise InvalidConfig(
+            f"'{run_dir}' is an {source.get('kind')} record; give the run it came from ({source.get('source_run')})"
+        )
     require_keys(source, run_dir / RESULT_FILE)
     options.check()
     if name is not None and not _NAME.match(name):
-        raise InvalidConfig(f"--name must be 1 to 100 letters, digits, '.', '_', '+' or '-' (not starting with one of the last four), got '{name}'")
+        raise InvalidConfig(
+            f"--name must be 1 to 100 letters, digits, '.', '_', '+' or '-' (not starting with one of the last four), got '{name}'"
+        )
     if workers is not None and workers < 1:
         raise InvalidConfig(f"--workers must be >= 1, got {workers}")
     registry = get_registry()
@@ -131,11 +135,15 @@ def robustness_run(
         registry.get("backend", b)  # unknown names: the registry's message, with did-you-mean
         config = load_config(run_dir / "config.toml", list(overrides), cli={"backend.name": b})
         if workers is not None:
-            config = config.model_copy(update={"execution": ExecutionConfig(executor="serial" if workers == 1 else "process", workers=workers)})
+            config = config.model_copy(
+                update={"execution": ExecutionConfig(executor="serial" if workers == 1 else "process", workers=workers)}
+            )
         experiment = Experiment(config)
         for perturbation, value in (("mass", options.mass), ("friction", options.friction), ("push", options.push)):
             if value and perturbation not in experiment.backend_cls.perturbations:
-                raise InvalidConfig(unsupported_perturbation(experiment.backend_cls, perturbation, _option_of(perturbation)))
+                raise InvalidConfig(
+                    unsupported_perturbation(experiment.backend_cls, perturbation, _option_of(perturbation))
+                )
         check_task_joints(source, experiment)
         options.check(n_steps=experiment.task.n_steps)
         chosen.append(_Backend(b, config, experiment))
@@ -158,7 +166,9 @@ def robustness_run(
             with contextlib.suppress(OSError):
                 root.rmdir()  # only when empty: another evaluation may be writing beside this one
         if isinstance(exc, OSError) and not isinstance(exc, LccfwError):
-            raise RunDirectoryError(f"cannot write the robustness results into '{out}': {exc.strerror or exc}") from None
+            raise RunDirectoryError(
+                f"cannot write the robustness results into '{out}': {exc.strerror or exc}"
+            ) from None
         raise
 
 
@@ -183,8 +193,15 @@ def _new_directory(root: Path, name: str | None, base: str) -> Path:
 
 
 def _evaluate_into(
-    out: Path, run_dir: Path, source: dict[str, Any], options: RobustnessOptions, chosen: list[_Backend],
-    conditions: list[Condition], pid: np.ndarray, w: np.ndarray, progress: Callable[[str], None],
+    out: Path,
+    run_dir: Path,
+    source: dict[str, Any],
+    options: RobustnessOptions,
+    chosen: list[_Backend],
+    conditions: list[Condition],
+    pid: np.ndarray,
+    w: np.ndarray,
+    progress: Callable[[str], None],
 ) -> RobustnessRecord:
     started = time.perf_counter()
     for b in chosen:
@@ -195,11 +212,15 @@ def _evaluate_into(
         for c in conditions:
             for controller, params, stage in (("learned", w, "final"), ("identity", w0, "baseline")):
                 spec = PerturbedSpec(stage, joints, False, tuple(pid.tolist()), True, condition=c)
-                jobs.append(Job(spec, params, label=f"episode 'sample {c.sample}, {controller} controller, on {b.name}'"))
+                jobs.append(
+                    Job(spec, params, label=f"episode 'sample {c.sample}, {controller} controller, on {b.name}'")
+                )
         ex = b.config.execution
         workers = ex.workers if ex.kind == "ray" else ex.local_workers
         t0 = time.perf_counter()
-        with make_executor(exp, kind=ex.kind, workers=workers, address=ex.ray_address, factory=FACTORY, notify=progress) as pool:
+        with make_executor(
+            exp, kind=ex.kind, workers=workers, address=ex.ray_address, factory=FACTORY, notify=progress
+        ) as pool:
             b.execution = pool.describe()
             progress(f"{b.name}: {len(conditions)} samples x 2 controllers ({b.execution})")
             done: dict[int, EpisodeResult] = {}
@@ -216,15 +237,27 @@ def _evaluate_into(
     atomic_write_text(out / "samples.csv", _csv(chosen, conditions))
     _plot(doc, chosen, out / "robustness.png")
     wall = time.perf_counter() - started
-    atomic_write_json(out / "timing.json", {
-        "wall_time_s": wall,
-        "backends": {b.name: {"wall_time_s": b.wall_time_s, "execution": b.execution} for b in chosen},
-    })
+    atomic_write_json(
+        out / "timing.json",
+        {
+            "wall_time_s": wall,
+            "backends": {b.name: {"wall_time_s": b.wall_time_s, "execution": b.execution} for b in chosen},
+        },
+    )
     return RobustnessRecord(out, doc, wall)
 
 
 #: what robustness.json keeps of each episode: these keys of result.json's episode summary
-_EPISODE_KEYS = ("goal_reached", "fell", "cost", "time_on_ground_s", "one_leg_time_s", "ended_at_fall_s", "final_support_margin_m", "diverged")
+_EPISODE_KEYS = (
+    "goal_reached",
+    "fell",
+    "cost",
+    "time_on_ground_s",
+    "one_leg_time_s",
+    "ended_at_fall_s",
+    "final_support_margin_m",
+    "diverged",
+)
 
 
 def _episode(r: EpisodeResult) -> dict[str, Any]:
@@ -249,7 +282,13 @@ def _summary(results: list[EpisodeResult]) -> dict[str, Any]:
     }
 
 
-def _document(run_dir: Path, source: dict[str, Any], options: RobustnessOptions, chosen: list[_Backend], conditions: list[Condition]) -> dict[str, Any]:
+def _document(
+    run_dir: Path,
+    source: dict[str, Any],
+    options: RobustnessOptions,
+    chosen: list[_Backend],
+    conditions: list[Condition],
+) -> dict[str, Any]:
     desc = chosen[0].experiment.description
     per_backend = {}
     for b in chosen:
@@ -279,8 +318,16 @@ def _document(run_dir: Path, source: dict[str, Any], options: RobustnessOptions,
         "run_seed": source["seed"],
         "task_joints": source["task_joints"],
         "options": asdict(options),
-        "push": {"link": PUSH_LINK, "duration_s": PUSH_DURATION_S, "start": "uniform in [0, duration - duration_s]", "direction": "uniform horizontal"},
-        "controllers": {"learned": "the run's learned PIDs with its learned coordination", "identity": "the run's learned PIDs with W = I"},
+        "push": {
+            "link": PUSH_LINK,
+            "duration_s": PUSH_DURATION_S,
+            "start": "uniform in [0, duration - duration_s]",
+            "direction": "uniform horizontal",
+        },
+        "controllers": {
+            "learned": "the run's learned PIDs with its learned coordination",
+            "identity": "the run's learned PIDs with W = I",
+        },
         "rates": "over all samples; sample 0 is the nominal condition",
         "fall_model": _FALL_MODEL,
         "backends": per_backend,
@@ -292,25 +339,56 @@ def _csv(chosen: list[_Backend], conditions: list[Condition]) -> str:
     links, joints = list(desc.links), list(desc.joint_names)
     buf = io.StringIO()
     writer = csv.writer(buf, lineterminator="\n")
-    writer.writerow([
-        "backend", "controller", "sample", "goal_reached", "fell", "diverged", "cost", "time_on_ground_s", "one_leg_time_s",
-        "final_support_margin_m", "friction_scale", "delay_steps", "sensor_noise_rad", "push_start_s", "push_fx_n", "push_fy_n",
-        *[f"mass_scale_{link}" for link in links], *[f"joint_noise_{j}_rad" for j in joints],
-    ])
+    writer.writerow(
+        [
+            "backend",
+            "controller",
+            "sample",
+            "goal_reached",
+            "fell",
+            "diverged",
+            "cost",
+            "time_on_ground_s",
+            "one_leg_time_s",
+            "final_support_margin_m",
+            "friction_scale",
+            "delay_steps",
+            "sensor_noise_rad",
+            "push_start_s",
+            "push_fx_n",
+            "push_fy_n",
+            *[f"mass_scale_{link}" for link in links],
+            *[f"joint_noise_{j}_rad" for j in joints],
+        ]
+    )
     for b in chosen:
         for name in CONTROLLERS:
             for c, r in zip(conditions, b.results[name]):
                 mass = dict(c.mass_scale)
                 noise = dict(zip(joints, c.joint_noise))
                 push = c.push
-                writer.writerow([
-                    b.name, name, c.sample, int(r.goal_reached), int(r.fell), int(r.diverged is not None), repr(float(r.cost)),
-                    repr(float(r.time_on_ground_s)), repr(float(r.one_leg_time_s)), repr(float(r.final_support_margin_m)),
-                    repr(c.friction_scale), c.delay_steps,
-                    repr(c.sensor_noise_rad), "" if push is None else repr(push.start_s), "" if push is None else repr(push.force[0]),
-                    "" if push is None else repr(push.force[1]),
-                    *[repr(mass.get(link, 1.0)) for link in links], *[repr(noise.get(j, 0.0)) for j in joints],
-                ])
+                writer.writerow(
+                    [
+                        b.name,
+                        name,
+                        c.sample,
+                        int(r.goal_reached),
+                        int(r.fell),
+                        int(r.diverged is not None),
+                        repr(float(r.cost)),
+                        repr(float(r.time_on_ground_s)),
+                        repr(float(r.one_leg_time_s)),
+                        repr(float(r.final_support_margin_m)),
+                        repr(c.friction_scale),
+                        c.delay_steps,
+                        repr(c.sensor_noise_rad),
+                        "" if push is None else repr(push.start_s),
+                        "" if push is None else repr(push.force[0]),
+                        "" if push is None else repr(push.force[1]),
+                        *[repr(mass.get(link, 1.0)) for link in links],
+                        *[repr(noise.get(j, 0.0)) for j in joints],
+                    ]
+                )
     return buf.getvalue()
 
 
@@ -327,15 +405,32 @@ def _plot(doc: dict[str, Any], chosen: list[_Backend], path: Path) -> None:
     width = 0.2
     xs = np.arange(len(chosen))
     for k, (name, metric, hatch) in enumerate(
-        [("learned", "goal_rate", ""), ("identity", "goal_rate", ""), ("learned", "fall_rate", "//"), ("identity", "fall_rate", "//")]
+        [
+            ("learned", "goal_rate", ""),
+            ("identity", "goal_rate", ""),
+            ("learned", "fall_rate", "//"),
+            ("identity", "fall_rate", "//"),
+        ]
     ):
         values = [doc["backends"][b.name][name][metric] for b in chosen]
-        ax.bar(xs + (k - 1.5) * width, values, width, color=colors[name], hatch=hatch, edgecolor="k", lw=0.5,
-               label=f"{labels[name]}: {'goal' if metric == 'goal_rate' else 'fall'} rate")
+        ax.bar(
+            xs + (k - 1.5) * width,
+            values,
+            width,
+            color=colors[name],
+            hatch=hatch,
+            edgecolor="k",
+            lw=0.5,
+            label=f"{labels[name]}: {'goal' if metric == 'goal_rate' else 'fall'} rate",
+        )
     ax.set_xticks(xs, [b.name for b in chosen])
     ax.set_ylim(0, 1.05)
     ax.set_ylabel("fraction of samples")
-    ax.set_title(fontsize=8, label=f"{len(doc['backends'][chosen[0].name]['results'])} samples: " + (", ".join(f"{k} {v:g}" for k, v in _used(doc).items()) or "nominal"))
+    ax.set_title(
+        fontsize=8,
+        label=f"{len(doc['backends'][chosen[0].name]['results'])} samples: "
+        + (", ".join(f"{k} {v:g}" for k, v in _used(doc).items()) or "nominal"),
+    )
     ax.legend(fontsize=7, loc="upper right")
     ax.grid(alpha=0.3, axis="y")
     ax = axes[1]
@@ -345,9 +440,31 @@ def _plot(doc: dict[str, Any], chosen: list[_Backend], path: Path) -> None:
             cost = np.array([r[name]["cost"] for r in rows])
             goal = np.array([r[name]["goal_reached"] for r in rows])
             x = np.full(len(cost), i + (j - 0.5) * 0.35) + np.linspace(-0.08, 0.08, len(cost))
-            ax.scatter(x[goal], cost[goal], marker="o", color=colors[name], s=14, label=f"{labels[name]}, goal" if i == 0 else None)
-            ax.scatter(x[~goal], cost[~goal], marker="x", color=colors[name], s=14, label=f"{labels[name]}, no goal" if i == 0 else None)
-            ax.scatter([x[0]], [cost[0]], marker="s", facecolor="none", edgecolor="k", s=40, label="nominal (sample 0)" if i == 0 and j == 0 else None)
+            ax.scatter(
+                x[goal],
+                cost[goal],
+                marker="o",
+                color=colors[name],
+                s=14,
+                label=f"{labels[name]}, goal" if i == 0 else None,
+            )
+            ax.scatter(
+                x[~goal],
+                cost[~goal],
+                marker="x",
+                color=colors[name],
+                s=14,
+                label=f"{labels[name]}, no goal" if i == 0 else None,
+            )
+            ax.scatter(
+                [x[0]],
+                [cost[0]],
+                marker="s",
+                facecolor="none",
+                edgecolor="k",
+                s=40,
+                label="nominal (sample 0)" if i == 0 and j == 0 else None,
+            )
     ax.set_xticks(xs, [b.name for b in chosen])
     ax.set_yscale("log")
     ax.set_ylabel("episode cost J")

@@ -23,11 +23,33 @@ from lccfw.core.records import EpisodeResult, Evaluation, Hold, Trajectory
 from lccfw.learning.experiment import Experiment
 from lccfw.learning.runner import ProtocolResult
 
-__all__ = ["trajectory_arrays", "prepare_run_dir", "write_config", "write_results", "episode_summary", "library_versions", "plugins_record", "history_csv", "RESULT_FILE"]
+__all__ = [
+    "trajectory_arrays",
+    "prepare_run_dir",
+    "write_config",
+    "write_results",
+    "episode_summary",
+    "library_versions",
+    "plugins_record",
+    "history_csv",
+    "RESULT_FILE",
+]
 
 RESULT_FILE = "result.json"
 HISTORY_COLUMNS = [
-    "evaluation", "stage", "joint", "iteration", "role", "cost", "fell", "time_on_ground_s", "one_leg", "goal", "one_leg_time_s", "params", "diverged",
+    "evaluation",
+    "stage",
+    "joint",
+    "iteration",
+    "role",
+    "cost",
+    "fell",
+    "time_on_ground_s",
+    "one_leg",
+    "goal",
+    "one_leg_time_s",
+    "params",
+    "diverged",
     "condition",
 ]
 
@@ -176,7 +198,11 @@ def write_results(out: Path, experiment: Experiment, result: ProtocolResult) -> 
             "cost": result.stage2.cost,
             "iterations": result.stage2.iterations,
             "stop_reason": result.stage2.stop_reason,
-            **({"condition_costs": {o.condition: o.cost for o in result.stage2.conditions}} if result.stage2.conditions else {}),
+            **(
+                {"condition_costs": {o.condition: o.cost for o in result.stage2.conditions}}
+                if result.stage2.conditions
+                else {}
+            ),
         },
         "goal_reached": result.success,
         "goal_tolerance_rad": experiment.task.goal_tolerance_rad,
@@ -209,13 +235,15 @@ def conditions_table(result: ProtocolResult, joints: tuple[str, ...]) -> list[di
         return None
     out = []
     for c in result.conditions:
-        out.append({
-            **c.setting.document(),
-            "goal_reached": bool(c.final.goal_reached),
-            "drawn": c.drawn_document,
-            "baseline": episode_summary(c.baseline, joints),
-            "final": episode_summary(c.final, joints),
-        })
+        out.append(
+            {
+                **c.setting.document(),
+                "goal_reached": bool(c.final.goal_reached),
+                "drawn": c.drawn_document,
+                "baseline": episode_summary(c.baseline, joints),
+                "final": episode_summary(c.final, joints),
+            }
+        )
     return out
 
 
@@ -230,14 +258,34 @@ def history_csv(history: list[Evaluation]) -> str:
         params = " ".join(repr(v) for v in e.params)
         head = [e.evaluation, e.stage, e.joint, e.iteration, e.role]
         for o in e.conditions:
-            writer.writerow([
-                *head, repr(o.cost), int(o.fell), repr(o.time_on_ground_s), int(o.one_leg), int(o.goal), repr(o.one_leg_time_s), params,
-                int(o.diverged), o.condition,
-            ])
-        writer.writerow([
-            *head, repr(e.cost), int(e.fell), repr(e.time_on_ground_s), int(e.one_leg), int(e.goal), repr(e.one_leg_time_s), params,
-            int(e.diverged), AGGREGATE_ROW if e.conditions else NOMINAL_CONDITION,
-        ])
+            writer.writerow(
+                [
+                    *head,
+                    repr(o.cost),
+                    int(o.fell),
+                    repr(o.time_on_ground_s),
+                    int(o.one_leg),
+                    int(o.goal),
+                    repr(o.one_leg_time_s),
+                    params,
+                    int(o.diverged),
+                    o.condition,
+                ]
+            )
+        writer.writerow(
+            [
+                *head,
+                repr(e.cost),
+                int(e.fell),
+                repr(e.time_on_ground_s),
+                int(e.one_leg),
+                int(e.goal),
+                repr(e.one_leg_time_s),
+                params,
+                int(e.diverged),
+                AGGREGATE_ROW if e.conditions else NOMINAL_CONDITION,
+            ]
+        )
     return buf.getvalue()
 
 

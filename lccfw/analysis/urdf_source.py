@@ -90,7 +90,11 @@ def _transform(origin: ET.Element | None) -> np.ndarray:
     r, p, y = _floats(origin.get("rpy") if origin is not None else None, 3, "0 0 0")
     cr, sr, cp, sp, cy, sy = np.cos(r), np.sin(r), np.cos(p), np.sin(p), np.cos(y), np.sin(y)
     t = np.eye(4)
-    t[:3, :3] = [[cy * cp, cy * sp * sr - sy * cr, cy * sp * cr + sy * sr], [sy * cp, sy * sp * sr + cy * cr, sy * sp * cr - cy * sr], [-sp, cp * sr, cp * cr]]
+    t[:3, :3] = [
+        [cy * cp, cy * sp * sr - sy * cr, cy * sp * cr + sy * sr],
+        [sy * cp, sy * sp * sr + cy * cr, sy * sp * cr - cy * sr],
+        [-sp, cp * sr, cp * cr],
+    ]
     t[:3, 3] = xyz
     return t
 
@@ -115,12 +119,16 @@ class _Tree:
                     raise InvalidConfig(f"{source}: joint '{name}' has {given}")
                 ends[end] = link
             if ends["child"] in self.parent_joint:
-                raise InvalidConfig(f"{source}: link '{ends['child']}' is the child of two joints ('{self.parent_joint[ends['child']].get('name')}' and '{name}')")
+                raise InvalidConfig(
+                    f"{source}: link '{ends['child']}' is the child of two joints ('{self.parent_joint[ends['child']].get('name')}' and '{name}')"
+                )
             self.parent_joint[ends["child"]] = j
             self.children[ends["parent"]].append(j)
         roots = [n for n in self.links if n not in self.parent_joint]
         if len(roots) != 1:
-            raise InvalidConfig(f"{source}: a URDF is one tree of links, but it has {len(roots)} root links ({', '.join(roots) or 'a cycle'})")
+            raise InvalidConfig(
+                f"{source}: a URDF is one tree of links, but it has {len(roots)} root links ({', '.join(roots) or 'a cycle'})"
+            )
         self.root = roots[0]
 
     def parent(self, link: str) -> str | None:
@@ -153,7 +161,9 @@ class _Tree:
                 if not np.all(np.isfinite(frames[child])):
                     origin = j.find("origin")
                     given = " ".join(f"{k}='{v}'" for k, v in (origin.attrib.items() if origin is not None else ()))
-                    raise InvalidConfig(f"{self.source}: joint '{j.get('name')}' has <origin {given}>, not three numbers each")
+                    raise InvalidConfig(
+                        f"{self.source}: joint '{j.get('name')}' has <origin {given}>, not three numbers each"
+                    )
                 todo.append(child)
         return frames
 
@@ -176,14 +186,16 @@ def _mass(link: ET.Element) -> float:
 
 def _resolve(source: Path, filename: str, packages: Mapping[str, Path]) -> Path:
     if filename.startswith("package://"):
-        package, _, rest = filename[len("package://"):].partition("/")
+        package, _, rest = filename[len("package://") :].partition("/")
         if package not in packages:
             raise InvalidConfig(_unknown_package(source, package, f"in the mesh '{filename}'"))
         return packages[package] / rest
     if filename.startswith("file://"):
-        return Path(filename[len("file://"):])
+        return Path(filename[len("file://") :])
     if "://" in filename:
-        raise InvalidConfig(f"{source}: mesh '{filename}' has a scheme lccfw cannot resolve (package://, file:// or a path)")
+        raise InvalidConfig(
+            f"{source}: mesh '{filename}' has a scheme lccfw cannot resolve (package://, file:// or a path)"
+        )
     path = Path(filename)
     return path if path.is_absolute() else source.resolve().parent / path
 
@@ -212,7 +224,11 @@ def _copy_meshes(source: Path, root: ET.Element, folder: Path, packages: Mapping
                 lines.append(f"{filename} -> {relative} (copied)")
             else:
                 scale = _convert_mesh(source, filename, path, target)
-                lines.append(f"{filename} -> {relative} (converted from {suffix[1:].upper()}" + (f", unit {scale:g} m" if scale != 1 else "") + ")")
+                lines.append(
+                    f"{filename} -> {relative} (converted from {suffix[1:].upper()}"
+                    + (f", unit {scale:g} m" if scale != 1 else "")
+                    + ")"
+                )
             done[path] = relative
         mesh.set("filename", done[path])
     return lines
@@ -227,24 +243,34 @@ def _convert_mesh(source: Path, filename: str, path: Path, target: Path) -> floa
     try:
         import trimesh
     except ImportError:
-        raise InvalidConfig(f"{source}: mesh '{filename}' is {path.suffix[1:].upper()}, which MuJoCo cannot read; converting it needs 'trimesh' (pip install trimesh pycollada)") from None
+        raise InvalidConfig(
+            f"{source}: mesh '{filename}' is {path.suffix[1:].upper()}, which MuJoCo cannot read; converting it needs 'trimesh' (pip install trimesh pycollada)"
+        ) from None
     scale = 1.0
     if path.suffix.lower() == ".dae":
         try:
-            unit = next((e for e in ET.parse(path).getroot().iter() if e.tag.endswith("}unit") or e.tag == "unit"), None)
+            unit = next(
+                (e for e in ET.parse(path).getroot().iter() if e.tag.endswith("}unit") or e.tag == "unit"), None
+            )
         except ET.ParseError as exc:
-            raise InvalidConfig(f"{path} (mesh '{filename}' of {source.name}) is not well-formed COLLADA XML: {exc}") from None
+            raise InvalidConfig(
+                f"{path} (mesh '{filename}' of {source.name}) is not well-formed COLLADA XML: {exc}"
+            ) from None
         if unit is not None and unit.get("meter"):
             scale = float(_floats(unit.get("meter"), 1, "nan")[0])
             if not scale > 0:
-                raise InvalidConfig(f"{path} (mesh '{filename}' of {source.name}) has <unit meter='{unit.get('meter')}'>, not a number > 0")
+                raise InvalidConfig(
+                    f"{path} (mesh '{filename}' of {source.name}) has <unit meter='{unit.get('meter')}'>, not a number > 0"
+                )
     log = logging.getLogger("trimesh")
     level = log.level
     log.setLevel(logging.ERROR)  # its warnings (e.g. a vertex-normal fallback without scipy) are not the user's concern
     try:
         mesh = trimesh.load(str(path), force="mesh")
     except Exception as exc:  # trimesh raises many kinds (ValueError, KeyError, its loaders' own)
-        raise InvalidConfig(f"{path} (mesh '{filename}' of {source.name}) cannot be read as a mesh: {type(exc).__name__}: {exc}") from None
+        raise InvalidConfig(
+            f"{path} (mesh '{filename}' of {source.name}) cannot be read as a mesh: {type(exc).__name__}: {exc}"
+        ) from None
     finally:
         log.setLevel(level)
     if not hasattr(mesh, "vertices") or len(mesh.vertices) == 0:
@@ -283,7 +309,9 @@ def _collision_points(source: Path, link: ET.Element, folder: Path) -> np.ndarra
             try:
                 local = np.asarray(trimesh.load(str(path), force="mesh").vertices, dtype=float).reshape(-1, 3)
             except Exception as exc:  # trimesh raises many kinds for a file it cannot parse
-                raise InvalidConfig(f"{source}: the mesh of link '{name}' ({path.name}) cannot be read: {type(exc).__name__}: {exc}") from None
+                raise InvalidConfig(
+                    f"{source}: the mesh of link '{name}' ({path.name}) cannot be read: {type(exc).__name__}: {exc}"
+                ) from None
             if not len(local):
                 raise InvalidConfig(f"{source}: the mesh of link '{name}' ({path.name}) has no vertices")
             local = local * _floats(shape.get("scale"), 3, "1 1 1")
@@ -292,17 +320,23 @@ def _collision_points(source: Path, link: ET.Element, folder: Path) -> np.ndarra
         placed = local @ t[:3, :3].T + t[:3, 3]
         if not np.all(np.isfinite(placed)):
             attrs = " ".join(f"{k}='{v}'" for k, v in shape.attrib.items())
-            raise InvalidConfig(f"{source}: link '{name}' has a collision <{shape.tag} {attrs}> or <origin> that is not numbers")
+            raise InvalidConfig(
+                f"{source}: link '{name}' has a collision <{shape.tag} {attrs}> or <origin> that is not numbers"
+            )
         pts.append(placed)
     return np.vstack(pts) if pts else np.zeros((0, 3))
 
 
-def _feet(tree: _Tree, frames: dict[str, np.ndarray], points: dict[str, np.ndarray], guesses: list[str], warnings: list[str]) -> list[str]:
+def _feet(
+    tree: _Tree, frames: dict[str, np.ndarray], points: dict[str, np.ndarray], guesses: list[str], warnings: list[str]
+) -> list[str]:
     """The lowest links at the zero pose, one per leg (the link nearest the root of each chain of
     low links: a toe below its foot belongs to the foot's leg)."""
     low = {n: float((p @ frames[n][:3, :3].T + frames[n][:3, 3])[:, 2].min()) for n, p in points.items() if len(p)}
     if not low:
-        raise InvalidConfig("the URDF has no <collision> geometry: lccfw needs the feet's collision shapes to find the feet and their soles")
+        raise InvalidConfig(
+            "the URDF has no <collision> geometry: lccfw needs the feet's collision shapes to find the feet and their soles"
+        )
     floor = min(low.values())
     candidates = [n for n, z in low.items() if z <= floor + FOOT_TOLERANCE]
     feet = [n for n in candidates if not any(a in candidates for a in tree.ancestors(n))]
@@ -313,9 +347,13 @@ def _feet(tree: _Tree, frames: dict[str, np.ndarray], points: dict[str, np.ndarr
         "at the zero pose, one per leg (floor contact of any other link is a fall)"
     )
     if others:
-        warnings.append(f"links {', '.join(others)} also reach the floor below their foot: a foot link's children touching the floor count as a fall; check feet")
+        warnings.append(
+            f"links {', '.join(others)} also reach the floor below their foot: a foot link's children touching the floor count as a fall; check feet"
+        )
     if len(feet) != 2:
-        warnings.append(f"found {len(feet)} feet ({', '.join(feet)}), a biped has two: check feet and the zero pose (legs straight, soles level?)")
+        warnings.append(
+            f"found {len(feet)} feet ({', '.join(feet)}), a biped has two: check feet and the zero pose (legs straight, soles level?)"
+        )
     return feet
 
 
@@ -323,7 +361,9 @@ def _sole(foot: str, frame: np.ndarray, pts: np.ndarray, warnings: list[str]) ->
     """The sole rectangle of a foot in its link frame: the bounds, seen from above, of its
     collision geometry within :data:`SOLE_DEPTH` of its lowest point."""
     if frame[2, 2] < 0.9999:
-        warnings.append(f"the {foot} frame is tilted at the zero pose (its z axis is {np.round(frame[:3, 2], 3).tolist()}): its sole rectangle, drafted in that frame, cannot be level; give [sole.{foot}] by hand")
+        warnings.append(
+            f"the {foot} frame is tilted at the zero pose (its z axis is {np.round(frame[:3, 2], 3).tolist()}): its sole rectangle, drafted in that frame, cannot be level; give [sole.{foot}] by hand"
+        )
     bottom = pts[pts[:, 2] <= pts[:, 2].min() + SOLE_DEPTH]
     lo, hi = bottom.min(axis=0), bottom.max(axis=0)
     center = np.array([(lo[0] + hi[0]) / 2, (lo[1] + hi[1]) / 2, pts[:, 2].min()])

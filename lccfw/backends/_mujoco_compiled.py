@@ -55,7 +55,18 @@ __all__ = ["AUTO_AFTER_EPISODES", "CompiledLoop", "offered", "unavailable"]
 
 #: ``auto`` (the default), ``1`` or ``0``: see :func:`offered`
 ENV = "LCCFW_COMPILED"
-_MODES = {"": "auto", "auto": "auto", "1": "on", "on": "on", "true": "on", "yes": "on", "0": "off", "off": "off", "false": "off", "no": "off"}
+_MODES = {
+    "": "auto",
+    "auto": "auto",
+    "1": "on",
+    "on": "on",
+    "true": "on",
+    "yes": "on",
+    "0": "off",
+    "off": "off",
+    "false": "off",
+    "no": "off",
+}
 #: with ``LCCFW_COMPILED=auto``: the MuJoCo episodes a process runs in the plain loop before its
 #: episodes run compiled (so that commands of a few episodes never pay numba's 3 to 5 s compilation,
 #: while a learning run's workers switch within their first second or two)
@@ -76,7 +87,9 @@ def offered() -> bool:
     value = os.environ.get(ENV, "")
     mode = _MODES.get(value.strip().lower())
     if mode is None:
-        raise InvalidConfig(f"{ENV}={value!r}: expected 1 (compiled from the first episode), 0 (never) or auto (from the {AUTO_AFTER_EPISODES}th episode)")
+        raise InvalidConfig(
+            f"{ENV}={value!r}: expected 1 (compiled from the first episode), 0 (never) or auto (from the {AUTO_AFTER_EPISODES}th episode)"
+        )
     if mode == "off":
         return False
     if mode == "auto":
@@ -117,7 +130,16 @@ class CompiledLoop:
     backend's ``observe()`` gives them, bit for bit.
     """
 
-    def __init__(self, robot, layers, targets: np.ndarray | None, n_steps: int, command: np.ndarray, configuration=None, rows=None) -> None:
+    def __init__(
+        self,
+        robot,
+        layers,
+        targets: np.ndarray | None,
+        n_steps: int,
+        command: np.ndarray,
+        configuration=None,
+        rows=None,
+    ) -> None:
         w = robot._w
         m, d = w.model, w.data
         self._robot, self._world, self._fixed = robot, w, robot._fixed
@@ -147,21 +169,55 @@ class CompiledLoop:
             self._base_xyzw = m.body_quat[w.base_body][_XYZW]
         f8, i8 = np.float64, np.int64
         arrays = (  # the kernel's arrays in block's order, with their dtypes
-            (d.qpos, f8), (d.qvel, f8), (d.act, f8), (d.ctrl, f8), (w.warnings[_DIVERGENCE_SLICE], np.int32), (w.geom_z, f8),
-            (w.near_z, f8), (np.zeros(n) if given else np.array(targets, dtype=f8), f8),
+            (d.qpos, f8),
+            (d.qvel, f8),
+            (d.act, f8),
+            (d.ctrl, f8),
+            (w.warnings[_DIVERGENCE_SLICE], np.int32),
+            (w.geom_z, f8),
+            (w.near_z, f8),
+            (np.zeros(n) if given else np.array(targets, dtype=f8), f8),
             (np.zeros(3 * n) if given else np.array(layers[0].params, dtype=f8), f8),
-            (np.array(layers[1].params.reshape(n, n) if mix else np.eye(n), dtype=f8), f8), (robot._vel_limit, f8),
-            (robot._vel_qadr.astype(i8), i8), (w.vadr.astype(i8), i8), (robot._vel_act.astype(i8), i8), (robot._vel_actadr.astype(i8), i8),
-            (robot._windup, f8), (divergence_speeds(robot.description), f8), (np.zeros((2, n)), f8), (np.zeros(n), f8), (np.zeros(n), f8),
-            (np.zeros(n), f8), (_QPOS_XYZW.astype(i8), i8), (np.zeros(4), f8), *self._writes(robot, configuration, rows),
-            (self._q, f8), (self._v, f8), (self._touching, np.bool_), (self._norms, f8), (command, f8),
+            (np.array(layers[1].params.reshape(n, n) if mix else np.eye(n), dtype=f8), f8),
+            (robot._vel_limit, f8),
+            (robot._vel_qadr.astype(i8), i8),
+            (w.vadr.astype(i8), i8),
+            (robot._vel_act.astype(i8), i8),
+            (robot._vel_actadr.astype(i8), i8),
+            (robot._windup, f8),
+            (divergence_speeds(robot.description), f8),
+            (np.zeros((2, n)), f8),
+            (np.zeros(n), f8),
+            (np.zeros(n), f8),
+            (np.zeros(n), f8),
+            (_QPOS_XYZW.astype(i8), i8),
+            (np.zeros(4), f8),
+            *self._writes(robot, configuration, rows),
+            (self._q, f8),
+            (self._v, f8),
+            (self._touching, np.bool_),
+            (self._norms, f8),
+            (command, f8),
         )
         ints = (m._address, d._address, w.floor, w.fromto.ctypes.data, mix, not robot._fixed, robot.substeps, given)
         self._given = given
         if not given:  # block's arguments, in its order
             a = [array for array, _ in arrays]
-            self._head = (*ints[:2], *a[:7], ints[2], CONTACT_DISTANCE, ints[3], *a[7:10], mix, *a[10:17], not robot._fixed, robot.substeps,
-                          *a[17:23], given, *a[23:27])
+            self._head = (
+                *ints[:2],
+                *a[:7],
+                ints[2],
+                CONTACT_DISTANCE,
+                ints[3],
+                *a[7:10],
+                mix,
+                *a[10:17],
+                not robot._fixed,
+                robot.substeps,
+                *a[17:23],
+                given,
+                *a[23:27],
+            )
             return
         # the command loop runs one step per call: its arrays by address (_packed)
         if command.shape[0] < n_steps + 1 or rows is not None and rows.shape[0] < n_steps + 1:
@@ -169,11 +225,21 @@ class CompiledLoop:
         self._keep = [array for array, _ in arrays]  # the addresses below are theirs: they must outlive the loop
         self._address = np.array([array.ctypes.data for array, _ in arrays], dtype=np.int64)
         self._size = np.array([array.shape[0] for array, _ in arrays], dtype=np.int64)
-        self._step = np.array([array.shape[1] if array.ndim == 2 else array.strides[0] // array.itemsize for array, _ in arrays], dtype=np.int64)
+        self._step = np.array(
+            [array.shape[1] if array.ndim == 2 else array.strides[0] // array.itemsize for array, _ in arrays],
+            dtype=np.int64,
+        )
         for k, (array, dtype) in enumerate(arrays):
             strided = k in (4, 5)  # the warning counters and the geoms' heights: views with a step
-            if array.dtype != dtype or not (strided or array.flags.c_contiguous) or array.ndim not in (1, 2) or array.strides[-1] % array.itemsize:
-                raise ValueError(f"compiled loop: array {k} is {array.dtype} {array.shape} {array.strides}, not a contiguous {np.dtype(dtype)} array")
+            if (
+                array.dtype != dtype
+                or not (strided or array.flags.c_contiguous)
+                or array.ndim not in (1, 2)
+                or array.strides[-1] % array.itemsize
+            ):
+                raise ValueError(
+                    f"compiled loop: array {k} is {array.dtype} {array.shape} {array.strides}, not a contiguous {np.dtype(dtype)} array"
+                )
         self._ints = np.array(ints, dtype=np.int64)
         self._distance = CONTACT_DISTANCE
 
@@ -192,7 +258,9 @@ class CompiledLoop:
             out_at = np.concatenate([w.qadr, nq + w.vadr, [0, 1, 2], _QPOS_XYZW]).astype(np.int64)
             out = rows
             if rows.ndim != 2 or rows.shape[1] < out_at.size:
-                raise ValueError(f"compiled loop: rows of shape {rows.shape} cannot take the {out_at.size} columns of an observation")
+                raise ValueError(
+                    f"compiled loop: rows of shape {rows.shape} cannot take the {out_at.size} columns of an observation"
+                )
         return (cfg, np.float64), (cfg_at, np.int64), (out, np.float64), (out_at, np.int64)
 
     def contacts(self, t: int) -> frozenset[str]:
@@ -206,14 +274,18 @@ class CompiledLoop:
         """Simulate control steps ``t0 .. t1-1`` (sample ``t0`` simulated already). Returns -1, or
         the step where the plain loop would raise an error (the block stops there)."""
         if not 0 <= t0 <= t1 <= self._n_steps:  # the kernel writes rows t0 + 1 .. t1 without bounds checks
-            raise ValueError(f"compiled loop: steps {t0} .. {t1 - 1} are outside the episode's 0 .. {self._n_steps - 1}")
+            raise ValueError(
+                f"compiled loop: steps {t0} .. {t1 - 1} are outside the episode's 0 .. {self._n_steps - 1}"
+            )
         try:
             if self._given:
                 status = int(_packed(self._address, self._size, self._step, self._ints, self._distance, t0, t1))
             else:
                 status = int(_kernel(*self._head, t0, t1, self._q, self._v, self._touching, self._norms, self._command))
         except Exception as exc:  # numba failed to compile it (it raises nothing once compiled)
-            _give_up(f"numba could not compile it ({type(exc).__name__}: {str(exc).splitlines()[0] if str(exc) else ''})")
+            _give_up(
+                f"numba could not compile it ({type(exc).__name__}: {str(exc).splitlines()[0] if str(exc) else ''})"
+            )
             return t0  # nothing simulated: the episode runs in the plain loop
         self._robot._time = self._times[t1 if status < 0 else status + 1]
         return status
@@ -224,8 +296,12 @@ class CompiledLoop:
         contacts = self.contacts(t)
         w, qpos = self._world, self._q[t]
         if self._fixed:
-            return Observation(self._times[t], qpos[w.q_at], self._v[t][w.dq_at], self._base.copy(), self._base_xyzw.copy(), contacts), None
-        return Observation(self._times[t], qpos[w.q_at], self._v[t][w.dq_at], qpos[0:3], qpos[self._xyzw], contacts), self._norms[t]
+            return Observation(
+                self._times[t], qpos[w.q_at], self._v[t][w.dq_at], self._base.copy(), self._base_xyzw.copy(), contacts
+            ), None
+        return Observation(
+            self._times[t], qpos[w.q_at], self._v[t][w.dq_at], qpos[0:3], qpos[self._xyzw], contacts
+        ), self._norms[t]
 
     def samples(self, a: int, b: int):
         """Samples ``a .. b-1`` as the backend's ``observe()`` reports them."""
@@ -236,7 +312,15 @@ class CompiledLoop:
             pos, xyzw = np.tile(self._base, (b - a, 1)), np.tile(self._base_xyzw, (b - a, 1))
         else:
             pos, xyzw = qpos[:, 0:3], qpos[:, self._xyzw]
-        return Samples(self._times[a:b], qpos[:, w.q_at], self._v[a:b][:, w.dq_at], pos, xyzw, self._contacts[a:b], None if self._fixed else self._norms[a:b])
+        return Samples(
+            self._times[a:b],
+            qpos[:, w.q_at],
+            self._v[a:b][:, w.dq_at],
+            pos,
+            xyzw,
+            self._contacts[a:b],
+            None if self._fixed else self._norms[a:b],
+        )
 
     def _links_of(self, touching: np.ndarray) -> frozenset[str]:
         """The links of the geoms flagged in a sample's row of floor contacts (one set per pattern)."""

@@ -39,7 +39,9 @@ def _numpy_openblas() -> ctypes.CDLL:
     ``a.dot(a)`` call, so the compiled loop calls it too to keep numpy's bits."""
     lib = numpy_openblas()
     if lib is None:
-        raise _Unavailable("numpy has no bundled scipy-openblas library here (the compiled loop must call numpy's own BLAS to stay bit for bit)")
+        raise _Unavailable(
+            "numpy has no bundled scipy-openblas library here (the compiled loop must call numpy's own BLAS to stay bit for bit)"
+        )
     return lib
 
 
@@ -47,7 +49,20 @@ def _numpy_dgemv():
     """numpy's ``cblas_dgemv``."""
     f = _numpy_openblas().scipy_cblas_dgemv64_
     i64 = ctypes.c_int64
-    f.argtypes = [ctypes.c_int, ctypes.c_int, i64, i64, ctypes.c_double, ctypes.c_size_t, i64, ctypes.c_size_t, i64, ctypes.c_double, ctypes.c_size_t, i64]
+    f.argtypes = [
+        ctypes.c_int,
+        ctypes.c_int,
+        i64,
+        i64,
+        ctypes.c_double,
+        ctypes.c_size_t,
+        i64,
+        ctypes.c_size_t,
+        i64,
+        ctypes.c_double,
+        ctypes.c_size_t,
+        i64,
+    ]
     f.restype = None
     return f
 
@@ -80,6 +95,7 @@ def _build():
     @numba.extending.intrinsic
     def pointer(typingctx, address):
         """An int64 address as a void pointer (for numba.carray)."""
+
         def codegen(context, builder, signature, args):
             return builder.inttoptr(args[0], cgutils.voidptr_t)
 
@@ -99,9 +115,51 @@ def _build():
         return numba.carray(pointer(address), (rows, columns), np.float64)
 
     @numba.njit(cache=False)
-    def block(m, d, qpos, qvel, act, ctrl, warnings, geom_z, near_z, floor, distmax, fromto, targets, gains, w, mix, limits,
-              task_q, joint_v, act_at, actadr, lead, max_speed, free, nstep, pid, u, v, c, xyzw_at, quat, given, cfg, cfg_at, rows, rows_at,
-              t0, t1, out_q, out_v, touching, norms, command):
+    def block(
+        m,
+        d,
+        qpos,
+        qvel,
+        act,
+        ctrl,
+        warnings,
+        geom_z,
+        near_z,
+        floor,
+        distmax,
+        fromto,
+        targets,
+        gains,
+        w,
+        mix,
+        limits,
+        task_q,
+        joint_v,
+        act_at,
+        actadr,
+        lead,
+        max_speed,
+        free,
+        nstep,
+        pid,
+        u,
+        v,
+        c,
+        xyzw_at,
+        quat,
+        given,
+        cfg,
+        cfg_at,
+        rows,
+        rows_at,
+        t0,
+        t1,
+        out_q,
+        out_v,
+        touching,
+        norms,
+        command,
+    ):
         """Control steps t0 .. t1-1: the commands of samples t0 .. t1-1 (computed by the PID
         layer and W, or with ``given`` read from ``command``) and the samples t0+1 .. t1 (with the
         norm of the base's quaternion as the fall check's configuration() computes it: numpy's dot
@@ -160,7 +218,9 @@ def _build():
             out_q[t + 1] = qpos
             out_v[t + 1] = qvel
             for g in range(geom_z.size):  # the backend's _contacts(): geoms near the floor, then their distance
-                touching[t + 1, g] = geom_z[g] < near_z[g] and mj_geom_distance(m, d, g, floor, distmax, fromto) < distmax  # near_z[floor] = -inf
+                touching[t + 1, g] = (
+                    geom_z[g] < near_z[g] and mj_geom_distance(m, d, g, floor, distmax, fromto) < distmax
+                )  # near_z[floor] = -inf
             for i in range(joint_v.size):  # check_state: every joint's speed, the floating base's box
                 if not abs(qvel[joint_v[i]]) <= max_speed[i]:
                     return t
@@ -193,19 +253,96 @@ def _build():
         Gymnasium env; an episode's blocks call ``block`` itself, whose compilation is a second
         shorter)."""
         a, n, k = address, size, step
-        m, d, floor, fromto, mix, free, nstep, given = ints[0], ints[1], ints[2], ints[3], ints[4] != 0, ints[5] != 0, ints[6], ints[7] != 0
+        m, d, floor, fromto, mix, free, nstep, given = (
+            ints[0],
+            ints[1],
+            ints[2],
+            ints[3],
+            ints[4] != 0,
+            ints[5] != 0,
+            ints[6],
+            ints[7] != 0,
+        )
         qpos, qvel, act, ctrl = floats(a[0], n[0]), floats(a[1], n[1]), floats(a[2], n[2]), floats(a[3], n[3])
-        warnings = numba.carray(pointer(a[4]), (n[4] - 1) * k[4] + 1 if n[4] else 0, np.int32)[::k[4]]
-        geom_z = numba.carray(pointer(a[5]), (n[5] - 1) * k[5] + 1 if n[5] else 0, np.float64)[::k[5]]
+        warnings = numba.carray(pointer(a[4]), (n[4] - 1) * k[4] + 1 if n[4] else 0, np.int32)[:: k[4]]
+        geom_z = numba.carray(pointer(a[5]), (n[5] - 1) * k[5] + 1 if n[5] else 0, np.float64)[:: k[5]]
         near_z, targets, gains, w = floats(a[6], n[6]), floats(a[7], n[7]), floats(a[8], n[8]), table(a[9], n[9], k[9])
-        limits, task_q, joint_v, act_at = floats(a[10], n[10]), indices(a[11], n[11]), indices(a[12], n[12]), indices(a[13], n[13])
-        actadr, lead, max_speed, pid = indices(a[14], n[14]), floats(a[15], n[15]), floats(a[16], n[16]), table(a[17], n[17], k[17])
-        u, v, c, xyzw_at, quat = floats(a[18], n[18]), floats(a[19], n[19]), floats(a[20], n[20]), indices(a[21], n[21]), floats(a[22], n[22])
-        cfg, cfg_at, rows, rows_at = floats(a[23], n[23]), indices(a[24], n[24]), table(a[25], n[25], k[25]), indices(a[26], n[26])
-        out_q, out_v, norms, command = table(a[27], n[27], k[27]), table(a[28], n[28], k[28]), floats(a[30], n[30]), table(a[31], n[31], k[31])
+        limits, task_q, joint_v, act_at = (
+            floats(a[10], n[10]),
+            indices(a[11], n[11]),
+            indices(a[12], n[12]),
+            indices(a[13], n[13]),
+        )
+        actadr, lead, max_speed, pid = (
+            indices(a[14], n[14]),
+            floats(a[15], n[15]),
+            floats(a[16], n[16]),
+            table(a[17], n[17], k[17]),
+        )
+        u, v, c, xyzw_at, quat = (
+            floats(a[18], n[18]),
+            floats(a[19], n[19]),
+            floats(a[20], n[20]),
+            indices(a[21], n[21]),
+            floats(a[22], n[22]),
+        )
+        cfg, cfg_at, rows, rows_at = (
+            floats(a[23], n[23]),
+            indices(a[24], n[24]),
+            table(a[25], n[25], k[25]),
+            indices(a[26], n[26]),
+        )
+        out_q, out_v, norms, command = (
+            table(a[27], n[27], k[27]),
+            table(a[28], n[28], k[28]),
+            floats(a[30], n[30]),
+            table(a[31], n[31], k[31]),
+        )
         touching = numba.carray(pointer(a[29]), (n[29], k[29]), np.bool_)
-        return block(m, d, qpos, qvel, act, ctrl, warnings, geom_z, near_z, floor, distmax, fromto, targets, gains, w, mix, limits,
-                     task_q, joint_v, act_at, actadr, lead, max_speed, free, nstep, pid, u, v, c, xyzw_at, quat, given, cfg, cfg_at, rows, rows_at,
-                     t0, t1, out_q, out_v, touching, norms, command)
+        return block(
+            m,
+            d,
+            qpos,
+            qvel,
+            act,
+            ctrl,
+            warnings,
+            geom_z,
+            near_z,
+            floor,
+            distmax,
+            fromto,
+            targets,
+            gains,
+            w,
+            mix,
+            limits,
+            task_q,
+            joint_v,
+            act_at,
+            actadr,
+            lead,
+            max_speed,
+            free,
+            nstep,
+            pid,
+            u,
+            v,
+            c,
+            xyzw_at,
+            quat,
+            given,
+            cfg,
+            cfg_at,
+            rows,
+            rows_at,
+            t0,
+            t1,
+            out_q,
+            out_v,
+            touching,
+            norms,
+            command,
+        )
 
     return block, packed

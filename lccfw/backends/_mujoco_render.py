@@ -26,7 +26,12 @@ class _PosedModel:
     def __init__(self, description: RobotDescription, *, width: int = 640, height: int = 480) -> None:
         text = description.urdf.read_text()
         # the URDF extension element <mujoco><compiler .../></mujoco> keeps the visual geoms
-        text, n = re.subn(r"(<robot\b[^>]*>)", r'\1<mujoco><compiler discardvisual="false" fusestatic="false"/></mujoco>', text, count=1)
+        text, n = re.subn(
+            r"(<robot\b[^>]*>)",
+            r'\1<mujoco><compiler discardvisual="false" fusestatic="false"/></mujoco>',
+            text,
+            count=1,
+        )
         try:
             if n != 1:
                 raise ValueError("no <robot> element")
@@ -40,18 +45,36 @@ class _PosedModel:
         base = spec.body(description.base_link)
         base.add_freejoint(name="base_free_joint")
         spec.add_texture(
-            name="lccfw_floor", type=mujoco.mjtTexture.mjTEXTURE_2D, builtin=mujoco.mjtBuiltin.mjBUILTIN_CHECKER,
-            rgb1=[0.92, 0.92, 0.95], rgb2=[0.62, 0.70, 0.88], width=256, height=256,
+            name="lccfw_floor",
+            type=mujoco.mjtTexture.mjTEXTURE_2D,
+            builtin=mujoco.mjtBuiltin.mjBUILTIN_CHECKER,
+            rgb1=[0.92, 0.92, 0.95],
+            rgb2=[0.62, 0.70, 0.88],
+            width=256,
+            height=256,
         )
         mat = spec.add_material(name="lccfw_floor", texrepeat=[1.0, 1.0], texuniform=True, reflectance=0.0)
         mat.textures[mujoco.mjtTextureRole.mjTEXROLE_RGB] = "lccfw_floor"
-        spec.worldbody.add_geom(name="floor", type=mujoco.mjtGeom.mjGEOM_PLANE, size=[0.0, 0.0, 1.0], material="lccfw_floor", group=2)
+        spec.worldbody.add_geom(
+            name="floor", type=mujoco.mjtGeom.mjGEOM_PLANE, size=[0.0, 0.0, 1.0], material="lccfw_floor", group=2
+        )
         spec.add_texture(
-            name="lccfw_sky", type=mujoco.mjtTexture.mjTEXTURE_SKYBOX, builtin=mujoco.mjtBuiltin.mjBUILTIN_GRADIENT,
-            rgb1=[1.0, 1.0, 1.0], rgb2=[0.75, 0.8, 0.9], width=64, height=64,
+            name="lccfw_sky",
+            type=mujoco.mjtTexture.mjTEXTURE_SKYBOX,
+            builtin=mujoco.mjtBuiltin.mjBUILTIN_GRADIENT,
+            rgb1=[1.0, 1.0, 1.0],
+            rgb2=[0.75, 0.8, 0.9],
+            width=64,
+            height=64,
         )
         # no shadows: on a software OpenGL (llvmpipe, as on headless servers) they cost 100 ms a frame
-        spec.worldbody.add_light(type=mujoco.mjtLightType.mjLIGHT_DIRECTIONAL, pos=[0, 0, 3], dir=[-0.4, 0.2, -1.0], castshadow=False, diffuse=[0.6, 0.6, 0.6])
+        spec.worldbody.add_light(
+            type=mujoco.mjtLightType.mjLIGHT_DIRECTIONAL,
+            pos=[0, 0, 3],
+            dir=[-0.4, 0.2, -1.0],
+            castshadow=False,
+            diffuse=[0.6, 0.6, 0.6],
+        )
         spec.visual.headlight.ambient = [0.35, 0.35, 0.35]
         spec.visual.headlight.diffuse = [0.4, 0.4, 0.4]
         spec.visual.global_.offwidth = max(640, int(width))
@@ -66,8 +89,8 @@ class _PosedModel:
     def place(self, pose: Pose) -> None:
         d, a = self.data, self.base_adr
         x, y, z, w = np.asarray(pose.base_quat_xyzw, dtype=float)
-        d.qpos[a:a + 3] = pose.base_position
-        d.qpos[a + 3:a + 7] = np.array([w, x, y, z]) / np.linalg.norm([w, x, y, z])
+        d.qpos[a : a + 3] = pose.base_position
+        d.qpos[a + 3 : a + 7] = np.array([w, x, y, z]) / np.linalg.norm([w, x, y, z])
         d.qpos[self.qadr] = pose.q
         mujoco.mj_kinematics(self.model, d)
         mujoco.mj_camlight(self.model, d)
@@ -153,7 +176,9 @@ class MuJoCoRenderer(Renderer):
         posed.place(pose)
         cam = posed.free_camera(camera, self._camera)
         self._gl.make_current()
-        mujoco.mjv_updateScene(posed.model, posed.data, self._option, None, cam, mujoco.mjtCatBit.mjCAT_ALL.value, self._scene)
+        mujoco.mjv_updateScene(
+            posed.model, posed.data, self._option, None, cam, mujoco.mjtCatBit.mjCAT_ALL.value, self._scene
+        )
         mujoco.mjr_render(self._rect, self._scene, self._context)
         rgb = np.empty((self.height, self.width, 3), dtype=np.uint8)
         mujoco.mjr_readPixels(rgb, None, self._rect, self._context)
@@ -183,7 +208,9 @@ class MuJoCoViewer(Viewer):
             import mujoco.viewer
 
             before = set(threading.enumerate())
-            self._handle = mujoco.viewer.launch_passive(self._posed.model, self._posed.data, show_left_ui=False, show_right_ui=False)
+            self._handle = mujoco.viewer.launch_passive(
+                self._posed.model, self._posed.data, show_left_ui=False, show_right_ui=False
+            )
             self._threads = [t for t in threading.enumerate() if t not in before]
         except Exception as exc:
             raise RenderError(f"the MuJoCo viewer could not open a window: {type(exc).__name__}: {exc}") from None

@@ -55,10 +55,12 @@ class PyBulletOptions(BackendOptions):
         "default, the iterative sequential-impulse solver, solver_iterations sweeps per physics step",
     )
     solver_iterations: int = Field(
-        150, ge=1, description="sequential-impulse iterations per physics step (PyBullet's default is 50): the si "
+        150,
+        ge=1,
+        description="sequential-impulse iterations per physics step (PyBullet's default is 50): the si "
         "solver's sweeps, and the dantzig solver's fallback where its pivoting fails. Given without solver, it selects "
         "si. With si, fewer leave the solver unconverged and the held joints give: on one leg, 30 let the base tilt "
-        "51 mrad over 12 s, 150 3 mrad"
+        "51 mrad over 12 s, 150 3 mrad",
     )
     global_cfm: float | None = Field(
         None,

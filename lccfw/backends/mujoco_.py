@@ -277,7 +277,9 @@ class MuJoCoRobot(Robot):
             geom.friction = [mu if own is None else own, 0.0, 0.0]
             geom.condim = 3
             if own is not None:
-                geom.priority = 1  # robot.toml [contact] friction: the link's coefficient, not the larger of link and floor
+                geom.priority = (
+                    1  # robot.toml [contact] friction: the link's coefficient, not the larger of link and floor
+                )
         spec.worldbody.add_geom(
             name=FLOOR, type=mujoco.mjtGeom.mjGEOM_PLANE, size=[0.0, 0.0, 1.0], friction=[mu, 0.0, 0.0], condim=3
         )
@@ -430,7 +432,10 @@ class MuJoCoRobot(Robot):
         after = warnings[_DIVERGENCE_SLICE].tolist()
         # |qpos|, |qvel| < 1e10 unless MuJoCo warned (mjMAXVAL), so the sum is finite iff every entry is
         if after != before or not math.isfinite(_sum(w.qpos) + _sum(w.qvel)):
-            after, before = warnings[_DIVERGENCE_INDEX].tolist(), [before[i - _DIVERGENCE_SLICE.start] for i in _DIVERGENCE_INDEX]
+            after, before = (
+                warnings[_DIVERGENCE_INDEX].tolist(),
+                [before[i - _DIVERGENCE_SLICE.start] for i in _DIVERGENCE_INDEX],
+            )
             names = [warning.name for warning, a, b in zip(_DIVERGENCE_WARNINGS, after, before) if a != b]
             raise SimulationError(
                 f"MuJoCo simulation diverged between t={t0:.3f} s and t={self._time:.3f} s "
@@ -467,7 +472,11 @@ class MuJoCoRobot(Robot):
             return None
         layers = controller.layers
         kinds = tuple(type(layer) for layer in layers)
-        if kinds not in ((PIDLayer,), (PIDLayer, LinearLayer)) or controller.n != self._vel_act.size or np.shape(targets) != (controller.n,):
+        if (
+            kinds not in ((PIDLayer,), (PIDLayer, LinearLayer))
+            or controller.n != self._vel_act.size
+            or np.shape(targets) != (controller.n,)
+        ):
             return None
         if not self._fixed_base_in_box():
             return None
@@ -482,7 +491,12 @@ class MuJoCoRobot(Robot):
         ``LCCFW_COMPILED`` says (each call counts as an episode, see
         :func:`lccfw.backends._mujoco_compiled.offered`). See :meth:`Robot.command_loop` for
         ``configuration`` and ``rows`` (a floating base only)."""
-        if self._push is not None or self._closed or np.shape(command)[1:] != self._vel_act.shape or not self._fixed_base_in_box():
+        if (
+            self._push is not None
+            or self._closed
+            or np.shape(command)[1:] != self._vel_act.shape
+            or not self._fixed_base_in_box()
+        ):
             return None
         if self._fixed and (configuration is not None or rows is not None):
             return None
@@ -497,7 +511,11 @@ class MuJoCoRobot(Robot):
         if not self._fixed:
             return True
         x, y, z = self.model.body_pos[self._w.base_body].tolist()
-        return abs(x) <= DIVERGENCE_BOX_XY and abs(y) <= DIVERGENCE_BOX_XY and DIVERGENCE_BOX_Z[0] <= z <= DIVERGENCE_BOX_Z[1]
+        return (
+            abs(x) <= DIVERGENCE_BOX_XY
+            and abs(y) <= DIVERGENCE_BOX_XY
+            and DIVERGENCE_BOX_Z[0] <= z <= DIVERGENCE_BOX_Z[1]
+        )
 
     def _contacts(self) -> frozenset[str]:
         m, d, w = self.model, self.data, self._w

@@ -83,7 +83,9 @@ class PyBulletRobot(Robot):
         super().__init__(description, physics_dt=physics_dt, control_dt=control_dt, options=options)
         lead = self.options.servo_windup
         #: every joint's anti-windup lead [rad] (URDF joint order): the option, else the robot servo's effort / kp
-        self.servo_windup = np.array([j.effort / description.servo(j.name).kp if lead is None else lead for j in description.joints])
+        self.servo_windup = np.array(
+            [j.effort / description.servo(j.name).kp if lead is None else lead for j in description.joints]
+        )
         self._lead = np.zeros(0)
         self._connection_mode = connection_mode
         with _silence_c_output():
@@ -297,7 +299,9 @@ class PyBulletRobot(Robot):
         n = self._vel_idx.size
         if n:
             # anti-windup, once per control period: the reference leads the joint by at most servo_windup
-            q = np.fromiter((s[0] for s in pybullet.getJointStates(body, self._vel_ids, physicsClientId=cid)), dtype=float, count=n)
+            q = np.fromiter(
+                (s[0] for s in pybullet.getJointStates(body, self._vel_ids, physicsClientId=cid)), dtype=float, count=n
+            )
             lead = self._lead
             ref = clip(self._ref, q - lead, q + lead)
             v, dt = self._v, self.physics_dt
@@ -309,8 +313,14 @@ class PyBulletRobot(Robot):
                 # target the reference at the start of the physics step, with v* as feed-forward:
                 # the constraint's velocity is v* + gain (r - q) / dt, so a tracking joint moves at v*
                 pybullet.setJointMotorControlArray(
-                    body, self._vel_ids, pybullet.POSITION_CONTROL, targetPositions=ref.tolist(),
-                    targetVelocities=velocities, forces=self._vel_force, positionGains=self._gains, velocityGains=self._ones,
+                    body,
+                    self._vel_ids,
+                    pybullet.POSITION_CONTROL,
+                    targetPositions=ref.tolist(),
+                    targetVelocities=velocities,
+                    forces=self._vel_force,
+                    positionGains=self._gains,
+                    velocityGains=self._ones,
                     physicsClientId=cid,
                 )
                 ref = clip(ref + v * dt, self._ref_lo, self._ref_hi)
@@ -333,10 +343,13 @@ class PyBulletRobot(Robot):
         if not self._inertial_identity:
             pos, orn = self._inertial_to_link(pos, orn)
         # a finite sum means every entry is finite; anything else gets the full test
-        if not isfinite(float(q.sum()) + pos[0] + pos[1] + pos[2]) and not (np.all(np.isfinite(q)) and np.all(np.isfinite(pos))):
+        if not isfinite(float(q.sum()) + pos[0] + pos[1] + pos[2]) and not (
+            np.all(np.isfinite(q)) and np.all(np.isfinite(pos))
+        ):
             raise SimulationError(f"PyBullet state became non-finite at t={self._time:.3f} s")
         contacts = frozenset(
-            self._link_names[c[3]] for c in pybullet.getContactPoints(bodyA=body, bodyB=self._floor, physicsClientId=cid)
+            self._link_names[c[3]]
+            for c in pybullet.getContactPoints(bodyA=body, bodyB=self._floor, physicsClientId=cid)
         )
         return Observation(self._time, q, dq, np.asarray(pos), np.asarray(orn), contacts)
 
@@ -375,7 +388,16 @@ class PyBulletRobot(Robot):
             rot = np.array(p.getMatrixFromQuaternion(orn)).reshape(3, 3)
             axes.append(rot @ np.asarray(info[13]))
         names, masses, coms = self.link_world_coms()
-        return ModelInfo(self.joint_names, np.array(lower), np.array(upper), np.array(effort), np.array(axes), tuple(names), masses, coms)
+        return ModelInfo(
+            self.joint_names,
+            np.array(lower),
+            np.array(upper),
+            np.array(effort),
+            np.array(axes),
+            tuple(names),
+            masses,
+            coms,
+        )
 
     def contact_settings(self) -> dict[str, float]:
         """Lateral friction of each robot link and of the floor, as PyBullet holds them."""
@@ -426,10 +448,25 @@ class _KeptWorld:
 
     @classmethod
     def of(cls, r: PyBulletRobot) -> _KeptWorld:
-        return cls(r._p, r._body, r._floor, r._floor_shape, r._idx, r._link_names, (r._inertial_pos, r._inertial_orn, r._inertial_identity))
+        return cls(
+            r._p,
+            r._body,
+            r._floor,
+            r._floor_shape,
+            r._idx,
+            r._link_names,
+            (r._inertial_pos, r._inertial_orn, r._inertial_identity),
+        )
 
     def restore(self, r: PyBulletRobot) -> None:
-        r._p, r._body, r._floor, r._floor_shape, r._idx, r._link_names = self.client, self.body, self.floor, self.floor_shape, self.idx, self.link_names
+        r._p, r._body, r._floor, r._floor_shape, r._idx, r._link_names = (
+            self.client,
+            self.body,
+            self.floor,
+            self.floor_shape,
+            self.idx,
+            self.link_names,
+        )
         r._inertial_pos, r._inertial_orn, r._inertial_identity = self.inertial
 
 
@@ -439,13 +476,20 @@ class _PosedWorld:
 
     def __init__(self, description: RobotDescription, connection_mode: int) -> None:
         self.robot = PyBulletRobot(description, physics_dt=0.004, control_dt=0.004, connection_mode=connection_mode)
-        start = InitialState(description.standing_base_position, np.array([0.0, 0.0, 0.0, 1.0]), description.standing_q(), fixed_base=True)
+        start = InitialState(
+            description.standing_base_position,
+            np.array([0.0, 0.0, 0.0, 1.0]),
+            description.standing_q(),
+            fixed_base=True,
+        )
         self.robot._build(start)
 
     def place(self, pose: Pose) -> None:
         r = self.robot
         p, body = r._p, r._body
-        pos, orn = r._link_to_inertial(np.asarray(pose.base_position, dtype=float), np.asarray(pose.base_quat_xyzw, dtype=float))
+        pos, orn = r._link_to_inertial(
+            np.asarray(pose.base_position, dtype=float), np.asarray(pose.base_quat_xyzw, dtype=float)
+        )
         p.resetBasePositionAndOrientation(body, pos, orn)
         for k, j in enumerate(r._idx):
             p.resetJointState(body, int(j), float(pose.q[k]), 0.0)
@@ -495,12 +539,16 @@ class PyBulletViewer(Viewer):
         try:
             self._world = _PosedWorld(description, pybullet.GUI)
         except pybullet.error as exc:
-            raise RenderError(f"the PyBullet GUI could not open a window on display {os.environ['DISPLAY']}: {exc}") from None
+            raise RenderError(
+                f"the PyBullet GUI could not open a window on display {os.environ['DISPLAY']}: {exc}"
+            ) from None
         p = self._world.robot._p
         p.configureDebugVisualizer(pybullet.COV_ENABLE_GUI, 0)
         p.configureDebugVisualizer(pybullet.COV_ENABLE_SHADOWS, 0)  # costly on a software OpenGL
         # PyBullet's yaw 0 looks along +y (the eye on -y); lccfw's azimuth is the eye's direction
-        p.resetDebugVisualizerCamera(camera.distance, camera.azimuth_deg + 90.0, -camera.elevation_deg, list(camera.target))
+        p.resetDebugVisualizerCamera(
+            camera.distance, camera.azimuth_deg + 90.0, -camera.elevation_deg, list(camera.target)
+        )
         self._text = -1
 
     def show(self, pose: Pose, time: float) -> None:
@@ -509,7 +557,9 @@ class PyBulletViewer(Viewer):
         self._world.place(pose)
         p.configureDebugVisualizer(pybullet.COV_ENABLE_RENDERING, 1)
         position = [float(pose.base_position[0]), float(pose.base_position[1]), 0.65]
-        self._text = p.addUserDebugText(f"t = {time:5.2f} s", position, textColorRGB=[0, 0, 0], replaceItemUniqueId=self._text)
+        self._text = p.addUserDebugText(
+            f"t = {time:5.2f} s", position, textColorRGB=[0, 0, 0], replaceItemUniqueId=self._text
+        )
 
     def is_running(self) -> bool:
         p = self._world.robot._p

@@ -60,7 +60,10 @@ def warn_robot_problems(description: RobotDescription, task_joints: Sequence[str
         typer.echo(f"Warning: robot '{description.name}': {problem}", err=True)
     if problems:
         more = f" ({len(problems) - ROBOT_PROBLEMS_SHOWN} more)" if len(problems) > ROBOT_PROBLEMS_SHOWN else ""
-        typer.echo(f"Warning: robot '{description.name}' has {len(problems)} problem(s){more}: `lccfw robots check --robot {description.folder}` lists them", err=True)
+        typer.echo(
+            f"Warning: robot '{description.name}' has {len(problems)} problem(s){more}: `lccfw robots check --robot {description.folder}` lists them",
+            err=True,
+        )
 
 
 def progress_printer(quiet: bool) -> Callable[[str], None]:

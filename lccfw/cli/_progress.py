@@ -101,7 +101,9 @@ class StudyLiveProgress:
     def __call__(self, s: StudyStatus) -> None:
         lines = [format_study_status(s)]
         for name, cell in s.running.items():
-            lines.append(f"  {name}: {'starting' if cell.stage is None else format_progress(cell.stage, stop_on_goal=cell.stop_on_goal)}")
+            lines.append(
+                f"  {name}: {'starting' if cell.stage is None else format_progress(cell.stage, stop_on_goal=cell.stop_on_goal)}"
+            )
         self._live.update(self._text("\n".join(lines)))
 
     def message(self, text: str) -> None:

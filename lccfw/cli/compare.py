@@ -13,9 +13,14 @@ from lccfw.core.exceptions import RunDirectoryError
 
 @reports_errors
 def compare(
-    records: Annotated[list[Path], typer.Argument(help="Run directories and/or evaluation directories (RUN/evaluations/BACKEND).")],
+    records: Annotated[
+        list[Path], typer.Argument(help="Run directories and/or evaluation directories (RUN/evaluations/BACKEND).")
+    ],
     format: Annotated[str, typer.Option("--format", "-f", help="markdown, csv or json.")] = "markdown",
-    plot: Annotated[Path | None, typer.Option(help="Write the overlay plot of the learned controllers to this PNG file (none without it).")] = None,
+    plot: Annotated[
+        Path | None,
+        typer.Option(help="Write the overlay plot of the learned controllers to this PNG file (none without it)."),
+    ] = None,
 ) -> None:
     """Print a column per run or evaluation: backend, learner, seed, costs, falls, errors, CoM drift."""
     from lccfw.analysis.comparison import format_table, load_record, overlay_plot
@@ -25,7 +30,9 @@ def compare(
         table = format_table(loaded, format)
     except (KeyError, TypeError, IndexError) as exc:
         cause = f"a record lacks {exc}" if isinstance(exc, KeyError) else f"{type(exc).__name__}: {exc}"
-        raise RunDirectoryError(f"the records cannot be compared: {cause} (is each a complete run or evaluation?)") from None
+        raise RunDirectoryError(
+            f"the records cannot be compared: {cause} (is each a complete run or evaluation?)"
+        ) from None
     path = overlay_plot(loaded, plot) if plot is not None else None
     typer.echo(table.rstrip("\n"))
     if path is not None:

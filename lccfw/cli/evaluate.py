@@ -14,7 +14,9 @@ from lccfw.cli._errors import progress_printer, reports_errors, warn_skipped_plu
 def evaluate(
     run_dir: Annotated[Path, typer.Argument(help="A finished run directory (it has result.json).")],
     backend: Annotated[str, typer.Option(help="Backend to evaluate on (see `lccfw plugins`).")],
-    set_: Annotated[list[str] | None, typer.Option("--set", help="Override a config value, e.g. --set backend.integrator=implicit.")] = None,
+    set_: Annotated[
+        list[str] | None, typer.Option("--set", help="Override a config value, e.g. --set backend.integrator=implicit.")
+    ] = None,
     quiet: Annotated[bool, typer.Option("--quiet", "-q", help="No progress lines.")] = False,
 ) -> None:
     """Evaluate the run's W = I and learned controllers on BACKEND; write RUN_DIR/evaluations/BACKEND/."""

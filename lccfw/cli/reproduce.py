@@ -24,27 +24,52 @@ DEFAULT_OUT = Path("reproduce")
 def reproduce(
     out: Annotated[
         Path | None,
-        typer.Option(help="The study directory: DIR/runs/<cell>/, DIR/REPORT.md, REPORT.html, report.json, figures/. (default: ./reproduce, in the current directory)"),
+        typer.Option(
+            help="The study directory: DIR/runs/<cell>/, DIR/REPORT.md, REPORT.html, report.json, figures/. (default: ./reproduce, in the current directory)"
+        ),
     ] = None,
     seeds: Annotated[int | None, typer.Option(help="Seeds 0 to N-1 on every engine. (default: 5)")] = None,
     backends: Annotated[
-        list[str] | None, typer.Option("--backends", help="Engines to learn on; repeat, or separate with commas. (default: every registered backend)")
+        list[str] | None,
+        typer.Option(
+            "--backends",
+            help="Engines to learn on; repeat, or separate with commas. (default: every registered backend)",
+        ),
     ] = None,
     evaluate_on: Annotated[
         list[str] | None,
-        typer.Option("--evaluate-on", help="Engines every learned controller is evaluated on, besides its own; repeat, or separate with commas. (default: every registered backend)"),
+        typer.Option(
+            "--evaluate-on",
+            help="Engines every learned controller is evaluated on, besides its own; repeat, or separate with commas. (default: every registered backend)",
+        ),
     ] = None,
     set_: Annotated[
         list[str] | None,
-        typer.Option("--set", help="Override a config value of every run, e.g. --set task.duration=2 (repeatable); the report then says it is not the paper's protocol."),
+        typer.Option(
+            "--set",
+            help="Override a config value of every run, e.g. --set task.duration=2 (repeatable); the report then says it is not the paper's protocol.",
+        ),
     ] = None,
-    report: Annotated[bool, typer.Option("--report", help="Rebuild DIR's report (and summary) from its run directories alone (runs nothing).")] = False,
+    report: Annotated[
+        bool,
+        typer.Option(
+            "--report", help="Rebuild DIR's report (and summary) from its run directories alone (runs nothing)."
+        ),
+    ] = False,
     workers: Annotated[
-        int | None, typer.Option(help="Runs at the same time, one per process or Ray task; each run's episodes run serially. (default: this machine's cores, at most 8)")
+        int | None,
+        typer.Option(
+            help="Runs at the same time, one per process or Ray task; each run's episodes run serially. (default: this machine's cores, at most 8)"
+        ),
     ] = None,
-    executor: Annotated[str | None, typer.Option(help="serial, process or ray. (default: process if --workers > 1, else serial)")] = None,
+    executor: Annotated[
+        str | None, typer.Option(help="serial, process or ray. (default: process if --workers > 1, else serial)")
+    ] = None,
     ray_address: Annotated[
-        str | None, typer.Option(help="Run on this Ray cluster ('auto', 'ray://host:10001'); every node must see DIR. (default: start a local Ray)")
+        str | None,
+        typer.Option(
+            help="Run on this Ray cluster ('auto', 'ray://host:10001'); every node must see DIR. (default: start a local Ray)"
+        ),
     ] = None,
     quiet: Annotated[bool, typer.Option("--quiet", "-q", help="No progress display or lines.")] = False,
 ) -> None:
@@ -58,21 +83,38 @@ def reproduce(
     """
     directory = out if out is not None else DEFAULT_OUT
     if report:
-        named = (("seeds", seeds), ("backends", backends), ("evaluate-on", evaluate_on), ("set", set_), ("workers", workers),
-                 ("executor", executor), ("ray-address", ray_address))
+        named = (
+            ("seeds", seeds),
+            ("backends", backends),
+            ("evaluate-on", evaluate_on),
+            ("set", set_),
+            ("workers", workers),
+            ("executor", executor),
+            ("ray-address", ray_address),
+        )
         clash = [f"--{k}" for k, v in named if v is not None]
         if clash:
-            raise InvalidConfig(f"--report rebuilds the report of the study in --out; {', '.join(clash)} cannot be given with it")
+            raise InvalidConfig(
+                f"--report rebuilds the report of the study in --out; {', '.join(clash)} cannot be given with it"
+            )
         if not (directory / STUDY_FILE).is_file():
-            raise InvalidConfig(f"--report needs a study directory made by lccfw reproduce (one with {STUDY_FILE}), got --out '{directory}'")
+            raise InvalidConfig(
+                f"--report needs a study directory made by lccfw reproduce (one with {STUDY_FILE}), got --out '{directory}'"
+            )
         if not is_reproduce_study(read_study_dir(directory)):
-            raise InvalidConfig(f"--out '{directory}' holds a study that lccfw reproduce did not make; rebuild its summary with: lccfw study {directory} --summary")
+            raise InvalidConfig(
+                f"--out '{directory}' holds a study that lccfw reproduce did not make; rebuild its summary with: lccfw study {directory} --summary"
+            )
         write_summary(directory)
         _print(write_report(directory), directory)
         return
-    the_study = reproduce_study(seeds=5 if seeds is None else seeds, backends=backends, evaluate_on=evaluate_on, overrides=set_ or [])
+    the_study = reproduce_study(
+        seeds=5 if seeds is None else seeds, backends=backends, evaluate_on=evaluate_on, overrides=set_ or []
+    )
     _check_same(the_study, directory)
-    outcome, terminated = run_with_display(the_study, directory, workers=workers, executor=executor, ray_address=ray_address, quiet=quiet)
+    outcome, terminated = run_with_display(
+        the_study, directory, workers=workers, executor=executor, ray_address=ray_address, quiet=quiet
+    )
     again = _command(directory, seeds, backends, evaluate_on, set_)
     exit_if_interrupted(outcome, terminated, "runs", again)
     _print(write_report(directory), directory)
@@ -91,11 +133,15 @@ def _check_same(the_study: object, out: Path) -> None:
     others = [b for b in held.evaluate_backends if b not in trained]
     again = _command(out, len(held.grid["seed"]), trained, others or None, study_overrides(held) or None)
     n = len(held.grid["seed"])
-    raise RunDirectoryError(f"--out '{out}' holds another reproduction ({n} seed{'s' if n != 1 else ''} on {', '.join(trained)}); "
-                            f"choose another --out, or continue that one with: {again}")
+    raise RunDirectoryError(
+        f"--out '{out}' holds another reproduction ({n} seed{'s' if n != 1 else ''} on {', '.join(trained)}); "
+        f"choose another --out, or continue that one with: {again}"
+    )
 
 
-def _command(out: Path, seeds: int | None, backends: list[str] | None, evaluate_on: list[str] | None, set_: list[str] | None) -> str:
+def _command(
+    out: Path, seeds: int | None, backends: list[str] | None, evaluate_on: list[str] | None, set_: list[str] | None
+) -> str:
     """The command that continues this reproduction (the same options)."""
     import shlex
 
@@ -113,6 +159,8 @@ def _command(out: Path, seeds: int | None, backends: list[str] | None, evaluate_
 def _print(report: object, out: Path) -> None:
     assert isinstance(report, Report)
     finished = sum(c.finished for c in report.cells)
-    typer.echo(f"Reproduction {out}: {len(report.cells)} runs, {finished} finished -> {out / 'REPORT.md'}, {out / 'REPORT.html'}, {out / 'report.json'}")
+    typer.echo(
+        f"Reproduction {out}: {len(report.cells)} runs, {finished} finished -> {out / 'REPORT.md'}, {out / 'REPORT.html'}, {out / 'report.json'}"
+    )
     for line in verdict_lines(report):
         typer.echo(line)

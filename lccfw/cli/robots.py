@@ -16,7 +16,9 @@ from lccfw.core.plugins import get_registry
 if TYPE_CHECKING:
     from lccfw.core.description import RobotDescription
 
-app = typer.Typer(help="Robot descriptions: list them, import one from a URDF or xacro, check engine parity.", no_args_is_help=True)
+app = typer.Typer(
+    help="Robot descriptions: list them, import one from a URDF or xacro, check engine parity.", no_args_is_help=True
+)
 
 
 @app.command("list")
@@ -33,17 +35,25 @@ def list_robots() -> None:
 def import_(
     path: Annotated[str, typer.Argument(help="The robot's .urdf or .xacro (e.g. a vendor's description package).")],
     out: Annotated[str, typer.Option("--out", help="The robot folder to write (must not exist, or be empty).")],
-    name: Annotated[str | None, typer.Option("--name", help="The robot's name (default: the URDF's robot name).")] = None,
+    name: Annotated[
+        str | None, typer.Option("--name", help="The robot's name (default: the URDF's robot name).")
+    ] = None,
     package: Annotated[
         list[str] | None,
-        typer.Option("--package", help="NAME=DIR: the folder of a ROS package, for $(find NAME) and package://NAME/ (repeatable)."),
+        typer.Option(
+            "--package",
+            help="NAME=DIR: the folder of a ROS package, for $(find NAME) and package://NAME/ (repeatable).",
+        ),
     ] = None,
 ) -> None:
     """Draft a robot folder from a published URDF or xacro: the URDF with its meshes copied
     (DAE converted to STL), and a robot.toml (base link, feet, soles, standing height, task)
     guessed from the geometry. Prints what it guessed and what you must check."""
     report = import_robot(path, out, name=name, packages=parse_packages(package or []))
-    lines = [f"wrote {report.folder}/: {report.urdf.name}, robot.toml" + (f", {len(report.meshes)} mesh(es) in meshes/" if report.meshes else "")]
+    lines = [
+        f"wrote {report.folder}/: {report.urdf.name}, robot.toml"
+        + (f", {len(report.meshes)} mesh(es) in meshes/" if report.meshes else "")
+    ]
     lines += [f"  mesh: {m}" for m in report.meshes]
     lines += ["guessed (check each in robot.toml):"] + [f"  - {g}" for g in report.guesses]
     if report.warnings:
@@ -56,14 +66,22 @@ def import_(
 @reports_errors
 def check(
     robot: Annotated[str, typer.Option(help="Robot name or folder.")] = "humanoid25",
-    backend: Annotated[list[str] | None, typer.Option(help="Backend to check (repeatable). (default: every registered backend)")] = None,
+    backend: Annotated[
+        list[str] | None, typer.Option(help="Backend to check (repeatable). (default: every registered backend)")
+    ] = None,
     verbose: Annotated[bool, typer.Option("--verbose", "-v", help="Also list every link mass and joint axis.")] = False,
     behaviour: Annotated[
-        bool, typer.Option("--behaviour", help="Also drive every engine with the same commands and measure how far they disagree.")
+        bool,
+        typer.Option(
+            "--behaviour", help="Also drive every engine with the same commands and measure how far they disagree."
+        ),
     ] = False,
     set_: Annotated[
         list[str] | None,
-        typer.Option("--set", help="Config value for the behaviour checks, e.g. task.joints=[...] or backend.servo_kp=800 (repeatable)."),
+        typer.Option(
+            "--set",
+            help="Config value for the behaviour checks, e.g. task.joints=[...] or backend.servo_kp=800 (repeatable).",
+        ),
     ] = None,
     format_: Annotated[str, typer.Option("--format", help="text, or json (one object on stdout).")] = "text",
 ) -> None:
@@ -85,9 +103,15 @@ def check(
     infos = model_infos(description, names)
     checks = parity_checks(infos)
     failed = [c.quantity for c in checks if not c.ok]
-    doc: dict = {"robot": description.name, "urdf": str(description.source_urdf or description.urdf), "problems": problems, "checks": [
-        {"quantity": c.quantity, "values": c.values, "max_diff": c.max_diff, "tolerance": c.tolerance, "ok": c.ok} for c in checks
-    ]}
+    doc: dict = {
+        "robot": description.name,
+        "urdf": str(description.source_urdf or description.urdf),
+        "problems": problems,
+        "checks": [
+            {"quantity": c.quantity, "values": c.values, "max_diff": c.max_diff, "tolerance": c.tolerance, "ok": c.ok}
+            for c in checks
+        ],
+    }
     extra = dict(config.backend.model_extra or {})
     registry = get_registry()
     # backend.* options apply to every checked engine that has them (backend.name is ignored here)
@@ -109,14 +133,24 @@ def check(
         from lccfw.analysis.parity import behaviour as run_behaviour
         from lccfw.analysis.parity import format_behaviour
 
-        unknown = sorted(k for k in extra if not any(k in registry.load("backend", n).Options.model_fields for n in names))
+        unknown = sorted(
+            k for k in extra if not any(k in registry.load("backend", n).Options.model_fields for n in names)
+        )
         if unknown:
-            raise InvalidConfig(f"backend option(s) {', '.join(unknown)} belong to none of the checked engines ({', '.join(names)})")
+            raise InvalidConfig(
+                f"backend option(s) {', '.join(unknown)} belong to none of the checked engines ({', '.join(names)})"
+            )
         t = config.task
         report = run_behaviour(
-            description, names, t.joints, setpoints=t.setpoints, suspended=config.protocol.suspended_joints, lifted_foot=t.lifted_foot,
+            description,
+            names,
+            t.joints,
+            setpoints=t.setpoints,
+            suspended=config.protocol.suspended_joints,
+            lifted_foot=t.lifted_foot,
             options=options,
-            physics_dt=t.physics_dt, control_dt=t.control_dt,
+            physics_dt=t.physics_dt,
+            control_dt=t.control_dt,
         )
         text += ["", format_behaviour(report, t.joints)]
         wrong = [j for j, v in report.joint_response.items() if any(x <= 0 for x in v.values())]
@@ -147,8 +181,14 @@ def _servo_lines(description: RobotDescription, servos: dict[str, dict[str, floa
     groups: dict[tuple, list[str]] = {}
     for joint, servo in servos.items():
         groups.setdefault(tuple(servo.values()), []).append(joint)
-    source = "robot.toml [actuator]" if description.actuator else "the defaults: humanoid25's, times E / 10 N m above 10 N m"
-    source += "; " + (", ".join(f"backend.{k} = {v:g}" for k, v in given.items()) + " for every joint" if given else "backend options override them")
+    source = (
+        "robot.toml [actuator]" if description.actuator else "the defaults: humanoid25's, times E / 10 N m above 10 N m"
+    )
+    source += "; " + (
+        ", ".join(f"backend.{k} = {v:g}" for k, v in given.items()) + " for every joint"
+        if given
+        else "backend options override them"
+    )
     lines = [f"servos ({source}): kp [N m/rad], kv [N m s/rad], armature [kg m^2]"]
     for (kp, kv, armature), joints in groups.items():
         which = "every joint" if len(joints) == len(servos) else ", ".join(joints)

@@ -33,43 +33,84 @@ if TYPE_CHECKING:
     from lccfw.learning.runner import ProtocolResult
 
 
-RESUME_FORBIDDEN = ("backend", "learner", "controller", "layer1", "layer2", "seed", "iterations", "out", "config", "set")
+RESUME_FORBIDDEN = (
+    "backend",
+    "learner",
+    "controller",
+    "layer1",
+    "layer2",
+    "seed",
+    "iterations",
+    "out",
+    "config",
+    "set",
+)
 
 
 @reports_errors
 def run(
-    backend: Annotated[str | None, typer.Option(help="Simulator backend (see `lccfw plugins`). (default: pybullet)")] = None,
+    backend: Annotated[
+        str | None, typer.Option(help="Simulator backend (see `lccfw plugins`). (default: pybullet)")
+    ] = None,
     learner: Annotated[str | None, typer.Option(help="Learner (see `lccfw plugins`). (default: wp)")] = None,
     controller: Annotated[
         str | None,
-        typer.Option(help="A controller layer family; it takes the slot its class declares (e.g. mlp: layer 2). See `lccfw plugins`."),
+        typer.Option(
+            help="A controller layer family; it takes the slot its class declares (e.g. mlp: layer 2). See `lccfw plugins`."
+        ),
     ] = None,
-    layer1: Annotated[str | None, typer.Option(help="Layer-1 family (per-joint feedback, learned in stage 1). (default: pid)")] = None,
-    layer2: Annotated[str | None, typer.Option(help="Layer-2 family (coordination, learned in stage 2). (default: linear)")] = None,
+    layer1: Annotated[
+        str | None, typer.Option(help="Layer-1 family (per-joint feedback, learned in stage 1). (default: pid)")
+    ] = None,
+    layer2: Annotated[
+        str | None, typer.Option(help="Layer-2 family (coordination, learned in stage 2). (default: linear)")
+    ] = None,
     seed: Annotated[int | None, typer.Option(help="Integer all randomness derives from. (default: 0)")] = None,
     iterations: Annotated[
         int | None,
-        typer.Option(help="Learner iterations per learning stage (each stage-1 joint, and stage 2). (default: 40 per stage-1 joint; stage 2 until the goal, at most 1000)"),
+        typer.Option(
+            help="Learner iterations per learning stage (each stage-1 joint, and stage 2). (default: 40 per stage-1 joint; stage 2 until the goal, at most 1000)"
+        ),
     ] = None,
-    out: Annotated[Path | None, typer.Option(help="Run directory to create. (default: runs/<time>-<backend>-<learner>-seed<seed>)")] = None,
-    config: Annotated[Path | None, typer.Option("--config", help="TOML config file (e.g. a run's config.toml to repeat it).")] = None,
+    out: Annotated[
+        Path | None, typer.Option(help="Run directory to create. (default: runs/<time>-<backend>-<learner>-seed<seed>)")
+    ] = None,
+    config: Annotated[
+        Path | None, typer.Option("--config", help="TOML config file (e.g. a run's config.toml to repeat it).")
+    ] = None,
     set_: Annotated[
-        list[str] | None, typer.Option("--set", help="Override a config value, e.g. --set task.duration=2 (repeatable).")
+        list[str] | None,
+        typer.Option("--set", help="Override a config value, e.g. --set task.duration=2 (repeatable)."),
     ] = None,
     workers: Annotated[
-        int | None, typer.Option(help="Episodes evaluated in parallel (worker processes, or Ray actors). (default: the run's execution.workers, else this machine's cores, at most 8; ray: every CPU of the cluster)")
+        int | None,
+        typer.Option(
+            help="Episodes evaluated in parallel (worker processes, or Ray actors). (default: the run's execution.workers, else this machine's cores, at most 8; ray: every CPU of the cluster)"
+        ),
     ] = None,
     executor: Annotated[
         str | None, typer.Option(help="serial, process or ray. (default: process if --workers > 1, else serial)")
     ] = None,
     ray_address: Annotated[
-        str | None, typer.Option(help="Connect the ray executor to this cluster ('auto', 'ray://host:10001'). (default: start a local Ray)")
+        str | None,
+        typer.Option(
+            help="Connect the ray executor to this cluster ('auto', 'ray://host:10001'). (default: start a local Ray)"
+        ),
     ] = None,
     resume: Annotated[
-        Path | None, typer.Option(help="Continue the interrupted run in this directory (only --workers/--executor/--ray-address/--quiet/--render may be given).")
+        Path | None,
+        typer.Option(
+            help="Continue the interrupted run in this directory (only --workers/--executor/--ray-address/--quiet/--render may be given)."
+        ),
     ] = None,
     quiet: Annotated[bool, typer.Option("--quiet", "-q", help="No progress lines.")] = False,
-    render: Annotated[bool, typer.Option("--render", help="At the end, draw the baseline and final episodes into RUN_DIR/renders (see `lccfw render`).")] = False,
+    render: Annotated[
+        bool,
+        typer.Option(
+            "--render",
+            help="At the end, draw the baseline and final episodes into RUN_DIR/renders (see `lccfw render`).",
+        ),
+    ] = False,
 ) -> None:
     """Learn layer 1 per joint (stage 1; PIDs by default) and the coordination layer (stage 2), then compare the initial coordination (W = I) with the learned one.
 
@@ -85,8 +126,16 @@ def run(
     given = {"executor": executor, "workers": workers, "ray_address": ray_address}
     if resume is not None:
         named = {
-            "backend": backend, "learner": learner, "controller": controller, "layer1": layer1, "layer2": layer2,
-            "seed": seed, "iterations": iterations, "out": out, "config": config, "set": set_,
+            "backend": backend,
+            "learner": learner,
+            "controller": controller,
+            "layer1": layer1,
+            "layer2": layer2,
+            "seed": seed,
+            "iterations": iterations,
+            "out": out,
+            "config": config,
+            "set": set_,
         }
         clash = [f"--{k}" for k in RESUME_FORBIDDEN if named[k]]
         if clash:
@@ -98,7 +147,9 @@ def run(
         if not (run_dir / "config.toml").is_file():
             raise CheckpointError(f"--resume '{run_dir}' is not a run directory (it has no config.toml)")
         if (run_dir / RESULT_FILE).exists():
-            raise CheckpointError(f"--resume '{run_dir}' is a finished run (it has {RESULT_FILE}); there is nothing to resume")
+            raise CheckpointError(
+                f"--resume '{run_dir}' is a finished run (it has {RESULT_FILE}); there is nothing to resume"
+            )
         cfg = load_config(run_dir / "config.toml")
     else:
         layers = {"controller.layer1": layer1, "controller.layer2": layer2}
@@ -106,12 +157,20 @@ def run(
             role = layer_role(get_registry(), controller)
             slot = f"controller.{role}"
             if layers[slot] is not None and layers[slot] != controller:
-                raise InvalidConfig(f"--controller {controller} and --{role} {layers[slot]} both choose layer {role[-1]}; give one of them")
+                raise InvalidConfig(
+                    f"--controller {controller} and --{role} {layers[slot]} both choose layer {role[-1]}; give one of them"
+                )
             layers[slot] = controller
         cfg = load_config(
             config,
             set_ or [],
-            cli={"backend.name": backend, "learner.name": learner, "seed": seed, "protocol.iterations": iterations, **layers},
+            cli={
+                "backend.name": backend,
+                "learner.name": learner,
+                "seed": seed,
+                "protocol.iterations": iterations,
+                **layers,
+            },
         )
     if any(v is not None for v in given.values()):  # the command line replaces the file's [execution]
         try:
@@ -182,7 +241,12 @@ def run(
         f"executor {pool.describe()} -> {run_dir}"
     )
     runner = ProtocolRunner(
-        experiment, executor=pool, checkpoint=checkpoint, resume=resume is not None, progress=progress, on_iteration=live
+        experiment,
+        executor=pool,
+        checkpoint=checkpoint,
+        resume=resume is not None,
+        progress=progress,
+        on_iteration=live,
     )
     again = f"resume with: lccfw run --resume {run_dir}"
     try:
@@ -199,13 +263,20 @@ def run(
             checkpoint.remove()
     except KeyboardInterrupt:
         why = "Terminated (SIGTERM)" if terminated else "Interrupted"
-        typer.echo(f"\n{why} after {runner.saved_evaluations} evaluations; the learning state is saved. To continue, {again}", err=True)
+        typer.echo(
+            f"\n{why} after {runner.saved_evaluations} evaluations; the learning state is saved. To continue, {again}",
+            err=True,
+        )
         raise typer.Exit(code=143 if terminated else 130) from None
     except CheckpointError:
         raise
     except (LccfwError, OSError) as exc:  # one line: the cause, and how to go on when the state is saved
         saved = checkpoint.exists() and not (run_dir / RESULT_FILE).exists()
-        hint = f"; the learning state is saved after {runner.saved_evaluations} evaluations. To continue, {again}" if saved else ""
+        hint = (
+            f"; the learning state is saved after {runner.saved_evaluations} evaluations. To continue, {again}"
+            if saved
+            else ""
+        )
         if isinstance(exc, OSError) and not isinstance(exc, LccfwError):
             where = f"'{exc.filename}'" if exc.filename else f"into '{run_dir}'"
             if saved:
@@ -247,7 +318,9 @@ def divergence_warnings(result: ProtocolResult) -> list[str]:
             out.append(f"Warning: the {name} DIVERGED: {ep.diverged}; its numbers are those of a fall, not of physics")
     count = sum(e.diverged for e in result.history)
     if count:
-        out.append(f"Warning: {count} of {len(result.history)} learning evaluations diverged in the engine (column 'diverged' of history.csv)")
+        out.append(
+            f"Warning: {count} of {len(result.history)} learning evaluations diverged in the engine (column 'diverged' of history.csv)"
+        )
     return out
 
 
@@ -258,7 +331,17 @@ def condition_lines(result: ProtocolResult) -> list[str]:
     rows = [head]
     for c in result.conditions:
         s = c.setting
-        rows.append((s.name, s.backend, s.draw, f"{c.baseline.cost:.2f}", f"{c.final.cost:.2f}", _yes(c.final.goal_reached), _yes(c.final.fell)))
+        rows.append(
+            (
+                s.name,
+                s.backend,
+                s.draw,
+                f"{c.baseline.cost:.2f}",
+                f"{c.final.cost:.2f}",
+                _yes(c.final.goal_reached),
+                _yes(c.final.fell),
+            )
+        )
     widths = [max(len(r[i]) for r in rows) for i in range(len(head))]
     out = [f"Each condition's result (the learner was told the {aggregate} of their costs):"]
     for r in rows:
@@ -296,24 +379,34 @@ def summary(experiment: Experiment, result: ProtocolResult, run_dir: Path) -> st
     else:
         shapes = ", ".join(f"{k} {'x'.join(map(str, np.shape(v)))}" for k, v in views.items())
         moved = np.max(np.abs(result.layer2_params - experiment.initial_layer2_params()), initial=0.0)
-        lines.append(f"Stage 2, {family2} coordination: {layer2.n_params} parameters ({shapes}), largest change {moved:.5f}")
+        lines.append(
+            f"Stage 2, {family2} coordination: {layer2.n_params} parameters ({shapes}), largest change {moved:.5f}"
+        )
         jacobian = getattr(layer2, "jacobian", None)
         matrix = np.asarray(jacobian()) if callable(jacobian) else None
         if matrix is not None:
-            lines.append("  acts near u = 0 as the linear W = dv/du (row i: motor of joint i; column j: PID of joint j):")
+            lines.append(
+                "  acts near u = 0 as the linear W = dv/du (row i: motor of joint i; column j: PID of joint j):"
+            )
     if matrix is not None:
         for joint, row in zip(task.joints, matrix):
             lines.append(f"  {joint:<18} " + " ".join(f"{v:9.5f}" for v in row))
     if result.stage2 is not None:
         s2 = result.stage2
         stop = "" if s2.stop_reason == "iterations" else f", stopped early: {s2.stop_reason}"
-        lines.append(f"  J {s2.initial_cost:.2f} (initial) -> {s2.cost:.2f} (learned), {s2.iterations} iterations{stop}")
+        lines.append(
+            f"  J {s2.initial_cost:.2f} (initial) -> {s2.cost:.2f} (learned), {s2.iterations} iterations{stop}"
+        )
     goal = next((e for e in result.history if e.goal), None)
     if goal is not None:
-        lines.append(f"  first evaluation that reached the held goal: #{goal.evaluation + 1} ({goal.stage}, iteration {goal.iteration})")
+        lines.append(
+            f"  first evaluation that reached the held goal: #{goal.evaluation + 1} ({goal.stage}, iteration {goal.iteration})"
+        )
     first = next((e for e in result.history if e.one_leg), None)
     if first is not None:
-        lines.append(f"  first evaluation that ended on one leg without falling: #{first.evaluation + 1} ({first.stage}, iteration {first.iteration})")
+        lines.append(
+            f"  first evaluation that ended on one leg without falling: #{first.evaluation + 1} ({first.stage}, iteration {first.iteration})"
+        )
     lines.append("")
     b, f = result.baseline, result.final
     rows: list[tuple[str, str, str]] = [
@@ -341,7 +434,9 @@ def summary(experiment: Experiment, result: ProtocolResult, run_dir: Path) -> st
     lines += divergence_warnings(result)
     tol = task.goal_tolerance_rad
     every = " under every condition" if result.conditions else ""
-    held = f", at rest, and still so {task.hold_s:g} s past the end of the episode" if task.hold_steps > 0 else ", at rest"
+    held = (
+        f", at rest, and still so {task.hold_s:g} s past the end of the episode" if task.hold_steps > 0 else ", at rest"
+    )
     lines.append(
         f"Success: the learned coordination reaches the goal configuration on one leg{every} (every task joint within {tol:g} rad of its set point{held})."
         if result.success

@@ -22,15 +22,35 @@ from lccfw.study.summary import StudySummary, summarize, summary_markdown, write
 
 @reports_errors
 def study(
-    path: Annotated[Path, typer.Argument(help="A STUDY.toml to run into --out, or a study directory (to continue it, or to rebuild its summary with --summary).")],
-    out: Annotated[Path | None, typer.Option(help="The study directory: DIR/study.toml, DIR/runs/<cell>/, DIR/summary.*.")] = None,
-    summary: Annotated[bool, typer.Option("--summary", help="Rebuild DIR's summary files and plots from its run directories alone (runs nothing).")] = False,
-    workers: Annotated[
-        int | None, typer.Option(help="Cells run at the same time, one per process or Ray task; each cell's episodes run serially. (default: this machine's cores, at most 8)")
+    path: Annotated[
+        Path,
+        typer.Argument(
+            help="A STUDY.toml to run into --out, or a study directory (to continue it, or to rebuild its summary with --summary)."
+        ),
+    ],
+    out: Annotated[
+        Path | None, typer.Option(help="The study directory: DIR/study.toml, DIR/runs/<cell>/, DIR/summary.*.")
     ] = None,
-    executor: Annotated[str | None, typer.Option(help="serial, process or ray. (default: process if --workers > 1, else serial)")] = None,
+    summary: Annotated[
+        bool,
+        typer.Option(
+            "--summary", help="Rebuild DIR's summary files and plots from its run directories alone (runs nothing)."
+        ),
+    ] = False,
+    workers: Annotated[
+        int | None,
+        typer.Option(
+            help="Cells run at the same time, one per process or Ray task; each cell's episodes run serially. (default: this machine's cores, at most 8)"
+        ),
+    ] = None,
+    executor: Annotated[
+        str | None, typer.Option(help="serial, process or ray. (default: process if --workers > 1, else serial)")
+    ] = None,
     ray_address: Annotated[
-        str | None, typer.Option(help="Run the cells on this Ray cluster ('auto', 'ray://host:10001'); every node must see DIR. (default: start a local Ray)")
+        str | None,
+        typer.Option(
+            help="Run the cells on this Ray cluster ('auto', 'ray://host:10001'); every node must see DIR. (default: start a local Ray)"
+        ),
     ] = None,
     quiet: Annotated[bool, typer.Option("--quiet", "-q", help="No progress display or lines.")] = False,
 ) -> None:
@@ -41,9 +61,15 @@ def study(
     1 when a cell failed (or another process still runs one), 130 when interrupted.
     """
     if summary:
-        clash = [f"--{k}" for k, v in (("out", out), ("workers", workers), ("executor", executor), ("ray-address", ray_address)) if v is not None]
+        clash = [
+            f"--{k}"
+            for k, v in (("out", out), ("workers", workers), ("executor", executor), ("ray-address", ray_address))
+            if v is not None
+        ]
         if clash:
-            raise InvalidConfig(f"--summary rebuilds the summary of the study directory given; {', '.join(clash)} cannot be given with it")
+            raise InvalidConfig(
+                f"--summary rebuilds the summary of the study directory given; {', '.join(clash)} cannot be given with it"
+            )
         if not (path.is_dir() and (path / STUDY_FILE).is_file()):
             raise InvalidConfig(f"--summary needs a study directory (one with {STUDY_FILE}), got '{path}'")
         s = write_summary(path)
@@ -51,14 +77,20 @@ def study(
         return
     if path.is_dir():
         if not (path / STUDY_FILE).is_file():
-            raise InvalidConfig(f"'{path}' is a directory without {STUDY_FILE}: give a STUDY.toml file (with --out DIR), or a study directory")
+            raise InvalidConfig(
+                f"'{path}' is a directory without {STUDY_FILE}: give a STUDY.toml file (with --out DIR), or a study directory"
+            )
         if out is not None and out.resolve() != path.resolve():
-            raise InvalidConfig(f"'{path}' is a study directory, which is its own --out; to copy the study elsewhere give {path / STUDY_FILE} --out {out}")
+            raise InvalidConfig(
+                f"'{path}' is a study directory, which is its own --out; to copy the study elsewhere give {path / STUDY_FILE} --out {out}"
+            )
         out = path
     elif out is None:
         raise InvalidConfig(f"--out DIR is needed: the study directory that '{path}' runs into")
     the_study = load_study(path)
-    outcome, terminated = run_with_display(the_study, out, workers=workers, executor=executor, ray_address=ray_address, quiet=quiet)
+    outcome, terminated = run_with_display(
+        the_study, out, workers=workers, executor=executor, ray_address=ray_address, quiet=quiet
+    )
     exit_if_interrupted(outcome, terminated, "cells", f"lccfw study {out}")
 
     typer.echo(_report(summarize(out), out))
@@ -82,13 +114,31 @@ def run_with_display(
     live = StudyLiveProgress() if wants_live_display(quiet) else None
     progress = live.message if live is not None else progress_printer(quiet)
     # plain lines: the study's state every minute besides each cell's end (a long cell is silent)
-    on_status = live if live is not None else (None if quiet else _every(60.0, lambda s: progress(format_study_status(s))))
+    on_status = (
+        live if live is not None else (None if quiet else _every(60.0, lambda s: progress(format_study_status(s))))
+    )
     with sigterm_as_interrupt() as terminated:
         if live is not None:
             with live:
-                outcome = run_study(the_study, out, executor=kind, workers=count, ray_address=ex.ray_address, progress=progress, on_status=on_status)
+                outcome = run_study(
+                    the_study,
+                    out,
+                    executor=kind,
+                    workers=count,
+                    ray_address=ex.ray_address,
+                    progress=progress,
+                    on_status=on_status,
+                )
         else:
-            outcome = run_study(the_study, out, executor=kind, workers=count, ray_address=ex.ray_address, progress=progress, on_status=on_status)
+            outcome = run_study(
+                the_study,
+                out,
+                executor=kind,
+                workers=count,
+                ray_address=ex.ray_address,
+                progress=progress,
+                on_status=on_status,
+            )
     warn_skipped_plugins()
     return outcome, terminated
 

@@ -135,7 +135,9 @@ class Layer(ABC):
             return x  # what np.asarray returns for it, without the call (once per layer and step)
         x = np.asarray(x, dtype=float)
         if x.shape != (self.n,):
-            raise ShapeError(f"{self.family} layer with n={self.n} takes an input of shape ({self.n},), got shape {x.shape}")
+            raise ShapeError(
+                f"{self.family} layer with n={self.n} takes an input of shape ({self.n},), got shape {x.shape}"
+            )
         return x
 
     def bounds(self) -> tuple[np.ndarray, np.ndarray]:
@@ -200,7 +202,9 @@ class Controller:
         flat = np.asarray(flat, dtype=np.float64)
         sizes = [layer.n_params for layer in self.layers]
         if flat.shape != (sum(sizes),):
-            raise ShapeError(f"controller takes {sum(sizes)} parameters ({' + '.join(map(str, sizes))}), got shape {flat.shape}")
+            raise ShapeError(
+                f"controller takes {sum(sizes)} parameters ({' + '.join(map(str, sizes))}), got shape {flat.shape}"
+            )
         for layer, part in zip(self.layers, np.split(flat, np.cumsum(sizes)[:-1])):
             layer.set_params(part)
 

@@ -43,10 +43,13 @@ class TaskConfig(_Section):
     fall_penalty_per_s: float = Field(100.0, ge=0, description="cost per second on the ground")
     lifted_foot: str = "left_foot"
     goal_tolerance_rad: float = Field(
-        0.1, gt=0, description="the goal: every task joint within this of its set point at the end [rad] (and on the stance foot alone, CoM over it, never fell)"
+        0.1,
+        gt=0,
+        description="the goal: every task joint within this of its set point at the end [rad] (and on the stance foot alone, CoM over it, never fell)",
     )
     end_on_fall: bool = Field(
-        True, description="stop simulating an episode once it has fallen and charge its remaining samples as time on the ground at the pose of the fall"
+        True,
+        description="stop simulating an episode once it has fallen and charge its remaining samples as time on the ground at the pose of the fall",
     )
     hold_s: float = Field(
         10.0,
@@ -80,7 +83,9 @@ class TaskConfig(_Section):
                 f"task.control_dt ({self.control_dt} s) must be a whole multiple of task.physics_dt ({self.physics_dt} s)"
             )
         if self.duration < self.control_dt:
-            raise ValueError(f"task.duration ({self.duration} s) must be at least one control period ({self.control_dt} s)")
+            raise ValueError(
+                f"task.duration ({self.duration} s) must be at least one control period ({self.control_dt} s)"
+            )
         if self.duration / self.control_dt > MAX_CONTROL_STEPS:
             raise ValueError(
                 f"task.duration ({self.duration} s) is more than {MAX_CONTROL_STEPS} control periods of {self.control_dt} s; "
@@ -95,8 +100,12 @@ class TaskConfig(_Section):
 
 
 class FallConfig(_Section):
-    com_height_ratio: float = Field(0.6, gt=0, lt=1, description="on the ground below this fraction of the standing CoM height")
-    max_unsupported_s: float = Field(0.5, gt=0, description="fell when the CoM is outside the support polygon this long [s]")
+    com_height_ratio: float = Field(
+        0.6, gt=0, lt=1, description="on the ground below this fraction of the standing CoM height"
+    )
+    max_unsupported_s: float = Field(
+        0.5, gt=0, description="fell when the CoM is outside the support polygon this long [s]"
+    )
 
 
 class ControllerConfig(_Section):
@@ -147,15 +156,22 @@ class ConditionConfig(_Section):
     name: str
     backend: str | None = Field(None, description="a registered backend; default: the run's backend.name")
     options: dict[str, Any] | None = Field(
-        None, description="the backend's options for this condition; default: the run's [backend] options on the run's backend, "
-        "the engine's defaults on another one"
+        None,
+        description="the backend's options for this condition; default: the run's [backend] options on the run's backend, "
+        "the engine's defaults on another one",
     )
     draw: Literal["per_evaluation", "per_iteration", "fixed"] = "per_evaluation"
-    mass: float = Field(0.0, description="FRAC: every link's mass and inertia times a factor uniform in [1 - FRAC, 1 + FRAC]")
-    friction: float = Field(0.0, description="FRAC: the foot/floor friction times a factor uniform in [1 - FRAC, 1 + FRAC]")
+    mass: float = Field(
+        0.0, description="FRAC: every link's mass and inertia times a factor uniform in [1 - FRAC, 1 + FRAC]"
+    )
+    friction: float = Field(
+        0.0, description="FRAC: the foot/floor friction times a factor uniform in [1 - FRAC, 1 + FRAC]"
+    )
     joint_noise: float = Field(0.0, description="every joint's initial angle plus uniform noise in [-RAD, RAD] [rad]")
     delay: int = Field(0, description="commands applied this many control steps late")
-    sensor_noise: float = Field(0.0, description="Gaussian noise of this standard deviation on the measured task joint angles [rad]")
+    sensor_noise: float = Field(
+        0.0, description="Gaussian noise of this standard deviation on the measured task joint angles [rad]"
+    )
     push: float = Field(0.0, description="a horizontal push of this force on the torso, 0.1 s at a random time [N]")
 
     @property
@@ -174,11 +190,18 @@ class ProtocolConfig(_Section):
     """The paper's two-stage learning protocol (section 4.3)."""
 
     iterations: int | None = Field(
-        None, ge=0, le=MAX_ITERATIONS, description="learner iterations of every learning stage (per joint in stage 1); unset: 40 per "
-        "stage-1 joint, and stage 2 until the goal (stop_on_goal) or 1000 iterations"
+        None,
+        ge=0,
+        le=MAX_ITERATIONS,
+        description="learner iterations of every learning stage (per joint in stage 1); unset: 40 per "
+        "stage-1 joint, and stage 2 until the goal (stop_on_goal) or 1000 iterations",
     )
-    stage1_iterations: int | None = Field(None, ge=0, le=MAX_ITERATIONS, description="stage-1 iterations per joint (default: iterations, else 40)")
-    stage2_iterations: int | None = Field(None, ge=0, le=MAX_ITERATIONS, description="stage-2 iterations (default: iterations, else 1000)")
+    stage1_iterations: int | None = Field(
+        None, ge=0, le=MAX_ITERATIONS, description="stage-1 iterations per joint (default: iterations, else 40)"
+    )
+    stage2_iterations: int | None = Field(
+        None, ge=0, le=MAX_ITERATIONS, description="stage-2 iterations (default: iterations, else 1000)"
+    )
     stage1: bool = True
     stage2: bool = True
     suspended_joints: list[str] = Field(
@@ -189,17 +212,33 @@ class ProtocolConfig(_Section):
     select: Literal["best", "last"] = Field("best", description="keep the best evaluated or the last parameters")
     # stopping criteria, checked at every iteration of every learning stage (iterations always apply)
     max_evaluations: int | None = Field(
-        None, ge=1, le=TOML_INT_MAX, description="a learning stage stops before an iteration that would take it past this many evaluations"
+        None,
+        ge=1,
+        le=TOML_INT_MAX,
+        description="a learning stage stops before an iteration that would take it past this many evaluations",
     )
-    stage1_target_cost: float | None = Field(None, description="a stage-1 joint stops once an evaluation costs at most this")
+    stage1_target_cost: float | None = Field(
+        None, description="a stage-1 joint stops once an evaluation costs at most this"
+    )
     stage2_target_cost: float | None = Field(None, description="stage 2 stops once an evaluation costs at most this")
-    patience: int | None = Field(None, ge=1, le=TOML_INT_MAX, description="a stage stops after this many iterations without a new best cost")
-    stop_on_one_leg: bool = Field(False, description="stage 2 stops after the first iteration with a one-leg stand that did not fall, and keeps it")
-    stop_on_goal: bool = Field(True, description="stage 2 stops after the first iteration with an evaluation that reaches the goal, and keeps it")
-    conditions: list[ConditionConfig] | None = Field(
-        None, description="evaluate every candidate under each of these conditions (default: the paper's single nominal condition)"
+    patience: int | None = Field(
+        None, ge=1, le=TOML_INT_MAX, description="a stage stops after this many iterations without a new best cost"
     )
-    aggregate: Literal["mean", "max"] = Field("mean", description="a candidate's cost under several conditions: the mean or the max of theirs")
+    stop_on_one_leg: bool = Field(
+        False,
+        description="stage 2 stops after the first iteration with a one-leg stand that did not fall, and keeps it",
+    )
+    stop_on_goal: bool = Field(
+        True,
+        description="stage 2 stops after the first iteration with an evaluation that reaches the goal, and keeps it",
+    )
+    conditions: list[ConditionConfig] | None = Field(
+        None,
+        description="evaluate every candidate under each of these conditions (default: the paper's single nominal condition)",
+    )
+    aggregate: Literal["mean", "max"] = Field(
+        "mean", description="a candidate's cost under several conditions: the mean or the max of theirs"
+    )
 
     @model_validator(mode="after")
     def _conditions(self) -> ProtocolConfig:
@@ -223,9 +262,13 @@ class ProtocolConfig(_Section):
                     f"{where}.name must be 1 to 64 letters, digits, '.', '_', '+' or '-' (not starting with one of the last four), got {c.name!r}"
                 )
             if c.name == AGGREGATE_ROW:
-                raise ValueError(f"{where}.name cannot be '{AGGREGATE_ROW}': history.csv names the rows of the aggregate cost so")
+                raise ValueError(
+                    f"{where}.name cannot be '{AGGREGATE_ROW}': history.csv names the rows of the aggregate cost so"
+                )
             if c.name in seen:
-                raise ValueError(f"{where}.name '{c.name}' is the name of protocol.conditions[{seen[c.name]}] already; each condition needs its own name")
+                raise ValueError(
+                    f"{where}.name '{c.name}' is the name of protocol.conditions[{seen[c.name]}] already; each condition needs its own name"
+                )
             seen[c.name] = k
             for key, upper, what in CONDITION_PERTURBATIONS:
                 value = getattr(c, key)
@@ -251,14 +294,25 @@ MAX_DEFAULT_WORKERS = 8
 class ExecutionConfig(_Section):
     """How episodes are evaluated. Results do not depend on it: it is not part of the config hash."""
 
-    executor: Literal["serial", "process", "ray"] | None = Field(None, description="default: process if workers > 1, else serial")
-    workers: int | None = Field(None, ge=1, le=4096, description="worker processes or Ray actors (default: this machine's cores, at most 8; ray: every CPU of the cluster)")
-    ray_address: str | None = Field(None, description="an existing Ray cluster ('auto', 'ray://host:10001'); default: start a local one")
+    executor: Literal["serial", "process", "ray"] | None = Field(
+        None, description="default: process if workers > 1, else serial"
+    )
+    workers: int | None = Field(
+        None,
+        ge=1,
+        le=4096,
+        description="worker processes or Ray actors (default: this machine's cores, at most 8; ray: every CPU of the cluster)",
+    )
+    ray_address: str | None = Field(
+        None, description="an existing Ray cluster ('auto', 'ray://host:10001'); default: start a local one"
+    )
 
     @model_validator(mode="after")
     def _consistent(self) -> ExecutionConfig:
         if self.executor == "serial" and self.workers not in (None, 1):
-            raise ValueError(f"the serial executor runs 1 worker, but workers is {self.workers}; use the process or ray executor")
+            raise ValueError(
+                f"the serial executor runs 1 worker, but workers is {self.workers}; use the process or ray executor"
+            )
         if self.ray_address is not None and self.executor not in (None, "ray"):
             raise ValueError(f"a Ray address ('{self.ray_address}') needs the ray executor, not '{self.executor}'")
         return self
@@ -280,7 +334,13 @@ class ExecutionConfig(_Section):
             return self.workers
         if self.executor == "serial":
             return 1
-        return max(1, min(MAX_DEFAULT_WORKERS, len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else (os.cpu_count() or 1)))
+        return max(
+            1,
+            min(
+                MAX_DEFAULT_WORKERS,
+                len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else (os.cpu_count() or 1),
+            ),
+        )
 
 
 class Config(_Section):

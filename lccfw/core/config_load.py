@@ -18,7 +18,15 @@ from lccfw.core.description import load_description
 from lccfw.core.exceptions import InvalidConfig, did_you_mean
 from lccfw.core.robot_toml import ROBOT_TASK_KEYS
 
-__all__ = ["load_config", "validate_config", "read_toml", "parse_set", "resolve_plugin_options", "dump_config", "config_document"]
+__all__ = [
+    "load_config",
+    "validate_config",
+    "read_toml",
+    "parse_set",
+    "resolve_plugin_options",
+    "dump_config",
+    "config_document",
+]
 
 
 def parse_set(item: str) -> tuple[list[str], Any]:
@@ -50,11 +58,22 @@ def read_toml(path: Path) -> dict[str, Any]:
 
 
 #: (table, key naming the plugin, keys holding that plugin's options; None: every other key)
-_PLUGIN_CHOICES = (("backend", "name", None), ("learner", "name", None), ("controller", "layer1", ("layer1_options",)), ("controller", "layer2", ("layer2_options",)))
+_PLUGIN_CHOICES = (
+    ("backend", "name", None),
+    ("learner", "name", None),
+    ("controller", "layer1", ("layer1_options",)),
+    ("controller", "layer2", ("layer2_options",)),
+)
 
 
 #: the command-line option behind each key ``cli`` can set (for "(from --iterations)")
-_CLI_FLAGS = {"backend.name": "backend", "learner.name": "learner", "protocol.iterations": "iterations", "controller.layer1": "layer1", "controller.layer2": "layer2"}
+_CLI_FLAGS = {
+    "backend.name": "backend",
+    "learner.name": "learner",
+    "protocol.iterations": "iterations",
+    "controller.layer1": "layer1",
+    "controller.layer2": "layer2",
+}
 
 
 def check_data(data: Any, path: str = "", origin: dict[str, str] | None = None, *, top: str = "") -> None:
@@ -72,7 +91,9 @@ def check_data(data: Any, path: str = "", origin: dict[str, str] | None = None, 
     where = (origin or {}).get(top, "")
     where = f" ({where})" if where else ""
     if isinstance(data, int) and not isinstance(data, bool) and not -TOML_INT_MAX - 1 <= data <= TOML_INT_MAX:
-        raise InvalidConfig(f"invalid configuration: {path} is {data}, outside the integers a config file can hold (-2**63 to 2**63 - 1){where}")
+        raise InvalidConfig(
+            f"invalid configuration: {path} is {data}, outside the integers a config file can hold (-2**63 to 2**63 - 1){where}"
+        )
     if isinstance(data, float) and not math.isfinite(data):
         raise InvalidConfig(f"invalid configuration: {path} must be a finite number, got {data}{where}")
 
@@ -176,7 +197,9 @@ def resolve_plugin_options(section: str, options_model: type[BaseModel], values:
         raise InvalidConfig(_format_errors(exc, options_model, {}, prefix=section)) from None
 
 
-def config_document(config: Config, resolved: dict[str, dict[str, Any]], *, exclude: set[str] | None = None) -> dict[str, Any]:
+def config_document(
+    config: Config, resolved: dict[str, dict[str, Any]], *, exclude: set[str] | None = None
+) -> dict[str, Any]:
     """The config as plain data, each plugin section completed by its resolved options.
 
     The same for a config and for that config written out and read back (``config.toml``)."""

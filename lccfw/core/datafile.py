@@ -52,7 +52,10 @@ class DataError(ValueError):
 
 
 def _records() -> dict[str, type]:
-    return {cls.__name__: cls for cls in (EpisodeResult, Hold, Trajectory, EpisodeSpec, Evaluation, StageResult, ConditionOutcome)}
+    return {
+        cls.__name__: cls
+        for cls in (EpisodeResult, Hold, Trajectory, EpisodeSpec, Evaluation, StageResult, ConditionOutcome)
+    }
 
 
 #: the only classes a document can build (by name), each a frozen dataclass of data fields
@@ -83,7 +86,9 @@ def to_data(obj: Any, arrays: dict[str, np.ndarray] | None = None) -> Any:
             key = f"a{len(arrays)}"
             arrays[key] = a
             return {"$npz": key}
-        return {"$array": {"dtype": a.dtype.str, "shape": list(a.shape), "base64": base64.b64encode(a.tobytes()).decode()}}
+        return {
+            "$array": {"dtype": a.dtype.str, "shape": list(a.shape), "base64": base64.b64encode(a.tobytes()).decode()}
+        }
     if isinstance(obj, list | tuple):
         return [to_data(v, arrays) for v in obj]
     if isinstance(obj, dict):
@@ -96,7 +101,9 @@ def to_data(obj: Any, arrays: dict[str, np.ndarray] | None = None) -> Any:
     if dataclasses.is_dataclass(obj) and type(obj).__name__ in RECORDS():
         fields = {f.name: to_data(getattr(obj, f.name), arrays) for f in dataclasses.fields(obj)}
         return {"$record": type(obj).__name__, "fields": fields}
-    raise DataError(f"{type(obj).__name__} is not data lccfw can store (plain numbers, strings, lists, dicts and numpy arrays)")
+    raise DataError(
+        f"{type(obj).__name__} is not data lccfw can store (plain numbers, strings, lists, dicts and numpy arrays)"
+    )
 
 
 def from_data(tree: Any, arrays: Any = None) -> Any:

@@ -63,7 +63,9 @@ class RobotDescription:
     urdf: Path  # the URDF every engine and Pinocchio load: the folder's, or its copy with robot.toml's [limits]
     base_link: str
     feet: tuple[str, ...]
-    soles: dict[str, tuple[np.ndarray, np.ndarray]]  # foot -> sole centre (in its link frame) and (x, y) half extents [m]
+    soles: dict[
+        str, tuple[np.ndarray, np.ndarray]
+    ]  # foot -> sole centre (in its link frame) and (x, y) half extents [m]
     standing_base_position: np.ndarray  # pelvis origin with soles on z = 0 [m]
     standing_joints: dict[str, float]  # standing pose [rad]; joints not listed are 0
     lateral_friction: float
@@ -166,11 +168,15 @@ def _read_description(folder: Path) -> RobotDescription:
         raise InvalidConfig(f"{toml} is not valid TOML: {exc}") from None
     for key, kind in (("name", str), ("urdf", str), ("base_link", str), ("feet", list), ("sole", dict)):
         if key not in meta:
-            hint = {"sole": " (a [sole] table with center = [x, y, z] and half_extents = [hx, hy] in each foot frame [m])",
-                    "feet": " (the links whose floor contact is allowed, e.g. feet = [\"left_foot\", \"right_foot\"])"}.get(key, "")
+            hint = {
+                "sole": " (a [sole] table with center = [x, y, z] and half_extents = [hx, hy] in each foot frame [m])",
+                "feet": ' (the links whose floor contact is allowed, e.g. feet = ["left_foot", "right_foot"])',
+            }.get(key, "")
             raise InvalidConfig(f"{toml}: missing key '{key}'{hint}")
         if not isinstance(meta[key], kind) or (kind is str and not meta[key]):
-            raise InvalidConfig(f"{toml}: '{key}' must be a {'non-empty string' if kind is str else kind.__name__}, got {meta[key]!r}")
+            raise InvalidConfig(
+                f"{toml}: '{key}' must be a {'non-empty string' if kind is str else kind.__name__}, got {meta[key]!r}"
+            )
     for table, keys in ROBOT_TOML_KEYS.items():  # a misspelt key would otherwise be ignored without a word
         section = meta if table is None else meta.get(table, {})
         where = "" if table is None else f"[{table}] has "
@@ -207,7 +213,9 @@ def _read_description(folder: Path) -> RobotDescription:
         base_link=meta["base_link"],
         feet=tuple(meta["feet"]),
         soles=_soles(toml, sole, meta["feet"]),
-        standing_base_position=_numbers(toml, "standing.base_position", standing.get("base_position", [0.0, 0.0, 0.0]), 3),
+        standing_base_position=_numbers(
+            toml, "standing.base_position", standing.get("base_position", [0.0, 0.0, 0.0]), 3
+        ),
         standing_joints=standing_joints,
         lateral_friction=float(meta.get("contact", {}).get("lateral_friction", 1.0)),
         link_friction=_link_friction(toml, meta.get("contact", {}).get("friction", {}), links),
@@ -236,7 +244,9 @@ def _parse_urdf(path: Path) -> tuple[list[JointInfo], list[str]]:
     for link in root.findall("link"):
         mass = link.find("inertial/mass")
         value = number(mass, "value", "nan", f"link '{link.get('name', '')}'") if mass is not None else None
-        if value is not None and not (np.isfinite(value) and (value > 0 or (value == 0 and link.get("name", "") in fixed))):
+        if value is not None and not (
+            np.isfinite(value) and (value > 0 or (value == 0 and link.get("name", "") in fixed))
+        ):
             raise InvalidConfig(
                 f"{path}: link '{link.get('name', '')}' has mass {value} kg; a mass must be finite and > 0 "
                 "(or 0 on a link fixed to its parent, such as a sensor frame)"
@@ -247,7 +257,11 @@ def _parse_urdf(path: Path) -> tuple[list[JointInfo], list[str]]:
         for end in ("parent", "child"):
             element = j.find(end)
             if element is None or element.get("link") not in links:
-                given = "no <" + end + ">" if element is None else f"<{end} link='{element.get('link')}'>, which is not a link"
+                given = (
+                    "no <" + end + ">"
+                    if element is None
+                    else f"<{end} link='{element.get('link')}'>, which is not a link"
+                )
                 raise InvalidConfig(f"{path}: joint '{name}' has {given}")
         if j.get("type") not in ("revolute", "continuous"):
             continue
@@ -258,7 +272,9 @@ def _parse_urdf(path: Path) -> tuple[list[JointInfo], list[str]]:
         except ValueError:
             direction = ()
         if len(direction) != 3 or not all(isfinite(v) for v in direction) or not any(direction):
-            raise InvalidConfig(f"{path}: joint '{name}' has <axis xyz='{' '.join(xyz)}'>, not three numbers of a non-zero vector")
+            raise InvalidConfig(
+                f"{path}: joint '{name}' has <axis xyz='{' '.join(xyz)}'>, not three numbers of a non-zero vector"
+            )
         joints.append(
             JointInfo(
                 name=name,
@@ -278,7 +294,11 @@ def _parse_urdf(path: Path) -> tuple[list[JointInfo], list[str]]:
 def _fixed_links(root: ET.Element) -> set[str]:
     """The links that hang on a fixed joint: an explicit mass 0 is allowed there (a sensor frame;
     PyBullet gives a link without ``<inertial>`` 1 kg, fixed or not, but keeps an explicit 0)."""
-    return {j.find("child").get("link", "") for j in root.findall("joint") if j.get("type") == "fixed" and j.find("child") is not None}  # type: ignore[union-attr]
+    return {
+        j.find("child").get("link", "")
+        for j in root.findall("joint")
+        if j.get("type") == "fixed" and j.find("child") is not None
+    }  # type: ignore[union-attr]
 
 
 #: effort [N m] or velocity [rad/s] limits at or above this are the placeholders vendor URDFs carry
@@ -307,7 +327,7 @@ def urdf_problems(description: RobotDescription) -> list[str]:
         if inertial is None or inertial.find("mass") is None:
             hint = " (PyBullet would give it 1 kg)"
             if name in fixed:  # a sensor frame: say how to keep it massless in every engine
-                hint = " (PyBullet would give it 1 kg, fixed joint or not; a massless frame takes <mass value=\"0\"/> and a zero <inertia>)"
+                hint = ' (PyBullet would give it 1 kg, fixed joint or not; a massless frame takes <mass value="0"/> and a zero <inertia>)'
             problems.append(f"link '{name}' of {path.name} has no <inertial> mass{hint}")
             continue
         if name in fixed and float(inertial.find("mass").get("value", "nan")) == 0:  # type: ignore[union-attr]
@@ -326,12 +346,18 @@ def urdf_problems(description: RobotDescription) -> list[str]:
                 f"and Pinocchio's CoM from its angle would be wrong); give it a range in robot.toml [limits.{name}] lower, upper"
             )
         if limit is None:
-            problems.append(f"joint '{name}' of {path.name} has no <limit>: its motor would have 0 N m and no velocity limit")
+            problems.append(
+                f"joint '{name}' of {path.name} has no <limit>: its motor would have 0 N m and no velocity limit"
+            )
             continue
         for key, unit in (("effort", "N m"), ("velocity", "rad/s")):
             value = float(limit.get(key, "0"))
             if not value > 0:
-                problems.append(f"joint '{name}' of {path.name} has {key} limit {value:g} {unit}: its motor could not move it")
+                problems.append(
+                    f"joint '{name}' of {path.name} has {key} limit {value:g} {unit}: its motor could not move it"
+                )
             elif value >= PLACEHOLDER_LIMIT:
-                problems.append(f"joint '{name}' of {path.name} has {key} limit {value:g} {unit}, a placeholder: give the actuator's real limit")
+                problems.append(
+                    f"joint '{name}' of {path.name} has {key} limit {value:g} {unit}, a placeholder: give the actuator's real limit"
+                )
     return problems

@@ -10,7 +10,21 @@ from __future__ import annotations
 import difflib
 from collections.abc import Iterable
 
-__all__ = ["LccfwError", "UnknownPluginError", "SkippedPluginError", "DuplicatePluginError", "PluginImportError", "InvalidConfig", "RunDirectoryError", "SimulationError", "ShapeError", "ExecutionError", "CheckpointError", "RenderError", "did_you_mean"]
+__all__ = [
+    "LccfwError",
+    "UnknownPluginError",
+    "SkippedPluginError",
+    "DuplicatePluginError",
+    "PluginImportError",
+    "InvalidConfig",
+    "RunDirectoryError",
+    "SimulationError",
+    "ShapeError",
+    "ExecutionError",
+    "CheckpointError",
+    "RenderError",
+    "did_you_mean",
+]
 
 
 class LccfwError(Exception):

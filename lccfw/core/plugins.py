@@ -23,7 +23,15 @@ from lccfw.core import hookspecs
 from lccfw.core.exceptions import did_you_mean
 from lccfw.core.registry import Registry, SkippedPlugin
 
-__all__ = ["BUILTIN_PLUGINS", "ENTRY_POINT_GROUP", "PluginManager", "hookimpl", "get_plugin_manager", "get_registry", "reset"]
+__all__ = [
+    "BUILTIN_PLUGINS",
+    "ENTRY_POINT_GROUP",
+    "PluginManager",
+    "hookimpl",
+    "get_plugin_manager",
+    "get_registry",
+    "reset",
+]
 
 ENTRY_POINT_GROUP = "lccfw"
 AUTOLOAD_ENV = "LCCFW_DISABLE_PLUGIN_AUTOLOAD"
@@ -72,12 +80,19 @@ class PluginManager(pluggy.PluginManager):
             package = f"{dist.metadata['Name']} {dist.version}"
             if self.has_plugin(name) or self.is_blocked(name):
                 if self.packages.get(name, package) != package:
-                    self.skipped.append(SkippedPlugin(name, package, f"its entry point name '{name}' is taken by {self.packages[name]}"))
+                    self.skipped.append(
+                        SkippedPlugin(name, package, f"its entry point name '{name}' is taken by {self.packages[name]}")
+                    )
                 continue
             try:
                 plugin = ep.load()
-            except (Exception, SystemExit) as exc:  # any error (or exit) of a third-party import is that plugin's problem
-                self.skipped.append(SkippedPlugin(name, package, f"importing '{ep.value}' failed: {type(exc).__name__}: {exc}"))
+            except (
+                Exception,
+                SystemExit,
+            ) as exc:  # any error (or exit) of a third-party import is that plugin's problem
+                self.skipped.append(
+                    SkippedPlugin(name, package, f"importing '{ep.value}' failed: {type(exc).__name__}: {exc}")
+                )
                 continue
             try:
                 self.register(plugin, name=name)

@@ -30,9 +30,17 @@ KINDS: dict[str, str] = {
 }
 
 #: the class every registration of a kind must be a subclass of ("module:Class")
-BASES: dict[str, str] = {"backend": "lccfw.sim.robot:Robot", "controller": "lccfw.controllers.base:Layer", "learner": "lccfw.learners.base:Learner"}
+BASES: dict[str, str] = {
+    "backend": "lccfw.sim.robot:Robot",
+    "controller": "lccfw.controllers.base:Layer",
+    "learner": "lccfw.learners.base:Learner",
+}
 #: how messages name each base: its stable import path (docs/layout.md), the one plugin authors import
-BASE_NAMES: dict[str, str] = {"backend": "lccfw.robot.Robot", "controller": "lccfw.controller.Layer", "learner": "lccfw.learner.Learner"}
+BASE_NAMES: dict[str, str] = {
+    "backend": "lccfw.robot.Robot",
+    "controller": "lccfw.controller.Layer",
+    "learner": "lccfw.learner.Learner",
+}
 
 #: import name -> pip name, for the "install it with" hint.
 _PIP_NAMES = {"pinocchio": "pin", "pybullet": "pybullet", "mujoco": "mujoco"}
@@ -82,7 +90,7 @@ class Registration:
                 raise PluginImportError(
                     f"{self.kind} '{self.name}' (from {self.package}) refers to '{self.target}', but module "
                     f"'{missing}' was not found in the plugin's package '{home}': check the "
-                    f"\"module:Class\" reference that its hook registers"
+                    f'"module:Class" reference that its hook registers'
                 ) from None
             hint = _PIP_NAMES.get(missing.split(".")[0], missing.split(".")[0])
             raise PluginImportError(
@@ -209,7 +217,9 @@ def _duplicate_message(reg: Registration, other: Registration) -> str:
     )
 
 
-def _registrations_of(pm: pluggy.PluginManager, plugin_name: str, plugin: object, package: str) -> tuple[list[Registration], str | None]:
+def _registrations_of(
+    pm: pluggy.PluginManager, plugin_name: str, plugin: object, package: str
+) -> tuple[list[Registration], str | None]:
     """The registrations one plugin makes through every registration hook, or the problem."""
     out: list[Registration] = []
     for kind, hook_name in KINDS.items():
@@ -223,12 +233,18 @@ def _registrations_of(pm: pluggy.PluginManager, plugin_name: str, plugin: object
             if result is None:
                 continue
             if not isinstance(result, dict):
-                return out, f"{hook_name} must return a dict of name -> class or 'module:Class', got {type(result).__name__}"
+                return (
+                    out,
+                    f"{hook_name} must return a dict of name -> class or 'module:Class', got {type(result).__name__}",
+                )
             for name, target in result.items():
                 if not isinstance(name, str) or not name:
                     return out, f"{hook_name} registered an invalid {kind} name {name!r}"
                 if not isinstance(target, str) and not inspect.isclass(target):
-                    return out, f"{hook_name} registered {kind} '{name}' as {target!r}; expected a class or a 'module:Class' string"
+                    return (
+                        out,
+                        f"{hook_name} registered {kind} '{name}' as {target!r}; expected a class or a 'module:Class' string",
+                    )
                 out.append(Registration(kind, name, target, plugin_name, package, _module_of(plugin)))
     return out, None
 

@@ -45,7 +45,11 @@ SERVO_DEFAULTS = Servo(kp=1000.0, kv=2.0, armature=0.005)
 
 def _numbers(where: Path, key: str, value: object, n: int, *, positive: bool = False) -> np.ndarray:
     """``value`` as ``n`` finite floats (> 0 with ``positive``), else an InvalidConfig naming the key."""
-    ok = isinstance(value, list) and len(value) == n and all(isinstance(v, (int, float)) and not isinstance(v, bool) and isfinite(v) for v in value)
+    ok = (
+        isinstance(value, list)
+        and len(value) == n
+        and all(isinstance(v, (int, float)) and not isinstance(v, bool) and isfinite(v) for v in value)
+    )
     if ok and positive:
         ok = all(v > 0 for v in value)  # type: ignore[union-attr]
     if not ok:
@@ -81,11 +85,18 @@ def _with_limits(toml: Path, source: Path, table: object) -> Path:
     for key, value in table.items():
         if isinstance(value, dict):
             if key not in joints:
-                raise InvalidConfig(f"{toml}: [limits.{key}]: '{key}' is not a revolute joint of {source.name}.{did_you_mean(key, list(joints))}")
+                raise InvalidConfig(
+                    f"{toml}: [limits.{key}]: '{key}' is not a revolute joint of {source.name}.{did_you_mean(key, list(joints))}"
+                )
             bad = sorted(set(value) - set(LIMIT_KEYS["joint"]))
             if bad:
-                raise InvalidConfig(f"{toml}: [limits.{key}] has unknown key '{bad[0]}' (valid: {', '.join(LIMIT_KEYS['joint'])})")
-            per_joint[key] = {k: _limit_value(toml, f"limits.{key}.{k}", v, positive=k in ("effort", "velocity")) for k, v in value.items()}
+                raise InvalidConfig(
+                    f"{toml}: [limits.{key}] has unknown key '{bad[0]}' (valid: {', '.join(LIMIT_KEYS['joint'])})"
+                )
+            per_joint[key] = {
+                k: _limit_value(toml, f"limits.{key}.{k}", v, positive=k in ("effort", "velocity"))
+                for k, v in value.items()
+            }
         elif key in LIMIT_KEYS["all"]:
             every[key] = _limit_value(toml, f"limits.{key}", value, positive=True)
         else:
@@ -105,7 +116,9 @@ def _with_limits(toml: Path, source: Path, table: object) -> Path:
             lo, hi = float(limit.get("lower", "0")), float(limit.get("upper", "0"))
             if not lo < hi:
                 raise InvalidConfig(f"{toml}: joint '{name}' would have lower limit {lo:g} >= upper limit {hi:g} rad")
-            if joint.get("type") == "continuous":  # a range makes it revolute: the joint every engine and lccfw handle alike
+            if (
+                joint.get("type") == "continuous"
+            ):  # a range makes it revolute: the joint every engine and lccfw handle alike
                 joint.set("type", "revolute")
     for mesh in root.iter("mesh"):
         filename = mesh.get("filename", "")
@@ -126,7 +139,12 @@ def _with_limits(toml: Path, source: Path, table: object) -> Path:
 
 
 def _limit_value(toml: Path, key: str, value: object, *, positive: bool) -> float:
-    if isinstance(value, bool) or not isinstance(value, (int, float)) or not isfinite(value) or (positive and value <= 0):
+    if (
+        isinstance(value, bool)
+        or not isinstance(value, (int, float))
+        or not isfinite(value)
+        or (positive and value <= 0)
+    ):
         raise InvalidConfig(f"{toml}: {key} must be a finite number{' > 0' if positive else ''}, got {value!r}")
     return float(value)
 
@@ -136,7 +154,9 @@ def _soles(toml: Path, table: dict, feet: list[str]) -> dict[str, tuple[np.ndarr
     ``[sole.<foot>]`` table (real soles are mirrored, or differ)."""
     unknown = sorted(k for k in table if k not in ("center", "half_extents") and k not in feet)
     if unknown:
-        raise InvalidConfig(f"{toml}: [sole] has unknown key '{unknown[0]}' (valid: center, half_extents, or a table per foot: {', '.join(feet)})")
+        raise InvalidConfig(
+            f"{toml}: [sole] has unknown key '{unknown[0]}' (valid: center, half_extents, or a table per foot: {', '.join(feet)})"
+        )
     soles = {}
     for foot in feet:
         own = table.get(foot, {})
@@ -146,8 +166,18 @@ def _soles(toml: Path, table: dict, feet: list[str]) -> dict[str, tuple[np.ndarr
         for key, n in (("center", 3), ("half_extents", 2)):
             value = own.get(key, table.get(key))
             if value is None:
-                raise InvalidConfig(f"{toml}: no sole {key} for foot '{foot}': give [sole] {key} or [sole.{foot}] {key}")
-            values.append(_numbers(toml, f"sole.{foot}.{key}" if key in own else f"sole.{key}", value, n, positive=key == "half_extents"))
+                raise InvalidConfig(
+                    f"{toml}: no sole {key} for foot '{foot}': give [sole] {key} or [sole.{foot}] {key}"
+                )
+            values.append(
+                _numbers(
+                    toml,
+                    f"sole.{foot}.{key}" if key in own else f"sole.{key}",
+                    value,
+                    n,
+                    positive=key == "half_extents",
+                )
+            )
         soles[foot] = (values[0], values[1])
     return soles
 
@@ -158,7 +188,9 @@ def _link_friction(toml: Path, table: object, links: list[str]) -> dict[str, flo
         raise InvalidConfig(f"{toml}: contact.friction must be a table of link = coefficient, got {table!r}")
     for link, _mu in table.items():
         if link not in links:
-            raise InvalidConfig(f"{toml}: contact.friction names '{link}', which is not a link of the robot.{did_you_mean(link, links)}")
+            raise InvalidConfig(
+                f"{toml}: contact.friction names '{link}', which is not a link of the robot.{did_you_mean(link, links)}"
+            )
     return {str(k): _limit_value(toml, f"contact.friction.{k}", v, positive=True) for k, v in table.items()}
 
 
@@ -168,11 +200,17 @@ def _contact_exclude(toml: Path, pairs: object, links: list[str]) -> tuple[tuple
         raise InvalidConfig(f"{toml}: contact.exclude must be a list of [link, link] pairs, got {pairs!r}")
     out = []
     for pair in pairs:
-        if not (isinstance(pair, list) and len(pair) == 2 and all(isinstance(n, str) for n in pair) and pair[0] != pair[1]):
-            raise InvalidConfig(f"{toml}: contact.exclude has {pair!r}; each entry is a pair of two different link names")
+        if not (
+            isinstance(pair, list) and len(pair) == 2 and all(isinstance(n, str) for n in pair) and pair[0] != pair[1]
+        ):
+            raise InvalidConfig(
+                f"{toml}: contact.exclude has {pair!r}; each entry is a pair of two different link names"
+            )
         for n in pair:
             if n not in links:
-                raise InvalidConfig(f"{toml}: contact.exclude names '{n}', which is not a link of the robot.{did_you_mean(n, links)}")
+                raise InvalidConfig(
+                    f"{toml}: contact.exclude names '{n}', which is not a link of the robot.{did_you_mean(n, links)}"
+                )
         out.append((pair[0], pair[1]))
     return tuple(out)
 
@@ -188,7 +226,9 @@ def _actuator(toml: Path, table: object, joints: list[str]) -> dict[str, dict[st
         out = {}
         for key, value in items.items():
             if key not in keys:
-                raise InvalidConfig(f"{toml}: [{where}] has unknown key '{key}' (valid: {', '.join(keys)}).{did_you_mean(key, keys)}")
+                raise InvalidConfig(
+                    f"{toml}: [{where}] has unknown key '{key}' (valid: {', '.join(keys)}).{did_you_mean(key, keys)}"
+                )
             out[key] = _limit_value(toml, f"{where}.{key}", value, positive=key == "kp")
             if out[key] < 0:
                 raise InvalidConfig(f"{toml}: {where}.{key} must be a finite number >= 0, got {value!r}")
@@ -198,7 +238,9 @@ def _actuator(toml: Path, table: object, joints: list[str]) -> dict[str, dict[st
     out = {}
     for name, own in ((k, v) for k, v in table.items() if isinstance(v, dict)):
         if name not in joints:
-            raise InvalidConfig(f"{toml}: [actuator.{name}]: '{name}' is not a joint of the robot.{did_you_mean(name, joints)}")
+            raise InvalidConfig(
+                f"{toml}: [actuator.{name}]: '{name}' is not a joint of the robot.{did_you_mean(name, joints)}"
+            )
         out[name] = {**every, **values(f"actuator.{name}", own)}
     return {j: out.get(j, every) for j in joints if out.get(j, every)}
 
@@ -209,14 +251,18 @@ def _task_defaults(toml: Path, table: object, joints: set[str], links: list[str]
         raise InvalidConfig(f"{toml}: task must be a table, got {table!r}")
     unknown = sorted(set(table) - set(ROBOT_TASK_KEYS))
     if unknown:
-        raise InvalidConfig(f"{toml}: [task] has unknown key '{unknown[0]}' (valid: {', '.join(ROBOT_TASK_KEYS)}).{did_you_mean(unknown[0], list(ROBOT_TASK_KEYS))}")
+        raise InvalidConfig(
+            f"{toml}: [task] has unknown key '{unknown[0]}' (valid: {', '.join(ROBOT_TASK_KEYS)}).{did_you_mean(unknown[0], list(ROBOT_TASK_KEYS))}"
+        )
     for key in ("joints", "suspended_joints"):
         names = table.get(key, [])
         if not isinstance(names, list) or not all(isinstance(n, str) for n in names):
             raise InvalidConfig(f"{toml}: task.{key} must be a list of joint names, got {names!r}")
         for n in names:
             if n not in joints:
-                raise InvalidConfig(f"{toml}: task.{key} has '{n}', which is not a joint of the robot.{did_you_mean(n, sorted(joints))}")
+                raise InvalidConfig(
+                    f"{toml}: task.{key} has '{n}', which is not a joint of the robot.{did_you_mean(n, sorted(joints))}"
+                )
     if "setpoints" in table:
         _numbers(toml, "task.setpoints", table["setpoints"], len(table.get("joints", table["setpoints"])))
     if "lifted_foot" in table and table["lifted_foot"] not in links:

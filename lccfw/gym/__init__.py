@@ -33,7 +33,9 @@ ENV_IDS = ("lccfw/OneLegEquilibrium-v0",)
 MAX_EPISODE_STEPS = 375 + 313
 
 if ENV_IDS[0] not in gymnasium.registry:
-    gymnasium.register(id=ENV_IDS[0], entry_point="lccfw.gym.env:OneLegEquilibriumEnv", max_episode_steps=MAX_EPISODE_STEPS)
+    gymnasium.register(
+        id=ENV_IDS[0], entry_point="lccfw.gym.env:OneLegEquilibriumEnv", max_episode_steps=MAX_EPISODE_STEPS
+    )
 
 
 def __getattr__(name: str):  # the classes import Pinocchio; load them on first use

@@ -120,7 +120,9 @@ class OneLegEquilibriumEnv(gymnasium.Env[np.ndarray, np.ndarray]):
         self._renderer = None
         self._viewer = None
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
-            raise InvalidConfig(f"render_mode must be one of {self.metadata['render_modes']} or None, got {render_mode!r}")
+            raise InvalidConfig(
+                f"render_mode must be one of {self.metadata['render_modes']} or None, got {render_mode!r}"
+            )
         if not initial_noise >= 0:
             raise InvalidConfig(f"initial_noise must be >= 0 rad, got {initial_noise}")
         try:
@@ -152,7 +154,9 @@ class OneLegEquilibriumEnv(gymnasium.Env[np.ndarray, np.ndarray]):
         self.fall_checker = exp.make_fall_checker(self.robot)
         desc = exp.description
         self.joint_names: tuple[str, ...] = tuple(self.robot.joint_names)
-        self.action_joints: tuple[str, ...] = tuple(desc.joint(n).name for n in (joints if joints is not None else self.task.joints))
+        self.action_joints: tuple[str, ...] = tuple(
+            desc.joint(n).name for n in (joints if joints is not None else self.task.joints)
+        )
         if not self.action_joints or len(set(self.action_joints)) != len(self.action_joints):
             raise InvalidConfig(f"joints must name at least one joint, each once, got {list(self.action_joints)}")
         self._task_idx = self.robot.joint_indices(self.task.joints)
@@ -189,7 +193,10 @@ class OneLegEquilibriumEnv(gymnasium.Env[np.ndarray, np.ndarray]):
         self._action_shape = self.action_space.shape
         self._n_steps, self._dt = self.task.n_steps, self.robot.control_dt
         self._last_step = self._n_steps + self.hold_steps  # the last sample an episode can reach
-        self._penalty, self._no_penalty = self.task.fall_penalty(self._dt), self.task.fall_penalty(0.0)  # a sample's, on the ground or not
+        self._penalty, self._no_penalty = (
+            self.task.fall_penalty(self._dt),
+            self.task.fall_penalty(0.0),
+        )  # a sample's, on the ground or not
         self._max_unsupported = self.fall_checker.max_unsupported_s - 1e-12
         com_model = self.fall_checker.com_model
         self._com_at = com_model.com_at
@@ -223,7 +230,9 @@ class OneLegEquilibriumEnv(gymnasium.Env[np.ndarray, np.ndarray]):
         self._refuse_copy("pickled")
 
     # -- Gymnasium API ----------------------------------------------------------------------------
-    def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None) -> tuple[np.ndarray, dict[str, Any]]:
+    def reset(
+        self, *, seed: int | None = None, options: dict[str, Any] | None = None
+    ) -> tuple[np.ndarray, dict[str, Any]]:
         self._check_open("reset()")
         super().reset(seed=seed)
         q0 = self._start.q.copy()
@@ -240,7 +249,10 @@ class OneLegEquilibriumEnv(gymnasium.Env[np.ndarray, np.ndarray]):
         # row and Pinocchio configuration too
         self._rows = np.zeros((self._last_step + 1, self.observation_space.shape[0]))
         self._loop = self.robot.command_loop(
-            self._last_step, self._commands, configuration=(self._cfg, self.fall_checker.com_model._q_idx), rows=self._rows
+            self._last_step,
+            self._commands,
+            configuration=(self._cfg, self.fall_checker.com_model._q_idx),
+            rows=self._rows,
         )
         self._t = 0
         self._theta = [obs.q[self._task_idx]]
@@ -285,7 +297,9 @@ class OneLegEquilibriumEnv(gymnasium.Env[np.ndarray, np.ndarray]):
             com, contacts = status.com, obs.contacts
             theta, dtheta = obs.q[self._task_idx], obs.dq[self._task_idx]
         if com[2] < self._below_floor:  # a blow-up the engine does not report (as run_episode)
-            return self._diverge(below_floor_message(com[2], obs.time if obs is not None else self._loop.sample(t)[0].time))  # type: ignore[union-attr]
+            return self._diverge(
+                below_floor_message(com[2], obs.time if obs is not None else self._loop.sample(t)[0].time)
+            )  # type: ignore[union-attr]
         if self._holding is not None:
             return self._hold_step(obs, row if obs is None else None, com, contacts, status, theta, t)
         previous_com, self._com = self._com, com.copy()
@@ -317,7 +331,9 @@ class OneLegEquilibriumEnv(gymnasium.Env[np.ndarray, np.ndarray]):
 
     def _check_action(self, a: np.ndarray) -> None:
         if a.shape != self._action_shape:
-            raise ShapeError(f"the action must have shape {self.action_space.shape} (velocities of {', '.join(self.action_joints)}), got {a.shape}")
+            raise ShapeError(
+                f"the action must have shape {self.action_space.shape} (velocities of {', '.join(self.action_joints)}), got {a.shape}"
+            )
         if not np.all(np.isfinite(a)):
             raise InvalidConfig(f"the action must be finite, got {a.tolist()}")
 
@@ -337,7 +353,9 @@ class OneLegEquilibriumEnv(gymnasium.Env[np.ndarray, np.ndarray]):
             raise LccfwError("render() needs a state: call reset() first")
 
         if self._renderer is None:
-            self._renderer = self.experiment.backend_cls.renderer(self.experiment.description, width=self.width, height=self.height)
+            self._renderer = self.experiment.backend_cls.renderer(
+                self.experiment.description, width=self.width, height=self.height
+            )
         camera = self._camera(obs.base_position)
         image = self._renderer.render(Pose(obs.base_position, obs.base_quat_xyzw, obs.q), camera)
         model = self.fall_checker.com_model
@@ -361,7 +379,11 @@ class OneLegEquilibriumEnv(gymnasium.Env[np.ndarray, np.ndarray]):
             except Exception as exc:  # noqa: BLE001 - an OpenGL context already gone (EGL), a closed window
                 import warnings
 
-                warnings.warn(f"closing the environment's {name.strip('_')} failed: {type(exc).__name__}: {exc}", RuntimeWarning, stacklevel=2)
+                warnings.warn(
+                    f"closing the environment's {name.strip('_')} failed: {type(exc).__name__}: {exc}",
+                    RuntimeWarning,
+                    stacklevel=2,
+                )
 
     def _check_open(self, call: str) -> None:
         if self._closed:
@@ -438,18 +460,29 @@ class OneLegEquilibriumEnv(gymnasium.Env[np.ndarray, np.ndarray]):
         self._t = self.task.n_steps
         return remaining
 
-    def _judge_goal(self, contacts: frozenset[str], status, theta: np.ndarray, dtheta: np.ndarray, previous_com: np.ndarray) -> bool:
+    def _judge_goal(
+        self, contacts: frozenset[str], status, theta: np.ndarray, dtheta: np.ndarray, previous_com: np.ndarray
+    ) -> bool:
         """At T: the goal configuration and rest, judged as ``run_episode`` judges them, and the
         sample at T as the hold's first; True where the hold follows (the episode goes on)."""
         task = self.task
         goal = goal_reached(
-            task, fell=self._fell, contacts=contacts, feet=self.fall_checker.feet, unsupported=bool(status.unsupported),
+            task,
+            fell=self._fell,
+            contacts=contacts,
+            feet=self.fall_checker.feet,
+            unsupported=bool(status.unsupported),
             final_errors=task.targets - theta,
         )
         joint_speed = float(np.abs(dtheta).max())
         com_speed = float(np.linalg.norm(status.com[:2] - previous_com[:2]) / self._dt)
         resting = goal and at_rest(task, joint_speed=joint_speed, com_speed=com_speed)
-        self._goal = {"goal_reached": resting and self.hold_steps == 0, "goal_at_end": goal, "at_rest": resting, "hold": None}
+        self._goal = {
+            "goal_reached": resting and self.hold_steps == 0,
+            "goal_at_end": goal,
+            "at_rest": resting,
+            "hold": None,
+        }
         if not resting or self.hold_steps == 0:
             return False
         self._holding = HoldCheck(task, self.fall_checker.feet)
@@ -458,13 +491,25 @@ class OneLegEquilibriumEnv(gymnasium.Env[np.ndarray, np.ndarray]):
     def _judge_hold(self, contacts: frozenset[str], status, theta: np.ndarray) -> bool:
         """One sample of the hold judged; True where that ends it (held to its end or broken)."""
         hold = self._holding.add(  # type: ignore[union-attr]
-            contacts=contacts, on_ground=bool(status.on_ground), errors=self.task.targets - theta, margin=float(status.support_margin)
+            contacts=contacts,
+            on_ground=bool(status.on_ground),
+            errors=self.task.targets - theta,
+            margin=float(status.support_margin),
         )
         if hold is not None:
             self._end_hold(hold)
         return hold is not None
 
-    def _hold_step(self, obs: Observation | None, row: np.ndarray | None, com: np.ndarray, contacts: frozenset[str], status, theta: np.ndarray, t: int):
+    def _hold_step(
+        self,
+        obs: Observation | None,
+        row: np.ndarray | None,
+        com: np.ndarray,
+        contacts: frozenset[str],
+        status,
+        theta: np.ndarray,
+        t: int,
+    ):
         """One step of the hold: reward 0, the sample judged by the hold's check. A fall ends the
         episode as terminated, any other end of the hold as truncated."""
         self._t = t

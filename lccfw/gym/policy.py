@@ -27,7 +27,9 @@ class LCCPolicy:
     ``lccfw evaluate`` (the env must act on the task joints, its default).
     """
 
-    def __init__(self, controller: Controller, *, targets: np.ndarray, joint_index: np.ndarray, n_joints: int | None = None) -> None:
+    def __init__(
+        self, controller: Controller, *, targets: np.ndarray, joint_index: np.ndarray, n_joints: int | None = None
+    ) -> None:
         self.controller = controller
         self.targets = np.asarray(targets, dtype=float)
         self.joint_index = np.asarray(joint_index, dtype=int)
@@ -62,6 +64,8 @@ class LCCPolicy:
                 raise InvalidConfig("this controller reads the robot state: give LCCPolicy n_joints (from_run does)")
             n = self.n_joints
             o = observation
-            self.controller.observe(Observation(0.0, o[:n], o[n : 2 * n], o[2 * n : 2 * n + 3], o[2 * n + 3 : 2 * n + 7], frozenset()))
+            self.controller.observe(
+                Observation(0.0, o[:n], o[n : 2 * n], o[2 * n : 2 * n + 3], o[2 * n + 3 : 2 * n + 7], frozenset())
+            )
         theta = observation[self.joint_index]  # q comes first in the observation
         return self.controller(self.targets - theta)

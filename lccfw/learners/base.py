@@ -86,7 +86,9 @@ class Learner(ABC):
             bounds = (np.full(x0.size, -np.inf), np.full(x0.size, np.inf))
         self.lower, self.upper = (np.broadcast_to(np.asarray(b, dtype=np.float64), x0.shape).copy() for b in bounds)
         if np.any(self.lower > self.upper) or np.any(x0 < self.lower) or np.any(x0 > self.upper):
-            raise ShapeError(f"x0 {x0.tolist()} is not inside the bounds [{self.lower.tolist()}, {self.upper.tolist()}]")
+            raise ShapeError(
+                f"x0 {x0.tolist()} is not inside the bounds [{self.lower.tolist()}, {self.upper.tolist()}]"
+            )
         self.options = options if options is not None else self.Options()
         self.rng = rng
         self.x = x0
@@ -110,7 +112,9 @@ class Learner(ABC):
         x = np.array(state["x"], dtype=np.float64)
         best_x = np.array(state["best_x"], dtype=np.float64)
         if x.shape != self.x.shape or best_x.shape != self.x.shape:
-            raise ShapeError(f"a learner state for {x.size} parameters cannot be loaded into a learner of {self.x.size}")
+            raise ShapeError(
+                f"a learner state for {x.size} parameters cannot be loaded into a learner of {self.x.size}"
+            )
         self.x, self.best_x = x, best_x
         self.iteration = int(state["iteration"])
         self.best_cost = float(state["best_cost"])

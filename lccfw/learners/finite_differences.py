@@ -40,9 +40,15 @@ __all__ = ["FiniteDifferences", "FiniteDifferencesOptions"]
 
 
 class FiniteDifferencesOptions(LearnerOptions):
-    variant: Literal["forward", "central"] = Field("forward", description="forward (n + 1) or central (2 n + 1) differences")
-    step: float | list[float] = Field(0.032, description="probe step h [parameter units], one value or one per parameter")
-    eta: float = Field(0.05 * 0.032**2, gt=0, description="step size on the gradient (default: Table 1's eta * sigma^2)")
+    variant: Literal["forward", "central"] = Field(
+        "forward", description="forward (n + 1) or central (2 n + 1) differences"
+    )
+    step: float | list[float] = Field(
+        0.032, description="probe step h [parameter units], one value or one per parameter"
+    )
+    eta: float = Field(
+        0.05 * 0.032**2, gt=0, description="step size on the gradient (default: Table 1's eta * sigma^2)"
+    )
     delta_max: float = Field(0.02, gt=0, le=1, description="each step component is clipped to [-delta_max, delta_max]")
 
     @field_validator("step")

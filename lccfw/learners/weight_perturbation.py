@@ -71,7 +71,10 @@ class WeightPerturbation(Learner):
         if o.antithetic:
             candidates = []
             for z in zs:
-                candidates += [Candidate(self.project(self.x + z), "plus"), Candidate(self.project(self.x - z), "minus")]
+                candidates += [
+                    Candidate(self.project(self.x + z), "plus"),
+                    Candidate(self.project(self.x - z), "minus"),
+                ]
         else:
             candidates = [Candidate(self.x.copy(), "current")]
             candidates += [Candidate(self.project(self.x + z), "perturbed") for z in zs]

@@ -89,17 +89,28 @@ class RunState:
 
 
 _TYPES: dict[str, tuple[type, ...]] = {
-    "config_hash": (str,), "stage_index": (int,), "iteration": (int,), "stage_evaluations": (int,),
-    "initial_cost": (float, int, type(None)), "best_cost": (float, int), "stalled": (int,),
-    "stop_reason": (str, type(None)), "history_rows": (int,), "history_bytes": (int,), "history_sha256": (str,),
-    "robot_hash": (str,), "wall_time_s": (float, int),
+    "config_hash": (str,),
+    "stage_index": (int,),
+    "iteration": (int,),
+    "stage_evaluations": (int,),
+    "initial_cost": (float, int, type(None)),
+    "best_cost": (float, int),
+    "stalled": (int,),
+    "stop_reason": (str, type(None)),
+    "history_rows": (int,),
+    "history_bytes": (int,),
+    "history_sha256": (str,),
+    "robot_hash": (str,),
+    "wall_time_s": (float, int),
 }
 
 
 def _state_tree(state: RunState) -> dict[str, Any]:
     learner = state.learner
     doc: dict[str, Any] = {name: getattr(state, name) for name in _TYPES}
-    doc["learner"] = None if learner is None else (learner.state if isinstance(learner, SavedLearner) else learner.state_dict())
+    doc["learner"] = (
+        None if learner is None else (learner.state if isinstance(learner, SavedLearner) else learner.state_dict())
+    )
     doc["partial"] = [[k, r] for k, r in sorted(state.partial.items())]
     doc["partial_candidates"] = list(state.partial_candidates)
     return doc
@@ -121,7 +132,8 @@ def _state_from_tree(doc: Any) -> RunState:
         raise DataError("'learner' is not a learner state")
     partial = doc["partial"]
     if not isinstance(partial, list) or not all(
-        isinstance(p, list) and len(p) == 2 and isinstance(p[0], int) and isinstance(p[1], EpisodeResult) for p in partial
+        isinstance(p, list) and len(p) == 2 and isinstance(p[0], int) and isinstance(p[1], EpisodeResult)
+        for p in partial
     ):
         raise DataError("'partial' is not a list of (index, episode result)")
     values = {name: doc[name] for name in _TYPES}
@@ -196,7 +208,9 @@ class Checkpoint:
         try:
             return path.read_bytes()
         except OSError as exc:
-            raise CheckpointError(f"the checkpoint in '{self.dir}' cannot be read: {name}: {exc.strerror or exc}") from None
+            raise CheckpointError(
+                f"the checkpoint in '{self.dir}' cannot be read: {name}: {exc.strerror or exc}"
+            ) from None
 
     def read_state(self) -> RunState:
         """The saved state (its format and hash checked; :meth:`load` also checks the config and log)."""
@@ -212,7 +226,9 @@ class Checkpoint:
         except DataError as exc:
             raise CheckpointError(f"the checkpoint in '{self.dir}' is damaged: {STATE_FILE}: {exc}") from None
 
-    def load(self, config_hash: str, robot_hash: str | None = None) -> tuple[RunState, list[Evaluation], list[StageResult]]:
+    def load(
+        self, config_hash: str, robot_hash: str | None = None
+    ) -> tuple[RunState, list[Evaluation], list[StageResult]]:
         """The saved state, its history rows and finished stages; the log is cut back to the state.
 
         ``robot_hash`` (of the robot's files) is checked against the one the run started with."""
@@ -227,7 +243,9 @@ class Checkpoint:
         """Every check of :meth:`load`, changing nothing (before a resumed run says it resumes)."""
         return self._read_all(config_hash, robot_hash)[0]
 
-    def _read_all(self, config_hash: str, robot_hash: str | None) -> tuple[RunState, list[Evaluation], list[StageResult], bytes]:
+    def _read_all(
+        self, config_hash: str, robot_hash: str | None
+    ) -> tuple[RunState, list[Evaluation], list[StageResult], bytes]:
         state = self.read_state()
         if state.config_hash != config_hash:
             raise CheckpointError(
@@ -246,7 +264,9 @@ class Checkpoint:
         try:
             size = log.stat().st_size
         except OSError as exc:
-            raise CheckpointError(f"the checkpoint in '{self.dir}' cannot be read: history.log: {exc.strerror or exc}") from None
+            raise CheckpointError(
+                f"the checkpoint in '{self.dir}' cannot be read: history.log: {exc.strerror or exc}"
+            ) from None
         if size < state.history_bytes:
             raise CheckpointError(
                 f"the checkpoint in '{self.dir}' is damaged: history.log has {size} bytes, the state expects at least "
@@ -255,7 +275,9 @@ class Checkpoint:
         with open(log, "rb") as f:
             prefix = f.read(state.history_bytes)
         if hashlib.sha256(prefix).hexdigest() != state.history_sha256:
-            raise CheckpointError(f"the checkpoint in '{self.dir}' is damaged: history.log does not match its hash in {STATE_FILE}")
+            raise CheckpointError(
+                f"the checkpoint in '{self.dir}' is damaged: history.log does not match its hash in {STATE_FILE}"
+            )
         history: list[Evaluation] = []
         try:
             for line in prefix.splitlines():
@@ -266,7 +288,9 @@ class Checkpoint:
         except (DataError, ValueError, RecursionError) as exc:
             raise CheckpointError(f"the checkpoint in '{self.dir}' is damaged: history.log: {exc}") from None
         if len(history) != state.history_rows:
-            raise CheckpointError(f"the history log in '{self.dir}' has {len(history)} rows, the state expects {state.history_rows}")
+            raise CheckpointError(
+                f"the history log in '{self.dir}' has {len(history)} rows, the state expects {state.history_rows}"
+            )
         stages = []
         for k in range(state.stage_index):
             name = f"stage-{k}.json"

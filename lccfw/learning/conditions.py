@@ -43,7 +43,16 @@ if TYPE_CHECKING:
     from lccfw.learning.experiment import Experiment
     from lccfw.sim.perturbations import Condition, RobustnessOptions
 
-__all__ = ["ConditionSetting", "ConditionSpec", "ConditionResult", "resolve_conditions", "draw", "aggregate_cost", "aggregate_row", "TAG"]
+__all__ = [
+    "ConditionSetting",
+    "ConditionSpec",
+    "ConditionResult",
+    "resolve_conditions",
+    "draw",
+    "aggregate_cost",
+    "aggregate_row",
+    "TAG",
+]
 
 #: the second entropy word of every condition's seed ("cond"): draws independent of the learners'
 TAG = 0x636F6E64
@@ -75,8 +84,14 @@ class ConditionSetting:
             "name": self.name,
             "backend": self.backend,
             "draw": self.draw,
-            "perturbations": {"mass": p.mass, "friction": p.friction, "joint_noise": p.joint_noise, "delay": p.delay,
-                              "sensor_noise": p.sensor_noise, "push": p.push},
+            "perturbations": {
+                "mass": p.mass,
+                "friction": p.friction,
+                "joint_noise": p.joint_noise,
+                "delay": p.delay,
+                "sensor_noise": p.sensor_noise,
+                "push": p.push,
+            },
             "options": self.backend_options,
         }
 
@@ -125,7 +140,9 @@ def resolve_conditions(experiment: Experiment) -> tuple[ConditionSetting, ...]:
             if getattr(c, key) and key not in cls.perturbations:
                 raise InvalidConfig(f"invalid configuration: {where}: " + unsupported_perturbation(cls, key, key))
         if c.delay > experiment.task.n_steps:
-            raise InvalidConfig(f"invalid configuration: {where}.delay must be at most the episode's {experiment.task.n_steps} control steps, got {c.delay}")
+            raise InvalidConfig(
+                f"invalid configuration: {where}.delay must be at most the episode's {experiment.task.n_steps} control steps, got {c.delay}"
+            )
         if c.options is not None:
             values = dict(c.options)
         elif backend == config.backend.name:
@@ -134,20 +151,34 @@ def resolve_conditions(experiment: Experiment) -> tuple[ConditionSetting, ...]:
             values = {}
         options = resolve_plugin_options(f"protocol.conditions[{k}].options", cls.Options, values)
         perturbation = RobustnessOptions(
-            samples=1, seed=0, mass=c.mass, friction=c.friction, joint_noise=c.joint_noise, delay=c.delay,
-            sensor_noise=c.sensor_noise, push=c.push,
+            samples=1,
+            seed=0,
+            mass=c.mass,
+            friction=c.friction,
+            joint_noise=c.joint_noise,
+            delay=c.delay,
+            sensor_noise=c.sensor_noise,
+            push=c.push,
         )
-        out.append(ConditionSetting(k, c.name, backend, c.draw, perturbation, options.model_dump(mode="json", exclude_none=True)))
+        out.append(
+            ConditionSetting(
+                k, c.name, backend, c.draw, perturbation, options.model_dump(mode="json", exclude_none=True)
+            )
+        )
     return tuple(out)
 
 
 def condition_experiment(experiment: Experiment, setting: ConditionSetting) -> Experiment:
     """The experiment of a condition's engine: the run's, with that backend and its options."""
     config = experiment.config
-    if setting.backend == config.backend.name and setting.backend_options == experiment.backend_options.model_dump(mode="json", exclude_none=True):
+    if setting.backend == config.backend.name and setting.backend_options == experiment.backend_options.model_dump(
+        mode="json", exclude_none=True
+    ):
         return experiment
     protocol = config.protocol.model_copy(update={"conditions": None})
-    variant = config.model_copy(update={"backend": BackendSection(name=setting.backend, **setting.backend_options), "protocol": protocol})
+    variant = config.model_copy(
+        update={"backend": BackendSection(name=setting.backend, **setting.backend_options), "protocol": protocol}
+    )
     return type(experiment)(variant, registry=experiment.registry, learner=False)
 
 
@@ -156,7 +187,12 @@ def _name_key(name: str) -> int:
 
 
 def draw(
-    experiment: Experiment, setting: ConditionSetting, *, evaluation: int | None = None, stage_index: int = 0, iteration: int = 0
+    experiment: Experiment,
+    setting: ConditionSetting,
+    *,
+    evaluation: int | None = None,
+    stage_index: int = 0,
+    iteration: int = 0,
 ) -> Condition:
     """The perturbation of ``setting`` for history row ``evaluation`` (of learning stage
     ``stage_index``, learner iteration ``iteration``); ``evaluation=None``: the baseline and final
@@ -174,19 +210,33 @@ def draw(
         key = (name, _PER_EVALUATION, evaluation)
     seq = np.random.SeedSequence([experiment.config.seed, TAG], spawn_key=key)
     desc = experiment.description
-    return draw_condition(setting.perturbation, seq, links=desc.links, joints=desc.joint_names, duration=experiment.task.duration)
+    return draw_condition(
+        setting.perturbation, seq, links=desc.links, joints=desc.joint_names, duration=experiment.task.duration
+    )
 
 
 def condition_spec(spec: EpisodeSpec, setting: ConditionSetting, drawn: Condition) -> ConditionSpec:
     return ConditionSpec(
-        spec.stage, spec.joints, spec.fixed_base, spec.pid_gains, spec.coordination,
-        condition_index=setting.index, condition=None if drawn.nominal else drawn,
+        spec.stage,
+        spec.joints,
+        spec.fixed_base,
+        spec.pid_gains,
+        spec.coordination,
+        condition_index=setting.index,
+        condition=None if drawn.nominal else drawn,
     )
 
 
 def outcome(name: str, r: EpisodeResult) -> ConditionOutcome:
     return ConditionOutcome(
-        name, r.cost, r.fell, r.time_on_ground_s, r.one_leg_stand and not r.fell, r.goal_reached, r.one_leg_time_s, r.diverged is not None
+        name,
+        r.cost,
+        r.fell,
+        r.time_on_ground_s,
+        r.one_leg_stand and not r.fell,
+        r.goal_reached,
+        r.one_leg_time_s,
+        r.diverged is not None,
     )
 
 
@@ -198,14 +248,31 @@ def aggregate_cost(costs: Sequence[float], how: str) -> float:
 
 
 def aggregate_row(
-    evaluation: int, stage: str, joint: str, iteration: int, role: str, x: np.ndarray, outcomes: Sequence[ConditionOutcome], how: str
+    evaluation: int,
+    stage: str,
+    joint: str,
+    iteration: int,
+    role: str,
+    x: np.ndarray,
+    outcomes: Sequence[ConditionOutcome],
+    how: str,
 ) -> Evaluation:
     """The history row the learner sees: cost by ``how``; fell and diverged under any condition;
     one_leg and goal under every one; the times their means."""
     n = len(outcomes)
     return Evaluation(
-        evaluation, stage, joint, iteration, role, aggregate_cost([o.cost for o in outcomes], how), any(o.fell for o in outcomes),
-        float(sum(o.time_on_ground_s for o in outcomes) / n), all(o.one_leg for o in outcomes), tuple(x.tolist()),
-        all(o.goal for o in outcomes), float(sum(o.one_leg_time_s for o in outcomes) / n), diverged=any(o.diverged for o in outcomes),
+        evaluation,
+        stage,
+        joint,
+        iteration,
+        role,
+        aggregate_cost([o.cost for o in outcomes], how),
+        any(o.fell for o in outcomes),
+        float(sum(o.time_on_ground_s for o in outcomes) / n),
+        all(o.one_leg for o in outcomes),
+        tuple(x.tolist()),
+        all(o.goal for o in outcomes),
+        float(sum(o.one_leg_time_s for o in outcomes) / n),
+        diverged=any(o.diverged for o in outcomes),
         conditions=tuple(outcomes),
     )

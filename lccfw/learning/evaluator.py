@@ -50,7 +50,6 @@ class Evaluator:
         self.robot.close()
 
 
-
 class RobustnessEvaluator(Evaluator):
     """An :class:`~lccfw.learning.evaluator.Evaluator` that runs a :class:`PerturbedSpec` under its condition
     (plain specs run as usual; a fixed-base spec, as stage 1's suspended joints under
@@ -75,7 +74,11 @@ class RobustnessEvaluator(Evaluator):
                     )
                 joint_of[frame.name] = frame.parentJoint
         self._joint_of = joint_of
-        self._nominal_height = (self.fall_checker.standing_com_height, self.fall_checker.min_com_height, com_model.total_mass)
+        self._nominal_height = (
+            self.fall_checker.standing_com_height,
+            self.fall_checker.min_com_height,
+            com_model.total_mass,
+        )
         self._lower = np.array([j.lower for j in experiment.description.joints])
         self._upper = np.array([j.upper for j in experiment.description.joints])
 
@@ -115,15 +118,21 @@ class RobustnessEvaluator(Evaluator):
             start = InitialState(start.base_position.copy(), start.base_quat_xyzw.copy(), q, fixed_base=spec.fixed_base)
         controller = exp.build_controller(spec, x)
         if c.delay_steps or c.sensor_noise_rad:
-            controller = PerturbedController(controller, delay=c.delay_steps, noise_std=c.sensor_noise_rad, seed=c.sensor_seed)
+            controller = PerturbedController(
+                controller, delay=c.delay_steps, noise_std=c.sensor_noise_rad, seed=c.sensor_seed
+            )
         perturbed = any(v is not None for v in asked.values())
         try:
             if perturbed:
                 robot.perturb(**{k: v for k, v in asked.items() if v is not None})
             self._scale_fall_model(mass)
             return run_episode(
-                robot, exp.task.subset(spec.joints), controller, start,
-                fall_checker=None if spec.fixed_base else self.fall_checker, record=record,
+                robot,
+                exp.task.subset(spec.joints),
+                controller,
+                start,
+                fall_checker=None if spec.fixed_base else self.fall_checker,
+                record=record,
             )
         finally:
             if perturbed:

@@ -53,7 +53,10 @@ class Experiment:
         self.learner_cls: type[Learner] | None = reg.load("learner", config.learner.name) if learner else None
         self.layer1_cls: type[Layer] = reg.load("controller", config.controller.layer1)
         self.layer2_cls: type[Layer] = reg.load("controller", config.controller.layer2)
-        for slot, name, cls in (("layer1", config.controller.layer1, self.layer1_cls), ("layer2", config.controller.layer2, self.layer2_cls)):
+        for slot, name, cls in (
+            ("layer1", config.controller.layer1, self.layer1_cls),
+            ("layer2", config.controller.layer2, self.layer2_cls),
+        ):
             role = layer_role(reg, name, cls)
             if role != slot:
                 families = families_by_role(reg)
@@ -63,13 +66,21 @@ class Experiment:
                     f"layer-2 families: {', '.join(families['layer2']) or 'none'})"
                 )
         if self.learner_cls is not None:
-            self.learner_options = resolve_plugin_options("learner", self.learner_cls.Options, dict(config.learner.model_extra or {}))
+            self.learner_options = resolve_plugin_options(
+                "learner", self.learner_cls.Options, dict(config.learner.model_extra or {})
+            )
         else:
             self.learner_options = None
-        self.layer1_options = resolve_plugin_options("controller.layer1_options", self.layer1_cls.Options, config.controller.layer1_options)
-        self.layer2_options = resolve_plugin_options("controller.layer2_options", self.layer2_cls.Options, config.controller.layer2_options)
+        self.layer1_options = resolve_plugin_options(
+            "controller.layer1_options", self.layer1_cls.Options, config.controller.layer1_options
+        )
+        self.layer2_options = resolve_plugin_options(
+            "controller.layer2_options", self.layer2_cls.Options, config.controller.layer2_options
+        )
         self.backend_cls: type[Robot] = reg.load("backend", config.backend.name)
-        self.backend_options = resolve_plugin_options("backend", self.backend_cls.Options, dict(config.backend.model_extra or {}))
+        self.backend_options = resolve_plugin_options(
+            "backend", self.backend_cls.Options, dict(config.backend.model_extra or {})
+        )
         self.description = load_description(config.robot)
         t = config.task
         for k, (name, setpoint) in enumerate(zip(t.joints, t.setpoints)):
@@ -136,7 +147,9 @@ class Experiment:
                         f"[{np.asarray(lower).tolist()}, {np.asarray(upper).tolist()}]"
                     )
                 if self.learner_cls is not None:
-                    self.learner_cls(x0, options=self.learner_options, rng=np.random.default_rng(0), bounds=(lower, upper))
+                    self.learner_cls(
+                        x0, options=self.learner_options, rng=np.random.default_rng(0), bounds=(lower, upper)
+                    )
             except LccfwError as exc:
                 count = f"the {x0.size} parameters of " if x0 is not None else ""
                 raise InvalidConfig(
@@ -151,7 +164,10 @@ class Experiment:
         parts = [("backend", "backend", self.config.backend.name)]
         if self.learner_cls is not None:
             parts.append(("learner", "learner", self.config.learner.name))
-        parts += [("layer1", "controller", self.config.controller.layer1), ("layer2", "controller", self.config.controller.layer2)]
+        parts += [
+            ("layer1", "controller", self.config.controller.layer1),
+            ("layer2", "controller", self.config.controller.layer2),
+        ]
         out = {}
         for key, kind, name in parts:
             reg = self.registry.get(kind, name)
@@ -259,7 +275,9 @@ class Experiment:
     def bounds(self, spec: EpisodeSpec) -> tuple[np.ndarray, np.ndarray]:
         """Bounds of the parameters a spec learns (layer 1 alone in stage 1, layer 2 in stage 2)."""
         n = len(spec.joints)
-        layer = self.layer2_cls(n, self.layer2_options) if spec.coordination else self.layer1_cls(n, self.layer1_options)
+        layer = (
+            self.layer2_cls(n, self.layer2_options) if spec.coordination else self.layer1_cls(n, self.layer1_options)
+        )
         return layer.bounds()
 
     def build_controller(self, spec: EpisodeSpec, x: np.ndarray) -> Controller:

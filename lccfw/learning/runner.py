@@ -167,7 +167,11 @@ class ProtocolRunner:
             for k, joint in enumerate(task.joints):
                 fixed = joint in config.protocol.suspended_joints
                 where = "suspended" if fixed else "standing"
-                plans.append(StagePlan(EpisodeSpec("stage1", (joint,), fixed_base=fixed), f"stage 1 {joint} ({where})", self._seeds[k]))
+                plans.append(
+                    StagePlan(
+                        EpisodeSpec("stage1", (joint,), fixed_base=fixed), f"stage 1 {joint} ({where})", self._seeds[k]
+                    )
+                )
         return plans
 
     def pid_gains(self) -> dict[str, np.ndarray]:
@@ -177,7 +181,9 @@ class ProtocolRunner:
     def coordination_spec(self) -> EpisodeSpec:
         gains = self.pid_gains()
         pid = np.concatenate([gains[j] for j in self.experiment.task.joints])
-        return EpisodeSpec("stage2", self.experiment.task.joints, fixed_base=False, pid_gains=tuple(pid.tolist()), coordination=True)
+        return EpisodeSpec(
+            "stage2", self.experiment.task.joints, fixed_base=False, pid_gains=tuple(pid.tolist()), coordination=True
+        )
 
     def plan(self, index: int) -> StagePlan | None:
         """The learning stage at ``index`` (stage 2 depends on the stage-1 results before it)."""
@@ -216,7 +222,11 @@ class ProtocolRunner:
                 (replace(coord, stage="baseline"), w0, "the baseline episode (initial coordination)"),
                 (replace(coord, stage="final"), w, "the final episode (learned coordination)"),
             ]
-            jobs = [job for spec, x, label in pair for job in self._condition_jobs(spec, x, label, record=True, evaluation=None)]
+            jobs = [
+                job
+                for spec, x, label in pair
+                for job in self._condition_jobs(spec, x, label, record=True, evaluation=None)
+            ]
             episodes = self.executor.run(jobs)
             m = max(1, len(self.experiment.conditions))
             baseline, final = episodes[0], episodes[m]
@@ -224,7 +234,10 @@ class ProtocolRunner:
             if self.experiment.conditions:
                 conditions = [
                     ConditionResult(
-                        setting, draw(self.experiment, setting, evaluation=None), episodes[j], episodes[m + j],
+                        setting,
+                        draw(self.experiment, setting, evaluation=None),
+                        episodes[j],
+                        episodes[m + j],
                         tuple(self.experiment.description.joint_names),
                     )
                     for j, setting in enumerate(self.experiment.conditions)
@@ -285,7 +298,9 @@ class ProtocolRunner:
         x0 = exp.initial_pid_params(1) if spec.stage == "stage1" else exp.initial_layer2_params()
         if not isinstance(state.learner, Learner):
             saved = state.learner
-            state.learner = exp.learner_cls(x0, options=exp.learner_options, rng=np.random.default_rng(plan.seed), bounds=exp.bounds(spec))
+            state.learner = exp.learner_cls(
+                x0, options=exp.learner_options, rng=np.random.default_rng(plan.seed), bounds=exp.bounds(spec)
+            )
             if isinstance(saved, SavedLearner):  # resumed: the learner goes on from its saved state
                 try:
                     state.learner.load_state_dict(saved.state)
@@ -347,18 +362,28 @@ class ProtocolRunner:
                 goal = goal or any(e.goal for e in rows)
                 self.on_iteration(self._stage_progress(plan, state, iterations, len(rows), started, best_row, goal))
             elif state.iteration % every == 0 or state.iteration == iterations:
-                self.progress(f"{plan.label}: iteration {state.iteration}/{iterations}  J = {reported:.2f}  best = {learner.best_cost:.2f}")
+                self.progress(
+                    f"{plan.label}: iteration {state.iteration}/{iterations}  J = {reported:.2f}  best = {learner.best_cost:.2f}"
+                )
         reason = state.stop_reason
         if self.checkpoint is not None:
             self.checkpoint.save_state(state)
         chosen = learner.best_x if p.select == "best" and np.isfinite(learner.best_cost) else learner.x
         if reason in ("goal", "one-leg stand"):  # keep what the stage stopped for: the first such evaluation
             hit = (lambda e: e.goal) if reason == "goal" else (lambda e: e.one_leg)
-            stand = next(e for e in self.history if e.stage == spec.stage and e.iteration == state.iteration - 1 and hit(e))
+            stand = next(
+                e for e in self.history if e.stage == spec.stage and e.iteration == state.iteration - 1 and hit(e)
+            )
             chosen = np.array(stand.params)
         label = f"the selected parameters of {plan.label}"
         jobs = self._condition_jobs(
-            spec, chosen, f"episode '{label}'", record=True, evaluation=len(self.history), stage_index=state.stage_index, iteration=state.iteration
+            spec,
+            chosen,
+            f"episode '{label}'",
+            record=True,
+            evaluation=len(self.history),
+            stage_index=state.stage_index,
+            iteration=state.iteration,
         )
         episodes = self.executor.run(jobs)
         episode = episodes[0]
@@ -367,7 +392,16 @@ class ProtocolRunner:
             self.progress(f"{plan.label}: stopped after {state.iteration} iterations ({reason})")
         initial_cost = row.cost if state.initial_cost is None else state.initial_cost  # zero iterations
         result = StageResult(
-            spec.stage, plan.joint, x0, chosen.copy(), float(initial_cost), row.cost, episode, reason, state.iteration, conditions=row.conditions
+            spec.stage,
+            plan.joint,
+            x0,
+            chosen.copy(),
+            float(initial_cost),
+            row.cost,
+            episode,
+            reason,
+            state.iteration,
+            conditions=row.conditions,
         )
         self.stages.append(result)
         if self.checkpoint is not None:
@@ -375,22 +409,42 @@ class ProtocolRunner:
         self._commit(state, [row], save_state=False)
 
     def _stage_progress(
-        self, plan: StagePlan, state: RunState, iterations: int, per_iteration: int, started: float, best: Evaluation, goal: bool
+        self,
+        plan: StagePlan,
+        state: RunState,
+        iterations: int,
+        per_iteration: int,
+        started: float,
+        best: Evaluation,
+        goal: bool,
     ) -> StageProgress:
         budget = iterations * per_iteration
         if self.config.protocol.max_evaluations is not None:
             budget = min(budget, self.config.protocol.max_evaluations)
         now = self._wall_time()
         return StageProgress(
-            plan.label, state.stage_index, len(self.stage1_plans()) + int(self.config.protocol.stage2), state.iteration, iterations,
-            state.stage_evaluations, budget, len(self.history), best.cost, best.one_leg_time_s, goal, now, now - started,
+            plan.label,
+            state.stage_index,
+            len(self.stage1_plans()) + int(self.config.protocol.stage2),
+            state.iteration,
+            iterations,
+            state.stage_evaluations,
+            budget,
+            len(self.history),
+            best.cost,
+            best.one_leg_time_s,
+            goal,
+            now,
+            now - started,
         )
 
     def _evaluate(self, plan: StagePlan, state: RunState, candidates: list[Candidate]) -> list[EpisodeResult]:
         spec = plan.spec
         done: dict[int, EpisodeResult] = {}
-        if state.partial and len(state.partial_candidates) == len(candidates) and all(
-            np.array_equal(a, c.x) for a, c in zip(state.partial_candidates, candidates)
+        if (
+            state.partial
+            and len(state.partial_candidates) == len(candidates)
+            and all(np.array_equal(a, c.x) for a, c in zip(state.partial_candidates, candidates))
         ):
             done.update(state.partial)  # finished before the run was stopped
         state.partial, state.partial_candidates = {}, []
@@ -399,8 +453,12 @@ class ProtocolRunner:
             job
             for k, c in enumerate(candidates)
             for job in self._condition_jobs(
-                spec, c.x, _job_label(spec, plan.joint, state.iteration, k, c.role), evaluation=first + k,
-                stage_index=state.stage_index, iteration=state.iteration,
+                spec,
+                c.x,
+                _job_label(spec, plan.joint, state.iteration, k, c.role),
+                evaluation=first + k,
+                stage_index=state.stage_index,
+                iteration=state.iteration,
             )
         ]
         todo = [k for k in range(len(jobs)) if k not in done]
@@ -421,7 +479,15 @@ class ProtocolRunner:
         return [[done[k * m + j] for j in range(m)] for k in range(len(candidates))]
 
     def _condition_jobs(
-        self, spec: EpisodeSpec, x: np.ndarray, label: str, *, record: bool = False, evaluation: int | None, stage_index: int = 0, iteration: int = 0
+        self,
+        spec: EpisodeSpec,
+        x: np.ndarray,
+        label: str,
+        *,
+        record: bool = False,
+        evaluation: int | None,
+        stage_index: int = 0,
+        iteration: int = 0,
     ) -> list[Job]:
         """The jobs of one evaluation: one per condition (its perturbation drawn for this
         evaluation), or the one nominal job without conditions."""
@@ -431,19 +497,47 @@ class ProtocolRunner:
         exp = self.experiment
         return [
             Job(
-                condition_spec(spec, setting, draw(exp, setting, evaluation=evaluation, stage_index=stage_index, iteration=iteration)),
-                x, record=record, label=f"{label[:-1]}, condition {setting.name}'" if label.endswith("'") else f"{label} (condition {setting.name})",
+                condition_spec(
+                    spec,
+                    setting,
+                    draw(exp, setting, evaluation=evaluation, stage_index=stage_index, iteration=iteration),
+                ),
+                x,
+                record=record,
+                label=f"{label[:-1]}, condition {setting.name}'"
+                if label.endswith("'")
+                else f"{label} (condition {setting.name})",
             )
             for setting in exp.conditions
         ]
 
-    def _row(self, evaluation: int, stage: str, joint: str, iteration: int, role: str, x: np.ndarray, results: list[EpisodeResult]) -> Evaluation:
+    def _row(
+        self,
+        evaluation: int,
+        stage: str,
+        joint: str,
+        iteration: int,
+        role: str,
+        x: np.ndarray,
+        results: list[EpisodeResult],
+    ) -> Evaluation:
         """The history row of one evaluation: its episode's, or the aggregate over the conditions."""
         if not self.experiment.conditions:
             (r,) = results
             return Evaluation(
-                evaluation, stage, joint, iteration, role, r.cost, r.fell, r.time_on_ground_s, r.one_leg_stand and not r.fell,
-                tuple(x.tolist()), r.goal_reached, r.one_leg_time_s, diverged=r.diverged is not None,
+                evaluation,
+                stage,
+                joint,
+                iteration,
+                role,
+                r.cost,
+                r.fell,
+                r.time_on_ground_s,
+                r.one_leg_stand and not r.fell,
+                tuple(x.tolist()),
+                r.goal_reached,
+                r.one_leg_time_s,
+                diverged=r.diverged is not None,
             )
 
         outcomes = [outcome(s.name, r) for s, r in zip(self.experiment.conditions, results)]

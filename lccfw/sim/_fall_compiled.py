@@ -37,7 +37,9 @@ _reason: str | None = None
 def numpy_openblas() -> ctypes.CDLL | None:
     """numpy's own OpenBLAS (the 64-bit-integer build numpy's wheels bundle), or None: what
     numpy's ``@`` and ``dot`` call, so compiled code calls it too to keep numpy's bits."""
-    libs = sorted(glob.glob(os.path.join(os.path.dirname(np.__file__), os.pardir, "numpy.libs", "libscipy_openblas64_*.so")))
+    libs = sorted(
+        glob.glob(os.path.join(os.path.dirname(np.__file__), os.pardir, "numpy.libs", "libscipy_openblas64_*.so"))
+    )
     return ctypes.CDLL(libs[0]) if libs else None
 
 
@@ -54,8 +56,12 @@ def buffers(soles: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     placements of the feet's frames (F, 4, 4)."""
     n_feet = len(soles)
     buffer = np.zeros(48 * n_feet)
-    buffer[:12 * n_feet] = np.asarray(soles, dtype=float).ravel()
-    return buffer, np.zeros((2, 4 * n_feet + 1), dtype=np.int64), buffer[12 * n_feet:28 * n_feet].reshape(n_feet, 4, 4)
+    buffer[: 12 * n_feet] = np.asarray(soles, dtype=float).ravel()
+    return (
+        buffer,
+        np.zeros((2, 4 * n_feet + 1), dtype=np.int64),
+        buffer[12 * n_feet : 28 * n_feet].reshape(n_feet, 4, 4),
+    )
 
 
 def unavailable() -> str | None:
@@ -103,7 +109,22 @@ def _build():
         raise RuntimeError("numpy has no bundled scipy-openblas library here")
     dgemm = blas.scipy_cblas_dgemm64_
     i64, address = ctypes.c_int64, ctypes.c_size_t
-    dgemm.argtypes = [ctypes.c_int, ctypes.c_int, ctypes.c_int, i64, i64, i64, ctypes.c_double, address, i64, address, i64, ctypes.c_double, address, i64]
+    dgemm.argtypes = [
+        ctypes.c_int,
+        ctypes.c_int,
+        ctypes.c_int,
+        i64,
+        i64,
+        i64,
+        ctypes.c_double,
+        address,
+        i64,
+        address,
+        i64,
+        ctypes.c_double,
+        address,
+        i64,
+    ]
     dgemm.restype = None
 
     @numba.njit(cache=False)
@@ -133,17 +154,32 @@ def _build():
         the points (4F, 2)); ``stack`` (2, 4F + 1) is scratch too. (Two arrays instead of six: a
         call costs a few tenths of a microsecond less.)"""
         n_feet = buffer.size // 48
-        soles = buffer[:12 * n_feet].reshape(n_feet, 4, 3)
-        placements = buffer[12 * n_feet:28 * n_feet].reshape(n_feet, 4, 4)
-        corners = buffer[28 * n_feet:40 * n_feet].reshape(4 * n_feet, 3)
-        points = buffer[40 * n_feet:48 * n_feet].reshape(4 * n_feet, 2)
+        soles = buffer[: 12 * n_feet].reshape(n_feet, 4, 3)
+        placements = buffer[12 * n_feet : 28 * n_feet].reshape(n_feet, 4, 4)
+        corners = buffer[28 * n_feet : 40 * n_feet].reshape(4 * n_feet, 3)
+        points = buffer[40 * n_feet : 48 * n_feet].reshape(4 * n_feet, 2)
         px, py = com[0], com[1]
         k = 4 * feet.size
         for a in range(feet.size):
             j = feet[a]
-            rows = corners[4 * a:4 * a + 4]
+            rows = corners[4 * a : 4 * a + 4]
             # soles[j] @ R.T with R the placement's rotation (row-major, leading dimension 4)
-            dgemm(101, 111, 112, 4, 3, 3, 1.0, soles[j].ctypes.data, 3, placements[j].ctypes.data, 4, 0.0, rows.ctypes.data, 3)
+            dgemm(
+                101,
+                111,
+                112,
+                4,
+                3,
+                3,
+                1.0,
+                soles[j].ctypes.data,
+                3,
+                placements[j].ctypes.data,
+                4,
+                0.0,
+                rows.ctypes.data,
+                3,
+            )
             for r in range(4):
                 for c in range(3):
                     rows[r, c] = rows[r, c] + placements[j, c, 3]

@@ -76,7 +76,9 @@ class FallChecker:
         """The fall status of one state. ``quat_norm``: see :meth:`CenterOfMassModel.configuration`;
         ``compiled``: the support margin computed by numba-compiled code where it can run
         (:mod:`lccfw.sim._fall_compiled`, the same bits; a few microseconds instead of about fifty)."""
-        return self.judge(self.com_model.com(obs.base_position, obs.base_quat_xyzw, obs.q, quat_norm), obs.contacts, compiled=compiled)
+        return self.judge(
+            self.com_model.com(obs.base_position, obs.base_quat_xyzw, obs.q, quat_norm), obs.contacts, compiled=compiled
+        )
 
     def judge(self, com: np.ndarray, contacts: frozenset[str], *, compiled: bool = False) -> FallStatus:
         """:meth:`__call__` of the state whose CoM ``com`` Pinocchio computed last (its
@@ -93,7 +95,6 @@ class FallChecker:
             try:
                 margin = kernel(com, indices, self._buffer, self._stack)
             except Exception as exc:  # numba failed to compile it (it raises nothing once compiled)
-
                 _fall_compiled.give_up(exc)
                 self._kernel = None
                 margin = np.nan
@@ -118,14 +119,21 @@ class FallChecker:
             order = sorted(self.feet)
             indices = [order.index(f) for f in names]
             frames = [(j, self.com_model._feet[order[j]]) for j in indices]
-            found = self._feet_of[contacts] = (names, frames, np.array(indices, dtype=np.int64), bool(contacts - self.feet))
+            found = self._feet_of[contacts] = (
+                names,
+                frames,
+                np.array(indices, dtype=np.int64),
+                bool(contacts - self.feet),
+            )
         return found
 
     def _compiled(self):
         """The compiled margin (lccfw.sim._fall_compiled) with its buffers, or None."""
         kernel = _fall_compiled.margin()
         if kernel is not None and self._buffer is None:
-            soles = np.array([self.com_model._sole_corners[f] for f in sorted(self.feet)], dtype=float).reshape(-1, 4, 3)
+            soles = np.array([self.com_model._sole_corners[f] for f in sorted(self.feet)], dtype=float).reshape(
+                -1, 4, 3
+            )
             self._buffer, self._stack, self._placements = _fall_compiled.buffers(soles)
             self._pinocchio = (self.com_model.model, self.com_model.data)
         self._kernel = kernel
@@ -215,7 +223,11 @@ class EpisodeFallCheck:
         return com, bool(on_ground)
 
     def add_block(
-        self, base_positions: np.ndarray, base_quats_xyzw: np.ndarray, qs: np.ndarray, contacts: Sequence[frozenset[str]],
+        self,
+        base_positions: np.ndarray,
+        base_quats_xyzw: np.ndarray,
+        qs: np.ndarray,
+        contacts: Sequence[frozenset[str]],
         quat_norms: np.ndarray | None = None,
     ) -> tuple[np.ndarray, np.ndarray]:
         """:meth:`add` of k samples at once (rows of the arrays, the samples' contact sets): their
@@ -238,15 +250,21 @@ class EpisodeFallCheck:
                 placements[t0 + i, j] = placement_of(pmodel, pdata, frame).homogeneous
         rows = slice(t0, t0 + k)
         touching = self._touching
-        touching[rows] = np.array([[foot in c for foot in self._feet] for c in contacts], dtype=bool).reshape(k, len(self._feet))
+        touching[rows] = np.array([[foot in c for foot in self._feet] for c in contacts], dtype=bool).reshape(
+            k, len(self._feet)
+        )
         feet = self._feet_set
         on_ground = np.array([not c <= feet for c in contacts], dtype=bool) | (coms[:, 2] < self.checker.min_com_height)
-        self.surely_supported[rows], self.surely_outside[rows] = self._surely_judged(coms, touching[rows], self._rotation[rows], self._translation[rows])
+        self.surely_supported[rows], self.surely_outside[rows] = self._surely_judged(
+            coms, touching[rows], self._rotation[rows], self._translation[rows]
+        )
         self._com_xy[rows] = coms[:, :2]
         self.count = t0 + k
         return coms, on_ground
 
-    def _surely_judged(self, coms: np.ndarray, touching: np.ndarray, rotation: np.ndarray, translation: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    def _surely_judged(
+        self, coms: np.ndarray, touching: np.ndarray, rotation: np.ndarray, translation: np.ndarray
+    ) -> tuple[np.ndarray, np.ndarray]:
         """:func:`_surely_inside` and then :func:`_surely_outside` of each row (CoM, the feet
         touching and their placements), the soles built as :meth:`add` builds them, in numpy arrays
         instead of Python floats."""
@@ -260,7 +278,17 @@ class EpisodeFallCheck:
                 ax, ay, bx, by = hx * r00, hx * r10, hy * r01, hy * r11
                 det = ax * by - ay * bx
                 usable[:, j] = touching[:, j] & (det * det > _SURE_TILT * (hx * hy) ** 2)
-                soles.append((r00 * cx + r01 * cy + r02 * cz + tr[:, 0], r10 * cx + r11 * cy + r12 * cz + tr[:, 1], ax, ay, bx, by, det))
+                soles.append(
+                    (
+                        r00 * cx + r01 * cy + r02 * cz + tr[:, 0],
+                        r10 * cx + r11 * cy + r12 * cz + tr[:, 1],
+                        ax,
+                        ay,
+                        bx,
+                        by,
+                        det,
+                    )
+                )
             sure = np.zeros(k, dtype=bool)
             for j, sole in enumerate(soles):
                 sure |= usable[:, j] & _within_arrays(px - sole[0], py - sole[1], sole)
@@ -322,8 +350,13 @@ class EpisodeFallCheck:
             rows = samples[at]
             # each foot's sole corners as CenterOfMassModel.sole_corners computes them, for all rows
             points = np.concatenate(
-                [(self._soles[j] @ self._rotation[rows, j].transpose(0, 2, 1) + self._translation[rows, j][:, None, :])[..., :2]
-                 for j in np.flatnonzero(pattern)],
+                [
+                    (
+                        self._soles[j] @ self._rotation[rows, j].transpose(0, 2, 1)
+                        + self._translation[rows, j][:, None, :]
+                    )[..., :2]
+                    for j in np.flatnonzero(pattern)
+                ],
                 axis=1,
             )
             out[at] = support_margins(points, self._com_xy[rows])

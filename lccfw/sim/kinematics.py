@@ -34,7 +34,9 @@ class CenterOfMassModel:
         try:
             self.model = pin.buildModelFromUrdf(str(description.urdf), pin.JointModelFreeFlyer())
         except ValueError as exc:  # urdfdom prints its reason on stderr
-            raise InvalidConfig(f"Pinocchio cannot read {description.urdf}: {exc}".rstrip(".") + " (urdfdom's reason is printed above)") from None
+            raise InvalidConfig(
+                f"Pinocchio cannot read {description.urdf}: {exc}".rstrip(".") + " (urdfdom's reason is printed above)"
+            ) from None
         self.data = self.model.createData()
         names = list(joint_names if joint_names is not None else description.joint_names)
         idx = []
@@ -53,7 +55,9 @@ class CenterOfMassModel:
         self.total_mass = float(pin.computeTotalMass(self.model))
         self._inertials: dict[str, tuple[float, np.ndarray]] | None = None
 
-    def configuration(self, base_position: np.ndarray, base_quat_xyzw: np.ndarray, q: np.ndarray, norm: float | None = None) -> np.ndarray:
+    def configuration(
+        self, base_position: np.ndarray, base_quat_xyzw: np.ndarray, q: np.ndarray, norm: float | None = None
+    ) -> np.ndarray:
         """Pinocchio's configuration of a state (a buffer reused by the next call). ``norm``: the
         quaternion's norm exactly as computed here, where the caller has it (a compiled loop's)."""
         cfg = self._q
@@ -64,7 +68,9 @@ class CenterOfMassModel:
         cfg[self._q_idx] = q
         return cfg
 
-    def configurations(self, base_positions: np.ndarray, base_quats_xyzw: np.ndarray, qs: np.ndarray, norms: np.ndarray | None = None) -> np.ndarray:
+    def configurations(
+        self, base_positions: np.ndarray, base_quats_xyzw: np.ndarray, qs: np.ndarray, norms: np.ndarray | None = None
+    ) -> np.ndarray:
         """:meth:`configuration` of k states at once, as the rows of a (k, nq) array (each row
         bit for bit what :meth:`configuration` gives for that state). ``norms``: the quaternions'
         norms exactly as :meth:`configuration` computes them, where the caller has them."""
@@ -80,7 +86,9 @@ class CenterOfMassModel:
         cfg[:, self._q_idx] = qs
         return cfg
 
-    def com(self, base_position: np.ndarray, base_quat_xyzw: np.ndarray, q: np.ndarray, norm: float | None = None) -> np.ndarray:
+    def com(
+        self, base_position: np.ndarray, base_quat_xyzw: np.ndarray, q: np.ndarray, norm: float | None = None
+    ) -> np.ndarray:
         """World CoM [m]; also updates the kinematics used by :meth:`support_polygon`. ``norm``:
         see :meth:`configuration`."""
         return self.com_at(self.configuration(base_position, base_quat_xyzw, q, norm))
@@ -144,7 +152,10 @@ class CenterOfMassModel:
                     continue
                 origin = link.find("inertial/origin")
                 xyz = origin.get("xyz", "0 0 0") if origin is not None else "0 0 0"
-                self._inertials[link.get("name", "")] = (float(mass.get("value", "0")), np.array([float(v) for v in xyz.split()]))
+                self._inertials[link.get("name", "")] = (
+                    float(mass.get("value", "0")),
+                    np.array([float(v) for v in xyz.split()]),
+                )
         return self._inertials
 
 
@@ -178,7 +189,9 @@ def pose_problems(model: CenterOfMassModel, poses: dict[str, np.ndarray]) -> lis
     try:
         geometry = pin.buildGeomFromUrdf(m, str(d.urdf), pin.GeometryType.COLLISION, package_dirs=[str(d.urdf.parent)])
     except (RuntimeError, ValueError) as exc:
-        return problems + [f"collisions not checked: Pinocchio could not read the collision shapes of {d.urdf.name} ({exc})"]
+        return problems + [
+            f"collisions not checked: Pinocchio could not read the collision shapes of {d.urdf.name} ({exc})"
+        ]
     objects = list(geometry.geometryObjects)
     for a in range(len(objects)):
         for b in range(a + 1, len(objects)):
@@ -194,7 +207,9 @@ def pose_problems(model: CenterOfMassModel, poses: dict[str, np.ndarray]) -> lis
             links = (link[pair.first], link[pair.second])
             if result.min_distance < CONTACT_DISTANCE and links not in seen:
                 seen.add(links)
-                problems.append(f"links {links[0]} and {links[1]} are in contact (distance {result.min_distance * 1000:+.1f} mm) at the {pose}")
+                problems.append(
+                    f"links {links[0]} and {links[1]} are in contact (distance {result.min_distance * 1000:+.1f} mm) at the {pose}"
+                )
     return problems
 
 
@@ -208,7 +223,9 @@ def _joint_axis(joint: pin.JointModel) -> np.ndarray:
     raise InvalidConfig(f"joint type {name} is not a revolute joint")
 
 
-def pinocchio_model_info(model: CenterOfMassModel, base_position: np.ndarray, base_quat_xyzw: np.ndarray, q: np.ndarray) -> ModelInfo:
+def pinocchio_model_info(
+    model: CenterOfMassModel, base_position: np.ndarray, base_quat_xyzw: np.ndarray, q: np.ndarray
+) -> ModelInfo:
     """Pinocchio's view of the robot (limits, world axes, link masses and CoMs) in one state."""
     m = model.model
     links = model.link_coms(base_position, base_quat_xyzw, q)  # also runs forward kinematics

@@ -60,7 +60,14 @@ class RobustnessOptions:
     @property
     def used(self) -> dict[str, float]:
         """The perturbations asked for (non-zero), by option name."""
-        names = {"mass": self.mass, "friction": self.friction, "joint-noise": self.joint_noise, "delay": self.delay, "sensor-noise": self.sensor_noise, "push": self.push}
+        names = {
+            "mass": self.mass,
+            "friction": self.friction,
+            "joint-noise": self.joint_noise,
+            "delay": self.delay,
+            "sensor-noise": self.sensor_noise,
+            "push": self.push,
+        }
         return {k: v for k, v in names.items() if v}
 
     def default_name(self) -> str:
@@ -88,7 +95,12 @@ class Condition:
     def document(self, joint_names: Sequence[str]) -> dict[str, Any]:
         push = None
         if self.push is not None:
-            push = {"link": self.push.link, "force_n": list(self.push.force), "start_s": self.push.start_s, "duration_s": self.push.duration_s}
+            push = {
+                "link": self.push.link,
+                "force_n": list(self.push.force),
+                "start_s": self.push.start_s,
+                "duration_s": self.push.duration_s,
+            }
         return {
             "nominal": self.nominal,
             "mass_scale": dict(self.mass_scale),
@@ -101,15 +113,26 @@ class Condition:
         }
 
 
-def draw_conditions(options: RobustnessOptions, *, links: Sequence[str], joints: Sequence[str], duration: float) -> list[Condition]:
+def draw_conditions(
+    options: RobustnessOptions, *, links: Sequence[str], joints: Sequence[str], duration: float
+) -> list[Condition]:
     """``options.samples`` conditions, sample 0 nominal; each sample's perturbations from its own
     child of ``SeedSequence(options.seed)`` (:func:`draw_condition`)."""
     seqs = np.random.SeedSequence(options.seed).spawn(options.samples)
-    return [Condition(0)] + [draw_condition(options, seqs[k], sample=k, links=links, joints=joints, duration=duration) for k in range(1, options.samples)]
+    return [Condition(0)] + [
+        draw_condition(options, seqs[k], sample=k, links=links, joints=joints, duration=duration)
+        for k in range(1, options.samples)
+    ]
 
 
 def draw_condition(
-    options: RobustnessOptions, seq: np.random.SeedSequence, *, sample: int = 0, links: Sequence[str], joints: Sequence[str], duration: float
+    options: RobustnessOptions,
+    seq: np.random.SeedSequence,
+    *,
+    sample: int = 0,
+    links: Sequence[str],
+    joints: Sequence[str],
+    duration: float,
 ) -> Condition:
     """One condition drawn from ``seq``: one stream per kind (mass, friction, joint noise, push,
     sensor noise), so that the draws of one kind do not depend on which others are on.
@@ -122,7 +145,9 @@ def draw_condition(
     if options.friction:
         c = replace(c, friction_scale=float(1.0 + options.friction * friction_rng.uniform(-1.0, 1.0)))
     if options.joint_noise:
-        c = replace(c, joint_noise=tuple(joint_rng.uniform(-options.joint_noise, options.joint_noise, len(joints)).tolist()))
+        c = replace(
+            c, joint_noise=tuple(joint_rng.uniform(-options.joint_noise, options.joint_noise, len(joints)).tolist())
+        )
     if options.push:
         angle = push_rng.uniform(0.0, 2.0 * math.pi)
         start = push_rng.uniform(0.0, max(0.0, duration - PUSH_DURATION_S))

@@ -24,7 +24,17 @@ import numpy as np
 
 from lccfw.core.io import atomic_write_bytes
 
-__all__ = ["Pose", "Camera", "fit_camera", "Renderer", "Viewer", "Overlay", "draw_overlay", "write_filmstrip", "write_gif"]
+__all__ = [
+    "Pose",
+    "Camera",
+    "fit_camera",
+    "Renderer",
+    "Viewer",
+    "Overlay",
+    "draw_overlay",
+    "write_filmstrip",
+    "write_gif",
+]
 
 
 class Pose(NamedTuple):
@@ -91,8 +101,17 @@ class Camera:
         return np.c_[(ndc[:, 0] + 1) / 2 * width, (1 - ndc[:, 1]) / 2 * height]
 
 
-def fit_camera(points: np.ndarray, *, width: int, height: int, azimuth_deg: float = 35.0, elevation_deg: float = 18.0,
-               fovy_deg: float = 40.0, pad: float = 0.06, margin: float = 0.04) -> Camera:
+def fit_camera(
+    points: np.ndarray,
+    *,
+    width: int,
+    height: int,
+    azimuth_deg: float = 35.0,
+    elevation_deg: float = 18.0,
+    fovy_deg: float = 40.0,
+    pad: float = 0.06,
+    margin: float = 0.04,
+) -> Camera:
     """A fixed camera that keeps every point of ``points`` (k, 3) [m], grown by ``pad`` [m] in
     every direction, inside the image with ``margin`` (fraction of the image) to spare.
 
@@ -110,8 +129,12 @@ def fit_camera(points: np.ndarray, *, width: int, height: int, azimuth_deg: floa
         if np.any((grown - cam.eye) @ cam.forward <= 0.05):
             return False
         px = cam.project(grown, width, height)
-        return bool(px[:, 0].min() >= margin * width and px[:, 0].max() <= (1 - margin) * width
-                    and px[:, 1].min() >= margin * height and px[:, 1].max() <= (1 - margin) * height)
+        return bool(
+            px[:, 0].min() >= margin * width
+            and px[:, 0].max() <= (1 - margin) * width
+            and px[:, 1].min() >= margin * height
+            and px[:, 1].max() <= (1 - margin) * height
+        )
 
     near, far = 0.05, 1.0
     while not fits(far) and far < 1e4:
@@ -214,7 +237,11 @@ def draw_overlay(image: np.ndarray, overlay: Overlay, camera: Camera) -> np.ndar
                 a, b = top + (ground - top) * k / n, top + (ground - top) * (k + 1) / n
                 draw.line([tuple(a), tuple(b)], fill=(255, 200, 0, 230), width=1)
         r = max(2.0, w / 110)
-        draw.ellipse([ground[0] - r, ground[1] - r, ground[0] + r, ground[1] + r], fill=(255, 200, 0, 255), outline=(0, 0, 0, 255))
+        draw.ellipse(
+            [ground[0] - r, ground[1] - r, ground[0] + r, ground[1] + r],
+            fill=(255, 200, 0, 255),
+            outline=(0, 0, 0, 255),
+        )
         draw.ellipse([top[0] - r, top[1] - r, top[0] + r, top[1] + r], outline=(255, 200, 0, 255), width=2)
     return np.asarray(Image.alpha_composite(base, layer).convert("RGB"))
 
@@ -248,7 +275,9 @@ def write_filmstrip(path: Path, frames: Sequence[np.ndarray], times: Sequence[fl
     return Path(path)
 
 
-def write_gif(path: Path, frames: Sequence[np.ndarray], times: Sequence[float], *, frame_duration_s: float, label: str = "") -> Path:
+def write_gif(
+    path: Path, frames: Sequence[np.ndarray], times: Sequence[float], *, frame_duration_s: float, label: str = ""
+) -> Path:
     """An animated GIF (looping) with the time in the corner of every frame, played back in real
     time: frame k shows ``times[k]`` and lasts until ``times[k + 1]`` (the last ``frame_duration_s``)."""
     from PIL import Image, ImageDraw
@@ -267,6 +296,8 @@ def write_gif(path: Path, frames: Sequence[np.ndarray], times: Sequence[float], 
     centis = np.diff(np.r_[0, np.maximum(np.round(ends * 100), 1)]).astype(int)
     durations = [int(max(c, 1)) * 10 for c in centis]
     buf = io.BytesIO()
-    images[0].save(buf, format="GIF", save_all=True, append_images=images[1:], duration=durations, loop=0, optimize=False)
+    images[0].save(
+        buf, format="GIF", save_all=True, append_images=images[1:], duration=durations, loop=0, optimize=False
+    )
     atomic_write_bytes(Path(path), buf.getvalue())
     return Path(path)

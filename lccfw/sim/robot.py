@@ -21,12 +21,24 @@ if TYPE_CHECKING:
     from lccfw.sim.render import Camera, Renderer, Viewer
 from lccfw.core.description import RobotDescription
 
-__all__ = ["BackendOptions", "BlockLoop", "Samples", "ModelInfo", "InitialState", "Observation", "Push", "Robot", "PERTURBATIONS"]
+__all__ = [
+    "BackendOptions",
+    "BlockLoop",
+    "Samples",
+    "ModelInfo",
+    "InitialState",
+    "Observation",
+    "Push",
+    "Robot",
+    "PERTURBATIONS",
+]
 
 #: ``np.clip`` without its Python wrapper: the ufunc it calls for float bounds (same results, a
 #: fifth of the cost on the 3-vectors of a control step); ``np.clip`` where numpy does not expose it
 clip = getattr(getattr(np, "_core", None), "umath", None)
-clip = getattr(clip, "clip", None) or getattr(getattr(getattr(np, "core", None), "umath", None), "clip", None) or np.clip
+clip = (
+    getattr(clip, "clip", None) or getattr(getattr(getattr(np, "core", None), "umath", None), "clip", None) or np.clip
+)
 _LESS_EQUAL, _ABS, _ALL, _FLOAT64 = np.less_equal, np.abs, np.logical_and.reduce, np.dtype(np.float64)
 
 
@@ -267,7 +279,12 @@ class Robot(ABC):
     def checked_command(self, v: np.ndarray, velocity_limits: np.ndarray) -> np.ndarray:
         """``v`` validated against the velocity joints of the last reset and clipped to their URDF
         velocity limits [rad/s]: the part of :meth:`apply` every backend shares."""
-        if type(v) is np.ndarray and v.dtype == _FLOAT64 and v.shape == velocity_limits.shape and isfinite(sum(v.tolist())):
+        if (
+            type(v) is np.ndarray
+            and v.dtype == _FLOAT64
+            and v.shape == velocity_limits.shape
+            and isfinite(sum(v.tolist()))
+        ):
             # the usual command (a float vector of the right size, finite: a NaN or an infinity
             # makes the sum non-finite), checked without the general path's conversions
             return clip(v, -velocity_limits, velocity_limits)
@@ -313,7 +330,12 @@ class Robot(ABC):
         return None
 
     def command_loop(
-        self, n_steps: int, command: np.ndarray, *, configuration: tuple[np.ndarray, np.ndarray] | None = None, rows: np.ndarray | None = None,
+        self,
+        n_steps: int,
+        command: np.ndarray,
+        *,
+        configuration: tuple[np.ndarray, np.ndarray] | None = None,
+        rows: np.ndarray | None = None,
     ) -> BlockLoop | None:
         """Optional capability: a loop for the episode just reset whose commands come from the
         caller: ``run(t, t + 1)`` applies row ``t`` of ``command`` (``(n_steps + 1, n)``, written
@@ -357,13 +379,17 @@ class Robot(ABC):
         links = set(self.description.links)
         for link, scale in (mass_scale or {}).items():
             if link not in links:
-                raise SimulationError(f"mass_scale names '{link}', which is not a link of robot '{self.description.name}'")
+                raise SimulationError(
+                    f"mass_scale names '{link}', which is not a link of robot '{self.description.name}'"
+                )
             if not (isfinite(scale) and scale > 0):
                 raise SimulationError(f"mass_scale of link '{link}' must be finite and > 0, got {scale}")
         if friction_scale is not None and not (isfinite(friction_scale) and friction_scale > 0):
             raise SimulationError(f"friction_scale must be finite and > 0, got {friction_scale}")
         if push is not None and push.link not in links:
-            raise SimulationError(f"the push names '{push.link}', which is not a link of robot '{self.description.name}'")
+            raise SimulationError(
+                f"the push names '{push.link}', which is not a link of robot '{self.description.name}'"
+            )
         masses = {k: float(v) for k, v in (mass_scale or {}).items() if v != 1.0}
         return masses, None if friction_scale in (None, 1.0) else float(friction_scale)
 

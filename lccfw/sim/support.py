@@ -37,12 +37,18 @@ def _segment_offset(px: float, py: float, x1: float, y1: float, x2: float, y2: f
     return px - (x1 + lam * ex), py - (y1 + lam * ey), length
 
 
-def _segment_offsets(px: np.ndarray, py: np.ndarray, x1: np.ndarray, y1: np.ndarray, x2: np.ndarray, y2: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+def _segment_offsets(
+    px: np.ndarray, py: np.ndarray, x1: np.ndarray, y1: np.ndarray, x2: np.ndarray, y2: np.ndarray
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """:func:`_segment_offset` of arrays (the same operations element by element)."""
     with np.errstate(all="ignore"):
         ex, ey = x2 - x1, y2 - y1
         length = ex * ex + ey * ey
-        lam = np.where(length > 0.0, np.clip(((px - x1) * ex + (py - y1) * ey) / np.where(length > 0.0, length, 1.0), 0.0, 1.0), 0.0)
+        lam = np.where(
+            length > 0.0,
+            np.clip(((px - x1) * ex + (py - y1) * ey) / np.where(length > 0.0, length, 1.0), 0.0, 1.0),
+            0.0,
+        )
         return px - (x1 + lam * ex), py - (y1 + lam * ey), length
 
 

@@ -84,7 +84,10 @@ def cell_complete(run_dir: Path, study: Study) -> bool:
         return False
     if any(not (run_dir / "evaluations" / b / RESULT_FILE).is_file() for b in study.evaluate_backends):
         return False
-    if study.robustness is not None and not (run_dir / "robustness" / study.robustness.name / "robustness.json").is_file():
+    if (
+        study.robustness is not None
+        and not (run_dir / "robustness" / study.robustness.name / "robustness.json").is_file()
+    ):
         return False
     return True
 
@@ -131,13 +134,22 @@ def run_cell(
             worked |= _robustness(run_dir, task.robustness, progress)
         doc = json.loads((run_dir / RESULT_FILE).read_text())
         status = "done" if worked else "skipped"
-        return CellOutcome(task.name, status, None, time.perf_counter() - started, bool(doc.get("goal_reached")), doc.get("evaluations"))
+        return CellOutcome(
+            task.name,
+            status,
+            None,
+            time.perf_counter() - started,
+            bool(doc.get("goal_reached")),
+            doc.get("evaluations"),
+        )
     except KeyboardInterrupt:
         raise
     except Exception as exc:  # the cell failed; the study goes on
         message = f"{during}: {describe_exception(exc)}"
         try:
-            atomic_write_json(run_dir / ERROR_FILE, {"kind": "error", "cell": task.name, "during": during, "message": message})
+            atomic_write_json(
+                run_dir / ERROR_FILE, {"kind": "error", "cell": task.name, "during": during, "message": message}
+            )
         except OSError:
             pass
         return CellOutcome(task.name, "failed", message, time.perf_counter() - started)
@@ -169,7 +181,14 @@ def _learn(task: CellTask, progress: Callable[[str], None], on_iteration: Callab
         experiment = Experiment(task.config)
         write_config(run_dir, dump_config(task.config, experiment.resolved_plugin_options()))
     with SerialExecutor(experiment, notify=progress) as pool:
-        runner = ProtocolRunner(experiment, executor=pool, checkpoint=checkpoint, resume=resume, progress=progress, on_iteration=on_iteration)
+        runner = ProtocolRunner(
+            experiment,
+            executor=pool,
+            checkpoint=checkpoint,
+            resume=resume,
+            progress=progress,
+            on_iteration=on_iteration,
+        )
         result = runner.run()
     write_results(run_dir, experiment, result)
     checkpoint.remove()
@@ -196,5 +215,7 @@ def _robustness(run_dir: Path, plan: RobustnessPlan, progress: Callable[[str], N
         return False
     if out.exists():
         shutil.rmtree(out)
-    robustness_run(run_dir, plan.options, backends=list(plan.backends) or None, name=plan.name, workers=1, progress=progress)
+    robustness_run(
+        run_dir, plan.options, backends=list(plan.backends) or None, name=plan.name, workers=1, progress=progress
+    )
     return True

@@ -143,8 +143,16 @@ def _c1(run: RunEvidence) -> Outcome:
     b = run.result["baseline"]
     fell = bool(b["fell"])
     when = f" (stopped at {b['ended_at_fall_s']:.2f} s)" if b.get("ended_at_fall_s") is not None else ""
-    text = f"fell{when}, {b['time_on_ground_s']:.2f} s on the ground" if fell else f"did not fall ({b['one_leg_time_s']:.2f} s on one leg)"
-    return Outcome(fell, text, {"fell": fell, "time_on_ground_s": b["time_on_ground_s"], "ended_at_fall_s": b.get("ended_at_fall_s")})
+    text = (
+        f"fell{when}, {b['time_on_ground_s']:.2f} s on the ground"
+        if fell
+        else f"did not fall ({b['one_leg_time_s']:.2f} s on one leg)"
+    )
+    return Outcome(
+        fell,
+        text,
+        {"fell": fell, "time_on_ground_s": b["time_on_ground_s"], "ended_at_fall_s": b.get("ended_at_fall_s")},
+    )
 
 
 def _c2(run: RunEvidence) -> Outcome:
@@ -154,8 +162,12 @@ def _c2(run: RunEvidence) -> Outcome:
     errors = [float(v) for v in f["final_errors_rad"].values()]
     first = r.get("first_goal_evaluation")
     values = {
-        "goal_reached": goal, "fell": bool(f["fell"]), "one_leg_time_s": f["one_leg_time_s"], "final_errors_rad": errors,
-        "first_goal_evaluation": None if first is None else int(first) + 1, "evaluations": r["evaluations"],
+        "goal_reached": goal,
+        "fell": bool(f["fell"]),
+        "one_leg_time_s": f["one_leg_time_s"],
+        "final_errors_rad": errors,
+        "first_goal_evaluation": None if first is None else int(first) + 1,
+        "evaluations": r["evaluations"],
     }
     err = " / ".join(f"{e:+.3f}" for e in errors)
     hold = f.get("hold")
@@ -185,12 +197,20 @@ def _c3(run: RunEvidence) -> Outcome:
     agree = [bool(np.sign(W[a, b]) == np.sign(paper[a, b])) for a, b in pointed]
     agree_all = [bool(np.sign(W[a, b]) == np.sign(paper[a, b])) for a, b in off if a < 3 and b < 3]
     named = "; ".join(f"W{a + 1}{b + 1} = {W[a, b]:+.3f} (paper {paper[a, b]:+.3f})" for a, b in pointed)
-    text = (f"largest off-diagonal |W{i + 1}{j + 1}| = {largest:.3f} (paper: 0.364); {named}; "
-            f"signs as the paper's: {sum(agree)} of {len(agree)} of these, {sum(agree_all)} of {len(agree_all)} off-diagonal terms")
+    text = (
+        f"largest off-diagonal |W{i + 1}{j + 1}| = {largest:.3f} (paper: 0.364); {named}; "
+        f"signs as the paper's: {sum(agree)} of {len(agree)} of these, {sum(agree_all)} of {len(agree_all)} off-diagonal terms"
+    )
     values = {
-        "W": W.tolist(), "largest_off_diagonal": largest, "largest_at": [i + 1, j + 1],
-        "paper_terms": {f"W{a + 1}{b + 1}": {"learned": float(W[a, b]), "paper": paper[a, b], "same_sign": s} for (a, b), s in zip(pointed, agree)},
-        "same_sign_off_diagonal": sum(agree_all), "off_diagonal_terms": len(agree_all),
+        "W": W.tolist(),
+        "largest_off_diagonal": largest,
+        "largest_at": [i + 1, j + 1],
+        "paper_terms": {
+            f"W{a + 1}{b + 1}": {"learned": float(W[a, b]), "paper": paper[a, b], "same_sign": s}
+            for (a, b), s in zip(pointed, agree)
+        },
+        "same_sign_off_diagonal": sum(agree_all),
+        "off_diagonal_terms": len(agree_all),
     }
     return Outcome(largest >= C3_MIN_OFF_DIAGONAL, text, values)
 
@@ -203,18 +223,31 @@ def _c4(run: RunEvidence) -> Outcome:
     band = C4_BAND * step_size(before, setpoint)
     t_before, t_after = time_beyond(before, setpoint, band), time_beyond(after, setpoint, band)
     o_before, o_after = overshoot(before, setpoint), overshoot(after, setpoint)
-    text = (f"{t_before:.2f} s with W = I{' (fell)' if before.fell else ''} against {t_after:.2f} s learned"
-            f"{' (fell)' if after.fell else ''} beyond {band_edge(before, setpoint, band):.3f} rad; peak overshoot {o_before:.0%} and {o_after:.0%}")
-    values = {"band_rad": band, "time_beyond_before_s": t_before, "time_beyond_after_s": t_after, "overshoot_before": o_before,
-              "overshoot_after": o_after, "fell_before": before.fell, "fell_after": after.fell}
+    text = (
+        f"{t_before:.2f} s with W = I{' (fell)' if before.fell else ''} against {t_after:.2f} s learned"
+        f"{' (fell)' if after.fell else ''} beyond {band_edge(before, setpoint, band):.3f} rad; peak overshoot {o_before:.0%} and {o_after:.0%}"
+    )
+    values = {
+        "band_rad": band,
+        "time_beyond_before_s": t_before,
+        "time_beyond_after_s": t_after,
+        "overshoot_before": o_before,
+        "overshoot_after": o_after,
+        "fell_before": before.fell,
+        "fell_after": after.fell,
+    }
     return Outcome(t_after < t_before, text, values)
+
+
 STEADY_WINDOW_S = 1.0
 
 
 def _c5(run: RunEvidence) -> Outcome:
     joints = run.joints
     if len(joints) <= HIP:
-        return Outcome(None, f"needs the back and the hip as the first two task joints (the task has {', '.join(joints)})", {})
+        return Outcome(
+            None, f"needs the back and the hip as the first two task joints (the task has {', '.join(joints)})", {}
+        )
     missing = [joints[k] for k in (BACK, HIP) if joints[k] not in run.stage1]
     if missing:
         return Outcome(None, f"no stage-1 episode of {', '.join(missing)} (stage 1 not run)", {})
@@ -226,8 +259,13 @@ def _c5(run: RunEvidence) -> Outcome:
         sp = run.setpoints[k]
         o, e = overshoot(trace, sp), steady_state_error(trace, sp, STEADY_WINDOW_S)
         gains = run.result.get("layer1_params", {}).get(joints[k])
-        values[joints[k]] = {"overshoot": o, "steady_state_error": e, "fell": trace.fell, "learned_gains": gains,
-                             "paper_gains": list(PAPER_PID[k]) if k < 3 else None}
+        values[joints[k]] = {
+            "overshoot": o,
+            "steady_state_error": e,
+            "fell": trace.fell,
+            "learned_gains": gains,
+            "paper_gains": list(PAPER_PID[k]) if k < 3 else None,
+        }
         name = PAPER_JOINTS[k] if k < 3 else joints[k]
         if k == BACK:
             ok &= o >= C5_LARGE_OVERSHOOT and e <= C5_STEADY_ERROR and not trace.fell
@@ -242,14 +280,16 @@ def _c5(run: RunEvidence) -> Outcome:
 
 CLAIMS: tuple[Claim, ...] = (
     Claim(
-        "C1", "With the learned PIDs and W = I the robot falls",
+        "C1",
+        "With the learned PIDs and W = I the robot falls",
         "Fig. 3: the direct solution (each joint driven by its own PID, W = I) falls when it attempts the goal configuration.",
         "The run's baseline episode (its learned PIDs, W = I, on the engine it learned on) fell: a non-foot link on the floor, "
         "the CoM below 0.6 of its standing height, or the CoM outside the support polygon for 0.5 s (result.json baseline.fell).",
         _c1,
     ),
     Claim(
-        "C2", "The learned W reaches the goal configuration on one leg without falling",
+        "C2",
+        "The learned W reaches the goal configuration on one leg without falling",
         "Fig. 5: after learning the coordination layer, the robot lifts its left leg to the goal configuration and keeps its balance.",
         "The run's final episode (learned PIDs and W) reached the held goal: it never fell, it ends on the stance foot alone with the CoM "
         "over it, every task joint within the goal tolerance (0.1 rad) of its set point, at rest, and the same controller simulated "
@@ -258,7 +298,8 @@ CLAIMS: tuple[Claim, ...] = (
         _c2,
     ),
     Claim(
-        "C3", "The learned W has grown non-zero off-diagonal terms",
+        "C3",
+        "The learned W has grown non-zero off-diagonal terms",
         "Section 5.2: the learned W has off-diagonal terms W12 = -0.364, W13 = -0.194, W32 = 0.147 (diagonal 0.66 to 1.03): "
         "'the non-diagonal parameters have grown, allowing the coordination'.",
         f"Some off-diagonal |W_ij| >= {C3_MIN_OFF_DIAGONAL} (W0 = I has none; {C3_MIN_OFF_DIAGONAL} is a tenth of its diagonal, about "
@@ -267,7 +308,8 @@ CLAIMS: tuple[Claim, ...] = (
         _c3,
     ),
     Claim(
-        "C4", "After coordination learning the back joint's overshoot is shorter in time",
+        "C4",
+        "After coordination learning the back joint's overshoot is shorter in time",
         "Fig. 6b: the back joint before (W = I) and after coordination learning; 'the overshoot must be shorter in time'.",
         f"The back joint spends less time more than {C4_BAND:.0%} of its step past its set point with the learned W than with W = I "
         "(learned PIDs in both), both episodes simulated to the end (task.duration, 12 s in the paper's protocol) on the engine the "
@@ -275,7 +317,8 @@ CLAIMS: tuple[Claim, ...] = (
         _c4,
     ),
     Claim(
-        "C5", "The learned back PID overshoots much with no steady-state error; the hip PID tracks well",
+        "C5",
+        "The learned back PID overshoots much with no steady-state error; the hip PID tracks well",
         "Fig. 4: the back joint under its learned PID 'presents big overshoot, but no stationary error'; the hip's 'better solution' "
         "tracks its set point. PID_1 = [0.747, 0.110, 0.076], PID_2 = [0.765, 0.030, 0], PID_3 = [0.183, 0.011, 0.003].",
         f"In the stage-1 episodes (each joint with its learned PID alone, as stage 1 evaluates it: the back standing, the hip "

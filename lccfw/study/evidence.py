@@ -70,8 +70,10 @@ def read_evidence(run_dir: Path, cell: str, result: dict[str, Any]) -> RunEviden
         if path.name != doc.get("backend"):  # evaluations/<backend>-2 and others: not the study's
             continue
         transfer[path.name] = {
-            "baseline_fell": bool(doc["baseline"]["fell"]), "goal_reached": bool(doc["final"]["goal_reached"]),
-            "final_fell": bool(doc["final"]["fell"]), "one_leg_time_s": doc["final"]["one_leg_time_s"],
+            "baseline_fell": bool(doc["baseline"]["fell"]),
+            "goal_reached": bool(doc["final"]["goal_reached"]),
+            "final_fell": bool(doc["final"]["fell"]),
+            "one_leg_time_s": doc["final"]["one_leg_time_s"],
         }
         if path.name == engine:
             ev = _npz(path / "trajectory.npz")
@@ -79,8 +81,21 @@ def read_evidence(run_dir: Path, cell: str, result: dict[str, Any]) -> RunEviden
             after = _trace(ev, "final", BACK, max_unsupported)
     curve, _ = _curve(run_dir)
     best, goal = _iterations(run_dir)
-    return RunEvidence(cell, engine, int(result["seed"]), result, joints, tuple(float(s) for s in result["setpoints_rad"]), stage1,
-                       before, after, transfer, curve, best, goal)
+    return RunEvidence(
+        cell,
+        engine,
+        int(result["seed"]),
+        result,
+        joints,
+        tuple(float(s) for s in result["setpoints_rad"]),
+        stage1,
+        before,
+        after,
+        transfer,
+        curve,
+        best,
+        goal,
+    )
 
 
 def _iterations(run_dir: Path) -> tuple[list[float], list[bool]]:
@@ -89,7 +104,9 @@ def _iterations(run_dir: Path) -> tuple[list[float], list[bool]]:
     for r in stage2_rows(run_dir) or []:
         per.setdefault(int(r["iteration"]), []).append(r)
     its = sorted(per)
-    return [min(float(r["cost"]) for r in per[i]) for i in its], [any(r.get("goal") == "1" for r in per[i]) for i in its]
+    return [min(float(r["cost"]) for r in per[i]) for i in its], [
+        any(r.get("goal") == "1" for r in per[i]) for i in its
+    ]
 
 
 # -- the report ---------------------------------------------------------------------------------------
@@ -127,7 +144,9 @@ def build_report(out: Path) -> Report:
     out = Path(out)
     s = summarize(out)
     if not is_reproduce_study(s.study):
-        raise RunDirectoryError(f"'{out}' holds a study that lccfw reproduce did not make (its summary: lccfw study {out} --summary)")
+        raise RunDirectoryError(
+            f"'{out}' holds a study that lccfw reproduce did not make (its summary: lccfw study {out} --summary)"
+        )
     engines = list(s.study.grid["backend.name"])
     runs: dict[str, RunEvidence] = {}
     for c in s.cells:
@@ -135,7 +154,10 @@ def build_report(out: Path) -> Report:
             runs[c.name] = read_evidence(out / c.run_dir, c.name, c.result)
     outcomes = {claim.id: {name: claim.test(run) for name, run in runs.items()} for claim in CLAIMS}
     verdicts = {
-        claim.id: {e: verdict([outcomes[claim.id].get(c.name) for c in s.cells if c.grid["backend.name"] == e]) for e in engines}
+        claim.id: {
+            e: verdict([outcomes[claim.id].get(c.name) for c in s.cells if c.grid["backend.name"] == e])
+            for e in engines
+        }
         for claim in CLAIMS
     }
     best = {}
@@ -143,5 +165,16 @@ def build_report(out: Path) -> Report:
         b = best_run([r for r in runs.values() if r.engine == e])
         if b is not None:
             best[e] = b.cell
-    return Report(out, s.study, study_overrides(s.study), engines, list(s.study.evaluate_backends), list(s.study.grid["seed"]), s.cells,
-                  runs, outcomes, verdicts, best)
+    return Report(
+        out,
+        s.study,
+        study_overrides(s.study),
+        engines,
+        list(s.study.evaluate_backends),
+        list(s.study.grid["seed"]),
+        s.cells,
+        runs,
+        outcomes,
+        verdicts,
+        best,
+    )

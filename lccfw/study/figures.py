@@ -81,7 +81,9 @@ def _fig6a(report: Report, last: int = 20) -> Any:
             if goal.any():
                 ax.plot(x[goal], best[goal], "*", color="tab:green", ms=12, label="an evaluation reached the goal")
         ax.legend(fontsize=7)
-        ax.set_title(f"{e}, seed {run.seed}: J(w), last {len(curve)} of {len(run.curve)} stage-2 iterations", fontsize=8)
+        ax.set_title(
+            f"{e}, seed {run.seed}: J(w), last {len(curve)} of {len(run.curve)} stage-2 iterations", fontsize=8
+        )
         ax.set_xlabel("stage-2 iteration")
         ax.set_ylabel("J(w)")
         ax.grid(alpha=0.3)
@@ -101,9 +103,17 @@ def _fig6b(report: Report) -> Any:
         if run.back_before is not None and run.back_after is not None:
             b, a = run.back_before, run.back_after
             ax.plot(b.time, b.theta, ":", color="tab:red", lw=1.4, label=f"before: W = I{' (fell)' if b.fell else ''}")
-            ax.plot(a.time, a.theta, "-", color="tab:blue", lw=1.2, label=f"after: learned W{' (fell)' if a.fell else ''}")
+            ax.plot(
+                a.time, a.theta, "-", color="tab:blue", lw=1.2, label=f"after: learned W{' (fell)' if a.fell else ''}"
+            )
             band = C4_BAND * step_size(b, sp)
-            ax.axhline(band_edge(b, sp, band), color="0.5", ls="-.", lw=0.7, label=f"{C4_BAND:.0%} of the step past the set point")
+            ax.axhline(
+                band_edge(b, sp, band),
+                color="0.5",
+                ls="-.",
+                lw=0.7,
+                label=f"{C4_BAND:.0%} of the step past the set point",
+            )
         else:
             ax.text(0.5, 0.5, "no evaluation simulated to the end", ha="center", va="center", transform=ax.transAxes)
         ax.axhline(sp, color="k", ls="--", lw=0.8, label="set point")
@@ -136,8 +146,15 @@ def _filmstrips(report: Report, *, frames: int = 8, width: int = 240, height: in
             continue
         run = report.runs[report.best[e]]
         run_dir = report.out / "runs" / run.cell
-        wanted = [("fig3", run_dir / "evaluations" / e, "baseline", f"Fig. 3, {e} seed {run.seed}: learned PIDs and W = I (simulated to the end)"),
-                  ("fig5", run_dir, "final", f"Fig. 5, {e} seed {run.seed}: learned PIDs and learned W")]
+        wanted = [
+            (
+                "fig3",
+                run_dir / "evaluations" / e,
+                "baseline",
+                f"Fig. 3, {e} seed {run.seed}: learned PIDs and W = I (simulated to the end)",
+            ),
+            ("fig5", run_dir, "final", f"Fig. 5, {e} seed {run.seed}: learned PIDs and learned W"),
+        ]
         for fig, path, episode, title in wanted:
             key = f"{fig}_{e}"
             report.figures[key] = None
@@ -152,7 +169,9 @@ def _filmstrips(report: Report, *, frames: int = 8, width: int = 240, height: in
                     with _open_renderer(engine, rec.description, width=width, height=height) as renderer:
                         target = _figure_path(report, f"{key}.png")
                         target.parent.mkdir(parents=True, exist_ok=True)
-                        render_filmstrip(rec, episode, renderer, target, frames=frames, title=f"{title}, drawn by {engine}")
+                        render_filmstrip(
+                            rec, episode, renderer, target, frames=frames, title=f"{title}, drawn by {engine}"
+                        )
                     report.figures[key] = f"{FIGURES}/{key}.png"
                     break
                 except LccfwError as exc:

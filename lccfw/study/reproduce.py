@@ -35,9 +35,14 @@ DESCRIPTION = "lccfw reproduce: the claims C1 to C5 of 'Collaborative control in
 #: the overrides of every evaluation: simulated to the end of the episode, falls included
 EVALUATE_SET = ("task.end_on_fall=false",)
 
+
 # -- the study -------------------------------------------------------------------------------------
 def reproduce_study(
-    *, seeds: int = 5, backends: Sequence[str] | None = None, evaluate_on: Sequence[str] | None = None, overrides: Sequence[str] = ()
+    *,
+    seeds: int = 5,
+    backends: Sequence[str] | None = None,
+    evaluate_on: Sequence[str] | None = None,
+    overrides: Sequence[str] = (),
 ) -> Any:
     """The study ``lccfw reproduce`` runs: seeds 0 to ``seeds`` - 1 on each of ``backends``
     (default: every registered backend), each learned controller evaluated on the engines it
@@ -60,7 +65,9 @@ def reproduce_study(
             what = "--seeds" if key == "seed" else "--backends"
             raise InvalidConfig(f"--set {item}: lccfw reproduce sets {key} itself; give {what} instead")
         if key == "execution" or key.startswith("execution."):
-            raise InvalidConfig(f"--set {item}: how the runs are executed is given with --workers/--executor/--ray-address")
+            raise InvalidConfig(
+                f"--set {item}: how the runs are executed is given with --workers/--executor/--ray-address"
+            )
         base[key] = value
     doc = {
         "study": {"description": DESCRIPTION},
@@ -85,7 +92,11 @@ def _names(values: Sequence[str] | None, option: str) -> list[str]:
 
 
 def is_reproduce_study(study: Any) -> bool:
-    return study.description == DESCRIPTION and list(study.grid) == ["backend.name", "seed"] and study.evaluate_set == EVALUATE_SET
+    return (
+        study.description == DESCRIPTION
+        and list(study.grid) == ["backend.name", "seed"]
+        and study.evaluate_set == EVALUATE_SET
+    )
 
 
 def study_overrides(study: Any) -> list[str]:

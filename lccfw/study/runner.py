@@ -77,7 +77,9 @@ def run_study(
     configs = study.check() if check else {c.name: study.cell_config(c) for c in study.cells()}
     _check_out(out, study)
     if executor not in ("serial", "process", "ray"):
-        raise InvalidConfig(f"'{executor}' is not an executor (executors: serial, process, ray).{did_you_mean(executor, ('serial', 'process', 'ray'))}")
+        raise InvalidConfig(
+            f"'{executor}' is not an executor (executors: serial, process, ray).{did_you_mean(executor, ('serial', 'process', 'ray'))}"
+        )
     runner = None
     if executor == "ray":
         runner = _RayCells(ray_address, workers)  # a cluster that cannot be reached: no directory
@@ -96,9 +98,15 @@ def run_study(
             outcome.outcomes[cell.name] = CellOutcome(cell.name, "skipped")
             tracker.finish(outcome.outcomes[cell.name], measured=False)
             continue
-        tasks.append(CellTask(cell.name, run_dir, configs[cell.name], study.evaluate_backends, study.robustness, study.evaluate_set))
+        tasks.append(
+            CellTask(
+                cell.name, run_dir, configs[cell.name], study.evaluate_backends, study.robustness, study.evaluate_set
+            )
+        )
     if tasks:
-        progress(f"lccfw study: {len(configs)} cells, {len(configs) - len(tasks)} finished before, {len(tasks)} to run -> {out}")
+        progress(
+            f"lccfw study: {len(configs)} cells, {len(configs) - len(tasks)} finished before, {len(tasks)} to run -> {out}"
+        )
     tracker.parallel = 1 if executor == "serial" else max(1, min(workers or len(tasks), len(tasks) or 1))
     try:
         if executor == "serial":
@@ -123,7 +131,9 @@ def run_study(
 
 
 class _Tracker:
-    def __init__(self, total: int, on_status: Callable[[StudyStatus], None] | None, progress: Callable[[str], None]) -> None:
+    def __init__(
+        self, total: int, on_status: Callable[[StudyStatus], None] | None, progress: Callable[[str], None]
+    ) -> None:
         self.total = total
         self.on_status = on_status
         self.progress = progress
@@ -140,7 +150,16 @@ class _Tracker:
         if self.times:
             mean = sum(self.times) / len(self.times)
             eta = mean * left / self.parallel
-        return StudyStatus(self.total, self.finished, self.failed, self.busy, dict(self.running), pending, time.perf_counter() - self.started, eta)
+        return StudyStatus(
+            self.total,
+            self.finished,
+            self.failed,
+            self.busy,
+            dict(self.running),
+            pending,
+            time.perf_counter() - self.started,
+            eta,
+        )
 
     def update(self) -> None:
         if self.on_status is not None:
@@ -170,7 +189,9 @@ class _Tracker:
             counts = f"[{s.finished}/{s.total} finished, {s.failed} failed, {len(s.running)} running]"
             if result.status == "done":
                 goal = "goal reached" if result.goal else "goal not reached"
-                self.progress(f"{result.name}: done in {result.wall_time_s:.1f} s ({goal}, {result.evaluations} evaluations) {counts}")
+                self.progress(
+                    f"{result.name}: done in {result.wall_time_s:.1f} s ({goal}, {result.evaluations} evaluations) {counts}"
+                )
             elif result.status == "skipped":
                 self.progress(f"{result.name}: finished before {counts}")
             elif result.status == "busy":
@@ -216,7 +237,9 @@ def _process_cells(tasks: list[CellTask], workers: int, tracker: _Tracker) -> It
             while queue and len(running) < workers:
                 task = queue.popleft()
                 parent, child = ctx.Pipe(duplex=False)
-                proc = ctx.Process(target=_cell_process, args=(child, task), name=f"lccfw-cell-{task.name}", daemon=False)
+                proc = ctx.Process(
+                    target=_cell_process, args=(child, task), name=f"lccfw-cell-{task.name}", daemon=False
+                )
                 proc.start()
                 child.close()
                 running[parent] = (proc, parent, task)
@@ -264,7 +287,10 @@ def _process_cells(tasks: list[CellTask], workers: int, tracker: _Tracker) -> It
 
 def _write_error(task: CellTask, message: str | None) -> None:
     try:
-        atomic_write_json(task.run_dir / ERROR_FILE, {"kind": "error", "cell": task.name, "during": "the cell's process", "message": message})
+        atomic_write_json(
+            task.run_dir / ERROR_FILE,
+            {"kind": "error", "cell": task.name, "during": "the cell's process", "message": message},
+        )
     except OSError:
         pass
 
@@ -304,7 +330,9 @@ class _RayCells:
                 try:
                     yield ray.get(ref)
                 except ray.exceptions.RayError as exc:
-                    message = f"its Ray task failed: {type(exc).__name__}: {str(exc).splitlines()[0] if str(exc) else ''}"
+                    message = (
+                        f"its Ray task failed: {type(exc).__name__}: {str(exc).splitlines()[0] if str(exc) else ''}"
+                    )
                     _write_error(task, message)
                     yield CellOutcome(task.name, "failed", message)
         finally:

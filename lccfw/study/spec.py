@@ -65,7 +65,18 @@ from lccfw.core.plugins import get_registry
 from lccfw.sim.perturbations import RobustnessOptions
 from lccfw.sim.robot import unsupported_perturbation
 
-__all__ = ["STUDY_FILE", "RUNS_DIR", "ERROR_FILE", "MAX_NAME", "Cell", "RobustnessPlan", "Study", "load_study", "read_study_dir", "prepare_study_dir"]
+__all__ = [
+    "STUDY_FILE",
+    "RUNS_DIR",
+    "ERROR_FILE",
+    "MAX_NAME",
+    "Cell",
+    "RobustnessPlan",
+    "Study",
+    "load_study",
+    "read_study_dir",
+    "prepare_study_dir",
+]
 
 STUDY_FILE = "study.toml"
 RUNS_DIR = "runs"
@@ -129,14 +140,18 @@ class Study:
         where = f" (in {source})"
         for key in doc:
             if key not in _TABLES:
-                raise InvalidConfig(f"unknown study table '[{key}]'{where} (tables: {', '.join(_TABLES)}).{did_you_mean(key, _TABLES)}")
+                raise InvalidConfig(
+                    f"unknown study table '[{key}]'{where} (tables: {', '.join(_TABLES)}).{did_you_mean(key, _TABLES)}"
+                )
         for key in _TABLES:
             if key in doc and not isinstance(doc[key], dict):
                 raise InvalidConfig(f"'{key}' must be a table ([{key}]), got {doc[key]!r}{where}")
         head = doc.get("study", {})
         for key in head:
             if key not in _STUDY_KEYS:
-                raise InvalidConfig(f"unknown key '{key}' in [study]{where} (keys: {', '.join(_STUDY_KEYS)}).{did_you_mean(key, _STUDY_KEYS)}")
+                raise InvalidConfig(
+                    f"unknown key '{key}' in [study]{where} (keys: {', '.join(_STUDY_KEYS)}).{did_you_mean(key, _STUDY_KEYS)}"
+                )
         if head.get("format", FORMAT) != FORMAT:
             raise InvalidConfig(f"[study] format is {head['format']!r}, but this lccfw reads format {FORMAT}{where}")
         description = head.get("description", "")
@@ -150,7 +165,9 @@ class Study:
             if key == "execution" or key.startswith("execution."):
                 raise InvalidConfig(_EXECUTION.format(table="grid", key=key) + where)
             if not isinstance(values, list):
-                raise InvalidConfig(f"[grid] {key} must be a list of values, got {_toml(values)} (write {key} = [{_toml(values)}]){where}")
+                raise InvalidConfig(
+                    f"[grid] {key} must be a list of values, got {_toml(values)} (write {key} = [{_toml(values)}]){where}"
+                )
             if not values:
                 raise InvalidConfig(f"[grid] {key} is an empty list; give at least one value{where}")
             for k, v in enumerate(values):
@@ -169,7 +186,9 @@ class Study:
         backends = _backend_list(evaluate.get("backends", []), "[evaluate] backends", where)
         overrides = _evaluate_set(evaluate.get("set", []), where)
         if overrides and not backends:
-            raise InvalidConfig(f"[evaluate] set overrides the evaluations of [evaluate] backends, which lists none{where}")
+            raise InvalidConfig(
+                f"[evaluate] set overrides the evaluations of [evaluate] backends, which lists none{where}"
+            )
         robustness = None
         if "robustness" in evaluate:
             robustness = _robustness_plan(evaluate["robustness"], where)
@@ -243,7 +262,11 @@ class Study:
         registry = get_registry()
         for b in (*self.evaluate_backends, *(self.robustness.backends if self.robustness else ())):
             registry.get("backend", b)  # the registry's message, with did-you-mean
-        robust = list(self.robustness.backends) if self.robustness and self.robustness.backends else sorted(registry.names("backend"))
+        robust = (
+            list(self.robustness.backends)
+            if self.robustness and self.robustness.backends
+            else sorted(registry.names("backend"))
+        )
         configs: dict[str, Config] = {}
         engines_seen: dict[str, Any] = {}
         for cell in self.cells():
@@ -355,15 +378,23 @@ def _backend_list(value: Any, what: str, where: str) -> list[str]:
 def _evaluate_set(value: Any, where: str) -> list[str]:
     """``[evaluate] set``: ``key=value`` overrides, as ``lccfw evaluate --set`` takes them."""
     if not isinstance(value, list) or not all(isinstance(v, str) for v in value):
-        raise InvalidConfig(f"[evaluate] set must be a list of \"key=value\" strings (e.g. [\"task.end_on_fall=false\"]), got {_toml(value)}{where}")
+        raise InvalidConfig(
+            f'[evaluate] set must be a list of "key=value" strings (e.g. ["task.end_on_fall=false"]), got {_toml(value)}{where}'
+        )
     for item in value:
         try:
             keys, _ = parse_set(item)
         except InvalidConfig:
-            raise InvalidConfig(f"[evaluate] set expects \"key=value\" with a dotted key (e.g. \"task.end_on_fall=false\"), got {_toml(item)}{where}") from None
+            raise InvalidConfig(
+                f'[evaluate] set expects "key=value" with a dotted key (e.g. "task.end_on_fall=false"), got {_toml(item)}{where}'
+            ) from None
         key = ".".join(keys)
         if key in ("backend", "backend.name") or key.startswith("execution"):
-            what = "the engines are [evaluate] backends" if key.startswith("backend") else "an evaluation's episodes run serially"
+            what = (
+                "the engines are [evaluate] backends"
+                if key.startswith("backend")
+                else "an evaluation's episodes run serially"
+            )
             raise InvalidConfig(f"[evaluate] set cannot set '{key}': {what}{where}")
     return value
 
@@ -425,7 +456,16 @@ def _evaluation_experiment(resolved: dict[str, Any], backend: str, overrides: tu
 def _engine_key(seen: dict[str, Any], experiment: Any) -> None:
     """Keep one experiment per engine setting (backend, its options, robot, time steps)."""
     c = experiment.config
-    key = json.dumps([c.backend.name, experiment.resolved_plugin_options()["backend"], c.robot, c.task.physics_dt, c.task.control_dt], sort_keys=True)
+    key = json.dumps(
+        [
+            c.backend.name,
+            experiment.resolved_plugin_options()["backend"],
+            c.robot,
+            c.task.physics_dt,
+            c.task.control_dt,
+        ],
+        sort_keys=True,
+    )
     seen.setdefault(key, experiment)
 
 
@@ -477,7 +517,9 @@ def _check_out(out: Path, study: Study) -> None:
             )
         return
     if any(out.iterdir()):
-        raise RunDirectoryError(f"--out '{out}' is a non-empty directory without {STUDY_FILE}; choose a new directory or remove it first")
+        raise RunDirectoryError(
+            f"--out '{out}' is a non-empty directory without {STUDY_FILE}; choose a new directory or remove it first"
+        )
 
 
 def _first_difference(held: Study, new: Study) -> str:

@@ -47,7 +47,14 @@ from lccfw.study.summary_plots import _evaluations_to_goal, _learning_curves, _t
 
 __all__ = ["CellSummary", "GroupSummary", "StudySummary", "summarize", "write_summary", "SUMMARY_FILES"]
 
-SUMMARY_FILES = ("summary.csv", "summary.json", "summary.md", "learning_curves.png", "evaluations_to_goal.png", "transfer_matrix.png")
+SUMMARY_FILES = (
+    "summary.csv",
+    "summary.json",
+    "summary.md",
+    "learning_curves.png",
+    "evaluations_to_goal.png",
+    "transfer_matrix.png",
+)
 #: metrics aggregated per group (median, 25th and 75th percentile)
 METRICS = ("final_cost", "evaluations_to_goal", "wall_time_s")
 
@@ -155,8 +162,11 @@ def stage2_rows(run_dir: Path) -> list[dict[str, str]] | None:
     except OSError:
         return None
     return [
-        r for r in rows
-        if r.get("stage") == "stage2" and r.get("role") not in ("selected", "initial") and r.get("condition", "nominal") in ("nominal", "aggregate")
+        r
+        for r in rows
+        if r.get("stage") == "stage2"
+        and r.get("role") not in ("selected", "initial")
+        and r.get("condition", "nominal") in ("nominal", "aggregate")
     ]
 
 
@@ -206,7 +216,18 @@ def summarize(out: Path) -> StudySummary:
                 robustness = {b: float(s["learned"]["goal_rate"]) for b, s in doc.get("backends", {}).items()}
         curve, label = _curve(run_dir) if result is not None else ([], "")
         cells.append(
-            CellSummary(cell.name, dict(cell.values), f"{RUNS_DIR}/{cell.name}", status, error, result if isinstance(result, dict) else None, evaluations, robustness, curve, label)
+            CellSummary(
+                cell.name,
+                dict(cell.values),
+                f"{RUNS_DIR}/{cell.name}",
+                status,
+                error,
+                result if isinstance(result, dict) else None,
+                evaluations,
+                robustness,
+                curve,
+                label,
+            )
         )
     groups: dict[str, GroupSummary] = {}
     for c in cells:
@@ -235,7 +256,18 @@ def _text(value: Any) -> str:
 
 # -- the files ----------------------------------------------------------------------------------
 def _columns(s: StudySummary) -> list[str]:
-    cols = ["row", "cell", *s.study.grid, "status", "n", "finished", "final_cost", "final_cost_q25", "final_cost_q75", "goal_rate"]
+    cols = [
+        "row",
+        "cell",
+        *s.study.grid,
+        "status",
+        "n",
+        "finished",
+        "final_cost",
+        "final_cost_q25",
+        "final_cost_q75",
+        "goal_rate",
+    ]
     cols += ["evaluations_to_goal", "evaluations_to_goal_q25", "evaluations_to_goal_q75", "reached"]
     cols += ["wall_time_s", "wall_time_s_q25", "wall_time_s_q75", "evaluations"]
     cols += [f"goal_on_{b}" for b in s.engines] + [f"robust_goal_rate_on_{b}" for b in s.robust_backends]
@@ -243,7 +275,14 @@ def _columns(s: StudySummary) -> list[str]:
 
 
 def _cell_row(s: StudySummary, c: CellSummary) -> dict[str, Any]:
-    row: dict[str, Any] = {"row": "cell", "cell": c.name, **c.grid, "status": c.status, "n": 1, "finished": int(c.result is not None)}
+    row: dict[str, Any] = {
+        "row": "cell",
+        "cell": c.name,
+        **c.grid,
+        "status": c.status,
+        "n": 1,
+        "finished": int(c.result is not None),
+    }
     for name in METRICS:
         row[name] = c.metric(name)
     row["goal_rate"] = c.metric("goal")
@@ -260,7 +299,14 @@ def _cell_row(s: StudySummary, c: CellSummary) -> dict[str, Any]:
 
 def _group_row(s: StudySummary, g: GroupSummary) -> dict[str, Any]:
     statuses = sorted({c.status for c in g.cells})
-    row: dict[str, Any] = {"row": "group", "cell": g.label, **g.grid, "status": "+".join(statuses), "n": len(g.cells), "finished": len(g.finished)}
+    row: dict[str, Any] = {
+        "row": "group",
+        "cell": g.label,
+        **g.grid,
+        "status": "+".join(statuses),
+        "n": len(g.cells),
+        "finished": len(g.finished),
+    }
     for name in METRICS:
         st = g.stats(name)
         row[name], row[f"{name}_q25"], row[f"{name}_q75"] = st["median"], st["q25"], st["q75"]
@@ -306,7 +352,11 @@ def summary_document(s: StudySummary) -> dict[str, Any]:
                 "run_dir": c.run_dir,
                 "status": c.status,
                 "error": c.error,
-                "metrics": {k: v for k, v in _cell_row(s, c).items() if k not in ("row", "cell", "status", "run_dir", "error", *s.study.grid)},
+                "metrics": {
+                    k: v
+                    for k, v in _cell_row(s, c).items()
+                    if k not in ("row", "cell", "status", "run_dir", "error", *s.study.grid)
+                },
                 "evaluations": c.evaluations,
                 "robustness": c.robustness,
                 "result": c.result,
@@ -330,7 +380,14 @@ def summary_document(s: StudySummary) -> dict[str, Any]:
         ],
         "transfer": {
             "evaluated_on": s.engines,
-            "rows": [{"group": g.label, "trained_on": g.trained_on(), "goal_rate": {b: g.transfer(b)["goal_rate"] for b in s.engines}} for g in s.groups],
+            "rows": [
+                {
+                    "group": g.label,
+                    "trained_on": g.trained_on(),
+                    "goal_rate": {b: g.transfer(b)["goal_rate"] for b in s.engines},
+                }
+                for g in s.groups
+            ],
         },
     }
 
@@ -351,14 +408,25 @@ def _rate(v: float | None) -> str:
 
 def _table(header: list[str], rows: list[list[str]]) -> list[str]:
     esc = [[x.replace("|", "\\|") for x in r] for r in [header, *rows]]
-    return ["| " + " | ".join(esc[0]) + " |", "| " + " | ".join("---" for _ in header) + " |", *("| " + " | ".join(r) + " |" for r in esc[1:])]
+    return [
+        "| " + " | ".join(esc[0]) + " |",
+        "| " + " | ".join("---" for _ in header) + " |",
+        *("| " + " | ".join(r) + " |" for r in esc[1:]),
+    ]
 
 
 def summary_markdown(s: StudySummary) -> str:
     title = s.study.description or f"study {s.out.name}"
     counts = summary_document(s)["counts"]
-    lines = [f"# {title}", "", f"{len(s.cells)} cells: {counts['finished']} finished, {counts['failed']} failed, {counts['unfinished']} unfinished.", ""]
-    lines.append(f"Grid: {', '.join(f'{k} ({len(v)})' for k, v in s.study.grid.items()) or 'none (one cell)'}; groups by {', '.join(s.group_keys) or 'nothing (one group)'}.")
+    lines = [
+        f"# {title}",
+        "",
+        f"{len(s.cells)} cells: {counts['finished']} finished, {counts['failed']} failed, {counts['unfinished']} unfinished.",
+        "",
+    ]
+    lines.append(
+        f"Grid: {', '.join(f'{k} ({len(v)})' for k, v in s.study.grid.items()) or 'none (one cell)'}; groups by {', '.join(s.group_keys) or 'nothing (one group)'}."
+    )
     lines.append("Written by `lccfw study`; `lccfw study DIR --summary` rebuilds it from the run directories alone.")
     lines += ["", "## Groups: median [25th, 75th percentile] over seeds", ""]
     header = ["group", "finished", "goal rate", "final cost", "evaluations to the goal (reached)", "wall time [s]"]
@@ -367,27 +435,66 @@ def summary_markdown(s: StudySummary) -> str:
     for g in s.groups:
         reach = g.stats("evaluations_to_goal")
         rows.append(
-            [g.label, f"{len(g.finished)}/{len(g.cells)}", _rate(g.goal_rate()), _spread(g.stats("final_cost"), ".2f"),
-             f"{_spread(reach, '.0f')} ({reach['n']})", _spread(g.stats("wall_time_s"), ".0f")]
+            [
+                g.label,
+                f"{len(g.finished)}/{len(g.cells)}",
+                _rate(g.goal_rate()),
+                _spread(g.stats("final_cost"), ".2f"),
+                f"{_spread(reach, '.0f')} ({reach['n']})",
+                _spread(g.stats("wall_time_s"), ".0f"),
+            ]
             + [_rate(g.transfer(b)["goal_rate"]) for b in s.engines]
             + [_rate(g.robust_rate(b)) for b in s.robust_backends]
         )
     lines += _table(header, rows)
     lines += ["", "## Transfer: goal rate of the learned controllers (trained on, evaluated on)", ""]
-    lines += _table(["group (trained on)", *s.engines], [[f"{g.label} ({', '.join(g.trained_on()) or '–'})", *(_rate(g.transfer(b)["goal_rate"]) for b in s.engines)] for g in s.groups])
+    lines += _table(
+        ["group (trained on)", *s.engines],
+        [
+            [f"{g.label} ({', '.join(g.trained_on()) or '–'})", *(_rate(g.transfer(b)["goal_rate"]) for b in s.engines)]
+            for g in s.groups
+        ],
+    )
     lines += ["", "## Cells", ""]
-    header = ["cell", "status", "final cost", "goal", "evaluations to the goal", "evaluations", "wall time [s]", *(f"goal on {b}" for b in s.engines), "error"]
+    header = [
+        "cell",
+        "status",
+        "final cost",
+        "goal",
+        "evaluations to the goal",
+        "evaluations",
+        "wall time [s]",
+        *(f"goal on {b}" for b in s.engines),
+        "error",
+    ]
     rows = []
     for c in s.cells:
         goal = c.metric("goal")
         rows.append(
-            [c.name, c.status, _num(c.metric("final_cost")), "–" if goal is None else ("yes" if goal else "no"),
-             _num(c.metric("evaluations_to_goal"), ".0f"), _num(c.metric("evaluations"), ".0f"), _num(c.metric("wall_time_s"), ".1f")]
+            [
+                c.name,
+                c.status,
+                _num(c.metric("final_cost")),
+                "–" if goal is None else ("yes" if goal else "no"),
+                _num(c.metric("evaluations_to_goal"), ".0f"),
+                _num(c.metric("evaluations"), ".0f"),
+                _num(c.metric("wall_time_s"), ".1f"),
+            ]
             + ["–" if (x := c.goal_on(b)) is None else ("yes" if x else "no") for b in s.engines]
             + [(c.error or "").replace("\n", " ")]
         )
     lines += _table(header, rows)
-    lines += ["", "## Plots", "", "![learning curves](learning_curves.png)", "", "![evaluations to the goal](evaluations_to_goal.png)", "", "![transfer matrix](transfer_matrix.png)", ""]
+    lines += [
+        "",
+        "## Plots",
+        "",
+        "![learning curves](learning_curves.png)",
+        "",
+        "![evaluations to the goal](evaluations_to_goal.png)",
+        "",
+        "![transfer matrix](transfer_matrix.png)",
+        "",
+    ]
     return "\n".join(lines)
 
 

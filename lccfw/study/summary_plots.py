@@ -63,9 +63,19 @@ def _evaluations_to_goal(s: StudySummary) -> Any:
             top = max(top, max(values))
     for k, g in enumerate(s.groups):
         reached = g.stats("evaluations_to_goal")["n"]
-        ax.annotate(f"{reached}/{len(g.finished)} reached", (k, 1.0), xycoords=("data", "axes fraction"), xytext=(0, -12), textcoords="offset points", ha="center", fontsize=8)
+        ax.annotate(
+            f"{reached}/{len(g.finished)} reached",
+            (k, 1.0),
+            xycoords=("data", "axes fraction"),
+            xytext=(0, -12),
+            textcoords="offset points",
+            ha="center",
+            fontsize=8,
+        )
     ax.set_xticks(range(len(s.groups)))
-    ax.set_xticklabels([g.label for g in s.groups], rotation=20 if n > 2 else 0, ha="right" if n > 2 else "center", fontsize=8)
+    ax.set_xticklabels(
+        [g.label for g in s.groups], rotation=20 if n > 2 else 0, ha="right" if n > 2 else "center", fontsize=8
+    )
     ax.set_xlim(-0.6, n - 0.4)
     ax.set_ylim(0, top * 1.2)
     ax.set_ylabel("evaluations to the goal (from 1, stage 1 included)")
@@ -93,7 +103,15 @@ def _transfer_matrix(s: StudySummary) -> Any:
     for i in range(rows):
         for j in range(cols):
             text = "–" if np.isnan(data[i, j]) else f"{data[i, j]:.0%}\n(n={counts[i, j]})"
-            ax.text(j, i, text, ha="center", va="center", fontsize=8, color="white" if not np.isnan(data[i, j]) and data[i, j] < 0.5 else "black")
+            ax.text(
+                j,
+                i,
+                text,
+                ha="center",
+                va="center",
+                fontsize=8,
+                color="white" if not np.isnan(data[i, j]) and data[i, j] < 0.5 else "black",
+            )
     ax.set_xticks(range(len(s.engines)))
     ax.set_xticklabels(s.engines)
     ax.set_yticks(range(len(s.groups)))

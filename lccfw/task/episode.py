@@ -80,8 +80,28 @@ def run_episode(
     lifted, below_floor = task.lifted_foot, -DIVERGENCE_COM_BELOW_FLOOR
     if loop is not None:
         outcome = _compiled_samples(
-            loop, idx, n_steps, limit, end_on_fall, record, falls, lifted, feet, below_floor,
-            theta, dtheta, command, com, on_ground, on_one_leg, unsupported, margin, base, quat, q_all, contacts,
+            loop,
+            idx,
+            n_steps,
+            limit,
+            end_on_fall,
+            record,
+            falls,
+            lifted,
+            feet,
+            below_floor,
+            theta,
+            dtheta,
+            command,
+            com,
+            on_ground,
+            on_one_leg,
+            unsupported,
+            margin,
+            base,
+            quat,
+            q_all,
+            contacts,
         )
         if outcome is None:
             # a step the plain loop fails at (the engine diverged, a check failed): the episode
@@ -156,7 +176,7 @@ def run_episode(
         margin[rest] = margin[stopped]
         if record:
             base[rest], quat[rest], q_all[rest] = base[stopped], quat[stopped], q_all[stopped]
-            del contacts[stopped + 1:]
+            del contacts[stopped + 1 :]
             contacts.extend([contacts[-1]] * (n_steps - stopped))
 
     # A diverged episode is charged its held errors to the end (as it always was); one ended at its
@@ -178,7 +198,14 @@ def run_episode(
         and not unsupported[-1]
     )
     final_errors = targets - theta[-1]
-    goal_at_end = check and goal_reached(task, fell=fell, contacts=last_contacts, feet=fall_checker.feet, unsupported=bool(unsupported[-1]), final_errors=final_errors)  # type: ignore[union-attr]
+    goal_at_end = check and goal_reached(
+        task,
+        fell=fell,
+        contacts=last_contacts,
+        feet=fall_checker.feet,
+        unsupported=bool(unsupported[-1]),
+        final_errors=final_errors,
+    )  # type: ignore[union-attr]
     joint_speed = float(np.abs(dtheta[-1]).max()) if len(idx) else 0.0
     com_speed = float(np.linalg.norm(com[-1, :2] - com[-2, :2]) / dt) if check and n_steps > 0 else float("nan")
     resting = goal_at_end and at_rest(task, joint_speed=joint_speed, com_speed=com_speed)
@@ -205,7 +232,9 @@ def run_episode(
             on_one_leg=on_one_leg,
             support_margin=margin,
             contact_links=links,
-            contacts=np.array([[name in c for name in links] for c in contacts], dtype=bool).reshape(n_steps + 1, len(links)),
+            contacts=np.array([[name in c for name in links] for c in contacts], dtype=bool).reshape(
+                n_steps + 1, len(links)
+            ),
         )
     return EpisodeResult(
         cost=float(joint_costs.sum() + task.fall_penalty(time_on_ground)),
@@ -230,7 +259,9 @@ def run_episode(
     )
 
 
-def _hold(robot: Robot, task: Task, controller: Controller, start: InitialState, fall_checker: FallChecker, compiled: bool) -> Hold:
+def _hold(
+    robot: Robot, task: Task, controller: Controller, start: InitialState, fall_checker: FallChecker, compiled: bool
+) -> Hold:
     """The hold check: the episode simulated again from ``start`` for ``task.hold_steps`` control
     steps past T with the same controller (its first T are the episode's own samples, bit for
     bit), and samples T .. T + hold judged in order by a :class:`HoldCheck`."""
@@ -243,7 +274,12 @@ def _hold(robot: Robot, task: Task, controller: Controller, start: InitialState,
     names = tr.contact_links
     for s in range(task.n_steps, steps + 1):
         contacts = frozenset(n for n, c in zip(names, tr.contacts[s]) if c)
-        hold = check.add(contacts=contacts, on_ground=bool(tr.on_ground[s]), errors=task.targets - tr.theta[s], margin=float(tr.support_margin[s]))
+        hold = check.add(
+            contacts=contacts,
+            on_ground=bool(tr.on_ground[s]),
+            errors=task.targets - tr.theta[s],
+            margin=float(tr.support_margin[s]),
+        )
         if hold is not None:
             if hold.ended_by == "fell" and r.diverged is not None:
                 return replace(hold, ended_by="diverged")  # the samples after a blow-up count as on the ground
@@ -252,10 +288,28 @@ def _hold(robot: Robot, task: Task, controller: Controller, start: InitialState,
 
 
 def _compiled_samples(
-    loop: BlockLoop, idx: np.ndarray, n_steps: int, limit: int, end_on_fall: bool, record: bool,
-    falls: EpisodeFallCheck | None, lifted: str | None, feet: frozenset[str], below_floor: float,
-    theta: np.ndarray, dtheta: np.ndarray, command: np.ndarray, com: np.ndarray, on_ground: np.ndarray, on_one_leg: np.ndarray,
-    unsupported: np.ndarray, margin: np.ndarray, base: np.ndarray, quat: np.ndarray, q_all: np.ndarray, contacts: list[frozenset[str]],
+    loop: BlockLoop,
+    idx: np.ndarray,
+    n_steps: int,
+    limit: int,
+    end_on_fall: bool,
+    record: bool,
+    falls: EpisodeFallCheck | None,
+    lifted: str | None,
+    feet: frozenset[str],
+    below_floor: float,
+    theta: np.ndarray,
+    dtheta: np.ndarray,
+    command: np.ndarray,
+    com: np.ndarray,
+    on_ground: np.ndarray,
+    on_one_leg: np.ndarray,
+    unsupported: np.ndarray,
+    margin: np.ndarray,
+    base: np.ndarray,
+    quat: np.ndarray,
+    q_all: np.ndarray,
+    contacts: list[frozenset[str]],
 ) -> tuple[int | None, str | None, int, int, frozenset[str]] | None:
     """The plain loop's samples and decisions from a backend's compiled loop: the same arrays
     filled, and ``(stopped, diverged, judged, run, last contacts)`` as the plain loop leaves them;
@@ -290,7 +344,9 @@ def _compiled_samples(
             coms, down = falls.add_block(got.base_position, got.base_quat_xyzw, got.q, got.contacts, got.quat_norms)  # type: ignore[union-attr]
             com[rows] = coms
             on_ground[rows] = down
-            on_one_leg[rows] = [not d and lifted not in c and not c.isdisjoint(feet) for d, c in zip(down.tolist(), got.contacts)]
+            on_one_leg[rows] = [
+                not d and lifted not in c and not c.isdisjoint(feet) for d, c in zip(down.tolist(), got.contacts)
+            ]
             below = np.flatnonzero(coms[:, 2] < below_floor) + first
             below = below[below > 0]
             blown = int(below[0]) if below.size else None  # a blow-up the engine does not report
@@ -321,7 +377,9 @@ def below_floor_message(com_z: float, time: float) -> str:
     return f"the centre of mass went {-com_z:.3g} m below the floor at t={time:.3f} s"
 
 
-def _first_fall(on_ground: np.ndarray, unsupported: np.ndarray, start: int, end: int, run: int, limit: int) -> tuple[int | None, int]:
+def _first_fall(
+    on_ground: np.ndarray, unsupported: np.ndarray, start: int, end: int, run: int, limit: int
+) -> tuple[int | None, int]:
     """The first sample of ``start .. end-1`` on the ground or completing ``limit`` unsupported
     samples in a row (``run`` of them up to ``start``), or None; and the run up to where it stopped."""
     for s in range(start, end):

@@ -42,7 +42,9 @@ class HoldCheck:
         return Hold(self.samples * self.task.control_dt, False, float(self._low), self._high, "diverged")
 
 
-def stand_broken(task: Task, *, contacts: frozenset[str], feet: frozenset[str], on_ground: bool, errors: np.ndarray, margin: float) -> str | None:
+def stand_broken(
+    task: Task, *, contacts: frozenset[str], feet: frozenset[str], on_ground: bool, errors: np.ndarray, margin: float
+) -> str | None:
     """Why one sample of the hold breaks the stand, the first that applies in this order, or None:
     "fell" (on the ground), "foot down" (a link but the stance foot on the floor, or none),
     "joint out of tolerance" (a task joint's error ``errors`` [rad] beyond
@@ -64,7 +66,15 @@ def at_rest(task: Task, *, joint_speed: float, com_speed: float) -> bool:
     return bool(joint_speed <= task.rest_joint_speed_rad_s and com_speed <= task.rest_com_speed_m_s)
 
 
-def goal_reached(task: Task, *, fell: bool, contacts: frozenset[str], feet: frozenset[str], unsupported: bool, final_errors: np.ndarray) -> bool:
+def goal_reached(
+    task: Task,
+    *,
+    fell: bool,
+    contacts: frozenset[str],
+    feet: frozenset[str],
+    unsupported: bool,
+    final_errors: np.ndarray,
+) -> bool:
     """The paper's goal configuration at the end of an episode: the robot never fell, only the
     stance foot (every foot but ``task.lifted_foot``) touches the floor, the CoM projection is
     over the stance sole, and every task joint is within ``task.goal_tolerance_rad`` of its set
@@ -72,7 +82,8 @@ def goal_reached(task: Task, *, fell: bool, contacts: frozenset[str], feet: froz
     stance = feet - {task.lifted_foot}
     return bool(
         not fell
-        and contacts and contacts <= stance
+        and contacts
+        and contacts <= stance
         and not unsupported
         and np.all(np.abs(final_errors) <= task.goal_tolerance_rad)
     )

@@ -75,12 +75,30 @@ PELVIS = {
 
 # Links of the upper body that are not duplicated per side.
 UPPER_BODY_LINKS = [
-    {"name": "torso", "shape": ("box", (0.08, 0.14, 0.13)), "center": (0.0, 0.0, 0.065),
-     "mass": 2.0, "material": "body_grey", "collision": True},
-    {"name": "neck", "shape": ("cylinder", (0.015, 0.03)), "center": (0.0, 0.0, 0.015),
-     "mass": 0.05, "material": "joint_black", "collision": False},
-    {"name": "head", "shape": ("sphere", (0.035,)), "center": (0.0, 0.0, 0.04),
-     "mass": 0.3, "material": "body_grey", "collision": True},
+    {
+        "name": "torso",
+        "shape": ("box", (0.08, 0.14, 0.13)),
+        "center": (0.0, 0.0, 0.065),
+        "mass": 2.0,
+        "material": "body_grey",
+        "collision": True,
+    },
+    {
+        "name": "neck",
+        "shape": ("cylinder", (0.015, 0.03)),
+        "center": (0.0, 0.0, 0.015),
+        "mass": 0.05,
+        "material": "joint_black",
+        "collision": False,
+    },
+    {
+        "name": "head",
+        "shape": ("sphere", (0.035,)),
+        "center": (0.0, 0.0, 0.04),
+        "mass": 0.3,
+        "material": "body_grey",
+        "collision": True,
+    },
 ]
 
 # Per-side links; names are prefixed with "left_" / "right_".
@@ -92,34 +110,100 @@ UPPER_BODY_LINKS = [
 # them.  The upper-arm collision cylinder therefore stops 0.02 m above the
 # elbow axis (> forearm radius 0.016 m), which leaves the elbow free to flex.
 ARM_LINKS = [
-    {"name": "shoulder", "shape": ("sphere", (0.018,)), "center": (0.0, 0.0, 0.0),
-     "mass": 0.05, "material": "joint_black", "collision": False},
+    {
+        "name": "shoulder",
+        "shape": ("sphere", (0.018,)),
+        "center": (0.0, 0.0, 0.0),
+        "mass": 0.05,
+        "material": "joint_black",
+        "collision": False,
+    },
     # collision cylinder 2 cm shorter at the elbow end (see UPPER_ARM_NOTE)
-    {"name": "upper_arm", "shape": ("cylinder", (0.018, 0.08)), "center": (0.0, 0.0, -0.04),
-     "mass": 0.2, "material": "blue", "collision": True,
-     "collision_override": ("cylinder", (0.018, 0.06), (0.0, 0.0, -0.03))},
-    {"name": "elbow", "shape": ("sphere", (0.016,)), "center": (0.0, 0.0, 0.0),
-     "mass": 0.05, "material": "joint_black", "collision": False},
-    {"name": "forearm", "shape": ("cylinder", (0.016, 0.07)), "center": (0.0, 0.0, -0.035),
-     "mass": 0.15, "material": "blue", "collision": True},
-    {"name": "hand", "shape": ("box", (0.04, 0.02, 0.04)), "center": (0.0, 0.0, -0.02),
-     "mass": 0.08, "material": "body_grey", "collision": True},
+    {
+        "name": "upper_arm",
+        "shape": ("cylinder", (0.018, 0.08)),
+        "center": (0.0, 0.0, -0.04),
+        "mass": 0.2,
+        "material": "blue",
+        "collision": True,
+        "collision_override": ("cylinder", (0.018, 0.06), (0.0, 0.0, -0.03)),
+    },
+    {
+        "name": "elbow",
+        "shape": ("sphere", (0.016,)),
+        "center": (0.0, 0.0, 0.0),
+        "mass": 0.05,
+        "material": "joint_black",
+        "collision": False,
+    },
+    {
+        "name": "forearm",
+        "shape": ("cylinder", (0.016, 0.07)),
+        "center": (0.0, 0.0, -0.035),
+        "mass": 0.15,
+        "material": "blue",
+        "collision": True,
+    },
+    {
+        "name": "hand",
+        "shape": ("box", (0.04, 0.02, 0.04)),
+        "center": (0.0, 0.0, -0.02),
+        "mass": 0.08,
+        "material": "body_grey",
+        "collision": True,
+    },
 ]
 
 LEG_LINKS = [
-    {"name": "hip_yaw_link", "shape": ("cylinder", (0.02, 0.02)), "center": (0.0, 0.0, -0.01),
-     "mass": 0.05, "material": "joint_black", "collision": False},
-    {"name": "hip_roll_link", "shape": ("sphere", (0.02,)), "center": (0.0, 0.0, 0.0),
-     "mass": 0.08, "material": "joint_black", "collision": False},
-    {"name": "thigh", "shape": ("box", (0.05, 0.05, 0.09)), "center": (0.0, 0.0, -0.045),
-     "mass": 0.45, "material": "blue", "collision": True},
-    {"name": "shank", "shape": ("box", (0.045, 0.045, 0.09)), "center": (0.0, 0.0, -0.045),
-     "mass": 0.35, "material": "blue", "collision": True},
-    {"name": "ankle_link", "shape": ("sphere", (0.015,)), "center": (0.0, 0.0, 0.0),
-     "mass": 0.05, "material": "joint_black", "collision": False},
+    {
+        "name": "hip_yaw_link",
+        "shape": ("cylinder", (0.02, 0.02)),
+        "center": (0.0, 0.0, -0.01),
+        "mass": 0.05,
+        "material": "joint_black",
+        "collision": False,
+    },
+    {
+        "name": "hip_roll_link",
+        "shape": ("sphere", (0.02,)),
+        "center": (0.0, 0.0, 0.0),
+        "mass": 0.08,
+        "material": "joint_black",
+        "collision": False,
+    },
+    {
+        "name": "thigh",
+        "shape": ("box", (0.05, 0.05, 0.09)),
+        "center": (0.0, 0.0, -0.045),
+        "mass": 0.45,
+        "material": "blue",
+        "collision": True,
+    },
+    {
+        "name": "shank",
+        "shape": ("box", (0.045, 0.045, 0.09)),
+        "center": (0.0, 0.0, -0.045),
+        "mass": 0.35,
+        "material": "blue",
+        "collision": True,
+    },
+    {
+        "name": "ankle_link",
+        "shape": ("sphere", (0.015,)),
+        "center": (0.0, 0.0, 0.0),
+        "mass": 0.05,
+        "material": "joint_black",
+        "collision": False,
+    },
     # sole plane at z = -0.035 in the foot frame
-    {"name": "foot", "shape": ("box", (0.12, 0.07, 0.02)), "center": (0.015, 0.0, -0.025),
-     "mass": 0.2, "material": "sole_red", "collision": True},
+    {
+        "name": "foot",
+        "shape": ("box", (0.12, 0.07, 0.02)),
+        "center": (0.015, 0.0, -0.025),
+        "mass": 0.2,
+        "material": "sole_red",
+        "collision": True,
+    },
 ]
 
 # Joints: (name, parent, child, origin xyz, axis, lower, upper).
@@ -227,9 +311,7 @@ def link_xml(link: dict) -> list[str]:
     out.append("    <inertial>")
     out.append(f'      <origin xyz="{vec(center)}" rpy="0 0 0"/>')
     out.append(f'      <mass value="{f(m)}"/>')
-    out.append(
-        f'      <inertia ixx="{f(ixx)}" ixy="0" ixz="0" iyy="{f(iyy)}" iyz="0" izz="{f(izz)}"/>'
-    )
+    out.append(f'      <inertia ixx="{f(ixx)}" ixy="0" ixz="0" iyy="{f(iyy)}" iyz="0" izz="{f(izz)}"/>')
     out.append("    </inertial>")
     out.append("    <visual>")
     out.append(f'      <origin xyz="{vec(center)}" rpy="0 0 0"/>')
@@ -324,10 +406,10 @@ def generate() -> str:
 
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--check", action="store_true",
-                        help="exit 1 if the URDF on disk differs from what would be written")
-    parser.add_argument("--output", type=Path,
-                        default=Path(__file__).resolve().parent / f"{ROBOT_NAME}.urdf")
+    parser.add_argument(
+        "--check", action="store_true", help="exit 1 if the URDF on disk differs from what would be written"
+    )
+    parser.add_argument("--output", type=Path, default=Path(__file__).resolve().parent / f"{ROBOT_NAME}.urdf")
     args = parser.parse_args(argv)
     text = generate()
     if args.check:

@@ -41,8 +41,14 @@ def write(folder: Path) -> None:
             text = trimesh.exchange.dae.export_collada(box).decode()
             text = re.sub(r"<created>.*?</created>", "<created>2026-01-01T00:00:00</created>", text)
             text = re.sub(r"<modified>.*?</modified>", "<modified>2026-01-01T00:00:00</modified>", text)
-            text = text.replace("<up_axis>Y_UP</up_axis>", '<unit meter="0.001" name="millimeter"/>\n    <up_axis>Z_UP</up_axis>')
-            text = re.sub(r'(id|name|url|source|target|symbol|material)="#?[0-9a-f]{32}"', lambda m: m.group(0)[: m.group(0).index('"') + 1] + ("#" if '"#' in m.group(0) else "") + "mat0\"", text)
+            text = text.replace(
+                "<up_axis>Y_UP</up_axis>", '<unit meter="0.001" name="millimeter"/>\n    <up_axis>Z_UP</up_axis>'
+            )
+            text = re.sub(
+                r'(id|name|url|source|target|symbol|material)="#?[0-9a-f]{32}"',
+                lambda m: m.group(0)[: m.group(0).index('"') + 1] + ("#" if '"#' in m.group(0) else "") + 'mat0"',
+                text,
+            )
             (folder / name).write_text(text)
         else:
             box.export(str(folder / name))
@@ -57,7 +63,11 @@ if __name__ == "__main__":
     if sys.argv[1:] == ["--check"]:
         with tempfile.TemporaryDirectory() as tmp:
             write(Path(tmp))
-            stale = [n for n in BOXES if not (HERE / n).is_file() or not np.array_equal(vertices(Path(tmp) / n), vertices(HERE / n))]
+            stale = [
+                n
+                for n in BOXES
+                if not (HERE / n).is_file() or not np.array_equal(vertices(Path(tmp) / n), vertices(HERE / n))
+            ]
         if stale:
             print(f"stale meshes: {', '.join(stale)} (run python {Path(__file__).name})")
             sys.exit(1)

@@ -83,7 +83,9 @@ def make_executor(
     inject faults).
     """
     if kind not in EXECUTORS:
-        raise InvalidConfig(f"'{kind}' is not an executor (executors: {', '.join(EXECUTORS)}).{did_you_mean(kind, EXECUTORS)}")
+        raise InvalidConfig(
+            f"'{kind}' is not an executor (executors: {', '.join(EXECUTORS)}).{did_you_mean(kind, EXECUTORS)}"
+        )
     if workers is not None and workers < 1:
         raise InvalidConfig(f"--workers must be >= 1, got {workers}")
     if address is not None and kind != "ray":
@@ -93,7 +95,11 @@ def make_executor(
             raise InvalidConfig(f"the serial executor runs 1 worker, got --workers {workers}; use --executor process")
         return SerialExecutor(experiment, notify=notify, factory=factory)
     if kind == "process":
-        return ProcessPoolExecutor(experiment.config, workers=workers or 1, notify=notify, factory=factory or DEFAULT_EVALUATOR_FACTORY)
+        return ProcessPoolExecutor(
+            experiment.config, workers=workers or 1, notify=notify, factory=factory or DEFAULT_EVALUATOR_FACTORY
+        )
     from lccfw.learning.executors.ray_ import RayExecutor
 
-    return RayExecutor(experiment.config, workers=workers, address=address, notify=notify, factory=factory or DEFAULT_EVALUATOR_FACTORY)
+    return RayExecutor(
+        experiment.config, workers=workers, address=address, notify=notify, factory=factory or DEFAULT_EVALUATOR_FACTORY
+    )

@@ -69,7 +69,9 @@ def _worker_main(conn: Connection, config: Config, factory: str) -> None:
 class _Worker:
     def __init__(self, ctx: Any, config: Config, factory: str, slot: int) -> None:
         self.conn, child = ctx.Pipe()
-        self.process = ctx.Process(target=_worker_main, args=(child, config, factory), name=f"lccfw-worker-{slot}", daemon=True)
+        self.process = ctx.Process(
+            target=_worker_main, args=(child, config, factory), name=f"lccfw-worker-{slot}", daemon=True
+        )
         self.process.start()
         child.close()
         self.ready = False  # it has built its simulator
@@ -179,7 +181,9 @@ class ProcessPoolExecutor(Executor):
                             "(a script that starts workers needs an `if __name__ == '__main__':` guard; LCCFW_DEBUG=1 shows more)"
                         )
                     self._worker_died(deaths, index, jobs[index], "worker", f"last exit code {code}")
-                    self.notify(f"worker {slot} died (exit code {code}) during {jobs[index].label}; restarted it, running the episode again")
+                    self.notify(
+                        f"worker {slot} died (exit code {code}) during {jobs[index].label}; restarted it, running the episode again"
+                    )
                     queue.appendleft(index)
         finally:
             # a caller that stops early (error, Ctrl-C) leaves episodes in flight: their workers

@@ -104,7 +104,11 @@ def init_ray(address: str | None, *, num_cpus: int | None = None) -> bool:
                 runtime_env={"env_vars": {"PYTHONPATH": os.pathsep.join(p for p in sys.path if p)}},
             )
     except Exception as exc:  # ConnectionError, RuntimeError, ValueError from ray.init
-        where = f"the Ray cluster at '{address or os.environ.get('RAY_ADDRESS')}'" if address or os.environ.get("RAY_ADDRESS") else "a local Ray"
+        where = (
+            f"the Ray cluster at '{address or os.environ.get('RAY_ADDRESS')}'"
+            if address or os.environ.get("RAY_ADDRESS")
+            else "a local Ray"
+        )
         raise ExecutionError(f"cannot start or reach {where}: {exc}") from None
     return True
 
@@ -166,7 +170,11 @@ class RayExecutor(Executor):
                     self._slots[slot] = None
                     for index in batch:
                         self._worker_died(deaths, index, jobs[index], "Ray worker", type(exc).__name__)
-                    what = jobs[batch[0]].label if len(batch) == 1 else f"a batch of {len(batch)} episodes from {jobs[batch[0]].label}"
+                    what = (
+                        jobs[batch[0]].label
+                        if len(batch) == 1
+                        else f"a batch of {len(batch)} episodes from {jobs[batch[0]].label}"
+                    )
                     again = "the episode" if len(batch) == 1 else "each episode on its own"
                     self.notify(f"Ray worker {slot} died during {what}; restarted it, running {again} again")
                     alone.update(batch)

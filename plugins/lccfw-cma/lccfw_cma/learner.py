@@ -88,12 +88,20 @@ class CMAES(Learner):
     # loading replays them through a new CMAEvolutionStrategy, which draws the same samples and
     # so arrives at the same state (checked against the generator's saved final state).
     def state_dict(self) -> dict:
-        return {**super().state_dict(), "x0": self._x0.copy(), "rng0": self._rng0, "told": [list(c) for c in self._told], "asked": self._asked}
+        return {
+            **super().state_dict(),
+            "x0": self._x0.copy(),
+            "rng0": self._rng0,
+            "told": [list(c) for c in self._told],
+            "asked": self._asked,
+        }
 
     def load_state_dict(self, state: dict) -> None:
         x0 = np.asarray(state["x0"], dtype=np.float64)
         if not np.array_equal(x0, self._x0):
-            raise ValueError(f"a cma state started from {x0.tolist()} cannot be loaded into a learner started from {self._x0.tolist()}")
+            raise ValueError(
+                f"a cma state started from {x0.tolist()} cannot be loaded into a learner started from {self._x0.tolist()}"
+            )
         self.rng.bit_generator.state = state["rng0"]
         self._rng0 = self.rng.bit_generator.state
         self.es = self._make_es()
@@ -106,7 +114,9 @@ class CMAES(Learner):
         if self._asked:
             self._solutions = [np.asarray(s, dtype=np.float64) for s in self.es.ask()]
         if self.rng.bit_generator.state != state["rng"]:
-            raise ValueError("replaying the saved generations did not reproduce the saved generator state (another pycma?)")
+            raise ValueError(
+                "replaying the saved generations did not reproduce the saved generator state (another pycma?)"
+            )
         super().load_state_dict(state)
 
     def _randn(self, *shape: int) -> np.ndarray:

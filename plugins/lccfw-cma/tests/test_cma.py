@@ -55,7 +55,9 @@ def test_a_state_that_does_not_replay_is_refused():
     learner.tell(cands, [1.0] * len(cands))
     state = learner.state_dict()
     state["rng"] = np.random.default_rng(5).bit_generator.state
-    with pytest.raises(ValueError, match=r"^replaying the saved generations did not reproduce the saved generator state"):
+    with pytest.raises(
+        ValueError, match=r"^replaying the saved generations did not reproduce the saved generator state"
+    ):
         CMAES(np.array([0.5, 0.0, 0.0]), rng=np.random.default_rng(4)).load_state_dict(state)
 
 

@@ -41,7 +41,9 @@ __all__ = ["PDGravityLayer", "PDGravityOptions", "gravity_model"]
 
 
 class PDGravityOptions(LayerOptions):
-    initial_gains: tuple[float, float, float] = Field((0.5, 0.0, 0.0), description="[kp, kd, kg] every joint starts from")
+    initial_gains: tuple[float, float, float] = Field(
+        (0.5, 0.0, 0.0), description="[kp, kd, kg] every joint starts from"
+    )
     nonnegative: bool = Field(True, description="keep kp and kd >= 0 while learning (kg is free)")
 
 
@@ -81,7 +83,9 @@ class PDGravityLayer(Layer):
 
     def bind(self, context: LayerContext) -> None:
         if len(context.joints) != self.n:
-            raise InvalidConfig(f"pdgrav layer with n={self.n} bound to {len(context.joints)} joints: {list(context.joints)}")
+            raise InvalidConfig(
+                f"pdgrav layer with n={self.n} bound to {len(context.joints)} joints: {list(context.joints)}"
+            )
         model = gravity_model(str(context.description.urdf))
         names = context.description.joint_names
         for name in names:

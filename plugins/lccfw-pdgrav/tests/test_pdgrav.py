@@ -98,7 +98,12 @@ def test_pdgrav_is_registered_through_the_entry_point_and_learns_in_both_stages(
     try:
         reg = plugins.get_registry()
         assert reg.get("controller", "pdgrav").package.startswith("lccfw-pdgrav ")
-        overrides = ["controller.layer1=pdgrav", "task.duration=0.64", "protocol.iterations=2", "protocol.suspended_joints=['left_hip_pitch']"]
+        overrides = [
+            "controller.layer1=pdgrav",
+            "task.duration=0.64",
+            "protocol.iterations=2",
+            "protocol.suspended_joints=['left_hip_pitch']",
+        ]
         experiment = Experiment(load_config(None, overrides, cli={"backend.name": "mujoco"}))
         res = run_protocol(experiment)
     finally:
