@@ -55,12 +55,24 @@ def run(
         sys.exit(f"the code of {tree} is not the one imported ({where}): is lccfw installed non-editable?")
     t0 = time.perf_counter()
     if interrupt:
-        child = subprocess.Popen(cmd, env=env, cwd=tree, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
-        while child.poll() is None and not (out / "checkpoint" / "stage-1.json").exists():
-            time.sleep(0.05)
-        if child.poll() is None:
-            child.send_signal(signal.SIGINT)  # Ctrl-C: the run saves its state and stops
-        child.wait()
+        with open(out.parent / f"{out.name}.stderr", "w+") as err:
+            # SIGINT as the default action in the run, so that Python turns it into KeyboardInterrupt: a
+            # command started in the background (`... &` from a script) inherits it ignored
+            child = subprocess.Popen(
+                cmd,
+                env=env,
+                cwd=tree,
+                stdout=subprocess.DEVNULL,
+                stderr=err,
+                preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL),
+            )
+            while child.poll() is None and not (out / "checkpoint" / "stage-1.json").exists():
+                time.sleep(0.05)
+            if child.poll() is None:
+                child.send_signal(signal.SIGINT)  # Ctrl-C: the run saves its state and stops
+            if child.wait() != 130:  # 130: interrupted, its state saved
+                err.seek(0)
+                print(f"the run to interrupt ended with exit status {child.returncode}: {err.read()[-500:]!r}")
         return time.perf_counter() - t0
     proc = subprocess.run(cmd, env=env, cwd=tree, capture_output=True, text=True)
     if proc.returncode not in (0, 1):  # 1: the run ended without the goal, which is a result too

@@ -17,6 +17,7 @@ package's layers, one way down, are drawn in docs/layout.md.
 from __future__ import annotations
 
 import importlib
+import importlib.util
 from typing import TYPE_CHECKING, Any
 
 from lccfw.core import __version__
@@ -97,6 +98,9 @@ __all__ = [
 def __getattr__(name: str) -> Any:
     home = _HOMES.get(name)
     if home is None:
+        # a submodule (lccfw.api, lccfw.robot, ...), as when import lccfw imported them all
+        if not name.startswith("__") and importlib.util.find_spec(f"lccfw.{name}") is not None:
+            return importlib.import_module(f"lccfw.{name}")
         raise AttributeError(f"module 'lccfw' has no attribute '{name}'")
     value = getattr(importlib.import_module(home), name)
     globals()[name] = value  # later lookups skip __getattr__

@@ -122,11 +122,15 @@ def _expect_shape_error(cls: type, what: str, fn: Callable[[], Any]) -> None:
     _fail(cls, f"{what} must raise lccfw.exceptions.ShapeError, raised nothing")
 
 
+#: how messages name the option bases: their stable import paths (docs/layout.md)
+_STABLE_NAMES = {"LayerOptions": "lccfw.controller.LayerOptions", "LearnerOptions": "lccfw.learner.LearnerOptions"}
+
+
 def _check_options(cls: type, base: type, options: Any) -> Any:
     _expect(
         cls,
         isinstance(cls.Options, type) and issubclass(cls.Options, base),
-        f"Options must subclass {base.__module__}.{base.__name__}",
+        f"Options must subclass {_STABLE_NAMES.get(base.__name__, base.__module__ + '.' + base.__name__)}",
     )
     if options is None:
         try:

@@ -12,7 +12,8 @@ check comes back in an :class:`ImportReport`; ``lccfw robots check --robot OUT``
 folder.
 
 The robot folder is written whole or not at all: it is built in a scratch folder beside ``out``
-and renamed into place at the end.
+and renamed into place at the end. Reading the vendor's files (xacro, the kinematic tree, meshes,
+feet and soles) is :mod:`lccfw.analysis.urdf_source`; this module drafts and writes the folder.
 """
 
 from __future__ import annotations

@@ -7,8 +7,9 @@ learned PIDs with W = I) under each, on every chosen backend, and writes
 controller and sample), ``robustness.png`` and ``timing.json``. The run's own files are never
 touched.
 
-The perturbations of a sample (each drawn from its own stream of the sample's seed, so that adding
-one perturbation leaves the draws of the others unchanged; the same conditions on every backend):
+The perturbations of a sample (drawn in :mod:`lccfw.sim.perturbations`, each from its own stream
+of the sample's seed, so that adding one perturbation leaves the draws of the others unchanged;
+the same conditions on every backend; run by :class:`~lccfw.learning.evaluator.RobustnessEvaluator`):
 
 - ``mass`` FRAC: every link's mass and inertia tensor times its own factor, uniform in
   [1 - FRAC, 1 + FRAC] (a backend capability, :meth:`lccfw.sim.robot.Robot.perturb`). The fall check's
@@ -21,7 +22,7 @@ one perturbation leaves the draws of the others unchanged; the same conditions o
   the joint's limits (the base stays at the standing position; held joints are then held at
   their noisy angle).
 - ``delay`` STEPS: the controller's command applied STEPS control steps late (zero before the
-  first one arrives): a :class:`PerturbedController` around the run's controller.
+  first one arrives): a :class:`~lccfw.task.perturbed.PerturbedController` around the run's controller.
 - ``sensor_noise`` RAD: Gaussian noise of standard deviation RAD on each measured task joint
   angle the controller sees, every control step (seeded per sample; the cost and the goal are
   judged on the true angles).

@@ -1,4 +1,6 @@
 """MuJoCo's control loop compiled with numba (the ``fast`` extra: ``pip install 'lccfw[fast]'``).
+This module decides when the compiled loop is offered and runs it; the numba kernel it calls is
+built in :mod:`lccfw.backends._mujoco_kernel`.
 
 :meth:`MuJoCoRobot.block_loop` returns a :class:`CompiledLoop` for the controllers it can run
 exactly: the PID layer alone or followed by the linear coordination layer, on a robot with no push

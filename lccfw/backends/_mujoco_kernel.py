@@ -8,9 +8,9 @@ import ctypes
 import glob
 import os
 
-import mujoco
 import numpy as np
 
+from lccfw.backends._mujoco_constants import mujoco
 from lccfw.sim._fall_compiled import numba_missing, numpy_openblas
 from lccfw.sim.robot import DIVERGENCE_BOX_XY, DIVERGENCE_BOX_Z
 

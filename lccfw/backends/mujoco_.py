@@ -1,5 +1,5 @@
-"""MuJoCo backend (with its modules _mujoco_constants, which imports mujoco, _mujoco_render and
-_mujoco_compiled, the only modules of lccfw that use mujoco).
+"""MuJoCo backend (with its modules _mujoco_constants, which imports mujoco, _mujoco_render,
+_mujoco_compiled and _mujoco_kernel, the only modules of lccfw that use mujoco).
 
 The model is compiled from the same URDF as every other engine (``MjSpec.from_file``), with the
 compiler options that matter set explicitly, a free joint added to the base link (MuJoCo's URDF

@@ -1,8 +1,7 @@
-"""TOML -> validated configuration. Unknown keys are errors; every problem names its dotted path.
-
-Precedence: command-line options > ``--set key=value`` > config file > defaults. The fully
-resolved config (plugin options included) is written into every run directory as
-``config.toml``; ``lccfw run --config RUN_DIR/config.toml`` repeats the run exactly.
+"""The config's models: every section and key with its default, unit and valid range (pydantic;
+unknown keys are errors). Reading one (precedence: command-line options > ``--set key=value`` >
+config file > defaults), validating it with dotted error paths and writing it back as a run's
+``config.toml`` are :mod:`lccfw.core.config_load`.
 """
 
 from __future__ import annotations

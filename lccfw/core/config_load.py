@@ -26,6 +26,8 @@ __all__ = [
     "resolve_plugin_options",
     "dump_config",
     "config_document",
+    "assign_key",
+    "check_data",
 ]
 
 

@@ -14,14 +14,11 @@ import xml.etree.ElementTree as ET
 from dataclasses import dataclass, field
 from math import isfinite
 from pathlib import Path
-from typing import TYPE_CHECKING, Any
+from typing import Any
 
 import numpy as np
 
 from lccfw.core.exceptions import InvalidConfig, did_you_mean
-
-if TYPE_CHECKING:
-    pass
 from lccfw.core.robot_toml import (
     ROBOT_TOML_KEYS,
     SERVO_DEFAULTS,
@@ -36,7 +33,17 @@ from lccfw.core.robot_toml import (
     _with_limits,
 )
 
-__all__ = ["JointInfo", "Servo", "SERVO_DEFAULTS", "RobotDescription", "available_robots", "load_description"]
+__all__ = [
+    "JointInfo",
+    "Servo",
+    "SERVO_DEFAULTS",
+    "RobotDescription",
+    "available_robots",
+    "load_description",
+    "PLACEHOLDER_LIMIT",
+    "robot_files_hash",
+    "urdf_problems",
+]
 
 
 @dataclass(frozen=True)
@@ -77,7 +84,7 @@ class RobotDescription:
     link_friction: dict[str, float] = field(default_factory=dict, repr=False)
     #: robot.toml's ``[contact] exclude``: pairs of links that never collide with each other, in every engine
     contact_exclude: tuple[tuple[str, str], ...] = field(default=(), repr=False)
-    #: robot.toml's ``[task]`` table: this robot's defaults of the task keys (see lccfw.core.description.ROBOT_TASK_KEYS)
+    #: robot.toml's ``[task]`` table: this robot's defaults of the task keys (see lccfw.core.robot_toml.ROBOT_TASK_KEYS)
     task_defaults: dict[str, Any] = field(default_factory=dict, repr=False)
     #: robot.toml's ``[actuator]`` table: joint -> the settings it gives (the rest: :data:`SERVO_DEFAULTS`)
     actuator: dict[str, dict[str, float]] = field(default_factory=dict, repr=False)

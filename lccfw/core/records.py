@@ -8,12 +8,8 @@ file by name (:data:`lccfw.core.datafile.RECORDS`), never from a pickle.
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import TYPE_CHECKING
 
 import numpy as np
-
-if TYPE_CHECKING:
-    pass
 
 __all__ = ["Trajectory", "Hold", "EpisodeResult", "EpisodeSpec", "ConditionOutcome", "Evaluation", "StageResult", "Job"]
 
@@ -42,14 +38,14 @@ class Trajectory:
 @dataclass(frozen=True)
 class Hold:
     """The hold check of an episode that reached the goal at T and was at rest there: the same
-    controller simulated :attr:`Task.hold_s` past T (:func:`run_episode`). Samples T .. T + hold
+    controller simulated :attr:`~lccfw.task.definition.Task.hold_s` past T (:func:`~lccfw.task.episode.run_episode`). Samples T .. T + hold
     are judged; the first that fails ends the stand."""
 
     held_s: float  # how long past T the stand held [s]: Task.hold_steps control steps (at least hold_s), or when the first failing sample came
     held: bool  # held for the whole hold_s
     min_margin_m: float  # the smallest support margin over the samples that held (from T on) [m]
     max_error_rad: float  # the largest task-joint error over the samples that held (from T on) [rad]
-    #: what ended the stand, None when it held: one of :func:`stand_broken`'s reasons ("fell",
+    #: what ended the stand, None when it held: one of :func:`~lccfw.task.goal.stand_broken`'s reasons ("fell",
     #: "foot down", "joint out of tolerance", "margin"), or "diverged" (the engine blew up)
     ended_by: str | None = None
 

@@ -15,6 +15,8 @@ import numpy as np
 
 from lccfw.core.exceptions import InvalidConfig, did_you_mean
 
+__all__ = ["Servo", "SERVO_DEFAULTS", "SERVO_REFERENCE_EFFORT", "ROBOT_TOML_KEYS", "ROBOT_TASK_KEYS", "LIMIT_KEYS"]
+
 #: humanoid25's servo and the effort it was chosen for [N m]: the servo of every joint that
 #: robot.toml gives none, scaled by E / 10 N m for a joint of effort E above 10 N m (see SERVO_DEFAULTS)
 SERVO_REFERENCE_EFFORT = 10.0

@@ -51,7 +51,7 @@ class Evaluator:
 
 
 class RobustnessEvaluator(Evaluator):
-    """An :class:`~lccfw.learning.evaluator.Evaluator` that runs a :class:`PerturbedSpec` under its condition
+    """An :class:`~lccfw.learning.evaluator.Evaluator` that runs a :class:`~lccfw.task.perturbed.PerturbedSpec` under its condition
     (plain specs run as usual; a fixed-base spec, as stage 1's suspended joints under
     ``protocol.conditions``, runs under it without a fall check). Each episode sets its own condition and the robot and the fall
     model are nominal again after it, so jobs may run in any order on any worker."""

@@ -27,7 +27,14 @@ from lccfw.task.definition import Task
 if TYPE_CHECKING:
     from lccfw.learning.conditions import ConditionSetting
 
-__all__ = ["Experiment", "evaluator_from_config", "families_by_role", "layer_role"]
+__all__ = [
+    "Experiment",
+    "evaluator_from_config",
+    "families_by_role",
+    "layer_role",
+    "FACTORY",
+    "robustness_evaluator_from_config",
+]
 
 IDENTITY_QUAT = np.array([0.0, 0.0, 0.0, 1.0])
 

@@ -155,7 +155,7 @@ class EpisodeFallCheck:
     sample (tested).
 
     ``surely_supported[t]`` is True when sample ``t``'s CoM projection lies within
-    :data:`SURELY_INSIDE` of the half extents of a sole in contact (in the sole's own coordinates),
+    :data:`~lccfw.sim.support.SURELY_INSIDE` of the half extents of a sole in contact (in the sole's own coordinates),
     or between two such soles (:func:`_surely_inside`): such a sample's support margin is positive
     whatever the rounding,
     so the episode need not compute it to know that the sample is supported. It is False wherever

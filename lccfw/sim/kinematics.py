@@ -18,7 +18,7 @@ from lccfw.core.exceptions import InvalidConfig
 from lccfw.sim.robot import ModelInfo
 from lccfw.sim.support import convex_hull
 
-__all__ = ["pinocchio_model_info", "CenterOfMassModel"]
+__all__ = ["pinocchio_model_info", "CenterOfMassModel", "pose_problems"]
 
 
 class CenterOfMassModel:

@@ -8,7 +8,7 @@ from math import isfinite, sqrt
 
 import numpy as np
 
-__all__ = ["convex_hull", "signed_distance_to_polygon", "support_margin", "support_margins"]
+__all__ = ["convex_hull", "signed_distance_to_polygon", "support_margin", "support_margins", "SURELY_OUTSIDE_M"]
 
 
 def _surely_inside(com: list[float], soles: list[tuple[float, ...]]) -> bool:

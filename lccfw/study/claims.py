@@ -14,7 +14,32 @@ from typing import Any, NamedTuple
 
 import numpy as np
 
-__all__ = ["PAPER_PID", "PAPER_W", "Trace", "RunEvidence", "Outcome", "Claim", "CLAIMS", "verdict"]
+__all__ = [
+    "PAPER_PID",
+    "PAPER_W",
+    "Trace",
+    "RunEvidence",
+    "Outcome",
+    "Claim",
+    "CLAIMS",
+    "verdict",
+    "BACK",
+    "HIP",
+    "KNEE",
+    "C3_MIN_OFF_DIAGONAL",
+    "C4_BAND",
+    "C5_LARGE_OVERSHOOT",
+    "C5_SMALL_OVERSHOOT",
+    "C5_STEADY_ERROR",
+    "STEADY_WINDOW_S",
+    "PAPER_JOINTS",
+    "PAPER_OFF_DIAGONAL",
+    "overshoot",
+    "steady_state_error",
+    "time_beyond",
+    "step_size",
+    "band_edge",
+]
 
 #: the task joints' columns in a run's arrays (the paper's joints 1, 2, 3)
 BACK, HIP, KNEE = 0, 1, 2

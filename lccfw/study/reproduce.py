@@ -5,7 +5,7 @@ other): the default ``lccfw run`` config (stage 1 learns each joint's PID, stage
 stops at the goal), the grid ``backend.name`` x ``seed`` (seeds 0 to N-1), and every learned
 controller evaluated on every engine (``lccfw evaluate``) with every episode simulated to its end
 (``task.end_on_fall = false``: the back joint after a fall is part of Figure 6b). The report is
-then built from the study directory alone (:func:`write_report`; ``lccfw reproduce --report``)::
+then built from the study directory alone (:func:`~lccfw.study.report.write_report`; ``lccfw reproduce --report``)::
 
     DIR/study.toml, DIR/runs/<cell>/, DIR/summary.*   as lccfw study writes them
     DIR/REPORT.md        each claim: the paper's statement, the criterion, the measured value and
@@ -29,7 +29,7 @@ from lccfw.core.exceptions import InvalidConfig
 from lccfw.core.plugins import get_registry
 from lccfw.study.spec import Study, _flatten, _nest, _toml
 
-__all__ = ["DESCRIPTION", "EVALUATE_SET", "reproduce_study"]
+__all__ = ["DESCRIPTION", "EVALUATE_SET", "reproduce_study", "is_reproduce_study", "study_overrides"]
 
 DESCRIPTION = "lccfw reproduce: the claims C1 to C5 of 'Collaborative control in a humanoid dynamic task'"
 #: the overrides of every evaluation: simulated to the end of the episode, falls included

@@ -1,5 +1,13 @@
 """``lccfw study``: a study's cells run serially, in worker processes or on Ray, with progress,
-and its summary written at the end."""
+and its summary written at the end.
+
+Every cell runs alone in its task (one process, or one Ray task) with its episodes evaluated
+serially, so that a study fills every core (or a cluster) without pools inside pools, and a cell's
+files are those of ``lccfw run --workers 1`` with the cell's config. A cell holds its run
+directory's lock (:mod:`lccfw.core.lock`) while it works: a second study process on the same DIR skips
+cells that another one is running. Re-running a study skips finished cells, continues interrupted
+ones from their checkpoint (as ``lccfw run --resume``) and starts the others afresh.
+"""
 
 from __future__ import annotations
 

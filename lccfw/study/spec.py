@@ -33,15 +33,9 @@ A cell's name is its grid values, ``key=value`` joined by ``,`` in grid order
 by ``_``; a name that two cells would share, or longer than :data:`MAX_NAME` characters, ends in
 ``~`` and 8 hex digits of a hash of the cell's values. A grid without keys has one cell, ``base``.
 
-Every cell runs alone in its task (one process, or one Ray task) with its episodes evaluated
-serially, so that a study fills every core (or a cluster) without pools inside pools, and a cell's
-files are those of ``lccfw run --workers 1`` with the cell's config. A cell holds its run
-directory's lock (:mod:`lccfw.core.lock`) while it works: a second study process on the same DIR skips
-cells that another one is running. Re-running a study skips finished cells, continues interrupted
-ones from their checkpoint (as ``lccfw run --resume``) and starts the others afresh.
-
 :class:`Study` is plain data built from a TOML document, so a built-in study (``lccfw reproduce``)
-is a document shipped with lccfw and run by :func:`run_study`.
+is a document shipped with lccfw and run by :func:`~lccfw.study.runner.run_study`. How cells run
+(alone, locked, resumed): :mod:`lccfw.study.runner` and :mod:`lccfw.study.cell`.
 """
 
 from __future__ import annotations

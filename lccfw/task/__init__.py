@@ -15,8 +15,12 @@ if TYPE_CHECKING:
 
 
 def __getattr__(name: str):
-    if name == "Task":  # lccfw.task.definition.Task, as before the task became a package
+    if name == "Task":  # lccfw.task.Task, as before the task became a package
         from lccfw.task.definition import Task
 
         return Task
-    raise AttributeError(f"module 'lccfw.task.definition' has no attribute '{name}'")
+    raise AttributeError(f"module 'lccfw.task' has no attribute '{name}'")
+
+
+def __dir__() -> list[str]:
+    return sorted(set(globals()) | set(__all__))

@@ -18,7 +18,7 @@ from lccfw.sim.robot import DIVERGENCE_COM_BELOW_FLOOR, BlockLoop, InitialState,
 from lccfw.task.definition import Task
 from lccfw.task.goal import HoldCheck, at_rest, goal_reached
 
-__all__ = ["run_episode"]
+__all__ = ["run_episode", "below_floor_message"]
 
 
 def run_episode(

@@ -13,7 +13,7 @@ __all__ = ["HoldCheck", "goal_reached", "stand_broken", "at_rest"]
 
 
 class HoldCheck:
-    """The hold judged sample by sample from T on, for :func:`run_episode`'s re-simulation and the
+    """The hold judged sample by sample from T on, for :func:`~lccfw.task.episode.run_episode`'s re-simulation and the
     Gymnasium env's hold phase alike: :meth:`add` each sample (the one at T first) until it returns
     the :class:`Hold`, on the first sample that breaks the stand (:func:`stand_broken`) or at the
     last of the hold's ``task.hold_steps``. The smallest margin and largest error are those of the

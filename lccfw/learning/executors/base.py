@@ -18,7 +18,7 @@ if TYPE_CHECKING:
     from lccfw.core.config import Config
     from lccfw.core.records import EpisodeResult
 
-__all__ = ["Executor", "EXECUTORS", "DEFAULT_EVALUATOR_FACTORY"]
+__all__ = ["Executor", "EXECUTORS", "DEFAULT_EVALUATOR_FACTORY", "NotifyFn", "load_factory", "describe_exception"]
 
 #: what each worker calls, with the run's Config, to build its evaluator (``"module:callable"``)
 DEFAULT_EVALUATOR_FACTORY = "lccfw.learning.experiment:evaluator_from_config"
