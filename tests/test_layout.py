@@ -179,5 +179,8 @@ def test_import_lccfw_is_lazy():
     proc = _tool("-c", code)
     assert proc.returncode == 0, proc.stderr
     assert proc.stdout.strip() == "['lccfw', 'lccfw.core']"
-    proc = _tool("-c", "import lccfw; print(lccfw.Task.__name__, lccfw.load_run.__module__, 'Robot' in dir(lccfw))")
-    assert proc.stdout.split() == ["Task", "lccfw.api", "True"], proc.stderr
+    code = "import lccfw; print(lccfw.Task.__name__, lccfw.load_run.__module__, 'Robot' in dir(lccfw), lccfw.robot.Robot.__name__)"
+    proc = _tool("-c", code)
+    assert proc.stdout.split() == ["Task", "lccfw.api", "True", "Robot"], proc.stderr
+    proc = _tool("-c", "import lccfw; lccfw.not_a_name")
+    assert proc.returncode == 1 and "module 'lccfw' has no attribute 'not_a_name'" in proc.stderr
