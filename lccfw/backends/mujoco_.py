@@ -264,9 +264,12 @@ class MuJoCoRobot(Robot):
             raise SimulationError(f"MuJoCo's model of {desc.urdf.name} has no base link '{desc.base_link}'")
         if fixed_base:
             # MuJoCo never applies its parent/child contact filter to bodies welded to the world,
-            # so a fixed base would collide with its children (pelvis/torso touch at q = 0)
-            for child in {j.child for j in desc.joints if j.parent == desc.base_link}:
-                spec.add_exclude(bodyname1=desc.base_link, bodyname2=child)
+            # so a fixed base, and the links fixed to it, would collide with the base's children
+            # (pelvis/torso touch at q = 0): the pairs its filter drops on a free base are excluded
+            welded = {link for link in desc.links if desc.rigid_body(link) == desc.rigid_body(desc.base_link)}
+            for a, b in desc.adjacent_pairs():
+                if a in welded or b in welded:
+                    spec.add_exclude(bodyname1=a, bodyname2=b)
         else:
             base.add_freejoint(name="base_free_joint")
         for a, b in desc.contact_exclude:  # robot.toml [contact] exclude (every link is a body: fusestatic off)

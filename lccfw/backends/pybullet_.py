@@ -188,7 +188,13 @@ class PyBulletRobot(Robot):
             raise SimulationError(f"PyBullet's model of {self.description.urdf.name} lacks joints {missing}")
         self._idx = np.array([names[n] for n in self.joint_names], dtype=int)
         link_index = {name: k for k, name in self._link_names.items()}
-        for a, b in self.description.contact_exclude:  # robot.toml [contact] exclude
+        # PyBullet's self-collision filter drops parent/child links only; a link fixed to another
+        # (a cover, a sensor frame) is one rigid body with it, as in MuJoCo and Pinocchio, so its
+        # pairs with that body's neighbours are dropped too (description.adjacent_pairs)
+        direct = {frozenset((j.parent, j.child)) for j in self.description.joints}
+        direct |= {frozenset(pair) for pair in self.description.fixed_parents.items()}
+        rigid = [pair for pair in self.description.adjacent_pairs() if frozenset(pair) not in direct]
+        for a, b in [*rigid, *self.description.contact_exclude]:  # and robot.toml [contact] exclude
             p.setCollisionFilterPair(body, body, link_index[a], link_index[b], enableCollision=0)
         # Separate calls: PyBullet silently ignores a whole changeDynamics call on a link (index
         # >= 0) that also passes linearDamping/angularDamping, which apply to the body as a whole.

@@ -88,6 +88,40 @@ class RobotDescription:
     task_defaults: dict[str, Any] = field(default_factory=dict, repr=False)
     #: robot.toml's ``[actuator]`` table: joint -> the settings it gives (the rest: :data:`SERVO_DEFAULTS`)
     actuator: dict[str, dict[str, float]] = field(default_factory=dict, repr=False)
+    #: the URDF's fixed joints: child link -> parent link (a sensor frame, a cover fixed to its link)
+    fixed_parents: dict[str, str] = field(default_factory=dict, repr=False)
+
+    def rigid_body(self, link: str) -> str:
+        """The link that ``link`` is rigidly fixed to through fixed joints (itself if none): the
+        links of one rigid body move as one, as Pinocchio merges them into one joint's body."""
+        while link in self.fixed_parents:
+            link = self.fixed_parents[link]
+        return link
+
+    def adjacent_pairs(self) -> tuple[tuple[str, str], ...]:
+        """The pairs of links no engine collides: links of one rigid body (joined by fixed joints),
+        and links of a rigid body and of its parent's (the rigid bodies a movable joint joins).
+
+        It is MuJoCo's parent filter on a free base, where a link fixed to the base is welded to it,
+        and Pinocchio's collision pairs (a pair on one joint, or on a joint and its parent, is not
+        checked). PyBullet (parent and child links only) and MuJoCo with a fixed base (the filter
+        is not applied to bodies welded to the world) get these pairs excluded explicitly, so that
+        every engine and the check collide the same pairs. Without fixed joints: the joints'
+        parent/child pairs."""
+        parent_body = {j.child: self.rigid_body(j.parent) for j in self.joints}
+        groups: dict[str, list[str]] = {}
+        for link in self.links:
+            groups.setdefault(self.rigid_body(link), []).append(link)
+        pairs = set()
+        for root, members in groups.items():
+            related = list(members)
+            if root in parent_body:
+                related += groups.get(parent_body[root], [])
+            for a in members:
+                for b in related:
+                    if a != b:
+                        pairs.add(tuple(sorted((a, b))))
+        return tuple(sorted(pairs))
 
     def servo(self, joint: str, **given: float | None) -> Servo:
         """A joint's servo: ``given`` values (kp, kv, armature; a backend option set for every
@@ -198,6 +232,7 @@ def _read_description(folder: Path) -> RobotDescription:
     try:
         urdf = _with_limits(toml, source, meta.get("limits", {}))
         joints, links = _parse_urdf(urdf)
+        fixed_parents = _fixed_parents(ET.parse(urdf).getroot())
     except ET.ParseError as exc:
         raise InvalidConfig(f"{source} is not well-formed XML: {exc}") from None
     sole = meta["sole"]
@@ -231,6 +266,7 @@ def _read_description(folder: Path) -> RobotDescription:
         links=tuple(links),
         task_defaults=_task_defaults(toml, meta.get("task", {}), {j.name for j in joints}, links),
         actuator=_actuator(toml, meta.get("actuator", {}), [j.name for j in joints]),
+        fixed_parents=fixed_parents,
     )
 
 
@@ -296,6 +332,16 @@ def _parse_urdf(path: Path) -> tuple[list[JointInfo], list[str]]:
             )
         )
     return joints, links
+
+
+def _fixed_parents(root: ET.Element) -> dict[str, str]:
+    """The URDF's fixed joints: child link -> parent link."""
+    out = {}
+    for j in root.findall("joint"):
+        parent, child = j.find("parent"), j.find("child")
+        if j.get("type") == "fixed" and parent is not None and child is not None:
+            out[child.get("link", "")] = parent.get("link", "")
+    return out
 
 
 def _fixed_links(root: ET.Element) -> set[str]:
