@@ -27,8 +27,8 @@ from pathlib import Path
 
 import numpy as np
 
+from lccfw.analysis.behaviour import BASE_TILT, HELD_JOINTS, hold_and_track, load_cases
 from lccfw.analysis.evaluate import layer1_params, load_run
-from lccfw.analysis.parity import BASE_TILT, HELD_JOINTS, hold_and_track, load_cases
 from lccfw.backends.pybullet_ import PyBulletRobot
 from lccfw.core.config_load import load_config
 from lccfw.core.description import load_description

@@ -129,9 +129,10 @@ def check(
     text += [f"problem: {p}" for p in problems]
     text += [format_report(checks, infos, verbose=verbose)]
     text += [_servo_lines(description, servos, given)]
+    behaviour_failed: list[str] = []
     if behaviour:
-        from lccfw.analysis.parity import behaviour as run_behaviour
-        from lccfw.analysis.parity import format_behaviour
+        from lccfw.analysis.behaviour import behaviour as run_behaviour
+        from lccfw.analysis.behaviour import format_behaviour
 
         unknown = sorted(
             k for k in extra if not any(k in registry.load("backend", n).Options.model_fields for n in names)
@@ -153,11 +154,10 @@ def check(
             control_dt=t.control_dt,
         )
         text += ["", format_behaviour(report, t.joints)]
-        wrong = [j for j, v in report.joint_response.items() if any(x <= 0 for x in v.values())]
-        failed += [f"joint response sign ({', '.join(wrong)})"] if wrong else []
-        failed += [f"standing ({n})" for n, ok in report.standing.items() if not ok]
-        failed += report.failures()
+        behaviour_failed = report.failures()  # every one: sign, standing, hold, tracking, open loop
         doc["behaviour"] = report.to_json()
+    parity_failed = failed
+    failed = parity_failed + behaviour_failed
     doc["failed"] = failed + (["robot model"] if problems else [])
     if format_ == "json":
         typer.echo(json.dumps(doc, indent=1))
@@ -165,11 +165,18 @@ def check(
         typer.echo("\n".join(text))
     if failed or problems:
         why = [f"{len(problems)} problem(s) in the robot files (the 'problem:' lines)"] if problems else []
-        why += [f"engines disagree beyond tolerance on: {', '.join(failed)}"] if failed else []
+        one = names[0] if len(names) == 1 else None
+        if parity_failed:
+            who = f"{one} disagrees" if one else "the engines disagree"
+            why += [f"{who} with Pinocchio beyond tolerance on: {', '.join(parity_failed)}"]
+        if behaviour_failed:
+            who = f"{one} misses its behaviour targets" if one else "behaviour targets missed"
+            why += [f"{who}: {'; '.join(behaviour_failed)}"]
         typer.echo(f"Error: {'; '.join(why)}", err=True)
         raise typer.Exit(code=1)
     if format_ == "text":
-        typer.echo(f"all {len(checks)} checks within tolerance for {', '.join(infos)}")
+        met = "; every behaviour target met" if behaviour else ""
+        typer.echo(f"all {len(checks)} checks within tolerance for {', '.join(infos)}{met}")
 
 
 #: backend options that set one servo value of every joint (MuJoCo's) -> the robot.toml [actuator] key
