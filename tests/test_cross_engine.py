@@ -7,7 +7,9 @@ import numpy as np
 import pytest
 from typer.testing import CliRunner
 
-from lccfw.analysis.parity import BEHAVIOUR_LIMITS, RESPONSE_SPEED, behaviour, open_loop, open_loop_commands
+from lccfw.analysis import behaviour as behaviour_module
+from lccfw.analysis.behaviour import BEHAVIOUR_LIMITS, RESPONSE_SPEED, behaviour, response_commands
+from lccfw.analysis.open_loop import open_loop, open_loop_commands
 from lccfw.backends.mujoco_ import MuJoCoRobot
 from lccfw.backends.pybullet_ import PyBulletRobot
 from lccfw.cli import app
@@ -17,23 +19,46 @@ from lccfw.sim.robot import InitialState
 TASK = ["back_roll", "left_hip_pitch", "left_knee_pitch"]
 SETPOINTS = [0.4, 1.5, 1.5]
 SUSPENDED = ["left_hip_pitch", "left_knee_pitch"]
-ENGINES = ("pybullet", "mujoco")
+ENGINES = ("mujoco", "pybullet")  # the check's order: MuJoCo is the reference of the open-loop differences
 
 
 @pytest.fixture(scope="module")
-def report(description):
-    return behaviour(
-        description, list(ENGINES), TASK, setpoints=SETPOINTS, suspended=SUSPENDED, lifted_foot="left_foot"
-    )
+def checked():
+    """One real ``lccfw robots check --behaviour --format json`` of humanoid25 on both engines, and
+    the report :func:`behaviour` made for it (with the arguments the check passed)."""
+    made = []
+
+    def spy(*args, **kwargs):
+        made.append((args, kwargs, behaviour(*args, **kwargs)))
+        return made[-1][2]
+
+    with pytest.MonkeyPatch.context() as mp:
+        mp.setattr(behaviour_module, "behaviour", spy)
+        res = CliRunner().invoke(app, ["robots", "check", "--behaviour", "--format", "json"])
+    ((args, kwargs, report),) = made
+    assert args[1:] == (list(ENGINES), TASK) and kwargs["setpoints"] == SETPOINTS
+    assert kwargs["suspended"] == SUSPENDED and kwargs["lifted_foot"] == "left_foot"
+    return res, report
 
 
-def test_every_joint_commanded_positive_moves_positive_in_both_engines(report):
+@pytest.fixture(scope="module")
+def report(checked):
+    return checked[1]
+
+
+def test_every_joint_commanded_towards_its_farther_limit_moves_that_way_in_both_engines(report, description):
     ideal = RESPONSE_SPEED * 0.32
+    assert report.response_command == response_commands(description)
+    # the left shoulder stands at +0.3 rad of [-1.6, 1.6]: its farther limit is the lower one
+    assert report.response_command["left_shoulder_roll"] == -RESPONSE_SPEED
+    assert report.response_command["right_shoulder_roll"] == report.response_command["back_roll"] == RESPONSE_SPEED
     for joint, values in report.joint_response.items():
-        assert values["pybullet"] > 0 and values["mujoco"] > 0, (joint, values)
+        command = report.response_command[joint]
+        assert values["pybullet"] * command > 0 and values["mujoco"] * command > 0, (joint, values)
     for joint in TASK:
         for engine in ENGINES:
             assert report.joint_response[joint][engine] == pytest.approx(ideal, rel=0.1), (joint, engine)
+    assert report.failures() == []
 
 
 def test_the_standing_robot_stays_standing_in_both_engines(report):
@@ -54,7 +79,7 @@ def test_a_zero_command_holds_the_task_joints_under_load(report, engine):
 
 
 def test_the_one_leg_case_stands_on_the_stance_sole_with_the_task_joints_at_their_set_points(description):
-    from lccfw.analysis.parity import one_leg_state
+    from lccfw.analysis.behaviour import one_leg_state
     from lccfw.sim.kinematics import CenterOfMassModel
 
     state = one_leg_state(description, TASK, SETPOINTS, "left_foot")
@@ -79,7 +104,7 @@ def test_the_one_leg_case_stands_on_the_stance_sole_with_the_task_joints_at_thei
 
 @pytest.mark.parametrize("engine", ENGINES)
 def test_a_velocity_command_is_tracked_within_5_percent_under_load(report, engine):
-    from lccfw.analysis.parity import TRACKED_CASES
+    from lccfw.analysis.behaviour import TRACKED_CASES
 
     assert (
         set(report.step_tracking[engine]) == set(TRACKED_CASES) == {"standing", "suspended_setpoints"}
@@ -89,13 +114,26 @@ def test_a_velocity_command_is_tracked_within_5_percent_under_load(report, engin
         assert max(errors.values()) <= BEHAVIOUR_LIMITS["step_tracking_error"] == 0.05, (case, errors)
 
 
-def test_open_loop_joint_angles_agree_between_engines(report):
-    assert report.open_loop_rms_angle["pybullet"] == 0.0  # the reference engine
-    rms = report.open_loop_rms_angle["mujoco"]
-    assert 0 < rms <= BEHAVIOUR_LIMITS["open_loop_rms_rad"] == 0.03
-    # the robot follows too: both tip back onto their heels and fall (until 25 Dec 2026 MuJoCo's
-    # softer contact and servo kept it up; the robot README)
-    assert report.open_loop_fell == {"pybullet": True, "mujoco": True}
+def test_the_judged_open_loop_sequence_stays_up_and_agrees_between_engines(report):
+    # the task joints out and back along motions that drag no foot: back 0.38 rad, the hip 0.26
+    # and the knee 0.45 rad (1.7 times the hip, the foot under the hip); the CoM 17 mm back
+    ol = report.open_loop
+    assert ol.judged and ol.fall_s == {"mujoco": None, "pybullet": None} and ol.compared_s == ol.duration == 4.0
+    assert ol.reach == pytest.approx({"back_roll": 0.382, "left_hip_pitch": 0.262, "left_knee_pitch": 0.451}, abs=1e-3)
+    assert set(ol.rms_angle) == {"pybullet"}  # against the first engine, MuJoCo
+    assert 0 < ol.rms_angle["pybullet"] <= BEHAVIOUR_LIMITS["open_loop_rms_rad"] == 0.03  # 0.0012
+    assert 0 < ol.rms_com["pybullet"] <= BEHAVIOUR_LIMITS["open_loop_com_rms_m"] == 0.003  # 0.51 mm
+
+
+def test_the_falling_sequence_is_compared_up_to_the_first_fall_and_not_judged(report):
+    # each task joint alone drags the planted left foot: PyBullet tips at 1.63 s, MuJoCo at 2.34 s
+    fa = report.falling
+    assert not fa.judged and fa.fell == {"mujoco": True, "pybullet": True}
+    first = min(fa.fall_s.values())
+    assert 1.0 < first < 3.0 and fa.compared_s == pytest.approx(first - 0.032)
+    assert 0 < fa.rms_com["pybullet"] < 0.05  # 11.4 mm before the first fall (29 mm over the 4 s), above 3 mm
+    assert fa.rms_com["pybullet"] > BEHAVIOUR_LIMITS["open_loop_com_rms_m"]
+    assert not any(f.startswith("open_loop") for f in report.failures())  # reported, not judged
 
 
 def test_mujocos_default_contact_and_servo_fall_back_on_the_open_loop_sequence_as_pybullet_does(description):
@@ -145,14 +183,27 @@ def test_mujocos_default_contact_and_servo_fall_back_on_the_open_loop_sequence_a
     assert rms["bullet pyramid"] < 0.02 < 0.03 < rms["pybullet"], rms  # 11 and 42 mm
 
 
-def test_open_loop_com_difference_is_measured_and_reported_as_a_failure_above_its_limit(report):
-    # the sequence tips the standing robot back onto its heels with the feet slipping, where the
-    # engines' contact models part (see the robot README): measured, finite, and reported when above 3 mm
-    com = report.open_loop_rms_com["mujoco"]
-    assert np.isfinite(com) and com > 0
-    assert any(f.startswith("open_loop_com_rms_m mujoco") for f in report.failures()) == (
-        com > BEHAVIOUR_LIMITS["open_loop_com_rms_m"]
+def test_failures_name_every_missed_target_with_its_engine_and_joints_or_case(report):
+    from dataclasses import replace
+
+    response = {j: dict(v) for j, v in report.joint_response.items()}
+    response["neck_yaw"]["mujoco"] = -0.001  # moved against its command on one engine
+    worse = replace(
+        report,
+        joint_response=response,
+        standing={"pybullet": True, "mujoco": False},
+        hold_drift={**report.hold_drift, "pybullet": {"one_leg": {"back_roll": 0.0, "held joints": 0.02}}},
+        step_tracking={**report.step_tracking, "mujoco": {"standing": {"left_hip_pitch": 0.13}}},
+        open_loop=replace(report.open_loop, rms_com={"pybullet": 0.004}),
     )
+    assert worse.failures() == [
+        "joint response sign on mujoco: neck_yaw -0.0010 rad for +0.5 rad/s",
+        "standing on mujoco: falls within 2 s, every joint held",
+        "step_tracking_error on mujoco, standing: left_hip_pitch 0.1300 > 0.05",
+        "hold_drift_rad on pybullet, one_leg: held joints 0.0200 > 0.01",
+        "open_loop_com_rms_m on pybullet against mujoco: 0.0040 > 0.003",
+    ]
+    assert worse.to_json()["failures"] == worse.failures()
 
 
 def test_behaviour_json_has_every_target_per_engine(description):
@@ -162,5 +213,51 @@ def test_behaviour_json_has_every_target_per_engine(description):
     assert set(b["hold_drift_rad"]) == set(b["step_tracking_error"]) == {"mujoco"}
     assert set(b["hold_drift_rad"]["mujoco"]) == {"standing", "suspended_setpoints", "one_leg"}
     assert b["open_loop_rms_rad"] == {} and b["open_loop_com_rms_m"] == {}  # one engine: nothing to compare
+    assert b["open_loop"]["fall_s"] == {"mujoco": None} and b["open_loop_falling"]["fell"] == {"mujoco": True}
     assert b["limits"] == BEHAVIOUR_LIMITS
-    assert res.exit_code == (1 if doc["failed"] else 0), res.output
+    assert res.exit_code == 0 and doc["failed"] == b["failures"] == [], res.output
+
+
+def test_check_behaviour_passes_on_humanoid25_in_both_engines(checked):
+    res, report = checked
+    doc = json.loads(res.stdout)
+    assert doc["behaviour"] == json.loads(json.dumps(report.to_json()))
+    assert doc["behaviour"]["engines"] == ["mujoco", "pybullet"]
+    assert res.exit_code == 0 and doc["failed"] == doc["behaviour"]["failures"] == [], res.output
+
+
+def test_one_engine_missing_its_targets_is_worded_for_one_engine_and_its_json_lists_every_failure():
+    # a servo of kp 30 N m/rad instead of 1000 lets the loaded joints sag and the velocity lag
+    args = ["robots", "check", "--behaviour", "--backend", "mujoco", "--set", "backend.servo_kp=30"]
+    res = CliRunner().invoke(app, [*args, "--format", "json"])
+    doc = json.loads(res.stdout)
+    failures = doc["behaviour"]["failures"]
+    assert res.exit_code == 1 and doc["failed"] == failures and len(failures) >= 2
+    assert any(f.startswith("hold_drift_rad on mujoco, one_leg: base tilt ") for f in failures), failures
+    assert any(f.startswith("step_tracking_error on mujoco, standing: ") for f in failures), failures
+    assert res.stderr == f"Error: mujoco misses its behaviour targets: {'; '.join(failures)}\n"
+    assert "disagree" not in res.stderr
+
+
+def test_a_joint_standing_at_a_limit_is_commanded_away_from_it(tmp_path):
+    import shutil
+
+    from lccfw.core.description import load_description
+
+    folder = tmp_path / "h25"
+    shutil.copytree(load_description("humanoid25").folder, folder, ignore=shutil.ignore_patterns("*.py"))
+    toml = (folder / "robot.toml").read_text()
+    (folder / "robot.toml").write_text(
+        toml.replace("joints = { left_shoulder_roll = 0.3,", "joints = { neck_yaw = 1.5, left_shoulder_roll = 0.3,")
+    )
+    description = load_description(str(folder))
+    assert description.standing_q()[description.joint_names.index("neck_yaw")] == description.joint("neck_yaw").upper
+    assert response_commands(description)["neck_yaw"] == -RESPONSE_SPEED  # not into its upper limit
+    res = CliRunner().invoke(
+        app, ["robots", "check", "--robot", str(folder), "--behaviour", "--backend", "mujoco", "--format", "json"]
+    )
+    doc = json.loads(res.stdout)
+    b = doc["behaviour"]
+    assert b["joint_response_command_rad_s"]["neck_yaw"] == -RESPONSE_SPEED
+    assert b["joint_response_rad"]["neck_yaw"]["mujoco"] == pytest.approx(-0.16, abs=0.005)
+    assert res.exit_code == 0 and b["failures"] == doc["failed"] == [], res.output

@@ -506,3 +506,18 @@ def test_a_continuous_joint_is_a_problem_until_limits_give_it_a_range(tmp_path):
     infos = model_infos(d, ["pybullet", "mujoco"])
     assert [c.quantity for c in parity_checks(infos) if not c.ok] == []
     assert all(list(info.joint_upper) == [1.0, 2.0] for info in infos.values())
+
+
+def test_a_judged_sequence_that_falls_is_judged_up_to_the_first_fall_and_says_so(tmp_path):
+    # the tiny robot on its one foot: the knee (a roll joint) out to 0.38 rad tips it over sideways
+    # in both engines at 0.90 s; with one foot nothing is dragged, so the judged sequence is the sines
+    folder = tiny_robot(tmp_path / "tiny", task='joints = ["knee"]\nsetpoints = [0.3]\nlifted_foot = "foot"')
+    args = ["robots", "check", "--robot", str(folder), "--behaviour", "--set", "protocol.suspended_joints=[]"]
+    res = CliRunner().invoke(app, [*args, "--format", "json"])
+    ol = json.loads(res.stdout)["behaviour"]["open_loop"]
+    assert ol["judged"] and ol["reach_rad"]["knee"] == pytest.approx(0.382, abs=1e-3)
+    assert set(ol["fall_s"]) == {"mujoco", "pybullet"} and all(0.5 < t < 1.5 for t in ol["fall_s"].values())
+    assert ol["compared_s"] == pytest.approx(min(ol["fall_s"].values()) - 0.032)
+    res = CliRunner().invoke(app, args)
+    line = next(x for x in res.stdout.splitlines() if x.startswith("open loop, judged"))
+    assert f"over the {ol['compared_s']:.2f} s before the first fall" in line and "falls: mujoco at " in line

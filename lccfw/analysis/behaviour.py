@@ -430,18 +430,17 @@ def format_behaviour(report: BehaviourReport, joints: Sequence[str]) -> str:
     )
     ol, fa = report.open_loop, report.falling
     reach = ", ".join(f"{j} {v:+.2f}" for j, v in ol.reach.items())
-    lines.append(
-        _open_loop_line(
-            f"open loop, judged ({ol.duration:g} s from standing: the task joints out and back along motions that drag "
-            f"no foot, farthest {reach} rad)",
-            ol,
-            e,
-        )
+    still = max(map(abs, ol.reach.values()), default=0.0) < 1e-6
+    motion = (
+        "no motion of the task joints leaves the feet in place: the robot stands still"
+        if still
+        else f"the task joints out and back along motions that drag no foot, farthest {reach} rad"
     )
+    lines.append(_open_loop_line(f"open loop, judged ({ol.duration:g} s from standing: {motion})", ol, e))
     lines.append(
         _open_loop_line(
             f"open loop, not judged ({fa.duration:g} s of {OPEN_LOOP_SPEED} rad/s sines on {', '.join(joints)}, "
-            "each dragging a foot)",
+            "phases pi/3 apart, the sequence judged until 26 Dec 2026)",
             fa,
             e,
         )

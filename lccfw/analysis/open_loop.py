@@ -53,27 +53,39 @@ def farther_limit_signs(description: RobotDescription, joints: Sequence[str]) ->
 
 
 def no_slip_projection(description: RobotDescription, joints: Sequence[str]) -> np.ndarray:
-    """The orthogonal projector (n, n) onto the task-joint velocities that, with the base held in
-    the standing pose, move no sole corner of any foot over the floor (to first order): motions
-    that drag or turn no planted foot (a foot may roll onto an edge or lift). For humanoid25 and
-    mini13 it keeps ``back_roll`` and moves the left hip and knee together, the knee 1.7 times as
-    fast, so that the foot stays under the hip; alone, either of them drags the foot."""
+    """The orthogonal projector (n, n) onto the task-joint velocities that move no planted foot
+    over the floor relative to the others, to first order at the standing pose: the velocities
+    for which some motion of the base keeps every sole corner of every foot from moving
+    horizontally (a foot may roll onto an edge or lift; the robot then tilts as one body). For
+    humanoid25 and mini13 it keeps ``back_roll`` and moves the left hip and knee together, the
+    knee 1.7 times as fast, so that the foot stays under the hip; alone, either drags the foot.
+    With one foot, nothing is dragged: every velocity is kept."""
     model = CenterOfMassModel(description)
     q0, names = description.standing_q(), description.joint_names
-    base, level = description.standing_base_position, np.array([0.0, 0.0, 0.0, 1.0])
+    base0, level = description.standing_base_position, np.array([0.0, 0.0, 0.0, 1.0])
+    eps = 1e-6
 
-    def corners(q: np.ndarray) -> np.ndarray:
-        model.com(base, level, q)
+    def corners(base: np.ndarray, quat: np.ndarray, q: np.ndarray) -> np.ndarray:
+        model.com(base, quat, q)
         return np.concatenate([model.sole_corners(foot)[:, :2].ravel() for foot in description.feet])
 
-    c0, eps = corners(q0), 1e-6
-    columns = []
+    c0 = corners(base0, level, q0)
+    base_columns = [(corners(base0 + eps * e, level, q0) - c0) / eps for e in np.eye(3)]
+    base_columns += [(corners(base0, np.r_[0.5 * eps * e, 1.0], q0) - c0) / eps for e in np.eye(3)]
+    joint_columns = []
     for name in joints:
         q = q0.copy()
         q[names.index(name)] += eps
-        columns.append((corners(q) - c0) / eps)
-    jacobian = np.array(columns).T.reshape(-1, len(joints))
-    return np.eye(len(joints)) - np.linalg.pinv(jacobian, rcond=1e-3) @ jacobian
+        joint_columns.append((corners(base0, level, q) - c0) / eps)
+    base_j = np.array(base_columns).T
+    joint_j = np.array(joint_columns).T.reshape(-1, len(joints))
+    # the corner motions no base motion makes: the feet moving relative to each other
+    u, sv, _ = np.linalg.svd(base_j, full_matrices=False)
+    u = u[:, sv > 1e-9]
+    relative = joint_j - u @ (u.T @ joint_j)
+    _, sv, vt = np.linalg.svd(relative, full_matrices=True)
+    drags = vt[: int(np.sum(sv > 1e-4))]  # velocities moving a corner by 0.1 mm per rad or more
+    return np.eye(len(joints)) - drags.T @ drags
 
 
 def judged_commands(
