@@ -508,16 +508,35 @@ def test_a_continuous_joint_is_a_problem_until_limits_give_it_a_range(tmp_path):
     assert all(list(info.joint_upper) == [1.0, 2.0] for info in infos.values())
 
 
-def test_a_judged_sequence_that_falls_is_judged_up_to_the_first_fall_and_says_so(tmp_path):
+def test_a_judged_sequence_that_falls_is_scaled_down_until_neither_engine_falls_and_says_so(tmp_path):
     # the tiny robot on its one foot: the knee (a roll joint) out to 0.38 rad tips it over sideways
-    # in both engines at 0.90 s; with one foot nothing is dragged, so the judged sequence is the sines
+    # in both engines (at 0.90 s; at half size at 1.41 s); with one foot nothing is dragged, so the
+    # judged sequence is the sine itself, and at a quarter of its size the robot stays up
     folder = tiny_robot(tmp_path / "tiny", task='joints = ["knee"]\nsetpoints = [0.3]\nlifted_foot = "foot"')
     args = ["robots", "check", "--robot", str(folder), "--behaviour", "--set", "protocol.suspended_joints=[]"]
     res = CliRunner().invoke(app, [*args, "--format", "json"])
     ol = json.loads(res.stdout)["behaviour"]["open_loop"]
-    assert ol["judged"] and ol["reach_rad"]["knee"] == pytest.approx(0.382, abs=1e-3)
-    assert set(ol["fall_s"]) == {"mujoco", "pybullet"} and all(0.5 < t < 1.5 for t in ol["fall_s"].values())
-    assert ol["compared_s"] == pytest.approx(min(ol["fall_s"].values()) - 0.032)
+    assert ol["judged"] and ol["scale"] == 0.25 and ol["reach_rad"]["knee"] == pytest.approx(0.382 / 4, abs=1e-3)
+    assert ol["fall_s"] == {"mujoco": None, "pybullet": None} and ol["compared_s"] == 4.0
+    assert set(ol["larger_fall_s"]) == {"mujoco", "pybullet"} and all(1 < t < 2 for t in ol["larger_fall_s"].values())
     res = CliRunner().invoke(app, args)
+    assert res.exit_code == 0, res.output
     line = next(x for x in res.stdout.splitlines() if x.startswith("open loop, judged"))
-    assert f"over the {ol['compared_s']:.2f} s before the first fall" in line and "falls: mujoco at " in line
+    assert "scaled to 0.25 of full size, at 0.5 it falls: mujoco at 1.41 s, pybullet at 1.41 s); falls: none" in line
+
+
+def test_open_loop_differences_are_taken_over_the_samples_before_the_first_fall():
+    from lccfw.analysis.behaviour import _open_loop_line
+    from lccfw.analysis.open_loop import OpenLoopTrace, compare
+
+    theta = np.zeros((21, 1))
+    com = np.zeros((21, 3))
+    other = com.copy()
+    other[:5, 0] = 0.002  # 2 mm apart before PyBullet's fall at sample 5, 1 m after it
+    other[5:, 0] = 1.0
+    traces = {"mujoco": OpenLoopTrace(theta, com, False, None), "pybullet": OpenLoopTrace(theta, other, True, 5)}
+    ol = compare(traces, np.zeros((20, 1)), ["j"], 0.032, judged=True)
+    assert ol.fall_s == {"mujoco": None, "pybullet": 0.16} and ol.compared_s == pytest.approx(0.128)
+    assert ol.rms_com == {"pybullet": pytest.approx(0.002)}
+    line = _open_loop_line("open loop, judged (...)", ol, ["mujoco", "pybullet"])
+    assert "falls: pybullet at 0.16 s; difference to mujoco over the 0.13 s before the first fall" in line

@@ -16,6 +16,7 @@ every engine, and the targets they must meet.
 from __future__ import annotations
 
 from collections.abc import Sequence
+from contextlib import ExitStack
 from dataclasses import dataclass
 
 import numpy as np
@@ -27,6 +28,7 @@ from lccfw.analysis.open_loop import (
     compare,
     farther_limit_signs,
     judged_commands,
+    judged_open_loop,
     no_slip_projection,
     open_loop,
     open_loop_commands,
@@ -35,7 +37,7 @@ from lccfw.core.description import RobotDescription
 from lccfw.core.plugins import get_registry
 from lccfw.sim.falls import FallChecker
 from lccfw.sim.kinematics import CenterOfMassModel
-from lccfw.sim.robot import InitialState
+from lccfw.sim.robot import InitialState, Robot
 
 __all__ = [
     "BEHAVIOUR_LIMITS",
@@ -212,6 +214,8 @@ def hold_and_track(
         for k, name in enumerate(joints):
             start = robot.reset(state, velocity_joints=joints).q[idx[k]]
             v = tracking_command(description, joints, k, start, None if state.fixed_base else projector)
+            if v is None:
+                continue
             angles = []
             for _ in range(TRACK_STEPS):
                 robot.apply(v)
@@ -225,19 +229,22 @@ def hold_and_track(
 
 def tracking_command(
     description: RobotDescription, joints: Sequence[str], k: int, start: float, projector: np.ndarray | None
-) -> np.ndarray:
+) -> np.ndarray | None:
     """The tracking test's command of task joint ``k`` [rad/s], standing at ``start``: towards its
     farther limit; with the robot on its feet (a ``projector``, :func:`no_slip_projection`), along
     the motion of the task joints that moves joint ``k`` and drags no foot (for humanoid25's and
     mini13's hip: the knee with it, 1.7 times as fast), the fastest joint at :data:`TRACK_SPEED`.
     Alone, the hip would drag the planted heel: mini13's 4 N m hip then sits at its torque limit
-    (0.04 rad/s for a while, 13 % off on PyBullet). Where no such motion moves joint ``k``, or the
-    base is held, only joint ``k`` moves, at :data:`TRACK_SPEED`."""
+    (0.04 rad/s for a while, 13 % off on PyBullet). ``None`` where every motion of joint ``k`` drags
+    a foot (a stance leg's hip roll: it is tracked with the base held only); with the base held,
+    only joint ``k`` moves, at :data:`TRACK_SPEED`."""
     info = description.joint(joints[k])
     sign = 1.0 if info.upper - start >= start - info.lower else -1.0
     direction = np.zeros(len(joints))
     direction[k] = 1.0
-    if projector is not None and abs(projector[k, k]) > 1e-3:
+    if projector is not None:
+        if abs(projector[k, k]) <= 1e-3:
+            return None
         direction = projector[:, k] / projector[k, k]
     return sign * TRACK_SPEED * direction / np.max(np.abs(direction))
 
@@ -359,11 +366,17 @@ def behaviour(
     command = response_commands(description)
     response: dict[str, dict[str, float]] = {j: {} for j in description.joint_names}
     standing: dict[str, bool] = {}
-    traces: dict[str, dict[str, OpenLoopTrace]] = {s: {} for s in sequences}
-    for name in backends:
-        cls = registry.load("backend", name)
-        with cls(description, physics_dt=physics_dt, control_dt=control_dt, options=(options or {}).get(name)) as robot:
+    falling: dict[str, OpenLoopTrace] = {}
+    robots: dict[str, tuple[Robot, FallChecker]] = {}
+    with ExitStack() as stack:
+        for name in backends:
+            cls = registry.load("backend", name)
+            options_ = (options or {}).get(name)
+            robot = stack.enter_context(
+                cls(description, physics_dt=physics_dt, control_dt=control_dt, options=options_)
+            )
             checker = FallChecker(description, robot.joint_names)
+            robots[name] = (robot, checker)
             drift[name], track[name] = hold_and_track(robot, description, joints, cases)
             for k, joint in enumerate(description.joint_names):
                 robot.reset(held, velocity_joints=[joint])
@@ -378,15 +391,17 @@ def behaviour(
                 status = checker(robot.observe())
                 ok = ok and not status.on_ground and not status.unsupported
             standing[name] = bool(ok)
-            for sequence, commands in sequences.items():
-                traces[sequence][name] = open_loop(robot, checker, standing_state, joints, commands)
+            falling[name] = open_loop(robot, checker, standing_state, joints, sequences["falling"])
+        judged, scale, larger = judged_open_loop(robots, standing_state, joints, sequences["judged"])
     return BehaviourReport(
         engines=tuple(backends),
         joint_response=response,
         response_command=command,
         standing=standing,
-        open_loop=compare(traces["judged"], sequences["judged"], joints, control_dt, judged=True),
-        falling=compare(traces["falling"], sequences["falling"], joints, control_dt, judged=False),
+        open_loop=compare(
+            judged, scale * sequences["judged"], joints, control_dt, judged=True, scale=scale, larger=larger
+        ),
+        falling=compare(falling, sequences["falling"], joints, control_dt, judged=False),
         hold_drift=drift,
         step_tracking=track,
     )
@@ -436,6 +451,9 @@ def format_behaviour(report: BehaviourReport, joints: Sequence[str]) -> str:
         if still
         else f"the task joints out and back along motions that drag no foot, farthest {reach} rad"
     )
+    if ol.larger_fall_s is not None:
+        fell = ", ".join(f"{n} at {t:.2f} s" for n, t in ol.larger_fall_s.items() if t is not None)
+        motion += f"; scaled to {ol.scale:g} of full size, at {ol.scale * 2:g} it falls: {fell}"
     lines.append(_open_loop_line(f"open loop, judged ({ol.duration:g} s from standing: {motion})", ol, e))
     lines.append(
         _open_loop_line(
@@ -453,6 +471,9 @@ def format_behaviour(report: BehaviourReport, joints: Sequence[str]) -> str:
     for n in e:
         for case in report.hold_drift[n]:
             drift = ", ".join(f"{j} {v:.4f}" for j, v in report.hold_drift[n][case].items())
-            track = ", ".join(f"{j} {v:.1%}" for j, v in report.step_tracking[n].get(case, {}).items())
+            tracked = report.step_tracking[n].get(case)
+            track = ", ".join(f"{j} {v:.1%}" for j, v in (tracked or {}).items())
+            untracked = [j for j in joints if tracked is not None and j not in tracked]
+            track += f" (not tracked: {', '.join(untracked)}, every motion of it drags a foot)" if untracked else ""
             lines.append(f"  {n:<9} {case:<20} drift [rad]: {drift}" + (f"; tracking error: {track}" if track else ""))
     return "\n".join(lines)

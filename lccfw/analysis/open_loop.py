@@ -29,6 +29,7 @@ __all__ = [
     "compare",
     "farther_limit_signs",
     "judged_commands",
+    "judged_open_loop",
     "no_slip_projection",
     "open_loop",
     "open_loop_commands",
@@ -38,6 +39,8 @@ OPEN_LOOP_S = 4.0  # [s] of each open-loop sequence
 OPEN_LOOP_SPEED = 0.3  # [rad/s] peak command of a task joint in the open-loop sequences (before the projection)
 OPEN_LOOP_PERIOD = 4.0  # [s] of their sines
 LIMIT_MARGIN = 0.05  # [rad] the judged sequence keeps each task joint this far inside its limits
+#: the sizes the judged sequence is tried at, largest first, until no engine's robot falls on it
+JUDGED_SCALES = (1.0, 0.5, 0.25)
 
 
 def farther_limit_signs(description: RobotDescription, joints: Sequence[str]) -> np.ndarray:
@@ -168,10 +171,14 @@ class OpenLoopComparison:
     rms_angle: dict[str, float]  # engine after the first -> RMS task-joint angle difference to the first [rad]
     max_angle: dict[str, float]  # [rad]
     rms_com: dict[str, float]  # RMS CoM distance to the first engine's [m]
+    scale: float = 1.0  # of the commands, :data:`JUDGED_SCALES`
+    larger_fall_s: dict[str, float | None] | None = None  # engine -> fall [s] at the next larger scale
 
     def to_json(self) -> dict:
         return {
             "judged": self.judged,
+            "scale": self.scale,
+            "larger_fall_s": self.larger_fall_s,
             "duration_s": self.duration,
             "reach_rad": self.reach,
             "fall_s": self.fall_s,
@@ -183,10 +190,35 @@ class OpenLoopComparison:
         }
 
 
+def judged_open_loop(
+    robots: dict[str, tuple[Robot, FallChecker]], start: InitialState, joints: Sequence[str], commands: np.ndarray
+) -> tuple[dict[str, OpenLoopTrace], float, dict[str, OpenLoopTrace] | None]:
+    """The judged sequence in every engine (name -> robot and its fall checker), at the largest of
+    :data:`JUDGED_SCALES` at which no engine's robot falls (else the smallest): the traces, the
+    scale, and the traces at the next larger scale (``None`` at full size)."""
+    larger = None
+    for scale in JUDGED_SCALES:
+        traces = {
+            e: open_loop(robot, checker, start, joints, scale * commands) for e, (robot, checker) in robots.items()
+        }
+        if all(tr.first_fall is None for tr in traces.values()) or scale == JUDGED_SCALES[-1]:
+            return traces, scale, larger
+        larger = traces
+    raise AssertionError("unreachable")
+
+
 def compare(
-    traces: dict[str, OpenLoopTrace], commands: np.ndarray, joints: Sequence[str], control_dt: float, *, judged: bool
+    traces: dict[str, OpenLoopTrace],
+    commands: np.ndarray,
+    joints: Sequence[str],
+    control_dt: float,
+    *,
+    judged: bool,
+    scale: float = 1.0,
+    larger: dict[str, OpenLoopTrace] | None = None,
 ) -> OpenLoopComparison:
-    """The :class:`OpenLoopComparison` of one sequence's traces (engine -> trace, the reference first)."""
+    """The :class:`OpenLoopComparison` of one sequence's traces (engine -> trace, the reference
+    first), ``commands`` as run; ``scale`` and the traces at the next ``larger`` one, where tried."""
     engines = list(traces)
     ref = traces[engines[0]]
     falls = [tr.first_fall for tr in traces.values() if tr.first_fall is not None]
@@ -195,11 +227,15 @@ def compare(
     far = np.abs(excursion).argmax(axis=0) if len(excursion) else np.zeros(len(joints), dtype=int)
     reach = {j: float(excursion[far[k], k]) if len(excursion) else 0.0 for k, j in enumerate(joints)}
     others = {e: traces[e] for e in engines[1:]}
+
+    def fall_s(tr: OpenLoopTrace) -> float | None:
+        return None if tr.first_fall is None else tr.first_fall * control_dt
+
     return OpenLoopComparison(
         judged=judged,
         duration=len(commands) * control_dt,
         reach=reach,
-        fall_s={e: None if tr.first_fall is None else tr.first_fall * control_dt for e, tr in traces.items()},
+        fall_s={e: fall_s(tr) for e, tr in traces.items()},
         fell={e: tr.fell for e, tr in traces.items()},
         compared_s=(cut - 1) * control_dt,
         rms_angle={e: float(np.sqrt(np.mean((tr.theta[:cut] - ref.theta[:cut]) ** 2))) for e, tr in others.items()},
@@ -207,4 +243,6 @@ def compare(
         rms_com={
             e: float(np.sqrt(np.mean(np.sum((tr.com[:cut] - ref.com[:cut]) ** 2, axis=1)))) for e, tr in others.items()
         },
+        scale=scale,
+        larger_fall_s=None if larger is None else {e: fall_s(tr) for e, tr in larger.items()},
     )
