@@ -6,6 +6,7 @@ from typing import TYPE_CHECKING, Annotated
 
 import typer
 
+from lccfw.analysis.goal_posture import goal_problems
 from lccfw.analysis.robot_import import import_robot, parse_packages
 from lccfw.cli._errors import reports_errors
 from lccfw.core.config_load import load_config, resolve_plugin_options
@@ -100,6 +101,7 @@ def check(
     names = backend or get_registry().names("backend")
     config = load_config(None, list(set_ or []), cli={"robot": robot})  # the robot's [task] table gives the task joints
     problems = model_problems(description, config.task.joints, config.task.setpoints)
+    problems += goal_problems(description, config.task)
     infos = model_infos(description, names)
     checks = parity_checks(infos)
     failed = [c.quantity for c in checks if not c.ok]
