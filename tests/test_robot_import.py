@@ -260,7 +260,7 @@ def cases(tmp_path):
             [],
             f"Error: {t / 'origin.urdf'}: joint 'knee' has <origin xyz='0 0 -0.2' rpy='0 zero 0'>, not three numbers each",
         ),
-        "bad-stl": (t / "stl.urdf", [], f"Error: {t / 'stl.urdf'}: the mesh of link 'foot' (foot.stl) has no vertices"),
+        "bad-stl": (t / "stl.urdf", [], f"Error: {t / 'foot.stl'} (mesh 'foot.stl' of stl.urdf) has no triangles"),
         "package-form": (
             t / "tiny.urdf",
             ["--package", "tiny"],

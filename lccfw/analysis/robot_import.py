@@ -32,17 +32,11 @@ from pathlib import Path
 
 import numpy as np
 
-from lccfw.analysis.urdf_source import (
-    _collision_points,
-    _copy_meshes,
-    _expand_xacro,
-    _feet,
-    _floats,
-    _mass,
-    _sole,
-    _Tree,
-)
-from lccfw.core.description import PLACEHOLDER_LIMIT, load_description
+from lccfw.analysis.urdf_limits import _limit_warnings
+from lccfw.analysis.urdf_meshes import _copy_meshes
+from lccfw.analysis.urdf_orientation import FORWARD_CHOICES, _orient
+from lccfw.analysis.urdf_source import _expand_xacro, _floats, _mass, _sole, _Tree
+from lccfw.core.description import load_description
 from lccfw.core.exceptions import InvalidConfig
 
 __all__ = ["ImportReport", "import_robot", "parse_packages", "TASK_SETPOINTS"]
@@ -82,13 +76,24 @@ def parse_packages(items: Sequence[str]) -> dict[str, Path]:
 
 
 def import_robot(
-    source: str | Path, out: str | Path, *, name: str | None = None, packages: Mapping[str, str | Path] | None = None
+    source: str | Path,
+    out: str | Path,
+    *,
+    name: str | None = None,
+    packages: Mapping[str, str | Path] | None = None,
+    forward: str | None = None,
 ) -> ImportReport:
     """Draft the robot folder ``out`` from the URDF or xacro ``source`` (see the module doc).
 
     ``packages`` maps ROS package names to their folders, for ``$(find pkg)`` and
-    ``package://pkg/...``. ``out`` must not exist or be empty. Raises :class:`InvalidConfig`
-    naming the file and the problem, and then leaves no ``out`` behind."""
+    ``package://pkg/...``. ``forward`` (``+x``, ``-x``, ``+y``, ``-y``) is the direction the robot
+    faces in the URDF's base frame (default: inferred from the knees and the feet). ``out`` must
+    not exist or be empty. Raises :class:`InvalidConfig` naming the file and the problem, and then
+    leaves no ``out`` behind."""
+    if forward is not None and forward not in FORWARD_CHOICES:
+        raise InvalidConfig(
+            f"--forward must be one of {', '.join(FORWARD_CHOICES)} (the direction the robot faces in its URDF's base frame), got '{forward}'"
+        )
     source = Path(source)
     out = Path(out)
     pkgs = {k: Path(v).resolve() for k, v in (packages or {}).items()}
@@ -120,7 +125,7 @@ def import_robot(
     os.umask(umask)
     scratch.chmod(0o777 & ~umask)  # mkdtemp's folder is private; the robot folder is an ordinary one
     try:
-        report = _draft(source, root, robot_name, scratch, pkgs)
+        report = _draft(source, root, robot_name, scratch, pkgs, forward)
         if out.exists():
             out.rmdir()  # empty (checked above)
         os.replace(scratch, out)
@@ -159,7 +164,9 @@ def _robot_name(source: Path, root: ET.Element, name: str | None) -> str:
 # -- the draft ----------------------------------------------------------------------------------
 
 
-def _draft(source: Path, root: ET.Element, name: str, folder: Path, packages: Mapping[str, Path]) -> ImportReport:
+def _draft(
+    source: Path, root: ET.Element, name: str, folder: Path, packages: Mapping[str, Path], forward: str | None
+) -> ImportReport:
     guesses: list[str] = []
     warnings: list[str] = []
     tree = _Tree(source, root)
@@ -209,7 +216,8 @@ def _draft(source: Path, root: ET.Element, name: str, folder: Path, packages: Ma
         guesses.append(
             f"the URDF's <mujoco> element ({options or 'empty'}) was left out: lccfw sets MuJoCo's compiler options itself, and its meshdir would misplace meshes/"
         )
-    meshes = _copy_meshes(source, root, folder, packages)
+    meshes = _copy_meshes(source, root, folder, packages, warnings)
+    frames, points, feet = _orient(tree, folder, forward, guesses, warnings)
     urdf = folder / f"{name}.urdf"
     ET.indent(root, space="  ")
     urdf.write_text(
@@ -219,10 +227,7 @@ def _draft(source: Path, root: ET.Element, name: str, folder: Path, packages: Ma
         + ET.tostring(root, encoding="unicode")
         + "\n"
     )
-    frames = tree.world()
-    points = {n: _collision_points(source, tree.links[n], folder) for n in tree.links}
-    feet = _feet(tree, frames, points, guesses, warnings)
-    soles = {f: _sole(f, frames[f], points[f], warnings) for f in feet}
+    soles = {f: _sole(points[f]) for f in feet}
     lowest = min(float((frames[f] @ np.append(c, 1.0))[2]) for f, (c, _) in soles.items())
     for f, (c, _) in soles.items():
         z = float((frames[f] @ np.append(c, 1.0))[2]) - lowest
@@ -234,7 +239,7 @@ def _draft(source: Path, root: ET.Element, name: str, folder: Path, packages: Ma
     guesses.append(
         f"standing.base_position = [0, 0, {height:.4f}]: puts the lowest sole on the floor with every joint at 0"
     )
-    limits = _limit_warnings(tree, warnings)
+    limits = _limit_warnings(tree, frames, feet, lowest, warnings)
     task = _task(tree, frames, feet, guesses, warnings)
     toml = folder / "robot.toml"
     toml.write_text(_robot_toml(name, urdf.name, base, feet, soles, height, limits, task, source))
@@ -271,43 +276,6 @@ def _check_draft(folder: Path, warnings: list[str]) -> list[tuple[str, str]]:
         if found:
             overlaps.append((found.group(1), found.group(2)))
     return overlaps
-
-
-def _limit_warnings(tree: _Tree, warnings: list[str]) -> dict[str, list[str]]:
-    """Joints whose ``<limit>`` is missing, zero or a placeholder: joint -> the keys to give
-    (``"*"`` -> the keys every revolute joint lacks, for one ``[limits]`` line each)."""
-    todo: dict[str, list[str]] = {}
-    bad: dict[tuple[str, str], list[str]] = {}  # (key, value) -> joints
-    joints = [j for j in tree.joints if j.get("type") in ("revolute", "continuous")]
-    for j in joints:
-        name, limit = j.get("name", ""), j.find("limit")
-        if limit is None:
-            todo[name] = (
-                ["lower", "upper", "effort", "velocity"] if j.get("type") == "revolute" else ["effort", "velocity"]
-            )
-            warnings.append(
-                f"joint '{name}' has no <limit>: its motor would have 0 N m; give [limits.{name}] {', '.join(todo[name])}"
-            )
-            continue
-        for key in ("effort", "velocity"):
-            try:
-                value = float(limit.get(key, "0"))
-            except ValueError:
-                value = 0.0
-            if not 0 < value < PLACEHOLDER_LIMIT:
-                todo.setdefault(name, []).append(key)
-                bad.setdefault((key, limit.get(key, "missing")), []).append(name)
-    for (key, value), names in bad.items():
-        unit = "N m" if key == "effort" else "rad/s"
-        which = f"every joint ({len(names)})" if len(names) == len(joints) else ", ".join(f"'{n}'" for n in names)
-        warnings.append(
-            f"{which} has {key} limit {value} {unit}, a placeholder or zero: give the actuators' real {key} in [limits]"
-        )
-    every = [k for k in ("effort", "velocity") if all(k in todo.get(j.get("name", ""), []) for j in joints)]
-    if every:
-        todo = {n: [k for k in keys if k not in every] for n, keys in todo.items()}
-        todo = {"*": every, **{n: keys for n, keys in todo.items() if keys}}
-    return todo
 
 
 def _axis_world(frames: dict[str, np.ndarray], joint: ET.Element) -> np.ndarray:

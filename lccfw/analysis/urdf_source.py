@@ -1,11 +1,8 @@
 """What ``lccfw robots import`` reads from a vendor's robot: xacro expanded, the URDF's kinematic
-tree and frames, its meshes found, copied or converted, and the feet and their soles."""
+tree and frames, and the feet and their soles (its meshes: :mod:`lccfw.analysis.urdf_meshes`)."""
 
 from __future__ import annotations
 
-import json
-import re
-import shutil
 import xml.etree.ElementTree as ET
 from collections.abc import Mapping
 from pathlib import Path
@@ -14,11 +11,8 @@ import numpy as np
 
 from lccfw.core.exceptions import InvalidConfig
 
-__all__ = ["MESH_FORMATS", "FOOT_TOLERANCE"]
+__all__ = ["FOOT_TOLERANCE"]
 
-#: mesh formats every engine and Pinocchio read as they are (MuJoCo's URDF compiler reads STL and
-#: OBJ, not DAE; PyBullet reads STL, OBJ and DAE); any other format is converted to STL
-MESH_FORMATS = (".stl", ".obj")
 #: a link whose lowest point is within this of the robot's lowest point at the zero pose is a foot [m]
 FOOT_TOLERANCE = 0.005
 #: the sole is the foot's collision geometry within this of its lowest point, seen from above [m]
@@ -184,103 +178,6 @@ def _mass(link: ET.Element) -> float:
         return 0.0
 
 
-def _resolve(source: Path, filename: str, packages: Mapping[str, Path]) -> Path:
-    if filename.startswith("package://"):
-        package, _, rest = filename[len("package://") :].partition("/")
-        if package not in packages:
-            raise InvalidConfig(_unknown_package(source, package, f"in the mesh '{filename}'"))
-        return packages[package] / rest
-    if filename.startswith("file://"):
-        return Path(filename[len("file://") :])
-    if "://" in filename:
-        raise InvalidConfig(
-            f"{source}: mesh '{filename}' has a scheme lccfw cannot resolve (package://, file:// or a path)"
-        )
-    path = Path(filename)
-    return path if path.is_absolute() else source.resolve().parent / path
-
-
-def _copy_meshes(source: Path, root: ET.Element, folder: Path, packages: Mapping[str, Path]) -> list[str]:
-    """Every ``<mesh>`` copied (or converted to STL) into ``folder/meshes/``, its filename rewritten."""
-    done: dict[Path, str] = {}
-    lines = []
-    for mesh in root.iter("mesh"):
-        filename = mesh.get("filename", "")
-        path = _resolve(source, filename, packages).resolve()
-        if path not in done:
-            if not path.is_file():
-                raise InvalidConfig(f"{source}: mesh '{filename}' not found (looked for {path})")
-            suffix = path.suffix.lower()
-            target_suffix = suffix if suffix in MESH_FORMATS else ".stl"
-            stem, k = re.sub(r"[^A-Za-z0-9_.-]+", "_", path.stem), 1
-            relative = f"meshes/{stem}{target_suffix}"
-            while relative in done.values():
-                k += 1
-                relative = f"meshes/{stem}_{k}{target_suffix}"
-            target = folder / relative
-            target.parent.mkdir(exist_ok=True)
-            if suffix in MESH_FORMATS:
-                shutil.copyfile(path, target)
-                lines.append(f"{filename} -> {relative} (copied)")
-            else:
-                scale = _convert_mesh(source, filename, path, target)
-                lines.append(
-                    f"{filename} -> {relative} (converted from {suffix[1:].upper()}"
-                    + (f", unit {scale:g} m" if scale != 1 else "")
-                    + ")"
-                )
-            done[path] = relative
-        mesh.set("filename", done[path])
-    return lines
-
-
-def _convert_mesh(source: Path, filename: str, path: Path, target: Path) -> float:
-    """``path`` written as the STL ``target`` (every node of a scene, with its transform); the
-    factor its COLLADA ``<unit meter>`` applies, as PyBullet applies it (the ``<up_axis>`` is ignored:
-    PyBullet ignores it too, measured)."""
-    import logging
-
-    try:
-        import trimesh
-    except ImportError:
-        raise InvalidConfig(
-            f"{source}: mesh '{filename}' is {path.suffix[1:].upper()}, which MuJoCo cannot read; converting it needs 'trimesh' (pip install trimesh pycollada)"
-        ) from None
-    scale = 1.0
-    if path.suffix.lower() == ".dae":
-        try:
-            unit = next(
-                (e for e in ET.parse(path).getroot().iter() if e.tag.endswith("}unit") or e.tag == "unit"), None
-            )
-        except ET.ParseError as exc:
-            raise InvalidConfig(
-                f"{path} (mesh '{filename}' of {source.name}) is not well-formed COLLADA XML: {exc}"
-            ) from None
-        if unit is not None and unit.get("meter"):
-            scale = float(_floats(unit.get("meter"), 1, "nan")[0])
-            if not scale > 0:
-                raise InvalidConfig(
-                    f"{path} (mesh '{filename}' of {source.name}) has <unit meter='{unit.get('meter')}'>, not a number > 0"
-                )
-    log = logging.getLogger("trimesh")
-    level = log.level
-    log.setLevel(logging.ERROR)  # its warnings (e.g. a vertex-normal fallback without scipy) are not the user's concern
-    try:
-        mesh = trimesh.load(str(path), force="mesh")
-    except Exception as exc:  # trimesh raises many kinds (ValueError, KeyError, its loaders' own)
-        raise InvalidConfig(
-            f"{path} (mesh '{filename}' of {source.name}) cannot be read as a mesh: {type(exc).__name__}: {exc}"
-        ) from None
-    finally:
-        log.setLevel(level)
-    if not hasattr(mesh, "vertices") or len(mesh.vertices) == 0:
-        raise InvalidConfig(f"{path} (mesh '{filename}' of {source.name}) has no triangles")
-    if scale != 1.0:
-        mesh.apply_scale(scale)
-    mesh.export(str(target))
-    return scale
-
-
 def _collision_points(source: Path, link: ET.Element, folder: Path) -> np.ndarray:
     """Points (k, 3) in the link frame that bound the link's collision geometry."""
     pts = []
@@ -327,11 +224,9 @@ def _collision_points(source: Path, link: ET.Element, folder: Path) -> np.ndarra
     return np.vstack(pts) if pts else np.zeros((0, 3))
 
 
-def _feet(
-    tree: _Tree, frames: dict[str, np.ndarray], points: dict[str, np.ndarray], guesses: list[str], warnings: list[str]
-) -> list[str]:
+def _feet(tree: _Tree, frames: dict[str, np.ndarray], points: dict[str, np.ndarray], warnings: list[str]) -> list[str]:
     """The lowest links at the zero pose, one per leg (the link nearest the root of each chain of
-    low links: a toe below its foot belongs to the foot's leg)."""
+    low links: a toe below its foot belongs to the foot's leg), in the URDF's order."""
     low = {n: float((p @ frames[n][:3, :3].T + frames[n][:3, 3])[:, 2].min()) for n, p in points.items() if len(p)}
     if not low:
         raise InvalidConfig(
@@ -341,11 +236,6 @@ def _feet(
     candidates = [n for n, z in low.items() if z <= floor + FOOT_TOLERANCE]
     feet = [n for n in candidates if not any(a in candidates for a in tree.ancestors(n))]
     others = sorted(set(candidates) - set(feet))
-    feet.sort(key=lambda n: -frames[n][1, 3])  # left (+y) first
-    guesses.append(
-        f"feet = {json.dumps(feet)}: the links whose collision geometry reaches within {FOOT_TOLERANCE * 1000:g} mm of the lowest point "
-        "at the zero pose, one per leg (floor contact of any other link is a fall)"
-    )
     if others:
         warnings.append(
             f"links {', '.join(others)} also reach the floor below their foot: a foot link's children touching the floor count as a fall; check feet"
@@ -357,13 +247,9 @@ def _feet(
     return feet
 
 
-def _sole(foot: str, frame: np.ndarray, pts: np.ndarray, warnings: list[str]) -> tuple[np.ndarray, np.ndarray]:
-    """The sole rectangle of a foot in its link frame: the bounds, seen from above, of its
-    collision geometry within :data:`SOLE_DEPTH` of its lowest point."""
-    if frame[2, 2] < 0.9999:
-        warnings.append(
-            f"the {foot} frame is tilted at the zero pose (its z axis is {np.round(frame[:3, 2], 3).tolist()}): its sole rectangle, drafted in that frame, cannot be level; give [sole.{foot}] by hand"
-        )
+def _sole(pts: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The sole rectangle of a foot in its (level) link frame: the bounds, seen from above, of its
+    collision geometry ``pts`` within :data:`SOLE_DEPTH` of its lowest point."""
     bottom = pts[pts[:, 2] <= pts[:, 2].min() + SOLE_DEPTH]
     lo, hi = bottom.min(axis=0), bottom.max(axis=0)
     center = np.array([(lo[0] + hi[0]) / 2, (lo[1] + hi[1]) / 2, pts[:, 2].min()])

@@ -45,11 +45,19 @@ def import_(
             help="NAME=DIR: the folder of a ROS package, for $(find NAME) and package://NAME/ (repeatable).",
         ),
     ] = None,
+    forward: Annotated[
+        str | None,
+        typer.Option(
+            "--forward",
+            help="+x, -x, +y or -y: the direction the robot faces in its URDF's base frame (default: inferred from the knees and the feet).",
+        ),
+    ] = None,
 ) -> None:
     """Draft a robot folder from a published URDF or xacro: the URDF with its meshes copied
-    (DAE converted to STL), and a robot.toml (base link, feet, soles, standing height, task)
-    guessed from the geometry. Prints what it guessed and what you must check."""
-    report = import_robot(path, out, name=name, packages=parse_packages(package or []))
+    (DAE and ASCII STL converted to binary STL), turned to face +x with level foot frames, and a
+    robot.toml (base link, feet, soles, standing height, task) guessed from the geometry. Prints
+    what it guessed and what you must check."""
+    report = import_robot(path, out, name=name, packages=parse_packages(package or []), forward=forward)
     lines = [
         f"wrote {report.folder}/: {report.urdf.name}, robot.toml"
         + (f", {len(report.meshes)} mesh(es) in meshes/" if report.meshes else "")
