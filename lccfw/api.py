@@ -295,11 +295,18 @@ def study_summary(out: str | Path) -> StudySummary:
 
 
 def import_robot(
-    source: str | Path, out: str | Path, *, name: str | None = None, packages: dict[str, str | Path] | None = None
+    source: str | Path,
+    out: str | Path,
+    *,
+    name: str | None = None,
+    packages: dict[str, str | Path] | None = None,
+    forward: str | None = None,
 ) -> ImportReport:
     """Draft the robot folder ``out`` from a URDF or xacro, as ``lccfw robots import`` does: the
-    URDF with its meshes copied into ``out/meshes/`` (DAE converted to STL) and a ``robot.toml``
-    guessed from the geometry. ``packages`` maps ROS package names to folders (``--package``).
+    URDF with its meshes copied into ``out/meshes/`` (DAE and ASCII STL converted to binary STL),
+    turned to face +x with level foot frames, and a ``robot.toml`` guessed from the geometry.
+    ``packages`` maps ROS package names to folders (``--package``); ``forward`` (``+x``, ``-x``,
+    ``+y``, ``-y``: ``--forward``) is the way the robot faces in its URDF (default: inferred).
     Returns a :class:`lccfw.analysis.robot_import.ImportReport` (``guesses`` and ``warnings`` to check);
     then ``lccfw robots check --robot OUT``."""
-    return _import(source, out, name=name, packages=packages)
+    return _import(source, out, name=name, packages=packages, forward=forward)

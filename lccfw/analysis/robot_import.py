@@ -2,18 +2,22 @@
 
 A vendor's robot description is a ROS package: a xacro (or URDF) whose meshes are named
 ``package://pkg/...`` or relative to the file, in formats some engines cannot read (MuJoCo reads
-STL and OBJ, not DAE). :func:`import_robot` expands the xacro (``$(find pkg)`` from ``packages``),
-copies every mesh into ``OUT/meshes/`` (DAE and other formats converted to STL with trimesh),
-rewrites the URDF's mesh filenames to those relative paths, and drafts ``robot.toml`` from the
-geometry at the zero pose: the base link, the feet (the lowest links, one per leg), each foot's
-sole rectangle (its collision geometry's bottom), the standing height that puts the lowest sole on
-the floor and a ``[task]`` table for the one-leg task. What it guessed and what the user must
-check comes back in an :class:`ImportReport`; ``lccfw robots check --robot OUT`` then proves the
-folder.
+binary STL and OBJ, not DAE or ASCII STL). :func:`import_robot` expands the xacro (``$(find pkg)``
+from ``packages``), copies every mesh into ``OUT/meshes/`` (DAE, ASCII STL and other formats
+converted to binary STL with trimesh), rewrites the URDF's mesh filenames to those relative paths,
+turns the base link's frame so that the robot faces +x (inferred from the knees and feet, or
+``forward``) and levels tilted foot frames, and drafts ``robot.toml`` from the geometry at the zero
+pose: the base link, the feet (the lowest links, one per leg, the left first), each foot's sole
+rectangle (its collision geometry's bottom), the standing height that puts the lowest sole on the
+floor, limits to give, and a ``[task]`` table for the one-leg task. What it guessed and what the
+user must check comes back in an :class:`ImportReport`; ``lccfw robots check --robot OUT`` then
+proves the folder.
 
 The robot folder is written whole or not at all: it is built in a scratch folder beside ``out``
-and renamed into place at the end. Reading the vendor's files (xacro, the kinematic tree, meshes,
-feet and soles) is :mod:`lccfw.analysis.urdf_source`; this module drafts and writes the folder.
+and renamed into place at the end. Reading the vendor's files (xacro, the kinematic tree, feet and
+soles) is :mod:`lccfw.analysis.urdf_source`, its meshes :mod:`lccfw.analysis.urdf_meshes`, which way
+it faces :mod:`lccfw.analysis.urdf_orientation`, its limits :mod:`lccfw.analysis.urdf_limits`; this
+module drafts and writes the folder.
 """
 
 from __future__ import annotations
