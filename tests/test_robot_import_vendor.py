@@ -81,13 +81,30 @@ def test_an_ascii_stl_is_converted_to_binary_which_mujoco_reads(tmp_path):
     out = tmp_path / "robot"
     res = run(tmp_path / "tiny.urdf", "--out", out)
     assert res.exit_code == 0, res.output
-    assert "  mesh: foot.stl -> meshes/foot.stl (converted from ASCII STL to binary)" in res.output.splitlines()
+    assert "  mesh: foot.stl -> meshes/foot.stl (converted from ASCII STL)" in res.output.splitlines()
     data = (out / "meshes" / "foot.stl").read_bytes()
     assert len(data) == 84 + 50 * 12  # a binary STL of the box's 12 triangles
     model = mujoco.MjModel.from_xml_path(str(one_mesh_urdf(out, "meshes/foot.stl")))
     np.testing.assert_allclose(model.mesh_vert.min(axis=0) + model.mesh_vert.max(axis=0), 0, atol=1e-9)
     res = CliRunner().invoke(app, ["robots", "check", "--robot", str(out)])
     assert res.exit_code == 0 and res.output.splitlines()[-1].startswith("all 8 checks within tolerance"), res.output
+
+
+def test_an_stl_of_more_triangles_than_mujoco_reads_becomes_an_obj(tmp_path):
+    import mujoco
+
+    trimesh.creation.icosphere(subdivisions=7, radius=0.02).export(str(tmp_path / "thigh.stl"))  # 327680 triangles
+    with pytest.raises(ValueError, match="number of faces should be between 1 and 200000"):
+        mujoco.MjModel.from_xml_path(str(one_mesh_urdf(tmp_path, "thigh.stl")))
+    (tmp_path / "tiny.urdf").write_text(FLAT.replace('<box size="0.04 0.04 0.2"/>', '<mesh filename="thigh.stl"/>'))
+    res = run(tmp_path / "tiny.urdf", "--out", tmp_path / "robot")
+    assert res.exit_code == 0, res.output
+    assert (
+        "  mesh: thigh.stl -> meshes/thigh.obj (converted from STL, 327680 triangles: MuJoCo reads at most 200000 from an STL)"
+        in res.output.splitlines()
+    )
+    model = mujoco.MjModel.from_xml_path(str(one_mesh_urdf(tmp_path / "robot", "meshes/thigh.obj")))
+    assert model.mesh_facenum.tolist() == [327680]
 
 
 # -- which way the robot faces; tilted foot frames --------------------------------------------------

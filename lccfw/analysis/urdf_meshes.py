@@ -14,6 +14,7 @@ import struct
 import xml.etree.ElementTree as ET
 from collections.abc import Mapping
 from pathlib import Path
+from typing import Any
 
 from lccfw.analysis.urdf_source import _floats, _unknown_package
 from lccfw.core.exceptions import InvalidConfig
@@ -24,6 +25,10 @@ __all__ = ["MESH_FORMATS"]
 #: OBJ, not DAE; PyBullet reads STL, OBJ and DAE); any other format is converted to STL, and so is an
 #: ASCII STL (MuJoCo: "number of faces should be between 1 and 200000 ... perhaps this is an ASCII file")
 MESH_FORMATS = (".stl", ".obj")
+#: the most triangles MuJoCo reads from an STL ("number of faces should be between 1 and 200000");
+#: a mesh with more becomes an OBJ, which MuJoCo, PyBullet and Pinocchio read at any size (measured
+#: with 327680 triangles)
+MAX_STL_FACES = 200_000
 
 
 def _resolve(source: Path, filename: str, packages: Mapping[str, Path]) -> Path:
@@ -61,15 +66,15 @@ def _case_matches(path: Path) -> list[Path]:
     return [p for p in found if p.is_file()]
 
 
-def _is_ascii_stl(path: Path) -> bool:
-    """Whether an STL file is ASCII: a binary STL is 84 bytes plus 50 per triangle (its header may
-    begin with ``solid`` too, as SolidWorks writes it)."""
+def _binary_stl_faces(path: Path) -> int | None:
+    """The triangles of a binary STL file, None for an ASCII one: a binary STL is 84 bytes plus 50
+    per triangle (its header may begin with ``solid`` too, as SolidWorks writes it)."""
     size = path.stat().st_size
     with path.open("rb") as f:
         head = f.read(84)
-    if len(head) == 84 and 84 + 50 * struct.unpack("<I", head[80:84])[0] == size:
-        return False
-    return head.lstrip()[:5].lower() == b"solid"
+    if len(head) == 84 and 84 + 50 * (n := struct.unpack("<I", head[80:84])[0]) == size:
+        return n
+    return None if head.lstrip()[:5].lower() == b"solid" else 0
 
 
 def _copy_meshes(
@@ -97,28 +102,28 @@ def _copy_meshes(
                 found = matches[0]
                 recased.append(f"{path.name} -> {found.name}" if path.parent == found.parent else f"{path} -> {found}")
             suffix = found.suffix.lower()
-            ascii_stl = suffix == ".stl" and _is_ascii_stl(found)
-            target_suffix = suffix if suffix in MESH_FORMATS else ".stl"
-            stem, k = re.sub(r"[^A-Za-z0-9_.-]+", "_", found.stem), 1
-            relative = f"meshes/{stem}{target_suffix}"
-            while relative in done.values():
-                k += 1
-                relative = f"meshes/{stem}_{k}{target_suffix}"
-            target = folder / relative
-            target.parent.mkdir(exist_ok=True)
+            faces = _binary_stl_faces(found) if suffix == ".stl" else 0
             case = f", found as {found.name}" if found != path else ""
-            if ascii_stl:
-                _convert_mesh(source, filename, found, target)
-                lines.append(f"{filename} -> {relative} (converted from ASCII STL to binary{case})")
-            elif suffix in MESH_FORMATS:
-                shutil.copyfile(found, target)
+            if suffix in MESH_FORMATS and faces is not None and faces <= MAX_STL_FACES:
+                relative = _target(found.stem, suffix, done)
+                (folder / "meshes").mkdir(exist_ok=True)
+                shutil.copyfile(found, folder / relative)
                 lines.append(f"{filename} -> {relative} (copied{case})")
             else:
-                scale = _convert_mesh(source, filename, found, target)
+                loaded, scale = _load_mesh(source, filename, found)
+                relative = _target(found.stem, ".obj" if len(loaded.faces) > MAX_STL_FACES else ".stl", done)
+                (folder / "meshes").mkdir(exist_ok=True)
+                loaded.export(str(folder / relative))
+                kind = "ASCII STL" if faces is None else suffix[1:].upper()
+                why = (
+                    f", {len(loaded.faces)} triangles: MuJoCo reads at most {MAX_STL_FACES} from an STL"
+                    if relative.endswith(".obj")
+                    else ""
+                )
                 lines.append(
-                    f"{filename} -> {relative} (converted from {suffix[1:].upper()}"
+                    f"{filename} -> {relative} (converted from {kind}"
                     + (f", unit {scale:g} m" if scale != 1 else "")
-                    + f"{case})"
+                    + f"{why}{case})"
                 )
             done[path] = relative
         mesh.set("filename", done[path])
@@ -134,10 +139,20 @@ def _copy_meshes(
     return lines
 
 
-def _convert_mesh(source: Path, filename: str, path: Path, target: Path) -> float:
-    """``path`` written as the binary STL ``target`` (every node of a scene, with its transform); the
-    factor its COLLADA ``<unit meter>`` applies, as PyBullet applies it (the ``<up_axis>`` is ignored:
-    PyBullet ignores it too, measured)."""
+def _target(stem: str, suffix: str, done: dict[Path, str]) -> str:
+    """``meshes/<stem><suffix>``, numbered if another mesh took that name."""
+    stem, k = re.sub(r"[^A-Za-z0-9_.-]+", "_", stem), 1
+    relative = f"meshes/{stem}{suffix}"
+    while relative in done.values():
+        k += 1
+        relative = f"meshes/{stem}_{k}{suffix}"
+    return relative
+
+
+def _load_mesh(source: Path, filename: str, path: Path) -> tuple[Any, float]:
+    """``path`` as one trimesh mesh (every node of a scene, with its transform), scaled by the
+    factor its COLLADA ``<unit meter>`` applies, as PyBullet applies it (the ``<up_axis>`` is
+    ignored: PyBullet ignores it too, measured); and that factor."""
     import logging
 
     kind = "ASCII STL" if path.suffix.lower() == ".stl" else path.suffix[1:].upper()
@@ -178,5 +193,4 @@ def _convert_mesh(source: Path, filename: str, path: Path, target: Path) -> floa
         raise InvalidConfig(f"{path} (mesh '{filename}' of {source.name}) has no triangles")
     if scale != 1.0:
         mesh.apply_scale(scale)
-    mesh.export(str(target), file_type="stl")
-    return scale
+    return mesh, scale
