@@ -213,6 +213,24 @@ def test_a_bad_forward_is_one_error_line(tmp_path):
     ]
 
 
+def test_frames_beyond_the_joints_pybullet_reads_are_left_out_and_said(tmp_path):
+    frames = "".join(
+        f'<link name="skin_{i}"/><joint name="skin_{i}_fixed" type="fixed"><parent link="base"/><child link="skin_{i}"/>'
+        f'<origin xyz="0 0 {i * 0.001}"/></joint>\n'
+        for i in range(130)
+    )
+    (tmp_path / "skin.urdf").write_text(FLAT.replace("</robot>", frames + "</robot>"))
+    res = run(tmp_path / "skin.urdf", "--out", tmp_path / "robot")
+    assert res.exit_code == 0, res.output
+    assert (
+        "  - 130 frames left out (skin_0, skin_1, skin_2, ...): links on fixed joints with no mass and no geometry "
+        "(sensor frames), because PyBullet reads at most 127 joints of a robot and the URDF has 133; they carry nothing for any engine"
+    ) in res.output.splitlines()
+    assert "skin_" not in (tmp_path / "robot" / "tiny.urdf").read_text()
+    res = CliRunner().invoke(app, ["robots", "check", "--robot", str(tmp_path / "robot"), "--backend", "pybullet"])
+    assert res.exit_code == 0 and res.output.splitlines()[-1] == "all 8 checks within tolerance for pinocchio, pybullet"
+
+
 # -- efforts --------------------------------------------------------------------------------------
 
 

@@ -39,7 +39,7 @@ import numpy as np
 from lccfw.analysis.urdf_limits import _limit_warnings
 from lccfw.analysis.urdf_meshes import _copy_meshes
 from lccfw.analysis.urdf_orientation import FORWARD_CHOICES, _orient
-from lccfw.analysis.urdf_source import _expand_xacro, _floats, _mass, _sole, _Tree
+from lccfw.analysis.urdf_source import _expand_xacro, _floats, _mass, _prune_frames, _sole, _Tree
 from lccfw.core.description import load_description
 from lccfw.core.exceptions import InvalidConfig
 
@@ -194,6 +194,7 @@ def _draft(
     base = tree.root
     if not guesses:
         guesses.append(f"base_link = '{base}': the URDF's root link")
+    tree = _prune_frames(source, root, guesses, warnings)
     for link_name, link in tree.links.items():
         if _mass(link) > 0 or link_name == base:
             continue

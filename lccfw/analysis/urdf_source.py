@@ -255,3 +255,48 @@ def _sole(pts: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     center = np.array([(lo[0] + hi[0]) / 2, (lo[1] + hi[1]) / 2, pts[:, 2].min()])
     half = np.maximum((hi[:2] - lo[:2]) / 2, 1e-4)
     return center, half
+
+
+#: the most joints (fixed ones too) of a body whose joint states PyBullet reads: with 128 or more,
+#: getJointStates fails ("getJointState failed", measured)
+PYBULLET_MAX_JOINTS = 127
+
+
+def _prune_frames(source: Path, root: ET.Element, guesses: list[str], warnings: list[str]) -> _Tree:
+    """When the URDF has more joints than PyBullet reads (:data:`PYBULLET_MAX_JOINTS`), its frames
+    left out: leaf links on fixed joints with no mass, no visual and no collision (sensor and skin
+    frames, iCub has 181), which carry nothing for any engine. The tree of what is left."""
+    tree = _Tree(source, root)
+    if len(tree.joints) <= PYBULLET_MAX_JOINTS:
+        return tree
+    dropped: list[str] = []
+    while True:
+        frames = [
+            n
+            for n, link in tree.links.items()
+            if n != tree.root
+            and not tree.children[n]
+            and tree.parent_joint[n].get("type") == "fixed"
+            and _mass(link) == 0
+            and link.find("visual") is None
+            and link.find("collision") is None
+        ]
+        if not frames:
+            break
+        for n in frames:
+            root.remove(tree.links[n])
+            root.remove(tree.parent_joint[n])
+        dropped += frames
+        tree = _Tree(source, root)
+    if dropped:
+        guesses.append(
+            f"{len(dropped)} frames left out ({', '.join(dropped[:3])}{', ...' if len(dropped) > 3 else ''}): links on fixed "
+            f"joints with no mass and no geometry (sensor frames), because PyBullet reads at most {PYBULLET_MAX_JOINTS} "
+            f"joints of a robot and the URDF has {len(tree.joints) + len(dropped)}; they carry nothing for any engine"
+        )
+    if len(tree.joints) > PYBULLET_MAX_JOINTS:
+        warnings.append(
+            f"the robot has {len(tree.joints)} joints (fixed ones too), more than the {PYBULLET_MAX_JOINTS} PyBullet reads: "
+            "merge or remove fixed links, or use MuJoCo only"
+        )
+    return tree
