@@ -205,6 +205,27 @@ def test_forward_can_be_given_and_a_contradiction_is_said(imports):
     ) in imports["wrong"][1]
 
 
+def test_knees_that_disagree_are_said_and_the_feet_decide(tmp_path):
+    knee = '<limit effort="4.0" lower="-0.05" upper="2.2" velocity="6.0" />'
+
+    def mirrored(text):  # the left knee's range mirrored, as Poppy's is
+        at = text.index(knee, text.index('<joint name="left_knee_pitch"'))
+        return (
+            text[:at] + knee.replace('lower="-0.05" upper="2.2"', 'lower="-2.2" upper="0.05"') + text[at + len(knee) :]
+        )
+
+    lines, _ = import_mini13(tmp_path, mirrored)
+    assert (
+        "  - the knees disagree on which way the robot faces: 'left_knee_pitch' flexes so that its foot goes +x, "
+        "'right_knee_pitch' flexes so that its foot goes -x within its <limit> range; one knee's range is likely mirrored: "
+        "check the knees' lower and upper limits"
+    ) in lines
+    assert (
+        "  - forward = +x, left = +y in the URDF's base frame: from the feet (the soles are longer along x, their centres +x of the ankles)"
+        in lines
+    )
+
+
 def test_a_bad_forward_is_one_error_line(tmp_path):
     (tmp_path / "tiny.urdf").write_text(FLAT)
     res = run(tmp_path / "tiny.urdf", "--out", tmp_path / "robot", "--forward", "x")

@@ -38,6 +38,8 @@ FORWARD_CHOICES = {
 KNEE_RANGE = 1.0
 #: ... and at most this fraction of that the other way (knees: [-0.09, 2.5], [-2.3, 0.1], [0, 2.6])
 KNEE_ASYMMETRY = 0.35
+#: ... and between these fractions of the leg's length above the foot (a hip is at the top, an ankle at the foot)
+KNEE_SPAN = (0.2, 0.8)
 #: the sole is longer than wide by at least this factor for the feet to give the forward axis
 SOLE_ELONGATION = 1.2
 #: the sole's centre is ahead of the ankle by at least this fraction of its length for the feet to give the sign
@@ -63,7 +65,10 @@ def _knees(tree: _Tree, frames: dict[str, np.ndarray], feet: list[str]) -> list[
     knees = []
     for foot in feet:
         best = None
-        for j in tree.chain(foot):
+        chain = tree.chain(foot)
+        top = frames[chain[0].find("child").get("link")][:3, 3] if chain else frames[foot][:3, 3]  # type: ignore[union-attr]
+        leg = float(np.linalg.norm(frames[foot][:3, 3] - top))
+        for j in chain:
             limit = j.find("limit")
             if j.get("type") != "revolute" or limit is None:
                 continue
@@ -74,7 +79,10 @@ def _knees(tree: _Tree, frames: dict[str, np.ndarray], feet: list[str]) -> list[
             axis = axis / (np.linalg.norm(axis) or 1.0)
             lo, hi = _floats(f"{limit.get('lower', '0')} {limit.get('upper', '0')}", 2, "0 0")
             far, near = max(abs(lo), abs(hi)), min(abs(lo), abs(hi))
+            lever = float(np.linalg.norm(frames[foot][:3, 3] - frames[child][:3, 3]))
             if abs(axis[2]) > 0.3 or not far >= KNEE_RANGE or near > KNEE_ASYMMETRY * far:
+                continue
+            if not KNEE_SPAN[0] * leg <= lever <= KNEE_SPAN[1] * leg:  # a hip or an ankle, however one-sided
                 continue
             if best is None or near / far < best[0]:
                 best = (near / far, j, axis, 1.0 if abs(hi) > abs(lo) else -1.0, child)
