@@ -36,10 +36,12 @@ from pathlib import Path
 
 import numpy as np
 
+from lccfw.analysis.goal_posture import balanced_task
 from lccfw.analysis.urdf_limits import _limit_warnings
 from lccfw.analysis.urdf_meshes import _copy_meshes
 from lccfw.analysis.urdf_orientation import FORWARD_CHOICES, _orient
 from lccfw.analysis.urdf_source import _expand_xacro, _floats, _mass, _prune_frames, _sole, _Tree
+from lccfw.core.config import TaskConfig
 from lccfw.core.description import load_description
 from lccfw.core.exceptions import InvalidConfig
 
@@ -248,6 +250,9 @@ def _draft(
     task = _task(tree, frames, feet, guesses, warnings)
     toml = folder / "robot.toml"
     toml.write_text(_robot_toml(name, urdf.name, base, feet, soles, height, limits, task, source))
+    if task is not None and (balanced := _balanced(folder, task, warnings)) is not None:
+        task = balanced
+        toml.write_text(_robot_toml(name, urdf.name, base, feet, soles, height, limits, task, source))
     overlaps = _check_draft(folder, warnings)
     if overlaps:
         pairs = ", ".join(f"[{json.dumps(a)}, {json.dumps(b)}]" for a, b in overlaps)
@@ -258,6 +263,23 @@ def _draft(
             + f"# exclude = [{pairs}]\n"
         )
     return ImportReport(folder, name, urdf, base, tuple(feet), tuple(meshes), tuple(guesses), tuple(warnings))
+
+
+def _balanced(folder: Path, task: dict, warnings: list[str]) -> dict | None:
+    """The drafted task with the stance leg's hip and ankle roll added when its goal posture
+    cannot stand (:func:`lccfw.analysis.goal_posture.balanced_task`), said in ``warnings``; None
+    when it can, or when no such pair exists (``robots check`` then names the problem)."""
+    try:
+        description = load_description(folder)
+    except InvalidConfig:  # said by _check_draft
+        return None
+    margin = TaskConfig.model_fields["goal_margin_m"].default
+    found = balanced_task(description, task["joints"], task["setpoints"], task["lifted_foot"], margin_m=margin)
+    if found is None:
+        return None
+    joints, setpoints, note = found
+    warnings.append(f"[task]: {note}")
+    return {**task, "joints": joints, "setpoints": setpoints}
 
 
 def _check_draft(folder: Path, warnings: list[str]) -> list[tuple[str, str]]:
