@@ -518,7 +518,7 @@ def test_a_mass_of_zero_is_accepted_on_a_fixed_link_only(tmp_path):
     )
 
 
-def test_shapes_in_contact_at_the_standing_pose_are_reported_with_the_exclude_that_would_accept_them(tmp_path):
+def test_shapes_in_contact_at_the_standing_pose_are_drafted_as_an_active_exclusion_each_with_a_warning(tmp_path):
     from lccfw.analysis.parity import model_problems
 
     bumper = '<collision><origin xyz="0 0 0.2"/><geometry><box size="0.03 0.03 0.1"/></geometry></collision>'  # on the foot, up into the base
@@ -527,11 +527,17 @@ def test_shapes_in_contact_at_the_standing_pose_are_reported_with_the_exclude_th
     )
     res = run(tmp_path / "bumper.urdf", "--out", tmp_path / "robot")
     assert res.exit_code == 0, res.output
-    reported = [line for line in res.output.splitlines() if line.startswith("  - robots check will report: ")]
-    assert len(reported) == 1 and reported[0].startswith(
-        "  - robots check will report: links base and foot are in contact (distance -"
-    ), res.output
-    toml = tmp_path / "robot" / "robot.toml"
-    assert toml.read_text().endswith('# [contact]\n# exclude = [["base", "foot"]]\n')
-    toml.write_text(toml.read_text().replace("# [contact]\n# exclude", "[contact]\nexclude"))
+    assert not [line for line in res.output.splitlines() if "robots check will report" in line], res.output
+    assert (
+        "  - links base and foot are in contact (mujoco 50.0 mm, pybullet 50.0 mm, pinocchio (URDF shapes) 50.0 mm at "
+        "the standing pose): the draft's [contact] exclude lets them pass through each other; keep the pair only if "
+        "they overlap by design, else move them apart"
+    ) in res.output.splitlines(), res.output
+    toml = (tmp_path / "robot" / "robot.toml").read_text()
+    assert toml.endswith(
+        '[contact]\nexclude = [\n  ["base", "foot"],  # mujoco 50.0 mm, pybullet 50.0 mm, pinocchio (URDF shapes) 50.0 mm at the standing pose\n]\n'
+    )
+    assert tomllib.loads(toml)["contact"]["exclude"] == [["base", "foot"]]
     assert model_problems(load_description(tmp_path / "robot"), ["hip"], [0.5]) == []
+    res = CliRunner().invoke(app, ["robots", "check", "--robot", str(tmp_path / "robot"), "--format", "json"])
+    assert res.exit_code == 0 and json.loads(res.stdout)["contacts"] == [], res.output

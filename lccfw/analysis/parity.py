@@ -13,6 +13,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from lccfw.analysis.collisions import TASK_MOTION_SAMPLES, task_poses
 from lccfw.core.description import RobotDescription, urdf_problems
 from lccfw.core.exceptions import InvalidConfig
 from lccfw.core.plugins import get_registry
@@ -20,6 +21,7 @@ from lccfw.sim.kinematics import CenterOfMassModel, pinocchio_model_info, pose_p
 from lccfw.sim.robot import InitialState, ModelInfo
 
 __all__ = [
+    "TASK_MOTION_SAMPLES",
     "TOLERANCES",
     "ParityCheck",
     "model_infos",
@@ -68,27 +70,16 @@ def model_infos(
     return infos
 
 
-#: samples of the task motion checked for collisions, from the standing pose to the set points
-TASK_MOTION_SAMPLES = 10
-
-
 def model_problems(
     description: RobotDescription, task_joints: Sequence[str] = (), setpoints: Sequence[float] = ()
 ) -> list[str]:
     """Everything wrong with the robot files before any engine runs, one line each
     (:func:`lccfw.core.description.urdf_problems`, :func:`lccfw.sim.kinematics.pose_problems`): the collision check covers
-    the standing pose and the task motion, the task joints moved from standing to their set points
-    in :data:`TASK_MOTION_SAMPLES` equal steps (when the robot has every task joint)."""
+    the poses of :func:`lccfw.analysis.collisions.task_poses`, the standing pose and the task motion (the task
+    joints moved from standing to their set points in :data:`TASK_MOTION_SAMPLES` equal steps, when the robot
+    has every task joint)."""
     problems = urdf_problems(description)
-    q0 = description.standing_q()
-    poses = {"standing pose": q0}
-    names = description.joint_names
-    if task_joints and all(j in names for j in task_joints):
-        idx = [names.index(j) for j in task_joints]
-        for k in range(1, TASK_MOTION_SAMPLES + 1):
-            q = q0.copy()
-            q[idx] += k / TASK_MOTION_SAMPLES * (np.asarray(setpoints, dtype=float) - q0[idx])
-            poses[f"task motion, {k}/{TASK_MOTION_SAMPLES} of the way to the set points"] = q
+    poses = task_poses(description, task_joints, setpoints)
     try:
         model = CenterOfMassModel(description)
     except InvalidConfig as exc:

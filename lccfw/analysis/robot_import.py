@@ -248,39 +248,62 @@ def _draft(
     task = _task(tree, frames, feet, guesses, warnings)
     toml = folder / "robot.toml"
     toml.write_text(_robot_toml(name, urdf.name, base, feet, soles, height, limits, task, source))
-    overlaps = _check_draft(folder, warnings)
-    if overlaps:
-        pairs = ", ".join(f"[{json.dumps(a)}, {json.dumps(b)}]" for a, b in overlaps)
+    exclusions = _check_draft(folder, warnings)
+    if exclusions:
         toml.write_text(
             toml.read_text()
-            + "\n# Collision shapes in contact at the standing pose (robots check fails on them). If they overlap by design\n"
-            + "# (vendor meshes often do), exclude the pairs:\n# [contact]\n"
-            + f"# exclude = [{pairs}]\n"
+            + "\n# Links in contact at the standing pose or along the task motion, as each engine collides them (a mesh\n"
+            + "# as its convex hull) and as Pinocchio measures the URDF's shapes: excluded, so that the engines do not\n"
+            + "# push them apart or lock a joint. An excluded pair passes through each other: keep a line only if the\n"
+            + "# shapes overlap by design, and move the others apart (then remove their lines).\n"
+            + "[contact]\nexclude = [\n"
+            + "\n".join(exclusions)
+            + "\n]\n"
         )
     return ImportReport(folder, name, urdf, base, tuple(feet), tuple(meshes), tuple(guesses), tuple(warnings))
 
 
-def _check_draft(folder: Path, warnings: list[str]) -> list[tuple[str, str]]:
-    """What ``lccfw robots check`` would report on the draft at the standing pose beyond the
-    warnings already given (soles, shapes in contact), added to ``warnings``; the pairs of links in
-    contact. The task motion is left to ``robots check``: its ten poses cost seconds each with
-    vendor meshes."""
+def _check_draft(folder: Path, warnings: list[str]) -> list[str]:
+    """What ``lccfw robots check`` would report on the draft (before any ``[contact] exclude``) beyond
+    the warnings already given, added to ``warnings``; and the ``[contact] exclude`` lines of every
+    pair of links in contact at the standing pose or along the draft's task motion, as MuJoCo and
+    PyBullet collide them (:func:`lccfw.analysis.collisions.engine_contacts`) and as Pinocchio
+    measures the URDF's shapes, each pair also a warning for the user to review."""
+    from lccfw.analysis.collisions import engine_contacts, exclusion_lines, mesh_contacts, task_poses
     from lccfw.analysis.parity import model_problems
+    from lccfw.core.config_load import load_config
+    from lccfw.core.exceptions import LccfwError
 
     try:
-        problems = model_problems(load_description(folder))
+        description = load_description(folder)
+        task = load_config(None, [], cli={"robot": str(folder)}).task  # the draft's [task], as robots check takes it
+        problems = model_problems(description, task.joints, task.setpoints)
     except InvalidConfig as exc:  # e.g. a movable link of mass 0: the draft is written, the user fixes it
         warnings.append(f"robots check will refuse the draft until this is fixed: {str(exc).replace(f'{folder}/', '')}")
         return []
-    overlaps = []
-    for problem in problems:
-        if "limit" in problem:  # said above, with the [limits] table to give
+    poses = task_poses(description, task.joints, task.setpoints)
+    pinocchio = [
+        p for p in problems if " are in contact (distance " in p
+    ]  # its pairs: excluded below with the engines'
+    # (limits are said above, with the [limits] table to give)
+    warnings += [f"robots check will report: {p}" for p in problems if p not in pinocchio and "limit" not in p]
+    found = mesh_contacts(description, poses) if pinocchio else []
+    for engine in ("mujoco", "pybullet"):
+        try:
+            contacts, notes = engine_contacts(description, [engine], poses)
+        except LccfwError as exc:  # the engine cannot load the draft: robots check says why
+            warnings.append(f"contacts not checked on {engine}: {exc}")
             continue
-        warnings.append(f"robots check will report: {problem}")
-        found = re.match(r"links (\S+) and (\S+) are in contact \(distance .*\) at the standing pose$", problem)
-        if found:
-            overlaps.append((found.group(1), found.group(2)))
-    return overlaps
+        found += contacts
+        warnings += notes
+    lines = exclusion_lines(found)
+    for line in lines:
+        pair, why = line.strip().split(",  # ", 1)
+        warnings.append(
+            f"links {' and '.join(json.loads(pair))} are in contact ({why}): the draft's [contact] exclude lets them "
+            "pass through each other; keep the pair only if they overlap by design, else move them apart"
+        )
+    return lines
 
 
 def _axis_world(frames: dict[str, np.ndarray], joint: ET.Element) -> np.ndarray:

@@ -62,6 +62,7 @@ from lccfw.sim.render import Camera
 from lccfw.sim.robot import (
     DIVERGENCE_BOX_XY,
     DIVERGENCE_BOX_Z,
+    SELF_CONTACT_DEPTH,
     BackendOptions,
     InitialState,
     ModelInfo,
@@ -213,6 +214,7 @@ class MuJoCoRobot(Robot):
         self._push_body = -1
         self._push_steps = range(0)
         self._perturbed: dict[bool, _World] = {}  # per base mode, the perturbed model of the current perturb()
+        self._probe: mujoco.MjData | None = None  # the data of self_contacts() (the nominal free-base model's)
 
     @classmethod
     def versions(cls) -> dict[str, str]:
@@ -548,6 +550,30 @@ class MuJoCoRobot(Robot):
             masses,
             coms,
         )
+
+    def self_contacts(self, base_position, base_quat_xyzw, q) -> list[tuple[str, str, float]]:
+        """The robot's own contacts (:meth:`Robot.self_contacts`) in the nominal free-base model,
+        whose filters are the ones every episode runs with (parent/child bodies, bodies welded by
+        fixed joints, ``[contact] exclude``; the fixed-base model adds its base/child excludes to
+        match it), computed by ``mj_forward`` in a data of their own: the robot's state is untouched.
+        Mesh geoms collide as their convex hulls. With every geom's margin 0, MuJoCo makes a contact
+        only for shapes that touch; its ``dist`` is minus the penetration depth."""
+        w = self._world(fixed_base=False)
+        if self._probe is None:
+            self._probe = mujoco.MjData(w.model)
+        m, d = w.model, self._probe
+        mujoco.mj_resetData(m, d)
+        d.qpos[0:3] = base_position
+        x, y, z, qw = np.asarray(base_quat_xyzw, dtype=float) / np.linalg.norm(base_quat_xyzw)
+        d.qpos[3:7] = qw, x, y, z
+        d.qpos[w.qadr] = q
+        mujoco.mj_forward(m, d)
+        deepest: dict[tuple[str, str], float] = {}
+        for c in d.contact[: d.ncon]:
+            if w.floor not in (c.geom1, c.geom2) and -c.dist > SELF_CONTACT_DEPTH:
+                pair = tuple(sorted((w.geom_link[c.geom1], w.geom_link[c.geom2])))
+                deepest[pair] = max(deepest.get(pair, 0.0), float(-c.dist))
+        return [(a, b, depth) for (a, b), depth in sorted(deepest.items())]
 
     def contact_settings(self) -> dict[str, float]:
         """Sliding friction of each robot link (body with collision geoms) and of the floor."""

@@ -39,7 +39,7 @@ from lccfw.backends._pybullet_options import (
 from lccfw.core.description import RobotDescription
 from lccfw.core.exceptions import RenderError, SimulationError
 from lccfw.sim.render import Camera, Pose, Renderer, Viewer
-from lccfw.sim.robot import InitialState, ModelInfo, Observation, Push, Robot, clip
+from lccfw.sim.robot import SELF_CONTACT_DEPTH, InitialState, ModelInfo, Observation, Push, Robot, clip
 
 __all__ = ["PyBulletRobot", "PyBulletRenderer", "PyBulletViewer"]
 
@@ -404,6 +404,30 @@ class PyBulletRobot(Robot):
             masses,
             coms,
         )
+
+    def self_contacts(self, base_position, base_quat_xyzw, q) -> list[tuple[str, str, float]]:
+        """The robot's own contacts (:meth:`Robot.self_contacts`) in the free-base world (made
+        current as a reset makes it), its filters those of every episode (parent/child links,
+        ``[contact] exclude``); a mesh collides as its convex hull. After the call the robot stands
+        in that pose, at rest: :meth:`reset` before stepping again (the episode is then that of a
+        fresh robot, tested)."""
+        if self._p is None:
+            raise SimulationError("the PyBullet robot was closed")
+        q = np.asarray(q, dtype=float)
+        quat = np.asarray(base_quat_xyzw, dtype=float)
+        self._world(InitialState(np.asarray(base_position, dtype=float), quat, q))
+        p, body = self._p, self._body
+        p.resetBasePositionAndOrientation(body, *self._link_to_inertial(base_position, quat / np.linalg.norm(quat)))
+        p.resetBaseVelocity(body, [0, 0, 0], [0, 0, 0])
+        for k, j in enumerate(self._idx):
+            p.resetJointState(body, int(j), float(q[k]), 0.0)
+        p.performCollisionDetection()
+        deepest: dict[tuple[str, str], float] = {}
+        for c in p.getContactPoints(bodyA=body, bodyB=body):  # contactDistance (index 8) < 0: penetration
+            if -c[8] > SELF_CONTACT_DEPTH:
+                pair = tuple(sorted((self._link_names[c[3]], self._link_names[c[4]])))
+                deepest[pair] = max(deepest.get(pair, 0.0), -c[8])
+        return [(a, b, depth) for (a, b), depth in sorted(deepest.items())]
 
     def contact_settings(self) -> dict[str, float]:
         """Lateral friction of each robot link and of the floor, as PyBullet holds them."""

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import json
 from typing import TYPE_CHECKING, Annotated
 
 import typer
@@ -99,8 +100,7 @@ def check(
     Exits non-zero when an engine disagrees with Pinocchio beyond the stated tolerance, or (with
     --behaviour) when an actuator misses its hold, tracking or cross-engine targets.
     """
-    import json
-
+    from lccfw.analysis.collisions import engine_contacts, task_poses
     from lccfw.analysis.parity import format_report, model_infos, model_problems, parity_checks
 
     if format_ not in ("text", "json"):
@@ -111,12 +111,17 @@ def check(
     problems = model_problems(description, config.task.joints, config.task.setpoints)
     problems += goal_problems(description, config.task)
     infos = model_infos(description, names)
+    poses = task_poses(description, config.task.joints, config.task.setpoints)
+    contacts, not_checked = engine_contacts(description, names, poses)
+    problems += [c.problem() for c in contacts]
     checks = parity_checks(infos)
     failed = [c.quantity for c in checks if not c.ok]
     doc: dict = {
         "robot": description.name,
         "urdf": str(description.source_urdf or description.urdf),
         "problems": problems,
+        "contacts": [c.to_json() for c in contacts],
+        "contacts_not_checked": not_checked,
         "checks": [
             {"quantity": c.quantity, "values": c.values, "max_diff": c.max_diff, "tolerance": c.tolerance, "ok": c.ok}
             for c in checks
@@ -136,7 +141,7 @@ def check(
     servos = {j: description.servo(j, **overrides)._asdict() for j in description.joint_names}
     doc["servos"] = servos
     text = [f"robot {description.name} ({description.source_urdf or description.urdf})"]
-    text += [f"problem: {p}" for p in problems]
+    text += [f"problem: {p}" for p in problems] + [f"note: {n}" for n in not_checked]
     text += [format_report(checks, infos, verbose=verbose)]
     text += [_servo_lines(description, servos, given)]
     behaviour_failed: list[str] = []
@@ -169,6 +174,7 @@ def check(
     parity_failed = failed
     failed = parity_failed + behaviour_failed
     doc["failed"] = failed + (["robot model"] if problems else [])
+    text += _exclusion_text(description, contacts, poses, problems)
     if format_ == "json":
         typer.echo(json.dumps(doc, indent=1))
     else:
@@ -187,6 +193,30 @@ def check(
     if format_ == "text":
         met = "; every behaviour target met" if behaviour else ""
         typer.echo(f"all {len(checks)} checks within tolerance for {', '.join(infos)}{met}")
+
+
+def _exclusion_text(description: RobotDescription, contacts: list, poses: dict, problems: list[str]) -> list[str]:
+    """The ``[contact] exclude`` that accepts every pair in contact (the engines' and Pinocchio's),
+    the robot's own exclusions kept, for the user to paste; [] when there is none."""
+    from lccfw.analysis.collisions import exclusion_lines, mesh_contacts
+
+    found = list(contacts)
+    if any(" are in contact (distance " in p for p in problems):  # Pinocchio's pairs (its check costs seconds)
+        found += mesh_contacts(description, poses)
+    if not found:
+        return []
+    kept = [f"  [{json.dumps(a)}, {json.dumps(b)}],  # excluded already" for a, b in description.contact_exclude]
+    return [
+        "",
+        "To accept these contacts, give robot.toml's [contact] table this exclude (the robot's own pairs kept). The two "
+        "links of an excluded pair pass through each other in every engine and are not checked again: exclude only "
+        "shapes that overlap by design, and move the others apart.",
+        "[contact]",
+        "exclude = [",
+        *kept,
+        *exclusion_lines(found),
+        "]",
+    ]
 
 
 #: backend options that set one servo value of every joint (MuJoCo's) -> the robot.toml [actuator] key

@@ -18,7 +18,7 @@ from lccfw.core.exceptions import InvalidConfig
 from lccfw.sim.robot import ModelInfo
 from lccfw.sim.support import convex_hull
 
-__all__ = ["pinocchio_model_info", "CenterOfMassModel", "pose_problems"]
+__all__ = ["pinocchio_model_info", "CenterOfMassModel", "pose_problems", "mesh_contacts"]
 
 
 class CenterOfMassModel:
@@ -171,7 +171,8 @@ def pose_problems(model: CenterOfMassModel, poses: dict[str, np.ndarray]) -> lis
     not parent and child (the pairs both engines collide) in contact in any of ``poses`` (name ->
     every joint angle in the description's order, the base at its standing placement): a pair in
     contact at the standing pose is pressed apart by the engines from the first step, and one along
-    the task motion locks a joint."""
+    the task motion locks a joint. The shapes are the URDF's, meshes as they are (not the convex
+    hulls the engines collide: :meth:`lccfw.sim.robot.Robot.self_contacts` asks an engine)."""
     d = model.description
     base, quat = d.standing_base_position, np.array([0.0, 0.0, 0.0, 1.0])
     problems = []
@@ -183,15 +184,29 @@ def pose_problems(model: CenterOfMassModel, poses: dict[str, np.ndarray]) -> lis
                 f"the {foot} sole is at z = {z.min():+.4f} .. {z.max():+.4f} m at the standing pose, not on the floor "
                 f"(robot.toml standing.base_position = {list(map(float, base))}; every corner must be within {SOLE_ON_FLOOR_TOL} m of z = 0)"
             )
+    contacts = mesh_contacts(model, poses)
+    if isinstance(contacts, str):
+        return problems + [contacts]
+    return problems + [
+        f"links {a} and {b} are in contact (distance {distance * 1000:+.1f} mm, Pinocchio on the URDF's shapes) at the {pose}"
+        for a, b, distance, pose in contacts
+    ]
+
+
+def mesh_contacts(model: CenterOfMassModel, poses: dict[str, np.ndarray]) -> list[tuple[str, str, float, str]] | str:
+    """The pairs of links of :func:`pose_problems`' collision check: ``(link_a, link_b, distance
+    [m], pose)`` for each pair of shapes closer than :data:`CONTACT_DISTANCE` (negative: they
+    overlap), at the first pose of ``poses`` where they are, in the order found; pairs in
+    robot.toml's ``[contact] exclude`` are not checked. A string: why it could not be checked."""
+    d = model.description
+    base, quat = d.standing_base_position, np.array([0.0, 0.0, 0.0, 1.0])
     if not pin.WITH_COLLISION:
-        return problems + ["collisions at the standing pose not checked: this Pinocchio has no collision support"]
+        return "collisions at the standing pose not checked: this Pinocchio has no collision support"
     m = model.model
     try:
         geometry = pin.buildGeomFromUrdf(m, str(d.urdf), pin.GeometryType.COLLISION, package_dirs=[str(d.urdf.parent)])
     except (RuntimeError, ValueError) as exc:
-        return problems + [
-            f"collisions not checked: Pinocchio could not read the collision shapes of {d.urdf.name} ({exc})"
-        ]
+        return f"collisions not checked: Pinocchio could not read the collision shapes of {d.urdf.name} ({exc})"
     objects = list(geometry.geometryObjects)
     for a in range(len(objects)):
         for b in range(a + 1, len(objects)):
@@ -201,16 +216,15 @@ def pose_problems(model: CenterOfMassModel, poses: dict[str, np.ndarray]) -> lis
     data, geometry_data = m.createData(), pin.GeometryData(geometry)
     link = {i: m.frames[o.parentFrame].name for i, o in enumerate(objects)}
     seen = {pair for a, b in d.contact_exclude for pair in ((a, b), (b, a))}  # robot.toml [contact] exclude
+    found = []
     for pose, q in poses.items():
         pin.computeDistances(m, data, geometry, geometry_data, model.configuration(base, quat, q))
         for result, pair in zip(geometry_data.distanceResults, geometry.collisionPairs):
             links = (link[pair.first], link[pair.second])
             if result.min_distance < CONTACT_DISTANCE and links not in seen:
                 seen.add(links)
-                problems.append(
-                    f"links {links[0]} and {links[1]} are in contact (distance {result.min_distance * 1000:+.1f} mm) at the {pose}"
-                )
-    return problems
+                found.append((*links, float(result.min_distance), pose))
+    return found
 
 
 def _joint_axis(joint: pin.JointModel) -> np.ndarray:

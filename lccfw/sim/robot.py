@@ -31,6 +31,7 @@ __all__ = [
     "Push",
     "Robot",
     "PERTURBATIONS",
+    "SELF_CONTACT_DEPTH",
 ]
 
 #: ``np.clip`` without its Python wrapper: the ufunc it calls for float bounds (same results, a
@@ -171,6 +172,10 @@ class Push:
         first = int(np.ceil(self.start_s / physics_dt - 1e-9))
         return range(first, first + int(round(self.duration_s / physics_dt)))
 
+
+#: two links whose collision shapes interpenetrate deeper than this [m] are in contact
+#: (:meth:`Robot.self_contacts`); shallower is the rounding of shapes that merely touch
+SELF_CONTACT_DEPTH = 1e-4
 
 #: the perturbations a backend may support (:attr:`Robot.perturbations`, :meth:`Robot.perturb`)
 PERTURBATIONS = ("mass", "friction", "push")
@@ -405,6 +410,20 @@ class Robot(ABC):
     def model_info(self) -> ModelInfo:
         """The engine's own view of the model in the current state (after :meth:`reset`)."""
         raise NotImplementedError(f"backend '{self.backend_name}' does not report its model (parity checks need it)")
+
+    def self_contacts(
+        self, base_position: np.ndarray, base_quat_xyzw: np.ndarray, q: np.ndarray
+    ) -> list[tuple[str, str, float]]:
+        """Optional capability: the pairs of links whose collision shapes this engine collides
+        (after its own filters: parent and child, robot.toml's ``[contact] exclude``, its
+        collision groups) and that interpenetrate deeper than :data:`SELF_CONTACT_DEPTH` with the
+        base at ``base_position`` [m], ``base_quat_xyzw`` and the joints at ``q`` (every joint, URDF
+        order) [rad]: ``(link_a, link_b, depth)`` with the URDF's link names, ``link_a < link_b``,
+        and the deepest penetration of the pair [m]; contacts with the floor are not included.
+        The engine's state may be that pose afterwards: call :meth:`reset` before stepping again.
+        ``lccfw robots check`` and the import's draft call it (:mod:`lccfw.analysis.collisions`);
+        a backend without it is reported as not checked."""
+        raise NotImplementedError(f"backend '{self.backend_name}' does not report its self-contacts")
 
     @classmethod
     def versions(cls) -> dict[str, str]:
