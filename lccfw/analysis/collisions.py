@@ -16,6 +16,7 @@ that exclude them (an excluded pair passes through each other in every engine).
 from __future__ import annotations
 
 import json
+import re
 from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import dataclass
 
@@ -122,24 +123,26 @@ def engine_contacts(
     return contacts, notes
 
 
-def mesh_contacts(description: RobotDescription, poses: Mapping[str, np.ndarray]) -> list[EngineContact]:
-    """The pairs Pinocchio's check finds (:func:`lccfw.sim.kinematics.mesh_contacts`: the URDF's
-    shapes closer than 0.5 mm) as :class:`EngineContact` of engine ``"pinocchio"``, the depth the
-    overlap (0 for shapes that touch without overlapping); [] where the check cannot run."""
-    from lccfw.core.exceptions import InvalidConfig
-    from lccfw.sim.kinematics import CenterOfMassModel
-    from lccfw.sim.kinematics import mesh_contacts as pinocchio_contacts
+#: a line of Pinocchio's collision check (:func:`lccfw.sim.kinematics.pose_problems`)
+_PINOCCHIO_LINE = re.compile(
+    r"links (?P<a>\S+) and (?P<b>\S+) are in contact \(distance (?P<mm>[-+0-9.]+) mm, Pinocchio on the URDF's shapes\) "
+    r"at the (?P<pose>.+)$"
+)
 
-    try:
-        found = pinocchio_contacts(CenterOfMassModel(description), dict(poses))
-    except InvalidConfig:
-        return []
-    if isinstance(found, str):
-        return []
-    return [
-        EngineContact(PINOCCHIO, *sorted((a, b)), max(0.0, -distance), pose)  # type: ignore[misc]
-        for a, b, distance, pose in found
-    ]
+
+def mesh_contacts(problems: Iterable[str]) -> list[EngineContact]:
+    """The pairs of Pinocchio's collision check among ``problems`` (the lines of
+    :func:`lccfw.analysis.parity.model_problems`: the URDF's shapes closer than 0.5 mm, meshes as
+    they are), as :class:`EngineContact` of engine ``"pinocchio"``: the depth is the overlap (0
+    for shapes that only touch, and for meshes that intersect: Pinocchio measures no depth there).
+    Read from the lines, so that the check, which costs seconds with vendor meshes, runs once."""
+    out = []
+    for line in problems:
+        found = _PINOCCHIO_LINE.match(line)
+        if found:
+            a, b = sorted((found["a"], found["b"]))
+            out.append(EngineContact(PINOCCHIO, a, b, max(0.0, -float(found["mm"]) / 1000), found["pose"]))
+    return out
 
 
 def exclusion_lines(contacts: Iterable[EngineContact]) -> list[str]:

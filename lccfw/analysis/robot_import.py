@@ -282,12 +282,9 @@ def _check_draft(folder: Path, warnings: list[str]) -> list[str]:
         warnings.append(f"robots check will refuse the draft until this is fixed: {str(exc).replace(f'{folder}/', '')}")
         return []
     poses = task_poses(description, task.joints, task.setpoints)
-    pinocchio = [
-        p for p in problems if " are in contact (distance " in p
-    ]  # its pairs: excluded below with the engines'
-    # (limits are said above, with the [limits] table to give)
-    warnings += [f"robots check will report: {p}" for p in problems if p not in pinocchio and "limit" not in p]
-    found = mesh_contacts(description, poses) if pinocchio else []
+    found = mesh_contacts(problems)  # Pinocchio's pairs, excluded below with the engines'
+    # the other problems are for the user (the limits are said above, with the [limits] table to give)
+    warnings += [f"robots check will report: {p}" for p in problems if not mesh_contacts([p]) and "limit" not in p]
     for engine in ("mujoco", "pybullet"):
         try:
             contacts, notes = engine_contacts(description, [engine], poses)

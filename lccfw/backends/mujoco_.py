@@ -553,11 +553,11 @@ class MuJoCoRobot(Robot):
 
     def self_contacts(self, base_position, base_quat_xyzw, q) -> list[tuple[str, str, float]]:
         """The robot's own contacts (:meth:`Robot.self_contacts`) in the nominal free-base model,
-        whose filters are the ones every episode runs with (parent/child bodies, bodies welded by
-        fixed joints, ``[contact] exclude``; the fixed-base model adds its base/child excludes to
-        match it), computed by ``mj_forward`` in a data of their own: the robot's state is untouched.
-        Mesh geoms collide as their convex hulls. With every geom's margin 0, MuJoCo makes a contact
-        only for shapes that touch; its ``dist`` is minus the penetration depth."""
+        with the filters every episode runs with (parent/child bodies, bodies welded by fixed
+        joints, ``[contact] exclude``; the fixed-base model's excludes match them), computed by
+        ``mj_forward`` in a data of their own: the robot's state is untouched. Mesh geoms collide
+        as their convex hulls. With every geom's margin 0, MuJoCo makes a contact only for shapes
+        that touch; its ``dist`` is minus the penetration depth."""
         w = self._world(fixed_base=False)
         if self._probe is None:
             self._probe = mujoco.MjData(w.model)

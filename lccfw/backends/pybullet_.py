@@ -406,11 +406,10 @@ class PyBulletRobot(Robot):
         )
 
     def self_contacts(self, base_position, base_quat_xyzw, q) -> list[tuple[str, str, float]]:
-        """The robot's own contacts (:meth:`Robot.self_contacts`) in the free-base world (made
-        current as a reset makes it), its filters those of every episode (parent/child links,
-        ``[contact] exclude``); a mesh collides as its convex hull. After the call the robot stands
-        in that pose, at rest: :meth:`reset` before stepping again (the episode is then that of a
-        fresh robot, tested)."""
+        """The robot's own contacts (:meth:`Robot.self_contacts`) in the free-base world, with the
+        filters of every episode; a mesh collides as its convex hull grown by its margin. The robot
+        then stands in that pose: :meth:`reset` before stepping again (tested to give the episode
+        of a fresh robot)."""
         if self._p is None:
             raise SimulationError("the PyBullet robot was closed")
         q = np.asarray(q, dtype=float)

@@ -97,8 +97,9 @@ def check(
 ) -> None:
     """Print Pinocchio's and each engine's masses, CoM, joints, limits, axes and actuator limits side by side.
 
-    Exits non-zero when an engine disagrees with Pinocchio beyond the stated tolerance, or (with
-    --behaviour) when an actuator misses its hold, tracking or cross-engine targets.
+    Exits non-zero on a problem in the robot files (links in contact, as Pinocchio or an engine
+    sees them, included), when an engine disagrees with Pinocchio beyond the stated tolerance, or
+    (with --behaviour) when an actuator misses its hold, tracking or cross-engine targets.
     """
     from lccfw.analysis.collisions import engine_contacts, task_poses
     from lccfw.analysis.parity import format_report, model_infos, model_problems, parity_checks
@@ -174,11 +175,10 @@ def check(
     parity_failed = failed
     failed = parity_failed + behaviour_failed
     doc["failed"] = failed + (["robot model"] if problems else [])
-    text += _exclusion_text(description, contacts, poses, problems)
     if format_ == "json":
         typer.echo(json.dumps(doc, indent=1))
     else:
-        typer.echo("\n".join(text))
+        typer.echo("\n".join(text + _exclusion_text(description, contacts, problems)))
     if failed or problems:
         why = [f"{len(problems)} problem(s) in the robot files (the 'problem:' lines)"] if problems else []
         one = names[0] if len(names) == 1 else None
@@ -195,14 +195,12 @@ def check(
         typer.echo(f"all {len(checks)} checks within tolerance for {', '.join(infos)}{met}")
 
 
-def _exclusion_text(description: RobotDescription, contacts: list, poses: dict, problems: list[str]) -> list[str]:
+def _exclusion_text(description: RobotDescription, contacts: list, problems: list[str]) -> list[str]:
     """The ``[contact] exclude`` that accepts every pair in contact (the engines' and Pinocchio's),
     the robot's own exclusions kept, for the user to paste; [] when there is none."""
     from lccfw.analysis.collisions import exclusion_lines, mesh_contacts
 
-    found = list(contacts)
-    if any(" are in contact (distance " in p for p in problems):  # Pinocchio's pairs (its check costs seconds)
-        found += mesh_contacts(description, poses)
+    found = [*contacts, *mesh_contacts(problems)]
     if not found:
         return []
     kept = [f"  [{json.dumps(a)}, {json.dumps(b)}],  # excluded already" for a, b in description.contact_exclude]
