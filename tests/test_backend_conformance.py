@@ -133,3 +133,22 @@ def test_control_period_must_be_a_multiple_of_the_physics_step(robot, descriptio
 
 def test_versions_name_the_engine(robot):
     assert robot.backend_name in robot.versions()
+
+
+def test_self_contacts_are_the_overlaps_pinocchio_measures_on_primitive_shapes(robot, description):
+    """humanoid25's shapes are primitives, which every engine collides as they are: legs crossed
+    by their hip rolls, an engine's pairs and depths are Pinocchio's; standing, there are none."""
+    from lccfw.sim.kinematics import mesh_contacts
+
+    level = np.array([0.0, 0.0, 0.0, 1.0])
+    q = description.standing_q()
+    q[description.joint_names.index("left_hip_roll")] = -0.6
+    q[description.joint_names.index("right_hip_roll")] = 0.6
+    try:
+        found = robot.self_contacts(description.standing_base_position, level, q)
+    except NotImplementedError:
+        pytest.skip(f"backend '{robot.backend_name}' does not report its self-contacts (optional)")
+    expected = sorted((*sorted((a, b)), -d) for a, b, d, _ in mesh_contacts(CenterOfMassModel(description), {"": q}))
+    assert len(expected) == 4 and [f[:2] for f in found] == [e[:2] for e in expected]
+    np.testing.assert_allclose([f[2] for f in found], [e[2] for e in expected], atol=1e-6)
+    assert robot.self_contacts(description.standing_base_position, level, description.standing_q()) == []
