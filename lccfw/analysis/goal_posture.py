@@ -9,9 +9,10 @@ the stance sole rectangle (> 0 inside). Pinocchio computes it from the robot fil
 On humanoid25 the paper's posture (back roll 0.4 rad, left hip and knee 1.5 rad) has a static
 margin of 2.95 mm: the back roll alone brings the CoM over the stance sole. On a robot whose back
 roll cannot (or that has none), the posture falls whatever W is, and learning sees every episode
-fall alike. :func:`balanced_task` then adds the stance leg's hip roll and ankle roll, turned by
-+a and -a (the sole stays parallel to the pelvis; the pelvis shifts sideways over the stance
-foot), with ``a`` putting the CoM over the sole's centre line: the task of the paper with the two
+fall alike. :func:`balanced_task` then adds the legs' hip roll and ankle roll joints, the hips
+turned by +a and the ankles by -a (the legs stay parallel and the soles flat; the pelvis shifts
+sideways over the stance foot, both feet still down), with ``a`` putting the CoM over the stance
+sole's centre line: the task of the paper with the
 joints a biped shifts its weight with, not a tuned set point.
 """
 
@@ -76,21 +77,22 @@ def goal_posture(
     return _measure(model, _posture(description, joints, setpoints), stance[0])
 
 
-def _stance_rolls(description: RobotDescription, model: CenterOfMassModel, stance: str) -> list[str]:
-    """The roll joints (axis within 26 degrees of the world x axis at the standing pose) from the stance foot up
-    to the base, hip first."""
+def _leg_rolls(description: RobotDescription, model: CenterOfMassModel, foot: str) -> list[tuple[str, float]]:
+    """The roll joints (axis within 26 degrees of the world x axis at the standing pose) from
+    ``foot`` up to the base, hip first, each with the sign of its axis along world x."""
     by_child = {j.child: j for j in description.joints}
-    chain, link = [], stance
+    chain, link = [], foot
     while link in by_child:
         chain.append(by_child[link])
         link = by_child[link].parent
     model.com(description.standing_base_position, np.array([0.0, 0.0, 0.0, 1.0]), description.standing_q())
     m, data = model.model, model.data
-    return [
-        j.name
-        for j in reversed(chain)
-        if abs((data.oMi[m.getJointId(j.name)].rotation @ np.asarray(j.axis, dtype=float))[0]) > 0.9
-    ]
+    out = []
+    for j in reversed(chain):
+        x = float((data.oMi[m.getJointId(j.name)].rotation @ np.asarray(j.axis, dtype=float))[0])
+        if abs(x) > 0.9:
+            out.append((j.name, float(np.sign(x))))
+    return out
 
 
 def balanced_task(
@@ -101,26 +103,41 @@ def balanced_task(
     *,
     margin_m: float,
 ) -> tuple[list[str], list[float], str] | None:
-    """The task with the stance leg's hip roll and ankle roll added as task joints (set points +a
-    and -a, ``a`` putting the goal posture's CoM over the stance sole's centre line, within both
-    joints' limits), when the goal posture's static margin is below ``margin_m``; with a sentence
-    saying what was done and why. ``None`` when the posture stands as it is, or when no such pair
+    """The task with the legs' hip roll and ankle roll joints added as task joints, when the goal
+    posture's static margin is below ``margin_m``; with a sentence saying what was done and why.
+
+    Both hips turn by +a about the world x axis and both ankles by -a: the legs stay parallel
+    and the soles flat, and the pelvis shifts sideways over the stance foot while both feet are
+    still on the floor (the stance leg's pair alone would be blocked by the other leg, held by
+    its servos, until that foot lifts). ``a`` puts the goal posture's CoM over the stance sole's
+    centre line, within every joint's limits. A leg without two roll joints is left out (the
+    stance leg's are needed). ``None`` when the posture stands as it is, or when no such pair
     exists (two roll joints on the stance leg, not task joints already, that can centre the CoM)."""
     found = goal_posture(description, joints, setpoints, lifted_foot)
     if found is None or found.margin_m >= margin_m:
         return None
     model = CenterOfMassModel(description)
-    rolls = [j for j in _stance_rolls(description, model, found.stance_foot) if j not in joints]
-    if len(rolls) < 2:
-        return None
-    top, bottom = rolls[0], rolls[-1]
+    pairs = []
+    for foot in (found.stance_foot, lifted_foot):
+        rolls = [r for r in _leg_rolls(description, model, foot) if r[0] not in joints]
+        if len(rolls) >= 2:
+            pairs.append((rolls[0], rolls[-1]))
+        elif foot == found.stance_foot:
+            return None
     q = _posture(description, joints, setpoints)
     names = description.joint_names
 
+    def turned(a: float) -> dict[str, float]:
+        out = {}
+        for (hip, hip_sign), (ankle, ankle_sign) in pairs:
+            out[hip] = float(q[names.index(hip)] + hip_sign * a)
+            out[ankle] = float(q[names.index(ankle)] - ankle_sign * a)
+        return out
+
     def lateral(a: float) -> float:
         trial = q.copy()
-        trial[names.index(top)] += a
-        trial[names.index(bottom)] -= a
+        for name, value in turned(a).items():
+            trial[names.index(name)] = value
         return _measure(model, trial, found.stance_foot).lateral_m
 
     lo, hi = -BALANCE_SEARCH_RAD, BALANCE_SEARCH_RAD
@@ -134,14 +151,13 @@ def balanced_task(
             lo, f_lo = mid, f_mid
         else:
             hi = mid
-    a = round(0.5 * (lo + hi), 3)
-    values = {top: q[names.index(top)] + a, bottom: q[names.index(bottom)] - a}
+    values = {k: round(v, 3) for k, v in turned(0.5 * (lo + hi)).items()}
     for name, value in values.items():
         info = description.joint(name)
         if not info.lower <= value <= info.upper:
             return None
-    new_joints = [*joints, top, bottom]
-    new_setpoints = [*map(float, setpoints), float(values[top]), float(values[bottom])]
+    new_joints = [*joints, *values]
+    new_setpoints = [*map(float, setpoints), *values.values()]
     after = goal_posture(description, new_joints, new_setpoints, lifted_foot)
     assert after is not None
     why = (
@@ -149,10 +165,10 @@ def balanced_task(
         if found.margin_m < 0
         else f"the goal posture's CoM is only {found.margin_m * 1000:.1f} mm inside the stance sole"
     )
+    added = ", ".join(f"'{k}' {v:+.3f}" for k, v in values.items())
     note = (
-        f"{why} (no controller can hold it): the stance hip roll '{top}' {values[top]:+.3f} rad and ankle roll "
-        f"'{bottom}' {values[bottom]:+.3f} rad were added to the task, shifting the pelvis over the stance foot "
-        f"(static margin {after.margin_m * 1000:.1f} mm)"
+        f"{why} (no controller can hold it): the legs' hip and ankle rolls were added to the task ({added} rad: "
+        f"the pelvis shifts over the stance foot with the legs parallel; static margin {after.margin_m * 1000:.1f} mm)"
     )
     return new_joints, new_setpoints, note
 

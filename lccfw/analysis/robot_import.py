@@ -36,7 +36,7 @@ from pathlib import Path
 
 import numpy as np
 
-from lccfw.analysis.goal_posture import balanced_task
+from lccfw.analysis.goal_posture import balanced_task, goal_posture
 from lccfw.analysis.urdf_limits import _limit_warnings
 from lccfw.analysis.urdf_meshes import _copy_meshes
 from lccfw.analysis.urdf_orientation import FORWARD_CHOICES, _orient
@@ -279,6 +279,14 @@ def _balanced(folder: Path, task: dict, warnings: list[str]) -> dict | None:
     margin = TaskConfig.model_fields["goal_margin_m"].default
     found = balanced_task(description, task["joints"], task["setpoints"], task["lifted_foot"], margin_m=margin)
     if found is None:
+        posture = goal_posture(description, task["joints"], task["setpoints"], task["lifted_foot"])
+        if posture is not None and posture.margin_m < margin:
+            warnings.append(
+                f"[task]: the goal posture's CoM is {-posture.margin_m * 1000:.1f} mm "
+                f"{'outside' if posture.margin_m < 0 else 'inside'} the {posture.stance_foot} sole held rigid on it "
+                "(no controller can hold it on one leg), and the legs have no hip and ankle roll joints to shift the "
+                "pelvis with: choose task joints and set points whose posture stands (robots check measures it)"
+            )
         return None
     joints, setpoints, note = found
     warnings.append(f"[task]: {note}")
@@ -337,7 +345,9 @@ def _task(
 ) -> dict | None:
     """The one-leg task's joints and set points, found from the axes: lift the left foot (the
     first); the hip and knee are the first two pitch (y-axis) joints on its chain; the back is the
-    roll (x-axis) joint above no foot that carries the most mass."""
+    roll (x-axis) joint above no foot that carries the most mass (none when it carries less than
+    20% of the robot's mass: the legs' rolls are added when the goal posture needs them,
+    :func:`_balanced`)."""
     if len(feet) != 2:
         warnings.append(
             "no [task] table drafted (it needs two feet): give task joints, set points and lifted_foot by hand"
@@ -372,23 +382,11 @@ def _task(
             "the roll joint carrying the most mass, tilting toward the stance foot",
         )
     else:
-        stance_rolls = [
-            j for j in tree.chain(feet[1]) if j.get("type") == "revolute" and abs(_axis_world(frames, j)[0]) > 0.9
-        ]
-        if not stance_rolls:
-            warnings.append(
-                "no [task] table drafted: found no back roll joint and no hip roll joint; give task joints, set points and lifted_foot by hand"
-            )
-            return None
-        back = stance_rolls[0]
-        # the stance leg stays put: the body above its hip turns by minus the joint's angle
-        back_sign, back_why = (
-            np.sign(_axis_world(frames, back)[0] * stance_side),
-            "the stance hip's roll, tilting the body toward the stance foot",
-        )
+        back, back_sign, back_why = None, 0.0, ""
         warnings.append(
-            f"the robot has no back roll joint carrying the upper body: the [task] shifts the body with the stance hip roll '{back.get('name')}' instead; "
-            "check the task joints and set points"
+            "the robot has no back roll joint carrying the upper body (one carrying at least 20% of the mass): "
+            "the [task] lifts the leg with its hip and knee, and the body's weight shifts with the legs' hip and ankle rolls "
+            "when the goal posture needs it (below); check the task joints and set points"
         )
     hip, knee = pitch[0], pitch[1]
     signs = {
@@ -397,7 +395,8 @@ def _task(
         "knee": np.sign(_axis_world(frames, knee)[1]),
     }
     joints, setpoints = [], []
-    for role, j in (("back", back), ("hip", hip), ("knee", knee)):
+    roles = (("back", back), ("hip", hip), ("knee", knee)) if back is not None else (("hip", hip), ("knee", knee))
+    for role, j in roles:
         value = float(signs[role] * TASK_SETPOINTS[role])
         limit = j.find("limit")
         if limit is not None and j.get("type") == "revolute":
@@ -414,11 +413,12 @@ def _task(
                 value = clipped
         joints.append(j.get("name", ""))
         setpoints.append(value)
+    said = f"'{joints[0]}' {setpoints[0]:+g} rad ({back_why}), " if back is not None else ""
     guesses.append(
-        f"[task]: lift {lifted}; '{joints[0]}' {setpoints[0]:+g} rad ({back_why}), "
-        f"hip '{joints[1]}' {setpoints[1]:+g} (forward), knee '{joints[2]}' {setpoints[2]:+g} (folding back), from the joint axes"
+        f"[task]: lift {lifted}; {said}hip '{joints[-2]}' {setpoints[-2]:+g} (forward), "
+        f"knee '{joints[-1]}' {setpoints[-1]:+g} (folding back), from the joint axes"
     )
-    return {"joints": joints, "setpoints": setpoints, "lifted_foot": lifted, "suspended_joints": joints[1:]}
+    return {"joints": joints, "setpoints": setpoints, "lifted_foot": lifted, "suspended_joints": joints[-2:]}
 
 
 def _toml_list(values: Sequence) -> str:
