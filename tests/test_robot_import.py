@@ -455,7 +455,11 @@ def test_mini13_meshes_are_those_its_generator_writes():
     assert proc.returncode == 0, proc.stdout + proc.stderr
 
 
-def test_a_robot_without_a_back_joint_gets_the_stance_hip_roll_and_one_line_for_limits_every_joint_lacks(tmp_path):
+def test_a_robot_without_a_back_joint_shifts_its_weight_with_the_legs_rolls_and_one_line_for_limits_every_joint_lacks(
+    tmp_path,
+):
+    from lccfw.analysis.goal_posture import goal_posture
+
     folder = tmp_path / "vendor"
     shutil.copytree(ROOT / "robots" / "mini13" / "meshes", folder / "meshes")
     urdf = (
@@ -471,15 +475,26 @@ def test_a_robot_without_a_back_joint_gets_the_stance_hip_roll_and_one_line_for_
         "  - every joint (12) has effort limit 1000 N m, a placeholder or zero: give the actuators' real effort in [limits]"
         in lines
     )
-    assert (
-        "  - the robot has no back roll joint carrying the upper body: the [task] shifts the body with the stance hip roll 'right_hip_roll' instead; "
-        "check the task joints and set points"
-    ) in lines
+    assert any(line.startswith("  - the robot has no back roll joint carrying the upper body") for line in lines)
+    # hip and knee alone leave the CoM 5 mm outside the stance sole: both legs' hip and ankle rolls
+    # turn by the same world angle (the right leg's axes are -x in mini13), the ankles back
+    said = [line for line in lines if "the legs' hip and ankle rolls were added to the task" in line]
+    assert len(said) == 1 and "5.0 mm outside the stance sole" in said[0], res.output
     meta = tomllib.loads((tmp_path / "robot" / "robot.toml").read_text())
-    # the right leg's roll axis is -x: +0.4 turns the planted leg inward, the body above it to the right
-    assert meta["task"]["joints"] == ["right_hip_roll", "left_hip_pitch", "left_knee_pitch"] and meta["task"][
-        "setpoints"
-    ] == [0.4, 1.5, 1.5]
+    task = meta["task"]
+    assert task["joints"] == [
+        "left_hip_pitch",
+        "left_knee_pitch",
+        "right_hip_roll",
+        "right_ankle_roll",
+        "left_hip_roll",
+        "left_ankle_roll",
+    ]
+    a = task["setpoints"][4]
+    assert task["setpoints"] == [1.5, 1.5, -a, a, a, -a] and 0.1 < a < 0.3
+    assert task["suspended_joints"] == ["left_hip_pitch", "left_knee_pitch"]
+    posture = goal_posture(load_description(tmp_path / "robot"), task["joints"], task["setpoints"], "left_foot")
+    assert posture.margin_m > 0.02 and abs(posture.lateral_m) < 0.001  # over the sole's centre line
     assert (
         "# [limits]\n# effort = ...      # [N m], every revolute joint\n"
         in (tmp_path / "robot" / "robot.toml").read_text()
