@@ -7,7 +7,8 @@ For each backend and seed, ``lccfw run`` (its defaults; ``--quick``: 3 iteration
 2 s episodes) runs once with the revision's ``lccfw`` package (a ``git worktree`` of REV, put first
 on ``PYTHONPATH``) and once with this tree's. ``history.csv`` and ``trajectory.npz`` must be equal
 byte for byte, ``result.json`` equal but for ``wall_time_s`` and ``versions`` (the time taken and
-the library versions, which a run records and which change nothing it computes). With
+the library versions, which a run records and which change nothing it computes); keys that only
+this tree's result.json has are new records, listed and not counted as differences. With
 ``--resume``, a third run is started with the revision's code, interrupted (SIGINT, as Ctrl-C) once
 its checkpoint holds two finished learning stages, and resumed with this tree's code (``lccfw run
 --resume``): a checkpoint written before the change must continue to the same files. Everything is written to a temporary directory, removed at
@@ -80,8 +81,9 @@ def run(
     return time.perf_counter() - t0
 
 
-def compare(a: Path, b: Path) -> list[str]:
-    """The files of run ``b`` that differ from run ``a``'s (empty: the same results)."""
+def compare(a: Path, b: Path) -> tuple[list[str], list[str]]:
+    """The files of run ``b`` that differ from run ``a``'s (empty: the same results), and the keys
+    that only ``b``'s result.json has (a new record, which changes none of the old ones)."""
     out = []
     for name in ("history.csv", "trajectory.npz"):
         if (a / name).read_bytes() != (b / name).read_bytes():
@@ -90,10 +92,16 @@ def compare(a: Path, b: Path) -> list[str]:
     for r in (ra, rb):
         for key in VOLATILE:
             r.pop(key, None)
-    keys = sorted(k for k in set(ra) | set(rb) if ra.get(k) != rb.get(k))
+    new = sorted(set(rb) - set(ra))
+    keys = sorted(k for k in set(ra) | set(rb) if k not in new and ra.get(k) != rb.get(k))
     if keys:
         out.append(f"result.json ({', '.join(keys)})")
-    return out
+    return out, new
+
+
+def verdict(diff: list[str], new: list[str]) -> str:
+    added = f" (new in result.json: {', '.join(new)})" if new else ""
+    return ("same" if not diff else "DIFFERENT: " + ", ".join(diff)) + added
 
 
 def main() -> int:
@@ -132,11 +140,9 @@ def main() -> int:
                     a, b = Path(tmp) / f"{backend}-{seed}-before", Path(tmp) / f"{backend}-{seed}-after"
                     ta = run(old, a, backend, seed, args.quick)
                     tb = run(ROOT, b, backend, seed, args.quick)
-                    diff = compare(a, b)
+                    diff, new = compare(a, b)
                     differ += bool(diff)
-                    print(
-                        f"{backend:<10} {seed:>4}  {ta:>10.1f} {tb:>10.1f}  {'same' if not diff else 'DIFFERENT: ' + ', '.join(diff)}"
-                    )
+                    print(f"{backend:<10} {seed:>4}  {ta:>10.1f} {tb:>10.1f}  {verdict(diff, new)}")
                     if args.resume:
                         c = Path(tmp) / f"{backend}-{seed}-resumed"
                         ti = run(old, c, backend, seed, args.quick, interrupt=True)
@@ -146,11 +152,9 @@ def main() -> int:
                             )
                             continue
                         tc = run(ROOT, c, backend, seed, args.quick, resume=True)
-                        diff = compare(a, c)
+                        diff, new = compare(a, c)
                         differ += bool(diff)
-                        print(
-                            f"{'  resumed':<10} {seed:>4}  {ti:>10.1f} {tc:>10.1f}  {'same' if not diff else 'DIFFERENT: ' + ', '.join(diff)}"
-                        )
+                        print(f"{'  resumed':<10} {seed:>4}  {ti:>10.1f} {tc:>10.1f}  {verdict(diff, new)}")
         finally:
             subprocess.run(["git", "-C", str(ROOT), "worktree", "remove", "--force", str(old)], check=False)
     print(f"{commit[:10]} against this tree: {'the same results' if not differ else f'{differ} run(s) differ'}")

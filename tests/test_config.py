@@ -38,7 +38,7 @@ def test_unknown_key_is_an_error_with_its_dotted_path_and_a_suggestion():
         "invalid configuration: unknown config key 'task.durration' (from --set task.durration=2) "
         "(valid keys here: joints, setpoints, duration, control_dt, physics_dt, error_weight, velocity_weight, "
         "fall_penalty_per_s, lifted_foot, goal_tolerance_rad, end_on_fall, hold_s, goal_margin_m, rest_joint_speed_rad_s, "
-        "rest_com_speed_m_s). Did you mean 'duration'?"
+        "rest_com_speed_m_s, setpoint_ramp_s). Did you mean 'duration'?"
     )
 
 

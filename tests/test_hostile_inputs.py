@@ -9,6 +9,7 @@ import io
 import json
 import os
 import pickle
+import re
 import shutil
 import signal
 import subprocess
@@ -352,7 +353,7 @@ def test_a_lock_left_by_a_killed_run_does_not_block_the_resume(run_copy):
 BAD_RUNS = [
     (
         ["--set", "task.duration=inf"],
-        "Error: invalid configuration: task.duration must be a finite number, got inf (from --set task.duration=inf)",
+        "Error: invalid configuration: task.duration must be a finite number in (0, 3600], got inf (from --set task.duration=inf)",
     ),
     (
         ["--set", "task.setpoints=[nan,1.5,1.5]"],
@@ -360,7 +361,7 @@ BAD_RUNS = [
     ),
     (
         ["--set", "task.error_weight=inf"],
-        "Error: invalid configuration: task.error_weight must be a finite number, got inf (from --set task.error_weight=inf)",
+        "Error: invalid configuration: task.error_weight must be a finite number >= 0, got inf (from --set task.error_weight=inf)",
     ),
     (
         ["--set", "learner.sigma=nan"],
@@ -443,10 +444,12 @@ FLOAT_KEYS = [
 def test_no_non_finite_float_passes_validation_anywhere(key, value):
     with pytest.raises(InvalidConfig) as err:
         load_config(None, [f"{key}={value}"])
-    assert (
-        str(err.value)
-        == f"invalid configuration: {key} must be a finite number, got {float(value)} (from --set {key}={value})"
-    )
+    # the key's valid range follows where its model states one: " in (0, 1)", " >= 0"
+    assert re.fullmatch(
+        rf"invalid configuration: {re.escape(key)} must be a finite number( in [\[(].+, .+[\])]| [<>]=? \S+)?, "
+        rf"got {re.escape(str(float(value)))} \(from --set {re.escape(key)}={re.escape(value)}\)",
+        str(err.value),
+    ), str(err.value)
 
 
 @settings(max_examples=50, deadline=None)

@@ -204,6 +204,7 @@ def write_results(out: Path, experiment: Experiment, result: ProtocolResult) -> 
                 else {}
             ),
         },
+        "stage2_signal": None if result.stage2_signal is None else result.stage2_signal.as_dict(),
         "goal_reached": result.success,
         "goal_tolerance_rad": experiment.task.goal_tolerance_rad,
         "first_goal_evaluation": result.first_goal_evaluation,

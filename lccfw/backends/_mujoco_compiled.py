@@ -170,6 +170,8 @@ class CompiledLoop:
             self._base = m.body_pos[w.base_body].copy()
             self._base_xyzw = m.body_quat[w.base_body][_XYZW]
         f8, i8 = np.float64, np.int64
+        #: the PID layer's set points, read by the kernel at every step (set_targets writes them)
+        self._targets = np.zeros(n) if given else np.array(targets, dtype=f8)
         arrays = (  # the kernel's arrays in block's order, with their dtypes
             (d.qpos, f8),
             (d.qvel, f8),
@@ -178,7 +180,7 @@ class CompiledLoop:
             (w.warnings[_DIVERGENCE_SLICE], np.int32),
             (w.geom_z, f8),
             (w.near_z, f8),
-            (np.zeros(n) if given else np.array(targets, dtype=f8), f8),
+            (self._targets, f8),
             (np.zeros(3 * n) if given else np.array(layers[0].params, dtype=f8), f8),
             (np.array(layers[1].params.reshape(n, n) if mix else np.eye(n), dtype=f8), f8),
             (robot._vel_limit, f8),
@@ -264,6 +266,12 @@ class CompiledLoop:
                     f"compiled loop: rows of shape {rows.shape} cannot take the {out_at.size} columns of an observation"
                 )
         return (cfg, np.float64), (cfg_at, np.int64), (out, np.float64), (out_at, np.int64)
+
+    def set_targets(self, targets: np.ndarray) -> None:
+        """The set points of the steps run from now on (:meth:`lccfw.sim.robot.BlockLoop.set_targets`)."""
+        if self._given:
+            raise ValueError("compiled loop: a command loop applies the caller's commands; it has no set points")
+        self._targets[:] = targets
 
     def contacts(self, t: int) -> frozenset[str]:
         """Sample ``t``'s contact set, as ``observe()`` reports it."""

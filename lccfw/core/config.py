@@ -11,7 +11,7 @@ import os
 import re
 from typing import Any, Literal
 
-from pydantic import BaseModel, ConfigDict, Field, model_validator
+from pydantic import BaseModel, ConfigDict, Field, field_validator, model_validator
 
 __all__ = ["Config"]
 
@@ -71,6 +71,23 @@ class TaskConfig(_Section):
     rest_com_speed_m_s: float = Field(
         0.005, gt=0, le=1e3, description="the held goal: at rest at T, the CoM's horizontal speed at most this [m/s]"
     )
+    setpoint_ramp_s: float = Field(
+        0.0,
+        ge=0,
+        le=MAX_DURATION_S,
+        description="the controllers' reference moves linearly from the standing angles to the set points over this "
+        f"long [s], in [0, {MAX_DURATION_S:g}]; 0: the paper's step. The cost and the goal use the set points",
+    )
+
+    @field_validator("setpoint_ramp_s", mode="before")
+    @classmethod
+    def _ramp(cls, value: Any) -> Any:
+        number = value if isinstance(value, (int, float)) and not isinstance(value, bool) else None
+        if number is None or not (math.isfinite(number) and 0 <= number <= MAX_DURATION_S):
+            raise ValueError(
+                f"task.setpoint_ramp_s must be a time in [0, {MAX_DURATION_S:g}] s (0: the paper's step), got {value!r}"
+            )
+        return value
 
     @model_validator(mode="after")
     def _consistent(self) -> TaskConfig:

@@ -97,7 +97,39 @@ def check_data(data: Any, path: str = "", origin: dict[str, str] | None = None, 
             f"invalid configuration: {path} is {data}, outside the integers a config file can hold (-2**63 to 2**63 - 1){where}"
         )
     if isinstance(data, float) and not math.isfinite(data):
-        raise InvalidConfig(f"invalid configuration: {path} must be a finite number, got {data}{where}")
+        raise InvalidConfig(
+            f"invalid configuration: {path} must be a finite number{_valid_range(path)}, got {data}{where}"
+        )
+
+
+def _valid_range(path: str) -> str:
+    """The valid range of the config key at dotted ``path`` for an error message (' in [lo, hi]',
+    ' >= lo', ...), from its model's field constraints; '' for a key without any or not a field
+    of :class:`Config`."""
+    model: Any = Config
+    *sections, key = path.split(".")
+    for part in sections:
+        field = model.model_fields.get(part)
+        model = field.annotation if field is not None else None
+        if not (isinstance(model, type) and issubclass(model, BaseModel)):
+            return ""
+    field = model.model_fields.get(key)
+    if field is None:
+        return ""
+    lo = hi = None
+    for m in field.metadata:
+        for name, side in (("ge", "[{}"), ("gt", "({}"), ("le", "{}]"), ("lt", "{})")):
+            bound = getattr(m, name, None)
+            if bound is not None:
+                text = side.format(f"{bound:g}" if isinstance(bound, float) else bound)
+                lo, hi = (text, hi) if name in ("ge", "gt") else (lo, text)
+    if lo and hi:
+        return f" in {lo}, {hi}"
+    if lo:
+        return f" {'>=' if lo[0] == '[' else '>'} {lo[1:]}"
+    if hi:
+        return f" {'<=' if hi[-1] == ']' else '<'} {hi[:-1]}"
+    return ""
 
 
 def load_config(path: Path | None = None, overrides: list[str] = (), cli: dict[str, Any] | None = None) -> Config:
@@ -208,6 +240,10 @@ def config_document(
     data = config.model_dump(mode="json", exclude_none=True, exclude=exclude)  # TOML has no null: unset stays unset
     if config.protocol.conditions is None and "protocol" in data:
         data["protocol"].pop("aggregate", None)  # only with conditions (a run without them is written as before them)
+    if not config.task.setpoint_ramp_s and "task" in data:
+        data["task"].pop(
+            "setpoint_ramp_s", None
+        )  # only with a ramp (a run without one is written, and hashed, as before)
     for section, options in resolved.items():
         if section == "protocol.conditions":  # a list: each condition's resolved engine options
             for table, values in zip(data.get("protocol", {}).get("conditions", []), options):

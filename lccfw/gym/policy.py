@@ -28,12 +28,22 @@ class LCCPolicy:
     """
 
     def __init__(
-        self, controller: Controller, *, targets: np.ndarray, joint_index: np.ndarray, n_joints: int | None = None
+        self,
+        controller: Controller,
+        *,
+        targets: np.ndarray,
+        joint_index: np.ndarray,
+        n_joints: int | None = None,
+        references: np.ndarray | None = None,
     ) -> None:
         self.controller = controller
         self.targets = np.asarray(targets, dtype=float)
         self.joint_index = np.asarray(joint_index, dtype=int)
         self.n_joints = n_joints  # robot joints in the observation (needed by layers that read the state)
+        #: the reference of the first calls after a reset (the task's set-point ramp,
+        #: :meth:`lccfw.task.definition.Task.references`), ``targets`` after them; none by default
+        self.references = np.empty((0, self.targets.size)) if references is None else np.asarray(references, float)
+        self._calls = 0
 
     @classmethod
     def from_run(cls, run_dir: str | Path, *, coordination: str = "final") -> LCCPolicy:
@@ -49,10 +59,17 @@ class LCCPolicy:
         w = np.asarray(doc["layer2_params"], dtype=float) if coordination == "final" else exp.initial_layer2_params()
         controller = exp.build_controller(EpisodeSpec(coordination, joints, False, pid, True), w)
         index = np.array([exp.description.joint_names.index(j) for j in joints])
-        return cls(controller, targets=exp.task.targets, joint_index=index, n_joints=len(exp.description.joint_names))
+        return cls(
+            controller,
+            targets=exp.task.targets,
+            joint_index=index,
+            n_joints=len(exp.description.joint_names),
+            references=exp.task.references(),
+        )
 
     def reset(self) -> None:
         self.controller.reset()
+        self._calls = 0
 
     def __call__(self, observation: np.ndarray) -> np.ndarray:
         observation = np.asarray(observation)
@@ -68,4 +85,5 @@ class LCCPolicy:
                 Observation(0.0, o[:n], o[n : 2 * n], o[2 * n : 2 * n + 3], o[2 * n + 3 : 2 * n + 7], frozenset())
             )
         theta = observation[self.joint_index]  # q comes first in the observation
-        return self.controller(self.targets - theta)
+        t, self._calls = self._calls, self._calls + 1
+        return self.controller((self.targets if t >= len(self.references) else self.references[t]) - theta)

@@ -123,6 +123,8 @@ class Experiment:
             goal_margin_m=t.goal_margin_m,
             rest_joint_speed_rad_s=t.rest_joint_speed_rad_s,
             rest_com_speed_m_s=t.rest_com_speed_m_s,
+            setpoint_ramp_s=t.setpoint_ramp_s,
+            ramp_from=tuple(self.description.standing_joints.get(j, 0.0) for j in t.joints),
         )
         #: the run's ``protocol.conditions``, resolved; () : the paper's single nominal condition
         self.conditions: tuple[ConditionSetting, ...] = resolve_conditions(self)

@@ -36,6 +36,7 @@ from lccfw.learning.checkpoint import Checkpoint, RunState, SavedLearner
 from lccfw.learning.conditions import ConditionResult, aggregate_row, condition_spec, draw, outcome
 from lccfw.learning.executors import SerialExecutor
 from lccfw.learning.executors.base import Executor
+from lccfw.learning.no_signal import NO_SIGNAL_ITERATIONS, StageSignal, early_warning, goal_static_margin, stage_signal
 
 if TYPE_CHECKING:
     from lccfw.learning.conditions import ConditionResult
@@ -79,6 +80,8 @@ class ProtocolResult:
     #: under ``protocol.conditions``: the baseline and final episodes under each condition
     #: (``baseline`` and ``final`` above are then the first condition's); [] : one nominal condition
     conditions: list[ConditionResult] = field(default_factory=list)
+    #: stage 2's signal: whether its first iterations' costs differed (None without stage 2)
+    stage2_signal: StageSignal | None = None
 
     @property
     def evaluations(self) -> int:
@@ -258,6 +261,14 @@ class ProtocolRunner:
                 versions=self.experiment.backend_cls.versions(),
                 execution=self.executor.describe(),
                 conditions=conditions,
+                stage2_signal=None
+                if stage2 is None
+                else stage_signal(
+                    [e for e in self.history if e.stage == "stage2"],
+                    duration=self.config.task.duration,
+                    control_dt=self.config.task.control_dt,
+                    goal_margin_m=goal_static_margin(self.experiment),
+                ),
             )
         finally:
             if self.checkpoint is not None:
@@ -357,6 +368,9 @@ class ProtocolRunner:
             elif p.stop_on_one_leg and spec.stage == "stage2" and any(row.one_leg for row in rows):
                 state.stop_reason = "one-leg stand"
             self._commit(state, rows)
+            if spec.stage == "stage2" and state.iteration == NO_SIGNAL_ITERATIONS and state.stop_reason is None:
+                if (warning := early_warning(self.history, exp)) is not None:
+                    self.progress(warning)  # what to try, now: the run may go on for long without a signal
             if self.on_iteration is not None:
                 best_row = min([*rows, *([best_row] if best_row is not None else [])], key=lambda e: e.cost)
                 goal = goal or any(e.goal for e in rows)

@@ -16,7 +16,7 @@ import pinocchio as pin
 from lccfw.core.description import RobotDescription
 from lccfw.core.exceptions import InvalidConfig
 from lccfw.sim.robot import ModelInfo
-from lccfw.sim.support import convex_hull
+from lccfw.sim.support import convex_hull, signed_distance_to_polygon
 
 __all__ = ["pinocchio_model_info", "CenterOfMassModel", "pose_problems"]
 
@@ -106,6 +106,17 @@ class CenterOfMassModel:
         """World positions (4, 3) of a foot's sole corners, from the last :meth:`com` call."""
         oMf = pin.updateFramePlacement(self.model, self.data, self._feet[foot])
         return self._sole_corners[foot] @ oMf.rotation.T + oMf.translation
+
+    def static_margin(self, q: np.ndarray, foot: str) -> float:
+        """The posture ``q`` (joint angles [rad] in this model's joint order) standing still on
+        ``foot`` alone, its sole flat on the floor: the signed distance [m] of the CoM's
+        projection to the sole's edge (> 0 inside). Negative: no controller holds that posture
+        still on that foot."""
+        base = np.zeros(3)
+        com = self.com(base, np.array([0.0, 0.0, 0.0, 1.0]), q)  # the kinematics of this posture
+        frame = pin.updateFramePlacement(self.model, self.data, self._feet[foot])
+        local = frame.rotation.T @ (com - frame.translation)  # the CoM in the foot's frame: gravity along -z
+        return signed_distance_to_polygon(local[:2], convex_hull(self._sole_corners[foot][:, :2]))
 
     def link_positions(self, base_position: np.ndarray, base_quat_xyzw: np.ndarray, q: np.ndarray) -> np.ndarray:
         """World positions (k, 3) [m] of every link frame origin and of every sole corner (for

@@ -189,6 +189,11 @@ class BlockLoop(Protocol):
         """Samples ``a .. b-1`` (sample 0 is the reset's; at most the last one simulated), row by
         row what ``observe()`` reports for each."""
 
+    # optional (not declared here, so that a loop without it is seen to lack it): a loop with
+    # ``set_targets(targets)``, the position targets [rad] of the steps it simulates from then on
+    # in place of those it was made with, runs episodes with a set-point ramp
+    # (Task.setpoint_ramp_s); run_episode leaves those to the plain loop on the others.
+
     # a command loop (Robot.command_loop), which its caller reads one sample at a time, also has:
 
     def contacts(self, t: int) -> frozenset[str]:

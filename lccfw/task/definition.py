@@ -34,6 +34,13 @@ class Task:
     remaining sample counts as time on the ground (its recorded state is the pose of the fall). A
     robot on the floor cannot get up in this task; what its joints would do lying there is not
     simulated, so it is not charged either.
+
+    With ``setpoint_ramp_s`` > 0 the controller's reference is ramped, the task is not: at
+    control step t the position errors the controller sees are ``reference(t) - theta``, where
+    the reference moves linearly from ``ramp_from`` (the standing angles of the task joints) at
+    t = 0 to the set points at ``setpoint_ramp_s`` and stays there (:meth:`references`). The
+    cost above, the goal and the hold are measured against the set points themselves. 0 s (the
+    default) is the paper's step: the reference is the set points from the first step on.
     """
 
     joints: tuple[str, ...]
@@ -55,6 +62,10 @@ class Task:
     goal_margin_m: float = 0.0  # [m]
     rest_joint_speed_rad_s: float = np.inf  # [rad/s]
     rest_com_speed_m_s: float = np.inf  # [m/s]
+    #: the set-point ramp: the controller's reference goes linearly from ``ramp_from`` to the set
+    #: points over this long (0: the paper's step; see :meth:`references`)
+    setpoint_ramp_s: float = 0.0  # [s]
+    ramp_from: tuple[float, ...] = ()  # [rad] the ramp's start, one per task joint (() : all 0)
 
     def __post_init__(self) -> None:
         if len(self.joints) != len(self.setpoints):
@@ -63,6 +74,12 @@ class Task:
             )
         if len(set(self.joints)) != len(self.joints):
             raise InvalidConfig(f"task.joints lists a joint twice: {list(self.joints)}")
+        if not (np.isfinite(self.setpoint_ramp_s) and self.setpoint_ramp_s >= 0):
+            raise InvalidConfig(f"task.setpoint_ramp_s must be a finite time >= 0 s, got {self.setpoint_ramp_s}")
+        if self.ramp_from and len(self.ramp_from) != len(self.joints):
+            raise InvalidConfig(
+                f"the set-point ramp starts from {len(self.ramp_from)} angles for {len(self.joints)} task joints"
+            )
 
     @property
     def n_steps(self) -> int:
@@ -77,10 +94,37 @@ class Task:
     def targets(self) -> np.ndarray:
         return np.asarray(self.setpoints, dtype=float)
 
+    @property
+    def ramp_steps(self) -> int:
+        """Control steps whose reference is on the ramp, not yet the set points (0 without a ramp):
+        those with t * control_dt < ``setpoint_ramp_s``, at most the episode's."""
+        return min(self.n_steps, self._ramp_length())
+
+    def _ramp_length(self) -> int:
+        if self.setpoint_ramp_s <= 0:
+            return 0
+        return int(np.ceil(self.setpoint_ramp_s / self.control_dt - 1e-9))
+
+    def references(self, n_steps: int | None = None) -> np.ndarray:
+        """The controller's reference [rad] at control steps 0 .. k-1 on the ramp, shape (k, joints),
+        for an episode of ``n_steps`` steps (default: the task's): ``ramp_from + a (set points -
+        ramp_from)`` with a = t control_dt / setpoint_ramp_s; every later step's reference is
+        :attr:`targets` itself. Empty (k = 0) without a ramp."""
+        steps = self.n_steps if n_steps is None else n_steps
+        k = min(steps, self._ramp_length())
+        start = np.asarray(self.ramp_from, dtype=float) if self.ramp_from else np.zeros(len(self.joints))
+        if k == 0:
+            return np.empty((0, len(self.joints)))
+        a = np.arange(k, dtype=float)[:, None] * (self.control_dt / self.setpoint_ramp_s)
+        return start + a * (self.targets - start)
+
     def subset(self, joints: Sequence[str]) -> Task:
         """The same task restricted to some of its joints (stage 1 learns one joint at a time)."""
         index = [self.joints.index(j) for j in joints]
-        return replace(self, joints=tuple(joints), setpoints=tuple(self.setpoints[i] for i in index))
+        ramp_from = tuple(self.ramp_from[i] for i in index) if self.ramp_from else ()
+        return replace(
+            self, joints=tuple(joints), setpoints=tuple(self.setpoints[i] for i in index), ramp_from=ramp_from
+        )
 
     def joint_costs(self, theta: np.ndarray, dtheta: np.ndarray) -> np.ndarray:
         """Per-joint cost (eq. 10) of angle and velocity samples of shape (T + 1, n_joints)."""

@@ -34,6 +34,9 @@ def run_episode(
     """Run ``task`` from ``start`` with ``controller`` mapping position errors to velocity commands.
 
     Without a ``fall_checker`` (fixed-base episodes) nothing can fall and the CoM is not computed.
+    With a set-point ramp (``task.setpoint_ramp_s``) the controller's errors are to the ramped
+    reference (:meth:`Task.references`) over its first steps; the cost and the goal always take
+    the set points.
 
     Where the backend has a compiled loop for the controller (:meth:`Robot.block_loop`: MuJoCo
     with numba installed, for the PID layer alone or with the linear layer) the engine's side of
@@ -53,7 +56,11 @@ def run_episode(
     theta = np.empty((n_steps + 1, len(idx)))
     dtheta = np.empty_like(theta)
     command = np.zeros_like(theta)
+    ramp = task.references(n_steps)  # the reference of the steps on the set-point ramp (none by default)
+    n_ramp = len(ramp)
     loop = robot.block_loop(controller, targets, n_steps, command) if compiled and not observes else None
+    if loop is not None and n_ramp and not hasattr(loop, "set_targets"):
+        loop = None  # a backend's loop that takes only constant targets: the plain loop ramps
     check = fall_checker is not None
     feet = fall_checker.feet if check else frozenset()  # type: ignore[union-attr]
     falls = fall_checker.episode(n_steps + 1) if check else None  # type: ignore[union-attr]
@@ -81,6 +88,8 @@ def run_episode(
     if loop is not None:
         outcome = _compiled_samples(
             loop,
+            ramp,
+            targets,
             idx,
             n_steps,
             limit,
@@ -141,7 +150,7 @@ def run_episode(
                     break
             if observes:
                 observe_layers(obs)
-            v = controller(targets - angles)
+            v = controller((targets if t >= n_ramp else ramp[t]) - angles)
             command[t] = v
             try:
                 apply(v)
@@ -289,6 +298,8 @@ def _hold(
 
 def _compiled_samples(
     loop: BlockLoop,
+    ramp: np.ndarray,
+    targets: np.ndarray,
     idx: np.ndarray,
     n_steps: int,
     limit: int,
@@ -321,7 +332,9 @@ def _compiled_samples(
     in one pass, and the plain loop's per-sample decisions are then replayed on them in order:
     the CoM below the floor, and with ``end_on_fall`` its judgements at every sample on the
     ground and at least every ``limit`` samples. The sample the plain loop would have stopped
-    at ends the episode; what was simulated past it is discarded (its commands too)."""
+    at ends the episode; what was simulated past it is discarded (its commands too). The steps
+    on the set-point ramp (the rows of ``ramp``) are simulated one by one, each with its reference
+    (:meth:`BlockLoop.set_targets`), the rest with ``targets``."""
     check = falls is not None
     judged = run = 0
     stopped: int | None = None
@@ -329,7 +342,7 @@ def _compiled_samples(
     first, simulated, chunk = 0, 0, max(limit, 1)
     while True:
         last = min(n_steps, simulated + chunk) if end_on_fall else n_steps
-        if last > simulated and loop.run(simulated, last) >= 0:
+        if last > simulated and _run_block(loop, simulated, last, ramp, targets) >= 0:
             return None
         simulated, chunk = last, 2 * chunk
         got = loop.samples(first, last + 1)
@@ -370,6 +383,20 @@ def _compiled_samples(
             command[end:] = 0.0  # the plain loop computed no command from the sample it ended at on
             return stopped, diverged, judged, run, got.contacts[end - first]
         first = last + 1
+
+
+def _run_block(loop: BlockLoop, t0: int, t1: int, ramp: np.ndarray, targets: np.ndarray) -> int:
+    """``loop.run(t0, t1)``, the steps on the set-point ramp one at a time with their references."""
+    k = len(ramp)
+    if t0 >= k:
+        return loop.run(t0, t1)
+    for t in range(t0, min(t1, k)):
+        loop.set_targets(ramp[t])  # type: ignore[attr-defined]
+        status = loop.run(t, t + 1)
+        if status >= 0:
+            return status
+    loop.set_targets(targets)  # type: ignore[attr-defined]
+    return loop.run(k, t1) if t1 > k else -1
 
 
 def below_floor_message(com_z: float, time: float) -> str:
