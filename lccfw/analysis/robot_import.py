@@ -2,18 +2,22 @@
 
 A vendor's robot description is a ROS package: a xacro (or URDF) whose meshes are named
 ``package://pkg/...`` or relative to the file, in formats some engines cannot read (MuJoCo reads
-STL and OBJ, not DAE). :func:`import_robot` expands the xacro (``$(find pkg)`` from ``packages``),
-copies every mesh into ``OUT/meshes/`` (DAE and other formats converted to STL with trimesh),
-rewrites the URDF's mesh filenames to those relative paths, and drafts ``robot.toml`` from the
-geometry at the zero pose: the base link, the feet (the lowest links, one per leg), each foot's
-sole rectangle (its collision geometry's bottom), the standing height that puts the lowest sole on
-the floor and a ``[task]`` table for the one-leg task. What it guessed and what the user must
-check comes back in an :class:`ImportReport`; ``lccfw robots check --robot OUT`` then proves the
-folder.
+binary STL and OBJ, not DAE or ASCII STL). :func:`import_robot` expands the xacro (``$(find pkg)``
+from ``packages``), copies every mesh into ``OUT/meshes/`` (DAE, ASCII STL and other formats
+converted to binary STL with trimesh), rewrites the URDF's mesh filenames to those relative paths,
+turns the base link's frame so that the robot faces +x (inferred from the knees and feet, or
+``forward``) and levels tilted foot frames, and drafts ``robot.toml`` from the geometry at the zero
+pose: the base link, the feet (the lowest links, one per leg, the left first), each foot's sole
+rectangle (its collision geometry's bottom), the standing height that puts the lowest sole on the
+floor, limits to give, and a ``[task]`` table for the one-leg task. What it guessed and what the
+user must check comes back in an :class:`ImportReport`; ``lccfw robots check --robot OUT`` then
+proves the folder.
 
 The robot folder is written whole or not at all: it is built in a scratch folder beside ``out``
-and renamed into place at the end. Reading the vendor's files (xacro, the kinematic tree, meshes,
-feet and soles) is :mod:`lccfw.analysis.urdf_source`; this module drafts and writes the folder.
+and renamed into place at the end. Reading the vendor's files (xacro, the kinematic tree, feet and
+soles) is :mod:`lccfw.analysis.urdf_source`, its meshes :mod:`lccfw.analysis.urdf_meshes`, which way
+it faces :mod:`lccfw.analysis.urdf_orientation`, its limits :mod:`lccfw.analysis.urdf_limits`; this
+module drafts and writes the folder.
 """
 
 from __future__ import annotations
@@ -32,17 +36,13 @@ from pathlib import Path
 
 import numpy as np
 
-from lccfw.analysis.urdf_source import (
-    _collision_points,
-    _copy_meshes,
-    _expand_xacro,
-    _feet,
-    _floats,
-    _mass,
-    _sole,
-    _Tree,
-)
-from lccfw.core.description import PLACEHOLDER_LIMIT, load_description
+from lccfw.analysis.goal_posture import balanced_task
+from lccfw.analysis.urdf_limits import _limit_warnings
+from lccfw.analysis.urdf_meshes import _copy_meshes
+from lccfw.analysis.urdf_orientation import FORWARD_CHOICES, _orient
+from lccfw.analysis.urdf_source import _expand_xacro, _floats, _mass, _prune_frames, _sole, _Tree
+from lccfw.core.config import TaskConfig
+from lccfw.core.description import load_description
 from lccfw.core.exceptions import InvalidConfig
 
 __all__ = ["ImportReport", "import_robot", "parse_packages", "TASK_SETPOINTS"]
@@ -82,13 +82,24 @@ def parse_packages(items: Sequence[str]) -> dict[str, Path]:
 
 
 def import_robot(
-    source: str | Path, out: str | Path, *, name: str | None = None, packages: Mapping[str, str | Path] | None = None
+    source: str | Path,
+    out: str | Path,
+    *,
+    name: str | None = None,
+    packages: Mapping[str, str | Path] | None = None,
+    forward: str | None = None,
 ) -> ImportReport:
     """Draft the robot folder ``out`` from the URDF or xacro ``source`` (see the module doc).
 
     ``packages`` maps ROS package names to their folders, for ``$(find pkg)`` and
-    ``package://pkg/...``. ``out`` must not exist or be empty. Raises :class:`InvalidConfig`
-    naming the file and the problem, and then leaves no ``out`` behind."""
+    ``package://pkg/...``. ``forward`` (``+x``, ``-x``, ``+y``, ``-y``) is the direction the robot
+    faces in the URDF's base frame (default: inferred from the knees and the feet). ``out`` must
+    not exist or be empty. Raises :class:`InvalidConfig` naming the file and the problem, and then
+    leaves no ``out`` behind."""
+    if forward is not None and forward not in FORWARD_CHOICES:
+        raise InvalidConfig(
+            f"--forward must be one of {', '.join(FORWARD_CHOICES)} (the direction the robot faces in its URDF's base frame), got '{forward}'"
+        )
     source = Path(source)
     out = Path(out)
     pkgs = {k: Path(v).resolve() for k, v in (packages or {}).items()}
@@ -120,7 +131,7 @@ def import_robot(
     os.umask(umask)
     scratch.chmod(0o777 & ~umask)  # mkdtemp's folder is private; the robot folder is an ordinary one
     try:
-        report = _draft(source, root, robot_name, scratch, pkgs)
+        report = _draft(source, root, robot_name, scratch, pkgs, forward)
         if out.exists():
             out.rmdir()  # empty (checked above)
         os.replace(scratch, out)
@@ -159,7 +170,9 @@ def _robot_name(source: Path, root: ET.Element, name: str | None) -> str:
 # -- the draft ----------------------------------------------------------------------------------
 
 
-def _draft(source: Path, root: ET.Element, name: str, folder: Path, packages: Mapping[str, Path]) -> ImportReport:
+def _draft(
+    source: Path, root: ET.Element, name: str, folder: Path, packages: Mapping[str, Path], forward: str | None
+) -> ImportReport:
     guesses: list[str] = []
     warnings: list[str] = []
     tree = _Tree(source, root)
@@ -183,6 +196,7 @@ def _draft(source: Path, root: ET.Element, name: str, folder: Path, packages: Ma
     base = tree.root
     if not guesses:
         guesses.append(f"base_link = '{base}': the URDF's root link")
+    tree = _prune_frames(source, root, guesses, warnings)
     for link_name, link in tree.links.items():
         if _mass(link) > 0 or link_name == base:
             continue
@@ -209,7 +223,8 @@ def _draft(source: Path, root: ET.Element, name: str, folder: Path, packages: Ma
         guesses.append(
             f"the URDF's <mujoco> element ({options or 'empty'}) was left out: lccfw sets MuJoCo's compiler options itself, and its meshdir would misplace meshes/"
         )
-    meshes = _copy_meshes(source, root, folder, packages)
+    meshes = _copy_meshes(source, root, folder, packages, warnings)
+    frames, points, feet = _orient(tree, folder, forward, guesses, warnings)
     urdf = folder / f"{name}.urdf"
     ET.indent(root, space="  ")
     urdf.write_text(
@@ -219,10 +234,7 @@ def _draft(source: Path, root: ET.Element, name: str, folder: Path, packages: Ma
         + ET.tostring(root, encoding="unicode")
         + "\n"
     )
-    frames = tree.world()
-    points = {n: _collision_points(source, tree.links[n], folder) for n in tree.links}
-    feet = _feet(tree, frames, points, guesses, warnings)
-    soles = {f: _sole(f, frames[f], points[f], warnings) for f in feet}
+    soles = {f: _sole(points[f]) for f in feet}
     lowest = min(float((frames[f] @ np.append(c, 1.0))[2]) for f, (c, _) in soles.items())
     for f, (c, _) in soles.items():
         z = float((frames[f] @ np.append(c, 1.0))[2]) - lowest
@@ -234,80 +246,83 @@ def _draft(source: Path, root: ET.Element, name: str, folder: Path, packages: Ma
     guesses.append(
         f"standing.base_position = [0, 0, {height:.4f}]: puts the lowest sole on the floor with every joint at 0"
     )
-    limits = _limit_warnings(tree, warnings)
+    limits = _limit_warnings(tree, frames, feet, lowest, warnings)
     task = _task(tree, frames, feet, guesses, warnings)
     toml = folder / "robot.toml"
     toml.write_text(_robot_toml(name, urdf.name, base, feet, soles, height, limits, task, source))
-    overlaps = _check_draft(folder, warnings)
-    if overlaps:
-        pairs = ", ".join(f"[{json.dumps(a)}, {json.dumps(b)}]" for a, b in overlaps)
+    if task is not None and (balanced := _balanced(folder, task, warnings)) is not None:
+        task = balanced
+        toml.write_text(_robot_toml(name, urdf.name, base, feet, soles, height, limits, task, source))
+    exclusions = _check_draft(folder, warnings)
+    if exclusions:
         toml.write_text(
             toml.read_text()
-            + "\n# Collision shapes in contact at the standing pose (robots check fails on them). If they overlap by design\n"
-            + "# (vendor meshes often do), exclude the pairs:\n# [contact]\n"
-            + f"# exclude = [{pairs}]\n"
+            + "\n# Links in contact at the standing pose or along the task motion, as each engine collides them (a mesh\n"
+            + "# as its convex hull) and as Pinocchio measures the URDF's shapes: excluded, so that the engines do not\n"
+            + "# push them apart or lock a joint. An excluded pair passes through each other: keep a line only if the\n"
+            + "# shapes overlap by design, and move the others apart (then remove their lines).\n"
+            + "[contact]\nexclude = [\n"
+            + "\n".join(exclusions)
+            + "\n]\n"
         )
     return ImportReport(folder, name, urdf, base, tuple(feet), tuple(meshes), tuple(guesses), tuple(warnings))
 
 
-def _check_draft(folder: Path, warnings: list[str]) -> list[tuple[str, str]]:
-    """What ``lccfw robots check`` would report on the draft at the standing pose beyond the
-    warnings already given (soles, shapes in contact), added to ``warnings``; the pairs of links in
-    contact. The task motion is left to ``robots check``: its ten poses cost seconds each with
-    vendor meshes."""
+def _balanced(folder: Path, task: dict, warnings: list[str]) -> dict | None:
+    """The drafted task with the stance leg's hip and ankle roll added when its goal posture
+    cannot stand (:func:`lccfw.analysis.goal_posture.balanced_task`), said in ``warnings``; None
+    when it can, or when no such pair exists (``robots check`` then names the problem)."""
+    try:
+        description = load_description(folder)
+    except InvalidConfig:  # said by _check_draft
+        return None
+    margin = TaskConfig.model_fields["goal_margin_m"].default
+    found = balanced_task(description, task["joints"], task["setpoints"], task["lifted_foot"], margin_m=margin)
+    if found is None:
+        return None
+    joints, setpoints, note = found
+    warnings.append(f"[task]: {note}")
+    return {**task, "joints": joints, "setpoints": setpoints}
+
+
+def _check_draft(folder: Path, warnings: list[str]) -> list[str]:
+    """What ``lccfw robots check`` would report on the draft (before any ``[contact] exclude``) beyond
+    the warnings already given, added to ``warnings``; and the ``[contact] exclude`` lines of every
+    pair of links in contact at the standing pose or along the draft's task motion, as MuJoCo and
+    PyBullet collide them (:func:`lccfw.analysis.collisions.engine_contacts`) and as Pinocchio
+    measures the URDF's shapes, each pair also a warning for the user to review."""
+    from lccfw.analysis.collisions import engine_contacts, exclusion_lines, mesh_contacts, task_poses
     from lccfw.analysis.parity import model_problems
+    from lccfw.core.config_load import load_config
+    from lccfw.core.exceptions import LccfwError
 
     try:
-        problems = model_problems(load_description(folder))
+        description = load_description(folder)
+        task = load_config(None, [], cli={"robot": str(folder)}).task  # the draft's [task], as robots check takes it
+        problems = model_problems(description, task.joints, task.setpoints)
     except InvalidConfig as exc:  # e.g. a movable link of mass 0: the draft is written, the user fixes it
         warnings.append(f"robots check will refuse the draft until this is fixed: {str(exc).replace(f'{folder}/', '')}")
         return []
-    overlaps = []
-    for problem in problems:
-        if "limit" in problem:  # said above, with the [limits] table to give
+    poses = task_poses(description, task.joints, task.setpoints)
+    found = mesh_contacts(problems)  # Pinocchio's pairs, excluded below with the engines'
+    # the other problems are for the user (the limits are said above, with the [limits] table to give)
+    warnings += [f"robots check will report: {p}" for p in problems if not mesh_contacts([p]) and "limit" not in p]
+    for engine in ("mujoco", "pybullet"):
+        try:
+            contacts, notes = engine_contacts(description, [engine], poses)
+        except LccfwError as exc:  # the engine cannot load the draft: robots check says why
+            warnings.append(f"contacts not checked on {engine}: {exc}")
             continue
-        warnings.append(f"robots check will report: {problem}")
-        found = re.match(r"links (\S+) and (\S+) are in contact \(distance .*\) at the standing pose$", problem)
-        if found:
-            overlaps.append((found.group(1), found.group(2)))
-    return overlaps
-
-
-def _limit_warnings(tree: _Tree, warnings: list[str]) -> dict[str, list[str]]:
-    """Joints whose ``<limit>`` is missing, zero or a placeholder: joint -> the keys to give
-    (``"*"`` -> the keys every revolute joint lacks, for one ``[limits]`` line each)."""
-    todo: dict[str, list[str]] = {}
-    bad: dict[tuple[str, str], list[str]] = {}  # (key, value) -> joints
-    joints = [j for j in tree.joints if j.get("type") in ("revolute", "continuous")]
-    for j in joints:
-        name, limit = j.get("name", ""), j.find("limit")
-        if limit is None:
-            todo[name] = (
-                ["lower", "upper", "effort", "velocity"] if j.get("type") == "revolute" else ["effort", "velocity"]
-            )
-            warnings.append(
-                f"joint '{name}' has no <limit>: its motor would have 0 N m; give [limits.{name}] {', '.join(todo[name])}"
-            )
-            continue
-        for key in ("effort", "velocity"):
-            try:
-                value = float(limit.get(key, "0"))
-            except ValueError:
-                value = 0.0
-            if not 0 < value < PLACEHOLDER_LIMIT:
-                todo.setdefault(name, []).append(key)
-                bad.setdefault((key, limit.get(key, "missing")), []).append(name)
-    for (key, value), names in bad.items():
-        unit = "N m" if key == "effort" else "rad/s"
-        which = f"every joint ({len(names)})" if len(names) == len(joints) else ", ".join(f"'{n}'" for n in names)
+        found += contacts
+        warnings += notes
+    lines = exclusion_lines(found)
+    for line in lines:
+        pair, why = line.strip().split(",  # ", 1)
         warnings.append(
-            f"{which} has {key} limit {value} {unit}, a placeholder or zero: give the actuators' real {key} in [limits]"
+            f"links {' and '.join(json.loads(pair))} are in contact ({why}): the draft's [contact] exclude lets them "
+            "pass through each other; keep the pair only if they overlap by design, else move them apart"
         )
-    every = [k for k in ("effort", "velocity") if all(k in todo.get(j.get("name", ""), []) for j in joints)]
-    if every:
-        todo = {n: [k for k in keys if k not in every] for n, keys in todo.items()}
-        todo = {"*": every, **{n: keys for n, keys in todo.items() if keys}}
-    return todo
+    return lines
 
 
 def _axis_world(frames: dict[str, np.ndarray], joint: ET.Element) -> np.ndarray:

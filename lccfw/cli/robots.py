@@ -2,10 +2,12 @@
 
 from __future__ import annotations
 
+import json
 from typing import TYPE_CHECKING, Annotated
 
 import typer
 
+from lccfw.analysis.goal_posture import goal_problems
 from lccfw.analysis.robot_import import import_robot, parse_packages
 from lccfw.cli._errors import reports_errors
 from lccfw.core.config_load import load_config, resolve_plugin_options
@@ -45,11 +47,19 @@ def import_(
             help="NAME=DIR: the folder of a ROS package, for $(find NAME) and package://NAME/ (repeatable).",
         ),
     ] = None,
+    forward: Annotated[
+        str | None,
+        typer.Option(
+            "--forward",
+            help="+x, -x, +y or -y: the direction the robot faces in its URDF's base frame (default: inferred from the knees and the feet).",
+        ),
+    ] = None,
 ) -> None:
     """Draft a robot folder from a published URDF or xacro: the URDF with its meshes copied
-    (DAE converted to STL), and a robot.toml (base link, feet, soles, standing height, task)
-    guessed from the geometry. Prints what it guessed and what you must check."""
-    report = import_robot(path, out, name=name, packages=parse_packages(package or []))
+    (DAE and ASCII STL converted to binary STL), turned to face +x with level foot frames, and a
+    robot.toml (base link, feet, soles, standing height, task) guessed from the geometry. Prints
+    what it guessed and what you must check."""
+    report = import_robot(path, out, name=name, packages=parse_packages(package or []), forward=forward)
     lines = [
         f"wrote {report.folder}/: {report.urdf.name}, robot.toml"
         + (f", {len(report.meshes)} mesh(es) in meshes/" if report.meshes else "")
@@ -87,11 +97,11 @@ def check(
 ) -> None:
     """Print Pinocchio's and each engine's masses, CoM, joints, limits, axes and actuator limits side by side.
 
-    Exits non-zero when an engine disagrees with Pinocchio beyond the stated tolerance, or (with
-    --behaviour) when an actuator misses its hold, tracking or cross-engine targets.
+    Exits non-zero on a problem in the robot files (links in contact, as Pinocchio or an engine
+    sees them, included), when an engine disagrees with Pinocchio beyond the stated tolerance, or
+    (with --behaviour) when an actuator misses its hold, tracking or cross-engine targets.
     """
-    import json
-
+    from lccfw.analysis.collisions import engine_contacts, task_poses
     from lccfw.analysis.parity import format_report, model_infos, model_problems, parity_checks
 
     if format_ not in ("text", "json"):
@@ -100,13 +110,19 @@ def check(
     names = backend or get_registry().names("backend")
     config = load_config(None, list(set_ or []), cli={"robot": robot})  # the robot's [task] table gives the task joints
     problems = model_problems(description, config.task.joints, config.task.setpoints)
+    problems += goal_problems(description, config.task)
     infos = model_infos(description, names)
+    poses = task_poses(description, config.task.joints, config.task.setpoints)
+    contacts, not_checked = engine_contacts(description, names, poses)
+    problems += [c.problem() for c in contacts]
     checks = parity_checks(infos)
     failed = [c.quantity for c in checks if not c.ok]
     doc: dict = {
         "robot": description.name,
         "urdf": str(description.source_urdf or description.urdf),
         "problems": problems,
+        "contacts": [c.to_json() for c in contacts],
+        "contacts_not_checked": not_checked,
         "checks": [
             {"quantity": c.quantity, "values": c.values, "max_diff": c.max_diff, "tolerance": c.tolerance, "ok": c.ok}
             for c in checks
@@ -126,12 +142,13 @@ def check(
     servos = {j: description.servo(j, **overrides)._asdict() for j in description.joint_names}
     doc["servos"] = servos
     text = [f"robot {description.name} ({description.source_urdf or description.urdf})"]
-    text += [f"problem: {p}" for p in problems]
+    text += [f"problem: {p}" for p in problems] + [f"note: {n}" for n in not_checked]
     text += [format_report(checks, infos, verbose=verbose)]
     text += [_servo_lines(description, servos, given)]
+    behaviour_failed: list[str] = []
     if behaviour:
-        from lccfw.analysis.parity import behaviour as run_behaviour
-        from lccfw.analysis.parity import format_behaviour
+        from lccfw.analysis.behaviour import behaviour as run_behaviour
+        from lccfw.analysis.behaviour import format_behaviour
 
         unknown = sorted(
             k for k in extra if not any(k in registry.load("backend", n).Options.model_fields for n in names)
@@ -153,23 +170,51 @@ def check(
             control_dt=t.control_dt,
         )
         text += ["", format_behaviour(report, t.joints)]
-        wrong = [j for j, v in report.joint_response.items() if any(x <= 0 for x in v.values())]
-        failed += [f"joint response sign ({', '.join(wrong)})"] if wrong else []
-        failed += [f"standing ({n})" for n, ok in report.standing.items() if not ok]
-        failed += report.failures()
+        behaviour_failed = report.failures()  # every one: sign, standing, hold, tracking, open loop
         doc["behaviour"] = report.to_json()
+    parity_failed = failed
+    failed = parity_failed + behaviour_failed
     doc["failed"] = failed + (["robot model"] if problems else [])
     if format_ == "json":
         typer.echo(json.dumps(doc, indent=1))
     else:
-        typer.echo("\n".join(text))
+        typer.echo("\n".join(text + _exclusion_text(description, contacts, problems)))
     if failed or problems:
         why = [f"{len(problems)} problem(s) in the robot files (the 'problem:' lines)"] if problems else []
-        why += [f"engines disagree beyond tolerance on: {', '.join(failed)}"] if failed else []
+        one = names[0] if len(names) == 1 else None
+        if parity_failed:
+            who = f"{one} disagrees" if one else "the engines disagree"
+            why += [f"{who} with Pinocchio beyond tolerance on: {', '.join(parity_failed)}"]
+        if behaviour_failed:
+            who = f"{one} misses its behaviour targets" if one else "behaviour targets missed"
+            why += [f"{who}: {'; '.join(behaviour_failed)}"]
         typer.echo(f"Error: {'; '.join(why)}", err=True)
         raise typer.Exit(code=1)
     if format_ == "text":
-        typer.echo(f"all {len(checks)} checks within tolerance for {', '.join(infos)}")
+        met = "; every behaviour target met" if behaviour else ""
+        typer.echo(f"all {len(checks)} checks within tolerance for {', '.join(infos)}{met}")
+
+
+def _exclusion_text(description: RobotDescription, contacts: list, problems: list[str]) -> list[str]:
+    """The ``[contact] exclude`` that accepts every pair in contact (the engines' and Pinocchio's),
+    the robot's own exclusions kept, for the user to paste; [] when there is none."""
+    from lccfw.analysis.collisions import exclusion_lines, mesh_contacts
+
+    found = [*contacts, *mesh_contacts(problems)]
+    if not found:
+        return []
+    kept = [f"  [{json.dumps(a)}, {json.dumps(b)}],  # excluded already" for a, b in description.contact_exclude]
+    return [
+        "",
+        "To accept these contacts, give robot.toml's [contact] table this exclude (the robot's own pairs kept). The two "
+        "links of an excluded pair pass through each other in every engine and are not checked again: exclude only "
+        "shapes that overlap by design, and move the others apart.",
+        "[contact]",
+        "exclude = [",
+        *kept,
+        *exclusion_lines(found),
+        "]",
+    ]
 
 
 #: backend options that set one servo value of every joint (MuJoCo's) -> the robot.toml [actuator] key
