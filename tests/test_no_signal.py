@@ -82,6 +82,16 @@ def test_the_goal_posture_of_humanoid25_holds_on_its_stance_foot_and_a_leaning_c
     assert goal_static_margin(Experiment(load_config(None, [f"robot={lean}"]))) < -0.02
 
 
+def test_the_goal_posture_margin_is_the_one_robots_check_reports(tmp_path):
+    from lccfw.analysis.goal_posture import goal_posture
+
+    for config in (load_config(None), load_config(None, [f"robot={leaning_humanoid25(tmp_path)}"])):
+        exp = Experiment(config)
+        t = exp.task
+        checked = goal_posture(exp.description, t.joints, t.setpoints, t.lifted_foot)
+        assert goal_static_margin(exp) == pytest.approx(checked.margin_m, abs=1e-12)
+
+
 def leaning_humanoid25(tmp_path):
     """humanoid25 standing with both ankles pitched 0.4 rad: it falls at once, whatever the task joints do."""
     lean = tmp_path / "lean"

@@ -1,9 +1,11 @@
 """Stage 2 without a signal: every evaluation falls at about the same moment, so the costs hardly
 differ and the learner has nothing to follow (docs/running.md, "When stage 2 gets no signal").
 
-:func:`stage_signal` judges a stage's evaluations: the costs' relative spread over the first
-:data:`NO_SIGNAL_ITERATIONS` learner iterations (or over the whole stage, if it ran fewer), and
-whether every one of them fell. The runner says so once those iterations are done, and
+:func:`stage_signal` judges a stage's evaluations over its first :data:`NO_SIGNAL_ITERATIONS`
+learner iterations (or the whole stage, if it ran fewer): whether every one of them fell, all
+within one control step of each other or with costs that spread less than
+:data:`NO_SIGNAL_SPREAD`. :func:`goal_static_margin` says whether the goal posture can be held at
+all. The runner says so once those iterations are done, and
 ``lccfw run`` again at the end with what to try (:func:`advice`); result.json keeps the finding
 (``stage2_signal``). Judging changes nothing the run computes.
 """
@@ -38,8 +40,9 @@ __all__ = [
 #: the learner iterations judged: the stage's first ones
 NO_SIGNAL_ITERATIONS = 10
 #: no signal below this relative spread of the costs, (max - min) / min, when every evaluation fell.
-#: Measured on MuJoCo over stage 2's first 10 iterations: Unitree H1 (learns nothing in 1000
-#: iterations) 0.77 %, humanoid25 (learns, to the held goal after hundreds of evaluations) 1.74 %
+#: Measured on MuJoCo over stage 2's first 10 iterations (docs/running.md): 0.19 to 0.65 % on
+#: Unitree H1 and JVRC-1 runs that learned nothing, 1.46 to 2.67 % on humanoid25 runs whose cost
+#: then fell to a third (and 0.45 % on one that still did: a warning, not a stop)
 NO_SIGNAL_SPREAD = 0.01
 #: the set-point ramp advised (measured on humanoid25, Unitree H1 and JVRC-1: docs/running.md)
 ADVISED_RAMP_S = 2.0
@@ -165,8 +168,8 @@ def advice(
             f"the goal posture cannot be held: standing still on the stance foot alone with the task joints at their set "
             f"points, the CoM is {-1000 * goal_margin_m:.1f} mm outside the stance sole, so no coordination of these joints "
             "holds it. Change the task (robot.toml [task], or task.joints, task.setpoints and protocol.suspended_joints "
-            "together): a roll joint and set point that bring the CoM over the stance foot (humanoid25's goal posture "
-            "has it 2.95 mm inside)"
+            "together) so that the CoM is over the stance foot (humanoid25's goal posture has it 2.95 mm inside): "
+            f"lccfw robots check --robot {robot} says where a task with the stance hip and ankle roll pair can"
         )
     out.append(
         f"check that the robot stands and its joints respond: lccfw robots check --robot {robot} --behaviour --backend {backend}"
