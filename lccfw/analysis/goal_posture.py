@@ -27,7 +27,6 @@ import pinocchio as pin
 from lccfw.core.config import TaskConfig
 from lccfw.core.description import RobotDescription
 from lccfw.sim.kinematics import CenterOfMassModel
-from lccfw.sim.support import convex_hull, signed_distance_to_polygon
 
 __all__ = ["GoalPosture", "goal_posture", "goal_problems", "balanced_task", "BALANCE_SEARCH_RAD"]
 
@@ -53,13 +52,12 @@ def _posture(description: RobotDescription, joints: Sequence[str], setpoints: Se
 
 
 def _measure(model: CenterOfMassModel, q: np.ndarray, stance: str) -> GoalPosture:
-    d = model.description
-    com = model.com(d.standing_base_position, np.array([0.0, 0.0, 0.0, 1.0]), q)
+    margin = model.static_margin(q, stance)  # runs the kinematics of q: the CoM and frames below are q's
+    com = model.data.com[0].copy()
     frame = pin.updateFramePlacement(model.model, model.data, model.model.getFrameId(stance))
     corners = (model.sole_corners(stance) - frame.translation) @ frame.rotation  # in the foot frame
     local = (com - frame.translation) @ frame.rotation
     centre = corners.mean(axis=0)
-    margin = signed_distance_to_polygon(local[:2], convex_hull(corners[:, :2]))
     return GoalPosture(stance, float(margin), float(local[1] - centre[1]), float(local[0] - centre[0]))
 
 
