@@ -14,6 +14,7 @@ from trimesh.transformations import euler_from_matrix, euler_matrix
 from typer.testing import CliRunner
 
 from lccfw.cli import app
+from lccfw.core.description import load_description
 
 FLAT = TINY_URDF.replace('<origin xyz="0 0 -0.2" rpy="0.2 0 0"/>', '<origin xyz="0 0 -0.2" rpy="0 0 0"/>')
 MINI13 = ROOT / "robots" / "mini13"
@@ -214,7 +215,18 @@ def test_knees_that_disagree_are_said_and_the_feet_decide(tmp_path):
             text[:at] + knee.replace('lower="-0.05" upper="2.2"', 'lower="-2.2" upper="0.05"') + text[at + len(knee) :]
         )
 
-    lines, _ = import_mini13(tmp_path, mirrored)
+    lines, toml = import_mini13(tmp_path, mirrored)
+    # the knee that could only flex forward gets its range mirrored back, and the task folds it
+    assert (
+        "  - the knee 'left_knee_pitch' flexes so that its foot goes +x, forward, within its <limit> range [-2.2, 0.05], "
+        "so it could not fold: the import mirrored its range to [-0.05, 2.2] in the URDF copy (a mirrored motor's sign "
+        "convention); check it against the other knee"
+    ) in lines
+    joints = {j.name: j for j in load_description(tmp_path / "robot").joints}
+    assert (joints["left_knee_pitch"].lower, joints["left_knee_pitch"].upper) == (-0.05, 2.2)
+    assert (joints["right_knee_pitch"].lower, joints["right_knee_pitch"].upper) == (-0.05, 2.2)
+    task = tomllib.loads(toml)["task"]
+    assert task["setpoints"][task["joints"].index("left_knee_pitch")] == 1.5
     assert (
         "  - the knees disagree on which way the robot faces: 'left_knee_pitch' flexes so that its foot goes +x, "
         "'right_knee_pitch' flexes so that its foot goes -x within its <limit> range; one knee's range is likely mirrored: "

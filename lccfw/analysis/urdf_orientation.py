@@ -228,6 +228,29 @@ def _reexpress(tree: _Tree, link: str, c: np.ndarray) -> None:
         _set_origin(child, c4.T @ _transform(child.find("origin")))
 
 
+def _mirror_knees(
+    tree: _Tree, frames: dict[str, np.ndarray], feet: list[str], facing: str, warnings: list[str]
+) -> None:
+    """A knee whose ``<limit>`` range lets it flex only so that its foot goes forward (the other
+    knee, the feet or ``--forward`` saying which way the robot faces) cannot fold: its range is the
+    mirror of the real one (a vendor's sign convention for a mirrored motor, Poppy's left knee).
+    The range is mirrored in the URDF copy, with a warning naming both ranges."""
+    for name, direction in _knees(tree, frames, feet):
+        if direction != _opposite(facing):
+            continue
+        joint = next(j for j in tree.joints if j.get("name") == name)
+        limit = joint.find("limit")
+        assert limit is not None  # _knees keeps joints with a <limit> only
+        lo, hi = _floats(f"{limit.get('lower', '0')} {limit.get('upper', '0')}", 2, "0 0")
+        limit.set("lower", f"{-hi:.12g}")
+        limit.set("upper", f"{-lo:.12g}")
+        warnings.append(
+            f"the knee '{name}' flexes so that its foot goes {facing}, forward, "
+            f"within its <limit> range [{lo:g}, {hi:g}], so it could not fold: the import mirrored its range to "
+            f"[{-hi:g}, {-lo:g}] in the URDF copy (a mirrored motor's sign convention); check it against the other knee"
+        )
+
+
 def _orient(
     tree: _Tree, folder: Path, forward: str | None, guesses: list[str], warnings: list[str]
 ) -> tuple[dict[str, np.ndarray], dict[str, np.ndarray], list[str]]:
@@ -238,6 +261,7 @@ def _orient(
     points = {n: _collision_points(tree.source, tree.links[n], folder) for n in tree.links}
     feet = _feet(tree, frames, points, warnings)
     facing = _infer_forward(tree, frames, points, feet, forward, guesses, warnings)
+    _mirror_knees(tree, frames, feet, facing, warnings)
     if facing != "+x":
         _reexpress(tree, tree.root, FORWARD_CHOICES[facing].T)
         points[tree.root] = _collision_points(tree.source, tree.links[tree.root], folder)
