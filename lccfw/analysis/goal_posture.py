@@ -80,9 +80,12 @@ def _leg_rolls(description: RobotDescription, model: CenterOfMassModel, foot: st
     ``foot`` up to the base, hip first, each with the sign of its axis along world x."""
     by_child = {j.child: j for j in description.joints}
     chain, link = [], foot
-    while link in by_child:
-        chain.append(by_child[link])
-        link = by_child[link].parent
+    while link in by_child or link in description.fixed_parents:  # through fixed joints (a force sensor's frame)
+        if link in by_child:
+            chain.append(by_child[link])
+            link = by_child[link].parent
+        else:
+            link = description.fixed_parents[link]
     model.com(description.standing_base_position, np.array([0.0, 0.0, 0.0, 1.0]), description.standing_q())
     m, data = model.model, model.data
     out = []
