@@ -363,7 +363,8 @@ def urdf_problems(description: RobotDescription) -> list[str]:
     """What in the robot's URDF and robot.toml makes the engines' physics wrong or different,
     one line each (empty when nothing is found): a ``base_link`` that is no link; links without
     mass or inertia (PyBullet silently gives such a link 1 kg, MuJoCo merges or rejects it; an
-    explicit mass 0 on a fixed joint, a sensor frame, is none);
+    explicit mass 0 on a fixed joint, a sensor frame, is none, and a point mass with a zero inertia
+    on a fixed joint adds to its parent's inertia like any other);
     joints without ``<limit>``, or with a zero or placeholder effort or velocity limit (the motor
     would have 0 N m, or no limit at all); continuous joints (a ``[limits.<joint>]`` range makes
     one revolute)."""
@@ -387,6 +388,8 @@ def urdf_problems(description: RobotDescription) -> list[str]:
             continue  # a massless frame on a fixed joint (a sensor's): every engine and Pinocchio add nothing
         inertia = inertial.find("inertia")
         diagonal = [float(inertia.get(k, "0")) for k in ("ixx", "iyy", "izz")] if inertia is not None else [0.0]
+        if name in fixed and all(np.isfinite(v) and v >= 0 for v in diagonal):
+            continue  # a point mass welded to its parent (a sensor's tool frame): it adds to the parent's inertia
         if not all(np.isfinite(v) and v > 0 for v in diagonal):
             problems.append(f"link '{name}' of {path.name} has no positive <inertia> diagonal (ixx, iyy, izz)")
     for j in root.findall("joint"):
