@@ -75,6 +75,20 @@ def test_model_problems_of_humanoid25_and_of_a_sound_robot(tmp_path):
     assert model_problems(load_description(tiny_robot(tmp_path / "tiny")), ["hip"], [0.5]) == []
 
 
+def test_a_point_mass_on_a_fixed_joint_is_no_problem_and_the_engines_agree_on_it(tmp_path):
+    """TALOS's tool frames: a mass with a zero inertia, welded to its parent, adds to the parent's."""
+    from lccfw.analysis.parity import model_infos, model_problems, parity_checks
+    from lccfw.core.description import load_description
+
+    folder = tiny_robot(tmp_path / "tiny")
+    urdf = folder / "tiny.urdf"
+    urdf.write_text(urdf.read_text().replace('ixx="1e-4" iyy="1e-4" izz="1e-4"', 'ixx="0" iyy="0" izz="0"'))
+    assert 'ixx="0" iyy="0" izz="0"' in urdf.read_text()  # the fixed 'imu' link of the tiny robot
+    description = load_description(folder)
+    assert model_problems(description, ["hip"], [0.5]) == []
+    assert all(c.ok for c in parity_checks(model_infos(description, ["mujoco", "pybullet"])))
+
+
 @pytest.mark.parametrize(
     "edit, toml, expected",
     [
