@@ -122,6 +122,7 @@ def test_a_run_whose_every_evaluation_falls_at_once_says_so_and_what_to_try(tmp_
         == 2
     )
     assert "--set task.setpoint_ramp_s=" in text
+    assert text.count("wider perturbations: --set learner.sigma=0.15 (now 0.032)") == 2  # wp's default sigma
     assert f"lccfw robots check --robot {lean} --behaviour --backend mujoco" in text
     assert "the goal posture cannot be held" in text
     found = json.loads((out / "result.json").read_text())["stage2_signal"]
@@ -146,3 +147,12 @@ def test_a_run_without_stage_2_records_no_signal_finding(tmp_path):
     res = runner.invoke(app, [*args, "--out", str(out)])
     assert res.exit_code == 0, res.output
     assert json.loads((out / "result.json").read_text())["stage2_signal"] is None
+
+
+def test_wider_perturbations_are_advised_only_to_a_learner_with_a_smaller_sigma():
+    from lccfw.learning.no_signal import advice
+
+    common = dict(robot="r", joints=["a"], setpoints=[1.0], suspended=[], ramp_s=0.0, backend="mujoco")
+    assert any("--set learner.sigma=0.15 (now 0.032)" in tip for tip in advice(**common, sigma=0.032))
+    assert not any("learner.sigma" in tip for tip in advice(**common, sigma=0.15))
+    assert not any("learner.sigma" in tip for tip in advice(**common))  # a learner without sigma (fd)

@@ -27,7 +27,7 @@ from lccfw.core.lock import RunDirectoryLock
 from lccfw.core.plugins import get_registry
 from lccfw.learning.checkpoint import STATE_FILE, Checkpoint
 from lccfw.learning.executors import make_executor
-from lccfw.learning.no_signal import report
+from lccfw.learning.no_signal import learner_sigma, report
 
 if TYPE_CHECKING:
     from lccfw.learning.experiment import Experiment
@@ -435,7 +435,7 @@ def summary(experiment: Experiment, result: ProtocolResult, run_dir: Path) -> st
     lines += divergence_warnings(result)
     signal = result.stage2_signal
     if signal is not None and signal.flat and not result.success:  # say why, and what to try
-        lines += [*report(signal, experiment.config), ""]
+        lines += [*report(signal, experiment.config, sigma=learner_sigma(experiment)), ""]
     tol = task.goal_tolerance_rad
     every = " under every condition" if result.conditions else ""
     held = (

@@ -46,6 +46,10 @@ NO_SIGNAL_ITERATIONS = 10
 NO_SIGNAL_SPREAD = 0.01
 #: the set-point ramp advised (measured on humanoid25, Unitree H1 and JVRC-1: docs/running.md)
 ADVISED_RAMP_S = 2.0
+#: the perturbation size advised to a learner with a smaller ``sigma`` (wp's default is Table 1's
+#: 0.032): measured on the imported JVRC-1 and Poppy, whose runs had no signal at 0.032 and
+#: reached the held goal at 0.15 (docs/importing.md)
+ADVISED_SIGMA = 0.15
 
 
 @dataclass(frozen=True)
@@ -152,8 +156,10 @@ def advice(
     ramp_s: float,
     backend: str,
     goal_margin_m: float | None = None,
+    sigma: float | None = None,
 ) -> list[str]:
-    """What to try, one line each (``robot``: the run's robot, a name or a folder)."""
+    """What to try, one line each (``robot``: the run's robot, a name or a folder; ``sigma``: the
+    learner's perturbation size, when it has one)."""
     # the joints, set points and suspended joints are given together: a robot.toml [task] table
     # gives none of them once task.joints or task.setpoints is set
     names = ",".join(f'"{j}"' for j in joints)
@@ -171,6 +177,12 @@ def advice(
             "together) so that the CoM is over the stance foot (humanoid25's goal posture has it 2.95 mm inside): "
             f"lccfw robots check --robot {robot} says where a task with the stance hip and ankle roll pair can"
         )
+    if sigma is not None and sigma < ADVISED_SIGMA:
+        out.append(
+            f"wider perturbations: --set learner.sigma={ADVISED_SIGMA:g} (now {sigma:g}): around W = I every small change of "
+            "W falls at the same moment, and a wider one reaches coordinations that fall later or stand (measured on "
+            "JVRC-1 and Poppy: no signal at 0.032, the held goal at 0.15; docs/running.md)"
+        )
     out.append(
         f"check that the robot stands and its joints respond: lccfw robots check --robot {robot} --behaviour --backend {backend}"
     )
@@ -184,8 +196,9 @@ def advice(
     return out
 
 
-def report(signal: StageSignal, config: Config) -> list[str]:
-    """The no-signal finding and what to try, as lines for the console (the first one a sentence)."""
+def report(signal: StageSignal, config: Config, *, sigma: float | None = None) -> list[str]:
+    """The no-signal finding and what to try, as lines for the console (the first one a sentence);
+    ``sigma``: the learner's perturbation size (:func:`learner_sigma`)."""
     t = config.task
     lines = [f"Warning: {describe(signal, duration=t.duration)}. What to try:"]
     tips = advice(
@@ -196,8 +209,15 @@ def report(signal: StageSignal, config: Config) -> list[str]:
         ramp_s=t.setpoint_ramp_s,
         backend=config.backend.name,
         goal_margin_m=signal.goal_static_margin_m,
+        sigma=sigma,
     )
     return lines + [f"  - {tip}" for tip in tips]
+
+
+def learner_sigma(experiment: Experiment) -> float | None:
+    """The experiment's learner perturbation size (``learner.sigma``), when its learner has one."""
+    value = getattr(experiment.learner_options, "sigma", None)
+    return float(value) if isinstance(value, int | float) else None
 
 
 def early_warning(history: Sequence[Evaluation], experiment: Experiment) -> str | None:
@@ -208,4 +228,5 @@ def early_warning(history: Sequence[Evaluation], experiment: Experiment) -> str 
     signal = stage_signal([e for e in history if e.stage == "stage2"], duration=t.duration, control_dt=t.control_dt)
     if signal is None or not signal.flat or signal.goal:
         return None
-    return "\n".join(report(replace(signal, goal_static_margin_m=goal_static_margin(experiment)), config))
+    signal = replace(signal, goal_static_margin_m=goal_static_margin(experiment))
+    return "\n".join(report(signal, config, sigma=learner_sigma(experiment)))
