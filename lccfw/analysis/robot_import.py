@@ -36,7 +36,6 @@ from pathlib import Path
 
 import numpy as np
 
-from lccfw.analysis.goal_posture import balanced_task, goal_posture
 from lccfw.analysis.urdf_limits import _limit_warnings
 from lccfw.analysis.urdf_meshes import _copy_meshes
 from lccfw.analysis.urdf_orientation import FORWARD_CHOICES, _orient
@@ -272,6 +271,8 @@ def _balanced(folder: Path, task: dict, warnings: list[str]) -> dict | None:
     """The drafted task with the stance leg's hip and ankle roll added when its goal posture
     cannot stand (:func:`lccfw.analysis.goal_posture.balanced_task`), said in ``warnings``; None
     when it can, or when no such pair exists (``robots check`` then names the problem)."""
+    from lccfw.analysis.goal_posture import balanced_task, goal_posture  # here: it imports Pinocchio
+
     try:
         description = load_description(folder)
     except InvalidConfig:  # said by _check_draft

@@ -7,7 +7,6 @@ from typing import TYPE_CHECKING, Annotated
 
 import typer
 
-from lccfw.analysis.goal_posture import goal_problems
 from lccfw.analysis.robot_import import import_robot, parse_packages
 from lccfw.cli._errors import reports_errors
 from lccfw.core.config_load import load_config, resolve_plugin_options
@@ -102,6 +101,7 @@ def check(
     (with --behaviour) when an actuator misses its hold, tracking or cross-engine targets.
     """
     from lccfw.analysis.collisions import engine_contacts, task_poses
+    from lccfw.analysis.goal_posture import goal_problems  # here, not at the top: it imports Pinocchio
     from lccfw.analysis.parity import format_report, model_infos, model_problems, parity_checks
 
     if format_ not in ("text", "json"):

@@ -20,7 +20,6 @@ import numpy as np
 
 from lccfw.core.config import Config
 from lccfw.core.records import Evaluation
-from lccfw.sim.kinematics import CenterOfMassModel
 
 if TYPE_CHECKING:
     from lccfw.learning.experiment import Experiment
@@ -93,6 +92,8 @@ def goal_static_margin(experiment: Experiment) -> float | None:
     q = desc.standing_q()
     for joint, setpoint in zip(task.joints, task.setpoints):
         q[desc.joint_names.index(joint)] = setpoint
+    from lccfw.sim.kinematics import CenterOfMassModel  # here: it imports Pinocchio (lccfw --help does not)
+
     return float(CenterOfMassModel(desc).static_margin(q, stance[0]))
 
 
