@@ -66,3 +66,24 @@ def test_robots_check_fails_on_a_goal_posture_that_cannot_stand_and_names_a_task
     # the paper's set points pass (no problem line at all)
     ok = CliRunner().invoke(app, ["robots", "check", "--robot", str(robot), "--backend", "mujoco"])
     assert ok.exit_code == 0 and "goal posture" not in ok.output, ok.output
+
+
+def test_a_stance_foot_on_a_fixed_joint_finds_the_legs_rolls_through_it(tmp_path):
+    """THORMANG3's and iCub's feet hang on force-sensor frames: the chain is walked through them."""
+    robot = tmp_path / "h25"
+    shutil.copytree(ROOT / "robots" / "humanoid25", robot)
+    urdf = robot / "humanoid25.urdf"
+    text = urdf.read_text().replace('<child link="right_foot"/>', '<child link="right_ft"/>', 1)
+    sensor = (
+        '<link name="right_ft"><inertial><mass value="1e-6"/>'
+        '<inertia ixx="1e-12" iyy="1e-12" izz="1e-12" ixy="0" ixz="0" iyz="0"/></inertial></link>'
+        '<joint name="right_ft_fixed" type="fixed"><parent link="right_ft"/><child link="right_foot"/></joint>'
+    )
+    urdf.write_text(text.replace("</robot>", sensor + "</robot>"))
+    d = load_description(robot)
+    assert d.fixed_parents == {"right_foot": "right_ft"}
+    joints, setpoints = PAPER[0], [0.0, 1.5, 1.5]
+    here, there = (goal_posture(x, joints, setpoints, "left_foot") for x in (d, load_description("humanoid25")))
+    assert here.stance_foot == "right_foot" and here.margin_m == pytest.approx(there.margin_m, abs=1e-6)
+    found = balanced_task(d, joints, setpoints, "left_foot", margin_m=0.001)
+    assert found is not None and found[0][3:5] == ["right_hip_roll", "right_ankle_roll"]
