@@ -87,11 +87,7 @@ def one_leg_state(
     for name, target in zip(joints, setpoints):
         q[names.index(name)] = target
     level = np.array([0.0, 0.0, 0.0, 1.0])
-    by_child = {j.child: j for j in description.joints}
-    chain, link = [], foot
-    while link in by_child:  # the joints from the stance foot up to the base
-        chain.append(by_child[link])
-        link = by_child[link].parent
+    chain = description.joints_above(foot)  # the joints from the stance foot up to the base
     model.com(np.zeros(3), level, q)
     pin_model, data = model.model, model.data
     rolls = [

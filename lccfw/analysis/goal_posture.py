@@ -78,14 +78,7 @@ def goal_posture(
 def _leg_rolls(description: RobotDescription, model: CenterOfMassModel, foot: str) -> list[tuple[str, float]]:
     """The roll joints (axis within 26 degrees of the world x axis at the standing pose) from
     ``foot`` up to the base, hip first, each with the sign of its axis along world x."""
-    by_child = {j.child: j for j in description.joints}
-    chain, link = [], foot
-    while link in by_child or link in description.fixed_parents:  # through fixed joints (a force sensor's frame)
-        if link in by_child:
-            chain.append(by_child[link])
-            link = by_child[link].parent
-        else:
-            link = description.fixed_parents[link]
+    chain = description.joints_above(foot)
     model.com(description.standing_base_position, np.array([0.0, 0.0, 0.0, 1.0]), description.standing_q())
     m, data = model.model, model.data
     out = []

@@ -98,6 +98,19 @@ class RobotDescription:
             link = self.fixed_parents[link]
         return link
 
+    def joints_above(self, link: str) -> list[JointInfo]:
+        """The movable joints from ``link`` up to the base, nearest first, through fixed joints
+        (a foot hanging on a force sensor's frame)."""
+        by_child = {j.child: j for j in self.joints}
+        chain = []
+        while link in by_child or link in self.fixed_parents:
+            if link in by_child:
+                chain.append(by_child[link])
+                link = by_child[link].parent
+            else:
+                link = self.fixed_parents[link]
+        return chain
+
     def adjacent_pairs(self) -> tuple[tuple[str, str], ...]:
         """The pairs of links no engine collides: links of one rigid body (joined by fixed joints),
         and links of a rigid body and of its parent's (the rigid bodies a movable joint joins).
