@@ -7,13 +7,13 @@ margin* is the signed distance of the CoM's projection (along the sole's normal)
 the stance sole rectangle (> 0 inside). Pinocchio computes it from the robot files alone.
 
 On humanoid25 the paper's posture (back roll 0.4 rad, left hip and knee 1.5 rad) has a static
-margin of 2.95 mm: the back roll alone brings the CoM over the stance sole. On a robot whose back
+margin of 2.96 mm: the back roll alone brings the CoM over the stance sole. On a robot whose back
 roll cannot (or that has none), the posture falls whatever W is, and learning sees every episode
 fall alike. :func:`balanced_task` then adds the legs' hip roll and ankle roll joints, the hips
 turned by +a and the ankles by -a (the legs stay parallel and the soles flat; the pelvis shifts
 sideways over the stance foot, both feet still down), with ``a`` putting the CoM over the stance
-sole's centre line: the task of the paper with the
-joints a biped shifts its weight with, not a tuned set point.
+sole's centre line: the task of the paper with the joints a biped shifts its weight with, not a
+tuned set point. ``lccfw robots check`` fails on a posture that cannot stand (:func:`goal_problems`).
 """
 
 from __future__ import annotations
