@@ -554,3 +554,21 @@ def test_open_loop_differences_are_taken_over_the_samples_before_the_first_fall(
     assert ol.rms_com == {"pybullet": pytest.approx(0.002)}
     line = _open_loop_line("open loop, judged (...)", ol, ["mujoco", "pybullet"])
     assert "falls: pybullet at 0.16 s; difference to mujoco over the 0.13 s before the first fall" in line
+
+
+def test_a_robot_with_more_joints_than_pybullet_reads_is_one_error_line_of_robots_check(tmp_path):
+    """A folder that did not come through the import (which leaves such frames out)."""
+    frames = "".join(
+        f'<link name="skin_{i}"><inertial><mass value="0"/><inertia ixx="0" iyy="0" izz="0" ixy="0" ixz="0" iyz="0"/>'
+        f'</inertial></link><joint name="skin_{i}_fixed" type="fixed"><parent link="base"/><child link="skin_{i}"/></joint>'
+        for i in range(130)
+    )
+    folder = tiny_robot(tmp_path / "skin", urdf=lambda u: u.replace("</robot>", frames + "</robot>"))
+    res = CliRunner().invoke(app, ["robots", "check", "--robot", str(folder), "--backend", "pybullet"])
+    assert res.exit_code == 1 and "Traceback" not in res.output, res.output
+    assert res.output.splitlines()[-1] == (
+        "Error: PyBullet reads at most 127 joints of a robot, tiny.urdf has 133 (fixed ones too): leave out massless "
+        "frames without shapes (robots import does), or use --backend mujoco"
+    )
+    ok = CliRunner().invoke(app, ["robots", "check", "--robot", str(folder), "--backend", "mujoco"])
+    assert ok.exit_code == 0, ok.output

@@ -9,6 +9,7 @@ from pathlib import Path
 
 import numpy as np
 
+from lccfw.backends import PYBULLET_MAX_JOINTS
 from lccfw.core.exceptions import InvalidConfig
 
 __all__ = ["FOOT_TOLERANCE"]
@@ -255,11 +256,6 @@ def _sole(pts: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     center = np.array([(lo[0] + hi[0]) / 2, (lo[1] + hi[1]) / 2, pts[:, 2].min()])
     half = np.maximum((hi[:2] - lo[:2]) / 2, 1e-4)
     return center, half
-
-
-#: the most joints (fixed ones too) of a body whose joint states PyBullet reads: with 128 or more,
-#: getJointStates fails ("getJointState failed", measured)
-PYBULLET_MAX_JOINTS = 127
 
 
 def _prune_frames(source: Path, root: ET.Element, guesses: list[str], warnings: list[str]) -> _Tree:

@@ -1,23 +1,21 @@
 """PyBullet backend (with _pybullet_options, which imports pybullet, the only modules of lccfw that
 use it).
 
-Exact resets: PyBullet's saveState/restoreState does not restore the contact cache faithfully,
-and joint resets alone leave the warm-started contact manifolds of the floor behind, so the same
-command sequence after a reset can differ from the first run (measured: 4 of 11 episodes differed).
-The world of each base mode (free, fixed) is therefore built once (resetSimulation, floor, robot:
-loading the URDF is most of a reset) in a connection of its own and kept; every later reset puts
-the kept robot's base and joints back and replaces the floor body, which drops every contact
-manifold with it. Episodes are bit-identical to those of a freshly built world, in any order of
-episodes and modes (tested), at about a tenth of the reset cost. A GUI connection (one per
-process) rebuilds its world at every reset instead.
+Exact resets: PyBullet's saveState/restoreState does not restore the contact cache faithfully, and
+joint resets alone leave the warm-started contact manifolds of the floor behind, so the same command
+sequence after a reset can differ from the first run (measured: 4 of 11 episodes differed). The world
+of each base mode (free, fixed) is therefore built once (resetSimulation, floor, robot: loading the
+URDF is most of a reset) in a connection of its own and kept; every later reset puts the kept robot's
+base and joints back and replaces the floor body, which drops every contact manifold with it.
+Episodes are bit-identical to those of a freshly built world, in any order of episodes and modes
+(tested), at about a tenth of the reset cost. A GUI connection rebuilds its world at every reset.
 
 Perturbations (``Robot.perturb``) are written into the world at each reset that needs them, with
-``changeDynamics``: every link's ``mass`` and ``localInertiaDiagonal`` (the principal inertias,
-so the whole tensor scales), and the feet's ``lateralFriction`` (Bullet multiplies it with the
-floor's 1.0, so the foot/floor coefficient scales and no other contact changes). Returning to
-nominal writes back the values read from the freshly built world, exactly. A push is
-``applyExternalForce`` at the link's centre of mass in every physics step of its window (Bullet
-clears external forces after each step).
+``changeDynamics``: every link's ``mass`` and ``localInertiaDiagonal`` (the principal inertias, so
+the whole tensor scales), and the feet's ``lateralFriction`` (Bullet multiplies it with the floor's
+1.0, so the foot/floor coefficient scales and no other contact changes). Returning to nominal writes
+back the values read from the freshly built world, exactly. A push is ``applyExternalForce`` at the
+link's centre of mass in every physics step of its window (Bullet clears external forces each step).
 """
 
 from __future__ import annotations
@@ -29,6 +27,7 @@ from math import isfinite
 
 import numpy as np
 
+from lccfw.backends import PYBULLET_MAX_JOINTS
 from lccfw.backends._pybullet_options import (
     GRAVITY,
     BulletClient,
@@ -100,8 +99,8 @@ class PyBulletRobot(Robot):
         self._upper = np.array([j.upper for j in description.joints])
         self._link_names: dict[int, str] = {}
         self._push: tuple[int, list[float]] | None = None
-        # perturbations: what perturb() asked for, and per base mode the world's nominal dynamics
-        # (link -> mass, local inertia diagonal, lateral friction) and the key of what it holds now
+        # perturbations: what perturb() asked for, per base mode the world's nominal dynamics (link ->
+        # mass, local inertia diagonal, lateral friction) and the key of what it holds now
         self._wanted: tuple = ((), None)
         self._scheduled: tuple[int, list[float], range] | None = None
         self._scheduled_push: Push | None = None
@@ -177,6 +176,11 @@ class PyBulletRobot(Robot):
         except pybullet.error as exc:
             raise SimulationError(f"PyBullet could not load {self.description.urdf}: {exc}") from exc
         body = self._body
+        if (n := p.getNumJoints(body)) > PYBULLET_MAX_JOINTS:  # getJointStates would fail on every call
+            raise SimulationError(
+                f"PyBullet reads at most {PYBULLET_MAX_JOINTS} joints of a robot, {self.description.urdf.name} has {n} "
+                "(fixed ones too): leave out massless frames without shapes (robots import does), or use --backend mujoco"
+            )
         names = {}
         self._link_names = {-1: self.description.base_link}
         for i in range(p.getNumJoints(body)):
@@ -188,16 +192,15 @@ class PyBulletRobot(Robot):
             raise SimulationError(f"PyBullet's model of {self.description.urdf.name} lacks joints {missing}")
         self._idx = np.array([names[n] for n in self.joint_names], dtype=int)
         link_index = {name: k for k, name in self._link_names.items()}
-        # PyBullet's self-collision filter drops parent/child links only; a link fixed to another
-        # (a cover, a sensor frame) is one rigid body with it, as in MuJoCo and Pinocchio, so its
-        # pairs with that body's neighbours are dropped too (description.adjacent_pairs)
+        # PyBullet drops parent/child pairs only; links joined by fixed joints are one rigid body, as in
+        # MuJoCo and Pinocchio: their pairs with that body's neighbours are dropped too (adjacent_pairs)
         direct = {frozenset((j.parent, j.child)) for j in self.description.joints}
         direct |= {frozenset(pair) for pair in self.description.fixed_parents.items()}
         rigid = [pair for pair in self.description.adjacent_pairs() if frozenset(pair) not in direct]
         for a, b in [*rigid, *self.description.contact_exclude]:  # and robot.toml [contact] exclude
             p.setCollisionFilterPair(body, body, link_index[a], link_index[b], enableCollision=0)
-        # Separate calls: PyBullet silently ignores a whole changeDynamics call on a link (index
-        # >= 0) that also passes linearDamping/angularDamping, which apply to the body as a whole.
+        # Separate calls: PyBullet ignores a whole changeDynamics call on a link (index >= 0) that also
+        # passes linearDamping/angularDamping (they apply to the body as a whole)
         p.changeDynamics(body, -1, linearDamping=0.0, angularDamping=0.0)
         mu, own = self.description.lateral_friction, self.description.link_friction
         for link in range(-1, p.getNumJoints(body)):
@@ -297,9 +300,8 @@ class PyBulletRobot(Robot):
         self._v = self.checked_command(v, self._vel_limit)
 
     def step(self) -> None:
-        # The engine's functions are called with the client id directly: BulletClient's attribute
-        # lookup (inspect.isbuiltin and a functools.partial per call) costs about as much as a
-        # short engine call, and this loop makes 17 of them per control step.
+        # The engine's functions take the client id directly: BulletClient's lookup (inspect.isbuiltin, a
+        # functools.partial per call) costs about a short engine call, and this loop makes 17 per control step.
         cid = self._p._client
         body = self._body
         n = self._vel_idx.size
@@ -406,10 +408,9 @@ class PyBulletRobot(Robot):
         )
 
     def self_contacts(self, base_position, base_quat_xyzw, q) -> list[tuple[str, str, float]]:
-        """The robot's own contacts (:meth:`Robot.self_contacts`) in the free-base world, with the
-        filters of every episode; a mesh collides as its convex hull grown by its margin. The robot
-        then stands in that pose: :meth:`reset` before stepping again (tested to give the episode
-        of a fresh robot)."""
+        """The robot's own contacts (:meth:`Robot.self_contacts`) in the free-base world, with every episode's
+        filters; a mesh collides as its convex hull grown by its margin. The robot then stands in that
+        pose: :meth:`reset` before stepping again (tested to give the episode of a fresh robot)."""
         if self._p is None:
             raise SimulationError("the PyBullet robot was closed")
         q = np.asarray(q, dtype=float)
