@@ -21,6 +21,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from lccfw.analysis.goal_posture import sign_change
 from lccfw.analysis.open_loop import (
     OPEN_LOOP_SPEED,
     OpenLoopComparison,
@@ -106,18 +107,10 @@ def one_leg_state(
         com = model.com(np.zeros(3), level, trial)
         return float(com[1] - model.sole_corners(foot)[:, 1].mean()), trial
 
-    lo, hi = -0.5, 0.5
-    f_lo, f_hi = lateral_offset(lo)[0], lateral_offset(hi)[0]
-    if np.sign(f_lo) == np.sign(f_hi):
+    a = sign_change(lambda a: lateral_offset(a)[0], -0.5, 0.5)  # the offset is monotonic in a over this range
+    if a is None:
         return None
-    for _ in range(50):  # bisection: the offset is monotonic in a over this range
-        mid = 0.5 * (lo + hi)
-        f_mid, _ = lateral_offset(mid)
-        if np.sign(f_mid) == np.sign(f_lo):
-            lo, f_lo = mid, f_mid
-        else:
-            hi = mid
-    _, q1 = lateral_offset(0.5 * (lo + hi))
+    _, q1 = lateral_offset(a)
     sole_z = model.sole_corners(foot)[:, 2].min()
     return InitialState(np.array([0.0, 0.0, -sole_z]), level, q1)
 

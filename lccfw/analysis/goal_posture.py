@@ -18,7 +18,7 @@ tuned set point. ``lccfw robots check`` fails on a posture that cannot stand (:f
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from typing import NamedTuple
 
 import numpy as np
@@ -41,6 +41,22 @@ class GoalPosture(NamedTuple):
     margin_m: float  # static margin: signed distance of the CoM to the stance sole's edge, > 0 inside
     lateral_m: float  # the CoM's offset from the sole's centre, across the sole (its y) [m]
     forward_m: float  # along the sole (its x) [m]
+
+
+def sign_change(f: Callable[[float], float], lo: float, hi: float, steps: int = 50) -> float | None:
+    """Where the continuous ``f`` changes sign between ``lo`` and ``hi``, by ``steps`` bisections
+    (the midpoint of the last interval); None when ``f(lo)`` and ``f(hi)`` have one sign."""
+    f_lo, f_hi = f(lo), f(hi)
+    if np.sign(f_lo) == np.sign(f_hi):
+        return None
+    for _ in range(steps):
+        mid = 0.5 * (lo + hi)
+        f_mid = f(mid)
+        if np.sign(f_mid) == np.sign(f_lo):
+            lo, f_lo = mid, f_mid
+        else:
+            hi = mid
+    return 0.5 * (lo + hi)
 
 
 def _posture(description: RobotDescription, joints: Sequence[str], setpoints: Sequence[float]) -> np.ndarray:
@@ -134,18 +150,10 @@ def balanced_task(
             trial[names.index(name)] = value
         return _measure(model, trial, found.stance_foot).lateral_m
 
-    lo, hi = -BALANCE_SEARCH_RAD, BALANCE_SEARCH_RAD
-    f_lo, f_hi = lateral(lo), lateral(hi)
-    if np.sign(f_lo) == np.sign(f_hi):
+    a = sign_change(lateral, -BALANCE_SEARCH_RAD, BALANCE_SEARCH_RAD)  # the offset is monotonic in a here
+    if a is None:
         return None
-    for _ in range(50):  # bisection: the lateral offset is monotonic in a over this range
-        mid = 0.5 * (lo + hi)
-        f_mid = lateral(mid)
-        if np.sign(f_mid) == np.sign(f_lo):
-            lo, f_lo = mid, f_mid
-        else:
-            hi = mid
-    values = {k: round(v, 3) for k, v in turned(0.5 * (lo + hi)).items()}
+    values = {k: round(v, 3) for k, v in turned(a).items()}
     for name, value in values.items():
         info = description.joint(name)
         if not info.lower <= value <= info.upper:
