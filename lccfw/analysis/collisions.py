@@ -4,8 +4,8 @@ Pinocchio's check (:func:`lccfw.sim.kinematics.pose_problems`, part of
 :func:`lccfw.analysis.parity.model_problems`) measures the distances between the URDF's collision
 shapes as they are. MuJoCo and PyBullet collide a mesh as its convex hull, which holds the mesh and
 may reach far beyond it (a concave part, a link drawn as an open shell), and each applies its own
-filters (MuJoCo also skips the pairs of bodies welded together by fixed joints; PyBullet only the
-parent and child). :func:`engine_contacts` therefore asks each engine itself
+filters (parent and child, links of one rigid body: :meth:`RobotDescription.adjacent_pairs`,
+robot.toml's exclusions). :func:`engine_contacts` therefore asks each engine itself
 (:meth:`lccfw.sim.robot.Robot.self_contacts`) which of its pairs overlap, in the poses of
 :func:`task_poses`: the standing pose and the task motion from it to the set points. A pair in
 contact at the standing pose is pushed apart by the engine from the first step; one along the task

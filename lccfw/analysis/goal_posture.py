@@ -19,28 +19,18 @@ tuned set point. ``lccfw robots check`` fails on a posture that cannot stand (:f
 from __future__ import annotations
 
 from collections.abc import Callable, Sequence
-from typing import NamedTuple
 
 import numpy as np
-import pinocchio as pin
 
 from lccfw.core.config import TaskConfig
 from lccfw.core.description import RobotDescription
 from lccfw.sim.kinematics import CenterOfMassModel
+from lccfw.sim.posture import GoalPosture, goal_posture, goal_q, measure_posture
 
 __all__ = ["GoalPosture", "goal_posture", "goal_problems", "balanced_task", "BALANCE_SEARCH_RAD"]
 
 #: the hip/ankle roll angles searched for the balancing pair: +-this [rad]
 BALANCE_SEARCH_RAD = 0.6
-
-
-class GoalPosture(NamedTuple):
-    """The goal posture held rigid on the stance sole (coordinates in the stance foot's frame)."""
-
-    stance_foot: str
-    margin_m: float  # static margin: signed distance of the CoM to the stance sole's edge, > 0 inside
-    lateral_m: float  # the CoM's offset from the sole's centre, across the sole (its y) [m]
-    forward_m: float  # along the sole (its x) [m]
 
 
 def sign_change(f: Callable[[float], float], lo: float, hi: float, steps: int = 50) -> float | None:
@@ -57,38 +47,6 @@ def sign_change(f: Callable[[float], float], lo: float, hi: float, steps: int = 
         else:
             hi = mid
     return 0.5 * (lo + hi)
-
-
-def _posture(description: RobotDescription, joints: Sequence[str], setpoints: Sequence[float]) -> np.ndarray:
-    q = description.standing_q()
-    names = description.joint_names
-    for name, value in zip(joints, setpoints):
-        q[names.index(name)] = float(value)
-    return q
-
-
-def _measure(model: CenterOfMassModel, q: np.ndarray, stance: str) -> GoalPosture:
-    margin = model.static_margin(q, stance)  # runs the kinematics of q: the CoM and frames below are q's
-    com = model.data.com[0].copy()
-    frame = pin.updateFramePlacement(model.model, model.data, model.model.getFrameId(stance))
-    corners = (model.sole_corners(stance) - frame.translation) @ frame.rotation  # in the foot frame
-    local = (com - frame.translation) @ frame.rotation
-    centre = corners.mean(axis=0)
-    return GoalPosture(stance, float(margin), float(local[1] - centre[1]), float(local[0] - centre[0]))
-
-
-def goal_posture(
-    description: RobotDescription, joints: Sequence[str], setpoints: Sequence[float], lifted_foot: str
-) -> GoalPosture | None:
-    """The static margin of the task's goal posture on the foot that is not ``lifted_foot``;
-    ``None`` when the robot has no single such foot or lacks a task joint."""
-    stance = [f for f in description.feet if f != lifted_foot]
-    if len(stance) != 1 or lifted_foot not in description.feet:
-        return None
-    if not all(j in description.joint_names for j in joints):
-        return None
-    model = CenterOfMassModel(description)
-    return _measure(model, _posture(description, joints, setpoints), stance[0])
 
 
 def _leg_rolls(description: RobotDescription, model: CenterOfMassModel, foot: str) -> list[tuple[str, float]]:
@@ -134,7 +92,7 @@ def balanced_task(
             pairs.append((rolls[0], rolls[-1]))
         elif foot == found.stance_foot:
             return None
-    q = _posture(description, joints, setpoints)
+    q = goal_q(description, joints, setpoints)
     names = description.joint_names
 
     def turned(a: float) -> dict[str, float]:
@@ -148,7 +106,7 @@ def balanced_task(
         trial = q.copy()
         for name, value in turned(a).items():
             trial[names.index(name)] = value
-        return _measure(model, trial, found.stance_foot).lateral_m
+        return measure_posture(model, trial, found.stance_foot).lateral_m
 
     a = sign_change(lateral, -BALANCE_SEARCH_RAD, BALANCE_SEARCH_RAD)  # the offset is monotonic in a here
     if a is None:

@@ -85,16 +85,11 @@ def goal_static_margin(experiment: Experiment) -> float | None:
     angle) standing still on the stance foot alone, its sole flat: the CoM's signed distance [m]
     to the sole's edge (> 0 inside; humanoid25's is +2.95 mm). Negative: no controller of the task
     joints holds the goal still. None where the robot has not exactly one stance foot."""
-    desc, task = experiment.description, experiment.task
-    stance = [f for f in desc.feet if f != task.lifted_foot]
-    if len(stance) != 1:
-        return None
-    q = desc.standing_q()
-    for joint, setpoint in zip(task.joints, task.setpoints):
-        q[desc.joint_names.index(joint)] = setpoint
-    from lccfw.sim.kinematics import CenterOfMassModel  # here: it imports Pinocchio (lccfw --help does not)
+    from lccfw.sim.posture import goal_posture  # here: it imports Pinocchio (lccfw --help does not)
 
-    return float(CenterOfMassModel(desc).static_margin(q, stance[0]))
+    task = experiment.task
+    found = goal_posture(experiment.description, task.joints, task.setpoints, task.lifted_foot)
+    return None if found is None else found.margin_m
 
 
 def stage_signal(
